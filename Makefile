@@ -1,0 +1,20 @@
+# The two commands: `make demo` (a shipped scene end to end into out/) and `make test`.
+# Each sets up what is missing first (scripts/setup.sh is idempotent).
+VENV := .venv
+PY := $(VENV)/bin/python
+
+.PHONY: setup demo test bench clean
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	$(VENV)/bin/volcsg run scenes/drilled_molar.toml -o out
+
+test: setup
+	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) benchmarks/sample.py
+
+clean:
+	rm -rf out .pytest_cache build *.egg-info

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Idempotent set-up: Debian packages, a venv from /usr/bin/python3.11 with the pinned
+# stack, and Debian's pyopenvdb exposed into it.  A second run installs nothing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=.venv
+SO=/usr/lib/python3/dist-packages/pyopenvdb.cpython-311-x86_64-linux-gnu.so
+
+need=()
+dpkg -s python3-openvdb >/dev/null 2>&1 || need+=(python3-openvdb)
+dpkg -s python3.11-venv >/dev/null 2>&1 || need+=(python3.11-venv)
+if [ ${#need[@]} -gt 0 ]; then
+  echo "setup: installing Debian packages: ${need[*]}"
+  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+  $SUDO apt-get update -q
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q "${need[@]}"
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "setup: creating $VENV from /usr/bin/python3.11"
+  /usr/bin/python3.11 -m venv "$VENV"
+fi
+
+stamp="$VENV/.requirements.sha"
+want=$(cat requirements.txt pyproject.toml | sha256sum | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  echo "setup: installing pinned Python packages"
+  "$VENV/bin/pip" install -q --disable-pip-version-check -r requirements.txt
+  "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+  echo "$want" > "$stamp"
+fi
+
+site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+if [ ! -e "$site/$(basename "$SO")" ]; then
+  ln -sf "$SO" "$site/"
+fi
+"$VENV/bin/python" -c 'import pyopenvdb, numpy; assert numpy.__version__.startswith("1."), numpy.__version__' \
+  || { echo "setup: pyopenvdb does not import in $VENV" >&2; exit 1; }

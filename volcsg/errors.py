@@ -1,0 +1,40 @@
+"""Exceptions raised at volcsg's public boundary.
+
+Every user mistake raises a subclass of :class:`VolcsgError` with the offending
+value in its message; the CLI turns these into a one-line message and exit code 2.
+"""
+
+
+class VolcsgError(Exception):
+    """Base class for every error volcsg raises on purpose."""
+
+
+class ParameterError(VolcsgError, ValueError):
+    """A parameter has the wrong type or an impossible value (negative radius, ...)."""
+
+
+class BoundsError(VolcsgError, ValueError):
+    """A shape has no finite bounding box and none was given."""
+
+
+class MemoryBudgetError(VolcsgError, MemoryError):
+    """A run would need more memory than its budget; raised before allocating."""
+
+
+class EmptyResultError(VolcsgError):
+    """A shape has no surface inside its bounds (for example a drill removed everything)."""
+
+
+class MeshFileError(VolcsgError, OSError):
+    """A mesh or grid file cannot be read or written, or holds no usable data."""
+
+
+class SceneError(VolcsgError):
+    """A scene file is malformed; the message names the file and the key or line."""
+
+    def __init__(self, path, where, message):
+        self.path = str(path)
+        self.where = where
+        self.message = message
+        loc = f"{self.path}: {where}: " if where else f"{self.path}: "
+        super().__init__(loc + message)

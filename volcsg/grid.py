@@ -1,0 +1,225 @@
+"""Sampling a Shape onto a sparse OpenVDB grid: the one way to sample a Shape.
+
+``sample(shape, voxel_size, bounds=None, band=3)`` evaluates the shape only in the
+8^3 leaf blocks that the surface may pass within ``band`` voxels of.  Blocks are
+found by octree refinement: a node is kept only while the shape's proven interval
+over the node's box (grown by ``band`` voxels) contains zero, so a block is skipped
+only on a proof, and everywhere else the stored values are exact (not clamped; the
+field need not be a distance).  Voxel ``ijk`` lies at world ``ijk * voxel_size``.
+
+Memory is estimated from the active-block count before voxel data is allocated; a
+run over ``memory_budget`` (default: half of RAM) raises MemoryBudgetError.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import vdb
+from .errors import BoundsError, EmptyResultError, MemoryBudgetError, ParameterError
+from .progress import progress_bar
+from .shapes.base import Shape, positive
+
+LEAF = 8            # voxels per leaf edge (OpenVDB's leaf size)
+BRICK = 64          # voxels per brick edge when copying into the VDB tree
+BYTES_PER_LEAF = 512 * 4 + 600   # float32 voxels + masks and tree overhead, per leaf
+MAX_ROOT_NODES = 4096
+
+
+def default_budget():
+    """Half of this machine's physical memory, in bytes."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+
+
+def _gib(n):
+    return f"{n / 2 ** 30:.2f} GiB"
+
+
+class Grid:
+    """A Shape sampled on a sparse OpenVDB FloatGrid.
+
+    Attributes
+    ----------
+    vdb_grid : pyopenvdb.FloatGrid
+        The level-set grid (OpenVDB sign inside; use :mod:`volcsg.vdb` to read it).
+    voxel_size : float
+        Edge length of a voxel in world units.
+    band : int
+        Every voxel within ``band`` voxels of the surface is active and exact.
+    stats : dict
+        Figures from sampling (blocks evaluated, skipped, seconds, ...).
+    """
+
+    def __init__(self, vdb_grid, voxel_size, band, stats=None):
+        self.vdb_grid = vdb_grid
+        self.voxel_size = float(voxel_size)
+        self.band = int(band)
+        self.stats = dict(stats or {})
+
+    @property
+    def active_voxels(self):
+        return int(self.vdb_grid.activeVoxelCount())
+
+    def index_bbox(self):
+        """Inclusive index box of the active voxels ``(lo (3,), hi (3,))``."""
+        return vdb.active_bbox(self.vdb_grid)
+
+    def values(self, ijk_lo, shape):
+        """F-rep values of the voxel block starting at ``ijk_lo`` of ``shape`` (float32)."""
+        return vdb.read_block(self.vdb_grid, ijk_lo, shape)
+
+    def save(self, path):
+        """Write the grid to a ``.vdb`` file (atomically: temporary file, then rename)."""
+        from .exchange import atomic_path
+        with atomic_path(path) as tmp:
+            vdb.save(self.vdb_grid, tmp, {"volcsg_band": self.band,
+                                          "volcsg_sign": "openvdb: negative inside"})
+
+    def info(self):
+        return vdb.stats(self.vdb_grid)
+
+
+def load_grid(path):
+    """Read a Grid from a ``.vdb`` file written by volcsg or any OpenVDB tool."""
+    g = vdb.load(path)
+    band = g.metadata.get("volcsg_band", 3)
+    return Grid(g, vdb.voxel_size(g), band, {"source": str(Path(path))})
+
+
+def _check_bounds(shape, bounds):
+    if bounds is None:
+        lo, hi = shape.bounds
+        if not shape.bounded:
+            raise BoundsError(f"the shape is unbounded (bounds {lo.tolist()} .. {hi.tolist()}); "
+                              "give bounds=(lo, hi)")
+    else:
+        try:
+            lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+        except (TypeError, ValueError):
+            raise ParameterError(f"bounds must be a pair (lo, hi) of 3-vectors, got {bounds!r}") from None
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo >= hi):
+            raise ParameterError(f"bounds must be finite with lo < hi, got {bounds!r}")
+    return lo, hi
+
+
+def _children(origins, size):
+    half = size // 2
+    off = np.array([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=np.int64) * half
+    return (origins[:, None, :] + off[None, :, :]).reshape(-1, 3)
+
+
+def active_leaves(shape, voxel_size, lo, hi, band, memory_budget):
+    """Origins ``(L, 3) int64`` of the leaf blocks that the surface may reach, and the
+    index range ``(i0, i1)`` of the sampled domain.  Found by octree refinement."""
+    h = voxel_size
+    i0 = (np.floor(lo / h).astype(np.int64) - band - 1) // LEAF * LEAF
+    i1 = -((-(np.ceil(hi / h).astype(np.int64) + band + 2)) // LEAF) * LEAF
+    dims = i1 - i0
+    size = LEAF
+    while np.prod(-(-dims // size)) > MAX_ROOT_NODES:
+        size *= 2
+    axes = [np.arange(i0[k], i1[k], size) for k in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    margin = band * h
+    while True:
+        blo = nodes * h - margin
+        bhi = (nodes + size - 1) * h + margin
+        flo, fhi = shape.interval(blo, bhi)
+        keep = (flo <= 0) & (fhi >= 0)
+        nodes = nodes[keep]
+        if size == LEAF:
+            return nodes, (i0, i1)
+        # estimate: surface blocks grow ~4x per halving; stop before allocating too much
+        levels = int(np.log2(size // LEAF))
+        predicted = len(nodes) * 4 ** levels
+        if predicted * BYTES_PER_LEAF > memory_budget:
+            raise MemoryBudgetError(
+                f"sampling at voxel size {h:g} would need about {_gib(predicted * BYTES_PER_LEAF)} "
+                f"({predicted} active blocks predicted), over the budget of {_gib(memory_budget)}; "
+                "use a larger voxel size")
+        nodes = _children(nodes, size)
+        nodes = nodes[np.all(nodes < i1, axis=1)]
+        size //= 2
+
+
+def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=False):
+    """Sample ``shape`` on a sparse narrow-band OpenVDB grid.
+
+    Parameters
+    ----------
+    shape : Shape
+        The F-rep solid (``f > 0`` inside).
+    voxel_size : float
+        Voxel edge length in world units.
+    bounds : pair of (3,) array_like, optional
+        World box to sample; default the shape's own (an unbounded shape needs it).
+    band : int
+        Half-width of the narrow band in voxels (>= 1).
+    memory_budget : int, optional
+        Bytes the grid may use; default half of physical memory.
+    progress : bool
+        Show a progress bar for runs longer than a second.
+
+    Returns
+    -------
+    Grid
+
+    Raises
+    ------
+    ParameterError, BoundsError, MemoryBudgetError, EmptyResultError
+    """
+    if not isinstance(shape, Shape):
+        raise ParameterError(f"sample() takes a Shape, got {type(shape).__name__}")
+    h = positive(voxel_size, "voxel_size")
+    if isinstance(band, bool) or not isinstance(band, (int, np.integer)) or band < 1:
+        raise ParameterError(f"band must be a whole number of voxels >= 1, got {band!r}")
+    band = int(band)
+    lo, hi = _check_bounds(shape, bounds)
+    budget = default_budget() if memory_budget is None else int(memory_budget)
+    t0 = time.perf_counter()
+    leaves, (i0, i1) = active_leaves(shape, h, lo, hi, band, budget)
+    need = len(leaves) * BYTES_PER_LEAF
+    if need > budget:
+        raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {_gib(need)} "
+                                f"({len(leaves)} active blocks), over the budget of {_gib(budget)}; "
+                                "use a larger voxel size")
+    if len(leaves) == 0:
+        raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
+    t1 = time.perf_counter()
+
+    grid = vdb.new_grid(h, background=band * h)
+    local = np.stack(np.meshgrid(*(np.arange(LEAF),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    brick_of = (leaves - i0) // BRICK
+    order = np.lexsort(brick_of.T[::-1])
+    leaves, brick_of = leaves[order], brick_of[order]
+    starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
+    ends = np.r_[starts[1:], len(leaves)]
+    block = np.empty((BRICK,) * 3, dtype=np.float32)
+    for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
+        group = leaves[s:e]
+        origin = i0 + brick_of[s] * BRICK
+        pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
+        vals = shape(pts).astype(np.float32).reshape(len(group), LEAF, LEAF, LEAF)
+        block.fill(np.nan)
+        rel = group - origin
+        for (a, b, c), v in zip(rel, vals):
+            block[a:a + LEAF, b:b + LEAF, c:c + LEAF] = v
+        vdb.write_block(grid, origin, block)
+    vdb.finish(grid)
+    t2 = time.perf_counter()
+    domain_leaves = int(np.prod((i1 - i0) // LEAF))
+    stats = {
+        "voxel_size": h,
+        "band": band,
+        "domain_index_box": [i0.tolist(), (i1 - 1).tolist()],
+        "active_blocks": int(len(leaves)),
+        "domain_blocks": domain_leaves,
+        "evaluated_points": int(len(leaves) * LEAF ** 3),
+        "dense_points": int(np.prod(i1 - i0)),
+        "seconds_blocks": t1 - t0,
+        "seconds_sampling": t2 - t1,
+    }
+    return Grid(grid, h, band, stats)

@@ -1,0 +1,166 @@
+"""The Mesh type and the two meshers that turn a Grid into a Mesh.
+
+``Mesh`` holds ``vertices (V, 3) float64`` in world units and ``faces (F, 3) int64``,
+wound outward (positive signed volume), optionally ``colors (V, 3|4) uint8``; its
+arrays are read-only so derived figures can be cached.
+
+``mesh(grid, method="marching_cubes" | "vdb", adaptivity=0)``:
+
+* ``marching_cubes`` (scikit-image, Lewiner) runs brick by brick over the grid's
+  active box, each brick read from the VDB tree with a one-voxel overlap; a brick
+  whose values never change sign is skipped.  Vertices on brick faces come out
+  bit-identical from both sides (same samples, same local coordinates along the
+  face), so welding by exact position closes every seam.  Samples closer to zero
+  than ``1e-3`` voxel are nudged off zero so that no vertex sits on a grid node.
+* ``vdb`` is OpenVDB's ``convertToPolygons`` (adaptive when ``adaptivity > 0``).
+"""
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+
+from . import vdb
+from .errors import EmptyResultError, MemoryBudgetError, ParameterError
+from .progress import progress_bar
+
+MC_BRICK = 64                 # cells per brick edge
+ZERO_NUDGE = 1e-3             # in voxels: |f| below this is moved to +-this
+BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
+
+
+class Mesh:
+    """A triangle mesh in world units, wound outward.
+
+    Parameters
+    ----------
+    vertices : (V, 3) array_like of float
+    faces : (F, 3) array_like of int
+    colors : (V, 3) or (V, 4) array_like of uint8, optional
+    """
+
+    def __init__(self, vertices, faces, colors=None):
+        v = np.array(vertices, dtype=np.float64, copy=True).reshape(-1, 3)
+        f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
+        if len(f) and (f.min() < 0 or f.max() >= len(v)):
+            raise ParameterError(f"faces index vertices 0..{len(v) - 1}, found {f.min()}..{f.max()}")
+        if not np.all(np.isfinite(v)):
+            raise ParameterError("vertices must be finite")
+        if colors is not None:
+            c = np.array(colors, dtype=np.uint8, copy=True)
+            if c.ndim != 2 or c.shape[0] != len(v) or c.shape[1] not in (3, 4):
+                raise ParameterError(f"colors must be (V, 3) or (V, 4) with V = {len(v)}, got {c.shape}")
+            c.flags.writeable = False
+            colors = c
+        v.flags.writeable = False
+        f.flags.writeable = False
+        self.vertices, self.faces, self.colors = v, f, colors
+
+    def __repr__(self):
+        return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+    @cached_property
+    def signed_volume(self):
+        """Signed volume (positive when wound outward), by the divergence theorem."""
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+    @cached_property
+    def area(self):
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+    @property
+    def bounds(self):
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    def with_colors(self, colors):
+        return Mesh(self.vertices, self.faces, colors)
+
+    def save(self, path):
+        """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``."""
+        from .exchange import save_mesh
+        save_mesh(self, path)
+
+
+def weld(vertices, faces):
+    """Merge vertices at exactly the same position; drop faces that collapse.
+
+    Returns ``(vertices (V', 3), faces (F', 3))``.
+    """
+    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    f = inverse.reshape(-1)[faces]
+    good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    return uniq, f[good]
+
+
+def _nudge(a, eps):
+    small = np.abs(a) < eps
+    a[small] = np.where(a[small] < 0, -eps, eps)
+    return a
+
+
+def _marching_cubes(grid, progress):
+    from skimage.measure import marching_cubes
+
+    box = grid.index_bbox()
+    if box is None:
+        raise EmptyResultError("the grid has no active voxels")
+    lo, hi = box[0] - 1, box[1] + 1            # one background voxel of margin
+    eps = ZERO_NUDGE * grid.voxel_size
+    starts = [np.arange(lo[k], hi[k], MC_BRICK) for k in range(3)]
+    origins = np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
+    verts, faces, nv = [], [], 0
+    for o in progress_bar(origins, "meshing", enabled=progress):
+        shape = np.minimum(MC_BRICK + 1, hi - o + 1)
+        if np.any(shape < 2):
+            continue
+        a = grid.values(o, shape)
+        if a.min() > 0 or a.max() < 0:
+            continue
+        _nudge(a, eps)
+        if a.min() > 0 or a.max() < 0:
+            continue
+        v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
+        verts.append(v.astype(np.float64) + o)   # exact: integer offsets
+        faces.append(f.astype(np.int64) + nv)
+        nv += len(v)
+    if not faces:
+        raise EmptyResultError("the grid holds no surface")
+    v, f = weld(np.vstack(verts), np.vstack(faces))
+    return v * grid.voxel_size, f[:, ::-1]        # skimage winds inward for f > 0 inside
+
+
+def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_budget=None):
+    """Extract the zero surface of ``grid`` as a welded, outward-wound Mesh.
+
+    Parameters
+    ----------
+    grid : Grid
+    method : {"marching_cubes", "vdb"}
+    adaptivity : float in [0, 1]
+        Only for ``"vdb"``: 0 keeps every polygon, larger merges flat regions.
+    """
+    from .grid import Grid, _gib, default_budget
+
+    if not isinstance(grid, Grid):
+        raise ParameterError(f"mesh() takes a Grid, got {type(grid).__name__}")
+    if method not in ("marching_cubes", "vdb"):
+        raise ParameterError(f"method must be 'marching_cubes' or 'vdb', got {method!r}")
+    if isinstance(adaptivity, bool) or not isinstance(adaptivity, (int, float)) or not 0 <= adaptivity <= 1:
+        raise ParameterError(f"adaptivity must be a number in [0, 1], got {adaptivity!r}")
+    if method == "marching_cubes" and adaptivity:
+        raise ParameterError("adaptivity applies to method='vdb' only")
+    surface = grid.active_voxels / max(2 * grid.band, 1)
+    need = int(surface * BYTES_PER_SURFACE_VOXEL)
+    budget = default_budget() if memory_budget is None else int(memory_budget)
+    if need > budget:
+        raise MemoryBudgetError(f"meshing would need about {_gib(need)}, over the budget of {_gib(budget)}")
+    if method == "marching_cubes":
+        v, f = _marching_cubes(grid, progress)
+    else:
+        v, f = vdb.to_polygons(grid.vdb_grid, adaptivity)
+        if len(f) == 0:
+            raise EmptyResultError("the grid holds no surface")
+        v, f = weld(v, f[:, ::-1])
+    return Mesh(v, f)

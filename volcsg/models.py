@@ -1,0 +1,56 @@
+"""Synthetic, deterministic test objects: a parametric molar crown as elevation data.
+
+``molar()`` builds the paper's kind of data (``z = f(x, y) >= 0`` on a grid) for a
+lower first molar-like crown: a rounded super-elliptic footprint, steep rounded walls,
+four cusps of unequal height, mesio-distal and bucco-lingual fissures and a central
+fossa.  No randomness: the same arguments give the same heights, bit for bit.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .shapes.base import positive
+from .shapes.data import elevation
+from .errors import ParameterError
+
+
+def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=1.6, fissure_depth=0.9,
+                  wall_exponent=6.0):
+    """Height map ``(resolution, resolution)`` of the crown over ``[-size/2, size/2]^2``
+    and its sample spacing.  Heights are 0 outside the footprint."""
+    size, height = positive(size, "size"), positive(height, "height")
+    ch = positive(cusp_height, "cusp_height", allow_zero=True)
+    fd = positive(fissure_depth, "fissure_depth", allow_zero=True)
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 16:
+        raise ParameterError(f"resolution must be a whole number >= 16, got {resolution!r}")
+    if ch + fd >= height:
+        raise ParameterError(f"cusp_height + fissure_depth ({ch + fd:g}) must be below height ({height:g})")
+    n = int(resolution)
+    x = np.linspace(-size / 2, size / 2, n)
+    X, Y = np.meshgrid(x, x)               # rows are y, columns are x
+    a, b = 0.46 * size, 0.40 * size        # mesio-distal and bucco-lingual half-widths
+    s = (np.abs(X / a) ** 2.6 + np.abs(Y / b) ** 2.6) ** (1 / 2.6)
+    wall = np.sqrt(np.clip(1.0 - s ** wall_exponent, 0.0, None))   # rounded, steep walls
+    body = height - ch
+    cusps = [(0.42, 0.40, 1.00), (-0.40, 0.42, 0.90), (0.44, -0.42, 0.82), (-0.38, -0.40, 0.74)]
+    occ = np.zeros_like(X)
+    sig = 0.24 * b
+    for cx, cy, w in cusps:
+        occ += ch * w * np.exp(-((X - cx * a) ** 2 + (Y - cy * b) ** 2) / (2 * sig ** 2))
+    env = np.exp(-(s / 0.75) ** 6)          # fissures fade out before the walls
+    fis = (np.exp(-(Y / (0.07 * size)) ** 2) + np.exp(-(X / (0.08 * size)) ** 2)).clip(0, 1.2)
+    fossa = np.exp(-(X ** 2 + Y ** 2) / (2 * (0.12 * size) ** 2))
+    occ -= fd * env * (0.7 * fis + 0.5 * fossa)
+    dome = 0.35 * ch * (1 - np.clip(s, 0, 1) ** 2)  # the occlusal table bulges gently
+    h = np.where(s < 1.0, (body + occ + dome) * wall, 0.0)
+    return np.clip(h, 0.0, None), x[1] - x[0]
+
+
+def molar(size=10.0, height=7.0, resolution=161, cusp_height=1.6, fissure_depth=0.9,
+          wall_exponent=6.0, base=0.4, center=(0.0, 0.0, 0.0)):
+    """A synthetic molar crown as an elevation Shape, ``size`` wide (mm) and about
+    ``height`` tall, its footprint centred on ``center`` and its flat bottom at
+    ``center[2] + base``."""
+    h, dx = molar_heights(size, height, resolution, cusp_height, fissure_depth, wall_exponent)
+    c = np.asarray(center, dtype=float).reshape(3)
+    return elevation(h, dx, origin=(c[0] - size / 2, c[1] - size / 2, c[2]), base=base)

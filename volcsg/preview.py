@@ -1,0 +1,62 @@
+"""``preview.png``: shaded offscreen renders of meshes from one fixed camera.
+
+Each panel is a Lambert-shaded Poly3DCollection (matplotlib, Agg backend) seen from
+elevation 35 degrees, azimuth -60 degrees, all panels at the same scale so that a
+before/after pair lines up.  Meshes over ``max_faces`` are decimated (quadric edge
+collapse, pymeshlab) for the picture only.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .exchange import atomic_path
+from .mesh import Mesh
+
+ELEV, AZIM = 50.0, -60.0
+LIGHT = np.array([-0.35, -0.5, 0.8])
+
+
+def _decimate(mesh, max_faces):
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(max_faces), preservetopology=True)
+    cm = ms.current_mesh()
+    return Mesh(cm.vertex_matrix(), cm.face_matrix())
+
+
+def render(panels, path, max_faces=12000, size=4.0):
+    """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    meshes = [(t, _decimate(m, max_faces)) for t, m in panels]
+    lo = np.min([m.vertices.min(axis=0) for _, m in meshes], axis=0)
+    hi = np.max([m.vertices.max(axis=0) for _, m in meshes], axis=0)
+    centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+    light = LIGHT / np.linalg.norm(LIGHT)
+    fig = plt.figure(figsize=(size * len(meshes), size), dpi=110)
+    for i, (title, m) in enumerate(meshes):
+        ax = fig.add_subplot(1, len(meshes), i + 1, projection="3d")
+        tri = m.vertices[m.faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        shade = 0.25 + 0.75 * np.clip(n @ light, 0, 1)
+        base = np.array([0.93, 0.89, 0.80])
+        coll = Poly3DCollection(tri, facecolors=shade[:, None] * base, edgecolor="none")
+        ax.add_collection3d(coll)
+        for setlim, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
+            setlim(centre[k] - half, centre[k] + half)
+        ax.set_box_aspect((1, 1, 1))
+        ax.view_init(elev=ELEV, azim=AZIM)
+        ax.set_axis_off()
+        ax.set_title(title, fontsize=11)
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.92, wspace=0)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)

@@ -1,0 +1,281 @@
+"""Shape: the node type of volcsg's F-rep expression tree.
+
+A Shape maps points ``(N, 3) float64`` (world units) to values ``(N,) float64`` with
+the F-rep sign convention: ``f > 0`` inside, ``f = 0`` on the surface, ``f < 0``
+outside.  Every Shape also knows
+
+* ``bounds``: a conservative axis-aligned box ``(lo, hi)`` outside which ``f <= 0``
+  (entries may be infinite, for example for a half-space);
+* ``interval(lo, hi)``: proven lower and upper bounds of ``f`` over each of ``B``
+  boxes (interval arithmetic through the tree, or a declared Lipschitz constant at
+  the leaves).  The sparse sampler skips a block only where this proves that the
+  surface cannot pass;
+* ``gradient(points)``: central differences of ``f``.
+
+Operators read like the paper: ``a | b`` union, ``a & b`` intersection, ``a - b``
+difference, ``~a`` complement (min/max by default; see :mod:`volcsg.shapes.csg`
+for Rvachev's R-functions and Pasko's blends).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+
+#: Points per evaluation block: a Shape is evaluated over fixed-size blocks, never
+#: point by point, so that temporaries stay small (2**16 points ~ 1.5 MiB per array).
+BLOCK_POINTS = 1 << 16
+
+#: Interval values are clipped to this magnitude before R-function arithmetic, so that
+#: infinite bounds (a half-space, a complement) never produce ``inf - inf``.
+_BIG = 1e100
+
+
+def as_points(points, name="points"):
+    """Return ``points`` as a C-contiguous ``(N, 3) float64`` array, or raise.
+
+    A single point of shape ``(3,)`` becomes ``(1, 3)``.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1 and p.shape[0] == 3:
+        p = p[None, :]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ParameterError(f"{name} must have shape (N, 3), got {p.shape}")
+    return np.ascontiguousarray(p)
+
+
+def vec3(value, name):
+    """A finite 3-vector from ``value``, or a ParameterError naming ``name``."""
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be three numbers, got {value!r}") from None
+    if v.shape != (3,):
+        raise ParameterError(f"{name} must be three numbers, got {value!r}")
+    if not np.all(np.isfinite(v)):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def positive(value, name, allow_zero=False):
+    """A finite positive float from ``value``, or a ParameterError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        req = "non-negative" if allow_zero else "positive"
+        raise ParameterError(f"{name} must be {req}, got {value!r}")
+    return v
+
+
+def number(value, name):
+    """A finite float from ``value``, or a ParameterError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def unit(value, name):
+    """A unit 3-vector from ``value``; a zero vector is an error."""
+    v = vec3(value, name)
+    n = np.linalg.norm(v)
+    if n == 0:
+        raise ParameterError(f"{name} must be a non-zero vector, got {value!r}")
+    return v / n
+
+
+def box_corners(lo, hi):
+    """The 8 corners of each of ``B`` boxes: ``(B, 8, 3)``."""
+    sel = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
+    return np.where(sel[None, :, :], hi[:, None, :], lo[:, None, :])
+
+
+class Shape:
+    """Base class of every F-rep object.
+
+    Subclasses implement ``_eval(p)`` on one block of points and set ``_bounds``;
+    they either declare ``lipschitz`` (a proven bound on ``|grad f|``) or override
+    ``_interval``.  ``distance_outside`` is True where ``f(p) <= -dist(p, solid)``
+    outside the solid (exact signed distance fields and their max-unions), which lets
+    ``offset`` grow the bounds by the offset distance.
+    """
+
+    lipschitz: float | None = None
+    distance_outside: bool = False
+    children: tuple = ()
+
+    def __init__(self, bounds):
+        lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+        self._bounds = (lo, hi)
+
+    # -- evaluation -------------------------------------------------------------------
+    def __call__(self, points):
+        """Evaluate ``f`` at ``points (N, 3)``; returns ``(N,) float64``."""
+        p = as_points(points)
+        out = np.empty(len(p), dtype=np.float64)
+        for s in range(0, len(p), BLOCK_POINTS):
+            out[s:s + BLOCK_POINTS] = self._eval(p[s:s + BLOCK_POINTS])
+        return out
+
+    def _eval(self, p):
+        raise NotImplementedError
+
+    def interval(self, lo, hi):
+        """Proven bounds ``(fmin, fmax)``, each ``(B,)``, of ``f`` over boxes ``[lo, hi]``.
+
+        ``lo`` and ``hi`` are ``(B, 3)``.  A bound may be infinite where nothing can be
+        proven; it is never tighter than the truth.
+        """
+        lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
+        hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
+        return self._interval(lo, hi)
+
+    def _interval(self, lo, hi):
+        if self.lipschitz is None:
+            n = len(lo)
+            return np.full(n, -np.inf), np.full(n, np.inf)
+        c = 0.5 * (lo + hi)
+        r = 0.5 * np.linalg.norm(hi - lo, axis=1)
+        v = self._eval(c)
+        return v - self.lipschitz * r, v + self.lipschitz * r
+
+    def gradient(self, points, eps=None):
+        """Central-difference gradient of ``f`` at ``points (N, 3)``: ``(N, 3)``.
+
+        ``eps`` defaults to ``1e-6`` times the largest finite extent of the bounds.
+        """
+        p = as_points(points)
+        if eps is None:
+            ext = self._bounds[1] - self._bounds[0]
+            ext = ext[np.isfinite(ext)]
+            eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
+        g = np.empty_like(p)
+        for k in range(3):
+            d = np.zeros(3)
+            d[k] = eps
+            g[:, k] = (self(p + d) - self(p - d)) / (2 * eps)
+        return g
+
+    # -- bounds -----------------------------------------------------------------------
+    @property
+    def bounds(self):
+        """Conservative box ``(lo, hi)`` (copies, ``(3,)`` each; may hold infinities)."""
+        return self._bounds[0].copy(), self._bounds[1].copy()
+
+    @property
+    def bounded(self):
+        """True when every entry of ``bounds`` is finite."""
+        return bool(np.all(np.isfinite(self._bounds[0])) and np.all(np.isfinite(self._bounds[1])))
+
+    # -- operators --------------------------------------------------------------------
+    def __or__(self, other):
+        from .csg import union
+        return union(self, other)
+
+    def __and__(self, other):
+        from .csg import intersection
+        return intersection(self, other)
+
+    def __sub__(self, other):
+        from .csg import difference
+        return difference(self, other)
+
+    def __invert__(self):
+        from .csg import complement
+        return complement(self)
+
+    def __bool__(self):
+        raise TypeError("a Shape has no truth value; evaluate it at points instead")
+
+    def offset(self, distance):
+        """The solid grown (``distance > 0``) or shrunk (``< 0``) by adding to ``f``."""
+        from .csg import offset
+        return offset(self, distance)
+
+    # -- transforms -------------------------------------------------------------------
+    def transform(self, matrix):
+        """Apply a 4x4 affine ``matrix`` (world = matrix @ local); see :class:`Transformed`."""
+        m = np.asarray(matrix, dtype=np.float64)
+        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+            raise ParameterError(f"transform matrix must be a finite 4x4 array, got shape {m.shape}")
+        if not np.allclose(m[3], [0, 0, 0, 1]):
+            raise ParameterError("transform matrix must be affine (last row 0 0 0 1)")
+        a = m[:3, :3]
+        if abs(np.linalg.det(a)) < 1e-12:
+            raise ParameterError("transform matrix is singular")
+        return Transformed(self, a, m[:3, 3])
+
+    def translate(self, offset):
+        """Move by ``offset (3,)``."""
+        return Transformed(self, np.eye(3), vec3(offset, "offset"))
+
+    def rotate(self, axis, degrees, about=(0.0, 0.0, 0.0)):
+        """Rotate by ``degrees`` (right-handed) about ``axis`` through point ``about``."""
+        u = unit(axis, "axis")
+        t = np.radians(number(degrees, "degrees"))
+        k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+        r = np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
+        c = vec3(about, "about")
+        return Transformed(self, r, c - r @ c)
+
+    def scale(self, factor, about=(0.0, 0.0, 0.0)):
+        """Scale uniformly (a number) or per axis (three numbers) about ``about``."""
+        if np.ndim(factor) == 0:
+            s = np.full(3, positive(factor, "scale factor"))
+        else:
+            s = vec3(factor, "scale factor")
+            if np.any(s <= 0):
+                raise ParameterError(f"scale factors must be positive, got {factor!r}")
+        c = vec3(about, "about")
+        return Transformed(self, np.diag(s), c - s * c)
+
+
+class Transformed(Shape):
+    """A shape under an affine map ``world = A @ local + t``.
+
+    ``f(p) = s * child(A^-1 (p - t))`` with ``s`` the smallest singular value of ``A``,
+    so the Lipschitz constant is preserved and, for a similarity, so is the distance.
+    Nested transforms are folded into one.
+    """
+
+    def __init__(self, child, a, t):
+        if isinstance(child, Transformed):
+            a, t = a @ child.a, a @ child.t + t
+            child = child.child
+        self.child = child
+        self.children = (child,)
+        self.a = np.asarray(a, dtype=np.float64)
+        self.t = np.asarray(t, dtype=np.float64)
+        self.a_inv = np.linalg.inv(self.a)
+        sv = np.linalg.svd(self.a, compute_uv=False)
+        self.s = float(sv.min())
+        self.similarity = bool(np.isclose(sv.max(), sv.min(), rtol=1e-9))
+        self.lipschitz = child.lipschitz
+        self.distance_outside = child.distance_outside and self.similarity
+        clo, chi = child._bounds
+        diagonal = np.allclose(self.a, np.diag(np.diag(self.a)))
+        if diagonal:
+            d = np.diag(self.a)
+            with np.errstate(invalid="ignore"):
+                e1, e2 = d * clo + self.t, d * chi + self.t
+            lo, hi = np.minimum(e1, e2), np.maximum(e1, e2)
+        elif child.bounded:
+            c = box_corners(clo[None], chi[None])[0] @ self.a.T + self.t
+            lo, hi = c.min(axis=0), c.max(axis=0)
+        else:
+            lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
+        super().__init__((lo, hi))
+
+    def _local(self, p):
+        return (p - self.t) @ self.a_inv.T
+
+    def _eval(self, p):
+        return self.s * self.child._eval(self._local(p))
+
+    def _interval(self, lo, hi):
+        c = self._local(box_corners(lo, hi).reshape(-1, 3)).reshape(-1, 8, 3)
+        flo, fhi = self.child._interval(c.min(axis=1), c.max(axis=1))
+        return self.s * flo, self.s * fhi

@@ -1,0 +1,174 @@
+"""Shapes from data: elevation maps ``z = f(x, y) >= 0`` (the paper's tooth data).
+
+``elevation(heights, spacing, origin, base)`` is the solid between ``z0 + base`` and
+``z0 + h(x, y)`` over the map's rectangle, where ``h`` is the cubic B-spline
+interpolant of the heights (C2, so at least the C1 the paper's blend needs).  Its
+field is ``min(h(x, y) - z, z - base, distance to the rectangle's sides)``.
+
+Proven intervals: a B-spline lies in the convex hull of its coefficients, so over
+any box ``h`` is bounded by the min/max of the coefficients whose supports meet the
+box's footprint (sliding-window min/max of the coefficient array).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from ..errors import MeshFileError, ParameterError
+from .base import Shape, positive, vec3
+
+_PAD = 3  # samples of edge padding around the map before computing spline coefficients
+
+
+class Elevation(Shape):
+    def __init__(self, heights, spacing, origin, base):
+        ny, nx = heights.shape
+        self.heights = heights
+        self.spacing = spacing  # (sx, sy)
+        self.origin = origin
+        self.base = base
+        self.shape2d = (ny, nx)
+        padded = np.pad(heights, _PAD, mode="edge")
+        self.coeffs = ndimage.spline_filter(padded, order=3, mode="mirror")
+        self._windows = {}
+        x0, y0, z0 = origin
+        self.x1 = x0 + (nx - 1) * spacing[0]
+        self.y1 = y0 + (ny - 1) * spacing[1]
+        top = float(self.coeffs.max())
+        if top <= base:
+            raise ParameterError(f"elevation data never rises above base ({base:g}); max height {heights.max():g}")
+        super().__init__(((x0, y0, z0 + base), (self.x1, self.y1, z0 + top)))
+
+    def _uv(self, x, y):
+        """Coefficient-array indices (column u, row v) of clamped map coordinates."""
+        x0, y0, _ = self.origin
+        u = (np.clip(x, x0, self.x1) - x0) / self.spacing[0] + _PAD
+        v = (np.clip(y, y0, self.y1) - y0) / self.spacing[1] + _PAD
+        return u, v
+
+    def height(self, x, y):
+        """Interpolated height ``h(x, y)`` above ``z0`` (clamped to the map's rectangle)."""
+        u, v = self._uv(np.asarray(x, float), np.asarray(y, float))
+        return ndimage.map_coordinates(self.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
+
+    def _sides(self, x, y):
+        x0, y0, _ = self.origin
+        return np.minimum(np.minimum(x - x0, self.x1 - x), np.minimum(y - y0, self.y1 - y))
+
+    def _eval(self, p):
+        z = p[:, 2] - self.origin[2]
+        top = self.height(p[:, 0], p[:, 1]) - z
+        return np.minimum(np.minimum(top, z - self.base), self._sides(p[:, 0], p[:, 1]))
+
+    def _window(self, wv, wu):
+        key = (wv, wu)
+        if key not in self._windows:
+            o = (-(wv // 2), -(wu // 2))  # window [k, k + w) along each axis
+            self._windows[key] = (
+                ndimage.minimum_filter(self.coeffs, size=(wv, wu), mode="nearest", origin=o),
+                ndimage.maximum_filter(self.coeffs, size=(wv, wu), mode="nearest", origin=o))
+        return self._windows[key]
+
+    def _interval(self, lo, hi):
+        ulo, vlo = self._uv(lo[:, 0], lo[:, 1])
+        uhi, vhi = self._uv(hi[:, 0], hi[:, 1])
+        n0, n1 = self.coeffs.shape
+        ku0 = np.clip(np.floor(ulo).astype(np.int64) - 1, 0, n1 - 1)
+        ku1 = np.clip(np.floor(uhi).astype(np.int64) + 2, 0, n1 - 1)
+        kv0 = np.clip(np.floor(vlo).astype(np.int64) - 1, 0, n0 - 1)
+        kv1 = np.clip(np.floor(vhi).astype(np.int64) + 2, 0, n0 - 1)
+        wu, wv = int((ku1 - ku0).max()) + 1, int((kv1 - kv0).max()) + 1
+        cmin, cmax = self._window(wv, wu)
+        hmin, hmax = cmin[kv0, ku0], cmax[kv0, ku0]
+        z0 = self.origin[2]
+        zlo, zhi = lo[:, 2] - z0, hi[:, 2] - z0
+        x0, y0, _ = self.origin
+        side_hi = np.minimum(np.minimum(hi[:, 0] - x0, self.x1 - lo[:, 0]),
+                             np.minimum(hi[:, 1] - y0, self.y1 - lo[:, 1]))
+        side_lo = np.minimum(np.minimum(lo[:, 0] - x0, self.x1 - hi[:, 0]),
+                             np.minimum(lo[:, 1] - y0, self.y1 - hi[:, 1]))
+        flo = np.minimum(np.minimum(hmin - zhi, zlo - self.base), side_lo)
+        fhi = np.minimum(np.minimum(hmax - zlo, zhi - self.base), side_hi)
+        return flo, fhi
+
+
+def _spacing2(spacing):
+    if np.ndim(spacing) == 0:
+        s = positive(spacing, "spacing")
+        return (s, s)
+    s = np.asarray(spacing, dtype=np.float64).reshape(-1)
+    if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+        raise ParameterError(f"spacing must be a positive number or two, got {spacing!r}")
+    return (float(s[0]), float(s[1]))
+
+
+def check_heights(heights, source="heights"):
+    """Return ``heights`` as a finite, non-negative 2-D float64 array, or raise naming ``source``."""
+    h = np.asarray(heights)
+    if h.ndim != 2 or min(h.shape) < 4:
+        raise ParameterError(f"{source}: elevation data must be a 2-D array of at least 4x4, got shape {h.shape}")
+    if not np.issubdtype(h.dtype, np.number):
+        raise ParameterError(f"{source}: elevation data must be numeric, got {h.dtype}")
+    h = h.astype(np.float64)
+    bad = ~np.isfinite(h)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ParameterError(f"{source}: elevation data has {int(bad.sum())} NaN or infinite value(s), "
+                             f"the first at row {r}, column {c}")
+    if h.min() < 0:
+        raise ParameterError(f"{source}: elevation heights must be >= 0 (z = f(x, y) >= 0), min is {h.min():g}")
+    return h
+
+
+def elevation(heights, spacing, origin=(0.0, 0.0, 0.0), base=0.0):
+    """The solid under a height map.
+
+    Parameters
+    ----------
+    heights : (ny, nx) array_like
+        Heights ``>= 0`` above ``origin[2]``; row ``i``, column ``j`` lies at
+        ``x = origin[0] + j * sx``, ``y = origin[1] + i * sy``.
+    spacing : float or (sx, sy)
+        Sample spacing in world units.
+    origin : (3,) array_like
+        World position of sample ``[0, 0]`` at height zero.
+    base : float
+        Height of the solid's flat bottom above ``origin[2]``; the solid is where
+        ``base < z - origin[2] < h(x, y)``.
+    """
+    h = check_heights(heights)
+    return Elevation(h, _spacing2(spacing), vec3(origin, "origin"),
+                     positive(base, "base", allow_zero=True))
+
+
+def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
+    """Read a height map from ``.npy``, ``.csv``, 16-bit ``.png`` or ``.tif``; heights
+    are multiplied by ``scale`` (world units per stored unit)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeshFileError(f"{path}: no such elevation file")
+    ext = path.suffix.lower()
+    try:
+        if ext == ".npy":
+            data = np.load(path, allow_pickle=False)
+        elif ext == ".csv":
+            data = np.loadtxt(path, delimiter=",", ndmin=2)
+        elif ext == ".png":
+            from PIL import Image
+            with Image.open(path) as im:
+                data = np.array(im)
+        elif ext in (".tif", ".tiff"):
+            import tifffile
+            data = tifffile.imread(path)
+        else:
+            raise MeshFileError(f"{path}: unknown elevation format {ext!r} (use .npy, .csv, .png, .tif)")
+    except (ValueError, OSError) as e:
+        if isinstance(e, MeshFileError):
+            raise
+        raise MeshFileError(f"{path}: cannot read elevation data: {e}") from None
+    s = positive(scale, "scale")
+    h = check_heights(np.asarray(data, dtype=np.float64) * s if np.issubdtype(np.asarray(data).dtype, np.number)
+                      else data, source=str(path))
+    return Elevation(h, _spacing2(spacing), vec3(origin, "origin"), positive(base, "base", allow_zero=True))

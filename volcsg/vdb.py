@@ -1,0 +1,114 @@
+"""The OpenVDB adapter: the only module that imports ``pyopenvdb``.
+
+OpenVDB level sets are negative inside; volcsg is F-rep (positive inside).  The sign
+is flipped here and nowhere else: every function takes and returns F-rep values.
+Grids use a linear transform with index ``(0, 0, 0)`` at the world origin, so voxel
+``ijk`` sits at world ``ijk * voxel_size``.
+
+Takes: float32 arrays of F-rep values; throws :class:`~volcsg.errors.MeshFileError`
+for unreadable files.  Side effects: ``write_block`` activates voxels whose value is
+not the background.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyopenvdb as _vdb
+
+from .errors import MeshFileError
+
+LIBRARY_VERSION = _vdb.LIBRARY_VERSION
+
+
+def new_grid(voxel_size, background, name="volcsg"):
+    """An empty level-set FloatGrid whose inactive voxels read as F-rep ``-background``."""
+    g = _vdb.FloatGrid(float(background))
+    g.transform = _vdb.createLinearTransform(voxelSize=float(voxel_size))
+    g.gridClass = _vdb.GridClass.LEVEL_SET
+    g.name = name
+    return g
+
+
+def write_block(grid, ijk, values):
+    """Copy F-rep ``values (nx, ny, nz)`` into ``grid`` starting at voxel ``ijk``.
+
+    NaN entries mean "no sample" and are left inactive (background).
+    """
+    v = np.where(np.isnan(values), grid.background, -values).astype(np.float32)
+    grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
+
+
+def finish(grid):
+    """Give inactive voxels the sign of the region they lie in and prune the tree."""
+    grid.signedFloodFill()
+    grid.prune()
+
+
+def read_block(grid, ijk, shape):
+    """F-rep values of voxels ``ijk .. ijk + shape - 1`` as ``float32 shape`` (inactive
+    voxels read as ``+-background`` with the sign of their region)."""
+    a = np.empty(tuple(int(s) for s in shape), dtype=np.float32)
+    grid.copyToArray(a, ijk=tuple(int(i) for i in ijk))
+    np.negative(a, out=a)
+    return a
+
+
+def active_bbox(grid):
+    """Inclusive index box ``(lo (3,), hi (3,))`` of the active voxels, or None if none."""
+    if grid.activeVoxelCount() == 0:
+        return None
+    lo, hi = grid.evalActiveVoxelBoundingBox()
+    return np.array(lo, dtype=np.int64), np.array(hi, dtype=np.int64)
+
+
+def voxel_size(grid):
+    return float(grid.transform.voxelSize()[0])
+
+
+def stats(grid):
+    """Plain figures about ``grid`` for reports and ``volcsg info``."""
+    box = active_bbox(grid)
+    return {
+        "name": grid.name,
+        "voxel_size": voxel_size(grid),
+        "background": float(grid.background),
+        "active_voxels": int(grid.activeVoxelCount()),
+        "leaf_nodes": int(grid.leafCount()),
+        "memory_bytes": int(grid.memUsage()),
+        "index_bbox": None if box is None else [box[0].tolist(), box[1].tolist()],
+        "metadata": {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
+                     for k, v in grid.metadata.items()},
+    }
+
+
+def to_polygons(grid, adaptivity=0.0):
+    """OpenVDB's mesher at the zero level: ``(points (V,3) float64 world, triangles (F,3)
+    int64)`` with quads split, as OpenVDB winds them (inward)."""
+    pts, tris, quads = grid.convertToPolygons(0.0, float(adaptivity))
+    tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    quads = np.asarray(quads, dtype=np.int64).reshape(-1, 4)
+    faces = np.vstack([tris, quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    return np.asarray(pts, dtype=np.float64), faces
+
+
+def save(grid, path, metadata=None):
+    """Write ``grid`` (with ``metadata``) to a ``.vdb`` file at ``path``."""
+    for k, v in (metadata or {}).items():
+        grid[k] = v
+    _vdb.write(str(path), grids=[grid])
+
+
+def load(path):
+    """Read the first FloatGrid from a ``.vdb`` file, or raise MeshFileError."""
+    p = Path(path)
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    try:
+        grids, _ = _vdb.readAll(str(p))
+    except (RuntimeError, ValueError, KeyError, IOError) as e:
+        raise MeshFileError(f"{p}: not a readable .vdb file ({e})") from None
+    floats = [g for g in grids if isinstance(g, _vdb.FloatGrid)]
+    if not floats:
+        raise MeshFileError(f"{p}: holds no float grid")
+    return floats[0]
