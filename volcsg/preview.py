@@ -48,7 +48,8 @@ def render(panels, path, max_faces=12000, size=4.0):
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         shade = 0.25 + 0.75 * np.clip(n @ light, 0, 1)
         base = np.array([0.93, 0.89, 0.80])
-        coll = Poly3DCollection(tri, facecolors=shade[:, None] * base, edgecolor="none")
+        coll = Poly3DCollection(tri, facecolors=shade[:, None] * base, edgecolors="none",
+                                linewidths=0, antialiaseds=False)
         ax.add_collection3d(coll)
         for setlim, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
             setlim(centre[k] - half, centre[k] + half)

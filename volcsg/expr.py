@@ -1,0 +1,229 @@
+"""A small, safe parser for CSG expressions in scene files (never ``eval``/``exec``).
+
+Grammar (precedence as in Python, lowest first, so scenes read like the Python API)::
+
+    expr    := inter ('|' inter)*                 union
+    inter   := diff ('&' diff)*                   intersection
+    diff    := unary ('-' unary)*                 difference
+    unary   := '~' unary | '-' unary | atom       complement, negative number
+    atom    := NUMBER | STRING | NAME | NAME '(' [arg (',' arg)*] ')'
+             | '(' expr ')' | '[' [expr (',' expr)*] ']'
+    arg     := NAME '=' expr | expr
+
+Names resolve through a callback (to scene objects); calls go only to the functions
+in :data:`FUNCTIONS`.  Errors raise :class:`ExprError` with the column.
+"""
+from __future__ import annotations
+
+import inspect
+import re
+
+from .errors import VolcsgError
+from .shapes import csg
+from .shapes.base import Shape
+
+
+class ExprError(VolcsgError):
+    def __init__(self, message, text=None, pos=None):
+        self.message, self.text, self.pos = message, text, pos
+        where = f" at column {pos + 1} of {text!r}" if text is not None and pos is not None else ""
+        super().__init__(message + where)
+
+
+_TOKEN = re.compile(r"""
+    (?P<ws>\s+)
+  | (?P<number>(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?)
+  | (?P<string>"[^"\\]*"|'[^'\\]*')
+  | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
+  | (?P<op>[|&\-~(),=\[\]])
+""", re.VERBOSE)
+
+
+def tokenize(text):
+    out, pos = [], 0
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m:
+            raise ExprError(f"unexpected character {text[pos]!r}", text, pos)
+        kind = m.lastgroup
+        if kind != "ws":
+            out.append((kind, m.group(), pos))
+        pos = m.end()
+    out.append(("end", "", len(text)))
+    return out
+
+
+def _translate(shape, offset):
+    return _need_shape(shape, "translate").translate(offset)
+
+
+def _rotate(shape, axis, degrees, about=(0.0, 0.0, 0.0)):
+    return _need_shape(shape, "rotate").rotate(axis, degrees, about)
+
+
+def _scale(shape, factor, about=(0.0, 0.0, 0.0)):
+    return _need_shape(shape, "scale").scale(factor, about)
+
+
+def _need_shape(x, what):
+    if not isinstance(x, Shape):
+        raise ExprError(f"{what} needs a shape, got {_describe(x)}")
+    return x
+
+
+#: The only functions an expression may call.
+FUNCTIONS = {
+    "union": csg.union,
+    "intersection": csg.intersection,
+    "difference": csg.difference,
+    "complement": csg.complement,
+    "blend_union": csg.blend_union,
+    "blend_intersection": csg.blend_intersection,
+    "offset": csg.offset,
+    "translate": _translate,
+    "rotate": _rotate,
+    "scale": _scale,
+}
+
+
+def _describe(x):
+    if isinstance(x, Shape):
+        return "a shape"
+    if isinstance(x, str):
+        return f"the string {x!r}"
+    if isinstance(x, list):
+        return "a list"
+    return f"the number {x!r}"
+
+
+class _Parser:
+    def __init__(self, text, resolve):
+        self.text, self.resolve = text, resolve
+        self.toks = tokenize(text)
+        self.i = 0
+
+    def peek(self):
+        return self.toks[self.i]
+
+    def take(self, value=None):
+        tok = self.toks[self.i]
+        if value is not None and tok[1] != value:
+            found = "the end" if tok[0] == "end" else repr(tok[1])
+            raise ExprError(f"expected {value!r}, found {found}", self.text, tok[2])
+        self.i += 1
+        return tok
+
+    def parse(self):
+        if self.peek()[0] == "end":
+            raise ExprError("empty expression", self.text, 0)
+        v = self.union()
+        tok = self.peek()
+        if tok[0] != "end":
+            raise ExprError(f"unexpected {tok[1]!r}", self.text, tok[2])
+        return v
+
+    def _binary(self, sub, op, fn):
+        left = sub()
+        while self.peek()[1] == op:
+            pos = self.take()[2]
+            right = sub()
+            for side in (left, right):
+                if not isinstance(side, Shape):
+                    raise ExprError(f"{op!r} needs shapes on both sides, got {_describe(side)}", self.text, pos)
+            left = fn(left, right)
+        return left
+
+    def union(self):
+        return self._binary(self.inter, "|", lambda a, b: a | b)
+
+    def inter(self):
+        return self._binary(self.diff, "&", lambda a, b: a & b)
+
+    def diff(self):
+        return self._binary(self.unary, "-", lambda a, b: a - b)
+
+    def unary(self):
+        tok = self.peek()
+        if tok[1] == "~":
+            self.take()
+            v = self.unary()
+            if not isinstance(v, Shape):
+                raise ExprError(f"'~' needs a shape, got {_describe(v)}", self.text, tok[2])
+            return ~v
+        if tok[1] == "-":
+            self.take()
+            v = self.unary()
+            if isinstance(v, Shape) or not isinstance(v, float):
+                raise ExprError(f"unary '-' applies to numbers only, got {_describe(v)}", self.text, tok[2])
+            return -v
+        return self.atom()
+
+    def atom(self):
+        kind, value, pos = self.take()
+        if kind == "number":
+            return float(value)
+        if kind == "string":
+            return value[1:-1]
+        if value == "(":
+            v = self.union()
+            self.take(")")
+            return v
+        if value == "[":
+            items = []
+            if self.peek()[1] != "]":
+                items.append(self.union())
+                while self.peek()[1] == ",":
+                    self.take()
+                    items.append(self.union())
+            self.take("]")
+            return items
+        if kind == "name":
+            if self.peek()[1] == "(":
+                return self.call(value, pos)
+            return self.resolve(value, self.text, pos)
+        found = "the end" if kind == "end" else repr(value)
+        raise ExprError(f"unexpected {found}", self.text, pos)
+
+    def call(self, name, pos):
+        if name not in FUNCTIONS:
+            raise ExprError(f"unknown function {name!r} (known: {', '.join(sorted(FUNCTIONS))})", self.text, pos)
+        self.take("(")
+        args, kwargs = [], {}
+        if self.peek()[1] != ")":
+            while True:
+                tok = self.peek()
+                if tok[0] == "name" and self.toks[self.i + 1][1] == "=":
+                    self.take()
+                    self.take("=")
+                    if tok[1] in kwargs:
+                        raise ExprError(f"{name}() got {tok[1]!r} twice", self.text, tok[2])
+                    kwargs[tok[1]] = self.union()
+                else:
+                    if kwargs:
+                        raise ExprError(f"{name}(): positional argument after keyword argument",
+                                        self.text, tok[2])
+                    args.append(self.union())
+                if self.peek()[1] != ",":
+                    break
+                self.take()
+        self.take(")")
+        fn = FUNCTIONS[name]
+        try:
+            inspect.signature(fn).bind(*args, **kwargs)
+        except TypeError as e:
+            raise ExprError(f"{name}(): {e}", self.text, pos) from None
+        try:
+            return fn(*args, **kwargs)
+        except ExprError as e:
+            raise ExprError(e.message, self.text, pos) from None
+        except VolcsgError as e:
+            raise ExprError(f"{name}(): {e}", self.text, pos) from None
+
+
+def parse(text, resolve):
+    """Evaluate the CSG expression ``text``; ``resolve(name, text, pos)`` returns the
+    value of a name (or raises ExprError)."""
+    if not isinstance(text, str):
+        raise ExprError(f"an expression must be a string, got {type(text).__name__}")
+    return _Parser(text, resolve).parse()
+

@@ -1,0 +1,438 @@
+"""Scene files (TOML): parse and check them, then run them into an output folder.
+
+A scene is data, never code: object parameters are checked against a table of
+types, and CSG expressions go through :mod:`volcsg.expr`'s own parser.  Every error
+names the file and the key (``objects.drill.diameter``) and is raised before any
+heavy work.  See the README for the format; in short::
+
+    [grid]      voxel_size = 0.04 | resolution = 256, band = 3
+    [mesh]      method = "marching_cubes" | "vdb", adaptivity = 0
+    [objects.tooth]   type = "molar", size = 10.0
+    [objects.drill]   type = "drill", entry = [..], direction = [..], diameter = 3, depth = 5
+    [objects]   damaged = "tooth - drill"
+    [output]    results = ["damaged"], before = "tooth", formats = ["ply", "stl"]
+
+``run_scene`` samples, meshes and validates every result (and ``before``) first, then
+writes the meshes, ``.vdb`` grids, ``report.json``, ``preview.png`` and a MeshLab
+project into a staging folder and moves them into place, so a failed run writes
+nothing and an input file is never overwritten.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, models, shapes
+from .errors import EmptyResultError, ParameterError, SceneError, VolcsgError
+from .expr import ExprError, parse
+from .grid import sample
+from .mesh import mesh as make_mesh
+from .shapes.base import Shape
+from .validate import validate
+
+# parameter kinds: num, int, str, bool, vec3, num|vec3, num|vec2, path
+TYPES = {
+    "sphere": (shapes.sphere, {"radius": "num", "center": "vec3"}),
+    "box": (shapes.box, {"size": "num|vec3", "center": "vec3", "rounding": "num"}),
+    "cylinder": (shapes.cylinder, {"radius": "num", "height": "num", "center": "vec3", "axis": "vec3"}),
+    "cone": (shapes.cone, {"radius": "num", "height": "num", "center": "vec3", "axis": "vec3",
+                           "top_radius": "num"}),
+    "torus": (shapes.torus, {"major": "num", "minor": "num", "center": "vec3", "axis": "vec3"}),
+    "ellipsoid": (shapes.ellipsoid, {"radii": "vec3", "center": "vec3"}),
+    "halfspace": (shapes.halfspace, {"point": "vec3", "normal": "vec3"}),
+    "drill": (shapes.drill, {"entry": "vec3", "direction": "vec3", "diameter": "num", "depth": "num",
+                             "tip": "str", "tip_angle": "num"}),
+    "molar": (models.molar, {"size": "num", "height": "num", "resolution": "int", "cusp_height": "num",
+                             "fissure_depth": "num", "wall_exponent": "num", "base": "num",
+                             "center": "vec3"}),
+    "elevation": (shapes.load_elevation, {"file": "path", "spacing": "num|vec2", "origin": "vec3",
+                                          "base": "num", "scale": "num"}),
+}
+REQUIRED = {
+    "sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height"),
+    "cone": ("radius", "height"), "torus": ("major", "minor"), "ellipsoid": ("radii",),
+    "halfspace": ("point", "normal"), "drill": ("entry", "direction", "diameter", "depth"),
+    "molar": (), "elevation": ("file", "spacing"),
+}
+COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
+SECTIONS = {
+    "scene": {"name", "description", "seed"},
+    "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
+    "mesh": {"method", "adaptivity"},
+    "output": {"results", "before", "formats", "vdb", "project", "preview"},
+}
+FORMATS = ("ply", "stl", "obj", "off")
+
+
+@dataclass
+class Scene:
+    path: Path
+    name: str
+    description: str
+    seed: int
+    objects: dict
+    bounds: dict
+    results: list
+    before: str | None
+    voxel_size: float | None
+    resolution: int | None
+    band: int
+    memory_budget: int | None
+    method: str
+    adaptivity: float
+    formats: list
+    write_vdb: bool
+    write_project: bool
+    write_preview: bool
+    inputs: list = field(default_factory=list)
+
+
+def _isnum(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _convert(kind, value, err, base_dir):
+    """Check ``value`` against ``kind``; ``err(msg)`` raises a SceneError at the key."""
+    if kind == "num":
+        if not _isnum(value):
+            err(f"must be a number, got {value!r}")
+        return float(value)
+    if kind == "int":
+        if not isinstance(value, int) or isinstance(value, bool):
+            err(f"must be a whole number, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            err(f"must be a string, got {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            err(f"must be true or false, got {value!r}")
+        return value
+    if kind == "path":
+        if not isinstance(value, str):
+            err(f"must be a file path (string), got {value!r}")
+        p = Path(value)
+        return p if p.is_absolute() else base_dir / p
+    if kind in ("vec3", "num|vec3", "num|vec2"):
+        if kind.startswith("num|") and _isnum(value):
+            return float(value)
+        n = int(kind[-1])
+        if not (isinstance(value, list) and len(value) == n and all(_isnum(x) for x in value)):
+            err(f"must be {'a number or ' if kind.startswith('num|') else ''}a list of {n} numbers, got {value!r}")
+        return [float(x) for x in value]
+    raise AssertionError(kind)
+
+
+def _table(data, key, path):
+    v = data.get(key, {})
+    if not isinstance(v, dict):
+        raise SceneError(path, key, f"must be a table, got {v!r}")
+    unknown = set(v) - SECTIONS[key]
+    if unknown:
+        raise SceneError(path, f"{key}.{sorted(unknown)[0]}",
+                         f"unknown key (known: {', '.join(sorted(SECTIONS[key]))})")
+    return v
+
+
+def load_scene(path):
+    """Read and check a scene file; returns a :class:`Scene` with every object built.
+
+    Raises SceneError naming the file and key for any mistake.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(path, None, "no such scene file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(path, None, f"not valid TOML: {e}") from None
+    except (UnicodeDecodeError, OSError) as e:
+        raise SceneError(path, None, f"cannot read: {e}") from None
+    unknown = set(data) - set(SECTIONS) - {"objects"}
+    if unknown:
+        raise SceneError(path, sorted(unknown)[0],
+                         f"unknown section (known: objects, {', '.join(sorted(SECTIONS))})")
+    base_dir = path.parent
+
+    def conv(where, kind, value):
+        def err(msg):
+            raise SceneError(path, where, msg)
+        return _convert(kind, value, err, base_dir)
+
+    sc, gr, me, out = (_table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
+    name = conv("scene.name", "str", sc.get("name", path.stem))
+    description = conv("scene.description", "str", sc.get("description", ""))
+    seed = conv("scene.seed", "int", sc.get("seed", 0))
+
+    raw = data.get("objects")
+    if not isinstance(raw, dict) or not raw:
+        raise SceneError(path, "objects", "a scene needs at least one object under [objects]")
+    built, bounds, inputs = {}, {}, []
+
+    def build(obj, stack):
+        if obj in built:
+            return built[obj]
+        if obj in stack:
+            cycle = " -> ".join(stack[stack.index(obj):] + [obj])
+            raise SceneError(path, f"objects.{stack[-1]}", f"cycle between objects: {cycle}")
+        spec = raw[obj]
+        where = f"objects.{obj}"
+        if isinstance(spec, str):
+            spec = {"expr": spec}
+        if not isinstance(spec, dict):
+            raise SceneError(path, where, f"must be a table or an expression string, got {spec!r}")
+        if ("type" in spec) == ("expr" in spec):
+            raise SceneError(path, where, "needs exactly one of 'type' or 'expr'")
+        if "expr" in spec:
+            text = conv(f"{where}.expr", "str", spec["expr"])
+            extra = set(spec) - COMMON
+            if extra:
+                raise SceneError(path, f"{where}.{sorted(extra)[0]}", "unknown key for an expression object")
+
+            def resolve(ref, _text, _pos):
+                if ref not in raw:
+                    known = ", ".join(sorted(raw))
+                    raise SceneError(path, where, f"unknown name {ref!r} in {text!r} (objects: {known})")
+                return build(ref, stack + [obj])
+            try:
+                shape = parse(text, resolve)
+            except ExprError as e:
+                raise SceneError(path, where, str(e)) from None
+            if not isinstance(shape, Shape):
+                raise SceneError(path, where, f"{text!r} is not a shape")
+        else:
+            kind = conv(f"{where}.type", "str", spec["type"])
+            if kind not in TYPES:
+                raise SceneError(path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
+            fn, params = TYPES[kind]
+            kwargs = {}
+            for key, value in spec.items():
+                if key in COMMON:
+                    continue
+                if key not in params:
+                    raise SceneError(path, f"{where}.{key}",
+                                     f"unknown parameter for {kind} (known: {', '.join(params)})")
+                kwargs[key] = conv(f"{where}.{key}", params[key], value)
+            missing = [k for k in REQUIRED[kind] if k not in kwargs]
+            if missing:
+                raise SceneError(path, f"{where}.{missing[0]}", f"missing (a {kind} needs {', '.join(REQUIRED[kind])})")
+            if kind == "elevation":
+                inputs.append(kwargs["file"])
+                kwargs["path"] = kwargs.pop("file")
+            try:
+                shape = fn(**kwargs)
+            except VolcsgError as e:
+                msg = str(e)
+                key = next((k for k in kwargs if msg.startswith(k + " ")), None)
+                raise SceneError(path, f"{where}.{key}" if key else where, msg) from None
+        try:
+            if "scale" in spec:
+                shape = shape.scale(conv(f"{where}.scale", "num|vec3", spec["scale"]))
+            if "rotate" in spec:
+                rot = spec["rotate"]
+                if not isinstance(rot, dict) or set(rot) - {"axis", "degrees", "about"} or "degrees" not in rot:
+                    raise SceneError(path, f"{where}.rotate", "must be a table {axis = [..], degrees = .., about = [..]}")
+                shape = shape.rotate(conv(f"{where}.rotate.axis", "vec3", rot.get("axis", [0, 0, 1])),
+                                     conv(f"{where}.rotate.degrees", "num", rot["degrees"]),
+                                     conv(f"{where}.rotate.about", "vec3", rot.get("about", [0, 0, 0])))
+            if "translate" in spec:
+                shape = shape.translate(conv(f"{where}.translate", "vec3", spec["translate"]))
+        except ParameterError as e:
+            raise SceneError(path, where, str(e)) from None
+        if "bounds" in spec:
+            b = spec["bounds"]
+            ok = (isinstance(b, list) and len(b) == 2 and all(isinstance(x, list) and len(x) == 3
+                                                               and all(_isnum(y) for y in x) for x in b))
+            if not ok or any(b[0][k] >= b[1][k] for k in range(3)):
+                raise SceneError(path, f"{where}.bounds", f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] with lo < hi, got {b!r}")
+            bounds[obj] = (np.array(b[0], float), np.array(b[1], float))
+        built[obj] = shape
+        return shape
+
+    for obj in raw:
+        build(obj, [])
+
+    def objname(where, v):
+        v = conv(where, "str", v)
+        if v not in built:
+            raise SceneError(path, where, f"unknown object {v!r} (objects: {', '.join(sorted(built))})")
+        return v
+
+    results = out.get("results")
+    if results is None:
+        results = [list(raw)[-1]]
+    if not isinstance(results, list) or not results:
+        raise SceneError(path, "output.results", f"must be a non-empty list of object names, got {results!r}")
+    results = [objname(f"output.results[{i}]", r) for i, r in enumerate(results)]
+    before = objname("output.before", out["before"]) if "before" in out else None
+    formats = out.get("formats", ["ply"])
+    if not isinstance(formats, list) or not formats or any(f not in FORMATS for f in formats):
+        raise SceneError(path, "output.formats", f"must be a list drawn from {list(FORMATS)}, got {formats!r}")
+
+    if "voxel_size" in gr and "resolution" in gr:
+        raise SceneError(path, "grid", "give voxel_size or resolution, not both")
+    voxel = resolution = None
+    if "voxel_size" in gr:
+        voxel = conv("grid.voxel_size", "num", gr["voxel_size"])
+        if voxel <= 0:
+            raise SceneError(path, "grid.voxel_size", f"must be positive, got {voxel!r}")
+    elif "resolution" in gr:
+        resolution = conv("grid.resolution", "int", gr["resolution"])
+        if resolution < 8:
+            raise SceneError(path, "grid.resolution", f"must be at least 8, got {resolution!r}")
+    else:
+        resolution = 128
+    band = conv("grid.band", "int", gr.get("band", 3))
+    if band < 1:
+        raise SceneError(path, "grid.band", f"must be at least 1, got {band!r}")
+    budget = None
+    if "memory_budget_gib" in gr:
+        gib = conv("grid.memory_budget_gib", "num", gr["memory_budget_gib"])
+        if gib <= 0:
+            raise SceneError(path, "grid.memory_budget_gib", f"must be positive, got {gib!r}")
+        budget = int(gib * 2 ** 30)
+    method = conv("mesh.method", "str", me.get("method", "marching_cubes"))
+    if method not in ("marching_cubes", "vdb"):
+        raise SceneError(path, "mesh.method", f"must be 'marching_cubes' or 'vdb', got {method!r}")
+    adaptivity = conv("mesh.adaptivity", "num", me.get("adaptivity", 0.0))
+    if not 0 <= adaptivity <= 1 or (adaptivity and method != "vdb"):
+        raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
+    flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
+    return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
+                 band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
+                 flags["preview"], inputs)
+
+
+def scene_voxel_size(scene, override=None):
+    """The voxel size a run uses: ``override``, the scene's, or largest extent / resolution."""
+    if override is not None:
+        if not _isnum(override) or not np.isfinite(override) or override <= 0:
+            raise SceneError(scene.path, "--voxel-size", f"must be a positive number, got {override!r}")
+        return float(override)
+    if scene.voxel_size is not None:
+        return scene.voxel_size
+    ext = 0.0
+    for name in scene.results + ([scene.before] if scene.before else []):
+        lo, hi = scene.bounds.get(name, scene.objects[name].bounds)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise SceneError(scene.path, f"objects.{name}", "is unbounded: give it bounds = [[..], [..]]")
+        ext = max(ext, float((hi - lo).max()))
+    return ext / scene.resolution
+
+
+def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=None):
+    """Run ``scene`` into ``outdir``; returns the report dict (``report["ok"]``).
+
+    Every object is sampled, meshed and validated before anything is written.
+    """
+    say = log or (lambda msg: None)
+    t_start = time.perf_counter()
+    h = scene_voxel_size(scene, voxel_size)
+    seed = scene.seed if seed is None else seed
+    outdir = Path(outdir)
+    names = ([scene.before] if scene.before and scene.before not in scene.results else []) + scene.results
+    planned = [f"{n}.{fmt}" for n in names for fmt in scene.formats]
+    planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
+    planned += ["preview.png"] if scene.write_preview else []
+    planned += [f"{scene.name}.mlp"] if scene.write_project else []
+    protected = {Path(p).resolve() for p in [scene.path] + scene.inputs}
+    for f in planned:
+        if (outdir / f).resolve() in protected:
+            raise SceneError(scene.path, "output", f"would overwrite the input file {outdir / f}")
+
+    computed = {}
+    for name in names:
+        t0 = time.perf_counter()
+        say(f"{name}: sampling at voxel size {h:.5g}")
+        try:
+            grid = sample(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
+                          memory_budget=scene.memory_budget, progress=progress)
+            t1 = time.perf_counter()
+            m = make_mesh(grid, scene.method, scene.adaptivity, progress=progress,
+                          memory_budget=scene.memory_budget)
+        except EmptyResultError as e:
+            raise SceneError(scene.path, f"objects.{name}",
+                             f"is empty at voxel size {h:.5g}: {e} (does a drill or difference remove "
+                             "the whole object?)") from None
+        except VolcsgError as e:
+            raise SceneError(scene.path, f"objects.{name}", str(e)) from None
+        t2 = time.perf_counter()
+        rep = validate(m)
+        t3 = time.perf_counter()
+        say(f"{name}: {len(m.faces)} triangles, {'valid' if rep.ok else 'INVALID: ' + '; '.join(rep.problems)}"
+            f" ({t3 - t0:.2f} s)")
+        computed[name] = (grid, m, rep, {"sample": t1 - t0, "mesh": t2 - t1, "validate": t3 - t2})
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir()
+    try:
+        report = _write_outputs(scene, staging, computed, names, h, seed, t_start)
+        for f in sorted(os.listdir(staging)):
+            os.replace(staging / f, outdir / f)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    say(f"wrote {len(report['files'])} files to {outdir}")
+    return report
+
+
+def _write_outputs(scene, staging, computed, names, h, seed, t_start):
+    import numpy
+    from .exchange import save_project
+    from .preview import render
+    from .vdb import LIBRARY_VERSION
+
+    objects, files = {}, []
+    for name in names:
+        grid, m, rep, secs = computed[name]
+        own = []
+        for fmt in scene.formats:
+            m.save(staging / f"{name}.{fmt}")
+            own.append(f"{name}.{fmt}")
+        if scene.write_vdb:
+            grid.save(staging / f"{name}.vdb")
+            own.append(f"{name}.vdb")
+        files += own
+        objects[name] = {
+            "role": "result" if name in scene.results else "before",
+            "valid": rep.ok,
+            "validation": rep.to_dict(),
+            "sampling": grid.stats,
+            "mesh": {"method": scene.method, "vertices": len(m.vertices), "faces": len(m.faces)},
+            "seconds": secs,
+            "files": own,
+        }
+    if scene.write_preview:
+        panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in names]
+        render(panels, staging / "preview.png")
+        files.append("preview.png")
+    if scene.write_project:
+        layers = {n: (staging / f"{n}.ply" if "ply" in scene.formats else computed[n][1]) for n in names}
+        written = save_project(staging / f"{scene.name}.mlp", layers)
+        files += [p.name for p in written if p.name not in files]
+    ok = all(computed[n][2].ok for n in scene.results)
+    report = {
+        "scene": scene.name,
+        "scene_file": str(scene.path),
+        "description": scene.description,
+        "ok": ok,
+        "voxel_size": h,
+        "seed": seed,
+        "objects": objects,
+        "files": files + ["report.json"],
+        "seconds_total": time.perf_counter() - t_start,
+        "versions": {"volcsg": __version__, "openvdb": ".".join(map(str, LIBRARY_VERSION)),
+                     "numpy": numpy.__version__},
+    }
+    (staging / "report.json").write_text(json.dumps(report, indent=2))
+    return report
