@@ -198,16 +198,21 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
     ends = np.r_[starts[1:], len(leaves)]
     block = np.empty((BRICK,) * 3, dtype=np.float32)
+    fmin, fmax = np.inf, -np.inf
     for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
         group = leaves[s:e]
         origin = i0 + brick_of[s] * BRICK
         pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
         vals = shape(pts).astype(np.float32).reshape(len(group), LEAF, LEAF, LEAF)
+        fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
         block.fill(np.nan)
         rel = group - origin
         for (a, b, c), v in zip(rel, vals):
             block[a:a + LEAF, b:b + LEAF, c:c + LEAF] = v
         vdb.write_block(grid, origin, block)
+    if not (fmin < 0 < fmax):
+        raise EmptyResultError("the shape has no surface inside its bounds at voxel size "
+                               f"{h:g}: every sample is {'outside' if fmax <= 0 else 'inside'}")
     vdb.finish(grid)
     t2 = time.perf_counter()
     domain_leaves = int(np.prod((i1 - i0) // LEAF))

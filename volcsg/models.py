@@ -14,13 +14,14 @@ from .shapes.data import elevation
 from .errors import ParameterError
 
 
-def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=1.6, fissure_depth=0.9,
+def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
                   wall_exponent=6.0):
     """Height map ``(resolution, resolution)`` of the crown over ``[-size/2, size/2]^2``
-    and its sample spacing.  Heights are 0 outside the footprint."""
+    and its sample spacing.  Heights are 0 outside the footprint.  ``cusp_height`` and
+    ``fissure_depth`` default to 0.23 and 0.13 of ``height``."""
     size, height = positive(size, "size"), positive(height, "height")
-    ch = positive(cusp_height, "cusp_height", allow_zero=True)
-    fd = positive(fissure_depth, "fissure_depth", allow_zero=True)
+    ch = 0.23 * height if cusp_height is None else positive(cusp_height, "cusp_height", allow_zero=True)
+    fd = 0.13 * height if fissure_depth is None else positive(fissure_depth, "fissure_depth", allow_zero=True)
     if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 16:
         raise ParameterError(f"resolution must be a whole number >= 16, got {resolution!r}")
     if ch + fd >= height:
@@ -46,7 +47,7 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=1.6, fissur
     return np.clip(h, 0.0, None), x[1] - x[0]
 
 
-def molar(size=10.0, height=7.0, resolution=161, cusp_height=1.6, fissure_depth=0.9,
+def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
           wall_exponent=6.0, base=0.4, center=(0.0, 0.0, 0.0)):
     """A synthetic molar crown as an elevation Shape, ``size`` wide (mm) and about
     ``height`` tall, its footprint centred on ``center`` and its flat bottom at

@@ -50,8 +50,10 @@ class Elevation(Shape):
 
     def height(self, x, y):
         """Interpolated height ``h(x, y)`` above ``z0`` (clamped to the map's rectangle)."""
-        u, v = self._uv(np.asarray(x, float), np.asarray(y, float))
-        return ndimage.map_coordinates(self.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        u, v = self._uv(x.reshape(-1), y.reshape(-1))
+        out = ndimage.map_coordinates(self.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
+        return out.reshape(x.shape)
 
     def _sides(self, x, y):
         x0, y0, _ = self.origin

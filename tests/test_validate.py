@@ -1,0 +1,45 @@
+"""Validation proves what it claims: holes, inside-out, non-manifold all fail."""
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg.mesh import Mesh
+
+
+@pytest.fixture(scope="module")
+def ball():
+    return volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.1))
+
+
+def test_closed_ball_is_ok(ball):
+    rep = volcsg.validate(ball)
+    assert rep.ok and rep.status == "NoError" and rep.genus == 0 and rep.components == 1
+    assert rep.boundary_edges == 0 and rep.volume > 0
+    assert '"ok": true' in rep.to_json()
+
+
+def test_a_missing_face_is_a_hole(ball):
+    rep = volcsg.validate(Mesh(ball.vertices, ball.faces[1:]))
+    assert not rep.ok and rep.boundary_edges == 3
+    assert any("boundary edges" in p for p in rep.problems)
+
+
+def test_inside_out_is_not_ok(ball):
+    rep = volcsg.validate(Mesh(ball.vertices, ball.faces[:, ::-1]))
+    assert not rep.ok and any("inside-out" in p for p in rep.problems)
+
+
+def test_non_manifold_edge_is_reported():
+    # two tetrahedra sharing one edge: that edge has four faces
+    v = np.array([[0, 0, 0], [0, 0, 1], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], float)
+    t1 = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    t2 = [(0, 1, 4), (0, 5, 1), (0, 4, 5), (1, 5, 4)]
+    rep = volcsg.validate(Mesh(v, t1 + t2))
+    assert not rep.ok and rep.nonmanifold_edges == 1
+
+
+def test_two_components(ball):
+    both = Mesh(np.vstack([ball.vertices, ball.vertices + (3, 0, 0)]),
+                np.vstack([ball.faces, ball.faces + len(ball.vertices)]))
+    rep = volcsg.validate(both)
+    assert rep.ok and rep.components == 2
