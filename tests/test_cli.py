@@ -1,0 +1,86 @@
+"""The volcsg command, as a user runs it: exit codes, messages, no tracebacks."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg.mesh import Mesh
+
+ROOT = Path(__file__).parent.parent
+
+
+def volcsg_cmd(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "volcsg.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_run_writes_everything_and_exits_zero(tmp_path):
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", tmp_path, "--voxel-size", "0.06",
+                   "--seed", "7", "-q")
+    assert r.returncode == 0, r.stderr
+    assert "part: valid" in r.stdout and "genus 5" in r.stdout
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["seed"] == 7 and report["ok"]
+    for f in ("part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp"):
+        assert (tmp_path / f).stat().st_size > 0
+
+
+def test_bad_scene_exits_two_without_traceback(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[objects.ball]\ntype = "sphere"\nradius = -2.0\n')
+    r = volcsg_cmd("run", p, "-o", tmp_path / "out")
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert f"{p}: objects.ball.radius: radius must be positive" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_scene_and_bad_flags_exit_two(tmp_path):
+    r = volcsg_cmd("run", tmp_path / "nope.toml")
+    assert r.returncode == 2 and "no such scene file" in r.stderr and "Traceback" not in r.stderr
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "--voxel-size", "-1", "-o", tmp_path)
+    assert r.returncode == 2 and "--voxel-size: must be a positive number" in r.stderr
+    r = volcsg_cmd("frobnicate")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_validate_exit_codes(tmp_path):
+    m = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.1))
+    m.save(tmp_path / "ball.stl")
+    Mesh(m.vertices, m.faces[5:]).save(tmp_path / "holey.ply")
+    ok = volcsg_cmd("validate", tmp_path / "ball.stl")
+    assert ok.returncode == 0 and "valid (watertight" in ok.stdout
+    bad = volcsg_cmd("validate", tmp_path / "holey.ply", "--json")
+    assert bad.returncode == 1
+    assert json.loads(bad.stdout)["boundary_edges"] > 0
+    (tmp_path / "empty.off").write_text("")
+    empty = volcsg_cmd("validate", tmp_path / "empty.off")
+    assert empty.returncode == 2 and "file is empty" in empty.stderr and "Traceback" not in empty.stderr
+
+
+def test_info_on_grid_and_mesh(tmp_path):
+    g = volcsg.sample(volcsg.torus(1.0, 0.3), 0.05)
+    g.save(tmp_path / "t.vdb")
+    volcsg.mesh(g).save(tmp_path / "t.obj")
+    r = volcsg_cmd("info", tmp_path / "t.vdb")
+    assert r.returncode == 0
+    info = json.loads(r.stdout)
+    assert info["voxel_size"] == pytest.approx(0.05) and info["active_voxels"] == g.active_voxels
+    r = volcsg_cmd("info", tmp_path / "t.obj")
+    assert r.returncode == 0 and json.loads(r.stdout)["genus"] == 1
+    r = volcsg_cmd("info", tmp_path / "missing.vdb")
+    assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_failed_run_keeps_earlier_outputs(tmp_path):
+    out = tmp_path / "out"
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "0.08", "-q")
+    assert r.returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "1e-5", "-q")
+    assert r.returncode == 2 and "over the budget" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
