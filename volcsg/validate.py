@@ -39,15 +39,14 @@ class Report:
 
 def edge_counts(faces):
     """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
+    lo, hi = e.min(axis=1), e.max(axis=1)
+    key = lo * (int(faces.max()) + 1) + hi          # one int64 per undirected edge
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     boundary = int(np.count_nonzero(cnt == 1))
     nonmanifold = int(np.count_nonzero(cnt > 2))
     # on an edge used twice, the two directed copies must differ (opposite directions)
-    forward = (e[:, 0] < e[:, 1]).astype(np.int64)
-    fsum = np.bincount(inv, weights=forward, minlength=len(cnt))
+    fsum = np.bincount(inv, weights=(e[:, 0] < e[:, 1]), minlength=len(cnt))
     misoriented = int(np.count_nonzero((cnt == 2) & (fsum != 1)))
     return boundary, nonmanifold, misoriented
 
