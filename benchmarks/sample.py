@@ -55,9 +55,9 @@ def one(mode, scene_name, res):
         return {"seconds": secs, "points": g.stats["evaluated_points"], "peak_mib": _peak_mib(),
                 "import_mib": base, "voxel_size": h}
     if mode == "dense":
-        from volcsg.grid import active_leaves  # same padded domain as the sparse run
+        from volcsg.grid import active_blocks  # same padded domain as the sparse run
         t = time.perf_counter()
-        _, (i0, i1) = active_leaves(shape, h, lo, hi, 3, 1 << 62)
+        _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
         nx, ny, nz = (i1 - i0).tolist()
         out = np.empty((nx, ny, nz), dtype=np.float32)
         ys, zs = np.meshgrid(np.arange(i0[1], i1[1]) * h, np.arange(i0[2], i1[2]) * h, indexing="ij")
@@ -104,25 +104,24 @@ def main():
     if a.one:
         print(json.dumps(one(a.one[0], a.one[1], int(a.one[2]))))
         return
-    res_pairs = [(64, 128)] if a.quick else [(128, 256), (256, 512)]
+    resolutions = [64, 128] if a.quick else [128, 256, 512]
     rows, figures = [], {"sparse_vs_dense": [], "pipeline": []}
     print("sparse sampling (volcsg.sample) vs dense numpy evaluation, same shape, same voxels")
     print(f"{'scene':14} {'res':>5} {'sparse s':>9} {'dense s':>9} {'speed-up':>9} "
           f"{'sparse pts':>11} {'dense pts':>11} {'sparse MiB':>10} {'dense MiB':>10}")
     for name in SCENES:
-        for pair in res_pairs:
-            for res in pair:
-                sp, de = run_child("sparse", name, res), run_child("dense", name, res)
-                row = {"scene": name, "res": res, "sparse": sp, "dense": de}
-                figures["sparse_vs_dense"].append(row)
-                print(f"{name:14} {res:5d} {sp['seconds']:9.2f} {de['seconds']:9.2f} "
-                      f"{de['seconds'] / sp['seconds']:8.1f}x {sp['points']:11d} {de['points']:11d} "
-                      f"{sp['peak_mib']:10.0f} {de['peak_mib']:10.0f}")
-                rows.append(row)
+        for res in resolutions:
+            sp, de = run_child("sparse", name, res), run_child("dense", name, res)
+            row = {"scene": name, "res": res, "sparse": sp, "dense": de}
+            figures["sparse_vs_dense"].append(row)
+            print(f"{name:14} {res:5d} {sp['seconds']:9.2f} {de['seconds']:9.2f} "
+                  f"{de['seconds'] / sp['seconds']:8.1f}x {sp['points']:11d} {de['points']:11d} "
+                  f"{sp['peak_mib']:10.0f} {de['peak_mib']:10.0f}")
+            rows.append(row)
     print("\ngrowth per halving of the voxel size (area ~4x, volume ~8x):")
     for name in SCENES:
         mine = [r for r in rows if r["scene"] == name]
-        for x, y in zip(mine[::2], mine[1::2]):
+        for x, y in zip(mine, mine[1:]):
             print(f"  {name:14} {x['res']}->{y['res']}: sparse time x{y['sparse']['seconds'] / x['sparse']['seconds']:.2f}, "
                   f"points x{y['sparse']['points'] / x['sparse']['points']:.2f}; dense time "
                   f"x{y['dense']['seconds'] / x['dense']['seconds']:.2f}, points x{y['dense']['points'] / x['dense']['points']:.2f}")

@@ -5,7 +5,7 @@ import pytest
 import volcsg
 from volcsg import vdb
 from volcsg.errors import BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError, ParameterError
-from volcsg.grid import LEAF
+from volcsg.grid import BLOCK
 
 
 def _active_values(grid, shape):
@@ -121,5 +121,5 @@ def test_explicit_bounds_sample_an_unbounded_shape():
 
 def test_leaf_blocks_align_with_openvdb_leaves():
     g = volcsg.sample(volcsg.sphere(0.5, (0.33, 0.1, -0.2)), 0.02)
-    assert g.vdb_grid.activeVoxelCount() <= g.stats["active_blocks"] * LEAF ** 3
-    assert g.vdb_grid.leafCount() >= g.stats["active_blocks"] * 0.9
+    assert g.vdb_grid.activeVoxelCount() <= g.stats["active_blocks"] * BLOCK ** 3
+    assert g.vdb_grid.leafCount() == g.stats["active_leaves"]

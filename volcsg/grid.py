@@ -1,8 +1,8 @@
 """Sampling a Shape onto a sparse OpenVDB grid: the one way to sample a Shape.
 
 ``sample(shape, voxel_size, bounds=None, band=3)`` evaluates the shape only in the
-8^3 leaf blocks that the surface may pass within ``band`` voxels of.  Blocks are
-found by octree refinement: a node is kept only while the shape's proven interval
+4^3 blocks (inside OpenVDB's 8^3 leaves) that the surface may pass within ``band``
+voxels of.  Blocks are found by octree refinement: a node is kept only while the shape's proven interval
 over the node's box (grown by ``band`` voxels) contains zero, so a block is skipped
 only on a proof, and everywhere else the stored values are exact (not clamped; the
 field need not be a distance).  Voxel ``ijk`` lies at world ``ijk * voxel_size``.
@@ -23,9 +23,10 @@ from .errors import BoundsError, EmptyResultError, MemoryBudgetError, ParameterE
 from .progress import progress_bar
 from .shapes.base import Shape, positive
 
-LEAF = 8            # voxels per leaf edge (OpenVDB's leaf size)
+LEAF = 8            # voxels per leaf edge (OpenVDB's leaf size); the domain aligns to it
+BLOCK = 4           # voxels per edge of the finest proven block: what is evaluated
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
-BYTES_PER_LEAF = 512 * 4 + 600   # float32 voxels + masks and tree overhead, per leaf
+BYTES_PER_BLOCK = BLOCK ** 3 * 4 + 100   # float32 voxels + masks and tree overhead
 MAX_ROOT_NODES = 4096
 
 
@@ -111,9 +112,10 @@ def _children(origins, size):
     return (origins[:, None, :] + off[None, :, :]).reshape(-1, 3)
 
 
-def active_leaves(shape, voxel_size, lo, hi, band, memory_budget):
-    """Origins ``(L, 3) int64`` of the leaf blocks that the surface may reach, and the
-    index range ``(i0, i1)`` of the sampled domain.  Found by octree refinement."""
+def active_blocks(shape, voxel_size, lo, hi, band, memory_budget):
+    """Origins ``(B, 3) int64`` of the ``BLOCK^3`` blocks that the surface may reach
+    within ``band`` voxels, and the index range ``(i0, i1)`` of the sampled domain
+    (aligned to OpenVDB blocks).  Found by octree refinement on proven intervals."""
     h = voxel_size
     i0 = (np.floor(lo / h).astype(np.int64) - band - 1) // LEAF * LEAF
     i1 = -((-(np.ceil(hi / h).astype(np.int64) + band + 2)) // LEAF) * LEAF
@@ -130,14 +132,14 @@ def active_leaves(shape, voxel_size, lo, hi, band, memory_budget):
         flo, fhi = shape.interval(blo, bhi)
         keep = (flo <= 0) & (fhi >= 0)
         nodes = nodes[keep]
-        if size == LEAF:
+        if size == BLOCK:
             return nodes, (i0, i1)
         # estimate: surface blocks grow ~4x per halving; stop before allocating too much
-        levels = int(np.log2(size // LEAF))
+        levels = int(np.log2(size // BLOCK))
         predicted = len(nodes) * 4 ** levels
-        if predicted * BYTES_PER_LEAF > memory_budget:
+        if predicted * BYTES_PER_BLOCK > memory_budget:
             raise MemoryBudgetError(
-                f"sampling at voxel size {h:g} would need about {_gib(predicted * BYTES_PER_LEAF)} "
+                f"sampling at voxel size {h:g} would need about {_gib(predicted * BYTES_PER_BLOCK)} "
                 f"({predicted} active blocks predicted), over the budget of {_gib(memory_budget)}; "
                 "use a larger voxel size")
         nodes = _children(nodes, size)
@@ -180,49 +182,50 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     lo, hi = _check_bounds(shape, bounds)
     budget = default_budget() if memory_budget is None else int(memory_budget)
     t0 = time.perf_counter()
-    leaves, (i0, i1) = active_leaves(shape, h, lo, hi, band, budget)
-    need = len(leaves) * BYTES_PER_LEAF
+    blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
+    need = len(blocks) * BYTES_PER_BLOCK
     if need > budget:
         raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {_gib(need)} "
-                                f"({len(leaves)} active blocks), over the budget of {_gib(budget)}; "
+                                f"({len(blocks)} active blocks), over the budget of {_gib(budget)}; "
                                 "use a larger voxel size")
-    if len(leaves) == 0:
+    if len(blocks) == 0:
         raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
-    local = np.stack(np.meshgrid(*(np.arange(LEAF),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-    brick_of = (leaves - i0) // BRICK
+    local = np.stack(np.meshgrid(*(np.arange(BLOCK),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    brick_of = (blocks - i0) // BRICK
     order = np.lexsort(brick_of.T[::-1])
-    leaves, brick_of = leaves[order], brick_of[order]
+    blocks, brick_of = blocks[order], brick_of[order]
     starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
-    ends = np.r_[starts[1:], len(leaves)]
+    ends = np.r_[starts[1:], len(blocks)]
     block = np.empty((BRICK,) * 3, dtype=np.float32)
     fmin, fmax = np.inf, -np.inf
     for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
-        group = leaves[s:e]
+        group = blocks[s:e]
         origin = i0 + brick_of[s] * BRICK
         pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
-        vals = shape(pts).astype(np.float32).reshape(len(group), LEAF, LEAF, LEAF)
+        vals = shape(pts).astype(np.float32).reshape(len(group), BLOCK, BLOCK, BLOCK)
         fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
         block.fill(np.nan)
         rel = group - origin
         for (a, b, c), v in zip(rel, vals):
-            block[a:a + LEAF, b:b + LEAF, c:c + LEAF] = v
+            block[a:a + BLOCK, b:b + BLOCK, c:c + BLOCK] = v
         vdb.write_block(grid, origin, block)
     if not (fmin < 0 < fmax):
         raise EmptyResultError("the shape has no surface inside its bounds at voxel size "
                                f"{h:g}: every sample is {'outside' if fmax <= 0 else 'inside'}")
     vdb.finish(grid)
     t2 = time.perf_counter()
-    domain_leaves = int(np.prod((i1 - i0) // LEAF))
     stats = {
         "voxel_size": h,
         "band": band,
+        "block_size": BLOCK,
         "domain_index_box": [i0.tolist(), (i1 - 1).tolist()],
-        "active_blocks": int(len(leaves)),
-        "domain_blocks": domain_leaves,
-        "evaluated_points": int(len(leaves) * LEAF ** 3),
+        "active_blocks": int(len(blocks)),
+        "domain_blocks": int(np.prod((i1 - i0) // BLOCK)),
+        "active_leaves": int(len(np.unique(blocks // LEAF, axis=0))),
+        "evaluated_points": int(len(blocks) * BLOCK ** 3),
         "dense_points": int(np.prod(i1 - i0)),
         "seconds_blocks": t1 - t0,
         "seconds_sampling": t2 - t1,
