@@ -1,9 +1,10 @@
 """``preview.png``: shaded offscreen renders of meshes from one fixed camera.
 
 Each panel is a Lambert-shaded Poly3DCollection (matplotlib, Agg backend) seen from
-elevation 35 degrees, azimuth -60 degrees, all panels at the same scale so that a
-before/after pair lines up.  Meshes over ``max_faces`` are decimated (quadric edge
-collapse, pymeshlab) for the picture only.
+elevation 50 degrees, azimuth -60 degrees, all panels at the same scale so that a
+before/after pair lines up.  Meshes over ``max_faces`` are decimated for the picture
+only, by vertex clustering (pymeshlab) with a cell sized from the mesh's area, which
+is fast (quadric collapse took 5 s per 450k-face molar here).
 """
 from __future__ import annotations
 
@@ -23,12 +24,14 @@ def _decimate(mesh, max_faces):
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(max_faces), preservetopology=True)
+    cell = np.sqrt(2.0 * mesh.area / max_faces)          # a closed surface has ~2 area/cell^2 faces
+    diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / diag))
     cm = ms.current_mesh()
     return Mesh(cm.vertex_matrix(), cm.face_matrix())
 
 
-def render(panels, path, max_faces=12000, size=4.0):
+def render(panels, path, max_faces=20000, size=4.0):
     """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side."""
     import matplotlib
     matplotlib.use("Agg")
@@ -46,7 +49,7 @@ def render(panels, path, max_faces=12000, size=4.0):
         tri = m.vertices[m.faces]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-        shade = 0.25 + 0.75 * np.clip(n @ light, 0, 1)
+        shade = 0.25 + 0.75 * np.abs(n @ light)   # two-sided: clustering flips a few faces
         base = np.array([0.93, 0.89, 0.80])
         coll = Poly3DCollection(tri, facecolors=shade[:, None] * base, edgecolors="none",
                                 linewidths=0, antialiaseds=False)

@@ -377,7 +377,7 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
         shutil.rmtree(staging)
     staging.mkdir()
     try:
-        report = _write_outputs(scene, staging, computed, names, h, seed, t_start)
+        report = _write_outputs(scene, staging, computed, names, h, seed, t_start, log)
         for f in sorted(os.listdir(staging)):
             os.replace(staging / f, outdir / f)
     finally:
@@ -386,13 +386,15 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     return report
 
 
-def _write_outputs(scene, staging, computed, names, h, seed, t_start):
+def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None):
     import numpy
     from .exchange import save_project
     from .preview import render
     from .vdb import LIBRARY_VERSION
 
     objects, files = {}, []
+    say = log or (lambda msg: None)
+    say(f"writing {', '.join(scene.formats)}{' and .vdb' if scene.write_vdb else ''} files")
     for name in names:
         grid, m, rep, secs = computed[name]
         own = []
@@ -413,6 +415,7 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start):
             "files": own,
         }
     if scene.write_preview:
+        say("rendering preview.png")
         panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in names]
         render(panels, staging / "preview.png")
         files.append("preview.png")
