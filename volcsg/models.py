@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .shapes.base import positive
+from .shapes.base import positive, vec3
 from .shapes.data import elevation
 from .errors import ParameterError
 
@@ -53,5 +53,5 @@ def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth
     ``height`` tall, its footprint centred on ``center`` and its flat bottom at
     ``center[2] + base``."""
     h, dx = molar_heights(size, height, resolution, cusp_height, fissure_depth, wall_exponent)
-    c = np.asarray(center, dtype=float).reshape(3)
+    c = vec3(center, "center")
     return elevation(h, dx, origin=(c[0] - size / 2, c[1] - size / 2, c[2]), base=base)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import time
 import tomllib
@@ -69,6 +70,8 @@ SECTIONS = {
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
 }
 FORMATS = ("ply", "stl", "obj", "off")
+OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")     # usable in expressions and file names
+SCENE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*\Z")
 
 
 @dataclass
@@ -169,12 +172,18 @@ def load_scene(path):
 
     sc, gr, me, out = (_table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
     name = conv("scene.name", "str", sc.get("name", path.stem))
+    if not SCENE_NAME.match(name):
+        raise SceneError(path, "scene.name", f"must be letters, digits, '_', '-' or '.' (it names files), got {name!r}")
     description = conv("scene.description", "str", sc.get("description", ""))
     seed = conv("scene.seed", "int", sc.get("seed", 0))
 
     raw = data.get("objects")
     if not isinstance(raw, dict) or not raw:
         raise SceneError(path, "objects", "a scene needs at least one object under [objects]")
+    bad = [k for k in raw if not OBJECT_NAME.match(k)]
+    if bad:
+        raise SceneError(path, f"objects.{bad[0]}", "an object name must be a letter or '_' followed by "
+                         "letters, digits or '_' (it is used in expressions and file names)")
     built, bounds, inputs = {}, {}, []
 
     def build(obj, stack):

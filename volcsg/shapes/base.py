@@ -256,7 +256,7 @@ class Transformed(Shape):
         self.lipschitz = child.lipschitz
         self.distance_outside = child.distance_outside and self.similarity
         clo, chi = child._bounds
-        diagonal = np.allclose(self.a, np.diag(np.diag(self.a)))
+        diagonal = not np.any(self.a - np.diag(np.diag(self.a)))
         if diagonal:
             d = np.diag(self.a)
             with np.errstate(invalid="ignore"):

@@ -170,7 +170,5 @@ def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
         if isinstance(e, MeshFileError):
             raise
         raise MeshFileError(f"{path}: cannot read elevation data: {e}") from None
-    s = positive(scale, "scale")
-    h = check_heights(np.asarray(data, dtype=np.float64) * s if np.issubdtype(np.asarray(data).dtype, np.number)
-                      else data, source=str(path))
-    return Elevation(h, _spacing2(spacing), vec3(origin, "origin"), positive(base, "base", allow_zero=True))
+    h = check_heights(data, source=str(path)) * positive(scale, "scale")
+    return elevation(h, spacing, origin, base)
