@@ -1,0 +1,370 @@
+"""Compactly supported RBF sums, compiled with numba (cached on disk).
+
+``CellTable`` buckets centres into cubic cells of edge ``rho`` (the support radius)
+behind an open-addressing hash of cell keys, so a point's neighbours lie in the 27
+cells around it.  ``add_sum`` streams over those cells for every point (parallel over
+points, no pair list) and adds ``sum_j lam_j * phi(|x - c_j| / rho)``;
+``add_interval`` adds, for every box, proven bounds of the same sum: Wendland
+functions decrease with distance, so each term lies between its values at the box's
+farthest and nearest points.
+
+``sum_reference`` and ``interval_reference`` are the plain numpy/scipy versions the
+tests hold the kernels equal to.
+
+Kernels (``r = d / rho`` in [0, 1], zero beyond; Wendland 1995):
+
+* ``wendland_c2``  ``(1 - r)^4 (4 r + 1)``
+* ``wendland_c4``  ``(1 - r)^6 (35 r^2 + 18 r + 3) / 3``
+* ``wendland_c6``  ``(1 - r)^8 (32 r^3 + 25 r^2 + 8 r + 1)``
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+KERNELS = {"wendland_c2": 0, "wendland_c4": 1, "wendland_c6": 2}
+_OFF = 1 << 20           # cell coordinates are offset into [0, 2^21) per axis
+_MUL = 1 << 21
+
+
+@numba.njit(cache=True, inline="always")
+def _phi(kind, r):
+    if r >= 1.0:
+        return 0.0
+    t = 1.0 - r
+    if kind == 0:
+        t2 = t * t
+        return t2 * t2 * (4.0 * r + 1.0)
+    if kind == 1:
+        t2 = t * t
+        return t2 * t2 * t2 * (35.0 * r * r + 18.0 * r + 3.0) / 3.0
+    t2 = t * t
+    t4 = t2 * t2
+    return t4 * t4 * (((32.0 * r + 25.0) * r + 8.0) * r + 1.0)
+
+
+def phi(kernel, r):
+    """Vectorised kernel values for ``r = d / rho`` (numpy)."""
+    r = np.asarray(r, dtype=np.float64)
+    t = np.clip(1.0 - r, 0.0, None)
+    k = KERNELS[kernel]
+    if k == 0:
+        return t ** 4 * (4 * r + 1)
+    if k == 1:
+        return t ** 6 * (35 * r * r + 18 * r + 3) / 3
+    return t ** 8 * (32 * r ** 3 + 25 * r * r + 8 * r + 1)
+
+
+@numba.njit(cache=True, inline="always")
+def _hash(key, mask):
+    h = (key * np.int64(-7046029254386353131)) >> np.int64(17)
+    return h & mask
+
+
+@numba.njit(cache=True, inline="always")
+def _lookup(key, tkeys, tslot, mask):
+    h = _hash(key, mask)
+    while True:
+        k = tkeys[h]
+        if k == key:
+            return tslot[h]
+        if k == -1:
+            return -1
+        h = (h + 1) & mask
+
+
+@numba.njit(cache=True)
+def _build_table(ukeys, size):
+    mask = size - 1
+    tkeys = np.full(size, -1, dtype=np.int64)
+    tslot = np.full(size, -1, dtype=np.int64)
+    for s in range(ukeys.shape[0]):
+        h = _hash(ukeys[s], mask)
+        while tkeys[h] != -1:
+            h = (h + 1) & mask
+        tkeys[h] = ukeys[s]
+        tslot[h] = s
+    return tkeys, tslot
+
+
+def _keys(cells):
+    c = cells + _OFF
+    return (c[:, 0] * _MUL + c[:, 1]) * _MUL + c[:, 2]
+
+
+class CellTable:
+    """Centres ``(M, 3)`` and weights ``(M,)`` bucketed by cells of edge ``rho``."""
+
+    def __init__(self, centers, weights, rho):
+        centers = np.ascontiguousarray(centers, dtype=np.float64)
+        self.rho = float(rho)
+        cells = np.floor(centers / self.rho).astype(np.int64)
+        if np.abs(cells).max(initial=0) >= _OFF - 2:
+            raise ValueError("support radius too small for the extent of the centres")
+        keys = _keys(cells)
+        order = np.argsort(keys, kind="stable")
+        self.order = order
+        self.centers = centers[order]
+        self.weights = np.ascontiguousarray(np.asarray(weights, dtype=np.float64)[order])
+        ukeys, start, count = np.unique(keys[order], return_index=True, return_counts=True)
+        self.start = start.astype(np.int64)
+        self.count = count.astype(np.int64)
+        size = 1 << int(np.ceil(np.log2(max(2 * len(ukeys), 2))))
+        self.tkeys, self.tslot = _build_table(ukeys.astype(np.int64), size)
+        self.mask = size - 1
+
+    def set_weights(self, weights):
+        """Replace the weights (given in the original centre order)."""
+        self.weights = np.ascontiguousarray(np.asarray(weights, dtype=np.float64)[self.order])
+
+    def add_sum(self, points, out, kind):
+        _sum(np.ascontiguousarray(points, dtype=np.float64), self.centers, self.weights, self.rho,
+             self.tkeys, self.tslot, self.mask, self.start, self.count, kind, out)
+
+    def add_interval(self, lo, hi, flo, fhi, kind):
+        _interval(np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64),
+                  self.centers, self.weights, self.rho, self.tkeys, self.tslot, self.mask,
+                  self.start, self.count, kind, flo, fhi)
+
+
+@numba.njit(cache=True, parallel=True)
+def _sum(points, centers, w, rho, tkeys, tslot, mask, start, count, kind, out):
+    inv = 1.0 / rho
+    rho2 = rho * rho
+    for i in numba.prange(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        ci = np.int64(np.floor(x * inv)) + _OFF
+        cj = np.int64(np.floor(y * inv)) + _OFF
+        ck = np.int64(np.floor(z * inv)) + _OFF
+        s = 0.0
+        for a in range(ci - 1, ci + 2):
+            for b in range(cj - 1, cj + 2):
+                base = (a * _MUL + b) * _MUL
+                for c in range(ck - 1, ck + 2):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        dx = x - centers[m, 0]
+                        dy = y - centers[m, 1]
+                        dz = z - centers[m, 2]
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < rho2:
+                            s += w[m] * _phi(kind, np.sqrt(d2) * inv)
+        out[i] += s
+
+
+@numba.njit(cache=True, parallel=True)
+def _interval(lo, hi, centers, w, rho, tkeys, tslot, mask, start, count, kind, flo, fhi):
+    inv = 1.0 / rho
+    n_centers = centers.shape[0]
+    for i in numba.prange(lo.shape[0]):
+        a0 = np.int64(np.floor((lo[i, 0] - rho) * inv)) + _OFF
+        a1 = np.int64(np.floor((hi[i, 0] + rho) * inv)) + _OFF
+        b0 = np.int64(np.floor((lo[i, 1] - rho) * inv)) + _OFF
+        b1 = np.int64(np.floor((hi[i, 1] + rho) * inv)) + _OFF
+        c0 = np.int64(np.floor((lo[i, 2] - rho) * inv)) + _OFF
+        c1 = np.int64(np.floor((hi[i, 2] + rho) * inv)) + _OFF
+        slo = 0.0
+        shi = 0.0
+        ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
+        if ncells > n_centers:          # a big box: visiting every centre is cheaper
+            for m in range(n_centers):
+                t0, t1 = _term(lo, hi, i, centers, m, inv, kind)
+                if w[m] >= 0:
+                    slo += w[m] * t0
+                    shi += w[m] * t1
+                else:
+                    slo += w[m] * t1
+                    shi += w[m] * t0
+        else:
+            for a in range(a0, a1 + 1):
+                for b in range(b0, b1 + 1):
+                    base = (a * _MUL + b) * _MUL
+                    for c in range(c0, c1 + 1):
+                        slot = _lookup(base + c, tkeys, tslot, mask)
+                        if slot < 0:
+                            continue
+                        for m in range(start[slot], start[slot] + count[slot]):
+                            t0, t1 = _term(lo, hi, i, centers, m, inv, kind)
+                            if w[m] >= 0:
+                                slo += w[m] * t0
+                                shi += w[m] * t1
+                            else:
+                                slo += w[m] * t1
+                                shi += w[m] * t0
+        flo[i] += slo
+        fhi[i] += shi
+
+
+@numba.njit(cache=True, inline="always")
+def _term(lo, hi, i, centers, m, inv, kind):
+    """(min, max) of phi over box i for centre m."""
+    near2 = 0.0
+    far2 = 0.0
+    for k in range(3):
+        c = centers[m, k]
+        l = lo[i, k]
+        h = hi[i, k]
+        if c < l:
+            near2 += (l - c) * (l - c)
+        elif c > h:
+            near2 += (c - h) * (c - h)
+        f = max(abs(c - l), abs(h - c))
+        far2 += f * f
+    return _phi(kind, np.sqrt(far2) * inv), _phi(kind, np.sqrt(near2) * inv)
+
+
+# -- references (numpy + scipy), for the tests ----------------------------------------------
+
+def sum_reference(points, centers, weights, rho, kernel):
+    """``sum_j w_j phi(|x_i - c_j| / rho)`` with a KD-tree pair list."""
+    from scipy.spatial import cKDTree
+
+    d = cKDTree(points).sparse_distance_matrix(cKDTree(centers), rho, output_type="coo_matrix")
+    vals = phi(kernel, d.data / rho) * np.asarray(weights)[d.col]
+    return np.bincount(d.row, weights=vals, minlength=len(points))
+
+
+def interval_reference(lo, hi, centers, weights, rho, kernel):
+    """The same bounds as ``add_interval``, by brute force over every centre."""
+    near = np.linalg.norm(np.clip(centers[None], lo[:, None], hi[:, None]) - centers[None], axis=2)
+    far = np.linalg.norm(np.maximum(np.abs(centers[None] - lo[:, None]), np.abs(hi[:, None] - centers[None])),
+                         axis=2)
+    tmax, tmin = phi(kernel, near / rho), phi(kernel, far / rho)
+    w = np.asarray(weights)[None]
+    return (np.where(w >= 0, w * tmin, w * tmax).sum(axis=1),
+            np.where(w >= 0, w * tmax, w * tmin).sum(axis=1))
+
+
+# -- Poisson-disk subsampling: a minimum separation keeps the CSRBF systems well conditioned
+
+@numba.njit(cache=True)
+def _poisson(points, order, r, tkeys, tslot, mask, start, count, sorted_index):
+    inv = 1.0 / r
+    r2 = r * r
+    n = points.shape[0]
+    removed = np.zeros(n, dtype=np.bool_)
+    keep = np.zeros(n, dtype=np.bool_)
+    for t in range(n):
+        i = order[t]
+        if removed[i]:
+            continue
+        keep[i] = True
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        ci = np.int64(np.floor(x * inv)) + _OFF
+        cj = np.int64(np.floor(y * inv)) + _OFF
+        ck = np.int64(np.floor(z * inv)) + _OFF
+        for a in range(ci - 1, ci + 2):
+            for b in range(cj - 1, cj + 2):
+                base = (a * _MUL + b) * _MUL
+                for c in range(ck - 1, ck + 2):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        j = sorted_index[m]
+                        dx = x - points[j, 0]
+                        dy = y - points[j, 1]
+                        dz = z - points[j, 2]
+                        if dx * dx + dy * dy + dz * dz < r2:
+                            removed[j] = True
+    return keep
+
+
+def poisson_subsample(points, r):
+    """Indices of a subset of ``points (N, 3)`` no two closer than ``r``, such that
+    every point is within ``r`` of a kept one (greedy, in input order; deterministic)."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    t = CellTable(points, np.zeros(len(points)), r)
+    keep = _poisson(points, np.arange(len(points)), float(r), t.tkeys, t.tslot, t.mask, t.start,
+                    t.count, t.order.astype(np.int64))
+    return np.flatnonzero(keep)
+
+
+def poisson_reference(points, r):
+    """The same greedy subsample with a KD-tree and a Python loop (tests only)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    removed = np.zeros(len(points), dtype=bool)
+    keep = []
+    for i in range(len(points)):
+        if removed[i]:
+            continue
+        keep.append(i)
+        removed[tree.query_ball_point(points[i], r * (1 - 1e-12))] = True
+    return np.array(keep, dtype=np.int64)
+
+
+# -- sparse assembly: the kernel matrix of a centre set, in CSR, straight from the cells ---
+
+@numba.njit(cache=True, parallel=True)
+def _row_counts(centers, rho, tkeys, tslot, mask, start, count):
+    inv = 1.0 / rho
+    rho2 = rho * rho
+    n = centers.shape[0]
+    out = np.zeros(n, dtype=np.int64)
+    for i in numba.prange(n):
+        x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
+        ci = np.int64(np.floor(x * inv)) + _OFF
+        cj = np.int64(np.floor(y * inv)) + _OFF
+        ck = np.int64(np.floor(z * inv)) + _OFF
+        k = 0
+        for a in range(ci - 1, ci + 2):
+            for b in range(cj - 1, cj + 2):
+                base = (a * _MUL + b) * _MUL
+                for c in range(ck - 1, ck + 2):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        dx = x - centers[m, 0]
+                        dy = y - centers[m, 1]
+                        dz = z - centers[m, 2]
+                        if dx * dx + dy * dy + dz * dz < rho2:
+                            k += 1
+        out[i] = k
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _fill_rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, indptr, indices, data):
+    inv = 1.0 / rho
+    rho2 = rho * rho
+    for i in numba.prange(centers.shape[0]):
+        x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
+        ci = np.int64(np.floor(x * inv)) + _OFF
+        cj = np.int64(np.floor(y * inv)) + _OFF
+        ck = np.int64(np.floor(z * inv)) + _OFF
+        k = indptr[i]
+        for a in range(ci - 1, ci + 2):
+            for b in range(cj - 1, cj + 2):
+                base = (a * _MUL + b) * _MUL
+                for c in range(ck - 1, ck + 2):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        dx = x - centers[m, 0]
+                        dy = y - centers[m, 1]
+                        dz = z - centers[m, 2]
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < rho2:
+                            indices[k] = m
+                            data[k] = _phi(kind, np.sqrt(d2) * inv) + (ridge if m == i else 0.0)
+                            k += 1
+
+
+def kernel_matrix(table, kind, ridge=0.0):
+    """The SPD matrix ``A_ij = phi(|c_i - c_j| / rho) + ridge delta_ij`` of ``table``'s
+    centres (in the table's sorted order) as ``(indptr, indices, data)``."""
+    t = table
+    rows = _row_counts(t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count)
+    indptr = np.zeros(len(rows) + 1, dtype=np.int64)
+    np.cumsum(rows, out=indptr[1:])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1], dtype=np.float64)
+    _fill_rows(t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge),
+               indptr, indices, data)
+    return indptr, indices, data

@@ -1,0 +1,416 @@
+"""RBF fields: scattered surface points to an implicit volume (a Shape, f > 0 inside).
+
+``fit(points, normals=None, ...)`` builds a **multi-level compactly supported RBF**
+field in the manner of Ohtake, Belyaev and Seidel's hierarchical CSRBF (2003): a
+negative constant base ``f_0 = -beta`` (outside), then levels ``l = 0..L-1`` with
+supports ``rho_l`` shrinking by ``level_ratio`` down to the finest support; level
+``l`` interpolates the residual of the sum of the levels above it at a Poisson-disk
+subsample of the points (no two closer than ``0.3 rho_l``: the minimum separation is
+what keeps the systems well conditioned, ~40-60 CG iterations per level; random
+near-duplicates took 2000+).  Each level's constraints are the subsample's surface
+points (value 0) and off-surface points along the normals (Carr et al. 2001; Turk
+and O'Brien 2002): ``p - eps n`` inside with value ``+eps``, ``p + eps n`` outside
+with ``-eps``, ``eps = rho_l / 3``, halved where another data point lies closer.
+
+Why levels: a bare CSRBF is zero beyond its supports, so a hole wider than the
+support stays open (the paper's Figure 1).  The coarsest support is chosen to exceed
+the widest gap found among the points (boundary rims, by the angle criterion), so
+every hole is bridged; if the caller fixes ``support`` and ``levels`` so that a gap
+cannot be bridged, :class:`GapWarning` says so with both sizes.
+
+Outside the bounds (the centres' box grown by the coarsest support) every kernel is
+zero and ``f = -beta < 0``, which the interval arithmetic (and so the sparse
+sampler) uses as a proof.
+
+``method="global"`` is the paper's "naive RBF": one polyharmonic spline through
+all constraints with its linear polynomial, by scipy's ``RBFInterpolator``; it
+needs O(N^2) memory and O(N^3) time and is refused above ``GLOBAL_MAX``.
+
+Linear systems: the sparse SPD matrix is assembled straight from the cell table
+(numba, rows in spatial order) and solved by conjugate gradients with a Jacobi
+preconditioner (a direct sparse solver took 215 s at 300k constraints here).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import cg
+from scipy.spatial import cKDTree
+
+from .errors import ParameterError, VolcsgError
+from .kernels.csrbf import KERNELS, CellTable, kernel_matrix, phi, poisson_subsample
+from .shapes.base import Shape, as_points
+
+GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
+POLYHARMONIC = {"polyharmonic1": "linear", "polyharmonic3": "cubic"}
+
+
+class GapWarning(UserWarning):
+    """The support radius cannot bridge a gap in the data: the fill there is garbage."""
+
+
+class FitError(VolcsgError, ValueError):
+    """Points cannot be fitted (too few, degenerate, mismatched normals...)."""
+
+
+# -- input checks and normals ------------------------------------------------------------
+
+def _check_points(points, normals, values):
+    try:
+        p = as_points(points)
+    except ParameterError as e:
+        raise FitError(str(e)) from None
+    if not np.all(np.isfinite(p)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(p), axis=1)))
+        raise FitError(f"points hold {bad} row(s) with NaN or infinite coordinates")
+    if len(p) < 10:
+        raise FitError(f"need at least 10 points to fit a surface, got {len(p)}")
+    rank = np.linalg.matrix_rank(p - p.mean(axis=0), tol=1e-9 * max(np.ptp(p, axis=0).max(), 1e-300))
+    if rank < 2:
+        raise FitError("all points are collinear (or coincide): they do not describe a surface")
+    n = None
+    if normals is not None:
+        n = np.asarray(normals, dtype=np.float64)
+        if n.shape != p.shape:
+            raise FitError(f"normals must match points: got {n.shape} for {p.shape} points")
+        if not np.all(np.isfinite(n)):
+            raise FitError("normals hold NaN or infinite values")
+        length = np.linalg.norm(n, axis=1)
+        if np.any(length == 0):
+            raise FitError(f"{int(np.count_nonzero(length == 0))} normal(s) are zero vectors")
+        n = n / length[:, None]
+    v = None
+    if values is not None:
+        v = np.asarray(values, dtype=np.float64).reshape(-1)
+        if v.shape != (len(p),):
+            raise FitError(f"values must have one entry per point: got {v.shape[0]} for {len(p)} points")
+        if not np.all(np.isfinite(v)):
+            raise FitError("values hold NaN or infinite entries")
+    return p, n, v
+
+
+def estimate_normals(points, k=12):
+    """Unit normals ``(N, 3)`` by local PCA over ``k`` neighbours, oriented consistently
+    by propagation along a minimum spanning tree of the neighbour graph (Hoppe et al.
+    1992), then outward (away from the centroid on the whole)."""
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+
+    p = as_points(points)
+    k = min(k, len(p) - 1)
+    tree = cKDTree(p)
+    _, idx = tree.query(p, k=k + 1)
+    nb = p[idx] - p[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    _, vecs = np.linalg.eigh(cov)
+    n = vecs[:, :, 0]
+    rows = np.repeat(np.arange(len(p)), k)
+    cols = idx[:, 1:].reshape(-1)
+    w = 1.0 - np.abs(np.einsum("ij,ij->i", n[rows], n[cols])) + 1e-9
+    g = sparse.coo_matrix((w, (rows, cols)), shape=(len(p), len(p))).tocsr()
+    g = g.maximum(g.T)
+    mst = minimum_spanning_tree(g)
+    mst = mst + mst.T
+    ncomp, labels = connected_components(mst, directed=False)
+    centroid = p.mean(axis=0)
+    for comp in range(ncomp):
+        members = np.flatnonzero(labels == comp)
+        root = members[np.argmax(p[members, 2])]          # the top point's normal faces +z
+        if n[root, 2] < 0:
+            n[root] = -n[root]
+        order, pred = breadth_first_order(mst, root, directed=False)
+        for v in order[1:]:                                # propagate along the tree
+            if n[v] @ n[pred[v]] < 0:
+                n[v] = -n[v]
+        if np.sum(np.einsum("ij,ij->i", n[members], p[members] - centroid)) < 0:
+            n[members] = -n[members]
+    return n
+
+
+def spacing(points):
+    """Median distance from a point to its nearest neighbour."""
+    d, _ = cKDTree(points).query(points, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def gaps(points, normals, h=None, k=16):
+    """Diameters of the rims of holes among surface points (largest first).
+
+    A point is on a rim when the largest angle between its neighbours, projected on
+    its tangent plane, exceeds 120 degrees; rim points closer than ``4 h`` (``h`` the
+    point spacing) form one rim, whose diameter is its box diagonal.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    h = spacing(points) if h is None else h
+    k = min(k, len(points) - 1)
+    _, idx = cKDTree(points).query(points, k=k + 1)
+    d = points[idx[:, 1:]] - points[:, None, :]
+    n = normals
+    a = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = np.cross(n, a)
+    ang = np.sort(np.arctan2(np.einsum("nkj,nj->nk", d, b), np.einsum("nkj,nj->nk", d, a)), axis=1)
+    gap = np.max(np.diff(np.concatenate([ang, ang[:, :1] + 2 * np.pi], axis=1), axis=1), axis=1)
+    rim = np.flatnonzero(gap > np.radians(120))
+    if len(rim) < 3:
+        return []
+    pairs = cKDTree(points[rim]).query_pairs(4 * h, output_type="ndarray")
+    g = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(rim),) * 2)
+    ncomp, labels = connected_components(g, directed=False)
+    sizes = []
+    for c in range(ncomp):
+        members = points[rim[labels == c]]
+        if len(members) >= 3:
+            sizes.append(float(np.linalg.norm(np.ptp(members, axis=0))))
+    return sorted(sizes, reverse=True)
+
+
+# -- the multi-level CSRBF field -----------------------------------------------------------
+
+def _offsets(points, normals, eps, tree):
+    """Off-surface points ``p -+ eps n`` (inside, outside) with their ``eps``; eps is
+    halved (up to 4 times) where another data point is closer than eps, else dropped."""
+    out_p, out_v = [], []
+    for sign in (-1.0, 1.0):                  # -1: inside (value +eps), +1: outside (value -eps)
+        e = np.full(len(points), eps)
+        keep = np.zeros(len(points), dtype=bool)
+        q = points + sign * e[:, None] * normals
+        for _ in range(5):
+            d, _ = tree.query(q)
+            ok = d >= 0.99 * e
+            keep |= ok
+            if ok.all():
+                break
+            e = np.where(ok, e, e / 2)
+            q = np.where(ok[:, None], q, points + sign * e[:, None] * normals)
+        out_p.append(q[keep])
+        out_v.append(-sign * e[keep])
+    return np.vstack(out_p), np.concatenate(out_v)
+
+
+def assemble_reference(centers, rho, kernel, ridge):
+    """The level's kernel matrix through a KD-tree pair list (the tests' reference)."""
+    pairs = cKDTree(centers).query_pairs(rho, output_type="ndarray")
+    d = np.linalg.norm(centers[pairs[:, 0]] - centers[pairs[:, 1]], axis=1)
+    v = phi(kernel, d / rho)
+    n = len(centers)
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
+    vals = np.concatenate([v, v, np.full(n, phi(kernel, 0.0) + ridge)])
+    return sparse.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def solve_spd(a, b, tol=1e-8, maxiter=2000):
+    """CG with a Jacobi preconditioner; returns ``(x, iterations, relative residual)``."""
+    diag = a.diagonal()
+    m = sparse.diags(1.0 / diag)
+    it = [0]
+
+    def count(_):
+        it[0] += 1
+    x, info = cg(a, b, rtol=tol, maxiter=maxiter, M=m, callback=count)
+    res = float(np.linalg.norm(a @ x - b) / max(np.linalg.norm(b), 1e-300))
+    if info > 0 and res > 1e-3:
+        raise FitError(f"conjugate gradients did not converge in {maxiter} iterations "
+                       f"(relative residual {res:.2e}); try a smaller support")
+    return x, it[0], res
+
+
+class Level:
+    """One CSRBF level: centres, weights, support ``rho``, kernel."""
+
+    def __init__(self, centers, weights, rho, kernel):
+        self.rho, self.kernel, self.kind = float(rho), kernel, KERNELS[kernel]
+        self.table = CellTable(centers, weights, rho)
+        self.n = len(centers)
+
+    @property
+    def centers(self):
+        return self.table.centers
+
+    @property
+    def weights(self):
+        return self.table.weights
+
+    def add(self, points, out):
+        self.table.add_sum(points, out, self.kind)
+
+
+class RBFField(Shape):
+    """A fitted multi-level CSRBF field, ``f = -beta + sum_l sum_j w_lj phi(|x - c_lj| / rho_l)``.
+
+    Attributes: ``levels`` (list of Level), ``beta``, ``report`` (dict of fit figures).
+    """
+
+    def __init__(self, levels, beta, report):
+        self.levels, self.beta, self.report = levels, float(beta), report
+        lo = np.min([lv.centers.min(axis=0) - lv.rho for lv in levels], axis=0)
+        hi = np.max([lv.centers.max(axis=0) + lv.rho for lv in levels], axis=0)
+        super().__init__((lo, hi))
+
+    def _eval(self, p):
+        out = np.full(len(p), -self.beta)
+        for lv in self.levels:
+            lv.add(p, out)
+        return out
+
+    def _interval(self, lo, hi):
+        flo = np.full(len(lo), -self.beta)
+        fhi = np.full(len(lo), -self.beta)
+        for lv in self.levels:
+            lv.table.add_interval(lo, hi, flo, fhi, lv.kind)
+        return flo, fhi
+
+
+class GlobalRBFField(Shape):
+    """The naive global polyharmonic spline (scipy ``RBFInterpolator``), intersected with
+    the constraints' box grown by 10 % so that it is bounded.  Its Lipschitz constant
+    (``sum |w| + |grad of the linear part|`` for the biharmonic kernel) makes the sparse
+    sampler's skipping a proof."""
+
+    def __init__(self, interp, box, report, lipschitz):
+        self.interp, self.report = interp, report
+        self.lipschitz = lipschitz
+        self._box_c, self._box_h = (box[0] + box[1]) / 2, (box[1] - box[0]) / 2
+        super().__init__(box)
+
+    def _eval(self, p):
+        inside_box = np.min(self._box_h - np.abs(p - self._box_c), axis=1)
+        return np.minimum(self.interp(p), inside_box)
+
+
+def _fit_global(p, n, v, kernel, seconds0):
+    from scipy.interpolate import RBFInterpolator
+
+    if v is None:
+        eps = 0.5 * spacing(p)
+        q, qv = _offsets(p, n, eps, cKDTree(p))
+        pts, vals = np.vstack([p, q]), np.concatenate([np.zeros(len(p)), qv])
+    else:
+        pts, vals = p, v
+    if len(pts) > GLOBAL_MAX:
+        raise FitError(f"the global RBF baseline needs a dense {len(pts)}x{len(pts)} system "
+                       f"(about {len(pts) ** 2 * 8 / 2 ** 30:.1f} GiB and O(N^3) time); it is refused "
+                       f"above {GLOBAL_MAX} constraints: use method='csrbf', or fewer points")
+    t = time.perf_counter()
+    interp = RBFInterpolator(pts, vals, kernel=POLYHARMONIC[kernel], degree=1)
+    lip = None
+    if kernel == "polyharmonic1" and hasattr(interp, "_coeffs") and hasattr(interp, "_scale"):
+        c = np.asarray(interp._coeffs).reshape(-1)
+        lip = float(np.abs(c[:len(pts)]).sum() + np.linalg.norm(c[len(pts) + 1:len(pts) + 4]) / interp._scale)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    grow = 0.1 * (hi - lo).max()
+    report = {"method": "global", "kernel": kernel, "constraints": int(len(pts)),
+              "seconds": time.perf_counter() - seconds0, "seconds_solve": time.perf_counter() - t}
+    return GlobalRBFField(interp, (lo - grow, hi + grow), report, lip)
+
+
+def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
+        levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3):
+    """Fit an implicit RBF field through surface ``points``.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        Surface samples, world units.
+    normals : (N, 3) array_like, optional
+        Outward normals; estimated (and oriented) from the points when not given.
+    values : (N,) array_like, optional
+        Fit these values instead of an implicit surface (no off-surface points).
+    kernel : str
+        ``"wendland_c2" | "wendland_c4" | "wendland_c6"`` (``csrbf``) or
+        ``"polyharmonic1" | "polyharmonic3"`` (``global``: r and r^3).
+    support : float, optional
+        Finest support radius; default 3 x the median point spacing.
+    method : {"csrbf", "global"}
+    levels : int, optional
+        Number of levels; default enough for the coarsest support to bridge the widest
+        gap (and to reach a quarter of the points' extent).
+    level_ratio : float
+        Support ratio between consecutive levels.
+    ridge : float
+        Added to the diagonal (regularisation; 0 interpolates exactly).
+
+    Returns
+    -------
+    RBFField or GlobalRBFField
+        A Shape; ``.report`` holds levels, constraints, CG iterations and residuals, gaps
+        and seconds.
+    """
+    t0 = time.perf_counter()
+    if method not in ("csrbf", "global"):
+        raise ParameterError(f"method must be 'csrbf' or 'global', got {method!r}")
+    p, n, v = _check_points(points, normals, values)
+    if method == "global":
+        kernel = "polyharmonic1" if kernel == "wendland_c2" else kernel
+        if kernel not in POLYHARMONIC:
+            raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
+        if n is None and v is None:
+            n = estimate_normals(p)
+        return _fit_global(p, n, v, kernel, t0)
+    if kernel not in KERNELS:
+        raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
+    if not (isinstance(level_ratio, (int, float)) and level_ratio > 1):
+        raise ParameterError(f"level_ratio must be a number > 1, got {level_ratio!r}")
+    if n is None and v is None:
+        n = estimate_normals(p)
+    h = spacing(p)
+    if support is None:
+        rho_f = 3.0 * h
+    else:
+        if isinstance(support, bool) or not isinstance(support, (int, float)) or not support > 0:
+            raise ParameterError(f"support must be a positive number, got {support!r}")
+        rho_f = float(support)
+    extent = float(np.ptp(p, axis=0).max())
+    holes = gaps(p, n, h) if v is None else []
+    widest = holes[0] if holes else 0.0
+    if levels is None:
+        need = max(widest, 0.6 * extent)      # the coarsest level must reach the deep inside
+        levels = 1 + max(0, int(np.ceil(np.log(max(need, rho_f) / rho_f) / np.log(level_ratio))))
+    elif isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
+        raise ParameterError(f"levels must be a whole number >= 1, got {levels!r}")
+    rhos = [rho_f * level_ratio ** (levels - 1 - l) for l in range(levels)]
+    if widest > rhos[0]:
+        warnings.warn(GapWarning(
+            f"a gap of {widest:.4g} in the points is wider than the coarsest support radius "
+            f"{rhos[0]:.4g} can bridge: the field will not close it; use more levels or a "
+            "larger support"), stacklevel=2)
+    beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
+    tree = cKDTree(p)
+    subsets, idx = [], np.arange(len(p))
+    for rho in rhos[::-1]:                     # nested: each coarser subset thins the finer one
+        idx = idx[poisson_subsample(p[idx], separation * rho)]
+        subsets.append(idx)
+    subsets = subsets[::-1]
+    built, per_level = [], []
+    for l, rho in enumerate(rhos):
+        tl = time.perf_counter()
+        idx = subsets[l]                       # a minimum separation keeps CG fast
+        if v is None:
+            q, qv = _offsets(p[idx], n[idx], offset_ratio * rho, tree)
+            c = np.vstack([p[idx], q])
+            target = np.concatenate([np.zeros(len(idx)), qv])
+        else:
+            c, target = p[idx], v[idx]
+        resid = target.copy()
+        resid -= -beta
+        for lv in built:
+            acc = np.zeros(len(c))
+            lv.add(c, acc)
+            resid -= acc
+        level = Level(c, np.zeros(len(c)), rho, kernel)
+        indptr, indices, data = kernel_matrix(level.table, level.kind, ridge)
+        a = sparse.csr_matrix((data, indices, indptr), shape=(len(c), len(c)))
+        w, iters, res = solve_spd(a, resid[level.table.order], tol=tol)
+        level.table.weights = w                 # already in the table's order
+        built.append(level)
+        per_level.append({"support": rho, "centers": int(len(c)), "nnz": int(a.nnz),
+                          "cg_iterations": iters, "relative_residual": res,
+                          "seconds": time.perf_counter() - tl})
+    report = {"method": "csrbf", "kernel": kernel, "points": int(len(p)), "spacing": h,
+              "support": rho_f, "levels": per_level, "constraints": int(sum(x["centers"] for x in per_level)),
+              "gaps": holes[:10], "beta": beta, "seconds": time.perf_counter() - t0}
+    return RBFField(built, beta, report)
