@@ -44,6 +44,7 @@ from .errors import ParameterError, VolcsgError
 from .kernels.csrbf import KERNELS, CellTable, kernel_matrix, phi, poisson_subsample
 from .shapes.base import Shape, as_points
 
+DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
 POLYHARMONIC = {"polyharmonic1": "linear", "polyharmonic3": "cubic"}
 
@@ -127,6 +128,23 @@ def estimate_normals(points, k=12):
         if np.sum(np.einsum("ij,ij->i", n[members], p[members] - centroid)) < 0:
             n[members] = -n[members]
     return n
+
+
+def inner_radius(points, normals, tree=None, n=2000, steps=10, seed=0):
+    """Median radius of the largest inside ball touching the surface at a point (the
+    distance to the medial axis, by bisection along -normal), over ``n`` points."""
+    tree = cKDTree(points) if tree is None else tree
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(points), size=min(n, len(points)), replace=False)
+    p, nrm = points[pick], normals[pick]
+    lo = np.zeros(len(p))
+    hi = np.full(len(p), float(np.ptp(points, axis=0).max()))
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        d, _ = tree.query(p - mid[:, None] * nrm)
+        ok = d >= 0.999 * mid              # the ball of radius mid holds no other point
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return float(np.median(lo))
 
 
 def spacing(points):
@@ -298,9 +316,15 @@ def _fit_global(p, n, v, kernel, seconds0):
     t = time.perf_counter()
     interp = RBFInterpolator(pts, vals, kernel=POLYHARMONIC[kernel], degree=1)
     lip = None
-    if kernel == "polyharmonic1" and hasattr(interp, "_coeffs") and hasattr(interp, "_scale"):
+    if kernel == "polyharmonic1" and all(hasattr(interp, a) for a in ("_coeffs", "_scale", "powers")):
+        # f = sum w_j (-eps |x - c_j|) + a . (x - shift) / scale + b: |grad f| <= eps sum|w| + |a / scale|
         c = np.asarray(interp._coeffs).reshape(-1)
-        lip = float(np.abs(c[:len(pts)]).sum() + np.linalg.norm(c[len(pts) + 1:len(pts) + 4]) / interp._scale)
+        n = len(pts)
+        linear = [k for k, pw in enumerate(interp.powers) if pw.sum() == 1]
+        a = np.zeros(3)
+        for k in linear:
+            a[int(np.argmax(interp.powers[k]))] = c[n + k]
+        lip = float(interp.epsilon * np.abs(c[:n]).sum() + np.linalg.norm(a / np.asarray(interp._scale)))
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     grow = 0.1 * (hi - lo).max()
     report = {"method": "global", "kernel": kernel, "constraints": int(len(pts)),
@@ -309,7 +333,8 @@ def _fit_global(p, n, v, kernel, seconds0):
 
 
 def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
-        levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3):
+        levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3,
+        coarsest=4.0, coarse_separation=0.15, coarse_levels=2):
     """Fit an implicit RBF field through surface ``points``.
 
     Parameters
@@ -327,12 +352,20 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         Finest support radius; default 3 x the median point spacing.
     method : {"csrbf", "global"}
     levels : int, optional
-        Number of levels; default enough for the coarsest support to bridge the widest
-        gap (and to reach a quarter of the points' extent).
+        Number of levels.  Default: the coarsest support is ``coarsest`` times the
+        median inner radius of the object (distance from the surface to its medial
+        axis) and at least half the widest gap, with supports spaced geometrically
+        (ratio <= ``level_ratio``) down to the finest.  ``coarsest = 4`` was chosen on
+        the hole-filling benchmark (sphere, torus, ellipsoid; ``benchmarks/fill.py``):
+        a support much wider than the object's thickness blurs opposite sides.
     level_ratio : float
-        Support ratio between consecutive levels.
+        Support ratio between consecutive levels (an upper bound when levels are automatic).
     ridge : float
         Added to the diagonal (regularisation; 0 interpolates exactly).
+    coarse_separation, coarse_levels : float, int
+        The ``coarse_levels`` coarsest levels use this (denser) Poisson-disk separation
+        in units of their support, and are solved by dense Cholesky while small: the
+        coarse levels alone shape the middle of a wide hole.
 
     Returns
     -------
@@ -367,22 +400,30 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
     extent = float(np.ptp(p, axis=0).max())
     holes = gaps(p, n, h) if v is None else []
     widest = holes[0] if holes else 0.0
+    tree = cKDTree(p)
     if levels is None:
-        need = max(widest, 0.6 * extent)      # the coarsest level must reach the deep inside
-        levels = 1 + max(0, int(np.ceil(np.log(max(need, rho_f) / rho_f) / np.log(level_ratio))))
+        # the coarsest support: a few times the object's typical inner radius (a support
+        # much wider than the object's thickness blurs opposite sides together), and
+        # enough to bridge the widest gap; levels spaced geometrically down to rho_f
+        r_in = inner_radius(p, n, tree) if v is None else 0.25 * extent
+        top = max(coarsest * r_in, 0.5 * widest, rho_f)
+        levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(level_ratio) - 1e-9)))
+        ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else level_ratio
     elif isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
         raise ParameterError(f"levels must be a whole number >= 1, got {levels!r}")
-    rhos = [rho_f * level_ratio ** (levels - 1 - l) for l in range(levels)]
+    else:
+        ratio = level_ratio
+    rhos = [rho_f * ratio ** (levels - 1 - l) for l in range(levels)]
     if widest > rhos[0]:
         warnings.warn(GapWarning(
             f"a gap of {widest:.4g} in the points is wider than the coarsest support radius "
             f"{rhos[0]:.4g} can bridge: the field will not close it; use more levels or a "
             "larger support"), stacklevel=2)
     beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
-    tree = cKDTree(p)
     subsets, idx = [], np.arange(len(p))
-    for rho in rhos[::-1]:                     # nested: each coarser subset thins the finer one
-        idx = idx[poisson_subsample(p[idx], separation * rho)]
+    for l, rho in list(enumerate(rhos))[::-1]:   # nested: each coarser subset thins the finer one
+        sep = coarse_separation if l < coarse_levels else separation
+        idx = idx[poisson_subsample(p[idx], sep * rho)]
         subsets.append(idx)
     subsets = subsets[::-1]
     built, per_level = [], []
@@ -404,7 +445,13 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         level = Level(c, np.zeros(len(c)), rho, kernel)
         indptr, indices, data = kernel_matrix(level.table, level.kind, ridge)
         a = sparse.csr_matrix((data, indices, indptr), shape=(len(c), len(c)))
-        w, iters, res = solve_spd(a, resid[level.table.order], tol=tol)
+        if len(c) <= DENSE_MAX:                 # small (coarse) levels: dense Cholesky
+            from scipy.linalg import cho_factor, cho_solve
+            b = resid[level.table.order]
+            w = cho_solve(cho_factor(a.toarray()), b)
+            iters, res = 0, float(np.linalg.norm(a @ w - b) / max(np.linalg.norm(b), 1e-300))
+        else:
+            w, iters, res = solve_spd(a, resid[level.table.order], tol=tol)
         level.table.weights = w                 # already in the table's order
         built.append(level)
         per_level.append({"support": rho, "centers": int(len(c)), "nnz": int(a.nnz),

@@ -1,0 +1,251 @@
+"""Filling holes: a broken mesh (or an elevation map with NaNs) to a watertight solid.
+
+``fill_mesh(mesh)`` repairs what people's meshes actually have (duplicated vertices
+and faces, degenerate and non-manifold pieces, inconsistent winding, several
+components) with pymeshlab, finds the holes (boundary loops), fits an RBF field
+(:func:`volcsg.rbf.fit`) to area-weighted surface samples with their face normals,
+samples, meshes and validates it, and reports the holes before and after, their
+perimeters, the distance from the output to the input away from the holes, and
+times.  ``fill_elevation(heights)`` fills the NaN region of a height map with a 2-D
+multi-level CSRBF of the heights and returns the completed map.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import rbf
+from .errors import MeshFileError, ParameterError, VolcsgError
+from .grid import sample
+from .mesh import Mesh, mesh as make_mesh
+from .validate import validate
+
+
+class FillError(VolcsgError, ValueError):
+    """A mesh or map that cannot be filled; nothing is written."""
+
+
+def repair(mesh):
+    """Clean ``mesh`` with pymeshlab; returns ``(Mesh, dict of what was changed)``.
+
+    Merges duplicated vertices, removes duplicated, degenerate and non-manifold faces
+    and unreferenced vertices, makes the winding coherent per component and turns each
+    closed-ish component outward (positive signed volume).
+    """
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
+    v0, f0 = len(mesh.vertices), len(mesh.faces)
+    ms.meshing_remove_duplicate_vertices()
+    ms.meshing_remove_duplicate_faces()
+    ms.meshing_remove_null_faces()
+    ms.meshing_repair_non_manifold_edges()
+    ms.meshing_repair_non_manifold_vertices()
+    ms.meshing_remove_unreferenced_vertices()
+    cm = ms.current_mesh()
+    if cm.face_number() == 0:
+        raise FillError("nothing is left of the mesh after removing degenerate and non-manifold faces")
+    ms.meshing_re_orient_faces_coherently()
+    cm = ms.current_mesh()
+    v, f = cm.vertex_matrix(), cm.face_matrix().astype(np.int64)
+    f = _orient_outward(v, f)
+    out = Mesh(v, f)
+    return out, {"vertices_in": v0, "faces_in": f0, "vertices_out": len(v), "faces_out": len(f)}
+
+
+def _components(n_vertices, faces):
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    g = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices,) * 2)
+    return connected_components(g, directed=False)[1]
+
+
+def _orient_outward(v, f):
+    """Flip every component whose signed volume (about its own centroid) is negative."""
+    labels = _components(len(v), f)[f[:, 0]]
+    f = f.copy()
+    for c in np.unique(labels):
+        sel = labels == c
+        tri = v[f[sel]]
+        tri = tri - tri.reshape(-1, 3).mean(axis=0)
+        vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()
+        if vol < 0:
+            f[sel] = f[sel][:, ::-1]
+    return f
+
+
+def boundary_loops(mesh):
+    """The holes of ``mesh``: a list of vertex-index arrays, one closed loop each."""
+    f = mesh.faces
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    border = e[cnt[inv.reshape(-1)] == 1]
+    if len(border) == 0:
+        return []
+    nxt = {}
+    for a, b in border:
+        nxt.setdefault(int(a), []).append(int(b))
+    loops, seen = [], set()
+    for a, b in border:
+        a, b = int(a), int(b)
+        if (a, b) in seen:
+            continue
+        loop, cur, prev = [a], b, a
+        seen.add((a, b))
+        while cur != a and len(loop) <= len(border):
+            loop.append(cur)
+            cands = [x for x in nxt.get(cur, []) if (cur, x) not in seen]
+            if not cands:
+                break
+            prev, cur = cur, cands[0]
+            seen.add((prev, cur))
+        loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def hole_stats(mesh, loops=None):
+    """Perimeter and diameter (box diagonal of the rim) of each hole, largest first."""
+    loops = boundary_loops(mesh) if loops is None else loops
+    out = []
+    for loop in loops:
+        pts = mesh.vertices[loop]
+        per = float(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1).sum())
+        out.append({"vertices": int(len(loop)), "perimeter": per,
+                    "diameter": float(np.linalg.norm(np.ptp(pts, axis=0)))})
+    return sorted(out, key=lambda h: -h["perimeter"])
+
+
+def surface_samples(mesh, n, seed=0):
+    """``n`` area-weighted random points on ``mesh`` with their faces' unit normals."""
+    tri = mesh.vertices[mesh.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    good = area > 0
+    tri, cross, area = tri[good], cross[good], area[good]
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(tri), size=n, p=area / area.sum())
+    u, w = rng.random(n), rng.random(n)
+    flip = u + w > 1
+    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+    t = tri[face]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
+    nrm = cross[face] / np.linalg.norm(cross[face], axis=1, keepdims=True)
+    return pts, nrm
+
+
+def distance_to(measure, reference):
+    """Unsigned distance from every vertex of ``measure`` to the surface of
+    ``reference`` (pymeshlab), ``(V,)``."""
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=measure.vertices, face_matrix=measure.faces.astype(np.int32)))
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=reference.vertices, face_matrix=reference.faces.astype(np.int32)))
+    ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
+    return np.abs(ms.mesh(0).vertex_scalar_array())
+
+
+def near_holes(points, surface, loops, radius):
+    """Mask of ``points`` whose nearest point of ``surface`` samples lies within
+    ``radius`` of a hole rim: the points that belong to a fill, not to the input."""
+    if not loops:
+        return np.zeros(len(points), dtype=bool)
+    rim = surface.vertices[np.concatenate(loops)]
+    samples, _ = surface_samples(surface, min(200000, 20 * len(surface.faces)), seed=1)
+    samples = np.vstack([samples, surface.vertices])
+    _, nearest = cKDTree(samples).query(points)
+    d_rim, _ = cKDTree(rim).query(samples[nearest])
+    return d_rim < radius
+
+
+def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progress=False,
+              fit_options=None):
+    """Fill the holes of ``mesh`` (a Mesh); returns ``(Mesh, field, report dict)``.
+
+    ``voxel_size`` defaults to 1/128 of the mesh's largest extent; ``samples`` (surface
+    points for the fit) defaults to about one per voxel-size squared of area, within
+    [2000, 100000] (``method="global"`` at most 3000, its refusal limit / 3).
+    """
+    t0 = time.perf_counter()
+    if not isinstance(mesh, Mesh):
+        raise ParameterError(f"fill_mesh() takes a Mesh, got {type(mesh).__name__}")
+    if len(mesh.faces) < 2:
+        raise FillError(f"a mesh of {len(mesh.faces)} triangle(s) encloses nothing to fill")
+    v = mesh.vertices
+    centred = v - v.mean(axis=0)
+    ext = float(np.ptp(v, axis=0).max())
+    rank = np.linalg.matrix_rank(centred, tol=1e-9 * max(ext, 1e-300))
+    if rank < 2:
+        raise FillError("all vertices are collinear: the mesh has no surface")
+    if rank < 3:
+        raise FillError("the mesh is flat (all vertices in one plane): it bounds no volume")
+    fixed, repairs = repair(mesh)
+    loops = boundary_loops(fixed)
+    holes = hole_stats(fixed, loops)
+    h = ext / 128 if voxel_size is None else float(voxel_size)
+    if not np.isfinite(h) or h <= 0:
+        raise ParameterError(f"voxel_size must be positive, got {voxel_size!r}")
+    if samples is None:
+        samples = int(np.clip(fixed.area / h ** 2, 2000, 100000 if method == "csrbf" else 3000))
+    t1 = time.perf_counter()
+    pts, nrm = surface_samples(fixed, samples, seed)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", rbf.GapWarning)
+        field = rbf.fit(pts, normals=nrm, method=method, **(fit_options or {}))
+    gap_warnings = [str(w.message) for w in caught if issubclass(w.category, rbf.GapWarning)]
+    t2 = time.perf_counter()
+    grid = sample(field, h, progress=progress)
+    out = make_mesh(grid, progress=progress)
+    t3 = time.perf_counter()
+    rep = validate(out)
+    fill = near_holes(out.vertices, fixed, loops, radius=3 * h)
+    dist = distance_to(out, fixed)
+    away = dist[~fill] if np.any(~fill) else dist
+    t4 = time.perf_counter()
+    report = {
+        "ok": rep.ok,
+        "method": method,
+        "voxel_size": h,
+        "repairs": repairs,
+        "holes_before": {"count": len(holes), "holes": holes[:50]},
+        "holes_after": {"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
+        "distance_away_from_holes": {"hausdorff": float(away.max()), "mean": float(away.mean()),
+                                     "rms": float(np.sqrt(np.mean(away ** 2))), "vertices": int(len(away))},
+        "validation": rep.to_dict(),
+        "fit": field.report,
+        "gap_warnings": gap_warnings,
+        "samples": int(samples),
+        "seconds": {"repair": t1 - t0, "fit": t2 - t1, "sample_and_mesh": t3 - t2,
+                    "validate_and_measure": t4 - t3, "total": t4 - t0},
+    }
+    return out, field, report
+
+
+def fill_elevation(heights, spacing, support=None):
+    """Fill the NaN cells of ``heights (ny, nx)`` with a 2-D multi-level CSRBF fitted to
+    the valid cells (their values interpolated); returns ``(filled, report)``."""
+    hgt = np.asarray(heights, dtype=np.float64)
+    if hgt.ndim != 2 or min(hgt.shape) < 4:
+        raise FillError(f"elevation data must be a 2-D array of at least 4x4, got shape {hgt.shape}")
+    sx, sy = (spacing, spacing) if np.ndim(spacing) == 0 else tuple(spacing)
+    hole = ~np.isfinite(hgt)
+    if not hole.any():
+        return hgt.copy(), {"filled_cells": 0}
+    if hole.all():
+        raise FillError("elevation data holds no finite value to fill from")
+    yy, xx = np.mgrid[0:hgt.shape[0], 0:hgt.shape[1]]
+    pts = np.column_stack([xx[~hole] * sx, yy[~hole] * sy, np.zeros((~hole).sum())])
+    t = time.perf_counter()
+    fld = rbf.fit(pts, values=hgt[~hole], support=support)
+    q = np.column_stack([xx[hole] * sx, yy[hole] * sy, np.zeros(hole.sum())])
+    out = hgt.copy()
+    out[hole] = fld(q)
+    return np.clip(out, 0.0, None), {"filled_cells": int(hole.sum()), "fit": fld.report,
+                                     "seconds": time.perf_counter() - t}
