@@ -1,6 +1,8 @@
 """The ``volcsg`` command.
 
     volcsg run SCENE [-o OUTDIR] [--voxel-size H] [--seed S] [-q]
+    volcsg fill INPUT -o OUTPUT [--voxel-size H] [--method csrbf|global] [--seed S]
+                [--spacing S [S]] [--origin X Y Z] [--base B] [--scale K]
     volcsg validate MESH [--json]
     volcsg info FILE
 
@@ -36,6 +38,19 @@ def _parser():
     r.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     r.add_argument("--seed", type=int, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
+    f.add_argument("input", type=Path)
+    f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
+    f.add_argument("--voxel-size", type=float, default=None, help="default: 1/128 of the largest extent")
+    f.add_argument("--method", choices=("csrbf", "global"), default="csrbf")
+    f.add_argument("--seed", type=int, default=0, help="seed of the surface sampling")
+    f.add_argument("--samples", type=int, default=None, help="surface samples for the fit")
+    f.add_argument("--report", type=Path, default=None, help="default: report.json beside the output")
+    f.add_argument("--spacing", type=float, nargs="+", default=None, help="height maps: sample spacing")
+    f.add_argument("--origin", type=float, nargs=3, default=(0.0, 0.0, 0.0), help="height maps")
+    f.add_argument("--base", type=float, default=0.0, help="height maps: bottom above the origin")
+    f.add_argument("--scale", type=float, default=1.0, help="height maps: world units per stored unit")
+    f.add_argument("-q", "--quiet", action="store_true")
     v = sub.add_parser("validate", help="check a mesh file for watertightness (manifold3d)")
     v.add_argument("mesh", type=Path)
     v.add_argument("--json", action="store_true", help="print the full report as JSON")
@@ -57,6 +72,55 @@ def _run(args):
         print(f"{name}: {state}, volume {val['volume']:.6g}, genus {val['genus']}, "
               f"{val['faces']} faces")
     print(f"report: {args.outdir / 'report.json'}")
+    return EXIT_OK if report["ok"] else EXIT_INVALID
+
+
+def _fill(args):
+    from .exchange import FORMATS, atomic_path, load_mesh
+    from .fill import fill_height_map, fill_mesh
+    from .shapes.data import HEIGHT_FORMATS
+
+    if args.output.suffix.lower() not in FORMATS:
+        raise VolcsgError(f"{args.output}: output must be a mesh file ({', '.join(FORMATS)})")
+    report_path = args.report or args.output.parent / "report.json"
+    ins = args.input.resolve()
+    if ins in (args.output.resolve(), report_path.resolve()):
+        raise VolcsgError(f"{args.input}: refusing to overwrite the input")
+    if args.voxel_size is not None and not (args.voxel_size > 0 and args.voxel_size < float("inf")):
+        raise VolcsgError(f"--voxel-size: must be a positive number, got {args.voxel_size}")
+    extra = {}
+    if not args.quiet:
+        print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
+    if args.input.suffix.lower() in HEIGHT_FORMATS:
+        if args.spacing is None:
+            raise VolcsgError(f"{args.input}: a height map needs --spacing")
+        out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
+                                               voxel_size=args.voxel_size, progress=not args.quiet)
+        extra["heights"] = heights
+    else:
+        out, _, report = fill_mesh(load_mesh(args.input), voxel_size=args.voxel_size, method=args.method,
+                                   samples=args.samples, seed=args.seed, progress=not args.quiet)
+    report["input"], report["output"] = str(args.input), str(args.output)
+    out.save(args.output)
+    if "heights" in extra:
+        import numpy as np
+        hp = args.output.with_suffix(".heights.npy")
+        with atomic_path(hp) as tmp:
+            np.save(tmp, extra["heights"])
+        report["heights_file"] = str(hp)
+    with atomic_path(report_path) as tmp:
+        Path(tmp).write_text(json.dumps(report, indent=2))
+    state = "valid" if report["ok"] else "INVALID (" + "; ".join(report["validation"]["problems"]) + ")"
+    if "holes_before" in report:
+        print(f"{args.output}: {state}; holes before {report['holes_before']['count']}, "
+              f"after {report['holes_after']['count']}")
+    else:
+        print(f"{args.output}: {state}; {report['filled_cells']} NaN cells filled, "
+              f"holes after {report['holes_after']['count']}")
+    if "distance_away_from_holes" in report:
+        d = report["distance_away_from_holes"]
+        print(f"  distance to the input away from the holes: max {d['hausdorff']:.4g}, mean {d['mean']:.4g}")
+    print(f"report: {report_path}")
     return EXIT_OK if report["ok"] else EXIT_INVALID
 
 
@@ -95,7 +159,7 @@ def _info(args):
 
 def main(argv=None):
     args = _parser().parse_args(argv)
-    handler = {"run": _run, "validate": _validate, "info": _info}[args.command]
+    handler = {"run": _run, "fill": _fill, "validate": _validate, "info": _info}[args.command]
     try:
         return handler(args)
     except VolcsgError as e:

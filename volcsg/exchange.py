@@ -77,6 +77,29 @@ def save_mesh(mesh, path):
             raise MeshFileError(f"{path}: cannot write mesh: {e}") from None
 
 
+_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+def _text_nonfinite(path):
+    """Line number of the first coordinate line holding nan/inf in a text mesh file, or
+    None.  (MeshLab's readers drop such vertices silently and shift the indices.)"""
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+        if b"\0" in head or (head[:3] == b"ply" and b"format ascii" not in head):
+            return None                    # binary: the loaded values are checked instead
+        fh.seek(0)
+        for no, raw in enumerate(fh, 1):
+            toks = raw.decode("latin-1").split()
+            if not toks or not any(t.lower() in _NONFINITE for t in toks):
+                continue
+            first = toks[0].lower()
+            numeric = all(t.lower() in _NONFINITE or t.replace(".", "", 1).replace("e", "", 1)
+                          .replace("-", "").replace("+", "").isdigit() for t in toks)
+            if first in ("v", "vn", "vertex") or numeric:
+                return no
+    return None
+
+
 def load_mesh(path):
     """Read a Mesh from PLY, STL (ascii or binary), OBJ or OFF; duplicated STL vertices
     are merged.  Raises MeshFileError for a missing, unreadable or empty file."""
@@ -88,6 +111,9 @@ def load_mesh(path):
         raise MeshFileError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
+    bad_line = _text_nonfinite(path)
+    if bad_line is not None:
+        raise MeshFileError(f"{path}: line {bad_line} has a NaN or infinite coordinate")
     ms = pymeshlab.MeshSet()
     try:
         ms.load_new_mesh(str(path))

@@ -249,3 +249,27 @@ def fill_elevation(heights, spacing, support=None):
     out[hole] = fld(q)
     return np.clip(out, 0.0, None), {"filled_cells": int(hole.sum()), "fit": fld.report,
                                      "seconds": time.perf_counter() - t}
+
+
+def fill_height_map(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0, voxel_size=None,
+                    progress=False):
+    """Fill the NaN cells of a height-map file and mesh the completed elevation solid;
+    returns ``(Mesh, report, filled heights)``."""
+    from .shapes.data import check_heights, elevation, read_height_map
+
+    t0 = time.perf_counter()
+    raw = read_height_map(path, scale)
+    if raw.ndim != 2:
+        raise FillError(f"{path}: elevation data must be 2-D, got shape {raw.shape}")
+    sp = spacing[0] if len(spacing) == 1 else tuple(spacing)
+    filled, info = fill_elevation(raw, sp)
+    shape = elevation(check_heights(filled, str(path)), sp, origin, base)
+    lo, hi = shape.bounds
+    h = float((hi - lo).max()) / 128 if voxel_size is None else float(voxel_size)
+    out = make_mesh(sample(shape, h, progress=progress), progress=progress)
+    rep = validate(out)
+    report = {"ok": rep.ok, "voxel_size": h, "nan_cells": int(np.count_nonzero(~np.isfinite(raw))),
+              "filled_cells": info["filled_cells"], "fit": info.get("fit"),
+              "holes_after": {"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
+              "validation": rep.to_dict(), "seconds": {"total": time.perf_counter() - t0}}
+    return out, report, filled

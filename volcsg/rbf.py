@@ -405,7 +405,8 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         # the coarsest support: a few times the object's typical inner radius (a support
         # much wider than the object's thickness blurs opposite sides together), and
         # enough to bridge the widest gap; levels spaced geometrically down to rho_f
-        r_in = inner_radius(p, n, tree) if v is None else 0.25 * extent
+        # values (a height field, no thickness to respect): the widest support fits best
+        r_in = inner_radius(p, n, tree) if v is None else 0.4 * extent
         top = max(coarsest * r_in, 0.5 * widest, rho_f)
         levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(level_ratio) - 1e-9)))
         ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else level_ratio

@@ -145,30 +145,40 @@ def elevation(heights, spacing, origin=(0.0, 0.0, 0.0), base=0.0):
                      positive(base, "base", allow_zero=True))
 
 
-def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
-    """Read a height map from ``.npy``, ``.csv``, 16-bit ``.png`` or ``.tif``; heights
-    are multiplied by ``scale`` (world units per stored unit)."""
+HEIGHT_FORMATS = (".npy", ".csv", ".png", ".tif", ".tiff")
+
+
+def read_height_map(path, scale=1.0):
+    """The raw 2-D array of a height-map file (``.npy``, ``.csv``, 16-bit ``.png``,
+    ``.tif``) times ``scale``; NaNs are kept (see :func:`check_heights`)."""
     path = Path(path)
     if not path.is_file():
         raise MeshFileError(f"{path}: no such elevation file")
     ext = path.suffix.lower()
+    if ext not in HEIGHT_FORMATS:
+        raise MeshFileError(f"{path}: unknown elevation format {ext!r} (use .npy, .csv, .png, .tif)")
     try:
         if ext == ".npy":
             data = np.load(path, allow_pickle=False)
         elif ext == ".csv":
-            data = np.loadtxt(path, delimiter=",", ndmin=2)
+            data = np.genfromtxt(path, delimiter=",", ndmin=2)   # empty fields read as NaN
         elif ext == ".png":
             from PIL import Image
             with Image.open(path) as im:
                 data = np.array(im)
-        elif ext in (".tif", ".tiff"):
+        else:
             import tifffile
             data = tifffile.imread(path)
-        else:
-            raise MeshFileError(f"{path}: unknown elevation format {ext!r} (use .npy, .csv, .png, .tif)")
     except (ValueError, OSError) as e:
-        if isinstance(e, MeshFileError):
-            raise
         raise MeshFileError(f"{path}: cannot read elevation data: {e}") from None
-    h = check_heights(data, source=str(path)) * positive(scale, "scale")
+    data = np.asarray(data)
+    if not np.issubdtype(data.dtype, np.number):
+        raise ParameterError(f"{path}: elevation data must be numeric, got {data.dtype}")
+    return data.astype(np.float64) * positive(scale, "scale")
+
+
+def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
+    """Read a height map from ``.npy``, ``.csv``, 16-bit ``.png`` or ``.tif``; heights
+    are multiplied by ``scale`` (world units per stored unit)."""
+    h = check_heights(read_height_map(path, scale), source=str(path))
     return elevation(h, spacing, origin, base)

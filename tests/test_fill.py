@@ -1,0 +1,114 @@
+"""volcsg fill: messy meshes with holes, height maps with NaNs, bad inputs."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg.fill import FillError, boundary_loops, fill_elevation, fill_mesh, hole_stats
+from volcsg.mesh import Mesh
+
+
+@pytest.fixture(scope="module")
+def holey_ball():
+    m = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.05))
+    c = m.vertices[m.faces].mean(axis=1)
+    return Mesh(m.vertices, m.faces[c[:, 2] < 0.7])
+
+
+def test_holes_are_found_with_perimeters(holey_ball):
+    holes = hole_stats(holey_ball)
+    assert len(holes) == 1
+    assert holes[0]["perimeter"] == pytest.approx(2 * np.pi * np.sqrt(1 - 0.7 ** 2), rel=0.05)
+
+
+def test_fill_closes_the_hole_and_keeps_the_rest(holey_ball):
+    out, _, rep = fill_mesh(holey_ball, voxel_size=0.05, samples=4000)
+    assert rep["ok"] and rep["holes_before"]["count"] == 1 and rep["holes_after"]["count"] == 0
+    assert rep["distance_away_from_holes"]["hausdorff"] < 0.01
+    r = np.linalg.norm(out.vertices, axis=1)
+    assert np.abs(r - 1).max() < 0.06
+
+
+def test_messy_mesh_is_repaired_then_filled(holey_ball):
+    # duplicated vertices (every face its own), some faces flipped, a second component
+    v = holey_ball.vertices[holey_ball.faces].reshape(-1, 3)
+    f = np.arange(len(v)).reshape(-1, 3)
+    f[::7] = f[::7, ::-1]
+    small = volcsg.mesh(volcsg.sample(volcsg.sphere(0.3, (2.5, 0, 0)), 0.05))
+    messy = Mesh(np.vstack([v, small.vertices]), np.vstack([f, small.faces + len(v)]))
+    out, _, rep = fill_mesh(messy, voxel_size=0.05, samples=5000)
+    assert rep["repairs"]["vertices_out"] < rep["repairs"]["vertices_in"]
+    assert rep["ok"] and rep["validation"]["components"] == 2 and rep["holes_after"]["count"] == 0
+
+
+def test_fill_errors():
+    with pytest.raises(FillError, match="1 triangle"):
+        fill_mesh(Mesh(np.eye(3), [[0, 1, 2]]))
+    line = np.column_stack([np.linspace(0, 1, 6), np.zeros(6), np.zeros(6)])
+    with pytest.raises(FillError, match="collinear"):
+        fill_mesh(Mesh(line, [[0, 1, 2], [2, 3, 4], [3, 4, 5]]))
+    flat = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    with pytest.raises(FillError, match="flat"):
+        fill_mesh(Mesh(flat, [[0, 1, 2], [1, 3, 2]]))
+
+
+def test_elevation_nan_region_is_filled_smoothly():
+    x = np.linspace(-1, 1, 61)
+    X, Y = np.meshgrid(x, x)
+    H = 1 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2)
+    holes = H.copy()
+    holes[(X - 0.2) ** 2 + Y ** 2 < 0.16] = np.nan
+    filled, info = fill_elevation(holes, x[1] - x[0])
+    assert info["filled_cells"] == np.isnan(holes).sum() > 100
+    assert np.abs(filled - H)[np.isnan(holes)].max() < 0.01
+    assert np.array_equal(filled[~np.isnan(holes)], H[~np.isnan(holes)])
+    with pytest.raises(FillError, match="no finite value"):
+        fill_elevation(np.full((8, 8), np.nan), 0.1)
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "volcsg.cli", *map(str, args)], capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_cli_fill_mesh_and_height_map(tmp_path, holey_ball):
+    holey_ball.save(tmp_path / "holey.stl")
+    r = cli("fill", tmp_path / "holey.stl", "-o", tmp_path / "out" / "ball.ply", "--voxel-size", "0.05",
+            "--samples", "4000", "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert rep["holes_after"]["count"] == 0 and rep["ok"]
+    assert volcsg.validate(volcsg.load_mesh(tmp_path / "out" / "ball.ply")).ok
+    x = np.linspace(-1, 1, 41)
+    X, Y = np.meshgrid(x, x)
+    H = 1 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2)
+    H[X ** 2 + Y ** 2 < 0.1] = np.nan
+    np.save(tmp_path / "map.npy", H)
+    r = cli("fill", tmp_path / "map.npy", "--spacing", 0.05, "--base", 0.1, "-o", tmp_path / "m" / "map.ply", "-q")
+    assert r.returncode == 0, r.stderr
+    assert np.isfinite(np.load(tmp_path / "m" / "map.heights.npy")).all()
+
+
+@pytest.mark.parametrize("name, content, match", [
+    ("empty.stl", b"", "file is empty"),
+    ("one.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "1 triangle"),
+    ("line.off", b"OFF\n4 2 0\n0 0 0\n1 0 0\n2 0 0\n3 0 0\n3 0 1 2\n3 1 2 3\n", "collinear"),
+    ("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n", "non-finite|NaN"),
+])
+def test_cli_fill_bad_inputs_exit_two(tmp_path, name, content, match):
+    (tmp_path / name).write_bytes(content)
+    r = cli("fill", tmp_path / name, "-o", tmp_path / "o.ply", "-q")
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    import re
+    assert re.search(match, r.stderr), r.stderr
+    assert not (tmp_path / "o.ply").exists()
+
+
+def test_cli_fill_height_map_needs_spacing(tmp_path):
+    np.save(tmp_path / "m.npy", np.ones((8, 8)))
+    r = cli("fill", tmp_path / "m.npy", "-o", tmp_path / "o.ply")
+    assert r.returncode == 2 and "needs --spacing" in r.stderr

@@ -1,0 +1,177 @@
+"""RBF fields: kernels equal their references, fits close holes, inside/outside signs."""
+import warnings
+
+import numpy as np
+import pytest
+from scipy import sparse
+
+import volcsg
+from volcsg import rbf
+from volcsg.kernels import csrbf
+from volcsg.kernels.csrbf import KERNELS, CellTable
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    rng = np.random.default_rng(0)
+    return rng.uniform(-1, 1, (4000, 3)), rng.normal(size=4000)
+
+
+@pytest.mark.parametrize("kernel", sorted(KERNELS))
+def test_numba_sum_equals_numpy_reference(cloud, kernel):
+    c, w = cloud
+    t = CellTable(c, w, 0.2)
+    p = np.random.default_rng(1).uniform(-1.3, 1.3, (20000, 3))
+    out = np.zeros(len(p))
+    t.add_sum(p, out, KERNELS[kernel])
+    assert np.allclose(out, csrbf.sum_reference(p, c, w, 0.2, kernel), atol=1e-12)
+
+
+def test_numba_interval_equals_reference_and_bounds_values(cloud):
+    c, w = cloud
+    t = CellTable(c, w, 0.25)
+    rng = np.random.default_rng(2)
+    lo = rng.uniform(-1.2, 1.0, (300, 3))
+    hi = lo + rng.uniform(0.0, 0.5, (300, 3))
+    flo, fhi = np.zeros(300), np.zeros(300)
+    t.add_interval(lo, hi, flo, fhi, 0)
+    rlo, rhi = csrbf.interval_reference(lo, hi, c, w, 0.25, "wendland_c2")
+    assert np.allclose(flo, rlo, atol=1e-12) and np.allclose(fhi, rhi, atol=1e-12)
+    for i in range(0, 300, 30):
+        p = rng.uniform(lo[i], hi[i], (500, 3))
+        v = np.zeros(500)
+        t.add_sum(p, v, 0)
+        assert flo[i] <= v.min() + 1e-12 and v.max() <= fhi[i] + 1e-12
+
+
+def test_numba_assembly_and_poisson_equal_references(cloud):
+    c, _ = cloud
+    t = CellTable(c, np.zeros(len(c)), 0.15)
+    indptr, indices, data = csrbf.kernel_matrix(t, 0, 1e-6)
+    a = sparse.csr_matrix((data, indices, indptr), shape=(len(c),) * 2)
+    ref = rbf.assemble_reference(t.centers, 0.15, "wendland_c2", 1e-6)
+    assert abs(a - ref).max() < 1e-14
+    keep = csrbf.poisson_subsample(c, 0.1)
+    assert np.array_equal(keep, csrbf.poisson_reference(c, 0.1))
+    d, _ = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(c[keep]).query(c[keep], k=2)
+    assert d[:, 1].min() >= 0.1
+
+
+def _capped_sphere(n=6000, z_cut=0.6, seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return v[v[:, 2] < z_cut]
+
+
+def test_solver_residual_and_interpolation():
+    p = _capped_sphere()
+    f = rbf.fit(p, normals=p)
+    for level in f.report["levels"]:
+        assert level["relative_residual"] < 1e-5
+    assert np.abs(f(p)).max() < 2e-3          # surface points (some thinned out by Poisson-disk)
+
+
+def test_capped_sphere_fills_and_signs_hold_everywhere():
+    p = _capped_sphere()
+    f = rbf.fit(p, normals=p)
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    lo, hi = f.bounds
+    assert np.all(f(d * rng.uniform(0, 0.9, (4000, 1))) > 0)        # inside, also under the cap
+    far = rng.uniform(lo, hi, (20000, 3))
+    far = far[np.linalg.norm(far, axis=1) > 1.1]
+    assert np.all(f(far) < 0)                                          # outside, within the bounds
+    m = volcsg.mesh(volcsg.sample(f, 0.04))
+    rep = volcsg.validate(m)
+    assert rep.ok and rep.genus == 0 and rep.components == 1
+    r = np.linalg.norm(m.vertices, axis=1)
+    cap = m.vertices[:, 2] / r > 0.65
+    assert np.abs(r[~cap] - 1).max() < 0.02        # stated: within 2 % of the radius off the hole
+    assert np.abs(r[cap] - 1).max() < 0.10         # and within 10 % inside the 1.6-wide hole
+
+
+def test_torus_with_a_band_removed_keeps_genus_one():
+    rng = np.random.default_rng(4)
+    u, v = rng.uniform(0, 2 * np.pi, (2, 12000))
+    R, r = 1.0, 0.35
+    p = np.column_stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v)])
+    n = np.column_stack([np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)])
+    keep = np.abs(np.angle(np.exp(1j * u))) > np.radians(20)           # a 40-degree band cut away
+    f = rbf.fit(p[keep], normals=n[keep])
+    m = volcsg.mesh(volcsg.sample(f, 0.04))
+    rep = volcsg.validate(m)
+    assert rep.ok and rep.genus == 1
+    rho = np.hypot(m.vertices[:, 0], m.vertices[:, 1])
+    err = np.abs(np.hypot(rho - R, m.vertices[:, 2]) - r)
+    band = np.abs(np.arctan2(m.vertices[:, 1], m.vertices[:, 0])) < np.radians(20)
+    assert err[~band].max() < 0.02 and err[band].max() < 0.06
+
+
+def test_normals_are_estimated_and_oriented_outward():
+    p = volcsg.fill.surface_samples(volcsg.mesh(volcsg.sample(volcsg.ellipsoid((1, 0.6, 0.4)), 0.05)),
+                                    3000)[0]
+    n = rbf.estimate_normals(p)
+    true = p / np.array([1, 0.36, 0.16])
+    true /= np.linalg.norm(true, axis=1, keepdims=True)
+    assert np.mean(np.einsum("ij,ij->i", n, true) > 0.9) > 0.98
+
+
+def test_gap_too_wide_warning_fires():
+    p = _capped_sphere(z_cut=0.2)
+    with pytest.warns(rbf.GapWarning, match=r"gap of [\d.]+ .* wider than the coarsest support radius [\d.]+"):
+        rbf.fit(p, normals=p, support=0.1, levels=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", rbf.GapWarning)
+        rbf.fit(p, normals=p)                      # automatic levels bridge it
+
+
+def test_rbf_field_is_a_csg_component():
+    p = _capped_sphere()
+    f = rbf.fit(p, normals=p)
+    part = f - volcsg.cylinder(0.3, 3.0)
+    rep = volcsg.validate(volcsg.mesh(volcsg.sample(part, 0.05)))
+    assert rep.ok and rep.genus == 1
+
+
+def test_values_mode_interpolates_scattered_data():
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 1, (3000, 2))
+    pts = np.column_stack([xy, np.zeros(len(xy))])
+    val = np.sin(3 * xy[:, 0]) * np.cos(2 * xy[:, 1])
+    f = rbf.fit(pts, values=val)
+    q = np.column_stack([rng.uniform(0.1, 0.9, (500, 2)), np.zeros(500)])
+    assert np.abs(f(q) - np.sin(3 * q[:, 0]) * np.cos(2 * q[:, 1])).max() < 0.02
+
+
+def test_global_baseline_works_small_and_refuses_large():
+    p = _capped_sphere(n=1500)
+    g = rbf.fit(p, normals=p, method="global")
+    assert g.lipschitz is not None and g.lipschitz > 0
+    assert g([(0, 0, 0)])[0] > 0 and g([(0, 0, 1.5)])[0] < 0
+    big = _capped_sphere(n=20000)
+    with pytest.raises(rbf.FitError, match="refused above 12000 constraints: use method='csrbf'"):
+        rbf.fit(big, normals=big, method="global")
+
+
+@pytest.mark.parametrize("points, normals, match", [
+    (np.zeros((5, 3)), None, "at least 10 points"),
+    (np.column_stack([np.linspace(0, 1, 50)] * 3), None, "collinear"),
+    (np.vstack([np.random.default_rng(0).normal(size=(50, 3)), [[np.nan, 0, 0]]]), None, "NaN"),
+    (np.random.default_rng(0).normal(size=(50, 3)), np.ones((49, 3)), r"normals must match points: got \(49, 3\)"),
+    (np.random.default_rng(0).normal(size=(50, 2)), None, r"shape \(N, 3\)"),
+])
+def test_fit_input_errors(points, normals, match):
+    with pytest.raises(rbf.FitError, match=match):
+        rbf.fit(points, normals=normals)
+
+
+def test_fit_parameter_errors():
+    p = _capped_sphere(n=500)
+    with pytest.raises(volcsg.ParameterError, match="kernel must be one of"):
+        rbf.fit(p, normals=p, kernel="gauss")
+    with pytest.raises(volcsg.ParameterError, match="support must be a positive number"):
+        rbf.fit(p, normals=p, support=-1)
+    with pytest.raises(volcsg.ParameterError, match="method must be"):
+        rbf.fit(p, normals=p, method="fast")
