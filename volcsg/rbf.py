@@ -41,7 +41,7 @@ from scipy.sparse.linalg import cg
 from scipy.spatial import cKDTree
 
 from .errors import ParameterError, VolcsgError
-from .kernels.csrbf import KERNELS, CellTable, kernel_matrix, phi, poisson_subsample
+from .kernels.csrbf import KERNELS, CellTable, add_taylor, kernel_matrix, phi, poisson_subsample
 from .shapes.base import Shape, as_points
 
 DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
@@ -130,15 +130,22 @@ def estimate_normals(points, k=12):
     return n
 
 
-def inner_radius(points, normals, tree=None, n=2000, steps=10, seed=0):
+def inner_radius(points, normals, n=300, steps=12, seed=0):
     """Median radius of the largest inside ball touching the surface at a point (the
-    distance to the medial axis, by bisection along -normal), over ``n`` points."""
-    tree = cKDTree(points) if tree is None else tree
+    distance to the medial axis, by bisection along -normal), over ``n`` points.
+
+    Computed on a Poisson-disk thinning of the points (spacing 1/60 of the extent): a
+    coarse estimate is all the level choice needs, and from deep inside a round object
+    every point is nearly equidistant, the worst case for a k-d tree query."""
+    ext = float(np.ptp(points, axis=0).max())
+    keep = poisson_subsample(points, ext / 60.0)
+    pts, nrm_all = points[keep], normals[keep]
+    tree = cKDTree(pts)
     rng = np.random.default_rng(seed)
-    pick = rng.choice(len(points), size=min(n, len(points)), replace=False)
-    p, nrm = points[pick], normals[pick]
+    pick = rng.choice(len(pts), size=min(n, len(pts)), replace=False)
+    p, nrm = pts[pick], nrm_all[pick]
     lo = np.zeros(len(p))
-    hi = np.full(len(p), float(np.ptp(points, axis=0).max()))
+    hi = np.full(len(p), ext)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         d, _ = tree.query(p - mid[:, None] * nrm)
@@ -197,7 +204,7 @@ def _offsets(points, normals, eps, tree):
         keep = np.zeros(len(points), dtype=bool)
         q = points + sign * e[:, None] * normals
         for _ in range(5):
-            d, _ = tree.query(q)
+            d, _ = tree.query(q, distance_upper_bound=float(e.max()))
             ok = d >= 0.99 * e
             keep |= ok
             if ok.all():
@@ -276,11 +283,25 @@ class RBFField(Shape):
         return out
 
     def _interval(self, lo, hi):
+        """Proven bounds over boxes.  Levels whose support is wide against the box use a
+        second-order Taylor bound at the box centre (value, gradient, and the Hessian
+        bounded by ``sum |w| K / rho^2``): tight, since the levels' large weights cancel
+        in the value but not in a per-term bound.  Narrow levels use per-term bounds."""
+        c = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo)
+        r = np.linalg.norm(half, axis=1)
         flo = np.full(len(lo), -self.beta)
         fhi = np.full(len(lo), -self.beta)
+        val = np.zeros(len(lo))
+        grad = np.zeros((len(lo), 3))
+        rem = np.zeros(len(lo))
         for lv in self.levels:
-            lv.table.add_interval(lo, hi, flo, fhi, lv.kind)
-        return flo, fhi
+            if np.median(r) < 0.5 * lv.rho:
+                rem += 0.5 * add_taylor(lv.table, lv.kind, c, r, val, grad) * r * r
+            else:
+                lv.table.add_interval(lo, hi, flo, fhi, lv.kind)
+        lin = np.einsum("ij,ij->i", np.abs(grad), half)   # max of grad . (p - c) over the box
+        return flo + val - lin - rem, fhi + val + lin + rem
 
 
 class GlobalRBFField(Shape):
@@ -406,7 +427,7 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         # much wider than the object's thickness blurs opposite sides together), and
         # enough to bridge the widest gap; levels spaced geometrically down to rho_f
         # values (a height field, no thickness to respect): the widest support fits best
-        r_in = inner_radius(p, n, tree) if v is None else 0.4 * extent
+        r_in = inner_radius(p, n) if v is None else 0.4 * extent
         top = max(coarsest * r_in, 0.5 * widest, rho_f)
         levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(level_ratio) - 1e-9)))
         ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else level_ratio

@@ -368,3 +368,102 @@ def kernel_matrix(table, kind, ridge=0.0):
     _fill_rows(t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge),
                indptr, indices, data)
     return indptr, indices, data
+
+
+# -- second-order bounds: value and gradient at a box centre, plus a Hessian bound ----------
+
+#: ``max over s of max(|phi''(s)|, |phi'(s) / s|)``: bounds the spectral norm of the Hessian
+#: of ``x -> phi(|x| / rho)`` by ``HESSIAN[k] / rho^2`` (C2: 20, C4: 56/3, C6: 22, all at
+#: s = 0), with a 5 % margin.
+HESSIAN = np.array([20.0, 56.0 / 3.0, 22.0]) * 1.05
+
+
+@numba.njit(cache=True, inline="always")
+def _dphi_over_s(kind, s):
+    """``phi'(s) / s`` (finite at 0)."""
+    if s >= 1.0:
+        return 0.0
+    t = 1.0 - s
+    if kind == 0:
+        return -20.0 * t * t * t
+    if kind == 1:
+        t2 = t * t
+        return -(56.0 / 3.0) * (5.0 * s + 1.0) * t2 * t2 * t
+    t2 = t * t
+    return -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t2 * t2 * t2 * t
+
+
+@numba.njit(cache=True, parallel=True)
+def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, grad, absw):
+    inv = 1.0 / rho
+    rho2 = rho * rho
+    n_centers = centers.shape[0]
+    for i in numba.prange(c.shape[0]):
+        x, y, z = c[i, 0], c[i, 1], c[i, 2]
+        reach = rho + r[i]
+        reach2 = reach * reach
+        a0 = np.int64(np.floor((x - reach) * inv)) + _OFF
+        a1 = np.int64(np.floor((x + reach) * inv)) + _OFF
+        b0 = np.int64(np.floor((y - reach) * inv)) + _OFF
+        b1 = np.int64(np.floor((y + reach) * inv)) + _OFF
+        c0 = np.int64(np.floor((z - reach) * inv)) + _OFF
+        c1 = np.int64(np.floor((z + reach) * inv)) + _OFF
+        v = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        aw = 0.0
+        ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
+        for a in range(a0, a1 + 1):
+            if ncells > n_centers:
+                break
+            for b in range(b0, b1 + 1):
+                base = (a * _MUL + b) * _MUL
+                for cc in range(c0, c1 + 1):
+                    slot = _lookup(base + cc, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        dx = x - centers[m, 0]
+                        dy = y - centers[m, 1]
+                        dz = z - centers[m, 2]
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < reach2:
+                            aw += abs(w[m])
+                            if d2 < rho2:
+                                s = np.sqrt(d2) * inv
+                                v += w[m] * _phi(kind, s)
+                                k = w[m] * _dphi_over_s(kind, s) * inv * inv
+                                gx += k * dx
+                                gy += k * dy
+                                gz += k * dz
+        if ncells > n_centers:             # a huge box: visit every centre
+            for m in range(n_centers):
+                dx = x - centers[m, 0]
+                dy = y - centers[m, 1]
+                dz = z - centers[m, 2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < reach2:
+                    aw += abs(w[m])
+                    if d2 < rho2:
+                        s = np.sqrt(d2) * inv
+                        v += w[m] * _phi(kind, s)
+                        k = w[m] * _dphi_over_s(kind, s) * inv * inv
+                        gx += k * dx
+                        gy += k * dy
+                        gz += k * dz
+        val[i] += v
+        grad[i, 0] += gx
+        grad[i, 1] += gy
+        grad[i, 2] += gz
+        absw[i] = aw
+
+
+def add_taylor(table, kind, centres, radii, val, grad):
+    """Add the level's value and gradient at ``centres (B, 3)`` into ``val``, ``grad``;
+    return the bound ``H (B,)`` on the Hessian norm within ``radii`` of each centre."""
+    absw = np.zeros(len(centres))
+    _taylor(np.ascontiguousarray(centres, dtype=np.float64), np.ascontiguousarray(radii, dtype=np.float64),
+            table.centers, table.weights, table.rho, table.tkeys, table.tslot, table.mask, table.start,
+            table.count, kind, val, grad, absw)
+    return absw * HESSIAN[kind] / table.rho ** 2
