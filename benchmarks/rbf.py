@@ -39,7 +39,7 @@ def one(n_constraints, peer):
     from volcsg import rbf
 
     out = {"target_constraints": n_constraints}
-    pts = sphere_points(max(int(n_constraints / 2.2), 50))
+    pts = sphere_points(max(int(n_constraints / 4.6), 50))   # ~4.6 constraints per point, all levels
     rbf.fit(pts[:500], normals=pts[:500])                 # load the numba cache outside the timing
     t = time.perf_counter()
     f = rbf.fit(pts, normals=pts)

@@ -175,3 +175,19 @@ def test_fit_parameter_errors():
         rbf.fit(p, normals=p, support=-1)
     with pytest.raises(volcsg.ParameterError, match="method must be"):
         rbf.fit(p, normals=p, method="fast")
+
+
+def test_ellipsoid_with_a_cap_cut_away():
+    radii = np.array([1.0, 0.7, 0.5])
+    m = volcsg.mesh(volcsg.sample(volcsg.ellipsoid(radii), 0.03))
+    p, n = volcsg.fill.surface_samples(m, 8000, seed=2)
+    keep = p[:, 2] < 0.3                      # the top cusp (z > 0.3 of 0.5) is missing
+    f = rbf.fit(p[keep], normals=n[keep])
+    out = volcsg.mesh(volcsg.sample(f, 0.03))
+    rep = volcsg.validate(out)
+    assert rep.ok and rep.genus == 0
+    # first-order distance to the ellipsoid: | |v / r| - 1 | * min(r) <= true distance <= ...
+    g = np.linalg.norm(out.vertices / radii, axis=1)
+    err = np.abs(g - 1) * radii.min()
+    cusp = out.vertices[:, 2] > 0.32
+    assert err[~cusp].max() < 0.02 and err[cusp].max() < 0.06
