@@ -120,7 +120,7 @@ def test_normals_are_estimated_and_oriented_outward():
 
 def test_gap_too_wide_warning_fires():
     p = _capped_sphere(z_cut=0.2)
-    with pytest.warns(rbf.GapWarning, match=r"gap of [\d.]+ .* wider than the coarsest support radius [\d.]+"):
+    with pytest.warns(rbf.GapWarning, match=r"gap of [\d.]+ in the points is too wide for the coarsest support radius [\d.]+ to bridge"):
         rbf.fit(p, normals=p, support=0.1, levels=1)
     with warnings.catch_warnings():
         warnings.simplefilter("error", rbf.GapWarning)

@@ -13,10 +13,11 @@ and O'Brien 2002): ``p - eps n`` inside with value ``+eps``, ``p + eps n`` outsi
 with ``-eps``, ``eps = rho_l / 3``, halved where another data point lies closer.
 
 Why levels: a bare CSRBF is zero beyond its supports, so a hole wider than the
-support stays open (the paper's Figure 1).  The coarsest support is chosen to exceed
-the widest gap found among the points (boundary rims, by the angle criterion), so
-every hole is bridged; if the caller fixes ``support`` and ``levels`` so that a gap
-cannot be bridged, :class:`GapWarning` says so with both sizes.
+support stays open (the paper's Figure 1).  The coarsest support is 4x the object's
+median inner radius and at least half the widest gap found among the points
+(boundary rims, by the angle criterion), so supports from a hole's rim meet in its
+middle; if the caller fixes ``support`` and ``levels`` so that a gap cannot be
+bridged, :class:`GapWarning` says so with both sizes.
 
 Outside the bounds (the centres' box grown by the coarsest support) every kernel is
 zero and ``f = -beta < 0``, which the interval arithmetic (and so the sparse
@@ -419,7 +420,11 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
             raise ParameterError(f"support must be a positive number, got {support!r}")
         rho_f = float(support)
     extent = float(np.ptp(p, axis=0).max())
-    holes = gaps(p, n, h) if v is None else []
+    if v is None:                     # wide gaps show on a thinned copy too, 4x cheaper
+        thin = poisson_subsample(p, 2.0 * h)
+        holes = gaps(p[thin], n[thin], spacing(p[thin]))
+    else:
+        holes = []
     widest = holes[0] if holes else 0.0
     tree = cKDTree(p)
     if levels is None:
@@ -436,11 +441,11 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
     else:
         ratio = level_ratio
     rhos = [rho_f * ratio ** (levels - 1 - l) for l in range(levels)]
-    if widest > rhos[0]:
+    if widest > 2 * rhos[0]:          # supports from the rim meet in the middle of the hole
         warnings.warn(GapWarning(
-            f"a gap of {widest:.4g} in the points is wider than the coarsest support radius "
-            f"{rhos[0]:.4g} can bridge: the field will not close it; use more levels or a "
-            "larger support"), stacklevel=2)
+            f"a gap of {widest:.4g} in the points is too wide for the coarsest support radius "
+            f"{rhos[0]:.4g} to bridge (supports from its rim reach {2 * rhos[0]:.4g} across): the "
+            "field will not close it; use more levels or a larger support"), stacklevel=2)
     beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
     subsets, idx = [], np.arange(len(p))
     for l, rho in list(enumerate(rhos))[::-1]:   # nested: each coarser subset thins the finer one
