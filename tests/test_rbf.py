@@ -9,6 +9,7 @@ import volcsg
 from volcsg import rbf
 from volcsg.kernels import csrbf
 from volcsg.kernels.csrbf import KERNELS, CellTable
+from volcsg.fill import surface_samples
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +111,7 @@ def test_torus_with_a_band_removed_keeps_genus_one():
 
 
 def test_normals_are_estimated_and_oriented_outward():
-    p = volcsg.fill.surface_samples(volcsg.mesh(volcsg.sample(volcsg.ellipsoid((1, 0.6, 0.4)), 0.05)),
+    p = surface_samples(volcsg.mesh(volcsg.sample(volcsg.ellipsoid((1, 0.6, 0.4)), 0.05)),
                                     3000)[0]
     n = rbf.estimate_normals(p)
     true = p / np.array([1, 0.36, 0.16])
@@ -180,7 +181,7 @@ def test_fit_parameter_errors():
 def test_ellipsoid_with_a_cap_cut_away():
     radii = np.array([1.0, 0.7, 0.5])
     m = volcsg.mesh(volcsg.sample(volcsg.ellipsoid(radii), 0.03))
-    p, n = volcsg.fill.surface_samples(m, 8000, seed=2)
+    p, n = surface_samples(m, 8000, seed=2)
     keep = p[:, 2] < 0.3                      # the top cusp (z > 0.3 of 0.5) is missing
     f = rbf.fit(p[keep], normals=n[keep])
     out = volcsg.mesh(volcsg.sample(f, 0.03))

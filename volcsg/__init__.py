@@ -24,6 +24,15 @@ from .validate import Report, validate
 
 __version__ = "0.1.0"
 
+_LAZY = ("rbf", "fill")   # submodules that load numba: imported on first use
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'volcsg' has no attribute {name!r}")
+
 __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",

@@ -300,36 +300,9 @@ def poisson_reference(points, r):
 # -- sparse assembly: the kernel matrix of a centre set, in CSR, straight from the cells ---
 
 @numba.njit(cache=True, parallel=True)
-def _row_counts(centers, rho, tkeys, tslot, mask, start, count):
-    inv = 1.0 / rho
-    rho2 = rho * rho
-    n = centers.shape[0]
-    out = np.zeros(n, dtype=np.int64)
-    for i in numba.prange(n):
-        x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
-        ci = np.int64(np.floor(x * inv)) + _OFF
-        cj = np.int64(np.floor(y * inv)) + _OFF
-        ck = np.int64(np.floor(z * inv)) + _OFF
-        k = 0
-        for a in range(ci - 1, ci + 2):
-            for b in range(cj - 1, cj + 2):
-                base = (a * _MUL + b) * _MUL
-                for c in range(ck - 1, ck + 2):
-                    slot = _lookup(base + c, tkeys, tslot, mask)
-                    if slot < 0:
-                        continue
-                    for m in range(start[slot], start[slot] + count[slot]):
-                        dx = x - centers[m, 0]
-                        dy = y - centers[m, 1]
-                        dz = z - centers[m, 2]
-                        if dx * dx + dy * dy + dz * dz < rho2:
-                            k += 1
-        out[i] = k
-    return out
-
-
-@numba.njit(cache=True, parallel=True)
-def _fill_rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, indptr, indices, data):
+def _rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, fill, indptr, indices, data, counts):
+    """One pass over every centre's neighbours: count them (``fill`` False, into
+    ``counts``) or write row ``i`` of the matrix from ``indptr[i]`` (``fill`` True)."""
     inv = 1.0 / rho
     rho2 = rho * rho
     for i in numba.prange(centers.shape[0]):
@@ -337,7 +310,7 @@ def _fill_rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, indp
         ci = np.int64(np.floor(x * inv)) + _OFF
         cj = np.int64(np.floor(y * inv)) + _OFF
         ck = np.int64(np.floor(z * inv)) + _OFF
-        k = indptr[i]
+        k = indptr[i] if fill else 0
         for a in range(ci - 1, ci + 2):
             for b in range(cj - 1, cj + 2):
                 base = (a * _MUL + b) * _MUL
@@ -351,22 +324,27 @@ def _fill_rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, indp
                         dz = z - centers[m, 2]
                         d2 = dx * dx + dy * dy + dz * dz
                         if d2 < rho2:
-                            indices[k] = m
-                            data[k] = _phi(kind, np.sqrt(d2) * inv) + (ridge if m == i else 0.0)
+                            if fill:
+                                indices[k] = m
+                                data[k] = _phi(kind, np.sqrt(d2) * inv) + (ridge if m == i else 0.0)
                             k += 1
+        if not fill:
+            counts[i] = k
 
 
 def kernel_matrix(table, kind, ridge=0.0):
     """The SPD matrix ``A_ij = phi(|c_i - c_j| / rho) + ridge delta_ij`` of ``table``'s
     centres (in the table's sorted order) as ``(indptr, indices, data)``."""
     t = table
-    rows = _row_counts(t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count)
-    indptr = np.zeros(len(rows) + 1, dtype=np.int64)
-    np.cumsum(rows, out=indptr[1:])
+    n = len(t.centers)
+    counts = np.zeros(n, dtype=np.int64)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    args = (t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge))
+    _rows(*args, False, indptr, np.empty(0, np.int64), np.empty(0), counts)
+    np.cumsum(counts, out=indptr[1:])
     indices = np.empty(indptr[-1], dtype=np.int64)
     data = np.empty(indptr[-1], dtype=np.float64)
-    _fill_rows(t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge),
-               indptr, indices, data)
+    _rows(*args, True, indptr, indices, data, counts)
     return indptr, indices, data
 
 
