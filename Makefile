@@ -15,6 +15,8 @@ test: setup
 
 bench: setup
 	$(PY) benchmarks/sample.py
+	$(PY) benchmarks/rbf.py
+	$(PY) benchmarks/fill.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info
