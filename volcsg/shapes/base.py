@@ -190,6 +190,10 @@ class Shape:
     def __bool__(self):
         raise TypeError("a Shape has no truth value; evaluate it at points instead")
 
+    def mapped(self, spacemap, bounds):
+        """This shape warped by a :class:`volcsg.spacemap.SpaceMap`: ``f(x + U(x))``."""
+        return spacemap.warp(self, bounds)
+
     def offset(self, distance):
         """The solid grown (``distance > 0``) or shrunk (``< 0``) by adding to ``f``."""
         from .csg import offset
