@@ -176,6 +176,8 @@ def test_fit_parameter_errors():
         rbf.fit(p, normals=p, support=-1)
     with pytest.raises(volcsg.ParameterError, match="method must be"):
         rbf.fit(p, normals=p, method="fast")
+    with pytest.raises(volcsg.ParameterError, match="separation must be a positive number, got 0"):
+        rbf.fit(p, normals=p, separation=0)
 
 
 def test_ellipsoid_with_a_cap_cut_away():

@@ -384,6 +384,12 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         Support ratio between consecutive levels (an upper bound when levels are automatic).
     ridge : float
         Added to the diagonal (regularisation; 0 interpolates exactly).
+    tol : float
+        Relative residual at which conjugate gradients stop.
+    offset_ratio : float
+        Off-surface distance ``eps`` in units of the level's support.
+    separation : float
+        Minimum distance between a level's centres, in units of its support.
     coarse_separation, coarse_levels : float, int
         The ``coarse_levels`` coarsest levels use this (denser) Poisson-disk separation
         in units of their support, and are solved by dense Cholesky while small: the
@@ -410,6 +416,12 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
     if not (isinstance(level_ratio, (int, float)) and level_ratio > 1):
         raise ParameterError(f"level_ratio must be a number > 1, got {level_ratio!r}")
+    for name, val in (("tol", tol), ("offset_ratio", offset_ratio), ("separation", separation),
+                      ("coarsest", coarsest), ("coarse_separation", coarse_separation)):
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not 0 < val < float("inf"):
+            raise ParameterError(f"{name} must be a positive number, got {val!r}")
+    if isinstance(ridge, bool) or not isinstance(ridge, (int, float)) or not 0 <= ridge < float("inf"):
+        raise ParameterError(f"ridge must be a number >= 0, got {ridge!r}")
     if n is None and v is None:
         n = estimate_normals(p)
     h = spacing(p)
