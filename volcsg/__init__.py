@@ -24,13 +24,15 @@ from .validate import Report, validate
 
 __version__ = "0.1.0"
 
-_LAZY = ("rbf", "fill")   # submodules that load numba: imported on first use
+_LAZY = ("rbf", "fill", "reconstruct")   # submodules that load numba: imported on first use
 
 
 def __getattr__(name):
+    import importlib
     if name in _LAZY:
-        import importlib
         return importlib.import_module(f".{name}", __name__)
+    if name == "restore":
+        return importlib.import_module(".reconstruct", __name__).restore
     raise AttributeError(f"module 'volcsg' has no attribute {name!r}")
 
 __all__ = [
