@@ -21,7 +21,7 @@ from . import rbf
 from .errors import MeshFileError, ParameterError, VolcsgError
 from .grid import sample
 from .mesh import Mesh, mesh as make_mesh
-from .validate import validate
+from .validate import edge_census, validate
 
 
 class FillError(VolcsgError, ValueError):
@@ -82,11 +82,10 @@ def _orient_outward(v, f):
 
 def boundary_loops(mesh):
     """The holes of ``mesh``: a list of vertex-index arrays, one closed loop each."""
-    f = mesh.faces
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    border = e[cnt[inv.reshape(-1)] == 1]
+    if len(mesh.faces) == 0:
+        return []
+    e, inv, cnt = edge_census(mesh.faces)
+    border = e[cnt[inv] == 1]
     if len(border) == 0:
         return []
     nxt = {}

@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 
 from .errors import ParameterError, VolcsgError
 from .kernels.csrbf import KERNELS, CellTable, add_taylor, kernel_matrix, phi, poisson_subsample
-from .shapes.base import Shape, as_points
+from .shapes.base import Shape, as_points, inside_box
 
 DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
@@ -314,12 +314,10 @@ class GlobalRBFField(Shape):
     def __init__(self, interp, box, report, lipschitz):
         self.interp, self.report = interp, report
         self.lipschitz = lipschitz
-        self._box_c, self._box_h = (box[0] + box[1]) / 2, (box[1] - box[0]) / 2
         super().__init__(box)
 
     def _eval(self, p):
-        inside_box = np.min(self._box_h - np.abs(p - self._box_c), axis=1)
-        return np.minimum(self.interp(p), inside_box)
+        return np.minimum(self.interp(p), inside_box(p, *self._bounds))
 
 
 def _fit_global(p, n, v, kernel, seconds0):

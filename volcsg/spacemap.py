@@ -31,7 +31,7 @@ from itertools import combinations_with_replacement
 import numpy as np
 
 from .errors import BoundsError, ParameterError
-from .shapes.base import Shape
+from .shapes.base import Shape, inside_box
 
 
 def _check(name, a, n=None):
@@ -210,5 +210,4 @@ class Mapped(Shape):
         super().__init__((lo, hi))
 
     def _eval(self, p):
-        inside = np.min(np.minimum(p - self._bounds[0], self._bounds[1] - p), axis=1)
-        return np.minimum(self.child._eval(self.map.inverse(p)), inside)
+        return np.minimum(self.child._eval(self.map.inverse(p)), inside_box(p, *self._bounds))

@@ -37,12 +37,19 @@ class Report:
         return json.dumps(self.to_dict(), indent=indent)
 
 
-def edge_counts(faces):
-    """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``."""
+def edge_census(faces):
+    """Directed edges ``e (3F, 2)``, the index of each one's undirected edge ``inv (3F,)``
+    and how many faces use each undirected edge ``cnt``."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
     lo, hi = e.min(axis=1), e.max(axis=1)
     key = lo * (int(faces.max()) + 1) + hi          # one int64 per undirected edge
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    return e, inv.reshape(-1), cnt
+
+
+def edge_counts(faces):
+    """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``."""
+    e, inv, cnt = edge_census(faces)
     boundary = int(np.count_nonzero(cnt == 1))
     nonmanifold = int(np.count_nonzero(cnt > 2))
     # on an edge used twice, the two directed copies must differ (opposite directions)

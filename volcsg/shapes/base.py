@@ -87,6 +87,11 @@ def unit(value, name):
     return v / n
 
 
+def inside_box(p, lo, hi):
+    """``(N,)``: positive inside the box ``[lo, hi]``, the L-infinity distance to its faces."""
+    return np.min(np.minimum(p - lo, hi - p), axis=1)
+
+
 def box_corners(lo, hi):
     """The 8 corners of each of ``B`` boxes: ``(B, 8, 3)``."""
     sel = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
