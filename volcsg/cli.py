@@ -1,6 +1,7 @@
 """The ``volcsg`` command.
 
     volcsg run SCENE [-o OUTDIR] [--voxel-size H] [--seed S] [-q]
+    volcsg restore SCENE [-o OUTDIR] [--method M ...] [--voxel-size H] [--seed S] [-q]
     volcsg fill INPUT -o OUTPUT [--voxel-size H] [--method csrbf|global] [--seed S]
                 [--spacing S [S]] [--origin X Y Z] [--base B] [--scale K]
     volcsg validate MESH [--json]
@@ -38,6 +39,14 @@ def _parser():
     r.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     r.add_argument("--seed", type=int, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    rs = sub.add_parser("restore", help="run a scene's [reconstruct] section (and its objects)")
+    rs.add_argument("scene", type=Path)
+    rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
+    rs.add_argument("--method", nargs="+", default=None, choices=("naive_rbf", "csrbf", "blend", "blend_ga"),
+                    help="override the section's methods")
+    rs.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
+    rs.add_argument("--seed", type=int, default=None, help="override the section's seed")
+    rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
     f.add_argument("input", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
@@ -60,9 +69,17 @@ def _parser():
 
 
 def _run(args):
+    from .errors import SceneError
     from .scene import load_scene, run_scene
 
     scene = load_scene(args.scene)
+    if args.command == "restore":
+        if scene.reconstruct is None:
+            raise SceneError(scene.path, "reconstruct", "missing: `volcsg restore` needs a [reconstruct] section")
+        if args.method:
+            scene.reconstruct["methods"] = list(dict.fromkeys(args.method))
+        if args.seed is not None:
+            scene.reconstruct["seed"] = args.seed
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
     report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
                        progress=not args.quiet, log=log)
@@ -71,6 +88,10 @@ def _run(args):
         state = "valid" if obj["valid"] else "INVALID (" + "; ".join(val["problems"]) + ")"
         print(f"{name}: {state}, volume {val['volume']:.6g}, genus {val['genus']}, "
               f"{val['faces']} faces")
+    for meth, rep in report.get("methods", {}).items():
+        err = f"hole max {rep['hole_max']:.4g} rms {rep['hole_rms']:.4g}, " if "hole_max" in rep else ""
+        print(f"{meth}: {err}rim angle max {rep['rim_angle_max_deg']:.1f} deg, folds {rep['folds']}, "
+              f"{'valid' if rep['valid'] else 'INVALID'}, {rep['seconds']:.2f} s")
     print(f"report: {args.outdir / 'report.json'}")
     return EXIT_OK if report["ok"] else EXIT_INVALID
 
@@ -159,7 +180,7 @@ def _info(args):
 
 def main(argv=None):
     args = _parser().parse_args(argv)
-    handler = {"run": _run, "fill": _fill, "validate": _validate, "info": _info}[args.command]
+    handler = {"run": _run, "restore": _run, "fill": _fill, "validate": _validate, "info": _info}[args.command]
     try:
         return handler(args)
     except VolcsgError as e:

@@ -68,7 +68,11 @@ SECTIONS = {
     "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
     "mesh": {"method", "adaptivity"},
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
+    "reconstruct": {"damaged", "region", "s2", "reference", "methods", "control_points", "population",
+                    "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
 }
+PANEL_TITLES = {"damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
+                "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
 FORMATS = ("ply", "stl", "obj", "off")
 OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")     # usable in expressions and file names
 SCENE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*\Z")
@@ -95,6 +99,7 @@ class Scene:
     write_project: bool
     write_preview: bool
     inputs: list = field(default_factory=list)
+    reconstruct: dict | None = None
 
 
 def _isnum(v):
@@ -315,9 +320,62 @@ def load_scene(path):
     if not 0 <= adaptivity <= 1 or (adaptivity and method != "vdb"):
         raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
     flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
+    rec = _reconstruct_section(data, path, conv, objname, built, before, seed)
     return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
                  band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                 flags["preview"], inputs)
+                 flags["preview"], inputs, rec)
+
+
+def _reconstruct_section(data, path, conv, objname, built, before, seed):
+    """Check ``[reconstruct]``; returns a dict of restore() arguments (or None)."""
+    from .reconstruct import METHODS
+
+    if "reconstruct" not in data:
+        return None
+    rc = _table(data, "reconstruct", path)
+    for key in ("damaged", "region"):
+        if key not in rc:
+            raise SceneError(path, f"reconstruct.{key}", "missing (the section needs damaged and region)")
+    rec = {"damaged": objname("reconstruct.damaged", rc["damaged"]),
+           "region": objname("reconstruct.region", rc["region"])}
+    rec["s2"] = objname("reconstruct.s2", rc["s2"]) if "s2" in rc else None
+    ref = rc.get("reference", before)
+    rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
+    methods = rc.get("methods", list(METHODS))
+    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods) \
+            or len(set(methods)) < len(methods):
+        raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(METHODS)}, got {methods!r}")
+    rec["methods"] = methods
+    cp = rc.get("control_points", 20)
+    if isinstance(cp, list):
+        if len(cp) < 3 or not all(isinstance(x, list) and len(x) == 3 and all(_isnum(y) for y in x) for x in cp):
+            raise SceneError(path, "reconstruct.control_points", "must be a count or a list of at least 3 points [x, y, z]")
+        cp = np.array(cp, dtype=np.float64)
+    else:
+        cp = conv("reconstruct.control_points", "int", cp)
+        if cp < 3:
+            raise SceneError(path, "reconstruct.control_points", f"must be at least 3, got {cp}")
+    rec["control_points"] = cp
+    for key, low in (("population", 5), ("generations", 1), ("steps", 1), ("m", 2)):
+        if key in rc:
+            v = conv(f"reconstruct.{key}", "int", rc[key])
+            if v < low:
+                raise SceneError(path, f"reconstruct.{key}", f"must be at least {low}, got {v}")
+            rec[key] = v
+    if "lambda" in rc:
+        lam = conv("reconstruct.lambda", "num", rc["lambda"])
+        if lam < 0:
+            raise SceneError(path, "reconstruct.lambda", f"must be >= 0, got {lam!r}")
+        rec["lam"] = lam
+    from .blend import OPTIMIZERS
+    if "optimizer" in rc:
+        o = conv("reconstruct.optimizer", "str", rc["optimizer"])
+        if o not in OPTIMIZERS:
+            raise SceneError(path, "reconstruct.optimizer", f"must be one of {sorted(OPTIMIZERS)}, got {o!r}")
+        rec["optimizer"] = o
+    rec["seed"] = conv("reconstruct.seed", "int", rc.get("seed", seed))
+    rec["panel"] = conv("reconstruct.panel", "bool", rc.get("panel", True))
+    return rec
 
 
 def scene_voxel_size(scene, override=None):
@@ -348,7 +406,9 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     seed = scene.seed if seed is None else seed
     outdir = Path(outdir)
     names = ([scene.before] if scene.before and scene.before not in scene.results else []) + scene.results
-    planned = [f"{n}.{fmt}" for n in names for fmt in scene.formats]
+    extra = [f"restored_{m}" for m in scene.reconstruct["methods"]] if scene.reconstruct else []
+    planned = [f"{n}.{fmt}" for n in names + extra for fmt in scene.formats]
+    planned += ["restoration.png"] if extra else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
     planned += ["preview.png"] if scene.write_preview else []
     planned += [f"{scene.name}.mlp"] if scene.write_project else []
@@ -380,13 +440,18 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
             f" ({t3 - t0:.2f} s)")
         computed[name] = (grid, m, rep, {"sample": t1 - t0, "mesh": t2 - t1, "validate": t3 - t2})
 
+    restorations = {}
+    if scene.reconstruct is not None:
+        restorations = _restore_all(scene, h, say, computed)
+
     outdir.mkdir(parents=True, exist_ok=True)
     staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir()
     try:
-        report = _write_outputs(scene, staging, computed, names, h, seed, t_start, log)
+        report = _write_outputs(scene, staging, computed, names + list(restorations), h, seed, t_start,
+                                log, restorations)
         for f in sorted(os.listdir(staging)):
             os.replace(staging / f, outdir / f)
     finally:
@@ -395,7 +460,46 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     return report
 
 
-def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None):
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def _restore_all(scene, h, say, computed):
+    """Every method of ``[reconstruct]`` on the same hole; adds ``restored_<method>`` meshes."""
+    from .reconstruct import restore
+
+    rec = scene.reconstruct
+    obj = scene.objects
+    args = {k: v for k, v in rec.items() if k not in ("damaged", "region", "s2", "reference", "methods", "panel")}
+    out = {}
+    for method in rec["methods"]:
+        say(f"restoring {rec['damaged']} with {method}")
+        try:
+            r = restore(obj[rec["damaged"]], obj[rec["region"]], s2=obj[rec["s2"]] if rec["s2"] else None,
+                        method=method, voxel_size=h,
+                        reference=obj[rec["reference"]] if rec["reference"] else None, log=say, **args)
+        except EmptyResultError as e:
+            raise SceneError(scene.path, "reconstruct", f"{method}: the restored solid is empty: {e}") from None
+        except VolcsgError as e:
+            raise SceneError(scene.path, "reconstruct", f"{method}: {e}") from None
+        name = f"restored_{method}"
+        rep = validate(r.mesh)
+        computed[name] = (r.grid, r.mesh, rep, {"restore": r.report["seconds"]})
+        out[name] = (method, r)
+        say(f"{method}: hole max {r.report.get('hole_max', float('nan')):.4g}, "
+            f"{'valid' if rep.ok else 'INVALID'} ({r.report['seconds']:.2f} s)")
+    return out
+
+
+def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None, restorations=None):
     import numpy
     from .exchange import save_project
     from .preview import render
@@ -415,7 +519,8 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None):
             own.append(f"{name}.vdb")
         files += own
         objects[name] = {
-            "role": "result" if name in scene.results else "before",
+            "role": ("restored" if name in (restorations or {}) else
+                     "result" if name in scene.results else "before"),
             "valid": rep.ok,
             "validation": rep.to_dict(),
             "sampling": grid.stats,
@@ -425,14 +530,21 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None):
         }
     if scene.write_preview:
         say("rendering preview.png")
-        panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in names]
+        panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in names
+                  if n not in (restorations or {})]
         render(panels, staging / "preview.png")
         files.append("preview.png")
+        if restorations and scene.reconstruct["panel"]:
+            dam = scene.reconstruct["damaged"]
+            fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
+            fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in restorations.items()]
+            render(fig, staging / "restoration.png")
+            files.append("restoration.png")
     if scene.write_project:
         layers = {n: (staging / f"{n}.ply" if "ply" in scene.formats else computed[n][1]) for n in names}
         written = save_project(staging / f"{scene.name}.mlp", layers)
         files += [p.name for p in written if p.name not in files]
-    ok = all(computed[n][2].ok for n in scene.results)
+    ok = all(computed[n][2].ok for n in scene.results + list(restorations or {}))
     report = {
         "scene": scene.name,
         "scene_file": str(scene.path),
@@ -442,6 +554,7 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None):
         "seed": seed,
         "objects": objects,
         "files": files + ["report.json"],
+        "methods": {meth: _jsonable(r.report) for meth, r in (restorations or {}).values()},
         "seconds_total": time.perf_counter() - t_start,
         "versions": {"volcsg": __version__, "openvdb": ".".join(map(str, LIBRARY_VERSION)),
                      "numpy": numpy.__version__},

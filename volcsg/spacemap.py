@@ -99,6 +99,7 @@ class SpaceMap:
             raise ParameterError("the spline system is singular for these control points") from None
         sol = Linv @ np.vstack([self.h, np.zeros((P, n))])
         self.w, self.a = sol[:M], sol[M:]
+        self._linv = Linv
         self.energy_matrix = Linv[:M, :M]           # Bookstein's bending-energy matrix A^-1
 
     # kernel and its derivative ----------------------------------------------------------
@@ -147,6 +148,15 @@ class SpaceMap:
         return out
 
     __call__ = displacement
+
+    def influence(self, x):
+        """``G (N, M)`` with ``U'(x) = G @ h'`` for any displacements ``h' (M, n)`` at these
+        nodes: the spline is linear in its data, so one matrix serves every candidate set
+        of destinations (the genetic optimiser's whole population) at once."""
+        x = self._check_x(x)
+        r = np.linalg.norm(x[:, None] - self.d[None], axis=2)
+        M = len(self.d)
+        return np.hstack([self._phi(r), self._poly(x)]) @ self._linv[:, :M]
 
     def inverse(self, x):
         """The inverse mapping ``q = U(x) + x``: deformed-space points to original ones."""

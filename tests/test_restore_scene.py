@@ -1,0 +1,78 @@
+"""The [reconstruct] scene section and `volcsg restore`."""
+import json
+
+import pytest
+
+from volcsg.cli import main
+
+SCENE = """
+[scene]
+name = "ball_restore"
+[grid]
+voxel_size = 0.08
+[objects.ball]
+type = "sphere"
+radius = 1.0
+[objects.drill]
+type = "drill"
+entry = [0.3, 0.2, 2.0]
+direction = [0.0, 0.0, -1.0]
+diameter = 0.8
+depth = 1.5
+[objects]
+damaged = "ball - drill"
+[reconstruct]
+damaged = "damaged"
+region = "drill"
+reference = "ball"
+methods = ["csrbf", "blend_ga"]
+control_points = 10
+population = 8
+generations = 5
+[output]
+results = ["damaged"]
+formats = ["ply"]
+"""
+
+
+def test_restore_scene_end_to_end(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(SCENE)
+    out = tmp_path / "out"
+    assert main(["restore", str(f), "-o", str(out), "-q"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert set(rep["methods"]) == {"csrbf", "blend_ga"}
+    for m in rep["methods"].values():
+        for key in ("hole_rms", "hole_max", "rim_angle_max_deg", "folds", "bending_energy", "fitness",
+                    "valid", "seconds"):
+            assert key in m
+    assert rep["methods"]["csrbf"]["hole_max"] < 0.05
+    assert len(rep["methods"]["blend_ga"]["fitness"][0]["best"]) == 5
+    assert (out / "restored_blend_ga.ply").is_file() and (out / "restoration.png").is_file()
+    assert rep["objects"]["restored_csrbf"]["role"] == "restored"
+    assert "csrbf: hole max" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("edit, key", [
+    (("region = \"drill\"", "region = \"drll\""), "reconstruct.region"),
+    (("methods = [\"csrbf\", \"blend_ga\"]", "methods = [\"magic\"]"), "reconstruct.methods"),
+    (("control_points = 10", "control_points = 2"), "reconstruct.control_points"),
+    (("generations = 5", "generations = 0"), "reconstruct.generations"),
+    (("population = 8", "popsize = 8"), "reconstruct.popsize"),
+    (("control_points = 10", "control_points = 900"), "more than the rim allows"),
+])
+def test_restore_scene_errors(tmp_path, capsys, edit, key):
+    f = tmp_path / "s.toml"
+    f.write_text(SCENE.replace(*edit))
+    out = tmp_path / "out"
+    assert main(["restore", str(f), "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert key in err and str(f) in err and "Traceback" not in err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_restore_needs_the_section(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(SCENE.split("[reconstruct]")[0] + "[output]\nresults = [\"damaged\"]\n")
+    assert main(["restore", str(f), "-o", str(tmp_path / "o"), "-q"]) == 2
+    assert "needs a [reconstruct] section" in capsys.readouterr().err

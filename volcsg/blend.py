@@ -1,0 +1,475 @@
+"""The paper's blend (section 3): stretch the rim of a hole across it, step by step,
+with a space mapping whose destinations a genetic optimiser tunes.
+
+Given the surviving surface of a damaged solid (points and outward normals) and the
+region that removed material:
+
+1. **Rims.**  The surviving points next to the region form one or more closed loops
+   (a blind drill hole has one, a through hole two).  Each loop is ordered by angle
+   around its axis (the mean surface normal) and resampled by arc length into ``M``
+   control points ``q_i`` (default 20), or the user's control points are snapped to it.
+2. **A step.**  At each ``q_i`` the stretching direction is the bisector of the two
+   adjacent contour edges, kept in the floating plane (perpendicular to the surface
+   normal) and turned into the hole; the step ``s`` scales it, and the local quadric of
+   the surface at ``q_i`` (least squares on the points behind the rim) lifts it onto
+   the surface's continuation: the destination ``d_i``.  The contour's normals for the
+   next step come from the same quadrics (the paper's closing remark: use the known
+   geometry of the new state).  A second ring of control points, ``w`` further out on the
+   surface, is held fixed (the paper's "fixation" crosses, Figure 3).
+3. **The map.**  The volume spline of order ``m`` (:class:`volcsg.spacemap.SpaceMap`)
+   carries every surface point of the sheet (the band of width ``w`` behind the
+   contour) forward: ``x -> x + V(x)`` with ``V(q_i) = d_i - q_i`` and ``V = 0`` on the
+   fixed ring.  Mapped points that land past the old contour are the new synthetic
+   surface points; their normals follow the map (``J^-T n``).
+4. **Optimisation.**  A creature is the ``3M`` destination coordinates.  Its fitness is
+   the sum of residuals on the gluing spots (a 5 x 5 grid at each control point, across
+   the rim, on the sheet; each residual is the distance of the mapped spot sample from
+   the quadric fitted to the surface around that control point) plus ``lambda`` times
+   the map's bending energy ``sum_c h_c^T A^-1 h_c``.  For fixed nodes the spline is
+   linear in the displacements, so a whole population is evaluated by two matrix
+   products.  The default optimiser is scipy's ``differential_evolution`` started from
+   ``population`` random distortions of the initial creature; ``"genetic"`` is a plain
+   real-coded GA (tournament, blend crossover, Gaussian mutation, elitism); any callable
+   ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)`` serves.
+5. **Steps repeat** ``steps`` times: without ``s2`` the contour contracts by
+   ``radius / (steps + 1)`` each time, leaving a small opening that the field bridges;
+   with ``s2`` each control point heads for its nearest point of ``s2``'s surface (the
+   chord replaces the bisector) and the last step puts the contour on it.
+
+Direction convention: the paper writes the map deformed-to-original, ``q = U(d) + d``;
+for moving points we need original-to-deformed, which is the same volume spline with
+the roles of ``q`` and ``d`` swapped (``SpaceMap(q=d, d=q)``), built on the nodes the
+step starts from.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import ParameterError
+from .spacemap import SpaceMap
+
+LAMBDA = 100.0                 # weight of the bending energy in the fitness (chosen on the molar)
+SPOT = 5                       # gluing spots are SPOT x SPOT samples
+
+
+@dataclass
+class Rim:
+    """One closed rim loop: ordered polyline points, surface normals, into-hole directions."""
+    points: np.ndarray
+    normals: np.ndarray
+    inward: np.ndarray
+    perimeter: float
+    centre: np.ndarray
+    radius: float
+
+
+@dataclass
+class BlendResult:
+    points: np.ndarray                  # synthetic surface points
+    normals: np.ndarray
+    control: list                       # per rim, per step: (q, d) arrays
+    fitness: list                       # per rim and step: best fitness per generation
+    fitness_final: float                # sum over rims and steps of the chosen creatures' fitness
+    fitness_initial: float              # the same for the unoptimised creatures of those steps
+    bending_energy: float
+    folds_map: int                      # sheet points where det J <= 0
+    folds_normal: int                   # synthetic points whose normal flipped
+    steps: int
+    report: dict = field(default_factory=dict)
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def _tangent(v, n):
+    return v - np.sum(v * n, axis=-1, keepdims=True) * n
+
+
+# -- rims --------------------------------------------------------------------------------
+
+def find_rims(points, normals, region, h, margin, min_points=12):
+    """The closed loops of ``points`` (the surviving surface) that border ``region``.
+
+    ``margin`` is how far outside the region the surviving points were cut.  Raises
+    ParameterError when the region does not cut the surface (no rim).
+    """
+    near = region(points) > -(margin + 1.6 * h)
+    idx = np.flatnonzero(near)
+    if len(idx) < min_points:
+        raise ParameterError("the region does not cut the damaged surface: the hole has no rim "
+                             "(is the drill outside the object, or entirely inside it?)")
+    pts, nrm = points[idx], normals[idx]
+    pairs = cKDTree(pts).query_pairs(3.0 * h, output_type="ndarray")
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
+    ncomp, label = connected_components(g, directed=False)
+    rims = []
+    for c in range(ncomp):
+        sel = label == c
+        if sel.sum() < min_points:
+            continue
+        rims.append(_order_loop(pts[sel], nrm[sel], region, h))
+    if not rims:
+        raise ParameterError("the region does not cut the damaged surface: the hole has no rim")
+    rims.sort(key=lambda r: -r.perimeter)
+    return rims
+
+
+def _order_loop(pts, nrm, region, h):
+    centre = pts.mean(axis=0)
+    axis = nrm.mean(axis=0)
+    if np.linalg.norm(axis) < 0.3:           # no dominant normal: the loop's best-fit plane
+        axis = np.linalg.svd(pts - centre, full_matrices=False)[2][-1]
+    axis = _unit(axis)
+    e1 = _unit(np.cross(axis, [1.0, 0, 0]) if abs(axis[0]) < 0.9 else np.cross(axis, [0, 1.0, 0]))
+    e2 = np.cross(axis, e1)
+    rel = pts - centre
+    ang = np.arctan2(rel @ e2, rel @ e1)
+    radius = float(np.median(np.hypot(rel @ e1, rel @ e2)))
+    nbins = int(np.clip(2 * np.pi * radius / (1.5 * h), 12, 720))
+    b = np.minimum(((ang + np.pi) / (2 * np.pi) * nbins).astype(np.int64), nbins - 1)
+    cnt = np.bincount(b, minlength=nbins)
+    ok = cnt > 0
+    loop = np.stack([np.bincount(b, weights=pts[:, k], minlength=nbins) for k in range(3)], axis=1)[ok]
+    ln = np.stack([np.bincount(b, weights=nrm[:, k], minlength=nbins) for k in range(3)], axis=1)[ok]
+    loop /= cnt[ok][:, None]
+    ln = _unit(ln)
+    inward = _unit(_tangent(region.gradient(loop), ln))
+    per = float(np.linalg.norm(np.roll(loop, -1, axis=0) - loop, axis=1).sum())
+    return Rim(loop, ln, inward, per, centre, radius)
+
+
+def _resample(rim, m):
+    """``m`` points evenly spaced by arc length along the closed loop (with normals, inward)."""
+    p = rim.points
+    seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(m) * s[-1] / m
+    j = np.minimum(np.searchsorted(s, t, side="right") - 1, len(p) - 1)
+    u = ((t - s[j]) / np.maximum(seg[j], 1e-300))[:, None]
+    k = (j + 1) % len(p)
+
+    def lerp(a, unit=False):
+        v = (1 - u) * a[j] + u * a[k]
+        return _unit(v) if unit else v
+    return lerp(p), lerp(rim.normals, True), lerp(rim.inward, True)
+
+
+def control_points(rim, spec, h):
+    """The rim's control points: ``spec`` an int ``M`` (evenly spaced) or an ``(M, 3)``
+    array of user points snapped to the rim and ordered along it."""
+    if isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
+        m = int(spec)
+        if m < 3:
+            raise ParameterError(f"control_points must be at least 3, got {m}")
+        most = int(rim.perimeter / (2.0 * h))
+        if m > most:
+            raise ParameterError(f"control_points = {m} is more than the rim allows: its perimeter "
+                                 f"{rim.perimeter:.4g} holds at most {most} points two voxels apart "
+                                 f"(voxel size {h:.4g})")
+        return _resample(rim, m)
+    q = np.asarray(spec, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 3 or len(q) < 3 or not np.all(np.isfinite(q)):
+        raise ParameterError(f"control_points must be a count or an (M >= 3, 3) array of points, got shape {q.shape}")
+    _, first, counts = np.unique(np.round(q, 12), axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        i = int(first[np.argmax(counts > 1)])
+        raise ParameterError(f"duplicate control point {q[i].tolist()} (index {i})")
+    dense_p, dense_n, dense_i = _resample(rim, max(len(rim.points) * 4, 64))
+    d, j = cKDTree(dense_p).query(q)
+    far = d > max(6 * h, 0.1 * rim.radius)
+    if far.any():
+        i = int(np.argmax(far))
+        raise ParameterError(f"control point {q[i].tolist()} (index {i}) is {d[i]:.4g} from the rim "
+                             "of the hole: control points must lie on it")
+    if len(np.unique(j)) < len(j):
+        raise ParameterError("two control points fall on the same place of the rim: give distinct ones")
+    order = np.argsort(j)
+    return dense_p[j[order]], dense_n[j[order]], dense_i[j[order]]
+
+
+# -- optimisers -----------------------------------------------------------------------------
+
+def differential_evolution(fitness, init, bounds, generations, seed):
+    """scipy's differential_evolution from the given population (vectorised)."""
+    from scipy.optimize import differential_evolution as de
+
+    history = []
+
+    def cb(intermediate_result):
+        history.append(float(intermediate_result.fun))
+
+    res = de(lambda x: fitness(x.T), bounds=list(zip(bounds[0], bounds[1])), init=init,
+             maxiter=int(generations), seed=int(seed), polish=False, tol=0.0, atol=0.0,
+             vectorized=True, updating="deferred", callback=cb)
+    return res.x, float(res.fun), history
+
+
+def genetic(fitness, init, bounds, generations, seed, elite=2, tournament=3, alpha=0.3, sigma=0.1):
+    """A plain real-coded genetic algorithm: tournament selection, BLX-alpha crossover,
+    Gaussian mutation (``sigma`` of the bound width, one gene in ten), ``elite`` kept."""
+    rng = np.random.default_rng(seed)
+    lo, hi = bounds
+    pop = np.array(init, dtype=np.float64)
+    f = fitness(pop)
+    history = []
+    for _ in range(int(generations)):
+        order = np.argsort(f)
+        kids = [pop[order[:elite]]]
+        n = len(pop) - elite
+        pick = rng.integers(0, len(pop), size=(2, n, tournament))
+        a = pop[pick[0][np.arange(n), np.argmin(f[pick[0]], axis=1)]]
+        b = pop[pick[1][np.arange(n), np.argmin(f[pick[1]], axis=1)]]
+        u = rng.uniform(-alpha, 1 + alpha, size=a.shape)
+        child = a + u * (b - a)
+        mut = rng.random(child.shape) < 0.1
+        child = child + mut * rng.normal(0.0, sigma, child.shape) * (hi - lo)
+        kids.append(np.clip(child, lo, hi))
+        pop = np.vstack(kids)
+        f = np.concatenate([f[order[:elite]], fitness(pop[elite:])])
+        history.append(float(f.min()))
+    i = int(np.argmin(f))
+    return pop[i], float(f[i]), history
+
+
+OPTIMIZERS = {"differential_evolution": differential_evolution, "genetic": genetic}
+
+
+# -- the blend ------------------------------------------------------------------------------
+
+def _pca_normals(p, hint, cloud, k=16):
+    """Normals of the points ``p`` from their ``k`` neighbours in ``cloud`` (local PCA),
+    turned to agree with ``hint`` (the normals the map carried): positions and normals
+    that disagree make the field bulge."""
+    if len(p) == 0:
+        return hint
+    _, j = cKDTree(cloud).query(p, k=min(k, len(cloud)))
+    nb = cloud[j] - cloud[j].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    n = np.linalg.eigh(cov)[1][:, :, 0]
+    n[np.sum(n * hint, axis=1) < 0] *= -1.0
+    return n
+
+
+def _quadrics(q, n, tau, v, tree, pts, radius):
+    """Least-squares quadric ``z = Q(x, y)`` of the surface around each control point, in
+    its frame (tau along the rim, v into the hole, n the normal)."""
+    coef = np.zeros((len(q), 6))
+    for i in range(len(q)):
+        nb = tree.query_ball_point(q[i], radius)
+        rel = pts[nb] - q[i]
+        x, y, z = rel @ tau[i], rel @ v[i], rel @ n[i]
+        out = y <= 0.5 * radius / 4              # the existing surface: behind the contour
+        x, y, z = x[out], y[out], z[out]
+        if len(x) < 6:
+            continue
+        a = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=1)
+        coef[i] = np.linalg.lstsq(a, z, rcond=None)[0]
+    return coef
+
+
+def _qz(coef, x, y):
+    return (coef[..., 0] + coef[..., 1] * x + coef[..., 2] * y + coef[..., 3] * x * x
+            + coef[..., 4] * x * y + coef[..., 5] * y * y)
+
+
+class _Step:
+    """One stretching step's fixed geometry; ``fitness(creatures)`` is vectorised."""
+
+    def __init__(self, q, n, inward, surf_p, surf_n, tree, step, width, h, lam, m, targets=None, remaining=1):
+        M = len(q)
+        self.q, self.n, self.lam = q, n, lam
+        e1 = _unit(np.roll(q, 1, axis=0) - q)
+        e2 = _unit(np.roll(q, -1, axis=0) - q)
+        b = e1 + e2
+        straight = np.linalg.norm(b, axis=1) < 0.1
+        b[straight] = inward[straight]
+        b = _unit(_tangent(b, n))
+        b[np.sum(b * inward, axis=1) < 0] *= -1.0            # into the hole
+        s = np.full(M, float(step))
+        if targets is not None:                 # head for s2: the chord to its nearest point
+            chord = targets - q
+            s = np.linalg.norm(chord, axis=1) / remaining
+            b = _unit(chord)
+        self.b, self.s = b, s
+        tau = _unit(_tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
+        self.v = _unit(np.cross(n, tau))
+        self.v[np.sum(self.v * b, axis=1) < 0] *= -1.0
+        self.tau = _unit(np.cross(self.v, n))
+        # fixed ring: the surface points nearest q - width * v
+        _, j = tree.query(q - width * self.v)
+        fixed = surf_p[np.unique(j)]
+        self.nodes = np.vstack([q, fixed])
+        self.base = SpaceMap(self.nodes, self.nodes, m=m)       # the identity; linear in h
+        self.energy = self.base.energy_matrix[:M, :M]
+        # the sheet: surface points within `width` of the contour (densified), behind it
+        dense = np.vstack([(1 - t) * q + t * np.roll(q, -1, axis=0) for t in np.linspace(0, 1, 8, endpoint=False)])
+        dd, _ = cKDTree(dense).query(surf_p, distance_upper_bound=width)
+        sheet = np.flatnonzero(np.isfinite(dd))
+        self.sheet_p, self.sheet_n = surf_p[sheet], surf_n[sheet]
+        # gluing spots: SPOT x SPOT samples on the surface's local quadric, across the rim
+        self.coef = _quadrics(q, n, self.tau, self.v, tree, surf_p, max(width, 4 * h))
+        # the initial creature: the step along b, lifted onto each control point's quadric
+        # (the surface's own curvature carries on across the rim)
+        step_vec = s[:, None] * b
+        lx, ly = np.sum(step_vec * self.tau, axis=1), np.sum(step_vec * self.v, axis=1)
+        lift = _qz(self.coef, lx, ly) - self.coef[:, 0]
+        if targets is not None:
+            lift[:] = 0.0                       # heading for s2: the chord as it is
+        self.d0 = q + step_vec + lift[:, None] * n
+        edge = np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1)
+        du = np.minimum(edge / SPOT, width / (SPOT - 1))
+        gu = (np.arange(SPOT) - SPOT // 2)
+        gv = -np.arange(SPOT) * width / SPOT
+        x = du[:, None, None] * gu[None, :, None] * np.ones((1, 1, SPOT))
+        y = np.broadcast_to(gv[None, None, :], x.shape)
+        z = _qz(self.coef[:, None, None, :], x, y)
+        spot = (q[:, None, None] + x[..., None] * self.tau[:, None, None] + y[..., None] * self.v[:, None, None]
+                + z[..., None] * n[:, None, None])
+        self.spot_owner = np.repeat(np.arange(M), SPOT * SPOT)
+        self.spot = spot.reshape(-1, 3)
+        self.g_spot = self.base.influence(self.spot)[:, :M]
+        self.M = M
+
+    def normals_at(self, d):
+        """Surface normals at destinations ``d`` from the control points' quadrics."""
+        rel = d - self.q
+        x, y = np.sum(rel * self.tau, axis=1), np.sum(rel * self.v, axis=1)
+        c = self.coef
+        qx = c[:, 1] + 2 * c[:, 3] * x + c[:, 4] * y
+        qy = c[:, 2] + c[:, 4] * x + 2 * c[:, 5] * y
+        return _unit(self.n - qx[:, None] * self.tau - qy[:, None] * self.v)
+
+    def bounds(self, spread=0.25):
+        r = spread * np.repeat(self.s, 3)
+        x0 = self.d0.reshape(-1)
+        return x0 - r, x0 + r
+
+    def population(self, size, seed, spread=0.1):
+        lo, hi = self.bounds()
+        rng = np.random.default_rng(seed)
+        x0 = self.d0.reshape(-1)
+        pop = x0 + rng.normal(0.0, spread, (size, len(x0))) * np.repeat(self.s, 3)
+        pop[0] = x0
+        return np.clip(pop, lo, hi)
+
+    def terms(self, creatures):
+        c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
+        hq = c - self.q[None]                                   # (S, M, 3)
+        mapped = self.spot[None] + np.einsum("km,smc->skc", self.g_spot, hq)
+        rel = mapped - self.q[self.spot_owner][None]
+        o = self.spot_owner
+        x = np.einsum("skc,kc->sk", rel, self.tau[o])
+        y = np.einsum("skc,kc->sk", rel, self.v[o])
+        z = np.einsum("skc,kc->sk", rel, self.n[o])
+        resid = np.abs(z - _qz(self.coef[o][None], x, y)).sum(axis=1)
+        energy = np.einsum("smc,mk,skc->s", hq, self.energy, hq)
+        return resid, energy
+
+    def fitness(self, creatures):
+        r, e = self.terms(creatures)
+        return r + self.lam * e
+
+    def apply(self, d):
+        """Map the sheet with destinations ``d``: the forward map, its Jacobians."""
+        fwd = SpaceMap(np.vstack([d, self.nodes[self.M:]]), self.nodes, m=self.base.m)
+        x = fwd.inverse(self.sheet_p)
+        jac = fwd.jacobian(self.sheet_p)
+        det = np.linalg.det(jac)
+        nn = np.einsum("nij,ni->nj", np.linalg.inv(jac), self.sheet_n)   # J^-T n
+        nn = _unit(nn)
+        return fwd, x, nn, det
+
+
+def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True, population=30,
+          generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None):
+    """Synthetic surface points in the hole (see the module docstring).
+
+    ``surf_p, surf_n``: the surviving surface near the hole (points, outward normals),
+    cut ``2 h`` outside ``region``.  ``s2``: ``(points, normals)`` of the surface of an
+    object placed in the hole; each control point then heads for its nearest point of
+    it, reaching it at the last step.  Returns a :class:`BlendResult`.
+    """
+    say = log or (lambda msg: None)
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ParameterError(f"steps must be a whole number >= 1, got {steps!r}")
+    for name, val, low in (("population", population, 5), ("generations", generations, 1)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
+            raise ParameterError(f"{name} must be a whole number >= {low}, got {val!r}")
+    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < float("inf"):
+        raise ParameterError(f"lambda must be a number >= 0, got {lam!r}")
+    if callable(optimizer):
+        opt = optimizer
+    elif optimizer in OPTIMIZERS:
+        opt = OPTIMIZERS[optimizer]
+    else:
+        raise ParameterError(f"optimizer must be one of {sorted(OPTIMIZERS)} or a callable, got {optimizer!r}")
+    rims = find_rims(surf_p, surf_n, region, h, 2 * h)
+    if not isinstance(control, (int, np.integer)) and len(rims) > 1:
+        raise ParameterError(f"the hole has {len(rims)} rims: give a control point count, not points")
+    syn_p, syn_n, ctrl, fit_hist = [], [], [], []
+    f_final = f_init = energy = 0.0
+    folds_map = folds_normal = 0
+    for ri, rim in enumerate(rims):
+        q, n, inward = control_points(rim, control, h)
+        step = rim.radius / (steps + 1)
+        w = max(1.5 * step, 4 * h) if width is None else float(width)
+        sp, sn = surf_p, surf_n
+        ctrl.append([])
+        for k in range(steps):
+            tree = cKDTree(sp)
+            targets = None
+            if s2 is not None:
+                _, j = cKDTree(s2[0]).query(q)
+                targets = s2[0][j]
+            st = _Step(q, n, inward, sp, sn, tree, step, w, h, lam, m, targets, steps - k)
+            f0 = float(st.fitness(st.d0)[0])
+            if optimize:
+                init = st.population(population, seed + 7919 * k + 104729 * ri)
+                best, fbest, hist = opt(st.fitness, init, st.bounds(), generations, seed + k + 1000 * ri)
+                d = np.asarray(best).reshape(-1, 3)
+                fbest = float(st.fitness(d.reshape(-1))[0])
+                hist = [min(f0, x) for x in hist] if hist else [fbest]
+            else:
+                d, fbest, hist = st.d0, f0, [f0]
+            fit_hist.append({"rim": ri, "step": k, "initial": f0, "best": hist})
+            f_final += fbest
+            f_init += f0
+            fwd, x, nn, det = st.apply(d)
+            energy += fwd.bending_energy()
+            folds_map += int(np.count_nonzero(det <= 0))
+            # keep mapped points that landed past the old contour
+            _, j = cKDTree(q).query(x)
+            past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
+            past &= region(x) > -2 * h
+            folds_normal += int(np.count_nonzero(np.sum(nn[past] * st.sheet_n[past], axis=1) < 0))
+            syn_p.append(x[past])
+            syn_n.append(nn[past])
+            ctrl[-1].append((q.copy(), d.copy()))
+            say(f"blend rim {ri} step {k + 1}/{steps}: fitness {f0:.4g} -> {fbest:.4g}, "
+                f"{int(past.sum())} synthetic points")
+            # the new state: the contour at its destinations, normals carried by the map
+            n = st.normals_at(d)
+            inward = _unit(_tangent(inward, n))
+            q = d
+            sp = np.vstack([sp, x[past]])
+            sn = np.vstack([sn, nn[past]])
+    p = np.vstack(syn_p) if syn_p else np.zeros((0, 3))
+    nrm = np.vstack(syn_n) if syn_n else np.zeros((0, 3))
+    if len(p):
+        # one layer: no synthetic point within 1.5 voxels of the data or of another one
+        far = cKDTree(surf_p if s2 is None else np.vstack([surf_p, s2[0]])).query(p)[0] > 1.5 * h
+        p, nrm = p[far], nrm[far]
+        from .kernels.csrbf import poisson_subsample
+        keep = poisson_subsample(p, 1.5 * h) if len(p) else np.zeros(0, dtype=np.int64)
+        p, nrm = p[keep], nrm[keep]
+        nrm = _pca_normals(p, nrm, np.vstack([surf_p, p]))
+    return BlendResult(p, nrm, ctrl, fit_hist, f_final, f_init, energy, folds_map, folds_normal,
+                       sum(len(c) for c in ctrl),
+                       {"rims": len(rims), "rim_perimeters": [r.perimeter for r in rims],
+                        "rim_radii": [r.radius for r in rims]})
