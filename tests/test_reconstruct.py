@@ -39,8 +39,8 @@ def test_blend_restores_a_drilled_ball(drilled, blends, method):
     rep = r.report
     assert rep["valid"] and rep["genus"] == 0
     # a regression guard, not a success: the blend's synthetic points are still worse
-    # than the plain CSRBF fill (hole max 0.009 here); see the README's known limits
-    assert rep["hole_max"] < 0.4
+    # than the plain CSRBF fill (hole max 0.009 here, the blends 0.05-0.06); see the README
+    assert rep["hole_max"] < 0.1
     assert rep["synthetic_points"] > 20 and rep["rims"] == 1
     # the synthetic points lie near the true sphere (median within 0.1 of the 0.4-radius hole)
     assert np.median(np.abs(np.linalg.norm(r.blend.points, axis=1) - 1)) < 0.1

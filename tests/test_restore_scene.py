@@ -76,3 +76,14 @@ def test_restore_needs_the_section(tmp_path, capsys):
     f.write_text(SCENE.split("[reconstruct]")[0] + "[output]\nresults = [\"damaged\"]\n")
     assert main(["restore", str(f), "-o", str(tmp_path / "o"), "-q"]) == 2
     assert "needs a [reconstruct] section" in capsys.readouterr().err
+
+
+def test_hemisphere_from_sections(tmp_path):
+    from pathlib import Path
+    scene = Path(__file__).parent.parent / "scenes" / "hemisphere.toml"
+    out = tmp_path / "o"
+    assert main(["run", str(scene), "-o", str(out), "-q"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    for m in ("naive_rbf", "csrbf"):
+        assert rep["sections"][m]["valid"]
+        assert 0 < rep["sections"][m]["max_error_relative"] < 0.1

@@ -91,13 +91,17 @@ def _tangent(v, n):
 
 # -- rims --------------------------------------------------------------------------------
 
-def find_rims(points, normals, region, h, margin, min_points=12):
+def find_rims(points, normals, region, h, margin, min_points=12, removed=None):
     """The closed loops of ``points`` (the surviving surface) that border ``region``.
 
-    ``margin`` is how far outside the region the surviving points were cut.  Raises
-    ParameterError when the region does not cut the surface (no rim).
+    ``margin`` is how far outside the region the surviving points were cut; ``removed``
+    (optional) are the surface points that were cut, which a rim point must touch (so a
+    face that merely passes near the region is no rim).  Raises ParameterError when the
+    region does not cut the surface (no rim).
     """
     near = region(points) > -(margin + 1.6 * h)
+    if removed is not None and len(removed):
+        near &= cKDTree(removed).query(points, distance_upper_bound=1.6 * h)[0] < 1.6 * h
     idx = np.flatnonzero(near)
     if len(idx) < min_points:
         raise ParameterError("the region does not cut the damaged surface: the hole has no rim "
@@ -273,17 +277,61 @@ def _quadrics(q, n, tau, v, tree, pts, radius):
     return coef
 
 
+def _frame(q, n, inward, tree, pts, radius):
+    """Each control point's frame (tau along the rim, v into the hole, n) and quadric."""
+    tau = _unit(_tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
+    v = _unit(np.cross(n, tau))
+    v[np.sum(v * inward, axis=1) < 0] *= -1.0
+    tau = _unit(np.cross(v, n))
+    return q.copy(), tau, v, n.copy(), _quadrics(q, n, tau, v, tree, pts, radius)
+
+
 def _qz(coef, x, y):
     return (coef[..., 0] + coef[..., 1] * x + coef[..., 2] * y + coef[..., 3] * x * x
             + coef[..., 4] * x * y + coef[..., 5] * y * y)
 
 
 class _Step:
-    """One stretching step's fixed geometry; ``fitness(creatures)`` is vectorised."""
+    """One stretching step's fixed geometry; ``fitness(creatures)`` is vectorised.
 
-    def __init__(self, q, n, inward, surf_p, surf_n, tree, step, width, h, lam, m, targets=None, remaining=1):
+    Each control point keeps the frame and quadric of the real surface where it started
+    on the rim (``frame``): its path across the hole, the rings of the sheet behind it
+    and its gluing spot all lie on that quadric, so the surface's own curvature carries
+    on across the hole, and later steps are not fitted to synthetic points.
+
+    Nodes of the spline: the contour's control points (their destinations are the
+    creature), ``RINGS`` intermediate rings behind them and a fixed ring at ``width``
+    (the sheet's boundary condition), and two fixed anchors on the axis.  A ring node a fraction ``phi`` of the width
+    behind the contour moves along the quadric by ``(1 - phi)`` of the step, plus
+    ``(1 - phi)`` of the creature's deviation from the initial destinations: the sheet
+    slides over the surface, and the map stays linear in the creature.
+    """
+
+    RINGS = 2
+
+    def __init__(self, q, n, inward, frame, step, width, h, lam, m, sheet, targets=None, remaining=1):
         M = len(q)
-        self.q, self.n, self.lam = q, n, lam
+        self.q, self.lam, self.M = q, lam, M
+        q0, tau0, v0, n0, c0 = frame
+        self.frame = frame
+
+        def local(p):
+            rel = p - q0
+            return np.sum(rel * tau0, axis=1), np.sum(rel * v0, axis=1)
+
+        def onq(ux, uy):
+            z = _qz(c0, ux, uy) - c0[:, 0]
+            return q0 + ux[:, None] * tau0 + uy[:, None] * v0 + z[:, None] * n0
+
+        def grad_n(ux, uy):
+            qx = c0[:, 1] + 2 * c0[:, 3] * ux + c0[:, 4] * uy
+            qy = c0[:, 2] + c0[:, 4] * ux + 2 * c0[:, 5] * uy
+            return _unit(n0 - qx[:, None] * tau0 - qy[:, None] * v0)
+
+        self._local, self._onq, self._grad_n = local, onq, grad_n
+        xq, yq = local(q)
+        n = grad_n(xq, yq)
+        self.n = n
         e1 = _unit(np.roll(q, 1, axis=0) - q)
         e2 = _unit(np.roll(q, -1, axis=0) - q)
         b = e1 + e2
@@ -292,58 +340,78 @@ class _Step:
         b = _unit(_tangent(b, n))
         b[np.sum(b * inward, axis=1) < 0] *= -1.0            # into the hole
         s = np.full(M, float(step))
-        if targets is not None:                 # head for s2: the chord to its nearest point
+        chord = None
+        if targets is not None:                 # head for s2: its nearest point, seen in the floating plane
             chord = targets - q
-            s = np.linalg.norm(chord, axis=1) / remaining
-            b = _unit(chord)
+            b = _unit(_tangent(chord, n))
+            s = np.linalg.norm(_tangent(chord, n), axis=1) / remaining
         self.b, self.s = b, s
-        tau = _unit(_tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
-        self.v = _unit(np.cross(n, tau))
-        self.v[np.sum(self.v * b, axis=1) < 0] *= -1.0
-        self.tau = _unit(np.cross(self.v, n))
-        # fixed ring: the surface points nearest q - width * v
-        _, j = tree.query(q - width * self.v)
-        fixed = surf_p[np.unique(j)]
-        self.nodes = np.vstack([q, fixed])
+        # b in the frame's tangent coordinates
+        bl = _unit(np.stack([np.sum(b * tau0, axis=1), np.sum(b * v0, axis=1)], axis=1))
+
+        def along(t):                           # t along b from q (t < 0: behind), on the quadric
+            return onq(xq + t * bl[:, 0], yq + t * bl[:, 1])
+
+        self.d0 = along(s)
+        if chord is not None:                   # blend into the chord: the last step lands on s2
+            wgt = 1.0 / remaining
+            self.d0 = (1 - wgt) * self.d0 + wgt * (q + chord / remaining)
+        nodes, h0, prop = [q], [self.d0 - q], [np.ones(M)]
+        for k in range(1, self.RINGS + 2):
+            phi = k / (self.RINGS + 1)
+            p0 = along(-phi * width * np.ones(M))
+            nodes.append(p0)
+            h0.append(along(-phi * width + (1 - phi) * s) - p0 if phi < 1 else np.zeros((M, 3)))
+            prop.append(np.full(M, 1 - phi))
+        # two fixed anchors on the contour's axis, well above and below it: the nodes of
+        # a flat sheet are coplanar, which leaves the linear part of the spline undefined
+        c, ax = q.mean(axis=0), _unit(n.mean(axis=0))
+        reach = 2.0 * float(np.linalg.norm(q - c, axis=1).max()) + width
+        nodes.append(np.array([c + reach * ax, c - reach * ax]))
+        h0.append(np.zeros((2, 3)))
+        prop.append(np.zeros(2))
+        self.nodes = np.vstack(nodes)
+        self.h0 = np.vstack(h0)
+        self.prop = np.concatenate(prop)                        # (Nn,) share of the deviation
         self.base = SpaceMap(self.nodes, self.nodes, m=m)       # the identity; linear in h
-        self.energy = self.base.energy_matrix[:M, :M]
+        self.energy = self.base.energy_matrix
         # the sheet: surface points within `width` of the contour (densified), behind it
+        sp, sn = sheet
         dense = np.vstack([(1 - t) * q + t * np.roll(q, -1, axis=0) for t in np.linspace(0, 1, 8, endpoint=False)])
-        dd, _ = cKDTree(dense).query(surf_p, distance_upper_bound=width)
-        sheet = np.flatnonzero(np.isfinite(dd))
-        self.sheet_p, self.sheet_n = surf_p[sheet], surf_n[sheet]
-        # gluing spots: SPOT x SPOT samples on the surface's local quadric, across the rim
-        self.coef = _quadrics(q, n, self.tau, self.v, tree, surf_p, max(width, 4 * h))
-        # the initial creature: the step along b, lifted onto each control point's quadric
-        # (the surface's own curvature carries on across the rim)
-        step_vec = s[:, None] * b
-        lx, ly = np.sum(step_vec * self.tau, axis=1), np.sum(step_vec * self.v, axis=1)
-        lift = _qz(self.coef, lx, ly) - self.coef[:, 0]
-        if targets is not None:
-            lift[:] = 0.0                       # heading for s2: the chord as it is
-        self.d0 = q + step_vec + lift[:, None] * n
+        dd, _ = cKDTree(dense).query(sp, distance_upper_bound=width)
+        pick = np.flatnonzero(np.isfinite(dd))
+        self.sheet_p, self.sheet_n = sp[pick], sn[pick]
+        # gluing spots: SPOT x SPOT samples on the quadric, along the contour and behind it
+        tang = _unit(_tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
+        tl = np.stack([np.sum(tang * tau0, axis=1), np.sum(tang * v0, axis=1)], axis=1)
         edge = np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1)
         du = np.minimum(edge / SPOT, width / (SPOT - 1))
-        gu = (np.arange(SPOT) - SPOT // 2)
-        gv = -np.arange(SPOT) * width / SPOT
-        x = du[:, None, None] * gu[None, :, None] * np.ones((1, 1, SPOT))
-        y = np.broadcast_to(gv[None, None, :], x.shape)
-        z = _qz(self.coef[:, None, None, :], x, y)
-        spot = (q[:, None, None] + x[..., None] * self.tau[:, None, None] + y[..., None] * self.v[:, None, None]
-                + z[..., None] * n[:, None, None])
-        self.spot_owner = np.repeat(np.arange(M), SPOT * SPOT)
-        self.spot = spot.reshape(-1, 3)
-        self.g_spot = self.base.influence(self.spot)[:, :M]
-        self.M = M
+        gu = (np.arange(SPOT) - SPOT // 2).astype(float)
+        gv = np.arange(SPOT) * width / SPOT
+        ux = xq[:, None, None] + du[:, None, None] * gu[None, :, None] * tl[:, None, None, 0] \
+            - gv[None, None, :] * bl[:, None, None, 0]
+        uy = yq[:, None, None] + du[:, None, None] * gu[None, :, None] * tl[:, None, None, 1] \
+            - gv[None, None, :] * bl[:, None, None, 1]
+        own = np.repeat(np.arange(M), SPOT * SPOT)
+        ux, uy = ux.reshape(-1), uy.reshape(-1)
+        z = _qz(c0[own], ux, uy) - c0[own, 0]
+        self.spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
+        self.spot_owner = own
+        g = self.base.influence(self.spot)                      # (K, Nn)
+        self.spot0 = self.spot + g @ self.h0
+        # node j (block r, control point i = j mod M) deviates by prop_j times creature i's
+        self.g_dev = (g[:, :-2] * self.prop[None, :-2]).reshape(len(g), -1, M).sum(axis=1)
+
+    def heights(self, creatures):
+        """Node displacements ``(S, Nn, 3)`` for creatures ``(S, 3M)``."""
+        dev = np.atleast_2d(creatures).reshape(-1, self.M, 3) - self.d0[None]
+        reps = (len(self.nodes) - 2) // self.M
+        dev = np.concatenate([np.tile(dev, (1, reps, 1)), np.zeros((len(dev), 2, 3))], axis=1)
+        return self.h0[None] + self.prop[None, :, None] * dev
 
     def normals_at(self, d):
         """Surface normals at destinations ``d`` from the control points' quadrics."""
-        rel = d - self.q
-        x, y = np.sum(rel * self.tau, axis=1), np.sum(rel * self.v, axis=1)
-        c = self.coef
-        qx = c[:, 1] + 2 * c[:, 3] * x + c[:, 4] * y
-        qy = c[:, 2] + c[:, 4] * x + 2 * c[:, 5] * y
-        return _unit(self.n - qx[:, None] * self.tau - qy[:, None] * self.v)
+        return self._grad_n(*self._local(d))
 
     def bounds(self, spread=0.25):
         r = spread * np.repeat(self.s, 3)
@@ -360,15 +428,17 @@ class _Step:
 
     def terms(self, creatures):
         c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
-        hq = c - self.q[None]                                   # (S, M, 3)
-        mapped = self.spot[None] + np.einsum("km,smc->skc", self.g_spot, hq)
-        rel = mapped - self.q[self.spot_owner][None]
+        dev = c - self.d0[None]                                 # (S, M, 3)
+        mapped = self.spot0[None] + np.einsum("km,smc->skc", self.g_dev, dev)
+        q0, tau0, v0, n0, c0 = self.frame
         o = self.spot_owner
-        x = np.einsum("skc,kc->sk", rel, self.tau[o])
-        y = np.einsum("skc,kc->sk", rel, self.v[o])
-        z = np.einsum("skc,kc->sk", rel, self.n[o])
-        resid = np.abs(z - _qz(self.coef[o][None], x, y)).sum(axis=1)
-        energy = np.einsum("smc,mk,skc->s", hq, self.energy, hq)
+        rel = mapped - q0[o][None]
+        x = np.einsum("skc,kc->sk", rel, tau0[o])
+        y = np.einsum("skc,kc->sk", rel, v0[o])
+        z = np.einsum("skc,kc->sk", rel, n0[o])
+        resid = np.abs(z - (_qz(c0[o][None], x, y) - c0[o][None, :, 0])).sum(axis=1)
+        hh = self.heights(c)
+        energy = np.einsum("snc,nk,skc->s", hh, self.energy, hh)
         return resid, energy
 
     def fitness(self, creatures):
@@ -377,7 +447,8 @@ class _Step:
 
     def apply(self, d):
         """Map the sheet with destinations ``d``: the forward map, its Jacobians."""
-        fwd = SpaceMap(np.vstack([d, self.nodes[self.M:]]), self.nodes, m=self.base.m)
+        hh = self.heights(d.reshape(1, -1))[0]
+        fwd = SpaceMap(self.nodes + hh, self.nodes, m=self.base.m)
         x = fwd.inverse(self.sheet_p)
         jac = fwd.jacobian(self.sheet_p)
         det = np.linalg.det(jac)
@@ -422,12 +493,13 @@ def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True
         sp, sn = surf_p, surf_n
         ctrl.append([])
         for k in range(steps):
-            tree = cKDTree(sp)
+            if k == 0:
+                frame = _frame(q, n, inward, cKDTree(surf_p), surf_p, max(w, 4 * h))
             targets = None
             if s2 is not None:
                 _, j = cKDTree(s2[0]).query(q)
                 targets = s2[0][j]
-            st = _Step(q, n, inward, sp, sn, tree, step, w, h, lam, m, targets, steps - k)
+            st = _Step(q, n, inward, frame, step, w, h, lam, m, (sp, sn), targets, steps - k)
             f0 = float(st.fitness(st.d0)[0])
             if optimize:
                 init = st.population(population, seed + 7919 * k + 104729 * ri)
@@ -447,7 +519,9 @@ def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True
             _, j = cKDTree(q).query(x)
             past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
             past &= region(x) > -2 * h
-            folds_normal += int(np.count_nonzero(np.sum(nn[past] * st.sheet_n[past], axis=1) < 0))
+            flipped = past & (np.sum(nn * st.sheet_n, axis=1) < 0)
+            folds_normal += int(np.count_nonzero(flipped))
+            past &= ~flipped & (det > 0)          # a folded piece of the sheet is no data
             syn_p.append(x[past])
             syn_n.append(nn[past])
             ctrl[-1].append((q.copy(), d.copy()))

@@ -148,7 +148,10 @@ def cavity_core(region, rims, h, margin=2.0):
     so the restored solid includes it unconditionally."""
     from .shapes.primitives import halfspace
 
-    axis = _unit(np.sum([r.normals.mean(axis=0) for r in rims], axis=0))
+    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
+    if np.linalg.norm(axis) < 0.5 * len(rims):  # rims facing apart (a through hole): no depth
+        return None
+    axis = _unit(axis)
     low = min(float((r.points @ axis).min()) for r in rims)
     return region & halfspace(axis * (low - margin * h), axis)
 
@@ -206,10 +209,14 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     P, N = dm.vertices[surv], vn[surv]
     if len(P) < 10:
         raise ParameterError("the region removes (nearly) all of the damaged surface: nothing to fill from")
-    rims = find_rims(P, N, region, h, g)
+    rims = find_rims(P, N, region, h, g, removed=dm.vertices[~surv])
     reach = 1.5 * max(r.radius for r in rims) + 4 * h if patch is None else positive(patch, "patch")
     local = rv[surv] > -reach
     P, N = P[local], N[local]
+    # marching-cubes vertices lie ~0.6 voxels apart: thin them to one per voxel
+    from .kernels.csrbf import poisson_subsample
+    keep = poisson_subsample(P, h)
+    P, N = P[keep], N[keep]
     core = cavity_core(region, rims, h)
     s2_pts = None
     if s2 is not None:
@@ -219,7 +226,7 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
             raise ParameterError(f"s2 lies outside the hole: only {100 * inhole.mean():.0f}% of its surface "
                                  "is inside the region and outside the damaged solid")
         # the part of s2 that faces out of the hole joins the surface
-        axis = _unit(np.sum([r.normals.mean(axis=0) for r in rims], axis=0))
+        axis = _unit(np.sum([r.normals.mean(axis=0) for r in rims], axis=0) + 1e-12)
         use = inhole & (s2n @ axis > 0.7)
         if use.sum() < 4:
             raise ParameterError("s2 shows no surface facing out of the hole")
@@ -234,7 +241,11 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
         bl = blend(P, N, region, h, control=control_points, steps=steps, s2=s2_pts,
                    optimize=method == "blend_ga", population=population, generations=generations,
                    lam=lam, m=m, seed=seed, optimizer=optimizer, log=say)
-        guides = (bl.points, bl.normals)
+        gp, gn = bl.points, bl.normals
+        if s2 is not None:                       # what the last step pushed into s2 is not surface
+            out_s2 = s2(gp) < -2 * h
+            gp, gn = gp[out_s2], gn[out_s2]
+        guides = (gp, gn)
         report.update({"synthetic_points": int(len(bl.points)), "steps": bl.steps,
                        "fitness": bl.fitness, "fitness_final": bl.fitness_final,
                        "fitness_initial": bl.fitness_initial, "bending_energy": bl.bending_energy,
@@ -259,7 +270,20 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
                           guide_support=0.3 * max(r.radius for r in rims))
     t_fit = time.perf_counter()
     zone = region.offset(g) if region.distance_outside else region
-    restored = Grafted(damaged, fld | core, zone)
+    # the fill stays within the data's box, and along the hole's axis at most a
+    # tenth of the rim radius above the highest data point: an RBF field through an open patch
+    # can turn positive again far from its data (a phantom sheet), and proving it
+    # negative block by block would cost most of the sampling anyway
+    from .shapes.primitives import box, halfspace
+    rmax = max(r.radius for r in rims)
+    dlo, dhi = pts.min(axis=0) - 0.5 * rmax, pts.max(axis=0) + 0.5 * rmax
+    zone = zone & box(dhi - dlo, center=(dlo + dhi) / 2)
+    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
+    if np.linalg.norm(axis) >= 0.5 * len(rims):
+        axis = _unit(axis)
+        top = float((pts @ axis).max()) + 0.1 * rmax + 2 * h
+        zone = zone & halfspace(axis * top, axis)
+    restored = Grafted(damaged, fld if core is None else (fld | core), zone)
     report["gap_warnings"] = [str(w.message) for w in caught]
     grid = sample(restored, h)
     out = make_mesh(grid)
@@ -290,3 +314,76 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     report["seconds"] = t_end - t0
     say(f"{method}: {'valid' if rep.ok else 'INVALID'}, {report['seconds']:.2f} s")
     return Restoration(restored, fld, report, grid, out, bl)
+
+
+def section_points(reference, level, h, axis=2):
+    """Points and in-plane outward normals of ``reference``'s cross-section at
+    ``x[axis] = level`` (marching squares on a slice sampled at ``h``)."""
+    from skimage.measure import find_contours
+
+    lo, hi = reference.bounds
+    others = [k for k in range(3) if k != axis]
+    u = np.arange(lo[others[0]] - h, hi[others[0]] + 2 * h, h)
+    v = np.arange(lo[others[1]] - h, hi[others[1]] + 2 * h, h)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    p = np.zeros((uu.size, 3))
+    p[:, others[0]], p[:, others[1]], p[:, axis] = uu.ravel(), vv.ravel(), level
+    f = reference(p).reshape(uu.shape)
+    pts = []
+    for c in find_contours(f, 0.0):
+        q = np.zeros((len(c), 3))
+        q[:, others[0]] = u[0] + c[:, 0] * h
+        q[:, others[1]] = v[0] + c[:, 1] * h
+        q[:, axis] = level
+        pts.append(q)
+    if not pts:
+        raise ParameterError(f"the reference has no cross-section at level {level}")
+    q = np.vstack(pts)
+    g = -reference.gradient(q, eps=0.25 * h)
+    g[:, axis] = 0.0                            # a cross-section shows only in-plane normals
+    return q, _unit(g)
+
+
+def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, axis=2):
+    """Rebuild a solid from cross-sections of ``reference`` at ``levels`` (along ``axis``)
+    and one ``pole`` point (normal along the axis): the paper's hemisphere test.
+
+    Returns ``(shape, report)``; the report gives the largest distance from the rebuilt
+    surface (between the lowest level and the pole) to the reference's surface, absolute
+    and relative to the reference's half-extent across the axis.
+    """
+    if method not in ("naive_rbf", "csrbf"):
+        raise ParameterError(f"method must be 'naive_rbf' or 'csrbf', got {method!r}")
+    lo, hi = reference.bounds
+    h = float((hi - lo).max()) / 128 if voxel_size is None else positive(voxel_size, "voxel_size")
+    levels = sorted(float(x) for x in levels)
+    if len(levels) < 1:
+        raise ParameterError("give at least one section level")
+    pole = np.asarray(pole, dtype=np.float64).reshape(3)
+    t0 = time.perf_counter()
+    pts, nrm = zip(*(section_points(reference, z, h, axis) for z in levels))
+    e = np.zeros(3)
+    e[axis] = 1.0 if pole[axis] > levels[-1] else -1.0
+    pts, nrm = np.vstack(pts), np.vstack(nrm)
+    from .kernels.csrbf import poisson_subsample
+    keep = poisson_subsample(pts, 4 * h)       # contour samples about 4 voxels apart
+    pts = np.vstack([pts[keep], pole[None]])
+    nrm = np.vstack([nrm[keep], e[None]])
+    fld = rbf.fit(pts, normals=nrm, method="global" if method == "naive_rbf" else "csrbf")
+    from .shapes.primitives import halfspace
+    base = np.zeros(3)
+    base[axis] = levels[0]
+    solid = fld & halfspace(base, -e)
+    grid = sample(solid, h)
+    out = make_mesh(grid)
+    v = out.vertices
+    curved = (v[:, axis] - levels[0]) * e[axis] > 2 * h
+    err = np.abs(reference(v[curved]))
+    others = [k for k in range(3) if k != axis]
+    half = 0.5 * float((hi - lo)[others].max())
+    rep = validate(out)
+    report = {"method": method, "levels": levels, "pole": pole.tolist(), "points": int(len(pts)),
+              "max_error": float(err.max()), "rms_error": float(np.sqrt(np.mean(err ** 2))),
+              "max_error_relative": float(err.max() / half), "valid": rep.ok,
+              "seconds": time.perf_counter() - t0}
+    return solid, report, grid, out

@@ -70,6 +70,7 @@ SECTIONS = {
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
     "reconstruct": {"damaged", "region", "s2", "reference", "methods", "control_points", "population",
                     "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
+    "sections": {"reference", "levels", "pole", "methods"},
 }
 PANEL_TITLES = {"damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
                 "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
@@ -100,6 +101,7 @@ class Scene:
     write_preview: bool
     inputs: list = field(default_factory=list)
     reconstruct: dict | None = None
+    sections: dict | None = None
 
 
 def _isnum(v):
@@ -321,9 +323,22 @@ def load_scene(path):
         raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
     flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
     rec = _reconstruct_section(data, path, conv, objname, built, before, seed)
+    secs = None
+    if "sections" in data:
+        st = _table(data, "sections", path)
+        if "reference" not in st or "levels" not in st or "pole" not in st:
+            raise SceneError(path, "sections", "needs reference, levels and pole")
+        lv = st["levels"]
+        if not isinstance(lv, list) or not lv or not all(_isnum(x) for x in lv):
+            raise SceneError(path, "sections.levels", f"must be a list of heights, got {lv!r}")
+        ms = st.get("methods", ["naive_rbf", "csrbf"])
+        if not isinstance(ms, list) or not ms or any(m not in ("naive_rbf", "csrbf") for m in ms):
+            raise SceneError(path, "sections.methods", f"must be a list drawn from ['naive_rbf', 'csrbf'], got {ms!r}")
+        secs = {"reference": objname("sections.reference", st["reference"]), "levels": [float(x) for x in lv],
+                "pole": conv("sections.pole", "vec3", st["pole"]), "methods": ms}
     return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
                  band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                 flags["preview"], inputs, rec)
+                 flags["preview"], inputs, rec, secs)
 
 
 def _reconstruct_section(data, path, conv, objname, built, before, seed):
@@ -407,6 +422,7 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     outdir = Path(outdir)
     names = ([scene.before] if scene.before and scene.before not in scene.results else []) + scene.results
     extra = [f"restored_{m}" for m in scene.reconstruct["methods"]] if scene.reconstruct else []
+    extra += [f"sections_{m}" for m in scene.sections["methods"]] if scene.sections else []
     planned = [f"{n}.{fmt}" for n in names + extra for fmt in scene.formats]
     planned += ["restoration.png"] if extra else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
@@ -443,6 +459,20 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     restorations = {}
     if scene.reconstruct is not None:
         restorations = _restore_all(scene, h, say, computed)
+    rebuilt = {}
+    if scene.sections is not None:
+        from .reconstruct import from_sections
+        sc = scene.sections
+        for meth in sc["methods"]:
+            say(f"rebuilding {sc['reference']} from {len(sc['levels'])} sections and a pole with {meth}")
+            try:
+                _, rep, grid, m = from_sections(scene.objects[sc["reference"]], sc["levels"], sc["pole"],
+                                                method=meth, voxel_size=h)
+            except VolcsgError as e:
+                raise SceneError(scene.path, "sections", f"{meth}: {e}") from None
+            computed[f"sections_{meth}"] = (grid, m, validate(m), {"rebuild": rep["seconds"]})
+            rebuilt[f"sections_{meth}"] = rep
+            say(f"{meth}: max error {rep['max_error']:.4g} ({100 * rep['max_error_relative']:.1f}% of the radius)")
 
     outdir.mkdir(parents=True, exist_ok=True)
     staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
@@ -450,8 +480,11 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
         shutil.rmtree(staging)
     staging.mkdir()
     try:
-        report = _write_outputs(scene, staging, computed, names + list(restorations), h, seed, t_start,
-                                log, restorations)
+        report = _write_outputs(scene, staging, computed, names + list(restorations) + list(rebuilt), h,
+                                seed, t_start, log, restorations)
+        if rebuilt:
+            report["sections"] = {n.split("_", 1)[1]: r for n, r in rebuilt.items()}
+            (staging / "report.json").write_text(json.dumps(report, indent=2))
         for f in sorted(os.listdir(staging)):
             os.replace(staging / f, outdir / f)
     finally:
