@@ -22,10 +22,13 @@ region that removed material:
    fixed ring.  Mapped points that land past the old contour are the new synthetic
    surface points; their normals follow the map (``J^-T n``).
 4. **Optimisation.**  A creature is the ``3M`` destination coordinates.  Its fitness is
-   the sum of residuals on the gluing spots (a 5 x 5 grid at each control point, across
-   the rim, on the sheet; each residual is the distance of the mapped spot sample from
-   the quadric fitted to the surface around that control point) plus ``lambda`` times
-   the map's bending energy ``sum_c h_c^T A^-1 h_c``.  For fixed nodes the spline is
+   the sum of residuals on the gluing spots (a 5 x 5 grid of sheet samples at each
+   control point, behind the contour; after mapping, each sample still over the existing
+   surface contributes its distance from the quadric fitted to that surface around the
+   control point: the stretched sheet must stay glued where it overlaps) plus
+   ``lambda`` times the map's bending energy ``sum_c h_c^T A^-1 h_c``, scaled so that
+   at the initial creature it equals the residuals (the raw energy's size depends on
+   the spacing of the nodes; ``lambda = 1`` weighs the two alike).  For fixed nodes the spline is
    linear in the displacements, so a whole population is evaluated by two matrix
    products.  The default optimiser is scipy's ``differential_evolution`` started from
    ``population`` random distortions of the initial creature; ``"genetic"`` is a plain
@@ -33,8 +36,10 @@ region that removed material:
    ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)`` serves.
 5. **Steps repeat** ``steps`` times: without ``s2`` the contour contracts by
    ``radius / (steps + 1)`` each time, leaving a small opening that the field bridges;
-   with ``s2`` each control point heads for its nearest point of ``s2``'s surface (the
-   chord replaces the bisector) and the last step puts the contour on it.
+   with ``s2`` each control point follows a cubic Hermite path from the rim (leaving it
+   tangent to the surface) to its nearest point of ``s2``'s outward surface (arriving
+   along the chord), a ``1/steps`` share of it per step, so the last step puts the
+   contour on ``s2``; the path replaces the bisector.
 
 Direction convention: the paper writes the map deformed-to-original, ``q = U(d) + d``;
 for moving points we need original-to-deformed, which is the same volume spline with
@@ -51,7 +56,7 @@ from scipy.spatial import cKDTree
 from .errors import ParameterError
 from .spacemap import SpaceMap
 
-LAMBDA = 100.0                 # weight of the bending energy in the fitness (chosen on the molar)
+LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
 SPOT = 5                       # gluing spots are SPOT x SPOT samples
 
 
@@ -246,6 +251,22 @@ OPTIMIZERS = {"differential_evolution": differential_evolution, "genetic": genet
 
 # -- the blend ------------------------------------------------------------------------------
 
+def _one_layer(p, nrm, data, h, radius=3.0):
+    """Drop synthetic points that sit off the local layer: the plane fitted (along the
+    point's normal) through the synthetic and data points within ``radius`` voxels must
+    pass within 1.5 voxels of it.  Overlapping sheets from different steps otherwise
+    give the field two surfaces, and a bubble between them."""
+    if len(p) == 0:
+        return p, nrm
+    cloud = np.vstack([data, p])
+    tree = cKDTree(cloud)
+    keep = np.ones(len(p), dtype=bool)
+    for i, nb in enumerate(tree.query_ball_point(p, radius * h)):
+        off = (cloud[nb] - p[i]) @ nrm[i]
+        keep[i] = abs(np.median(off)) < 1.5 * h and np.ptp(off) < 4 * h
+    return p[keep], nrm[keep]
+
+
 def _pca_normals(p, hint, cloud, k=16):
     """Normals of the points ``p`` from their ``k`` neighbours in ``cloud`` (local PCA),
     turned to agree with ``hint`` (the normals the map carried): positions and normals
@@ -258,6 +279,12 @@ def _pca_normals(p, hint, cloud, k=16):
     n = np.linalg.eigh(cov)[1][:, :, 0]
     n[np.sum(n * hint, axis=1) < 0] *= -1.0
     return n
+
+
+def _consistent(p, nrm, hint, cos=0.5):
+    """Keep the points whose fitted normal agrees with the mapped one (within 60 degrees)."""
+    ok = np.sum(nrm * hint, axis=1) > cos
+    return p[ok], nrm[ok]
 
 
 def _quadrics(q, n, tau, v, tree, pts, radius):
@@ -286,6 +313,27 @@ def _frame(q, n, inward, tree, pts, radius):
     return q.copy(), tau, v, n.copy(), _quadrics(q, n, tau, v, tree, pts, radius)
 
 
+def _paths(q, frame, s2_points):
+    """Each control point's path to ``s2``: a cubic Hermite curve that leaves the rim
+    along the surface (tangent to its quadric, towards the target) and reaches the
+    nearest point of ``s2``'s outward surface along the chord."""
+    _, j = cKDTree(s2_points).query(q)
+    target = s2_points[j]
+    q0, tau0, v0, n0, c0 = frame
+    chord = target - q
+    length = np.linalg.norm(chord, axis=1, keepdims=True)
+    fl = _unit(_tangent(chord, n0))
+    slope = c0[:, 1] * np.sum(fl * tau0, axis=1) + c0[:, 2] * np.sum(fl * v0, axis=1)
+    t0 = length * _unit(fl + slope[:, None] * n0)
+    t1 = length * _unit(chord)
+    return q.copy(), target, t0, t1
+
+
+def _hermite(p0, p1, t0, t1, t):
+    return ((2 * t ** 3 - 3 * t ** 2 + 1) * p0 + (t ** 3 - 2 * t ** 2 + t) * t0
+            + (-2 * t ** 3 + 3 * t ** 2) * p1 + (t ** 3 - t ** 2) * t1)
+
+
 def _qz(coef, x, y):
     return (coef[..., 0] + coef[..., 1] * x + coef[..., 2] * y + coef[..., 3] * x * x
             + coef[..., 4] * x * y + coef[..., 5] * y * y)
@@ -309,7 +357,7 @@ class _Step:
 
     RINGS = 2
 
-    def __init__(self, q, n, inward, frame, step, width, h, lam, m, sheet, targets=None, remaining=1):
+    def __init__(self, q, n, inward, frame, step, width, h, lam, m, sheet, path=None):
         M = len(q)
         self.q, self.lam, self.M = q, lam, M
         q0, tau0, v0, n0, c0 = frame
@@ -340,11 +388,9 @@ class _Step:
         b = _unit(_tangent(b, n))
         b[np.sum(b * inward, axis=1) < 0] *= -1.0            # into the hole
         s = np.full(M, float(step))
-        chord = None
-        if targets is not None:                 # head for s2: its nearest point, seen in the floating plane
-            chord = targets - q
-            b = _unit(_tangent(chord, n))
-            s = np.linalg.norm(_tangent(chord, n), axis=1) / remaining
+        if path is not None:                    # heading for s2 along the planned path
+            b = _unit(_tangent(path - q, n))
+            s = np.maximum(np.linalg.norm(_tangent(path - q, n), axis=1), 0.5 * h)
         self.b, self.s = b, s
         # b in the frame's tangent coordinates
         bl = _unit(np.stack([np.sum(b * tau0, axis=1), np.sum(b * v0, axis=1)], axis=1))
@@ -352,10 +398,7 @@ class _Step:
         def along(t):                           # t along b from q (t < 0: behind), on the quadric
             return onq(xq + t * bl[:, 0], yq + t * bl[:, 1])
 
-        self.d0 = along(s)
-        if chord is not None:                   # blend into the chord: the last step lands on s2
-            wgt = 1.0 / remaining
-            self.d0 = (1 - wgt) * self.d0 + wgt * (q + chord / remaining)
+        self.d0 = along(s) if path is None else path.copy()
         nodes, h0, prop = [q], [self.d0 - q], [np.ones(M)]
         for k in range(1, self.RINGS + 2):
             phi = k / (self.RINGS + 1)
@@ -397,10 +440,21 @@ class _Step:
         z = _qz(c0[own], ux, uy) - c0[own, 0]
         self.spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
         self.spot_owner = own
+        # the surface the sheet must stay glued to: a quadric of the current surface
+        # (the real one, then the real and synthetic points) around each contour point
+        vc = _unit(_tangent(b, n))
+        tc = _unit(np.cross(vc, n))
+        sp_tree = cKDTree(sp)
+        self.glue = (tc, vc, n, _quadrics(q, n, tc, vc, sp_tree, sp, max(width, 4 * h)))
         g = self.base.influence(self.spot)                      # (K, Nn)
         self.spot0 = self.spot + g @ self.h0
         # node j (block r, control point i = j mod M) deviates by prop_j times creature i's
         self.g_dev = (g[:, :-2] * self.prop[None, :-2]).reshape(len(g), -1, M).sum(axis=1)
+        # lambda weighs the bending energy against the residuals at the initial creature:
+        # the raw energy's scale depends on the node spacing (units of length^(3-2m)+2)
+        r0, e0 = self.terms(self.d0)
+        floor = 0.01 * h * len(self.spot)
+        self.escale = max(float(r0[0]), floor) / max(float(e0[0]), 1e-300)
 
     def heights(self, creatures):
         """Node displacements ``(S, Nn, 3)`` for creatures ``(S, 3M)``."""
@@ -430,20 +484,21 @@ class _Step:
         c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
         dev = c - self.d0[None]                                 # (S, M, 3)
         mapped = self.spot0[None] + np.einsum("km,smc->skc", self.g_dev, dev)
-        q0, tau0, v0, n0, c0 = self.frame
+        tc, vc, nc, cc = self.glue
         o = self.spot_owner
-        rel = mapped - q0[o][None]
-        x = np.einsum("skc,kc->sk", rel, tau0[o])
-        y = np.einsum("skc,kc->sk", rel, v0[o])
-        z = np.einsum("skc,kc->sk", rel, n0[o])
-        resid = np.abs(z - (_qz(c0[o][None], x, y) - c0[o][None, :, 0])).sum(axis=1)
+        rel = mapped - self.q[o][None]
+        x = np.einsum("skc,kc->sk", rel, tc[o])
+        y = np.einsum("skc,kc->sk", rel, vc[o])
+        z = np.einsum("skc,kc->sk", rel, nc[o])
+        glued = y < 0                       # samples still over the existing surface
+        resid = (glued * np.abs(z - (_qz(cc[o][None], x, y) - cc[o][None, :, 0]))).sum(axis=1)
         hh = self.heights(c)
         energy = np.einsum("snc,nk,skc->s", hh, self.energy, hh)
         return resid, energy
 
     def fitness(self, creatures):
         r, e = self.terms(creatures)
-        return r + self.lam * e
+        return r + self.lam * self.escale * e
 
     def apply(self, d):
         """Map the sheet with destinations ``d``: the forward map, its Jacobians."""
@@ -495,11 +550,10 @@ def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True
         for k in range(steps):
             if k == 0:
                 frame = _frame(q, n, inward, cKDTree(surf_p), surf_p, max(w, 4 * h))
-            targets = None
-            if s2 is not None:
-                _, j = cKDTree(s2[0]).query(q)
-                targets = s2[0][j]
-            st = _Step(q, n, inward, frame, step, w, h, lam, m, (sp, sn), targets, steps - k)
+            if k == 0 and s2 is not None:
+                curve = _paths(q, frame, s2[0])
+            path = None if s2 is None else _hermite(*curve, (k + 1) / steps)
+            st = _Step(q, n, inward, frame, step, w, h, lam, m, (sp, sn), path)
             f0 = float(st.fitness(st.d0)[0])
             if optimize:
                 init = st.population(population, seed + 7919 * k + 104729 * ri)
@@ -519,6 +573,8 @@ def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True
             _, j = cKDTree(q).query(x)
             past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
             past &= region(x) > -2 * h
+            _, jd = cKDTree(d).query(x)         # ... and not beyond the new contour
+            past &= np.sum((x - d[jd]) * st.b[jd], axis=1) < h
             flipped = past & (np.sum(nn * st.sheet_n, axis=1) < 0)
             folds_normal += int(np.count_nonzero(flipped))
             past &= ~flipped & (det > 0)          # a folded piece of the sheet is no data
@@ -542,7 +598,9 @@ def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True
         from .kernels.csrbf import poisson_subsample
         keep = poisson_subsample(p, 1.5 * h) if len(p) else np.zeros(0, dtype=np.int64)
         p, nrm = p[keep], nrm[keep]
-        nrm = _pca_normals(p, nrm, np.vstack([surf_p, p]))
+        fitted = _pca_normals(p, nrm, np.vstack([surf_p, p]))
+        p, nrm = _consistent(p, fitted, nrm)
+        p, nrm = _one_layer(p, nrm, surf_p if s2 is None else np.vstack([surf_p, s2[0]]), h)
     return BlendResult(p, nrm, ctrl, fit_hist, f_final, f_init, energy, folds_map, folds_normal,
                        sum(len(c) for c in ctrl),
                        {"rims": len(rims), "rim_perimeters": [r.perimeter for r in rims],

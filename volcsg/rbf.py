@@ -476,6 +476,8 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         holes = []
     widest = holes[0] if holes else 0.0
     tree = cKDTree(p)
+    # off-surface points must not cross any data, the guides' included
+    tree_off = tree if gp is None else cKDTree(np.vstack([p, gp]))
     if levels is None:
         # the coarsest support: a few times the object's typical inner radius (a support
         # much wider than the object's thickness blurs opposite sides together), and
@@ -507,12 +509,12 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         tl = time.perf_counter()
         idx = subsets[l]                       # a minimum separation keeps CG fast
         if v is None:
-            q, qv = _offsets(p[idx], n[idx], offset_ratio * rho, tree)
+            q, qv = _offsets(p[idx], n[idx], offset_ratio * rho, tree_off)
             c = np.vstack([p[idx], q])
             target = np.concatenate([np.zeros(len(idx)), qv])
             if gp is not None and rho >= guide_support:
                 gi = poisson_subsample(gp, sep * rho)
-                gq, gqv = _offsets(gp[gi], gn[gi], offset_ratio * rho, tree)
+                gq, gqv = _offsets(gp[gi], gn[gi], offset_ratio * rho, tree_off)
                 c = np.vstack([c, gp[gi], gq])
                 target = np.concatenate([target, np.zeros(len(gi)), gqv])
             if ip is not None:                 # interior points thinned like the level's centres
