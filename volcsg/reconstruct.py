@@ -133,13 +133,12 @@ def mesh_folds(m, region, h, radius=3.0):
     inside = np.flatnonzero(region(c) > 0)
     if not len(inside):
         return 0
-    tree = cKDTree(c)
-    nb = tree.query_ball_point(c[inside], radius * h)
-    folds = 0
-    for i, idx in zip(inside, nb):
-        if np.dot(fn[idx].sum(axis=0), fn[i]) < 0:
-            folds += 1
-    return folds
+    nb = cKDTree(c).query_ball_point(c[inside], radius * h)
+    counts = np.array([len(x) for x in nb])
+    flat = np.fromiter((j for x in nb for j in x), dtype=np.int64, count=int(counts.sum()))
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    mean = np.add.reduceat(fn[flat], starts, axis=0)
+    return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
 
 
 def cavity_core(region, rims, h, margin=2.0):
