@@ -17,6 +17,7 @@ bench: setup
 	$(PY) benchmarks/sample.py
 	$(PY) benchmarks/rbf.py
 	$(PY) benchmarks/fill.py
+	$(PY) benchmarks/restore.py
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info
