@@ -23,17 +23,20 @@ region that removed material:
    surface points; their normals follow the map (``J^-T n``).
 4. **Optimisation.**  A creature is the ``3M`` destination coordinates.  Its fitness is
    the sum of residuals on the gluing spots (a 5 x 5 grid of sheet samples at each
-   control point, behind the contour; after mapping, each sample still over the existing
-   surface contributes its distance from the quadric fitted to that surface around the
-   control point: the stretched sheet must stay glued where it overlaps) plus
-   ``lambda`` times the map's bending energy ``sum_c h_c^T A^-1 h_c``, scaled so that
-   at the initial creature it equals the residuals (the raw energy's size depends on
-   the spacing of the nodes; ``lambda = 1`` weighs the two alike).  For fixed nodes the spline is
-   linear in the displacements, so a whole population is evaluated by two matrix
-   products.  The default optimiser is scipy's ``differential_evolution`` started from
-   ``population`` random distortions of the initial creature; ``"genetic"`` is a plain
-   real-coded GA (tournament, blend crossover, Gaussian mutation, elitism); any callable
-   ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)`` serves.
+   control point, along the contour and behind it, mapped by the creature's spline;
+   each residual is the sample's distance from the quadric of the real surface where
+   its control point started: the continuation of that surface, or, when the contour
+   heads for ``s2``, only where the sheet still lies over the real surface, which is
+   the gluing proper) plus ``lambda`` times the map's bending energy
+   ``sum_c h_c^T A^-1 h_c``, scaled so that at the initial creature it equals the
+   residuals (the raw energy's size depends on the spacing of the nodes; ``lambda = 1``
+   weighs the two alike).  For fixed nodes the spline is linear in the displacements,
+   so a whole population is evaluated by two matrix products.  The default optimiser
+   is scipy's ``differential_evolution`` started from ``population`` random
+   distortions of the initial creature (within a tenth of the step of it); ``"genetic"``
+   is a plain real-coded GA (tournament, blend crossover, Gaussian mutation, elitism);
+   any callable ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)``
+   serves.
 5. **Steps repeat** ``steps`` times: without ``s2`` the contour contracts by
    ``radius / (steps + 1)`` each time, leaving a small opening that the field bridges;
    with ``s2`` each control point follows a cubic Hermite path from the rim (leaving it
@@ -399,6 +402,7 @@ class _Step:
             return onq(xq + t * bl[:, 0], yq + t * bl[:, 1])
 
         self.d0 = along(s) if path is None else path.copy()
+        self.towards_s2 = path is not None
         nodes, h0, prop = [q], [self.d0 - q], [np.ones(M)]
         for k in range(1, self.RINGS + 2):
             phi = k / (self.RINGS + 1)
@@ -440,12 +444,6 @@ class _Step:
         z = _qz(c0[own], ux, uy) - c0[own, 0]
         self.spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
         self.spot_owner = own
-        # the surface the sheet must stay glued to: a quadric of the current surface
-        # (the real one, then the real and synthetic points) around each contour point
-        vc = _unit(_tangent(b, n))
-        tc = _unit(np.cross(vc, n))
-        sp_tree = cKDTree(sp)
-        self.glue = (tc, vc, n, _quadrics(q, n, tc, vc, sp_tree, sp, max(width, 4 * h)))
         g = self.base.influence(self.spot)                      # (K, Nn)
         self.spot0 = self.spot + g @ self.h0
         # node j (block r, control point i = j mod M) deviates by prop_j times creature i's
@@ -467,12 +465,12 @@ class _Step:
         """Surface normals at destinations ``d`` from the control points' quadrics."""
         return self._grad_n(*self._local(d))
 
-    def bounds(self, spread=0.25):
+    def bounds(self, spread=0.1):
         r = spread * np.repeat(self.s, 3)
         x0 = self.d0.reshape(-1)
         return x0 - r, x0 + r
 
-    def population(self, size, seed, spread=0.1):
+    def population(self, size, seed, spread=0.04):
         lo, hi = self.bounds()
         rng = np.random.default_rng(seed)
         x0 = self.d0.reshape(-1)
@@ -484,14 +482,16 @@ class _Step:
         c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
         dev = c - self.d0[None]                                 # (S, M, 3)
         mapped = self.spot0[None] + np.einsum("km,smc->skc", self.g_dev, dev)
-        tc, vc, nc, cc = self.glue
+        q0, tau0, v0, n0, c0 = self.frame
         o = self.spot_owner
-        rel = mapped - self.q[o][None]
-        x = np.einsum("skc,kc->sk", rel, tc[o])
-        y = np.einsum("skc,kc->sk", rel, vc[o])
-        z = np.einsum("skc,kc->sk", rel, nc[o])
-        glued = y < 0                       # samples still over the existing surface
-        resid = (glued * np.abs(z - (_qz(cc[o][None], x, y) - cc[o][None, :, 0]))).sum(axis=1)
+        rel = mapped - q0[o][None]
+        x = np.einsum("skc,kc->sk", rel, tau0[o])
+        y = np.einsum("skc,kc->sk", rel, v0[o])
+        z = np.einsum("skc,kc->sk", rel, n0[o])
+        r = np.abs(z - (_qz(c0[o][None], x, y) - c0[o][None, :, 0]))
+        if self.towards_s2:                 # the path, not the quadric, models the hole:
+            r = r * (y < 0)                 # only the glue onto the real surface counts
+        resid = r.sum(axis=1)
         hh = self.heights(c)
         energy = np.einsum("snc,nk,skc->s", hh, self.energy, hh)
         return resid, energy
