@@ -92,3 +92,13 @@ def test_restore_errors(drilled):
                        method="blend", voxel_size=0.05)
     with pytest.raises(volcsg.ParameterError, match="optimizer must be"):
         volcsg.restore(ball - drill, drill, method="blend_ga", voxel_size=0.05, optimizer="annealing")
+
+
+def test_blend_ga_is_reproducible(drilled):
+    ball, drill = drilled
+    runs = [volcsg.restore(ball - drill, drill, method="blend_ga", voxel_size=0.06, generations=6,
+                           population=8, control_points=10, steps=2, seed=s) for s in (4, 4, 5)]
+    a, b, c = (r.report for r in runs)
+    assert a["fitness"] == b["fitness"] and a["synthetic_points"] == b["synthetic_points"]
+    assert np.array_equal(runs[0].blend.points, runs[1].blend.points)
+    assert a["fitness"] != c["fitness"]

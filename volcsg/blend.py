@@ -512,7 +512,7 @@ class _Step:
         return fwd, x, nn, det
 
 
-def blend(surf_p, surf_n, region, h, control=20, steps=3, s2=None, optimize=True, population=30,
+def blend(surf_p, surf_n, region, h, control=20, steps=5, s2=None, optimize=True, population=30,
           generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None):
     """Synthetic surface points in the hole (see the module docstring).
 

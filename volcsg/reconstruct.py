@@ -156,7 +156,7 @@ def cavity_core(region, rims, h, margin=2.0):
 
 
 def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
-            reference=None, steps=3, population=30, generations=40, lam=LAMBDA, m=2,
+            reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
             optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None):
     """Fill the part of ``damaged`` that ``region`` removed.
 
