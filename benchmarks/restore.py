@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,8 @@ from volcsg.fill import surface_samples
 from volcsg.mesh import Mesh
 from volcsg.reconstruct import mesh_folds
 from volcsg.scene import load_scene
+
+from fill import meshlab as meshlab_fill      # benchmarks/fill.py: the same MeshLab calls
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
@@ -62,21 +63,10 @@ def hole_errors(mesh, region, reference, n=200000):
 
 
 def meshlab(damaged, region, h, which):
-    import pymeshlab
+    """MeshLab's filler on the damaged mesh with the cavity cut away (an open hole)."""
     m = volcsg.mesh(volcsg.sample(damaged, h))
     c = m.vertices[m.faces].mean(axis=1)
-    keep = region(c) < -2 * h                         # cut the cavity away: an open hole
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(m.vertices, m.faces[keep].astype(np.int32)))
-    ms.meshing_remove_unreferenced_vertices()
-    t = time.perf_counter()
-    if which == "close_holes":
-        ms.meshing_close_holes(maxholesize=1000000)
-    else:
-        ms.generate_surface_reconstruction_screened_poisson(depth=8, preclean=True)
-    secs = time.perf_counter() - t
-    cm = ms.current_mesh()
-    return Mesh(cm.vertex_matrix(), cm.face_matrix()), secs
+    return meshlab_fill(Mesh(m.vertices, m.faces[region(c) < -2 * h]), which)
 
 
 def run(names):

@@ -194,3 +194,20 @@ def test_ellipsoid_with_a_cap_cut_away():
     err = np.abs(g - 1) * radii.min()
     cusp = out.vertices[:, 2] > 0.32
     assert err[~cusp].max() < 0.02 and err[cusp].max() < 0.06
+
+
+def test_guides_reach_only_the_coarse_levels():
+    rng = np.random.default_rng(5)
+    p = rng.normal(size=(3000, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    cap = p[:, 2] > 0.7
+    data, guides = p[~cap], p[cap][::4] * 1.05          # guides: a cap a little outside
+    plain = rbf.fit(data, normals=data)
+    unused = rbf.fit(data, normals=data, guides=(guides, guides), guide_support=1e9)
+    used = rbf.fit(data, normals=data, guides=(guides, guides), guide_support=0.2)
+    x = rng.uniform(-1.2, 1.2, (2000, 3))
+    assert np.array_equal(plain(x), unused(x))         # no level wide enough: no effect
+    top = np.array([[0.0, 0.0, 1.02]])
+    assert used(top)[0] > plain(top)[0]                 # the guides lift the cap
+    with pytest.raises(rbf.FitError, match="guide_support"):
+        rbf.fit(data, normals=data, guides=(guides, guides))

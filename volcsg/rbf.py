@@ -94,23 +94,6 @@ def _check_points(points, normals, values):
     return p, n, v
 
 
-def _check_interior(interior, values):
-    if interior is None:
-        return None, None
-    if values is not None:
-        raise FitError("interior points only go with an implicit surface (normals), not values")
-    try:
-        ip, depth = interior
-        ip = as_points(ip, "interior points")
-        depth = np.asarray(depth, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError, ParameterError):
-        raise FitError("interior must be a pair (points (K, 3), depths (K,))") from None
-    if depth.shape != (len(ip),) or not np.all(np.isfinite(ip)) or not np.all(np.isfinite(depth)) \
-            or np.any(depth <= 0):
-        raise FitError("interior depths must be one positive finite number per interior point")
-    return (ip, depth) if len(ip) else (None, None)
-
-
 def estimate_normals(points, k=12):
     """Unit normals ``(N, 3)`` by local PCA over ``k`` neighbours, oriented consistently
     by propagation along a minimum spanning tree of the neighbour graph (Hoppe et al.
@@ -337,17 +320,13 @@ class GlobalRBFField(Shape):
         return np.minimum(self.interp(p), inside_box(p, *self._bounds))
 
 
-def _fit_global(p, n, v, kernel, seconds0, ip=None, idepth=None):
+def _fit_global(p, n, v, kernel, seconds0):
     from scipy.interpolate import RBFInterpolator
 
     if v is None:
         eps = 0.5 * spacing(p)
         q, qv = _offsets(p, n, eps, cKDTree(p))
         pts, vals = np.vstack([p, q]), np.concatenate([np.zeros(len(p)), qv])
-        if ip is not None:
-            keep = poisson_subsample(ip, 2 * eps)
-            pts = np.vstack([pts, ip[keep]])
-            vals = np.concatenate([vals, np.minimum(eps, idepth[keep])])
     else:
         pts, vals = p, v
     if len(pts) > GLOBAL_MAX:
@@ -375,8 +354,7 @@ def _fit_global(p, n, v, kernel, seconds0, ip=None, idepth=None):
 
 def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
         levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3,
-        coarsest=4.0, coarse_separation=0.15, coarse_levels=2, interior=None, guides=None,
-        guide_support=None):
+        coarsest=4.0, coarse_separation=0.15, coarse_levels=2, guides=None, guide_support=None):
     """Fit an implicit RBF field through surface ``points``.
 
     Parameters
@@ -414,11 +392,6 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         The ``coarse_levels`` coarsest levels use this (denser) Poisson-disk separation
         in units of their support, and are solved by dense Cholesky while small: the
         coarse levels alone shape the middle of a wide hole.
-    interior : tuple (points (K, 3), depths (K,)), optional
-        Points known to lie inside the solid at least ``depth`` below its surface (for
-        example the walls of a drill cavity seen from inside): each level constrains
-        them to ``min(eps, depth)``, as it does its inside off-surface points.  Only with
-        ``normals`` (implicit surfaces).
     guides : tuple (points (G, 3), normals (G, 3)), optional
         Surface points that only the levels with support ``>= guide_support`` fit (with
         their off-surface points): synthetic points, such as the blend's, shape the field
@@ -440,7 +413,7 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
             raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
         if n is None and v is None:
             n = estimate_normals(p)
-        return _fit_global(p, n, v, kernel, t0, *_check_interior(interior, v))
+        return _fit_global(p, n, v, kernel, t0)
     if kernel not in KERNELS:
         raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
     if not (isinstance(level_ratio, (int, float)) and level_ratio > 1):
@@ -453,7 +426,6 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         raise ParameterError(f"ridge must be a number >= 0, got {ridge!r}")
     if n is None and v is None:
         n = estimate_normals(p)
-    ip, idepth = _check_interior(interior, v)
     gp = gn = None
     if guides is not None:
         if v is not None:
@@ -476,8 +448,6 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         holes = []
     widest = holes[0] if holes else 0.0
     tree = cKDTree(p)
-    # off-surface points must not cross any data, the guides' included
-    tree_off = tree if gp is None else cKDTree(np.vstack([p, gp]))
     if levels is None:
         # the coarsest support: a few times the object's typical inner radius (a support
         # much wider than the object's thickness blurs opposite sides together), and
@@ -497,6 +467,10 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
             f"a gap of {widest:.4g} in the points is too wide for the coarsest support radius "
             f"{rhos[0]:.4g} to bridge (supports from its rim reach {2 * rhos[0]:.4g} across): the "
             "field will not close it; use more levels or a larger support"), stacklevel=2)
+    if gp is not None and rhos[0] < guide_support:
+        gp = gn = None                # no level is wide enough for the guides
+    # off-surface points must not cross any data, the guides' included
+    tree_off = tree if gp is None else cKDTree(np.vstack([p, gp]))
     beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
     subsets, idx = [], np.arange(len(p))
     for l, rho in list(enumerate(rhos))[::-1]:   # nested: each coarser subset thins the finer one
@@ -517,10 +491,6 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
                 gq, gqv = _offsets(gp[gi], gn[gi], offset_ratio * rho, tree_off)
                 c = np.vstack([c, gp[gi], gq])
                 target = np.concatenate([target, np.zeros(len(gi)), gqv])
-            if ip is not None:                 # interior points thinned like the level's centres
-                keep = poisson_subsample(ip, max(sep, separation) * rho)
-                c = np.vstack([c, ip[keep]])
-                target = np.concatenate([target, np.minimum(offset_ratio * rho, idepth[keep])])
         else:
             c, target = p[idx], v[idx]
         resid = target.copy()
