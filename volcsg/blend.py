@@ -254,19 +254,23 @@ OPTIMIZERS = {"differential_evolution": differential_evolution, "genetic": genet
 
 # -- the blend ------------------------------------------------------------------------------
 
-def _one_layer(p, nrm, data, h, radius=3.0):
-    """Drop synthetic points that sit off the local layer: the plane fitted (along the
-    point's normal) through the synthetic and data points within ``radius`` voxels must
-    pass within 1.5 voxels of it.  Overlapping sheets from different steps otherwise
-    give the field two surfaces, and a bubble between them."""
+def _one_layer(p, nrm, data, data_n, h, radius=5.0):
+    """Drop synthetic points that sit off the local layer or turn against it: the
+    points (synthetic and data) within ``radius`` voxels must lie within 1.5 voxels of
+    its tangent plane on the median and within 4 voxels of it all, and their mean normal
+    must be within 60 degrees of its own.  Overlapping sheets from different steps, or
+    one flipped normal, otherwise give the field two surfaces and a bubble between."""
     if len(p) == 0:
         return p, nrm
     cloud = np.vstack([data, p])
+    cloud_n = np.vstack([data_n, nrm])
     tree = cKDTree(cloud)
     keep = np.ones(len(p), dtype=bool)
     for i, nb in enumerate(tree.query_ball_point(p, radius * h)):
         off = (cloud[nb] - p[i]) @ nrm[i]
-        keep[i] = abs(np.median(off)) < 1.5 * h and np.ptp(off) < 4 * h
+        mean_n = cloud_n[nb].sum(axis=0)
+        agree = mean_n @ nrm[i] > 0.5 * np.linalg.norm(mean_n)
+        keep[i] = abs(np.median(off)) < 1.5 * h and np.ptp(off) < 4 * h and agree
     return p[keep], nrm[keep]
 
 
@@ -600,7 +604,8 @@ def blend(surf_p, surf_n, region, h, control=20, steps=5, s2=None, optimize=True
         p, nrm = p[keep], nrm[keep]
         fitted = _pca_normals(p, nrm, np.vstack([surf_p, p]))
         p, nrm = _consistent(p, fitted, nrm)
-        p, nrm = _one_layer(p, nrm, surf_p if s2 is None else np.vstack([surf_p, s2[0]]), h)
+        p, nrm = _one_layer(p, nrm, surf_p if s2 is None else np.vstack([surf_p, s2[0]]),
+                            surf_n if s2 is None else np.vstack([surf_n, s2[1]]), h)
     return BlendResult(p, nrm, ctrl, fit_hist, f_final, f_init, energy, folds_map, folds_normal,
                        sum(len(c) for c in ctrl),
                        {"rims": len(rims), "rim_perimeters": [r.perimeter for r in rims],
