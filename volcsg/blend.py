@@ -355,9 +355,10 @@ class _Step:
     on across the hole, and later steps are not fitted to synthetic points.
 
     Nodes of the spline: the contour's control points (their destinations are the
-    creature), ``RINGS`` intermediate rings behind them and a fixed ring at ``width``
-    (the sheet's boundary condition), and two fixed anchors on the axis.  A ring node a fraction ``phi`` of the width
-    behind the contour moves along the quadric by ``(1 - phi)`` of the step, plus
+    creature), ``RINGS`` intermediate rings behind them, a fixed ring at ``width`` (the
+    sheet's boundary condition) and two fixed anchors on the axis.  A ring node a
+    fraction ``phi`` of the width behind the contour moves along the quadric by
+    ``(1 - phi)`` of the step, plus
     ``(1 - phi)`` of the creature's deviation from the initial destinations: the sheet
     slides over the surface, and the map stays linear in the creature.
     """
@@ -383,10 +384,9 @@ class _Step:
             qy = c0[:, 2] + c0[:, 4] * ux + 2 * c0[:, 5] * uy
             return _unit(n0 - qx[:, None] * tau0 - qy[:, None] * v0)
 
-        self._local, self._onq, self._grad_n = local, onq, grad_n
+        self._local, self._grad_n = local, grad_n
         xq, yq = local(q)
         n = grad_n(xq, yq)
-        self.n = n
         e1 = _unit(np.roll(q, 1, axis=0) - q)
         e2 = _unit(np.roll(q, -1, axis=0) - q)
         b = e1 + e2
