@@ -102,3 +102,16 @@ def test_blend_ga_is_reproducible(drilled):
     assert a["fitness"] == b["fitness"] and a["synthetic_points"] == b["synthetic_points"]
     assert np.array_equal(runs[0].blend.points, runs[1].blend.points)
     assert a["fitness"] != c["fitness"]
+
+
+def test_blend_has_no_folds_on_the_molar():
+    from pathlib import Path
+    from volcsg.scene import load_scene
+    o = load_scene(Path(__file__).parent.parent / "scenes" / "drilled_molar.toml").objects
+    r = volcsg.restore(o["damaged"], o["drill"], s2=o["cusp"], method="blend", voxel_size=0.08,
+                       reference=o["tooth"])
+    rep = r.report
+    assert rep["valid"] and rep["genus"] == 0
+    assert rep["folds"] == 0 and rep["folds_map"] == 0 and rep["folds_mesh"] == 0
+    assert rep["hole_max"] < 0.6                 # mm; the lost cusp's flank is the error (README)
+    # (the optimised blend folds once here: a target the README reports as missed)
