@@ -54,9 +54,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .errors import ParameterError
+from .kernels.csrbf import poisson_subsample
 from .spacemap import SpaceMap
 
 LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
@@ -116,8 +119,6 @@ def find_rims(points, normals, region, h, margin, min_points=12, removed=None):
                              "(is the drill outside the object, or entirely inside it?)")
     pts, nrm = points[idx], normals[idx]
     pairs = cKDTree(pts).query_pairs(3.0 * h, output_type="ndarray")
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
     g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(pts), len(pts)))
     ncomp, label = connected_components(g, directed=False)
     rims = []
@@ -599,7 +600,6 @@ def blend(surf_p, surf_n, region, h, control=20, steps=5, s2=None, optimize=True
         # one layer: no synthetic point within 1.5 voxels of the data or of another one
         far = cKDTree(surf_p if s2 is None else np.vstack([surf_p, s2[0]])).query(p)[0] > 1.5 * h
         p, nrm = p[far], nrm[far]
-        from .kernels.csrbf import poisson_subsample
         keep = poisson_subsample(p, 1.5 * h) if len(p) else np.zeros(0, dtype=np.int64)
         p, nrm = p[keep], nrm[keep]
         fitted = _pca_normals(p, nrm, np.vstack([surf_p, p]))

@@ -39,9 +39,11 @@ from . import rbf
 from .blend import LAMBDA, _unit, blend, find_rims
 from .errors import ParameterError
 from .grid import sample
+from .kernels.csrbf import poisson_subsample
 from .mesh import mesh as make_mesh
 from .shapes.base import Shape, positive
 from .shapes.csg import _hull, _meet
+from .shapes.primitives import box, halfspace
 from .validate import validate
 
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
@@ -141,16 +143,20 @@ def mesh_folds(m, region, h, radius=3.0):
     return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
 
 
+def hole_axis(rims):
+    """The rims' mean outward normal (unit), and whether they face one way (False for a
+    through hole, whose two rims face apart and give the hole no depth)."""
+    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
+    return _unit(axis + 1e-12), bool(np.linalg.norm(axis) >= 0.5 * len(rims))
+
+
 def cavity_core(region, rims, h, margin=2.0):
     """The part of ``region`` deeper (along the rims' mean outward normal) than the lowest
     rim point by ``margin`` voxels: material there is missing whatever the cap's shape,
     so the restored solid includes it unconditionally."""
-    from .shapes.primitives import halfspace
-
-    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
-    if np.linalg.norm(axis) < 0.5 * len(rims):  # rims facing apart (a through hole): no depth
+    axis, one_way = hole_axis(rims)
+    if not one_way:
         return None
-    axis = _unit(axis)
     low = min(float((r.points @ axis).min()) for r in rims)
     return region & halfspace(axis * (low - margin * h), axis)
 
@@ -213,7 +219,6 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     local = rv[surv] > -reach
     P, N = P[local], N[local]
     # marching-cubes vertices lie ~0.6 voxels apart: thin them to one per voxel
-    from .kernels.csrbf import poisson_subsample
     keep = poisson_subsample(P, h)
     P, N = P[keep], N[keep]
     core = cavity_core(region, rims, h)
@@ -225,7 +230,7 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
             raise ParameterError(f"s2 lies outside the hole: only {100 * inhole.mean():.0f}% of its surface "
                                  "is inside the region and outside the damaged solid")
         # the part of s2 that faces out of the hole joins the surface
-        axis = _unit(np.sum([r.normals.mean(axis=0) for r in rims], axis=0) + 1e-12)
+        axis, _ = hole_axis(rims)
         use = inhole & (s2n @ axis > 0.7)
         if use.sum() < 4:
             raise ParameterError("s2 shows no surface facing out of the hole")
@@ -273,13 +278,11 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     # tenth of the rim radius above the highest data point: an RBF field through an open patch
     # can turn positive again far from its data (a phantom sheet), and proving it
     # negative block by block would cost most of the sampling anyway
-    from .shapes.primitives import box, halfspace
     rmax = max(r.radius for r in rims)
     dlo, dhi = pts.min(axis=0) - 0.5 * rmax, pts.max(axis=0) + 0.5 * rmax
     zone = zone & box(dhi - dlo, center=(dlo + dhi) / 2)
-    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
-    if np.linalg.norm(axis) >= 0.5 * len(rims):
-        axis = _unit(axis)
+    axis, one_way = hole_axis(rims)
+    if one_way:
         top = float((pts @ axis).max()) + 0.1 * rmax + 2 * h
         zone = zone & halfspace(axis * top, axis)
     restored = Grafted(damaged, fld if core is None else (fld | core), zone)
@@ -364,12 +367,10 @@ def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, 
     e = np.zeros(3)
     e[axis] = 1.0 if pole[axis] > levels[-1] else -1.0
     pts, nrm = np.vstack(pts), np.vstack(nrm)
-    from .kernels.csrbf import poisson_subsample
     keep = poisson_subsample(pts, 4 * h)       # contour samples about 4 voxels apart
     pts = np.vstack([pts[keep], pole[None]])
     nrm = np.vstack([nrm[keep], e[None]])
     fld = rbf.fit(pts, normals=nrm, method="global" if method == "naive_rbf" else "csrbf")
-    from .shapes.primitives import halfspace
     base = np.zeros(3)
     base[axis] = levels[0]
     solid = fld & halfspace(base, -e)
