@@ -1,7 +1,8 @@
 """The ``volcsg`` command.
 
-    volcsg run SCENE [-o OUTDIR] [--voxel-size H] [--seed S] [-q]
-    volcsg restore SCENE [-o OUTDIR] [--method M ...] [--voxel-size H] [--seed S] [-q]
+    volcsg run SCENE [-o OUTDIR] [--voxel-size H] [--seed S] [--workers N | --scheduler ADDR] [-q]
+    volcsg restore SCENE [-o OUTDIR] [--method M ...] [--voxel-size H] [--seed S]
+                   [--workers N | --scheduler ADDR] [-q]
     volcsg fill INPUT -o OUTPUT [--voxel-size H] [--method csrbf|global] [--seed S]
                 [--spacing S [S]] [--origin X Y Z] [--base B] [--scale K]
     volcsg validate MESH [--json]
@@ -30,6 +31,24 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
+def _workers(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return n
+
+
+def _cluster_args(p):
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_workers, default=None, metavar="N",
+                   help="sample and mesh tile by tile on a local Dask cluster of N processes")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="... on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)")
+
+
 def _parser():
     p = _Parser(prog="volcsg", description="Implicit-volume CSG on OpenVDB voxels.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -39,6 +58,7 @@ def _parser():
     r.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     r.add_argument("--seed", type=int, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    _cluster_args(r)
     rs = sub.add_parser("restore", help="run a scene's [reconstruct] section (and its objects)")
     rs.add_argument("scene", type=Path)
     rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
@@ -47,6 +67,7 @@ def _parser():
     rs.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     rs.add_argument("--seed", type=int, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    _cluster_args(rs)
     f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
     f.add_argument("input", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
@@ -81,8 +102,18 @@ def _run(args):
         if args.seed is not None:
             scene.reconstruct["seed"] = args.seed
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
-    report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
-                       progress=not args.quiet, log=log)
+    cluster = None
+    if args.workers is not None or args.scheduler is not None:
+        from .cluster import Cluster
+        cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
+        if log is not None:
+            log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
+    try:
+        report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
+                           progress=not args.quiet, log=log, cluster=cluster)
+    finally:
+        if cluster is not None:
+            cluster.close()
     for name, obj in report["objects"].items():
         val = obj["validation"]
         state = "valid" if obj["valid"] else "INVALID (" + "; ".join(val["problems"]) + ")"

@@ -10,8 +10,10 @@ arrays are read-only so derived figures can be cached.
   active box, each brick read from the VDB tree with a one-voxel overlap; a brick
   whose values never change sign is skipped.  Vertices on brick faces come out
   bit-identical from both sides (same samples, same local coordinates along the
-  face), so welding by exact position closes every seam.  Samples closer to zero
-  than ``1e-3`` voxel are nudged off zero so that no vertex sits on a grid node.
+  face), so welding by exact position closes every seam.  Bricks lie on the lattice
+  of multiples of 64 voxels, the same cut as the tiled mesher's (:mod:`volcsg.tiles`).
+  Samples closer to zero than ``1e-3`` voxel are nudged off zero so that no vertex
+  sits on a grid node.
 * ``vdb`` is OpenVDB's ``convertToPolygons`` (adaptive when ``adaptivity > 0``).
 """
 from __future__ import annotations
@@ -100,35 +102,59 @@ def _nudge(a, eps):
     return a
 
 
-def _marching_cubes(grid, progress):
+def brick_triangles(a, origin, eps):
+    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a`` whose first
+    voxel is index ``origin``: ``(vertices (V, 3) float64 in index units, faces (F, 3)
+    int64 as skimage winds them)``, or None when ``a`` has no sign change.  ``a`` is
+    nudged in place (``|a| < eps`` moves to ``+-eps``)."""
     from skimage.measure import marching_cubes
 
+    if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
+        return None
+    _nudge(a, eps)
+    if a.min() > 0 or a.max() < 0:
+        return None
+    v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
+    return v.astype(np.float64) + origin, f.astype(np.int64)   # exact: integer offsets
+
+
+def brick_origins(lo, hi):
+    """Origins of the ``MC_BRICK`` bricks, on the lattice of multiples of ``MC_BRICK``
+    (so every mesher, serial or tiled, cuts the grid in the same places), that cover
+    the cells of the inclusive index box ``[lo, hi]``."""
+    starts = [np.arange(lo[k] // MC_BRICK * MC_BRICK, hi[k], MC_BRICK) for k in range(3)]
+    return np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def join(pieces, voxel_size):
+    """Weld ``[(vertices in index units, faces)]`` from bricks into outward-wound world
+    arrays ``(vertices, faces)``; raise EmptyResultError when there are none."""
+    verts, faces, nv = [], [], 0
+    for v, f in pieces:
+        verts.append(v)
+        faces.append(f + nv)
+        nv += len(v)
+    if not faces:
+        raise EmptyResultError("the grid holds no surface")
+    v, f = weld(np.vstack(verts), np.vstack(faces))
+    return v * voxel_size, f[:, ::-1]        # skimage winds inward for f > 0 inside
+
+
+def _marching_cubes(grid, progress):
     box = grid.index_bbox()
     if box is None:
         raise EmptyResultError("the grid has no active voxels")
     lo, hi = box[0] - 1, box[1] + 1            # one background voxel of margin
     eps = ZERO_NUDGE * grid.voxel_size
-    starts = [np.arange(lo[k], hi[k], MC_BRICK) for k in range(3)]
-    origins = np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
-    verts, faces, nv = [], [], 0
-    for o in progress_bar(origins, "meshing", enabled=progress):
+    pieces = []
+    for o in progress_bar(brick_origins(lo, hi), "meshing", enabled=progress):
         shape = np.minimum(MC_BRICK + 1, hi - o + 1)
         if np.any(shape < 2):
             continue
-        a = grid.values(o, shape)
-        if a.min() > 0 or a.max() < 0:
-            continue
-        _nudge(a, eps)
-        if a.min() > 0 or a.max() < 0:
-            continue
-        v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
-        verts.append(v.astype(np.float64) + o)   # exact: integer offsets
-        faces.append(f.astype(np.int64) + nv)
-        nv += len(v)
-    if not faces:
-        raise EmptyResultError("the grid holds no surface")
-    v, f = weld(np.vstack(verts), np.vstack(faces))
-    return v * grid.voxel_size, f[:, ::-1]        # skimage winds inward for f > 0 inside
+        piece = brick_triangles(grid.values(o, shape), o, eps)
+        if piece is not None:
+            pieces.append(piece)
+    return join(pieces, grid.voxel_size)
 
 
 def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_budget=None):

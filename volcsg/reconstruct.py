@@ -44,6 +44,7 @@ from .mesh import mesh as make_mesh
 from .shapes.base import Shape, positive
 from .shapes.csg import _hull, _meet
 from .shapes.primitives import box, halfspace
+from .tiles import sample_mesh
 from .validate import validate
 
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
@@ -163,7 +164,8 @@ def cavity_core(region, rims, h, margin=2.0):
 
 def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
             reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
-            optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None):
+            optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None,
+            cluster=None):
     """Fill the part of ``damaged`` that ``region`` removed.
 
     Parameters
@@ -193,6 +195,8 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
         radius (the rest of the object cannot influence the fill).
     max_global : int
         Surface points for ``naive_rbf`` (its constraints are about 3x this).
+    cluster : volcsg.cluster.Cluster, optional
+        Sample and mesh the damaged and the restored solids tile by tile on it.
     """
     say = log or (lambda msg: None)
     if not isinstance(damaged, Shape) or not isinstance(region, Shape):
@@ -207,7 +211,7 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     h = float((hi - lo).max()) / 128 if voxel_size is None else positive(voxel_size, "voxel_size")
     g = 2 * h if grow is None else positive(grow, "grow")
     t0 = time.perf_counter()
-    dm = make_mesh(sample(damaged, h))
+    _, dm = sample_mesh(damaged, h, cluster=cluster)
     vn, _ = mesh_normals(dm)
     rv = region(dm.vertices)
     surv = rv < -g
@@ -287,8 +291,7 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
         zone = zone & halfspace(axis * top, axis)
     restored = Grafted(damaged, fld if core is None else (fld | core), zone)
     report["gap_warnings"] = [str(w.message) for w in caught]
-    grid = sample(restored, h)
-    out = make_mesh(grid)
+    grid, out = sample_mesh(restored, h, cluster=cluster)
     t_mesh = time.perf_counter()
     rep = validate(out)
     report["valid"] = rep.ok

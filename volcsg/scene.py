@@ -33,8 +33,7 @@ import numpy as np
 from . import __version__, models, shapes
 from .errors import EmptyResultError, ParameterError, SceneError, VolcsgError
 from .expr import ExprError, parse
-from .grid import sample
-from .mesh import mesh as make_mesh
+from .tiles import sample_mesh
 from .shapes.base import Shape
 from .validate import validate
 
@@ -410,10 +409,12 @@ def scene_voxel_size(scene, override=None):
     return ext / scene.resolution
 
 
-def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=None):
+def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=None, cluster=None):
     """Run ``scene`` into ``outdir``; returns the report dict (``report["ok"]``).
 
-    Every object is sampled, meshed and validated before anything is written.
+    Every object is sampled, meshed and validated before anything is written.  With a
+    :class:`volcsg.cluster.Cluster`, objects are sampled and meshed tile by tile on it
+    (the same meshes; see :mod:`volcsg.tiles`).
     """
     say = log or (lambda msg: None)
     t_start = time.perf_counter()
@@ -438,27 +439,25 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
         t0 = time.perf_counter()
         say(f"{name}: sampling at voxel size {h:.5g}")
         try:
-            grid = sample(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
-                          memory_budget=scene.memory_budget, progress=progress)
+            grid, m = sample_mesh(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
+                                  cluster=cluster, method=scene.method, adaptivity=scene.adaptivity,
+                                  memory_budget=scene.memory_budget, progress=progress)
             t1 = time.perf_counter()
-            m = make_mesh(grid, scene.method, scene.adaptivity, progress=progress,
-                          memory_budget=scene.memory_budget)
         except EmptyResultError as e:
             raise SceneError(scene.path, f"objects.{name}",
                              f"is empty at voxel size {h:.5g}: {e} (does a drill or difference remove "
                              "the whole object?)") from None
         except VolcsgError as e:
             raise SceneError(scene.path, f"objects.{name}", str(e)) from None
-        t2 = time.perf_counter()
         rep = validate(m)
         t3 = time.perf_counter()
         say(f"{name}: {len(m.faces)} triangles, {'valid' if rep.ok else 'INVALID: ' + '; '.join(rep.problems)}"
             f" ({t3 - t0:.2f} s)")
-        computed[name] = (grid, m, rep, {"sample": t1 - t0, "mesh": t2 - t1, "validate": t3 - t2})
+        computed[name] = (grid, m, rep, {"sample_and_mesh": t1 - t0, "validate": t3 - t1})
 
     restorations = {}
     if scene.reconstruct is not None:
-        restorations = _restore_all(scene, h, say, computed)
+        restorations = _restore_all(scene, h, say, computed, cluster)
     rebuilt = {}
     if scene.sections is not None:
         from .reconstruct import from_sections
@@ -505,7 +504,7 @@ def _jsonable(x):
     return x
 
 
-def _restore_all(scene, h, say, computed):
+def _restore_all(scene, h, say, computed, cluster=None):
     """Every method of ``[reconstruct]`` on the same hole; adds ``restored_<method>`` meshes."""
     from .reconstruct import restore
 
@@ -518,7 +517,8 @@ def _restore_all(scene, h, say, computed):
         try:
             r = restore(obj[rec["damaged"]], obj[rec["region"]], s2=obj[rec["s2"]] if rec["s2"] else None,
                         method=method, voxel_size=h,
-                        reference=obj[rec["reference"]] if rec["reference"] else None, log=say, **args)
+                        reference=obj[rec["reference"]] if rec["reference"] else None, log=say,
+                        cluster=cluster, **args)
         except EmptyResultError as e:
             raise SceneError(scene.path, "reconstruct", f"{method}: the restored solid is empty: {e}") from None
         except VolcsgError as e:

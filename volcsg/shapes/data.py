@@ -81,9 +81,15 @@ class Elevation(Shape):
         ku1 = np.clip(np.floor(uhi).astype(np.int64) + 2, 0, n1 - 1)
         kv0 = np.clip(np.floor(vlo).astype(np.int64) - 1, 0, n0 - 1)
         kv1 = np.clip(np.floor(vhi).astype(np.int64) + 2, 0, n0 - 1)
-        wu, wv = int((ku1 - ku0).max()) + 1, int((kv1 - kv0).max()) + 1
-        cmin, cmax = self._window(wv, wu)
-        hmin, hmax = cmin[kv0, ku0], cmax[kv0, ku0]
+        # each box reads the min/max filter whose window is its own cells: the bound of a
+        # box does not depend on the other boxes asked with it
+        wu, wv = ku1 - ku0 + 1, kv1 - kv0 + 1
+        hmin, hmax = np.empty(len(lo)), np.empty(len(lo))
+        keys, inv = np.unique(np.stack([wv, wu], axis=1), axis=0, return_inverse=True)
+        for j, (a, b) in enumerate(keys):
+            sel = inv.reshape(-1) == j
+            cmin, cmax = self._window(int(a), int(b))
+            hmin[sel], hmax[sel] = cmin[kv0[sel], ku0[sel]], cmax[kv0[sel], ku0[sel]]
         z0 = self.origin[2]
         zlo, zhi = lo[:, 2] - z0, hi[:, 2] - z0
         x0, y0, _ = self.origin

@@ -1,0 +1,151 @@
+"""Scaling past one process: serial sample + mesh against tiles on a Dask LocalCluster.
+
+    .venv/bin/python benchmarks/scale.py [--sizes 256 512 1024] [--workers 2]
+                                         [--ceiling 1024] [--limit 1.5GiB] [--json OUT]
+
+The drilled molar of scenes/drilled_molar.toml (the damaged tooth) at voxel size
+extent / N.  Every configuration runs in a fresh process so that its peak memory is its
+own:
+
+* serial: ``sample`` then ``mesh`` in one process (no Dask imported);
+* tiles:  ``volcsg.tiles.extract`` on a LocalCluster of ``--workers`` processes, the grid
+  assembled and the mesh welded in the client.  Seconds exclude starting the cluster
+  (reported apart); worker memory is each worker's peak resident set, and its resident
+  set after a warm-up tile (imports and numba's compiled kernels), measured with
+  getrusage in the worker;
+* ceiling: the tiles at ``--ceiling`` with each worker held to ``--limit`` by Dask (a
+  worker over 95 % of it is killed and its tiles retried: a run that finishes held under
+  the ceiling), the mesh streamed to PLY and no grid kept in the client.
+
+Both paths give the same mesh (checked here: triangles and volume; the tests check it
+vertex for vertex).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _shape():
+    from volcsg.scene import load_scene
+    dm = load_scene(ROOT / "scenes" / "drilled_molar.toml").objects["damaged"]
+    lo, hi = dm.bounds
+    return dm, float((hi - lo).max())
+
+
+def _peak():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def one(cfg):
+    """Run one configuration in this process; return its figures."""
+    import numpy as np
+    import volcsg
+    from volcsg.tiles import extract
+
+    dm, ext = _shape()
+    h = ext / cfg["n"]
+    out = {"n": cfg["n"], "mode": cfg["mode"], "voxel_size": h}
+    if cfg["mode"] == "serial":
+        volcsg.mesh(volcsg.sample(dm, ext / 32))                   # warm-up: numba, imports
+        out["client_rss_warm"] = _peak()
+        t = time.perf_counter()
+        g = volcsg.sample(dm, h)
+        m = volcsg.mesh(g)
+        out["seconds"] = time.perf_counter() - t
+    else:
+        from volcsg.cluster import Cluster
+        t = time.perf_counter()
+        c = Cluster(workers=cfg["workers"], memory_limit=cfg.get("limit", "auto"))
+        out["seconds_cluster_start"] = time.perf_counter() - t
+        extract(dm, ext / 32, cluster=c)                          # warm-up on every worker
+        out["worker_rss_warm"] = sorted(c.peak_rss().values())
+        out["client_rss_warm"] = _peak()
+        ply = cfg.get("ply")
+        t = time.perf_counter()
+        g, m, st = extract(dm, h, cluster=c, grid=ply is None, ply=ply)
+        out["seconds"] = time.perf_counter() - t
+        out["worker_rss_peak"] = sorted(c.peak_rss().values())
+        out["workers"] = c.workers
+        out["tiles"] = st["tiles"]
+        out["seconds_in_tasks"] = st["seconds_in_tasks"]
+        out["processes_used"] = st["processes"]
+        c.close()
+    out["client_rss_peak"] = _peak()
+    if m is not None:
+        out["triangles"] = int(len(m.faces))
+        out["volume"] = float(m.signed_volume)
+    if g is not None:
+        out["active_voxels"] = g.active_voxels
+    return out
+
+
+def spawn(cfg):
+    r = subprocess.run([sys.executable, __file__, "--one", json.dumps(cfg)], capture_output=True, text=True,
+                       cwd=ROOT)
+    if r.returncode != 0:
+        raise SystemExit(f"{cfg}: failed\n{r.stderr[-3000:]}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def gib(b):
+    return f"{b / 2 ** 30:.2f}"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ceiling", type=int, default=1024)
+    ap.add_argument("--limit", default="1.5GiB")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.one is not None:
+        print(json.dumps(one(json.loads(a.one))))
+        return
+    rows = []
+    print(f"drilled molar, serial against {a.workers} workers, {os.cpu_count()} cores")
+    print(f"{'N':>5} {'mode':>7} {'tiles':>5} {'seconds':>8} {'speed-up':>8} {'triangles':>10} "
+          f"{'client GiB':>10} {'worker GiB (warm / peak)':>26}")
+    for n in a.sizes:
+        s = spawn({"mode": "serial", "n": n})
+        p = spawn({"mode": "tiles", "n": n, "workers": a.workers})
+        same = s["triangles"] == p["triangles"] and abs(s["volume"] - p["volume"]) <= 1e-9 * abs(s["volume"])
+        p["same_as_serial"] = same
+        p["speedup"] = s["seconds"] / p["seconds"]
+        rows += [s, p]
+        print(f"{n:>5} {'serial':>7} {'':>5} {s['seconds']:8.2f} {'':>8} {s['triangles']:>10} "
+              f"{gib(s['client_rss_peak']):>10}")
+        print(f"{n:>5} {'tiles':>7} {p['tiles']:>5} {p['seconds']:8.2f} {p['speedup']:7.2f}x {p['triangles']:>10} "
+              f"{gib(p['client_rss_peak']):>10} "
+              f"{' '.join(gib(w) for w in p['worker_rss_warm']) + ' / ' + ' '.join(gib(w) for w in p['worker_rss_peak']):>26}"
+              f"{'' if same else '  MESH DIFFERS'}")
+    with tempfile.TemporaryDirectory() as d:
+        ply = os.path.join(d, "molar.ply")
+        c = spawn({"mode": "tiles", "n": a.ceiling, "workers": a.workers, "limit": a.limit, "ply": ply})
+        import volcsg
+        m = volcsg.load_mesh(ply)
+        rep = volcsg.validate(m)
+        c.update({"ceiling": a.limit, "triangles": len(m.faces), "valid": rep.ok, "genus": rep.genus,
+                  "ply_bytes": os.path.getsize(ply)})
+    rows.append(c)
+    print(f"ceiling: N = {a.ceiling}, {a.workers} workers held to {a.limit} each, mesh streamed to PLY: "
+          f"{c['seconds']:.2f} s, {c['tiles']} tiles, {c['triangles']} triangles, "
+          f"{'valid' if rep.ok else 'INVALID'} genus {rep.genus}; worker peak "
+          f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB")
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""Tiles on a real Dask LocalCluster of two worker processes: the serial meshes, a
+worker killed mid-run, failures named by tile, the CLI's --workers / --scheduler."""
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import cloudpickle
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg import rbf
+from volcsg.cli import main
+from volcsg.cluster import Cluster
+from volcsg.scene import load_scene
+from volcsg.tiles import TileError, extract
+
+from test_tiles import SCENES, Broken, same_mesh
+
+cloudpickle.register_pickle_by_value(sys.modules["test_tiles"])   # workers cannot import tests/
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with Cluster(workers=2) as c:
+        yield c
+
+
+def serial(shape, h):
+    g = volcsg.sample(shape, h)
+    return g, volcsg.mesh(g)
+
+
+def check(shape, h, cluster):
+    g, m = serial(shape, h)
+    g2, m2, st = extract(shape, h, cluster=cluster)
+    same_mesh(m, m2)
+    assert g2.active_voxels == g.active_voxels
+    return st
+
+
+def test_two_workers_give_the_serial_csg_classic(cluster):
+    assert cluster.workers == 2
+    st = check(load_scene(SCENES / "csg_classic.toml").objects["part"], 2.7 / 160, cluster)
+    assert st["tiles"] > 8 and st["processes"] == 2
+    assert st["cluster"]["workers"] == 2 and st["cluster"]["kind"] == "local"
+
+
+def test_two_workers_give_the_serial_drilled_molar(cluster):
+    dm = load_scene(SCENES / "drilled_molar.toml").objects["damaged"]
+    lo, hi = dm.bounds
+    check(dm, float((hi - lo).max()) / 128, cluster)
+
+
+def test_two_workers_give_the_serial_rbf_filled_shape(cluster):
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(3000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v = v[v[:, 2] < 0.6]                                  # a capped sphere: the fit closes the cap
+    f = rbf.fit(v, normals=v)
+    check(f, 0.03, cluster)
+
+
+class KillOne(Cluster):
+    """The test's cluster: after the first tile arrives, SIGKILL one worker process."""
+
+    def __init__(self, inner):
+        self.__dict__.update(inner.__dict__)
+        self.killed = None
+
+    def map_tiles(self, shape, plan, tiles):
+        it = super().map_tiles(shape, plan, tiles)
+        yield next(it)
+        pids = sorted(self.worker_pids().values())
+        self.killed = pids[-1]
+        os.kill(self.killed, signal.SIGKILL)
+        yield from it
+
+
+def test_a_worker_killed_mid_run_gives_the_same_result(cluster):
+    part = load_scene(SCENES / "csg_classic.toml").objects["part"]
+    h = 2.7 / 200
+    _, m = serial(part, h)
+    k = KillOne(cluster)
+    _, m2, st = extract(part, h, cluster=k)
+    assert st["tiles"] >= 27
+    assert k.killed is not None and k.killed not in cluster.worker_pids().values()
+    same_mesh(m, m2)
+
+
+def test_a_failing_task_names_its_tile(cluster):
+    with pytest.raises(TileError, match=r"tile at voxel \[.*\] \(world box .*FloatingPointError"):
+        extract(Broken(), 1 / 80, cluster=cluster)
+
+
+def test_cluster_arguments():
+    with pytest.raises(volcsg.ParameterError, match="not neither"):
+        Cluster()
+    with pytest.raises(volcsg.ParameterError, match="not both"):
+        Cluster(workers=2, scheduler="tcp://127.0.0.1:1")
+    with pytest.raises(volcsg.ParameterError, match="workers must be"):
+        Cluster(workers=0)
+
+
+def test_cli_workers_gives_the_serial_files_and_bad_flags_exit_2(tmp_path, capsys, cluster):
+    scene = str(SCENES / "csg_classic.toml")
+    assert main(["run", scene, "-o", str(tmp_path / "a"), "--voxel-size", "0.04", "-q"]) == 0
+    addr = cluster.client.scheduler.address
+    assert main(["run", scene, "-o", str(tmp_path / "b"), "--voxel-size", "0.04", "-q",
+                 "--scheduler", addr]) == 0
+    a = volcsg.load_mesh(tmp_path / "a" / "part.ply")
+    b = volcsg.load_mesh(tmp_path / "b" / "part.ply")
+    same_mesh(a, b, tol=1e-6)
+    rep = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert rep["objects"]["part"]["sampling"]["cluster"]["scheduler"] == addr
+    capsys.readouterr()
+    for argv, msg in ((["--workers", "0"], "argument --workers: must be a whole number >= 1, got '0'"),
+                      (["--workers", "2", "--scheduler", addr], "not allowed with argument")):
+        with pytest.raises(SystemExit) as e:
+            main(["run", scene, "-o", str(tmp_path / "c")] + argv)
+        assert e.value.code == 2 and msg in capsys.readouterr().err
+    assert main(["run", scene, "-o", str(tmp_path / "c"), "-q", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "scheduler 'tcp://127.0.0.1:1': cannot connect" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
+
+
+def test_serial_runs_do_not_import_dask(tmp_path):
+    code = ("import sys, volcsg, volcsg.cli, volcsg.tiles\n"
+            f"volcsg.cli.main(['run', {str(SCENES / 'csg_classic.toml')!r}, '-o', {str(tmp_path)!r}, "
+            "'--voxel-size', '0.1', '-q'])\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize("method", ["csrbf", "blend"])
+def test_restore_on_the_cluster_gives_the_serial_restoration(cluster, method):
+    ball = volcsg.sphere(1.0)
+    drill = volcsg.drill((0.3, 0.2, 2.0), (0, 0, -1), 0.8, 1.5)
+    kw = dict(method=method, voxel_size=0.05, reference=ball, seed=3)
+    a = volcsg.restore(ball - drill, drill, **kw)
+    b = volcsg.restore(ball - drill, drill, cluster=cluster, **kw)
+    same_mesh(a.mesh, b.mesh)
+    assert b.report["hole_max"] == pytest.approx(a.report["hole_max"], rel=1e-9)
+    assert b.grid.stats["cluster"]["workers"] == 2

@@ -1,0 +1,129 @@
+"""Dask clusters for the tile-parallel path (:mod:`volcsg.tiles`).
+
+This is the only module that imports Dask, and nothing imports it unless a run asks
+for workers or a scheduler: the single-process path pays no Dask import cost.
+
+    >>> with Cluster(workers=2) as c:                 # a LocalCluster of 2 processes
+    ...     grid, mesh, stats = volcsg.tiles.extract(shape, 0.01, cluster=c)
+    >>> Cluster(scheduler="tcp://10.0.0.5:8786")      # a cluster that already runs
+
+The Shape is scattered to every worker once (``broadcast``), so each tile's task
+carries only a reference to it, the Plan and its tile origin (a few hundred bytes)
+however large the shape's coefficient arrays are.  A worker that dies mid-run has
+its tiles rescheduled by Dask (up to ``distributed.scheduler.allowed-failures``
+times); tiles are pure functions of their inputs, so the result is unchanged.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import uuid
+
+from .errors import ParameterError, VolcsgError
+from .tiles import TileError, run_tile
+
+
+class Cluster:
+    """A Dask cluster to run tiles on.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Start a ``LocalCluster`` of this many worker processes (one thread each).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``) to use instead.
+    memory_limit : str or int
+        Per-worker memory limit of a local cluster (Dask's "auto": RAM / workers).
+    """
+
+    def __init__(self, workers=None, scheduler=None, memory_limit="auto"):
+        if (workers is None) == (scheduler is None):
+            raise ParameterError("give either workers (a local cluster) or scheduler (an address), not "
+                                 + ("both" if workers is not None else "neither"))
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ParameterError(f"workers must be a whole number >= 1, got {workers!r}")
+        from dask.distributed import Client, LocalCluster
+
+        self._local = None
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as e:
+                raise VolcsgError(f"scheduler {scheduler!r}: cannot connect ({e})") from None
+        else:
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            env = {"NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1",
+                   "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+            self._local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       memory_limit=memory_limit, dashboard_address=":0",
+                                       silence_logs=logging.ERROR, env=env)
+            self.client = Client(self._local)
+
+    # -- facts -----------------------------------------------------------------------
+    @property
+    def dashboard_link(self):
+        try:
+            return self.client.dashboard_link
+        except Exception:    # no dashboard (bokeh missing on the scheduler)
+            return None
+
+    @property
+    def workers(self):
+        return len(self.client.scheduler_info(n_workers=-1)["workers"])
+
+    def describe(self):
+        return {"kind": "local" if self._local is not None else "remote",
+                "scheduler": self.client.scheduler.address, "workers": self.workers,
+                "dashboard": self.dashboard_link}
+
+    def worker_pids(self):
+        """``{worker address: pid}``."""
+        return self.client.run(os.getpid)
+
+    def peak_rss(self):
+        """``{worker address: peak resident memory in bytes}`` of each worker process."""
+        def peak():
+            import resource
+            return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        return self.client.run(peak)
+
+    # -- work ------------------------------------------------------------------------
+    def map_tiles(self, shape, plan, tiles):
+        """Run every tile; yield TileResults as they complete (any order)."""
+        from dask.distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        token = uuid.uuid4().hex[:8]
+        remote = self.client.scatter(shape, broadcast=True, hash=False)
+        futures = {}
+        for o in tiles:
+            o = tuple(int(x) for x in o)
+            key = f"volcsg-tile-{token}-{o[0]}_{o[1]}_{o[2]}"
+            futures[self.client.submit(run_tile, remote, plan, o, key=key, pure=False)] = o
+        try:
+            for fut in as_completed(list(futures)):
+                try:
+                    r = fut.result()
+                except TileError as e:
+                    raise TileError(str(e)) from None
+                except KilledWorker:
+                    raise TileError(f"tile at voxel {list(futures[fut])}: its worker died every time it "
+                                    "ran it (out of memory?)") from None
+                fut.release()
+                yield r
+        finally:
+            for fut in futures:
+                fut.cancel()
+            remote.release()
+
+    def close(self):
+        self.client.close()
+        if self._local is not None:
+            self._local.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False

@@ -1,0 +1,315 @@
+"""Tile-parallel sampling and meshing: the grid and mesh of ``sample`` + ``mesh``, one
+64^3 tile at a time, on any executor (in this process, or a Dask cluster through
+:class:`volcsg.cluster.Cluster`).
+
+A tile is the index box ``[o, o + 64)`` with ``o`` on the lattice of multiples of 64,
+the same lattice the serial marching cubes cuts its bricks on.  Its task gets the
+Shape, the run's :class:`Plan` (a few numbers) and ``o``, and
+
+1. re-runs the sampler's octree from the same root nodes, following only the nodes
+   that meet the tile and its one-voxel overlap ``[o, o + 64]`` (so it finds the same
+   active blocks that ``sample`` finds there, and proven signs for everything else);
+2. evaluates the shape at the active voxels of that 65^3 box;
+3. runs marching cubes on it (the serial mesher's brick at ``o``, sample for sample)
+   and returns the triangles and the values of its own active blocks.
+
+A cell with a sign change has all eight corners active (an inactive corner's block,
+grown by the band, is proven to hold one sign, and it holds the whole cell), so the
+triangles depend only on exact samples; tiles welded by exact position give the
+serial mesh, vertex for vertex.  The plan keeps only the tiles that the octree does
+not prove empty: the sparse narrow band decides which tiles have any work.
+
+``extract(shape, voxel_size, ..., cluster=None)`` runs every tile and returns
+``(grid, mesh, stats)``; ``ply=`` streams the mesh to a PLY file instead (each tile is
+written as it arrives; only the vertices on tile faces are remembered, to be shared
+with the neighbours that come later).
+"""
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import EmptyResultError, VolcsgError
+from .grid import BLOCK, LEAF, Grid, check_args, domain, refine
+from .mesh import MC_BRICK, ZERO_NUDGE, Mesh, brick_triangles, join
+
+TILE = MC_BRICK
+_LOCAL = np.stack(np.meshgrid(*(np.arange(BLOCK),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+class TileError(VolcsgError, RuntimeError):
+    """A tile's task failed; the message names the tile."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What every tile's task needs besides the Shape: a few numbers, no arrays of data."""
+    voxel_size: float
+    band: int
+    i0: tuple
+    i1: tuple
+    root: int
+    want_grid: bool = True
+    want_mesh: bool = True
+
+    def box(self, origin):
+        """World box ``(lo, hi)`` of the tile at index ``origin``."""
+        o = np.asarray(origin)
+        return o * self.voxel_size, (o + TILE - 1) * self.voxel_size
+
+
+@dataclass
+class TileResult:
+    origin: tuple
+    blocks: np.ndarray       # (B, 3) int64 origins of the tile's own active blocks
+    values: np.ndarray       # (B, 4, 4, 4) float32 F-rep samples of those blocks
+    vertices: np.ndarray     # (V, 3) float64, index units
+    faces: np.ndarray        # (F, 3) int64, skimage's winding
+    fmin: float
+    fmax: float
+    seconds: float
+    pid: int
+
+
+def plan(shape, voxel_size, bounds=None, band=3, grid=True, mesh=True):
+    """The run's Plan and the origins ``(T, 3)`` of the tiles the surface may meet."""
+    h, band, lo, hi = check_args("extract", shape, voxel_size, bounds, band)
+    i0, i1, root, roots = domain(lo, hi, h, band)
+    leaves, _ = refine(shape, h, band, roots, root, i1, stop=LEAF)   # leaves never straddle tiles
+    tiles = np.unique(leaves // TILE, axis=0) * TILE if len(leaves) else np.zeros((0, 3), np.int64)
+    p = Plan(h, band, tuple(int(x) for x in i0), tuple(int(x) for x in i1), int(root), bool(grid), bool(mesh))
+    return p, tiles
+
+
+def run_tile(shape, plan, origin):
+    """One tile's task (see the module's text); raises TileError naming the tile."""
+    try:
+        return _tile(shape, plan, np.asarray(origin, dtype=np.int64))
+    except TileError:
+        raise
+    except Exception as e:
+        lo, hi = plan.box(origin)
+        raise TileError(f"tile at voxel {list(map(int, origin))} (world box {np.round(lo, 6).tolist()} .. "
+                        f"{np.round(hi, 6).tolist()}) failed: {type(e).__name__}: {e}") from e
+
+
+def _tile(shape, plan, o):
+    t0 = time.perf_counter()
+    h, band = plan.voxel_size, plan.band
+    i0, i1, root = np.array(plan.i0), np.array(plan.i1), plan.root
+    rlo, rhi = o, o + TILE                              # inclusive: the tile and its overlap
+    k0 = np.maximum((rlo - i0) // root, 0)
+    k1 = np.minimum((rhi - i0) // root, (i1 - i0 - 1) // root)
+    if np.any(k1 < k0):
+        return _empty(plan, o, t0)
+    axes = [i0[k] + root * np.arange(k0[k], k1[k] + 1) for k in range(3)]
+    roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    blocks, pruned = refine(shape, h, band, roots, root, i1, region=(rlo, rhi))
+    bg = np.float32(band * h)
+    a = np.full((TILE + 1,) * 3, -bg, dtype=np.float32)   # outside the domain: outside
+    for nodes, size, inside in pruned:                      # proven signs, coarse to fine
+        for n, ins in zip(nodes, inside):
+            s0 = np.maximum(n - o, 0)
+            s1 = np.minimum(n + size - o, TILE + 1)
+            a[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]] = bg if ins else -bg
+    own = np.all((blocks >= o) & (blocks < o + TILE), axis=1)
+    vox = (blocks[:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
+    inr = np.all(vox <= rhi, axis=1)                      # blocks start inside [o, o + TILE]
+    vals = np.full(len(vox), np.nan, dtype=np.float32)
+    vals[inr] = shape(vox[inr] * h).astype(np.float32)
+    rel = vox[inr] - o
+    a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals[inr]
+    mine = vals.reshape(len(blocks), BLOCK, BLOCK, BLOCK)[own]
+    fmin = float(mine.min()) if len(mine) else np.inf
+    fmax = float(mine.max()) if len(mine) else -np.inf
+    verts, faces = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    if plan.want_mesh:
+        piece = brick_triangles(a, o, ZERO_NUDGE * h)
+        if piece is not None:
+            verts, faces = piece
+    keep = plan.want_grid
+    return TileResult(tuple(int(x) for x in o), blocks[own] if keep else blocks[:0],
+                      mine if keep else mine[:0], verts, faces, fmin, fmax,
+                      time.perf_counter() - t0, os.getpid())
+
+
+def _empty(plan, o, t0):
+    return TileResult(tuple(int(x) for x in o), np.zeros((0, 3), np.int64),
+                      np.zeros((0, BLOCK, BLOCK, BLOCK), np.float32), np.zeros((0, 3)),
+                      np.zeros((0, 3), np.int64), np.inf, -np.inf, time.perf_counter() - t0, os.getpid())
+
+
+class PlyStream:
+    """Write a binary PLY mesh tile by tile.  Vertices inside a tile are written at
+    once; those on a tile's faces are kept (position -> index) to be shared with the
+    neighbours.  ``close()`` writes the header and joins the parts, atomically."""
+
+    def __init__(self, path, voxel_size):
+        from .exchange import atomic_path
+        self.path, self.h = path, voxel_size
+        self._atomic = atomic_path(path)
+        self._tmp = self._atomic.__enter__()
+        folder = os.path.dirname(os.path.abspath(path))
+        self._v = tempfile.TemporaryFile(dir=folder)
+        self._f = tempfile.TemporaryFile(dir=folder)
+        self.nv = self.nf = 0
+        self._shared = {}
+
+    def add(self, origin, vertices, faces):
+        if len(faces) == 0:
+            return
+        o = np.asarray(origin)
+        on_face = np.any((vertices == o) | (vertices == o + TILE), axis=1)
+        ids = np.empty(len(vertices), dtype=np.int64)
+        inner = np.flatnonzero(~on_face)
+        ids[inner] = self.nv + np.arange(len(inner))
+        new = [vertices[inner]]
+        n = self.nv + len(inner)
+        for i in np.flatnonzero(on_face):
+            key = vertices[i].tobytes()
+            j = self._shared.get(key)
+            if j is None:
+                j = self._shared[key] = n
+                n += 1
+                new.append(vertices[i:i + 1])
+            ids[i] = j
+        self._v.write((np.vstack(new) * self.h).astype("<f4").tobytes())
+        self.nv = n
+        f = ids[faces][:, ::-1]
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+        rec = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+        rec["n"], rec["i"] = 3, f
+        self._f.write(rec.tobytes())
+        self.nf += len(f)
+
+    def close(self):
+        try:
+            with open(self._tmp, "wb") as out:
+                out.write((f"ply\nformat binary_little_endian 1.0\ncomment volcsg tiled mesh\n"
+                           f"element vertex {self.nv}\nproperty float x\nproperty float y\nproperty float z\n"
+                           f"element face {self.nf}\nproperty list uchar int vertex_indices\n"
+                           "end_header\n").encode())
+                for part in (self._v, self._f):
+                    part.seek(0)
+                    while chunk := part.read(1 << 24):
+                        out.write(chunk)
+            self._atomic.__exit__(None, None, None)
+        finally:
+            self._v.close()
+            self._f.close()
+
+    def abort(self):
+        self._v.close()
+        self._f.close()
+        self._atomic.__exit__(TileError, TileError("aborted"), None)
+
+
+def _serial_map(shape, plan, tiles):
+    for o in tiles:
+        yield run_tile(shape, plan, o)
+
+
+def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply=None, progress=False):
+    """Sample and mesh ``shape`` tile by tile.
+
+    Parameters
+    ----------
+    shape : Shape
+    voxel_size : float
+    bounds, band : as for :func:`volcsg.sample`
+    cluster : volcsg.cluster.Cluster, optional
+        Run the tiles there; default: one after another in this process.
+    grid : bool
+        Assemble the tiles' samples into a Grid (OpenVDB) here.
+    ply : path, optional
+        Stream the mesh to this PLY file instead of returning a Mesh.
+    progress : bool
+        A progress bar over tiles.
+
+    Returns
+    -------
+    (Grid or None, Mesh or None, stats dict)
+
+    Raises
+    ------
+    ParameterError, BoundsError, EmptyResultError, TileError
+    """
+    from . import vdb
+    from .progress import progress_bar
+
+    t0 = time.perf_counter()
+    p, tiles = plan(shape, voxel_size, bounds, band, grid=grid)
+    if len(tiles) == 0:
+        raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
+    t1 = time.perf_counter()
+    h = p.voxel_size
+    g = vdb.new_grid(h, background=p.band * h) if grid else None
+    stream = PlyStream(ply, h) if ply is not None else None
+    results = cluster.map_tiles(shape, p, tiles) if cluster is not None else _serial_map(shape, p, tiles)
+    pieces, fmin, fmax, busy, nblocks, workers = {}, np.inf, -np.inf, 0.0, 0, set()
+    brick = np.empty((TILE,) * 3, dtype=np.float32)
+    try:
+        for r in progress_bar(results, "tiles", enabled=progress, total=len(tiles)):
+            fmin, fmax = min(fmin, r.fmin), max(fmax, r.fmax)
+            busy += r.seconds
+            workers.add(r.pid)
+            if g is not None and len(r.blocks):
+                brick.fill(np.nan)
+                rel = r.blocks - np.asarray(r.origin)
+                for (a, b, c), v in zip(rel, r.values):
+                    brick[a:a + BLOCK, b:b + BLOCK, c:c + BLOCK] = v
+                vdb.write_block(g, r.origin, brick)
+                nblocks += len(r.blocks)
+            if stream is not None:
+                stream.add(r.origin, r.vertices, r.faces)
+            elif len(r.faces):
+                pieces[r.origin] = (r.vertices, r.faces)
+        if not (fmin < 0 < fmax):
+            raise EmptyResultError(f"the shape has no surface inside its bounds at voxel size {h:g}: "
+                                   f"every sample is {'outside' if fmax <= 0 else 'inside'}")
+        m = None
+        if stream is not None:
+            stream.close()
+            stream = None
+        else:
+            v, f = join([pieces[k] for k in sorted(pieces)], h)   # the serial mesher's brick order
+            m = Mesh(v, f)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
+    out = None
+    if g is not None:
+        vdb.finish(g)
+        out = Grid(g, h, p.band, {"voxel_size": h, "band": p.band, "block_size": BLOCK,
+                                  "domain_index_box": [list(p.i0), [x - 1 for x in p.i1]],
+                                  "active_blocks": nblocks})
+    t2 = time.perf_counter()
+    stats = {"tiles": int(len(tiles)), "tile_size": TILE, "seconds_plan": t1 - t0,
+             "seconds_tiles": t2 - t1, "seconds_in_tasks": busy, "processes": len(workers),
+             "cluster": None if cluster is None else cluster.describe()}
+    if out is not None:
+        out.stats.update(stats)
+    return out, m, stats
+
+
+def sample_mesh(shape, voxel_size, bounds=None, band=3, cluster=None, method="marching_cubes",
+                adaptivity=0.0, memory_budget=None, progress=False):
+    """``(grid, mesh)`` of ``shape``: ``sample`` then ``mesh`` in this process when
+    ``cluster`` is None (Dask is not imported), else the tiles on ``cluster``.  The
+    mesh is the same either way; ``method="vdb"`` meshes the assembled grid here."""
+    from .grid import sample
+    from .mesh import mesh
+
+    if cluster is None:
+        g = sample(shape, voxel_size, bounds=bounds, band=band, memory_budget=memory_budget, progress=progress)
+        return g, mesh(g, method, adaptivity, progress=progress, memory_budget=memory_budget)
+    g, m, _ = extract(shape, voxel_size, bounds=bounds, band=band, cluster=cluster, progress=progress)
+    if method != "marching_cubes":
+        m = mesh(g, method, adaptivity, progress=progress, memory_budget=memory_budget)
+    return g, m
