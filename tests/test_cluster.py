@@ -37,6 +37,7 @@ def check(shape, h, cluster):
     g, m = serial(shape, h)
     g2, m2, st = extract(shape, h, cluster=cluster)
     same_mesh(m, m2)
+    assert np.array_equal(m.vertices, m2.vertices) and np.array_equal(m.faces, m2.faces)   # same order too
     assert g2.active_voxels == g.active_voxels
     return st
 
@@ -44,7 +45,7 @@ def check(shape, h, cluster):
 def test_two_workers_give_the_serial_csg_classic(cluster):
     assert cluster.workers == 2
     st = check(load_scene(SCENES / "csg_classic.toml").objects["part"], 2.7 / 160, cluster)
-    assert st["tiles"] > 8 and st["processes"] == 2
+    assert st["tiles"] == 8 and st["processes"] == 2
     assert st["cluster"]["workers"] == 2 and st["cluster"]["kind"] == "local"
 
 
@@ -81,11 +82,11 @@ class KillOne(Cluster):
 
 def test_a_worker_killed_mid_run_gives_the_same_result(cluster):
     part = load_scene(SCENES / "csg_classic.toml").objects["part"]
-    h = 2.7 / 200
+    h = 2.7 / 300
     _, m = serial(part, h)
     k = KillOne(cluster)
     _, m2, st = extract(part, h, cluster=k)
-    assert st["tiles"] >= 27
+    assert st["tiles"] == 8
     assert k.killed is not None and k.killed not in cluster.worker_pids().values()
     same_mesh(m, m2)
 

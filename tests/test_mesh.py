@@ -23,10 +23,10 @@ def test_genus_of_torus_and_classic(method):
 
 
 def test_brick_seams_leave_no_crack():
-    h = 0.01                                    # the sphere spans ~200 voxels: >= 3 bricks per axis
+    h = 0.01                                    # ~200 voxels across: the brick planes through 0 cut it
     g = volcsg.sample(volcsg.sphere(1.0, (0.013, -0.007, 0.021)), h)
     lo, hi = g.index_bbox()
-    assert np.all((hi - lo) > 2 * MC_BRICK)
+    assert np.all((hi - lo) > MC_BRICK) and np.all(lo < 0) and np.all(hi > 0)
     m = volcsg.mesh(g)
     boundary, nonmanifold, misoriented = edge_counts(m.faces)
     assert (boundary, nonmanifold, misoriented) == (0, 0, 0)

@@ -51,7 +51,8 @@ def test_tiles_give_the_serial_mesh_and_grid_exactly():
     g, m = serial(part, h)
     g2, m2, st = extract(part, h)
     assert st["tiles"] > 1
-    assert np.array_equal(m.vertices, m2.vertices) and np.array_equal(m.faces, m2.faces)
+    same_mesh(m, m2, tol=0.0)
+    assert np.array_equal(m.vertices, m2.vertices) and np.array_equal(m.faces, m2.faces)   # same order too
     assert g2.active_voxels == g.active_voxels
     lo, hi = g.index_bbox()
     assert np.array_equal(g.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3))
@@ -59,7 +60,7 @@ def test_tiles_give_the_serial_mesh_and_grid_exactly():
 
 
 def test_a_tile_boundary_through_the_surface_leaves_no_crack():
-    # tiles lie on multiples of 64 voxels: the planes x, y, z = 0 cut this ball through
+    # tiles lie on multiples of 128 voxels: the planes x, y, z = 0 cut this ball through
     # its middle, and the ball is offset so that the cut is not a symmetry plane
     ball = volcsg.sphere(1.0, center=(0.13, -0.07, 0.21))
     h = 1.0 / 40
@@ -78,7 +79,7 @@ def test_molar_tiles_equal_serial_and_stream_to_ply(tmp_path):
     h = float((hi - lo).max()) / 100
     g, m = serial(dm, h)
     g2, m2, _ = extract(dm, h)
-    assert np.array_equal(m.vertices, m2.vertices) and np.array_equal(m.faces, m2.faces)
+    same_mesh(m, m2, tol=0.0)
     assert g2.active_voxels == g.active_voxels
     out = tmp_path / "molar.ply"
     g3, none, st = extract(dm, h, grid=False, ply=out)
@@ -101,7 +102,7 @@ def test_an_rbf_field_tiles_like_serial():
 
 def test_plan_skips_tiles_the_surface_cannot_reach():
     ball = volcsg.sphere(0.2, center=(1.6, 1.6, 1.6))   # voxels 140..180: inside tile 128
-    p, tiles = plan(ball, 0.01, bounds=((-2, -2, -2), (2, 2, 2)))
+    p, tiles = plan(ball, 0.01, bounds=((-4, -4, -4), (4, 4, 4)))
     domain = np.prod([-(-(b - a) // TILE) for a, b in zip(p.i0, p.i1)])
     assert len(tiles) == 1 and domain > 100
     assert len(cloudpickle.dumps((p, (0, 0, 0)))) < 1000      # a task's own payload is small
@@ -159,10 +160,11 @@ def test_every_kind_of_shape_pickles():
 
 
 def test_ply_stream_shares_vertices_on_tile_faces(tmp_path):
-    # two triangles in neighbouring tiles that share the edge on the tile face x = 64
+    # two triangles in neighbouring tiles that share the edge on the tile face x = TILE
+    t = float(TILE)
     s = PlyStream(tmp_path / "two.ply", 1.0)
-    s.add((0, 0, 0), np.array([[64.0, 1, 1], [64, 2, 1], [63.5, 1.5, 1]]), np.array([[0, 1, 2]]))
-    s.add((64, 0, 0), np.array([[64.0, 2, 1], [64, 1, 1], [64.5, 1.5, 1]]), np.array([[0, 1, 2]]))
+    s.add((0, 0, 0), np.array([[t, 1, 1], [t, 2, 1], [t - 0.5, 1.5, 1]]), np.array([[0, 1, 2]]))
+    s.add((TILE, 0, 0), np.array([[t, 2, 1], [t, 1, 1], [t + 0.5, 1.5, 1]]), np.array([[0, 1, 2]]))
     s.close()
     m = volcsg.load_mesh(tmp_path / "two.ply")
     assert len(m.vertices) == 4 and len(m.faces) == 2

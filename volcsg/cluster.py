@@ -52,11 +52,19 @@ class Cluster:
                 raise VolcsgError(f"scheduler {scheduler!r}: cannot connect ({e})") from None
         else:
             threads = max(1, (os.cpu_count() or 1) // workers)
+            import dask
+
+            # set before each worker process starts: Dask's default MALLOC_TRIM_THRESHOLD_
+            # (64 KiB) fixes glibc's mmap threshold at 128 KiB, so every tile's temporaries
+            # are fresh pages (tiles ran ~1.5x slower in a worker than here); these keep
+            # them in the heap.  One numba thread per worker's share of the cores.
             env = {"NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1",
-                   "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-            self._local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       memory_limit=memory_limit, dashboard_address=":0",
-                                       silence_logs=logging.ERROR, env=env)
+                   "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                   "MALLOC_TRIM_THRESHOLD_": str(64 << 20), "MALLOC_MMAP_THRESHOLD_": str(16 << 20)}
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+                self._local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           memory_limit=memory_limit, dashboard_address=":0",
+                                           silence_logs=logging.ERROR)
             self.client = Client(self._local)
 
     # -- facts -----------------------------------------------------------------------

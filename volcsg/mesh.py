@@ -11,7 +11,7 @@ arrays are read-only so derived figures can be cached.
   whose values never change sign is skipped.  Vertices on brick faces come out
   bit-identical from both sides (same samples, same local coordinates along the
   face), so welding by exact position closes every seam.  Bricks lie on the lattice
-  of multiples of 64 voxels, the same cut as the tiled mesher's (:mod:`volcsg.tiles`).
+  of multiples of 128 voxels, the same cut as the tiled mesher's (:mod:`volcsg.tiles`).
   Samples closer to zero than ``1e-3`` voxel are nudged off zero so that no vertex
   sits on a grid node.
 * ``vdb`` is OpenVDB's ``convertToPolygons`` (adaptive when ``adaptivity > 0``).
@@ -26,7 +26,7 @@ from . import vdb
 from .errors import EmptyResultError, MemoryBudgetError, ParameterError
 from .progress import progress_bar
 
-MC_BRICK = 64                 # cells per brick edge
+MC_BRICK = 128                # cells per brick edge
 ZERO_NUDGE = 1e-3             # in voxels: |f| below this is moved to +-this
 BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
 
@@ -102,11 +102,11 @@ def _nudge(a, eps):
     return a
 
 
-def brick_triangles(a, origin, eps):
-    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a`` whose first
-    voxel is index ``origin``: ``(vertices (V, 3) float64 in index units, faces (F, 3)
-    int64 as skimage winds them)``, or None when ``a`` has no sign change.  ``a`` is
-    nudged in place (``|a| < eps`` moves to ``+-eps``)."""
+def brick_triangles(a, eps):
+    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a``: ``(vertices
+    (V, 3) float32 in voxels from a's first sample, faces (F, 3) int32 as skimage winds
+    them)``, or None when ``a`` has no sign change.  ``a`` is nudged in place (``|a| <
+    eps`` moves to ``+-eps``).  Add the brick's origin in float64 (exact)."""
     from skimage.measure import marching_cubes
 
     if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
@@ -115,7 +115,12 @@ def brick_triangles(a, origin, eps):
     if a.min() > 0 or a.max() < 0:
         return None
     v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
-    return v.astype(np.float64) + origin, f.astype(np.int64)   # exact: integer offsets
+    return v.astype(np.float32, copy=False), f.astype(np.int32, copy=False)
+
+
+def place(vertices, origin):
+    """Brick-local float32 vertices to float64 index units (exact: integer offsets)."""
+    return vertices.astype(np.float64) + np.asarray(origin)
 
 
 def brick_origins(lo, hi):
@@ -126,18 +131,39 @@ def brick_origins(lo, hi):
     return np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
+def on_brick_faces(origin, vertices):
+    """Which of a brick's vertices (index units) lie on its faces (shared with neighbours)."""
+    o = np.asarray(origin)
+    return np.any((vertices == o) | (vertices == o + MC_BRICK), axis=1)
+
+
 def join(pieces, voxel_size):
-    """Weld ``[(vertices in index units, faces)]`` from bricks into outward-wound world
-    arrays ``(vertices, faces)``; raise EmptyResultError when there are none."""
-    verts, faces, nv = [], [], 0
-    for v, f in pieces:
-        verts.append(v)
-        faces.append(f + nv)
-        nv += len(v)
-    if not faces:
+    """Weld ``[(origin, vertices in index units, faces)]`` from bricks into outward-wound
+    world arrays ``(vertices, faces)``.  A brick's vertices are its own except those on
+    its faces, so only those are merged (by exact position) across bricks; the vertex
+    order is the bricks' inner vertices in brick order, then the shared ones sorted."""
+    inner, shared, nv = [], [], 0
+    for o, v, f in pieces:
+        on = on_brick_faces(o, v)
+        inner.append(v[~on])
+        shared.append(v[on])
+        nv += int((~on).sum())
+    if not pieces:
         raise EmptyResultError("the grid holds no surface")
-    v, f = weld(np.vstack(verts), np.vstack(faces))
-    return v * voxel_size, f[:, ::-1]        # skimage winds inward for f > 0 inside
+    uniq, inverse = np.unique(np.vstack(shared), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1) + nv
+    faces, start_inner, start_shared = [], 0, 0
+    for (o, v, f), vi, vs in zip(pieces, inner, shared):
+        on = on_brick_faces(o, v)
+        ids = np.empty(len(v), dtype=np.int64)
+        ids[~on] = start_inner + np.arange(len(vi))
+        ids[on] = inverse[start_shared:start_shared + len(vs)]
+        start_inner += len(vi)
+        start_shared += len(vs)
+        faces.append(ids[f])
+    f = np.vstack(faces)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    return np.vstack(inner + [uniq]) * voxel_size, f[:, ::-1]   # skimage winds inward
 
 
 def _marching_cubes(grid, progress):
@@ -151,9 +177,9 @@ def _marching_cubes(grid, progress):
         shape = np.minimum(MC_BRICK + 1, hi - o + 1)
         if np.any(shape < 2):
             continue
-        piece = brick_triangles(grid.values(o, shape), o, eps)
+        piece = brick_triangles(grid.values(o, shape), eps)
         if piece is not None:
-            pieces.append(piece)
+            pieces.append((o, place(piece[0], o), piece[1]))
     return join(pieces, grid.voxel_size)
 
 

@@ -1,15 +1,15 @@
 """Tile-parallel sampling and meshing: the grid and mesh of ``sample`` + ``mesh``, one
-64^3 tile at a time, on any executor (in this process, or a Dask cluster through
+128^3 tile at a time, on any executor (in this process, or a Dask cluster through
 :class:`volcsg.cluster.Cluster`).
 
-A tile is the index box ``[o, o + 64)`` with ``o`` on the lattice of multiples of 64,
+A tile is the index box ``[o, o + 128)`` with ``o`` on the lattice of multiples of 128,
 the same lattice the serial marching cubes cuts its bricks on.  Its task gets the
 Shape, the run's :class:`Plan` (a few numbers) and ``o``, and
 
 1. re-runs the sampler's octree from the same root nodes, following only the nodes
-   that meet the tile and its one-voxel overlap ``[o, o + 64]`` (so it finds the same
+   that meet the tile and its one-voxel overlap ``[o, o + 128]`` (so it finds the same
    active blocks that ``sample`` finds there, and proven signs for everything else);
-2. evaluates the shape at the active voxels of that 65^3 box;
+2. evaluates the shape at the active voxels of that 129^3 box;
 3. runs marching cubes on it (the serial mesher's brick at ``o``, sample for sample)
    and returns the triangles and the values of its own active blocks.
 
@@ -27,7 +27,6 @@ with the neighbours that come later).
 from __future__ import annotations
 
 import os
-import struct
 import tempfile
 import time
 from dataclasses import dataclass
@@ -36,10 +35,16 @@ import numpy as np
 
 from .errors import EmptyResultError, VolcsgError
 from .grid import BLOCK, LEAF, Grid, check_args, domain, refine
-from .mesh import MC_BRICK, ZERO_NUDGE, Mesh, brick_triangles, join
+from .mesh import MC_BRICK, ZERO_NUDGE, Mesh, brick_triangles, join, on_brick_faces, place
 
 TILE = MC_BRICK
-_LOCAL = np.stack(np.meshgrid(*(np.arange(BLOCK),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _cube(n):
+    return np.stack(np.meshgrid(*(np.arange(n),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+_LOCAL = _cube(BLOCK)
 
 
 class TileError(VolcsgError, RuntimeError):
@@ -68,8 +73,8 @@ class TileResult:
     origin: tuple
     blocks: np.ndarray       # (B, 3) int64 origins of the tile's own active blocks
     values: np.ndarray       # (B, 4, 4, 4) float32 F-rep samples of those blocks
-    vertices: np.ndarray     # (V, 3) float64, index units
-    faces: np.ndarray        # (F, 3) int64, skimage's winding
+    vertices: np.ndarray     # (V, 3) float32, voxels from the tile's origin (skimage's own)
+    faces: np.ndarray        # (F, 3) int32, skimage's winding
     fmin: float
     fmax: float
     seconds: float
@@ -111,25 +116,38 @@ def _tile(shape, plan, o):
     roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     blocks, pruned = refine(shape, h, band, roots, root, i1, region=(rlo, rhi))
     bg = np.float32(band * h)
-    a = np.full((TILE + 1,) * 3, -bg, dtype=np.float32)   # outside the domain: outside
-    for nodes, size, inside in pruned:                      # proven signs, coarse to fine
-        for n, ins in zip(nodes, inside):
-            s0 = np.maximum(n - o, 0)
-            s1 = np.minimum(n + size - o, TILE + 1)
-            a[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]] = bg if ins else -bg
-    own = np.all((blocks >= o) & (blocks < o + TILE), axis=1)
-    vox = (blocks[:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
-    inr = np.all(vox <= rhi, axis=1)                      # blocks start inside [o, o + TILE]
-    vals = np.full(len(vox), np.nan, dtype=np.float32)
-    vals[inr] = shape(vox[inr] * h).astype(np.float32)
-    rel = vox[inr] - o
-    a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals[inr]
-    mine = vals.reshape(len(blocks), BLOCK, BLOCK, BLOCK)[own]
+    # proven signs of the pruned nodes (they never overlap), painted on a map of 4^3 blocks
+    # (every node is aligned to blocks); outside the domain is outside
+    nb = TILE // BLOCK + 1
+    signs = np.full((nb,) * 3, -bg, dtype=np.float32)
+    for nodes, size, inside in pruned:
+        k = size // BLOCK
+        rel = (nodes - o) // BLOCK
+        val = np.where(inside, bg, -bg).astype(np.float32)
+        if k <= 2:                                      # small nodes start inside the map
+            cells = (rel[:, None, :] + _cube(k)[None, :, :]).reshape(-1, 3)
+            ok = np.all(cells < nb, axis=1)
+            signs[cells[ok, 0], cells[ok, 1], cells[ok, 2]] = np.repeat(val, k ** 3)[ok]
+            continue
+        for r, v in zip(rel, val):
+            s0, s1 = np.maximum(r, 0), np.minimum(r + k, nb)
+            signs[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]] = v
+    a = np.repeat(np.repeat(np.repeat(signs, BLOCK, 0), BLOCK, 1), BLOCK, 2)[:TILE + 1, :TILE + 1, :TILE + 1]
+    a = np.ascontiguousarray(a)
+    # active voxels: the tile's own blocks whole, the overlap's blocks only their first layer
+    rel_b = blocks - o
+    own = np.all(rel_b < TILE, axis=1)                      # blocks start inside [o, o + TILE]
+    inner = (rel_b[own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
+    edge = (rel_b[~own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
+    rel = np.vstack([inner, edge[np.all(edge <= TILE, axis=1)]])
+    vals = shape((rel + o) * h).astype(np.float32)
+    a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals
+    mine = vals[:len(inner)].reshape(-1, BLOCK, BLOCK, BLOCK)
     fmin = float(mine.min()) if len(mine) else np.inf
     fmax = float(mine.max()) if len(mine) else -np.inf
-    verts, faces = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    verts, faces = np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32)
     if plan.want_mesh:
-        piece = brick_triangles(a, o, ZERO_NUDGE * h)
+        piece = brick_triangles(a, ZERO_NUDGE * h)
         if piece is not None:
             verts, faces = piece
     keep = plan.want_grid
@@ -140,8 +158,8 @@ def _tile(shape, plan, o):
 
 def _empty(plan, o, t0):
     return TileResult(tuple(int(x) for x in o), np.zeros((0, 3), np.int64),
-                      np.zeros((0, BLOCK, BLOCK, BLOCK), np.float32), np.zeros((0, 3)),
-                      np.zeros((0, 3), np.int64), np.inf, -np.inf, time.perf_counter() - t0, os.getpid())
+                      np.zeros((0, BLOCK, BLOCK, BLOCK), np.float32), np.zeros((0, 3), np.float32),
+                      np.zeros((0, 3), np.int32), np.inf, -np.inf, time.perf_counter() - t0, os.getpid())
 
 
 class PlyStream:
@@ -163,8 +181,7 @@ class PlyStream:
     def add(self, origin, vertices, faces):
         if len(faces) == 0:
             return
-        o = np.asarray(origin)
-        on_face = np.any((vertices == o) | (vertices == o + TILE), axis=1)
+        on_face = on_brick_faces(origin, vertices)
         ids = np.empty(len(vertices), dtype=np.int64)
         inner = np.flatnonzero(~on_face)
         ids[inner] = self.nv + np.arange(len(inner))
@@ -253,6 +270,8 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
     results = cluster.map_tiles(shape, p, tiles) if cluster is not None else _serial_map(shape, p, tiles)
     pieces, fmin, fmax, busy, nblocks, workers = {}, np.inf, -np.inf, 0.0, 0, set()
     brick = np.empty((TILE,) * 3, dtype=np.float32)
+    k = TILE // BLOCK
+    by_block = brick.reshape(k, BLOCK, k, BLOCK, k, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
     try:
         for r in progress_bar(results, "tiles", enabled=progress, total=len(tiles)):
             fmin, fmax = min(fmin, r.fmin), max(fmax, r.fmax)
@@ -260,15 +279,14 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
             workers.add(r.pid)
             if g is not None and len(r.blocks):
                 brick.fill(np.nan)
-                rel = r.blocks - np.asarray(r.origin)
-                for (a, b, c), v in zip(rel, r.values):
-                    brick[a:a + BLOCK, b:b + BLOCK, c:c + BLOCK] = v
+                a, b, c = ((r.blocks - np.asarray(r.origin)) // BLOCK).T
+                by_block[a, b, c] = r.values
                 vdb.write_block(g, r.origin, brick)
                 nblocks += len(r.blocks)
-            if stream is not None:
-                stream.add(r.origin, r.vertices, r.faces)
+            if len(r.faces) and stream is not None:
+                stream.add(r.origin, place(r.vertices, r.origin), r.faces)
             elif len(r.faces):
-                pieces[r.origin] = (r.vertices, r.faces)
+                pieces[r.origin] = (place(r.vertices, r.origin), r.faces)
         if not (fmin < 0 < fmax):
             raise EmptyResultError(f"the shape has no surface inside its bounds at voxel size {h:g}: "
                                    f"every sample is {'outside' if fmax <= 0 else 'inside'}")
@@ -277,8 +295,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
             stream.close()
             stream = None
         else:
-            v, f = join([pieces[k] for k in sorted(pieces)], h)   # the serial mesher's brick order
-            m = Mesh(v, f)
+            m = Mesh(*join([(k, *pieces.pop(k)) for k in sorted(pieces)], h))   # the serial order
     except BaseException:
         if stream is not None:
             stream.abort()

@@ -64,6 +64,11 @@ class Elevation(Shape):
         top = self.height(p[:, 0], p[:, 1]) - z
         return np.minimum(np.minimum(top, z - self.base), self._sides(p[:, 0], p[:, 1]))
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_windows"] = {}          # a cache of filtered copies: rebuilt where it is used
+        return state
+
     def _window(self, wv, wu):
         key = (wv, wu)
         if key not in self._windows:
@@ -85,10 +90,10 @@ class Elevation(Shape):
         # box does not depend on the other boxes asked with it
         wu, wv = ku1 - ku0 + 1, kv1 - kv0 + 1
         hmin, hmax = np.empty(len(lo)), np.empty(len(lo))
-        keys, inv = np.unique(np.stack([wv, wu], axis=1), axis=0, return_inverse=True)
-        for j, (a, b) in enumerate(keys):
-            sel = inv.reshape(-1) == j
-            cmin, cmax = self._window(int(a), int(b))
+        keys, inv = np.unique(wv * (n1 + 1) + wu, return_inverse=True)
+        for j, key in enumerate(keys):
+            sel = inv == j
+            cmin, cmax = self._window(int(key // (n1 + 1)), int(key % (n1 + 1)))
             hmin[sel], hmax[sel] = cmin[kv0[sel], ku0[sel]], cmax[kv0[sel], ku0[sel]]
         z0 = self.origin[2]
         zlo, zhi = lo[:, 2] - z0, hi[:, 2] - z0
