@@ -18,6 +18,7 @@ bench: setup
 	$(PY) benchmarks/rbf.py
 	$(PY) benchmarks/fill.py
 	$(PY) benchmarks/restore.py
+	$(PY) benchmarks/scale.py --json docs/scale_benchmark.json
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info

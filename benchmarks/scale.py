@@ -1,7 +1,7 @@
 """Scaling past one process: serial sample + mesh against tiles on a Dask LocalCluster.
 
     .venv/bin/python benchmarks/scale.py [--sizes 256 512 1024] [--workers 2]
-                                         [--ceiling 1024] [--limit 1.5GiB] [--json OUT]
+                                         [--ceiling 1024] [--limit 1GiB] [--json OUT]
 
 The drilled molar of scenes/drilled_molar.toml (the damaged tooth) at voxel size
 extent / N.  Every configuration runs in a fresh process so that its peak memory is its
@@ -106,7 +106,7 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--ceiling", type=int, default=1024)
-    ap.add_argument("--limit", default="1.5GiB")
+    ap.add_argument("--limit", default="1GiB")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
