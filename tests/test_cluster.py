@@ -146,3 +146,21 @@ def test_restore_on_the_cluster_gives_the_serial_restoration(cluster, method):
     same_mesh(a.mesh, b.mesh)
     assert b.report["hole_max"] == pytest.approx(a.report["hole_max"], rel=1e-9)
     assert b.grid.stats["cluster"]["workers"] == 2
+
+
+class Unpicklable(volcsg.Shape):
+    """A shape holding something that cannot travel (an open file)."""
+
+    def __init__(self, path):
+        super().__init__(((-1, -1, -1), (1, 1, 1)))
+        self.handle = open(path, "w")
+
+    def _eval(self, p):
+        return 1.0 - np.linalg.norm(p, axis=1)
+
+
+def test_a_shape_that_cannot_travel_is_a_clear_error(cluster, tmp_path):
+    s = Unpicklable(tmp_path / "f")
+    with pytest.raises(volcsg.VolcsgError, match=r"the shape \(Unpicklable\) cannot be sent to the workers"):
+        extract(s, 0.1, cluster=cluster)
+    s.handle.close()

@@ -102,7 +102,11 @@ class Cluster:
         from distributed.scheduler import KilledWorker
 
         token = uuid.uuid4().hex[:8]
-        remote = self.client.scatter(shape, broadcast=True, hash=False)
+        try:
+            remote = self.client.scatter(shape, broadcast=True, hash=False)
+        except Exception as e:        # pickling errors come in many types
+            raise VolcsgError(f"the shape ({type(shape).__name__}) cannot be sent to the workers: "
+                              f"{type(e).__name__}: {e}") from None
         futures = {}
         for o in tiles:
             o = tuple(int(x) for x in o)

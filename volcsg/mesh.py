@@ -140,8 +140,10 @@ def on_brick_faces(origin, vertices):
 def join(pieces, voxel_size):
     """Weld ``[(origin, vertices in index units, faces)]`` from bricks into outward-wound
     world arrays ``(vertices, faces)``.  A brick's vertices are its own except those on
-    its faces, so only those are merged (by exact position) across bricks; the vertex
-    order is the bricks' inner vertices in brick order, then the shared ones sorted."""
+    its faces, so only those are merged (by exact position) across bricks.  Vertices
+    come out sorted (x, then y, then z), faces in brick order: the same arrays however
+    the bricks were computed (downstream steps such as Poisson-disk thinning depend on
+    the order)."""
     inner, shared, nv = [], [], 0
     for o, v, f in pieces:
         on = on_brick_faces(o, v)
@@ -163,7 +165,11 @@ def join(pieces, voxel_size):
         faces.append(ids[f])
     f = np.vstack(faces)
     f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-    return np.vstack(inner + [uniq]) * voxel_size, f[:, ::-1]   # skimage winds inward
+    v = np.vstack(inner + [uniq])
+    order = np.lexsort(v.T[::-1])                 # canonical: sorted by x, then y, then z
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return v[order] * voxel_size, rank[f][:, ::-1]   # skimage winds inward for f > 0 inside
 
 
 def _marching_cubes(grid, progress):

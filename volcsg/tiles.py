@@ -270,8 +270,8 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
     results = cluster.map_tiles(shape, p, tiles) if cluster is not None else _serial_map(shape, p, tiles)
     pieces, fmin, fmax, busy, nblocks, workers = {}, np.inf, -np.inf, 0.0, 0, set()
     brick = np.empty((TILE,) * 3, dtype=np.float32)
-    k = TILE // BLOCK
-    by_block = brick.reshape(k, BLOCK, k, BLOCK, k, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
+    nb = TILE // BLOCK
+    by_block = brick.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
     try:
         for r in progress_bar(results, "tiles", enabled=progress, total=len(tiles)):
             fmin, fmax = min(fmin, r.fmin), max(fmax, r.fmax)
@@ -295,7 +295,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
             stream.close()
             stream = None
         else:
-            m = Mesh(*join([(k, *pieces.pop(k)) for k in sorted(pieces)], h))   # the serial order
+            m = Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
     except BaseException:
         if stream is not None:
             stream.abort()
