@@ -1,7 +1,7 @@
 """Scaling past one process: serial sample + mesh against tiles on a Dask LocalCluster.
 
     .venv/bin/python benchmarks/scale.py [--sizes 256 512 1024] [--workers 2]
-                                         [--ceiling 1024] [--limit 1GiB] [--json OUT]
+                                         [--ceiling 1024 [2048]] [--limit 1GiB] [--json OUT]
 
 The drilled molar of scenes/drilled_molar.toml (the damaged tooth) at voxel size
 extent / N.  Every configuration runs in a fresh process so that its peak memory is its
@@ -103,9 +103,9 @@ def gib(b):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512, 1024])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[256, 512, 1024])
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--ceiling", type=int, default=1024)
+    ap.add_argument("--ceiling", type=int, nargs="+", default=[1024])
     ap.add_argument("--limit", default="1GiB")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
@@ -130,19 +130,21 @@ def main():
               f"{gib(p['client_rss_peak']):>10} "
               f"{' '.join(gib(w) for w in p['worker_rss_warm']) + ' / ' + ' '.join(gib(w) for w in p['worker_rss_peak']):>26}"
               f"{'' if same else '  MESH DIFFERS'}")
-    with tempfile.TemporaryDirectory() as d:
-        ply = os.path.join(d, "molar.ply")
-        c = spawn({"mode": "tiles", "n": a.ceiling, "workers": a.workers, "limit": a.limit, "ply": ply})
-        import volcsg
-        m = volcsg.load_mesh(ply)
-        rep = volcsg.validate(m)
-        c.update({"ceiling": a.limit, "triangles": len(m.faces), "valid": rep.ok, "genus": rep.genus,
-                  "ply_bytes": os.path.getsize(ply)})
-    rows.append(c)
-    print(f"ceiling: N = {a.ceiling}, {a.workers} workers held to {a.limit} each, mesh streamed to PLY: "
-          f"{c['seconds']:.2f} s, {c['tiles']} tiles, {c['triangles']} triangles, "
-          f"{'valid' if rep.ok else 'INVALID'} genus {rep.genus}; worker peak "
-          f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB")
+    for n in a.ceiling:
+        with tempfile.TemporaryDirectory(dir=ROOT) as d:
+            ply = os.path.join(d, "molar.ply")
+            c = spawn({"mode": "tiles", "n": n, "workers": a.workers, "limit": a.limit, "ply": ply})
+            import volcsg
+            m = volcsg.load_mesh(ply)
+            rep = volcsg.validate(m)
+            c.update({"ceiling": a.limit, "triangles": len(m.faces), "valid": rep.ok, "genus": rep.genus,
+                      "ply_bytes": os.path.getsize(ply)})
+            del m
+        rows.append(c)
+        print(f"ceiling: N = {n}, {a.workers} workers held to {a.limit} each, mesh streamed to PLY: "
+              f"{c['seconds']:.2f} s, {c['tiles']} tiles, {c['triangles']} triangles, "
+              f"{'valid' if rep.ok else 'INVALID'} genus {rep.genus}; worker peak "
+              f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
 
