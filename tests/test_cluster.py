@@ -164,3 +164,20 @@ def test_a_shape_that_cannot_travel_is_a_clear_error(cluster, tmp_path):
     with pytest.raises(volcsg.VolcsgError, match=r"the shape \(Unpicklable\) cannot be sent to the workers"):
         extract(s, 0.1, cluster=cluster)
     s.handle.close()
+
+
+def test_cli_extract_streams_the_run_mesh(tmp_path, capsys, cluster):
+    scene = str(SCENES / "csg_classic.toml")
+    assert main(["run", scene, "-o", str(tmp_path / "run"), "--voxel-size", "0.04", "-q"]) == 0
+    out = tmp_path / "big" / "part.ply"
+    assert main(["extract", scene, "-o", str(out), "--vdb", str(tmp_path / "big" / "part.vdb"),
+                 "--voxel-size", "0.04", "-q", "--scheduler", cluster.client.scheduler.address]) == 0
+    assert "tiles in" in capsys.readouterr().out
+    same_mesh(volcsg.load_mesh(tmp_path / "run" / "part.ply"), volcsg.load_mesh(out), tol=1e-6)
+    g = volcsg.load_grid(tmp_path / "big" / "part.vdb")
+    assert g.active_voxels == volcsg.load_grid(tmp_path / "run" / "part.vdb").active_voxels
+    assert main(["extract", scene, "-o", str(tmp_path / "x.ply"), "--object", "nope", "-q"]) == 2
+    assert "--object: no object 'nope'" in capsys.readouterr().err
+    assert main(["extract", scene, "-o", str(tmp_path / "x.stl"), "-q"]) == 2
+    assert "written as PLY" in capsys.readouterr().err
+    assert not (tmp_path / "x.ply").exists() and not (tmp_path / "x.stl").exists()

@@ -3,6 +3,8 @@
     volcsg run SCENE [-o OUTDIR] [--voxel-size H] [--seed S] [--workers N | --scheduler ADDR] [-q]
     volcsg restore SCENE [-o OUTDIR] [--method M ...] [--voxel-size H] [--seed S]
                    [--workers N | --scheduler ADDR] [-q]
+    volcsg extract SCENE -o OUT.ply [--object NAME] [--vdb OUT.vdb] [--voxel-size H]
+                   [--workers N | --scheduler ADDR] [-q]
     volcsg fill INPUT -o OUTPUT [--voxel-size H] [--method csrbf|global] [--seed S]
                 [--spacing S [S]] [--origin X Y Z] [--base B] [--scale K]
     volcsg validate MESH [--json]
@@ -68,6 +70,15 @@ def _parser():
     rs.add_argument("--seed", type=int, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(rs)
+    x = sub.add_parser("extract", help="one object of a scene, tile by tile, its mesh streamed to PLY "
+                                       "(for results too large to hold)")
+    x.add_argument("scene", type=Path)
+    x.add_argument("-o", "--output", type=Path, required=True, help="the PLY file to stream the mesh to")
+    x.add_argument("--object", default=None, help="which object (default: the scene's last result)")
+    x.add_argument("--vdb", type=Path, default=None, help="also write the grid assembled from the tiles")
+    x.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
+    x.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    _cluster_args(x)
     f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
     f.add_argument("input", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
@@ -125,6 +136,49 @@ def _run(args):
               f"{'valid' if rep['valid'] else 'INVALID'}, {rep['seconds']:.2f} s")
     print(f"report: {args.outdir / 'report.json'}")
     return EXIT_OK if report["ok"] else EXIT_INVALID
+
+
+def _extract(args):
+    from .errors import SceneError
+    from .scene import load_scene, scene_voxel_size
+    from .tiles import extract
+
+    scene = load_scene(args.scene)
+    name = args.object or scene.results[-1]
+    if name not in scene.objects:
+        raise SceneError(scene.path, "--object", f"no object {name!r} (the scene has {', '.join(scene.objects)})")
+    if args.output.suffix.lower() != ".ply":
+        raise VolcsgError(f"{args.output}: the streamed mesh is written as PLY (.ply)")
+    if args.vdb is not None and args.vdb.suffix.lower() != ".vdb":
+        raise VolcsgError(f"{args.vdb}: --vdb wants a .vdb file")
+    for out in filter(None, (args.output, args.vdb)):
+        if out.resolve() in {Path(p).resolve() for p in [scene.path] + scene.inputs}:
+            raise SceneError(scene.path, "output", f"would overwrite the input file {out}")
+    h = scene_voxel_size(scene, args.voxel_size)
+    log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    cluster = None
+    if args.workers is not None or args.scheduler is not None:
+        from .cluster import Cluster
+        cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
+        if log is not None:
+            log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
+    try:
+        if log is not None:
+            log(f"{name}: tiles at voxel size {h:.5g}")
+        grid, _, stats = extract(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
+                                 cluster=cluster, grid=args.vdb is not None, ply=args.output,
+                                 progress=not args.quiet)
+    except VolcsgError as e:
+        raise SceneError(scene.path, f"objects.{name}", str(e)) from None
+    finally:
+        if cluster is not None:
+            cluster.close()
+    if grid is not None:
+        grid.save(args.vdb)
+    print(f"{args.output}: {stats['tiles']} tiles in {stats['seconds_tiles']:.2f} s"
+          + (f"; grid {args.vdb} ({grid.active_voxels} active voxels)" if grid is not None else "")
+          + f"; check it with `volcsg validate {args.output}`")
+    return EXIT_OK
 
 
 def _fill(args):
@@ -211,7 +265,8 @@ def _info(args):
 
 def main(argv=None):
     args = _parser().parse_args(argv)
-    handler = {"run": _run, "restore": _run, "fill": _fill, "validate": _validate, "info": _info}[args.command]
+    handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill, "validate": _validate,
+               "info": _info}[args.command]
     try:
         return handler(args)
     except VolcsgError as e:
