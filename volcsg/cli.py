@@ -51,6 +51,17 @@ def _cluster_args(p):
                    help="... on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786)")
 
 
+def _cluster(args, log):
+    """The Dask cluster that --workers / --scheduler ask for, or None (no Dask import)."""
+    if args.workers is None and args.scheduler is None:
+        return None
+    from .cluster import Cluster
+    cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
+    if log is not None:
+        log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
+    return cluster
+
+
 def _parser():
     p = _Parser(prog="volcsg", description="Implicit-volume CSG on OpenVDB voxels.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -113,12 +124,7 @@ def _run(args):
         if args.seed is not None:
             scene.reconstruct["seed"] = args.seed
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
-    cluster = None
-    if args.workers is not None or args.scheduler is not None:
-        from .cluster import Cluster
-        cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
-        if log is not None:
-            log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
+    cluster = _cluster(args, log)
     try:
         report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
                            progress=not args.quiet, log=log, cluster=cluster)
@@ -156,12 +162,7 @@ def _extract(args):
             raise SceneError(scene.path, "output", f"would overwrite the input file {out}")
     h = scene_voxel_size(scene, args.voxel_size)
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
-    cluster = None
-    if args.workers is not None or args.scheduler is not None:
-        from .cluster import Cluster
-        cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
-        if log is not None:
-            log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
+    cluster = _cluster(args, log)
     try:
         if log is not None:
             log(f"{name}: tiles at voxel size {h:.5g}")

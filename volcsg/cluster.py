@@ -72,7 +72,7 @@ class Cluster:
     def dashboard_link(self):
         try:
             return self.client.dashboard_link
-        except Exception:    # no dashboard (bokeh missing on the scheduler)
+        except KeyError:     # no dashboard (bokeh missing on the scheduler)
             return None
 
     @property

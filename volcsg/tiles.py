@@ -296,10 +296,9 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
             stream = None
         else:
             m = Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
-    except BaseException:
-        if stream is not None:
+    finally:
+        if stream is not None:          # not closed: a tile failed, or an interrupt
             stream.abort()
-        raise
     out = None
     if g is not None:
         vdb.finish(g)
