@@ -18,7 +18,7 @@ bench: setup
 	$(PY) benchmarks/rbf.py
 	$(PY) benchmarks/fill.py
 	$(PY) benchmarks/restore.py
-	$(PY) benchmarks/scale.py --json docs/scale_benchmark.json
+	$(PY) benchmarks/scale.py --ceiling 1024 2048 --json docs/scale_benchmark.json --plot docs/scale.png
 
 clean:
 	rm -rf out .pytest_cache build *.egg-info

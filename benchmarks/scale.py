@@ -1,7 +1,7 @@
 """Scaling past one process: serial sample + mesh against tiles on a Dask LocalCluster.
 
     .venv/bin/python benchmarks/scale.py [--sizes 256 512 1024] [--workers 2]
-                                         [--ceiling 1024 [2048]] [--limit 1GiB] [--json OUT]
+                                         [--ceiling 1024 [2048]] [--limit 1GiB] [--json OUT] [--plot PNG]
 
 The drilled molar of scenes/drilled_molar.toml (the damaged tooth) at voxel size
 extent / N.  Every configuration runs in a fresh process so that its peak memory is its
@@ -108,6 +108,7 @@ def main():
     ap.add_argument("--ceiling", type=int, nargs="+", default=[1024])
     ap.add_argument("--limit", default="1GiB")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--plot", type=Path, default=None, help="also draw seconds and memory against N (PNG)")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one is not None:
@@ -147,6 +148,41 @@ def main():
               f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
+    if a.plot:
+        plot(rows, a.plot)
+
+
+def plot(rows, path):
+    """Seconds and peak memory against N, serial and tiled (docs/scale.png)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for mode, style, label in (("serial", "o-", "serial"), ("tiles", "s-", "2 workers")):
+        rs = sorted((r for r in rows if r["mode"] == mode and "ceiling" not in r), key=lambda r: r["n"])
+        if not rs:
+            continue
+        n = [r["n"] for r in rs]
+        ax1.plot(n, [r["seconds"] for r in rs], style, label=label)
+        ax2.plot(n, [r["client_rss_peak"] / 2 ** 30 for r in rs], style, label=f"{label}: client")
+        if mode == "tiles":
+            ax2.plot(n, [max(r["worker_rss_peak"]) / 2 ** 30 for r in rs], "^--", label="2 workers: each worker")
+    cs = sorted((r for r in rows if "ceiling" in r), key=lambda r: r["n"])
+    if cs:
+        n = [r["n"] for r in cs]
+        ax1.plot(n, [r["seconds"] for r in cs], "d:", label="2 workers, PLY streamed")
+        ax2.plot(n, [r["client_rss_peak"] / 2 ** 30 for r in cs], "d:", label="streamed: client")
+        ax2.plot(n, [max(r["worker_rss_peak"]) / 2 ** 30 for r in cs], "v:", label="streamed: each worker")
+    for ax, title in ((ax1, "seconds"), (ax2, "peak memory, GiB")):
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("voxels across the molar (N)")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    ax1.set_yscale("log")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
 
 
 if __name__ == "__main__":
