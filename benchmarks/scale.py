@@ -79,6 +79,8 @@ def one(cfg):
         out["tiles"] = st["tiles"]
         out["seconds_in_tasks"] = st["seconds_in_tasks"]
         out["processes_used"] = st["processes"]
+        if ply is not None:
+            out["shared_peak"] = st["shared_peak"]
         c.close()
     out["client_rss_peak"] = _peak()
     if m is not None:
@@ -145,7 +147,8 @@ def main():
         print(f"ceiling: N = {n}, {a.workers} workers held to {a.limit} each, mesh streamed to PLY: "
               f"{c['seconds']:.2f} s, {c['tiles']} tiles, {c['triangles']} triangles, "
               f"{'valid' if rep.ok else 'INVALID'} genus {rep.genus}; worker peak "
-              f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB")
+              f"{' '.join(gib(w) for w in c['worker_rss_peak'])} GiB, client peak {gib(c['client_rss_peak'])} GiB, "
+              f"at most {c['shared_peak']} tile-face vertices held")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
     if a.plot:

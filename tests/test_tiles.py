@@ -85,6 +85,7 @@ def test_molar_tiles_equal_serial_and_stream_to_ply(tmp_path):
     g3, none, st = extract(dm, h, grid=False, ply=out)
     assert g3 is None and none is None
     streamed = volcsg.load_mesh(out)
+    assert st["shared_left"] == 0                    # every tile-face vertex met all its sharers
     same_mesh(m, streamed, tol=1e-5 * h * 100)       # PLY stores float32
     assert not list(tmp_path.glob(".molar*"))       # no temporary left behind
 

@@ -28,6 +28,7 @@ BLOCK = 4           # voxels per edge of the finest proven block: what is evalua
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
 BYTES_PER_BLOCK = BLOCK ** 3 * 4 + 100   # float32 voxels + masks and tree overhead
 MAX_ROOT_NODES = 4096
+INTERVAL_BATCH = 1 << 16   # boxes per interval call (a box's bound never depends on the others)
 
 
 def default_budget():
@@ -156,12 +157,15 @@ def refine(shape, voxel_size, band, nodes, size, i1, stop=BLOCK, region=None, me
             nodes = nodes[meet]
         if len(nodes) == 0:
             return nodes, pruned
-        blo = nodes * h - margin
-        bhi = (nodes + size - 1) * h + margin
-        flo, fhi = shape.interval(blo, bhi)
-        keep = (flo <= 0) & (fhi >= 0)
+        keep = np.empty(len(nodes), dtype=bool)
+        inside = np.empty(len(nodes), dtype=bool)
+        for s in range(0, len(nodes), INTERVAL_BATCH):   # bounded temporaries at any size
+            part = nodes[s:s + INTERVAL_BATCH]
+            flo, fhi = shape.interval(part * h - margin, (part + size - 1) * h + margin)
+            keep[s:s + INTERVAL_BATCH] = (flo <= 0) & (fhi >= 0)
+            inside[s:s + INTERVAL_BATCH] = flo > 0
         if region is not None:
-            pruned.append((nodes[~keep], size, flo[~keep] > 0))
+            pruned.append((nodes[~keep], size, inside[~keep]))
         nodes = nodes[keep]
         if size <= stop:
             return nodes, pruned

@@ -164,8 +164,8 @@ def _empty(plan, o, t0):
 
 class PlyStream:
     """Write a binary PLY mesh tile by tile.  Vertices inside a tile are written at
-    once; those on a tile's faces are kept (position -> index) to be shared with the
-    neighbours.  ``close()`` writes the header and joins the parts, atomically."""
+    once; those on a tile's faces are kept (position -> index) until every tile that
+    shares them has come.  ``close()`` writes the header and joins the parts, atomically."""
 
     def __init__(self, path, voxel_size):
         from .exchange import atomic_path
@@ -177,6 +177,7 @@ class PlyStream:
         self._f = tempfile.TemporaryFile(dir=folder)
         self.nv = self.nf = 0
         self._shared = {}
+        self.shared_peak = 0
 
     def add(self, origin, vertices, faces):
         if len(faces) == 0:
@@ -187,14 +188,23 @@ class PlyStream:
         ids[inner] = self.nv + np.arange(len(inner))
         new = [vertices[inner]]
         n = self.nv + len(inner)
-        for i in np.flatnonzero(on_face):
+        # a vertex on k tile planes (k = 1 or 2: vertices lie inside grid edges) is made
+        # by exactly 2^k tiles, all of which have work; forget it after the last one
+        sharers = 1 << np.count_nonzero(vertices[on_face] % TILE == 0, axis=1)
+        for i, m in zip(np.flatnonzero(on_face), sharers):
             key = vertices[i].tobytes()
-            j = self._shared.get(key)
-            if j is None:
-                j = self._shared[key] = n
+            entry = self._shared.get(key)
+            if entry is None:
+                self._shared[key] = [n, m - 1]
+                ids[i] = n
                 n += 1
                 new.append(vertices[i:i + 1])
-            ids[i] = j
+                continue
+            ids[i] = entry[0]
+            entry[1] -= 1
+            if entry[1] == 0:
+                del self._shared[key]
+        self.shared_peak = max(self.shared_peak, len(self._shared))
         self._v.write((np.vstack(new) * self.h).astype("<f4").tobytes())
         self.nv = n
         f = ids[faces][:, ::-1]
@@ -268,7 +278,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
     g = vdb.new_grid(h, background=p.band * h) if grid else None
     stream = PlyStream(ply, h) if ply is not None else None
     results = cluster.map_tiles(shape, p, tiles) if cluster is not None else _serial_map(shape, p, tiles)
-    pieces, fmin, fmax, busy, nblocks, workers = {}, np.inf, -np.inf, 0.0, 0, set()
+    pieces, fmin, fmax, busy, nblocks, workers, streamed = {}, np.inf, -np.inf, 0.0, 0, set(), {}
     brick = np.empty((TILE,) * 3, dtype=np.float32)
     nb = TILE // BLOCK
     by_block = brick.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
@@ -292,6 +302,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
                                    f"every sample is {'outside' if fmax <= 0 else 'inside'}")
         m = None
         if stream is not None:
+            streamed = {"shared_left": len(stream._shared), "shared_peak": stream.shared_peak}
             stream.close()
             stream = None
         else:
@@ -308,7 +319,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
     t2 = time.perf_counter()
     stats = {"tiles": int(len(tiles)), "tile_size": TILE, "seconds_plan": t1 - t0,
              "seconds_tiles": t2 - t1, "seconds_in_tasks": busy, "processes": len(workers),
-             "cluster": None if cluster is None else cluster.describe()}
+             "cluster": None if cluster is None else cluster.describe(), **streamed}
     if out is not None:
         out.stats.update(stats)
     return out, m, stats
