@@ -11,8 +11,8 @@ own:
 * tiles:  ``volcsg.tiles.extract`` on a LocalCluster of ``--workers`` processes, the grid
   assembled and the mesh welded in the client.  Seconds exclude starting the cluster
   (reported apart); worker memory is each worker's peak resident set, and its resident
-  set after a warm-up tile (imports and numba's compiled kernels), measured with
-  getrusage in the worker;
+  set after a warm-up tile (imports and numba's compiled kernels), measured as
+  Linux's VmHWM in the worker (``ru_maxrss`` would carry a parent's peak over fork);
 * ceiling: the tiles at ``--ceiling`` with each worker held to ``--limit`` by Dask (a
   worker over 95 % of it is killed and its tiles retried: a run that finishes held under
   the ceiling), the mesh streamed to PLY and no grid kept in the client.
@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -43,7 +42,8 @@ def _shape():
 
 
 def _peak():
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    from volcsg.cluster import peak_rss      # VmHWM: not the parent's peak, as ru_maxrss can be
+    return peak_rss()
 
 
 def one(cfg):

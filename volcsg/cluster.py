@@ -23,6 +23,20 @@ from .errors import ParameterError, VolcsgError
 from .tiles import TileError, run_tile
 
 
+def peak_rss():
+    """This process's peak resident memory in bytes: Linux's VmHWM, which starts afresh
+    at exec (``ru_maxrss`` carries the parent's peak over fork and exec)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 class Cluster:
     """A Dask cluster to run tiles on.
 
@@ -90,10 +104,7 @@ class Cluster:
 
     def peak_rss(self):
         """``{worker address: peak resident memory in bytes}`` of each worker process."""
-        def peak():
-            import resource
-            return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-        return self.client.run(peak)
+        return self.client.run(peak_rss)
 
     # -- work ------------------------------------------------------------------------
     def map_tiles(self, shape, plan, tiles):
