@@ -57,6 +57,8 @@ def test_tiles_give_the_serial_mesh_and_grid_exactly():
     lo, hi = g.index_bbox()
     assert np.array_equal(g.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3))
     assert volcsg.validate(m2).genus == 5
+    g3, none, _ = extract(part, h, mesh=False)                      # the grid alone
+    assert none is None and g3.active_voxels == g.active_voxels
 
 
 def test_a_tile_boundary_through_the_surface_leaves_no_crack():

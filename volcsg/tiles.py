@@ -241,7 +241,8 @@ def _serial_map(shape, plan, tiles):
         yield run_tile(shape, plan, o)
 
 
-def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply=None, progress=False):
+def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, mesh=True, ply=None,
+            progress=False):
     """Sample and mesh ``shape`` tile by tile.
 
     Parameters
@@ -253,6 +254,8 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
         Run the tiles there; default: one after another in this process.
     grid : bool
         Assemble the tiles' samples into a Grid (OpenVDB) here.
+    mesh : bool
+        Mesh the tiles (False: the grid only).
     ply : path, optional
         Stream the mesh to this PLY file instead of returning a Mesh.
     progress : bool
@@ -270,7 +273,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
     from .progress import progress_bar
 
     t0 = time.perf_counter()
-    p, tiles = plan(shape, voxel_size, bounds, band, grid=grid)
+    p, tiles = plan(shape, voxel_size, bounds, band, grid=grid, mesh=mesh or ply is not None)
     if len(tiles) == 0:
         raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
     t1 = time.perf_counter()
@@ -305,7 +308,7 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, ply
             streamed = {"shared_left": len(stream._shared), "shared_peak": stream.shared_peak}
             stream.close()
             stream = None
-        else:
+        elif p.want_mesh:
             m = Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
     finally:
         if stream is not None:          # not closed: a tile failed, or an interrupt
