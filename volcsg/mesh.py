@@ -144,24 +144,21 @@ def join(pieces, voxel_size):
     come out sorted (x, then y, then z), faces in brick order: the same arrays however
     the bricks were computed (downstream steps such as Poisson-disk thinning depend on
     the order)."""
-    inner, shared, nv = [], [], 0
-    for o, v, f in pieces:
-        on = on_brick_faces(o, v)
-        inner.append(v[~on])
-        shared.append(v[on])
-        nv += int((~on).sum())
     if not pieces:
         raise EmptyResultError("the grid holds no surface")
-    uniq, inverse = np.unique(np.vstack(shared), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1) + nv
+    on = [on_brick_faces(o, v) for o, v, _ in pieces]
+    inner = [v[~m] for (_, v, _), m in zip(pieces, on)]
+    uniq, inverse = np.unique(np.vstack([v[m] for (_, v, _), m in zip(pieces, on)]), axis=0,
+                              return_inverse=True)
+    inverse = inverse.reshape(-1) + sum(len(vi) for vi in inner)
     faces, start_inner, start_shared = [], 0, 0
-    for (o, v, f), vi, vs in zip(pieces, inner, shared):
-        on = on_brick_faces(o, v)
+    for (_, v, f), m, vi in zip(pieces, on, inner):
         ids = np.empty(len(v), dtype=np.int64)
-        ids[~on] = start_inner + np.arange(len(vi))
-        ids[on] = inverse[start_shared:start_shared + len(vs)]
+        ids[~m] = start_inner + np.arange(len(vi))
+        n_shared = len(v) - len(vi)
+        ids[m] = inverse[start_shared:start_shared + n_shared]
         start_inner += len(vi)
-        start_shared += len(vs)
+        start_shared += n_shared
         faces.append(ids[f])
     f = np.vstack(faces)
     f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]

@@ -180,8 +180,6 @@ class PlyStream:
         self.shared_peak = 0
 
     def add(self, origin, vertices, faces):
-        if len(faces) == 0:
-            return
         on_face = on_brick_faces(origin, vertices)
         ids = np.empty(len(vertices), dtype=np.int64)
         inner = np.flatnonzero(~on_face)
@@ -296,10 +294,12 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, mes
                 by_block[a, b, c] = r.values
                 vdb.write_block(g, r.origin, brick)
                 nblocks += len(r.blocks)
-            if len(r.faces) and stream is not None:
-                stream.add(r.origin, place(r.vertices, r.origin), r.faces)
-            elif len(r.faces):
-                pieces[r.origin] = (place(r.vertices, r.origin), r.faces)
+            if len(r.faces):
+                v = place(r.vertices, r.origin)
+                if stream is not None:
+                    stream.add(r.origin, v, r.faces)
+                else:
+                    pieces[r.origin] = (v, r.faces)
         if not (fmin < 0 < fmax):
             raise EmptyResultError(f"the shape has no surface inside its bounds at voxel size {h:g}: "
                                    f"every sample is {'outside' if fmax <= 0 else 'inside'}")
