@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 import volcsg
-from volcsg.fill import fill_mesh, surface_samples
-from volcsg.mesh import Mesh
+from volcsg.restoration.fill import fill_mesh, surface_samples
+from volcsg.meshing.mesh import Mesh
 
 R_TORUS, r_TORUS = 1.0, 0.35
 RADII = np.array([1.0, 0.7, 0.5])

@@ -36,7 +36,7 @@ def sphere_points(n, seed=0):
 
 def one(n_constraints, peer):
     import volcsg
-    from volcsg import rbf
+    from volcsg.fields import rbf
 
     out = {"target_constraints": n_constraints}
     pts = sphere_points(max(int(n_constraints / 4.6), 50))   # ~4.6 constraints per point, all levels

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 import volcsg
-from volcsg.fill import surface_samples
-from volcsg.mesh import Mesh
-from volcsg.reconstruct import mesh_folds
+from volcsg.restoration.fill import surface_samples
+from volcsg.meshing.mesh import Mesh
+from volcsg.restoration.measures import mesh_folds
 from volcsg.scene import load_scene
 
 from fill import meshlab as meshlab_fill      # benchmarks/fill.py: the same MeshLab calls

@@ -55,7 +55,7 @@ def one(mode, scene_name, res):
         return {"seconds": secs, "points": g.stats["evaluated_points"], "peak_mib": _peak_mib(),
                 "import_mib": base, "voxel_size": h}
     if mode == "dense":
-        from volcsg.grid import active_blocks  # same padded domain as the sparse run
+        from volcsg.sampling.octree import active_blocks  # same padded domain as the sparse run
         t = time.perf_counter()
         _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
         nx, ny, nz = (i1 - i0).tolist()

@@ -8,7 +8,7 @@ extent / N.  Every configuration runs in a fresh process so that its peak memory
 own:
 
 * serial: ``sample`` then ``mesh`` in one process (no Dask imported);
-* tiles:  ``volcsg.tiles.extract`` on a LocalCluster of ``--workers`` processes, the grid
+* tiles:  ``volcsg.parallel.tiles.extract`` on a LocalCluster of ``--workers`` processes, the grid
   assembled and the mesh welded in the client.  Seconds exclude starting the cluster
   (reported apart); worker memory is each worker's peak resident set, and its resident
   set after a warm-up tile (imports and numba's compiled kernels), measured as
@@ -42,7 +42,7 @@ def _shape():
 
 
 def _peak():
-    from volcsg.cluster import peak_rss      # VmHWM: not the parent's peak, as ru_maxrss can be
+    from volcsg.parallel.cluster import peak_rss      # VmHWM: not the parent's peak, as ru_maxrss can be
     return peak_rss()
 
 
@@ -50,7 +50,7 @@ def one(cfg):
     """Run one configuration in this process; return its figures."""
     import numpy as np
     import volcsg
-    from volcsg.tiles import extract
+    from volcsg.parallel.tiles import extract
 
     dm, ext = _shape()
     h = ext / cfg["n"]
@@ -63,7 +63,7 @@ def one(cfg):
         m = volcsg.mesh(g)
         out["seconds"] = time.perf_counter() - t
     else:
-        from volcsg.cluster import Cluster
+        from volcsg.parallel.cluster import Cluster
         t = time.perf_counter()
         c = Cluster(workers=cfg["workers"], memory_limit=cfg.get("limit", "auto"))
         out["seconds_cluster_start"] = time.perf_counter() - t

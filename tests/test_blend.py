@@ -3,11 +3,12 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg import blend as B
-from volcsg.reconstruct import mesh_normals
-from volcsg.grid import sample
-from volcsg.mesh import mesh
-from volcsg.spacemap import SpaceMap
+from volcsg.restoration import optimizers
+from volcsg.restoration import rims as R
+from volcsg.fields.points import vertex_normals as mesh_normals
+from volcsg.sampling.grid import sample
+from volcsg.meshing.mesh import mesh
+from volcsg.fields.spacemap import SpaceMap
 
 
 def _surface(shape, region, h):
@@ -21,14 +22,14 @@ def test_rims_of_blind_and_through_holes():
     h = 0.05
     ball = volcsg.sphere(1.0)
     blind = volcsg.drill((0, 0, 2.0), (0, 0, -1), 0.8, 1.5)
-    rims = B.find_rims(*_surface(ball - blind, blind, h), blind, h, 2 * h)
+    rims = R.find_rims(*_surface(ball - blind, blind, h), blind, h, 2 * h)
     assert len(rims) == 1
     # the rim circle of a 0.8-wide drill on the unit sphere: radius 0.4 (+ the 2-voxel cut)
     assert 0.4 < rims[0].radius < 0.6
     assert np.all(rims[0].inward @ np.array([0, 0, 1.0]) < 0.9)
     plate = volcsg.box((2.0, 2.0, 0.4))
     through = volcsg.cylinder(0.4, 2.0)
-    rims = B.find_rims(*_surface(plate - through, through, h), through, h, 2 * h)
+    rims = R.find_rims(*_surface(plate - through, through, h), through, h, 2 * h)
     assert len(rims) == 2                       # top and bottom
 
 
@@ -36,18 +37,18 @@ def test_control_points_even_and_given():
     h = 0.05
     ball = volcsg.sphere(1.0)
     drill = volcsg.drill((0, 0, 2.0), (0, 0, -1), 0.8, 1.5)
-    rim = B.find_rims(*_surface(ball - drill, drill, h), drill, h, 2 * h)[0]
-    q, n, inward = B.control_points(rim, 8, h)
+    rim = R.find_rims(*_surface(ball - drill, drill, h), drill, h, 2 * h)[0]
+    q, n, inward = R.control_points(rim, 8, h)
     seg = np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1)
     assert seg.std() < 0.15 * seg.mean()
     assert np.all(np.abs(np.linalg.norm(n, axis=1) - 1) < 1e-9)
     given = q[[5, 1, 3]] + 0.01
-    q2, _, _ = B.control_points(rim, given, h)
+    q2, _, _ = R.control_points(rim, given, h)
     assert len(q2) == 3
     with pytest.raises(volcsg.ParameterError, match="from the rim"):
-        B.control_points(rim, [(0, 0, 0), (0.5, 0, 0.8), (0, 0.5, 0.8)], h)
+        R.control_points(rim, [(0, 0, 0), (0.5, 0, 0.8), (0, 0.5, 0.8)], h)
     with pytest.raises(volcsg.ParameterError, match="at least 3"):
-        B.control_points(rim, 2, h)
+        R.control_points(rim, 2, h)
 
 
 def test_influence_is_the_spline():
@@ -63,7 +64,7 @@ def test_influence_is_the_spline():
 
 @pytest.mark.parametrize("name", ["differential_evolution", "genetic"])
 def test_optimisers_deterministic_and_monotone(name):
-    opt = B.OPTIMIZERS[name]
+    opt = optimizers.OPTIMIZERS[name]
     target = np.linspace(-1, 1, 6)
 
     def fitness(x):

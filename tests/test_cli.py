@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.mesh import Mesh
+from volcsg.meshing.mesh import Mesh
 
 ROOT = Path(__file__).parent.parent
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg import rbf
+from volcsg.fields import rbf
 from volcsg.cli import main
-from volcsg.cluster import Cluster
+from volcsg.parallel.cluster import Cluster
 from volcsg.scene import load_scene
-from volcsg.tiles import TileError, extract
+from volcsg.parallel.tiles import TileError, extract
 
 from test_tiles import SCENES, Broken, same_mesh
 
@@ -128,7 +128,7 @@ def test_cli_workers_gives_the_serial_files_and_bad_flags_exit_2(tmp_path, capsy
 
 
 def test_serial_runs_do_not_import_dask(tmp_path):
-    code = ("import sys, volcsg, volcsg.cli, volcsg.tiles\n"
+    code = ("import sys, volcsg, volcsg.cli, volcsg.parallel.tiles\n"
             f"volcsg.cli.main(['run', {str(SCENES / 'csg_classic.toml')!r}, '-o', {str(tmp_path)!r}, "
             "'--voxel-size', '0.1', '-q'])\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))\n")

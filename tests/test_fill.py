@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.fill import FillError, boundary_loops, fill_elevation, fill_mesh, hole_stats
-from volcsg.mesh import Mesh
+from volcsg.restoration.fill import FillError, boundary_loops, fill_elevation, fill_mesh, hole_stats
+from volcsg.meshing.mesh import Mesh
 
 
 @pytest.fixture(scope="module")

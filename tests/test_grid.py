@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg import vdb
+from volcsg.sampling import vdb
 from volcsg.errors import BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError, ParameterError
-from volcsg.grid import BLOCK
+from volcsg.sampling.octree import BLOCK
 
 
 def _active_values(grid, shape):

@@ -4,8 +4,8 @@ import pytest
 
 import volcsg
 from volcsg.errors import ParameterError
-from volcsg.mesh import MC_BRICK, Mesh
-from volcsg.validate import edge_counts
+from volcsg.meshing.mesh import MC_BRICK, Mesh
+from volcsg.meshing.validation import edge_counts
 
 
 def classic():

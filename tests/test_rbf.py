@@ -6,10 +6,10 @@ import pytest
 from scipy import sparse
 
 import volcsg
-from volcsg import rbf
-from volcsg.kernels import csrbf
-from volcsg.kernels.csrbf import KERNELS, CellTable
-from volcsg.fill import surface_samples
+from volcsg.fields import rbf
+from volcsg.fields import kernels as csrbf
+from volcsg.fields.kernels import KERNELS, CellTable
+from volcsg.restoration.fill import surface_samples
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.reconstruct import Grafted
+from volcsg.restoration.graft import Grafted
 
 
 @pytest.fixture(scope="module")

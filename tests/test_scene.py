@@ -7,7 +7,7 @@ import pytest
 
 import volcsg
 from volcsg.errors import SceneError
-from volcsg.expr import ExprError, parse
+from volcsg.scene.expr import ExprError, parse
 from volcsg.scene import load_scene, run_scene
 
 SCENES = sorted((Path(__file__).parent.parent / "scenes").glob("*.toml"))

@@ -5,7 +5,7 @@ from scipy.interpolate import RBFInterpolator
 
 import volcsg
 from volcsg.errors import BoundsError, ParameterError
-from volcsg.spacemap import SpaceMap
+from volcsg.fields.spacemap import SpaceMap
 
 
 @pytest.fixture

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg import rbf
+from volcsg.fields import rbf
 from volcsg.scene import load_scene
-from volcsg.spacemap import SpaceMap
-from volcsg.tiles import TILE, PlyStream, TileError, extract, plan
+from volcsg.fields.spacemap import SpaceMap
+from volcsg.parallel.tiles import TILE, PlyStream, TileError, extract, plan
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 

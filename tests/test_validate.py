@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.mesh import Mesh
+from volcsg.meshing.mesh import Mesh
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 
 Sign convention, everywhere: ``f(p) > 0`` inside, ``f(p) = 0`` on the surface,
 ``f(p) < 0`` outside (F-rep, as in HyperFun and manifold3d's ``level_set``).  Only
-:mod:`volcsg.vdb` sees OpenVDB's opposite sign.
+:mod:`volcsg.sampling.vdb` sees OpenVDB's opposite sign.
 
     >>> import volcsg
     >>> part = (volcsg.box(2.0) & volcsg.sphere(1.3)) - volcsg.cylinder(0.5, 3.0)
@@ -11,34 +11,38 @@ Sign convention, everywhere: ``f(p) > 0`` inside, ``f(p) = 0`` on the surface,
     >>> volcsg.validate(m).ok
     True
 """
-from . import models
 from .errors import (BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError,
                      ParameterError, SceneError, VolcsgError)
-from .exchange import load_mesh, save_project
-from .grid import Grid, load_grid, sample
-from .mesh import Mesh, mesh
+from .io.project import save_project
+from .meshing import Mesh, Report, load_mesh, mesh, validate
+from .pipeline import sample_mesh
+from .sampling import Grid, load_grid, sample
+from .shapes import models
 from .shapes import (Shape, blend_intersection, blend_union, box, complement, cone, cylinder,
                      difference, drill, elevation, ellipsoid, halfspace, intersection,
                      load_elevation, offset, sphere, torus, union)
-from .validate import Report, validate
 
 __version__ = "0.1.0"
 
-_LAZY = ("rbf", "fill", "reconstruct")   # submodules that load numba: imported on first use
+# names that load numba, imported on first use: name -> (module, attribute or None)
+_LAZY = {"fields": (".fields", None), "restoration": (".restoration", None),
+         "restore": (".restoration", "restore"), "from_sections": (".restoration", "from_sections"),
+         "fit": (".fields.rbf", "fit")}
 
 
 def __getattr__(name):
     import importlib
     if name in _LAZY:
-        return importlib.import_module(f".{name}", __name__)
-    if name == "restore":
-        return importlib.import_module(".reconstruct", __name__).restore
+        module, attr = _LAZY[name]
+        mod = importlib.import_module(module, __name__)
+        return mod if attr is None else getattr(mod, attr)
     raise AttributeError(f"module 'volcsg' has no attribute {name!r}")
 
 __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",
     "offset", "elevation", "load_elevation", "models", "sample", "Grid", "load_grid", "mesh",
-    "Mesh", "validate", "Report", "load_mesh", "save_project", "VolcsgError", "ParameterError",
+    "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
+    "from_sections", "fit", "VolcsgError", "ParameterError",
     "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError",
 ]

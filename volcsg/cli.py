@@ -55,7 +55,7 @@ def _cluster(args, log):
     """The Dask cluster that --workers / --scheduler ask for, or None (no Dask import)."""
     if args.workers is None and args.scheduler is None:
         return None
-    from .cluster import Cluster
+    from .parallel.cluster import Cluster
     cluster = Cluster(workers=args.workers, scheduler=args.scheduler)
     if log is not None:
         log(f"dask: {cluster.workers} workers; dashboard {cluster.dashboard_link or '(none)'}")
@@ -147,7 +147,7 @@ def _run(args):
 def _extract(args):
     from .errors import SceneError
     from .scene import load_scene, scene_voxel_size
-    from .tiles import extract
+    from .parallel.tiles import extract
 
     scene = load_scene(args.scene)
     name = args.object or scene.results[-1]
@@ -183,8 +183,10 @@ def _extract(args):
 
 
 def _fill(args):
-    from .exchange import FORMATS, atomic_path, load_mesh
-    from .fill import fill_height_map, fill_mesh
+    from .io.atomic import atomic_path
+    from .io.formats import FORMATS
+    from .meshing.mesh import load_mesh
+    from .restoration.fill import fill_height_map, fill_mesh
     from .shapes.data import HEIGHT_FORMATS
 
     if args.output.suffix.lower() not in FORMATS:
@@ -232,8 +234,7 @@ def _fill(args):
 
 
 def _validate(args):
-    from .exchange import load_mesh
-    from .validate import validate
+    from .meshing import load_mesh, validate
 
     rep = validate(load_mesh(args.mesh))
     if args.json:
@@ -248,11 +249,10 @@ def _validate(args):
 
 def _info(args):
     if args.file.suffix.lower() == ".vdb":
-        from .grid import load_grid
+        from .sampling.grid import load_grid
         print(json.dumps(load_grid(args.file).info(), indent=2))
         return EXIT_OK
-    from .exchange import load_mesh
-    from .validate import validate
+    from .meshing import load_mesh, validate
 
     m = load_mesh(args.file)
     rep = validate(m)

@@ -44,11 +44,13 @@ def r_intersection(a, b):
     return a + b - np.hypot(a, b)
 
 
-def _hull(boxes):
+def hull(boxes):
+    """The smallest box ``(lo, hi)`` holding every box of ``boxes``."""
     return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
 
-def _meet(boxes):
+def meet(boxes):
+    """The box ``(lo, hi)`` common to every box of ``boxes`` (may be empty: lo > hi)."""
     return (np.max([b[0] for b in boxes], axis=0), np.min([b[1] for b in boxes], axis=0))
 
 
@@ -86,7 +88,7 @@ class Union(_NAry):
     _rfunc = staticmethod(r_union)
 
     def __init__(self, shapes, kind):
-        super().__init__(shapes, kind, _hull([s._bounds for s in shapes]))
+        super().__init__(shapes, kind, hull([s._bounds for s in shapes]))
         self.distance_outside = kind == "minmax" and all(s.distance_outside for s in shapes)
 
 
@@ -95,7 +97,7 @@ class Intersection(_NAry):
     _rfunc = staticmethod(r_intersection)
 
     def __init__(self, shapes, kind):
-        super().__init__(shapes, kind, _meet([s._bounds for s in shapes]))
+        super().__init__(shapes, kind, meet([s._bounds for s in shapes]))
 
 
 class Complement(Shape):
@@ -228,7 +230,7 @@ def _blend(a, b, a0, a1, a2, bounds, union_):
     a, b = _shape(a, "blend argument"), _shape(b, "blend argument")
     a0 = number(a0, "a0")
     a1, a2 = positive(a1, "a1"), positive(a2, "a2")
-    plain = _hull([a._bounds, b._bounds]) if union_ else _meet([a._bounds, b._bounds])
+    plain = hull([a._bounds, b._bounds]) if union_ else meet([a._bounds, b._bounds])
     if a0 > 0 and bounds is None:
         if not (a.distance_outside and b.distance_outside):
             raise BoundsError("a blend with a0 > 0 can reach outside its arguments' bounds: "

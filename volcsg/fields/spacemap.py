@@ -30,8 +30,8 @@ from itertools import combinations_with_replacement
 
 import numpy as np
 
-from .errors import BoundsError, ParameterError
-from .shapes.base import Shape, inside_box
+from ..errors import BoundsError, ParameterError
+from ..shapes.base import Shape, inside_box
 
 
 def _check(name, a, n=None):

@@ -33,19 +33,19 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from . import rbf
-from .blend import LAMBDA, _unit, blend, find_rims
-from .errors import ParameterError
-from .grid import sample
-from .kernels.csrbf import poisson_subsample
-from .mesh import mesh as make_mesh
-from .shapes.base import Shape, positive
-from .shapes.csg import _hull, _meet
-from .shapes.primitives import box, halfspace
-from .tiles import sample_mesh
-from .validate import validate
+from ..errors import ParameterError
+from ..fields import rbf
+from ..fields.points import poisson_subsample, vertex_normals
+from ..meshing.validation import validate
+from ..pipeline import sample_mesh
+from ..shapes.base import Shape, positive
+from ..shapes.primitives import box, halfspace
+from ..util import default_voxel_size
+from .blend import LAMBDA, blend
+from .graft import Grafted, cavity_core
+from .measures import mesh_folds, rim_angles
+from .rims import find_rims, hole_axis
 
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
 
@@ -60,106 +60,15 @@ class Restoration:
     blend: object = None
 
 
-class Grafted(Shape):
-    """``damaged | (field & zone)`` with min/max, evaluating ``field`` only at points
-    where ``zone > damaged`` (elsewhere the result is ``damaged`` whatever the field)."""
-
-    def __init__(self, damaged, field, zone):
-        self.damaged, self.field, self.zone = damaged, field, zone
-        self.children = (damaged, field, zone)
-        super().__init__(_hull([damaged.bounds, _meet([field.bounds, zone.bounds])]))
-
-    def _eval(self, p):
-        d = np.array(self.damaged._eval(p), dtype=np.float64)
-        z = self.zone._eval(p)
-        need = z > d
-        if need.any():
-            f = self.field._eval(p[need])
-            d[need] = np.maximum(d[need], np.minimum(f, z[need]))
-        return d
-
-    def _interval(self, lo, hi):
-        dl, dh = self.damaged._interval(lo, hi)
-        zl, zh = self.zone._interval(lo, hi)
-        dl, dh = np.array(dl, dtype=np.float64), np.array(dh, dtype=np.float64)
-        need = zh > dl
-        if need.any():
-            fl, fh = self.field._interval(lo[need], hi[need])
-            dl[need] = np.maximum(dl[need], np.minimum(fl, zl[need]))
-            dh[need] = np.maximum(dh[need], np.minimum(fh, zh[need]))
-        return dl, dh
-
-
-def mesh_normals(m):
-    tri = m.vertices[m.faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    vn = np.zeros_like(m.vertices)
-    for k in range(3):
-        np.add.at(vn, m.faces[:, k], fn)
-    return _unit(vn), fn
-
-
 def surface_points(shape, voxel_size, exclude=None, margin=0.0):
     """Vertices and outward unit normals of ``shape``'s mesh at ``voxel_size``, without
     the points within ``margin`` of ``exclude`` (a Shape: ``exclude(p) > -margin``)."""
-    m = make_mesh(sample(shape, voxel_size))
-    vn, _ = mesh_normals(m)
+    _, m = sample_mesh(shape, voxel_size)
+    vn, _ = vertex_normals(m)
     keep = np.ones(len(m.vertices), dtype=bool)
     if exclude is not None:
         keep = exclude(m.vertices) < -margin
     return m.vertices[keep], vn[keep]
-
-
-def _project(shape, p, h, iters=4):
-    """Newton steps onto the zero set of ``shape`` from ``p``; returns points and unit gradients."""
-    x = p.copy()
-    for _ in range(iters):
-        f = shape(x)
-        g = shape.gradient(x, eps=0.25 * h)
-        x = x - (f / np.maximum(np.sum(g * g, axis=1), 1e-300))[:, None] * g
-    return x, _unit(shape.gradient(x, eps=0.25 * h))
-
-
-def rim_angles(shape, rim, h, offset=3.0):
-    """Angle (degrees) between the surface normals ``offset`` voxels either side of each
-    rim point, after projecting both onto ``shape``'s surface."""
-    po, no = _project(shape, rim.points - offset * h * rim.inward, h)
-    pi, ni = _project(shape, rim.points + offset * h * rim.inward, h)
-    return np.degrees(np.arccos(np.clip(np.sum(no * ni, axis=1), -1.0, 1.0)))
-
-
-def mesh_folds(m, region, h, radius=3.0):
-    """Faces inside the hole whose normal turns more than 90 degrees from the mean normal
-    of the surface within ``radius`` voxels: where the restored surface folds over."""
-    _, fn = mesh_normals(m)
-    c = m.vertices[m.faces].mean(axis=1)
-    inside = np.flatnonzero(region(c) > 0)
-    if not len(inside):
-        return 0
-    nb = cKDTree(c).query_ball_point(c[inside], radius * h)
-    counts = np.array([len(x) for x in nb])
-    flat = np.fromiter((j for x in nb for j in x), dtype=np.int64, count=int(counts.sum()))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    mean = np.add.reduceat(fn[flat], starts, axis=0)
-    return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
-
-
-def hole_axis(rims):
-    """The rims' mean outward normal (unit), and whether they face one way (False for a
-    through hole, whose two rims face apart and give the hole no depth)."""
-    axis = np.sum([r.normals.mean(axis=0) for r in rims], axis=0)
-    return _unit(axis + 1e-12), bool(np.linalg.norm(axis) >= 0.5 * len(rims))
-
-
-def cavity_core(region, rims, h, margin=2.0):
-    """The part of ``region`` deeper (along the rims' mean outward normal) than the lowest
-    rim point by ``margin`` voxels: material there is missing whatever the cap's shape,
-    so the restored solid includes it unconditionally."""
-    axis, one_way = hole_axis(rims)
-    if not one_way:
-        return None
-    low = min(float((r.points @ axis).min()) for r in rims)
-    return region & halfspace(axis * (low - margin * h), axis)
 
 
 def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
@@ -208,11 +117,11 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     if not damaged.bounded:
         raise ParameterError("the damaged shape must be bounded")
     lo, hi = damaged.bounds
-    h = float((hi - lo).max()) / 128 if voxel_size is None else positive(voxel_size, "voxel_size")
+    h = default_voxel_size(lo, hi) if voxel_size is None else positive(voxel_size, "voxel_size")
     g = 2 * h if grow is None else positive(grow, "grow")
     t0 = time.perf_counter()
     _, dm = sample_mesh(damaged, h, cluster=cluster)
-    vn, _ = mesh_normals(dm)
+    vn, _ = vertex_normals(dm)
     rv = region(dm.vertices)
     surv = rv < -g
     P, N = dm.vertices[surv], vn[surv]
@@ -319,74 +228,3 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
     report["seconds"] = t_end - t0
     say(f"{method}: {'valid' if rep.ok else 'INVALID'}, {report['seconds']:.2f} s")
     return Restoration(restored, fld, report, grid, out, bl)
-
-
-def section_points(reference, level, h, axis=2):
-    """Points and in-plane outward normals of ``reference``'s cross-section at
-    ``x[axis] = level`` (marching squares on a slice sampled at ``h``)."""
-    from skimage.measure import find_contours
-
-    lo, hi = reference.bounds
-    others = [k for k in range(3) if k != axis]
-    u = np.arange(lo[others[0]] - h, hi[others[0]] + 2 * h, h)
-    v = np.arange(lo[others[1]] - h, hi[others[1]] + 2 * h, h)
-    uu, vv = np.meshgrid(u, v, indexing="ij")
-    p = np.zeros((uu.size, 3))
-    p[:, others[0]], p[:, others[1]], p[:, axis] = uu.ravel(), vv.ravel(), level
-    f = reference(p).reshape(uu.shape)
-    pts = []
-    for c in find_contours(f, 0.0):
-        q = np.zeros((len(c), 3))
-        q[:, others[0]] = u[0] + c[:, 0] * h
-        q[:, others[1]] = v[0] + c[:, 1] * h
-        q[:, axis] = level
-        pts.append(q)
-    if not pts:
-        raise ParameterError(f"the reference has no cross-section at level {level}")
-    q = np.vstack(pts)
-    g = -reference.gradient(q, eps=0.25 * h)
-    g[:, axis] = 0.0                            # a cross-section shows only in-plane normals
-    return q, _unit(g)
-
-
-def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, axis=2):
-    """Rebuild a solid from cross-sections of ``reference`` at ``levels`` (along ``axis``)
-    and one ``pole`` point (normal along the axis): the paper's hemisphere test.
-
-    Returns ``(shape, report)``; the report gives the largest distance from the rebuilt
-    surface (between the lowest level and the pole) to the reference's surface, absolute
-    and relative to the reference's half-extent across the axis.
-    """
-    if method not in ("naive_rbf", "csrbf"):
-        raise ParameterError(f"method must be 'naive_rbf' or 'csrbf', got {method!r}")
-    lo, hi = reference.bounds
-    h = float((hi - lo).max()) / 128 if voxel_size is None else positive(voxel_size, "voxel_size")
-    levels = sorted(float(x) for x in levels)
-    if len(levels) < 1:
-        raise ParameterError("give at least one section level")
-    pole = np.asarray(pole, dtype=np.float64).reshape(3)
-    t0 = time.perf_counter()
-    pts, nrm = zip(*(section_points(reference, z, h, axis) for z in levels))
-    e = np.zeros(3)
-    e[axis] = 1.0 if pole[axis] > levels[-1] else -1.0
-    pts, nrm = np.vstack(pts), np.vstack(nrm)
-    keep = poisson_subsample(pts, 4 * h)       # contour samples about 4 voxels apart
-    pts = np.vstack([pts[keep], pole[None]])
-    nrm = np.vstack([nrm[keep], e[None]])
-    fld = rbf.fit(pts, normals=nrm, method="global" if method == "naive_rbf" else "csrbf")
-    base = np.zeros(3)
-    base[axis] = levels[0]
-    solid = fld & halfspace(base, -e)
-    grid = sample(solid, h)
-    out = make_mesh(grid)
-    v = out.vertices
-    curved = (v[:, axis] - levels[0]) * e[axis] > 2 * h
-    err = np.abs(reference(v[curved]))
-    others = [k for k in range(3) if k != axis]
-    half = 0.5 * float((hi - lo)[others].max())
-    rep = validate(out)
-    report = {"method": method, "levels": levels, "pole": pole.tolist(), "points": int(len(pts)),
-              "max_error": float(err.max()), "rms_error": float(np.sqrt(np.mean(err ** 2))),
-              "max_error_relative": float(err.max() / half), "valid": rep.ok,
-              "seconds": time.perf_counter() - t0}
-    return solid, report, grid, out

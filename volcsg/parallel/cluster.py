@@ -19,7 +19,7 @@ import logging
 import os
 import uuid
 
-from .errors import ParameterError, VolcsgError
+from ..errors import ParameterError, VolcsgError
 from .tiles import TileError, run_tile
 
 

@@ -18,9 +18,9 @@ from __future__ import annotations
 import inspect
 import re
 
-from .errors import VolcsgError
-from .shapes import csg
-from .shapes.base import Shape
+from ..errors import VolcsgError
+from ..shapes import csg
+from ..shapes.base import Shape
 
 
 class ExprError(VolcsgError):

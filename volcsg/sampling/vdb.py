@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyopenvdb as _vdb
 
-from .errors import MeshFileError
+from ..errors import MeshFileError
 
 LIBRARY_VERSION = _vdb.LIBRARY_VERSION
 

@@ -3,7 +3,7 @@
 ``fill_mesh(mesh)`` repairs what people's meshes actually have (duplicated vertices
 and faces, degenerate and non-manifold pieces, inconsistent winding, several
 components) with pymeshlab, finds the holes (boundary loops), fits an RBF field
-(:func:`volcsg.rbf.fit`) to area-weighted surface samples with their face normals,
+(:func:`volcsg.fields.rbf.fit`) to area-weighted surface samples with their face normals,
 samples, meshes and validates it, and reports the holes before and after, their
 perimeters, the distance from the output to the input away from the holes, and
 times.  ``fill_elevation(heights)`` fills the NaN region of a height map with a 2-D
@@ -17,11 +17,13 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import rbf
-from .errors import MeshFileError, ParameterError, VolcsgError
-from .grid import sample
-from .mesh import Mesh, mesh as make_mesh
-from .validate import edge_census, validate
+from ..errors import MeshFileError, ParameterError, VolcsgError
+from ..fields import rbf
+from ..meshing.mesh import Mesh
+from ..meshing.validation import validate
+from ..pipeline import sample_mesh
+from ..util import default_voxel_size
+from .rims import boundary_loops
 
 
 class FillError(VolcsgError, ValueError):
@@ -78,35 +80,6 @@ def _orient_outward(v, f):
         if vol < 0:
             f[sel] = f[sel][:, ::-1]
     return f
-
-
-def boundary_loops(mesh):
-    """The holes of ``mesh``: a list of vertex-index arrays, one closed loop each."""
-    if len(mesh.faces) == 0:
-        return []
-    e, inv, cnt = edge_census(mesh.faces)
-    border = e[cnt[inv] == 1]
-    if len(border) == 0:
-        return []
-    nxt = {}
-    for a, b in border:
-        nxt.setdefault(int(a), []).append(int(b))
-    loops, seen = [], set()
-    for a, b in border:
-        a, b = int(a), int(b)
-        if (a, b) in seen:
-            continue
-        loop, cur, prev = [a], b, a
-        seen.add((a, b))
-        while cur != a and len(loop) <= len(border):
-            loop.append(cur)
-            cands = [x for x in nxt.get(cur, []) if (cur, x) not in seen]
-            if not cands:
-                break
-            prev, cur = cur, cands[0]
-            seen.add((prev, cur))
-        loops.append(np.array(loop, dtype=np.int64))
-    return loops
 
 
 def hole_stats(mesh, loops=None):
@@ -188,7 +161,7 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
     fixed, repairs = repair(mesh)
     loops = boundary_loops(fixed)
     holes = hole_stats(fixed, loops)
-    h = ext / 128 if voxel_size is None else float(voxel_size)
+    h = default_voxel_size(*mesh.bounds) if voxel_size is None else float(voxel_size)
     if not np.isfinite(h) or h <= 0:
         raise ParameterError(f"voxel_size must be positive, got {voxel_size!r}")
     if samples is None:
@@ -200,8 +173,7 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
         field = rbf.fit(pts, normals=nrm, method=method, **(fit_options or {}))
     gap_warnings = [str(w.message) for w in caught if issubclass(w.category, rbf.GapWarning)]
     t2 = time.perf_counter()
-    grid = sample(field, h, progress=progress)
-    out = make_mesh(grid, progress=progress)
+    _, out = sample_mesh(field, h, progress=progress)
     t3 = time.perf_counter()
     rep = validate(out)
     fill = near_holes(out.vertices, fixed, loops, radius=3 * h)
@@ -254,7 +226,7 @@ def fill_height_map(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0, 
                     progress=False):
     """Fill the NaN cells of a height-map file and mesh the completed elevation solid;
     returns ``(Mesh, report, filled heights)``."""
-    from .shapes.data import check_heights, elevation, read_height_map
+    from ..shapes.data import check_heights, elevation, read_height_map
 
     t0 = time.perf_counter()
     raw = read_height_map(path, scale)
@@ -264,8 +236,8 @@ def fill_height_map(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0, 
     filled, info = fill_elevation(raw, sp)
     shape = elevation(check_heights(filled, str(path)), sp, origin, base)
     lo, hi = shape.bounds
-    h = float((hi - lo).max()) / 128 if voxel_size is None else float(voxel_size)
-    out = make_mesh(sample(shape, h, progress=progress), progress=progress)
+    h = default_voxel_size(lo, hi) if voxel_size is None else float(voxel_size)
+    _, out = sample_mesh(shape, h, progress=progress)
     rep = validate(out)
     report = {"ok": rep.ok, "voxel_size": h, "nan_cells": int(np.count_nonzero(~np.isfinite(raw))),
               "filled_cells": info["filled_cells"], "fit": info.get("fit"),

@@ -33,9 +33,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import EmptyResultError, VolcsgError
-from .grid import BLOCK, LEAF, Grid, check_args, domain, refine
-from .mesh import MC_BRICK, ZERO_NUDGE, Mesh, brick_triangles, join, on_brick_faces, place
+from ..errors import EmptyResultError, VolcsgError
+from ..io.plystream import PlyStream
+from ..meshing.bricks import MC_BRICK, ZERO_NUDGE, brick_triangles, join, place
+from ..meshing.mesh import Mesh
+from ..sampling import vdb
+from ..sampling.grid import Grid
+from ..sampling.octree import BLOCK, LEAF, check_args, domain, refine
+from ..util import progress_bar
 
 TILE = MC_BRICK
 
@@ -162,78 +167,6 @@ def _empty(plan, o, t0):
                       np.zeros((0, 3), np.int32), np.inf, -np.inf, time.perf_counter() - t0, os.getpid())
 
 
-class PlyStream:
-    """Write a binary PLY mesh tile by tile.  Vertices inside a tile are written at
-    once; those on a tile's faces are kept (position -> index) until every tile that
-    shares them has come.  ``close()`` writes the header and joins the parts, atomically."""
-
-    def __init__(self, path, voxel_size):
-        from .exchange import atomic_path
-        self.path, self.h = path, voxel_size
-        self._atomic = atomic_path(path)
-        self._tmp = self._atomic.__enter__()
-        folder = os.path.dirname(os.path.abspath(path))
-        self._v = tempfile.TemporaryFile(dir=folder)
-        self._f = tempfile.TemporaryFile(dir=folder)
-        self.nv = self.nf = 0
-        self._shared = {}
-        self.shared_peak = 0
-
-    def add(self, origin, vertices, faces):
-        on_face = on_brick_faces(origin, vertices)
-        ids = np.empty(len(vertices), dtype=np.int64)
-        inner = np.flatnonzero(~on_face)
-        ids[inner] = self.nv + np.arange(len(inner))
-        new = [vertices[inner]]
-        n = self.nv + len(inner)
-        # a vertex on k tile planes (k = 1 or 2: vertices lie inside grid edges) is made
-        # by exactly 2^k tiles, all of which have work; forget it after the last one
-        sharers = 1 << np.count_nonzero(vertices[on_face] % TILE == 0, axis=1)
-        for i, m in zip(np.flatnonzero(on_face), sharers):
-            key = vertices[i].tobytes()
-            entry = self._shared.get(key)
-            if entry is None:
-                self._shared[key] = [n, m - 1]
-                ids[i] = n
-                n += 1
-                new.append(vertices[i:i + 1])
-                continue
-            ids[i] = entry[0]
-            entry[1] -= 1
-            if entry[1] == 0:
-                del self._shared[key]
-        self.shared_peak = max(self.shared_peak, len(self._shared))
-        self._v.write((np.vstack(new) * self.h).astype("<f4").tobytes())
-        self.nv = n
-        f = ids[faces][:, ::-1]
-        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-        rec = np.empty(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-        rec["n"], rec["i"] = 3, f
-        self._f.write(rec.tobytes())
-        self.nf += len(f)
-
-    def close(self):
-        try:
-            with open(self._tmp, "wb") as out:
-                out.write((f"ply\nformat binary_little_endian 1.0\ncomment volcsg tiled mesh\n"
-                           f"element vertex {self.nv}\nproperty float x\nproperty float y\nproperty float z\n"
-                           f"element face {self.nf}\nproperty list uchar int vertex_indices\n"
-                           "end_header\n").encode())
-                for part in (self._v, self._f):
-                    part.seek(0)
-                    while chunk := part.read(1 << 24):
-                        out.write(chunk)
-            self._atomic.__exit__(None, None, None)
-        finally:
-            self._v.close()
-            self._f.close()
-
-    def abort(self):
-        self._v.close()
-        self._f.close()
-        self._atomic.__exit__(TileError, TileError("aborted"), None)
-
-
 def _serial_map(shape, plan, tiles):
     for o in tiles:
         yield run_tile(shape, plan, o)
@@ -267,9 +200,6 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, mes
     ------
     ParameterError, BoundsError, EmptyResultError, TileError
     """
-    from . import vdb
-    from .progress import progress_bar
-
     t0 = time.perf_counter()
     p, tiles = plan(shape, voxel_size, bounds, band, grid=grid, mesh=mesh or ply is not None)
     if len(tiles) == 0:
@@ -326,20 +256,3 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, mes
     if out is not None:
         out.stats.update(stats)
     return out, m, stats
-
-
-def sample_mesh(shape, voxel_size, bounds=None, band=3, cluster=None, method="marching_cubes",
-                adaptivity=0.0, memory_budget=None, progress=False):
-    """``(grid, mesh)`` of ``shape``: ``sample`` then ``mesh`` in this process when
-    ``cluster`` is None (Dask is not imported), else the tiles on ``cluster``.  The
-    mesh is the same either way; ``method="vdb"`` meshes the assembled grid here."""
-    from .grid import sample
-    from .mesh import mesh
-
-    if cluster is None:
-        g = sample(shape, voxel_size, bounds=bounds, band=band, memory_budget=memory_budget, progress=progress)
-        return g, mesh(g, method, adaptivity, progress=progress, memory_budget=memory_budget)
-    g, m, _ = extract(shape, voxel_size, bounds=bounds, band=band, cluster=cluster, progress=progress)
-    if method != "marching_cubes":
-        m = mesh(g, method, adaptivity, progress=progress, memory_budget=memory_budget)
-    return g, m

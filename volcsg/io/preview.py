@@ -10,16 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .exchange import atomic_path
-from .mesh import Mesh
+from .atomic import atomic_path
 
 ELEV, AZIM = 50.0, -60.0
 LIGHT = np.array([-0.35, -0.5, 0.8])
 
 
 def _decimate(mesh, max_faces):
+    """``(vertices, faces)`` of ``mesh``, clustered down to about ``max_faces`` faces."""
     if len(mesh.faces) <= max_faces:
-        return mesh
+        return mesh.vertices, mesh.faces
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
@@ -28,7 +28,7 @@ def _decimate(mesh, max_faces):
     diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / diag))
     cm = ms.current_mesh()
-    return Mesh(cm.vertex_matrix(), cm.face_matrix())
+    return cm.vertex_matrix(), cm.face_matrix()
 
 
 def render(panels, path, max_faces=20000, size=4.0):
@@ -39,14 +39,14 @@ def render(panels, path, max_faces=20000, size=4.0):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     meshes = [(t, _decimate(m, max_faces)) for t, m in panels]
-    lo = np.min([m.vertices.min(axis=0) for _, m in meshes], axis=0)
-    hi = np.max([m.vertices.max(axis=0) for _, m in meshes], axis=0)
+    lo = np.min([v.min(axis=0) for _, (v, f) in meshes], axis=0)
+    hi = np.max([v.max(axis=0) for _, (v, f) in meshes], axis=0)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
     light = LIGHT / np.linalg.norm(LIGHT)
     fig = plt.figure(figsize=(size * len(meshes), size), dpi=110)
-    for i, (title, m) in enumerate(meshes):
+    for i, (title, (v, f)) in enumerate(meshes):
         ax = fig.add_subplot(1, len(meshes), i + 1, projection="3d")
-        tri = m.vertices[m.faces]
+        tri = v[f]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         shade = 0.25 + 0.75 * np.abs(n @ light)   # two-sided: clustering flips a few faces

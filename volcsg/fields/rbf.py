@@ -41,9 +41,10 @@ from scipy import sparse
 from scipy.sparse.linalg import cg
 from scipy.spatial import cKDTree
 
-from .errors import ParameterError, VolcsgError
-from .kernels.csrbf import KERNELS, CellTable, add_taylor, kernel_matrix, phi, poisson_subsample
-from .shapes.base import Shape, as_points, inside_box
+from ..errors import ParameterError, VolcsgError
+from ..shapes.base import Shape, as_points, inside_box
+from .kernels import KERNELS, CellTable, add_taylor, kernel_matrix, phi, poisson_subsample
+from .points import estimate_normals, spacing
 
 DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
@@ -94,43 +95,6 @@ def _check_points(points, normals, values):
     return p, n, v
 
 
-def estimate_normals(points, k=12):
-    """Unit normals ``(N, 3)`` by local PCA over ``k`` neighbours, oriented consistently
-    by propagation along a minimum spanning tree of the neighbour graph (Hoppe et al.
-    1992), then outward (away from the centroid on the whole)."""
-    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
-
-    p = as_points(points)
-    k = min(k, len(p) - 1)
-    tree = cKDTree(p)
-    _, idx = tree.query(p, k=k + 1)
-    nb = p[idx] - p[idx].mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    n = vecs[:, :, 0]
-    rows = np.repeat(np.arange(len(p)), k)
-    cols = idx[:, 1:].reshape(-1)
-    w = 1.0 - np.abs(np.einsum("ij,ij->i", n[rows], n[cols])) + 1e-9
-    g = sparse.coo_matrix((w, (rows, cols)), shape=(len(p), len(p))).tocsr()
-    g = g.maximum(g.T)
-    mst = minimum_spanning_tree(g)
-    mst = mst + mst.T
-    ncomp, labels = connected_components(mst, directed=False)
-    centroid = p.mean(axis=0)
-    for comp in range(ncomp):
-        members = np.flatnonzero(labels == comp)
-        root = members[np.argmax(p[members, 2])]          # the top point's normal faces +z
-        if n[root, 2] < 0:
-            n[root] = -n[root]
-        order, pred = breadth_first_order(mst, root, directed=False)
-        for v in order[1:]:                                # propagate along the tree
-            if n[v] @ n[pred[v]] < 0:
-                n[v] = -n[v]
-        if np.sum(np.einsum("ij,ij->i", n[members], p[members] - centroid)) < 0:
-            n[members] = -n[members]
-    return n
-
-
 def inner_radius(points, normals, n=300, steps=12, seed=0):
     """Median radius of the largest inside ball touching the surface at a point (the
     distance to the medial axis, by bisection along -normal), over ``n`` points.
@@ -153,12 +117,6 @@ def inner_radius(points, normals, n=300, steps=12, seed=0):
         ok = d >= 0.999 * mid              # the ball of radius mid holds no other point
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     return float(np.median(lo))
-
-
-def spacing(points):
-    """Median distance from a point to its nearest neighbour."""
-    d, _ = cKDTree(points).query(points, k=2)
-    return float(np.median(d[:, 1]))
 
 
 def gaps(points, normals, h=None, k=16):

@@ -11,7 +11,7 @@ arrays are read-only so derived figures can be cached.
   whose values never change sign is skipped.  Vertices on brick faces come out
   bit-identical from both sides (same samples, same local coordinates along the
   face), so welding by exact position closes every seam.  Bricks lie on the lattice
-  of multiples of 128 voxels, the same cut as the tiled mesher's (:mod:`volcsg.tiles`).
+  of multiples of 128 voxels, the same cut as the tiled mesher's (:mod:`volcsg.parallel.tiles`).
   Samples closer to zero than ``1e-3`` voxel are nudged off zero so that no vertex
   sits on a grid node.
 * ``vdb`` is OpenVDB's ``convertToPolygons`` (adaptive when ``adaptivity > 0``).
@@ -22,12 +22,13 @@ from functools import cached_property
 
 import numpy as np
 
-from . import vdb
-from .errors import EmptyResultError, MemoryBudgetError, ParameterError
-from .progress import progress_bar
+from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
+from ..io.formats import read_mesh, write_mesh
+from ..sampling import vdb
+from ..sampling.grid import Grid
+from ..util import default_budget, gib, progress_bar
+from .bricks import MC_BRICK, ZERO_NUDGE, brick_origins, brick_triangles, join, place, weld
 
-MC_BRICK = 128                # cells per brick edge
-ZERO_NUDGE = 1e-3             # in voxels: |f| below this is moved to +-this
 BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
 
 
@@ -81,92 +82,27 @@ class Mesh:
 
     def save(self, path):
         """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``."""
-        from .exchange import save_mesh
-        save_mesh(self, path)
+        write_mesh(path, self.vertices, self.faces, self.colors)
 
 
-def weld(vertices, faces):
-    """Merge vertices at exactly the same position; drop faces that collapse.
+def load_mesh(path):
+    """Read a Mesh from PLY, STL (ascii or binary), OBJ or OFF.
 
-    Returns ``(vertices (V', 3), faces (F', 3))``.
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Mesh
+        Duplicated STL vertices merged; vertex colours where the file has them.
+
+    Raises
+    ------
+    MeshFileError
+        For a missing, unreadable or empty file (see :func:`volcsg.io.formats.read_mesh`).
     """
-    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    f = inverse.reshape(-1)[faces]
-    good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
-    return uniq, f[good]
-
-
-def _nudge(a, eps):
-    small = np.abs(a) < eps
-    a[small] = np.where(a[small] < 0, -eps, eps)
-    return a
-
-
-def brick_triangles(a, eps):
-    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a``: ``(vertices
-    (V, 3) float32 in voxels from a's first sample, faces (F, 3) int32 as skimage winds
-    them)``, or None when ``a`` has no sign change.  ``a`` is nudged in place (``|a| <
-    eps`` moves to ``+-eps``).  Add the brick's origin in float64 (exact)."""
-    from skimage.measure import marching_cubes
-
-    if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
-        return None
-    _nudge(a, eps)
-    if a.min() > 0 or a.max() < 0:
-        return None
-    v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
-    return v.astype(np.float32, copy=False), f.astype(np.int32, copy=False)
-
-
-def place(vertices, origin):
-    """Brick-local float32 vertices to float64 index units (exact: integer offsets)."""
-    return vertices.astype(np.float64) + np.asarray(origin)
-
-
-def brick_origins(lo, hi):
-    """Origins of the ``MC_BRICK`` bricks, on the lattice of multiples of ``MC_BRICK``
-    (so every mesher, serial or tiled, cuts the grid in the same places), that cover
-    the cells of the inclusive index box ``[lo, hi]``."""
-    starts = [np.arange(lo[k] // MC_BRICK * MC_BRICK, hi[k], MC_BRICK) for k in range(3)]
-    return np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
-
-
-def on_brick_faces(origin, vertices):
-    """Which of a brick's vertices (index units) lie on its faces (shared with neighbours)."""
-    o = np.asarray(origin)
-    return np.any((vertices == o) | (vertices == o + MC_BRICK), axis=1)
-
-
-def join(pieces, voxel_size):
-    """Weld ``[(origin, vertices in index units, faces)]`` from bricks into outward-wound
-    world arrays ``(vertices, faces)``.  A brick's vertices are its own except those on
-    its faces, so only those are merged (by exact position) across bricks.  Vertices
-    come out sorted (x, then y, then z), faces in brick order: the same arrays however
-    the bricks were computed (downstream steps such as Poisson-disk thinning depend on
-    the order)."""
-    if not pieces:
-        raise EmptyResultError("the grid holds no surface")
-    on = [on_brick_faces(o, v) for o, v, _ in pieces]
-    inner = [v[~m] for (_, v, _), m in zip(pieces, on)]
-    uniq, inverse = np.unique(np.vstack([v[m] for (_, v, _), m in zip(pieces, on)]), axis=0,
-                              return_inverse=True)
-    inverse = inverse.reshape(-1) + sum(len(vi) for vi in inner)
-    faces, start_inner, start_shared = [], 0, 0
-    for (_, v, f), m, vi in zip(pieces, on, inner):
-        ids = np.empty(len(v), dtype=np.int64)
-        ids[~m] = start_inner + np.arange(len(vi))
-        n_shared = len(v) - len(vi)
-        ids[m] = inverse[start_shared:start_shared + n_shared]
-        start_inner += len(vi)
-        start_shared += n_shared
-        faces.append(ids[f])
-    f = np.vstack(faces)
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-    v = np.vstack(inner + [uniq])
-    order = np.lexsort(v.T[::-1])                 # canonical: sorted by x, then y, then z
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return v[order] * voxel_size, rank[f][:, ::-1]   # skimage winds inward for f > 0 inside
+    return Mesh(*read_mesh(path))
 
 
 def _marching_cubes(grid, progress):
@@ -196,8 +132,6 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
     adaptivity : float in [0, 1]
         Only for ``"vdb"``: 0 keeps every polygon, larger merges flat regions.
     """
-    from .grid import Grid, _gib, default_budget
-
     if not isinstance(grid, Grid):
         raise ParameterError(f"mesh() takes a Grid, got {type(grid).__name__}")
     if method not in ("marching_cubes", "vdb"):
@@ -210,7 +144,7 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
     need = int(surface * BYTES_PER_SURFACE_VOXEL)
     budget = default_budget() if memory_budget is None else int(memory_budget)
     if need > budget:
-        raise MemoryBudgetError(f"meshing would need about {_gib(need)}, over the budget of {_gib(budget)}")
+        raise MemoryBudgetError(f"meshing would need about {gib(need)}, over the budget of {gib(budget)}")
     if method == "marching_cubes":
         v, f = _marching_cubes(grid, progress)
     else:

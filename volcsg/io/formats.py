@@ -1,21 +1,18 @@
-"""Files: meshes through pymeshlab (PLY, STL, OBJ, OFF), MeshLab projects (.mlp).
+"""Mesh files through pymeshlab (PLY, STL, OBJ, OFF), as plain arrays.
 
-A format registry maps an extension to the pymeshlab save options it takes.  Every
-write goes to a temporary file in the target's folder and is renamed into place, so
-a failed write never leaves a partial file or clobbers an earlier one.
+A format registry maps an extension to the pymeshlab save options it takes.  This
+layer reads and writes ``(vertices, faces, colors)`` arrays and never imports the
+Mesh class (:func:`volcsg.load_mesh` and :meth:`volcsg.Mesh.save` wrap it), as
+trimesh's ``exchange/`` does.  Writes are atomic (:mod:`volcsg.io.atomic`).
 """
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .errors import MeshFileError
-from .mesh import Mesh
+from ..errors import MeshFileError
+from .atomic import atomic_path
 
 # extension -> (save options, whether vertex colours are stored)
 FORMATS = {
@@ -26,25 +23,6 @@ FORMATS = {
 }
 
 
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path beside ``path`` (same extension); rename it onto
-    ``path`` when the block succeeds, remove it when it fails."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes 0600; give the file the usual mode
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _format(path):
     ext = Path(path).suffix.lower()
     if ext not in FORMATS:
@@ -52,21 +30,35 @@ def _format(path):
     return ext
 
 
-def save_mesh(mesh, path):
-    """Write ``mesh`` to ``path`` (format by extension); vertex colours where the format
-    stores them."""
+def write_mesh(path, vertices, faces, colors=None):
+    """Write a triangle mesh to ``path`` (format by extension), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file; ``.ply`` (binary), ``.stl`` (binary), ``.obj`` or ``.off``.
+    vertices : (V, 3) ndarray of float64
+    faces : (F, 3) ndarray of int
+    colors : (V, 3) or (V, 4) ndarray of uint8, optional
+        Written where the format stores vertex colours.
+
+    Raises
+    ------
+    MeshFileError
+        Unknown extension, or the writer failed (nothing is left at ``path``).
+    """
     import pymeshlab
 
     ext = _format(path)
     opts, colour_ok = FORMATS[ext]
     kw = {}
-    if mesh.colors is not None and colour_ok:
-        c = mesh.colors.astype(np.float64) / 255.0
+    if colors is not None and colour_ok:
+        c = colors.astype(np.float64) / 255.0
         if c.shape[1] == 3:
             c = np.hstack([c, np.ones((len(c), 1))])
         kw["v_color_matrix"] = c
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32), **kw))
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces.astype(np.int32), **kw))
     save_kw = dict(opts)
     if ext != ".stl":
         save_kw["save_vertex_color"] = "v_color_matrix" in kw
@@ -100,9 +92,28 @@ def _text_nonfinite(path):
     return None
 
 
-def load_mesh(path):
-    """Read a Mesh from PLY, STL (ascii or binary), OBJ or OFF; duplicated STL vertices
-    are merged.  Raises MeshFileError for a missing, unreadable or empty file."""
+def read_mesh(path):
+    """Read a triangle mesh from PLY, STL (ascii or binary), OBJ or OFF.
+
+    Duplicated STL vertices are merged.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    vertices : (V, 3) ndarray of float64
+    faces : (F, 3) ndarray of int
+    colors : (V, 3|4) ndarray of uint8 or None
+        Vertex colours when the file stores real ones.
+
+    Raises
+    ------
+    MeshFileError
+        Missing, empty or unreadable file, unknown extension, no triangles, or a
+        non-finite coordinate.
+    """
     import pymeshlab
 
     path = Path(path)
@@ -134,31 +145,4 @@ def load_mesh(path):
             colors = np.clip(np.round(c * 255), 0, 255).astype(np.uint8)
     if not np.all(np.isfinite(v)):
         raise MeshFileError(f"{path}: has non-finite vertex coordinates")
-    return Mesh(v, f, colors)
-
-
-def save_project(path, layers):
-    """Write a MeshLab project ``path`` (.mlp) bundling ``layers``, a dict of
-    label -> Mesh (or -> an existing mesh file); meshes are written beside it as PLY.
-    Returns the list of files written."""
-    path = Path(path)
-    if path.suffix.lower() != ".mlp":
-        raise MeshFileError(f"{path}: a MeshLab project must end in .mlp")
-    written, entries = [], []
-    for label, item in layers.items():
-        if isinstance(item, Mesh):
-            target = path.parent / f"{path.stem}.{label}.ply"
-            item.save(target)
-            written.append(target)
-        else:
-            target = Path(item)
-        rel = os.path.relpath(target, path.parent)
-        entries.append(f'  <MLMesh label={quoteattr(label)} filename={quoteattr(rel)} visible="1">\n'
-                       '   <MLMatrix44>\n1 0 0 0 \n0 1 0 0 \n0 0 1 0 \n0 0 0 1 \n</MLMatrix44>\n'
-                       '  </MLMesh>')
-    xml = ('<!DOCTYPE MeshLabDocument>\n<MeshLabProject>\n <MeshGroup>\n' + "\n".join(entries)
-           + '\n </MeshGroup>\n <RasterGroup/>\n</MeshLabProject>\n')
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(xml)
-    written.append(path)
-    return written
+    return v, f, colors

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .shapes.base import positive, vec3
-from .shapes.data import elevation
-from .errors import ParameterError
+from ..errors import ParameterError
+from .base import positive, vec3
+from .data import elevation
 
 
 def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,

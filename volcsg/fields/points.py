@@ -1,0 +1,114 @@
+"""Point-cloud helpers: normals (one estimator: local PCA), spacing, Poisson-disk thinning.
+
+Every normal estimate in volcsg is :func:`pca_normals` (the smallest principal axis of
+a point's neighbours), oriented either by a hint (:func:`pca_normals`) or by
+propagation over a spanning tree (:func:`estimate_normals`).  Mesh vertex normals
+(:func:`vertex_normals`) come from the faces instead.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from ..shapes.base import as_points
+from ..util import unit
+from .kernels import poisson_subsample
+
+__all__ = ["pca_normals", "estimate_normals", "vertex_normals", "spacing", "poisson_subsample"]
+
+
+def _pca(cloud, idx):
+    """Smallest principal axis of each row of neighbours ``cloud[idx]`` (``idx (N, k)``)."""
+    nb = cloud[idx] - cloud[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    return np.linalg.eigh(cov)[1][:, :, 0]
+
+
+def pca_normals(p, hint, cloud, k=16):
+    """Normals of the points ``p`` from their ``k`` neighbours in ``cloud`` (local PCA),
+    turned to agree with ``hint``.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray of float64
+    hint : (N, 3) ndarray of float64
+        Normals the result must agree with in sign (e.g. those a space map carried).
+    cloud : (C, 3) ndarray of float64
+        The points whose neighbourhoods give the tangent planes.
+    k : int
+        Neighbours per point.
+
+    Returns
+    -------
+    (N, 3) ndarray of float64
+        Unit normals; ``hint`` itself when ``p`` is empty.
+    """
+    if len(p) == 0:
+        return hint
+    _, j = cKDTree(cloud).query(p, k=min(k, len(cloud)))
+    n = _pca(cloud, j)
+    n[np.sum(n * hint, axis=1) < 0] *= -1.0
+    return n
+
+
+def estimate_normals(points, k=12):
+    """Unit normals ``(N, 3)`` by local PCA over ``k`` neighbours, oriented consistently
+    by propagation along a minimum spanning tree of the neighbour graph (Hoppe et al.
+    1992), then outward (away from the centroid on the whole)."""
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+
+    p = as_points(points)
+    k = min(k, len(p) - 1)
+    tree = cKDTree(p)
+    _, idx = tree.query(p, k=k + 1)
+    n = _pca(p, idx)
+    rows = np.repeat(np.arange(len(p)), k)
+    cols = idx[:, 1:].reshape(-1)
+    w = 1.0 - np.abs(np.einsum("ij,ij->i", n[rows], n[cols])) + 1e-9
+    g = sparse.coo_matrix((w, (rows, cols)), shape=(len(p), len(p))).tocsr()
+    g = g.maximum(g.T)
+    mst = minimum_spanning_tree(g)
+    mst = mst + mst.T
+    ncomp, labels = connected_components(mst, directed=False)
+    centroid = p.mean(axis=0)
+    for comp in range(ncomp):
+        members = np.flatnonzero(labels == comp)
+        root = members[np.argmax(p[members, 2])]          # the top point's normal faces +z
+        if n[root, 2] < 0:
+            n[root] = -n[root]
+        order, pred = breadth_first_order(mst, root, directed=False)
+        for v in order[1:]:                                # propagate along the tree
+            if n[v] @ n[pred[v]] < 0:
+                n[v] = -n[v]
+        if np.sum(np.einsum("ij,ij->i", n[members], p[members] - centroid)) < 0:
+            n[members] = -n[members]
+    return n
+
+
+def vertex_normals(m):
+    """Area-weighted vertex normals of a mesh and its (unnormalised) face normals.
+
+    Parameters
+    ----------
+    m : Mesh
+
+    Returns
+    -------
+    vertex_normals : (V, 3) ndarray of float64
+        Unit length, outward for an outward-wound mesh.
+    face_normals : (F, 3) ndarray of float64
+        Cross products of the edges: length twice the face's area.
+    """
+    tri = m.vertices[m.faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    vn = np.zeros_like(m.vertices)
+    for k in range(3):
+        np.add.at(vn, m.faces[:, k], fn)
+    return unit(vn), fn
+
+
+def spacing(points):
+    """Median distance from a point to its nearest neighbour."""
+    d, _ = cKDTree(points).query(points, k=2)
+    return float(np.median(d[:, 1]))

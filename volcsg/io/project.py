@@ -1,0 +1,37 @@
+"""MeshLab projects (.mlp): one file that opens every mesh of a run as a layer."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from ..errors import MeshFileError
+from .atomic import atomic_path
+
+
+def save_project(path, layers):
+    """Write a MeshLab project ``path`` (.mlp) bundling ``layers``, a dict of
+    label -> Mesh (anything with ``save(path)``)
+    or -> the path of an existing mesh file; meshes are written beside it as PLY.
+    Returns the list of files written."""
+    path = Path(path)
+    if path.suffix.lower() != ".mlp":
+        raise MeshFileError(f"{path}: a MeshLab project must end in .mlp")
+    written, entries = [], []
+    for label, item in layers.items():
+        if hasattr(item, "save"):
+            target = path.parent / f"{path.stem}.{label}.ply"
+            item.save(target)
+            written.append(target)
+        else:
+            target = Path(item)
+        rel = os.path.relpath(target, path.parent)
+        entries.append(f'  <MLMesh label={quoteattr(label)} filename={quoteattr(rel)} visible="1">\n'
+                       '   <MLMatrix44>\n1 0 0 0 \n0 1 0 0 \n0 0 1 0 \n0 0 0 1 \n</MLMatrix44>\n'
+                       '  </MLMesh>')
+    xml = ('<!DOCTYPE MeshLabDocument>\n<MeshLabProject>\n <MeshGroup>\n' + "\n".join(entries)
+           + '\n </MeshGroup>\n <RasterGroup/>\n</MeshLabProject>\n')
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(xml)
+    written.append(path)
+    return written

@@ -1,0 +1,101 @@
+"""Marching cubes in bricks and the weld that joins them.
+
+The grid is cut into bricks of ``MC_BRICK`` cells on the lattice of multiples of
+``MC_BRICK`` (the same cut for the serial mesher and the tiles of
+:mod:`volcsg.parallel.tiles`).  Vertices on brick faces come out bit-identical from
+both sides (same samples, same local coordinates along the face), so welding by exact
+position closes every seam; ``join`` returns the same arrays however the bricks were
+computed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import EmptyResultError
+
+MC_BRICK = 128                # cells per brick edge
+ZERO_NUDGE = 1e-3             # in voxels: |f| below this is moved to +-this
+
+
+def weld(vertices, faces):
+    """Merge vertices at exactly the same position; drop faces that collapse.
+
+    Returns ``(vertices (V', 3), faces (F', 3))``.
+    """
+    uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
+    f = inverse.reshape(-1)[faces]
+    good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    return uniq, f[good]
+
+
+def _nudge(a, eps):
+    small = np.abs(a) < eps
+    a[small] = np.where(a[small] < 0, -eps, eps)
+    return a
+
+
+def brick_triangles(a, eps):
+    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a``: ``(vertices
+    (V, 3) float32 in voxels from a's first sample, faces (F, 3) int32 as skimage winds
+    them)``, or None when ``a`` has no sign change.  ``a`` is nudged in place (``|a| <
+    eps`` moves to ``+-eps``).  Add the brick's origin in float64 (exact)."""
+    from skimage.measure import marching_cubes
+
+    if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
+        return None
+    _nudge(a, eps)
+    if a.min() > 0 or a.max() < 0:
+        return None
+    v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
+    return v.astype(np.float32, copy=False), f.astype(np.int32, copy=False)
+
+
+def place(vertices, origin):
+    """Brick-local float32 vertices to float64 index units (exact: integer offsets)."""
+    return vertices.astype(np.float64) + np.asarray(origin)
+
+
+def brick_origins(lo, hi):
+    """Origins of the ``MC_BRICK`` bricks, on the lattice of multiples of ``MC_BRICK``
+    (so every mesher, serial or tiled, cuts the grid in the same places), that cover
+    the cells of the inclusive index box ``[lo, hi]``."""
+    starts = [np.arange(lo[k] // MC_BRICK * MC_BRICK, hi[k], MC_BRICK) for k in range(3)]
+    return np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def on_brick_faces(origin, vertices):
+    """Which of a brick's vertices (index units) lie on its faces (shared with neighbours)."""
+    o = np.asarray(origin)
+    return np.any((vertices == o) | (vertices == o + MC_BRICK), axis=1)
+
+
+def join(pieces, voxel_size):
+    """Weld ``[(origin, vertices in index units, faces)]`` from bricks into outward-wound
+    world arrays ``(vertices, faces)``.  A brick's vertices are its own except those on
+    its faces, so only those are merged (by exact position) across bricks.  Vertices
+    come out sorted (x, then y, then z), faces in brick order: the same arrays however
+    the bricks were computed (downstream steps such as Poisson-disk thinning depend on
+    the order)."""
+    if not pieces:
+        raise EmptyResultError("the grid holds no surface")
+    on = [on_brick_faces(o, v) for o, v, _ in pieces]
+    inner = [v[~m] for (_, v, _), m in zip(pieces, on)]
+    uniq, inverse = np.unique(np.vstack([v[m] for (_, v, _), m in zip(pieces, on)]), axis=0,
+                              return_inverse=True)
+    inverse = inverse.reshape(-1) + sum(len(vi) for vi in inner)
+    faces, start_inner, start_shared = [], 0, 0
+    for (_, v, f), m, vi in zip(pieces, on, inner):
+        ids = np.empty(len(v), dtype=np.int64)
+        ids[~m] = start_inner + np.arange(len(vi))
+        n_shared = len(v) - len(vi)
+        ids[m] = inverse[start_shared:start_shared + n_shared]
+        start_inner += len(vi)
+        start_shared += n_shared
+        faces.append(ids[f])
+    f = np.vstack(faces)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    v = np.vstack(inner + [uniq])
+    order = np.lexsort(v.T[::-1])                 # canonical: sorted by x, then y, then z
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return v[order] * voxel_size, rank[f][:, ::-1]   # skimage winds inward for f > 0 inside

@@ -1,0 +1,165 @@
+"""Sampling a Shape onto a sparse OpenVDB grid: the one way to sample a Shape.
+
+``sample(shape, voxel_size, bounds=None, band=3)`` evaluates the shape only in the
+4^3 blocks (inside OpenVDB's 8^3 leaves) that the surface may pass within ``band``
+voxels of.  Blocks are found by octree refinement: a node is kept only while the shape's proven interval
+over the node's box (grown by ``band`` voxels) contains zero, so a block is skipped
+only on a proof, and everywhere else the stored values are exact (not clamped; the
+field need not be a distance).  Voxel ``ijk`` lies at world ``ijk * voxel_size``.
+
+Memory is estimated from the active-block count before voxel data is allocated; a
+run over ``memory_budget`` (default: half of RAM) raises MemoryBudgetError.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import vdb
+from ..io.atomic import atomic_path
+from ..errors import EmptyResultError, MemoryBudgetError
+from ..util import default_budget, gib, progress_bar
+from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args
+
+BRICK = 64          # voxels per brick edge when copying into the VDB tree
+
+
+class Grid:
+    """A Shape sampled on a sparse OpenVDB FloatGrid.
+
+    Attributes
+    ----------
+    vdb_grid : pyopenvdb.FloatGrid
+        The level-set grid (OpenVDB sign inside; use :mod:`volcsg.vdb` to read it).
+    voxel_size : float
+        Edge length of a voxel in world units.
+    band : int
+        Every voxel within ``band`` voxels of the surface is active and exact.
+    stats : dict
+        Figures from sampling (blocks evaluated, skipped, seconds, ...).
+    """
+
+    def __init__(self, vdb_grid, voxel_size, band, stats=None):
+        self.vdb_grid = vdb_grid
+        self.voxel_size = float(voxel_size)
+        self.band = int(band)
+        self.stats = dict(stats or {})
+
+    @property
+    def active_voxels(self):
+        return int(self.vdb_grid.activeVoxelCount())
+
+    def index_bbox(self):
+        """Inclusive index box of the active voxels ``(lo (3,), hi (3,))``."""
+        return vdb.active_bbox(self.vdb_grid)
+
+    def values(self, ijk_lo, shape):
+        """F-rep values of the voxel block starting at ``ijk_lo`` of ``shape`` (float32)."""
+        return vdb.read_block(self.vdb_grid, ijk_lo, shape)
+
+    def save(self, path):
+        """Write the grid to a ``.vdb`` file (atomically: temporary file, then rename)."""
+        with atomic_path(path) as tmp:
+            vdb.save(self.vdb_grid, tmp, {"volcsg_band": self.band,
+                                          "volcsg_sign": "openvdb: negative inside"})
+
+    def info(self):
+        return vdb.stats(self.vdb_grid)
+
+
+def load_grid(path):
+    """Read a Grid from a ``.vdb`` file written by volcsg or any OpenVDB tool."""
+    g = vdb.load(path)
+    band = g.metadata.get("volcsg_band", 3)
+    return Grid(g, vdb.voxel_size(g), band, {"source": str(Path(path))})
+
+
+def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=False):
+    """Sample ``shape`` on a sparse narrow-band OpenVDB grid.
+
+    Parameters
+    ----------
+    shape : Shape
+        The F-rep solid (``f > 0`` inside).
+    voxel_size : float
+        Voxel edge length in world units.
+    bounds : pair of (3,) array_like, optional
+        World box to sample; default the shape's own (an unbounded shape needs it).
+    band : int
+        Half-width of the narrow band in voxels (>= 1).
+    memory_budget : int, optional
+        Bytes the grid may use; default half of physical memory.
+    progress : bool
+        Show a progress bar for runs longer than a second.
+
+    Returns
+    -------
+    Grid
+
+    Raises
+    ------
+    ParameterError, BoundsError, MemoryBudgetError, EmptyResultError
+    """
+    h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
+    budget = default_budget() if memory_budget is None else int(memory_budget)
+    t0 = time.perf_counter()
+    blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
+    need = len(blocks) * BYTES_PER_BLOCK
+    if need > budget:
+        raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {gib(need)} "
+                                f"({len(blocks)} active blocks), over the budget of {gib(budget)}; "
+                                "use a larger voxel size")
+    if len(blocks) == 0:
+        raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
+    t1 = time.perf_counter()
+
+    grid = vdb.new_grid(h, background=band * h)
+    blocks = _write_blocks(grid, shape, blocks, i0, h, progress)
+    vdb.finish(grid)
+    t2 = time.perf_counter()
+    stats = {
+        "voxel_size": h,
+        "band": band,
+        "block_size": BLOCK,
+        "domain_index_box": [i0.tolist(), (i1 - 1).tolist()],
+        "active_blocks": int(len(blocks)),
+        "domain_blocks": int(np.prod((i1 - i0) // BLOCK)),
+        "active_leaves": int(len(np.unique(blocks // LEAF, axis=0))),
+        "evaluated_points": int(len(blocks) * BLOCK ** 3),
+        "dense_points": int(np.prod(i1 - i0)),
+        "seconds_blocks": t1 - t0,
+        "seconds_sampling": t2 - t1,
+    }
+    return Grid(grid, h, band, stats)
+
+
+def _write_blocks(grid, shape, blocks, i0, h, progress):
+    """Evaluate ``shape`` on every voxel of ``blocks`` (origins ``(B, 3)``), brick by brick,
+    and write the values into ``grid``; returns the blocks in the order written.
+
+    Raises EmptyResultError when no sample changes sign."""
+    local = np.stack(np.meshgrid(*(np.arange(BLOCK),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    brick_of = (blocks - i0) // BRICK
+    order = np.lexsort(brick_of.T[::-1])
+    blocks, brick_of = blocks[order], brick_of[order]
+    starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
+    ends = np.r_[starts[1:], len(blocks)]
+    block = np.empty((BRICK,) * 3, dtype=np.float32)
+    fmin, fmax = np.inf, -np.inf
+    for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
+        group = blocks[s:e]
+        origin = i0 + brick_of[s] * BRICK
+        pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
+        vals = shape(pts).astype(np.float32).reshape(len(group), BLOCK, BLOCK, BLOCK)
+        fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
+        block.fill(np.nan)
+        rel = group - origin
+        for (a, b, c), v in zip(rel, vals):
+            block[a:a + BLOCK, b:b + BLOCK, c:c + BLOCK] = v
+        vdb.write_block(grid, origin, block)
+    if not (fmin < 0 < fmax):
+        raise EmptyResultError("the shape has no surface inside its bounds at voxel size "
+                               f"{h:g}: every sample is {'outside' if fmax <= 0 else 'inside'}")
+    return blocks

@@ -1,0 +1,122 @@
+"""The octree proof behind sampling: which blocks the surface may reach.
+
+The sampled domain is cut into root nodes; a node survives while the shape's proven
+interval over its box (grown by ``band`` voxels) contains zero, and is split until it
+is a ``BLOCK^3`` block.  A block is skipped only on that proof, never on a guess
+(an RBF field or a blend is not a distance field).  Used by :func:`volcsg.sample`
+and by the tiles of :mod:`volcsg.parallel.tiles`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import BoundsError, MemoryBudgetError, ParameterError
+from ..shapes.base import Shape, positive
+from ..util import gib
+
+LEAF = 8            # voxels per leaf edge (OpenVDB's leaf size); the domain aligns to it
+BLOCK = 4           # voxels per edge of the finest proven block: what is evaluated
+BYTES_PER_BLOCK = BLOCK ** 3 * 4 + 100   # float32 voxels + masks and tree overhead
+MAX_ROOT_NODES = 4096
+INTERVAL_BATCH = 1 << 16   # boxes per interval call (a box's bound never depends on the others)
+
+
+def check_bounds(shape, bounds):
+    if bounds is None:
+        lo, hi = shape.bounds
+        if not shape.bounded:
+            raise BoundsError(f"the shape is unbounded (bounds {lo.tolist()} .. {hi.tolist()}); "
+                              "give bounds=(lo, hi)")
+    else:
+        try:
+            lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+        except (TypeError, ValueError):
+            raise ParameterError(f"bounds must be a pair (lo, hi) of 3-vectors, got {bounds!r}") from None
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo >= hi):
+            raise ParameterError(f"bounds must be finite with lo < hi, got {bounds!r}")
+    return lo, hi
+
+
+def check_args(caller, shape, voxel_size, bounds, band):
+    """Checked ``(voxel_size, band, lo, hi)`` for sampling ``shape``, or ParameterError."""
+    if not isinstance(shape, Shape):
+        raise ParameterError(f"{caller}() takes a Shape, got {type(shape).__name__}")
+    h = positive(voxel_size, "voxel_size")
+    if isinstance(band, bool) or not isinstance(band, (int, np.integer)) or band < 1:
+        raise ParameterError(f"band must be a whole number of voxels >= 1, got {band!r}")
+    lo, hi = check_bounds(shape, bounds)
+    return h, int(band), lo, hi
+
+
+def _children(origins, size):
+    half = size // 2
+    off = np.array([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=np.int64) * half
+    return (origins[:, None, :] + off[None, :, :]).reshape(-1, 3)
+
+
+def domain(lo, hi, voxel_size, band):
+    """The sampled index range ``(i0, i1)`` (aligned to OpenVDB leaves) around the world
+    box ``[lo, hi]``, the octree's root node size and the root nodes' origins."""
+    h = voxel_size
+    i0 = (np.floor(lo / h).astype(np.int64) - band - 1) // LEAF * LEAF
+    i1 = -((-(np.ceil(hi / h).astype(np.int64) + band + 2)) // LEAF) * LEAF
+    dims = i1 - i0
+    size = LEAF
+    while np.prod(-(-dims // size)) > MAX_ROOT_NODES:
+        size *= 2
+    axes = [np.arange(i0[k], i1[k], size) for k in range(3)]
+    roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return i0, i1, size, roots
+
+
+def refine(shape, voxel_size, band, nodes, size, i1, stop=BLOCK, region=None, memory_budget=None):
+    """Octree refinement on proven intervals, from ``nodes`` of edge ``size`` down to
+    edge ``stop``: a node survives while the shape's interval over its box grown by
+    ``band`` voxels contains zero.  Returns the surviving origins ``(N, 3)`` and, when
+    ``region = (lo, hi)`` (inclusive index box) is given, only nodes meeting the region
+    are followed and the pruned ones come back as ``[(origins, size, inside)]`` (their
+    sign is proven: ``inside`` where the interval is positive)."""
+    h = voxel_size
+    margin = band * h
+    pruned = []
+    if region is not None:
+        rlo, rhi = (np.asarray(r, dtype=np.int64) for r in region)
+    while True:
+        if region is not None:
+            meet = np.all((nodes <= rhi) & (nodes + size - 1 >= rlo), axis=1)
+            nodes = nodes[meet]
+        if len(nodes) == 0:
+            return nodes, pruned
+        keep = np.empty(len(nodes), dtype=bool)
+        inside = np.empty(len(nodes), dtype=bool)
+        for s in range(0, len(nodes), INTERVAL_BATCH):   # bounded temporaries at any size
+            part = nodes[s:s + INTERVAL_BATCH]
+            flo, fhi = shape.interval(part * h - margin, (part + size - 1) * h + margin)
+            keep[s:s + INTERVAL_BATCH] = (flo <= 0) & (fhi >= 0)
+            inside[s:s + INTERVAL_BATCH] = flo > 0
+        if region is not None:
+            pruned.append((nodes[~keep], size, inside[~keep]))
+        nodes = nodes[keep]
+        if size <= stop:
+            return nodes, pruned
+        if memory_budget is not None:
+            # estimate: surface blocks grow ~4x per halving; stop before allocating too much
+            levels = int(np.log2(size // BLOCK))
+            predicted = len(nodes) * 4 ** levels
+            if predicted * BYTES_PER_BLOCK > memory_budget:
+                raise MemoryBudgetError(
+                    f"sampling at voxel size {h:g} would need about {gib(predicted * BYTES_PER_BLOCK)} "
+                    f"({predicted} active blocks predicted), over the budget of {gib(memory_budget)}; "
+                    "use a larger voxel size")
+        nodes = _children(nodes, size)
+        nodes = nodes[np.all(nodes < i1, axis=1)]
+        size //= 2
+
+
+def active_blocks(shape, voxel_size, lo, hi, band, memory_budget):
+    """Origins ``(B, 3) int64`` of the ``BLOCK^3`` blocks that the surface may reach
+    within ``band`` voxels, and the index range ``(i0, i1)`` of the sampled domain
+    (aligned to OpenVDB blocks).  Found by octree refinement on proven intervals."""
+    i0, i1, size, roots = domain(lo, hi, voxel_size, band)
+    blocks, _ = refine(shape, voxel_size, band, roots, size, i1, memory_budget=memory_budget)
+    return blocks, (i0, i1)

@@ -1,0 +1,289 @@
+"""Scene files (TOML): parse and check them, then run them into an output folder.
+
+A scene is data, never code: object parameters are checked against a table of
+types, and CSG expressions go through :mod:`volcsg.expr`'s own parser.  Every error
+names the file and the key (``objects.drill.diameter``) and is raised before any
+heavy work.  See the README for the format; in short::
+
+    [grid]      voxel_size = 0.04 | resolution = 256, band = 3
+    [mesh]      method = "marching_cubes" | "vdb", adaptivity = 0
+    [objects.tooth]   type = "molar", size = 10.0
+    [objects.drill]   type = "drill", entry = [..], direction = [..], diameter = 3, depth = 5
+    [objects]   damaged = "tooth - drill"
+    [output]    results = ["damaged"], before = "tooth", formats = ["ply", "stl"]
+
+``run_scene`` (:mod:`.run`) samples, meshes and validates every result (and ``before``) first, then
+writes the meshes, ``.vdb`` grids, ``report.json``, ``preview.png`` and a MeshLab
+project into a staging folder and moves them into place, so a failed run writes
+nothing and an input file is never overwritten.
+"""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, SceneError, VolcsgError
+from ..shapes.base import Shape
+from .expr import ExprError, parse
+from .schema import (COMMON, FORMATS, OBJECT_NAME, REQUIRED, SCENE_NAME, SECTIONS, TYPES, Scene, convert,
+                     isnum, table)
+
+
+def load_scene(path):
+    """Read and check a scene file; returns a :class:`Scene` with every object built.
+
+    Raises SceneError naming the file and key for any mistake.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(path, None, "no such scene file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(path, None, f"not valid TOML: {e}") from None
+    except (UnicodeDecodeError, OSError) as e:
+        raise SceneError(path, None, f"cannot read: {e}") from None
+    unknown = set(data) - set(SECTIONS) - {"objects"}
+    if unknown:
+        raise SceneError(path, sorted(unknown)[0],
+                         f"unknown section (known: objects, {', '.join(sorted(SECTIONS))})")
+    base_dir = path.parent
+
+    def conv(where, kind, value):
+        def err(msg):
+            raise SceneError(path, where, msg)
+        return convert(kind, value, err, base_dir)
+
+    sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
+    name = conv("scene.name", "str", sc.get("name", path.stem))
+    if not SCENE_NAME.match(name):
+        raise SceneError(path, "scene.name", f"must be letters, digits, '_', '-' or '.' (it names files), got {name!r}")
+    description = conv("scene.description", "str", sc.get("description", ""))
+    seed = conv("scene.seed", "int", sc.get("seed", 0))
+
+    raw = data.get("objects")
+    if not isinstance(raw, dict) or not raw:
+        raise SceneError(path, "objects", "a scene needs at least one object under [objects]")
+    bad = [k for k in raw if not OBJECT_NAME.match(k)]
+    if bad:
+        raise SceneError(path, f"objects.{bad[0]}", "an object name must be a letter or '_' followed by "
+                         "letters, digits or '_' (it is used in expressions and file names)")
+    built, bounds, inputs = {}, {}, []
+
+    def build(obj, stack):
+        if obj in built:
+            return built[obj]
+        if obj in stack:
+            cycle = " -> ".join(stack[stack.index(obj):] + [obj])
+            raise SceneError(path, f"objects.{stack[-1]}", f"cycle between objects: {cycle}")
+        spec = raw[obj]
+        where = f"objects.{obj}"
+        if isinstance(spec, str):
+            spec = {"expr": spec}
+        if not isinstance(spec, dict):
+            raise SceneError(path, where, f"must be a table or an expression string, got {spec!r}")
+        if ("type" in spec) == ("expr" in spec):
+            raise SceneError(path, where, "needs exactly one of 'type' or 'expr'")
+        if "expr" in spec:
+            text = conv(f"{where}.expr", "str", spec["expr"])
+            extra = set(spec) - COMMON
+            if extra:
+                raise SceneError(path, f"{where}.{sorted(extra)[0]}", "unknown key for an expression object")
+
+            def resolve(ref, _text, _pos):
+                if ref not in raw:
+                    known = ", ".join(sorted(raw))
+                    raise SceneError(path, where, f"unknown name {ref!r} in {text!r} (objects: {known})")
+                return build(ref, stack + [obj])
+            try:
+                shape = parse(text, resolve)
+            except ExprError as e:
+                raise SceneError(path, where, str(e)) from None
+            if not isinstance(shape, Shape):
+                raise SceneError(path, where, f"{text!r} is not a shape")
+        else:
+            kind = conv(f"{where}.type", "str", spec["type"])
+            if kind not in TYPES:
+                raise SceneError(path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
+            fn, params = TYPES[kind]
+            kwargs = {}
+            for key, value in spec.items():
+                if key in COMMON:
+                    continue
+                if key not in params:
+                    raise SceneError(path, f"{where}.{key}",
+                                     f"unknown parameter for {kind} (known: {', '.join(params)})")
+                kwargs[key] = conv(f"{where}.{key}", params[key], value)
+            missing = [k for k in REQUIRED[kind] if k not in kwargs]
+            if missing:
+                raise SceneError(path, f"{where}.{missing[0]}", f"missing (a {kind} needs {', '.join(REQUIRED[kind])})")
+            if kind == "elevation":
+                inputs.append(kwargs["file"])
+                kwargs["path"] = kwargs.pop("file")
+            try:
+                shape = fn(**kwargs)
+            except VolcsgError as e:
+                msg = str(e)
+                key = next((k for k in kwargs if msg.startswith(k + " ")), None)
+                raise SceneError(path, f"{where}.{key}" if key else where, msg) from None
+        try:
+            if "scale" in spec:
+                shape = shape.scale(conv(f"{where}.scale", "num|vec3", spec["scale"]))
+            if "rotate" in spec:
+                rot = spec["rotate"]
+                if not isinstance(rot, dict) or set(rot) - {"axis", "degrees", "about"} or "degrees" not in rot:
+                    raise SceneError(path, f"{where}.rotate", "must be a table {axis = [..], degrees = .., about = [..]}")
+                shape = shape.rotate(conv(f"{where}.rotate.axis", "vec3", rot.get("axis", [0, 0, 1])),
+                                     conv(f"{where}.rotate.degrees", "num", rot["degrees"]),
+                                     conv(f"{where}.rotate.about", "vec3", rot.get("about", [0, 0, 0])))
+            if "translate" in spec:
+                shape = shape.translate(conv(f"{where}.translate", "vec3", spec["translate"]))
+        except ParameterError as e:
+            raise SceneError(path, where, str(e)) from None
+        if "bounds" in spec:
+            b = spec["bounds"]
+            ok = (isinstance(b, list) and len(b) == 2 and all(isinstance(x, list) and len(x) == 3
+                                                               and all(isnum(y) for y in x) for x in b))
+            if not ok or any(b[0][k] >= b[1][k] for k in range(3)):
+                raise SceneError(path, f"{where}.bounds", f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] with lo < hi, got {b!r}")
+            bounds[obj] = (np.array(b[0], float), np.array(b[1], float))
+        built[obj] = shape
+        return shape
+
+    for obj in raw:
+        build(obj, [])
+
+    def objname(where, v):
+        v = conv(where, "str", v)
+        if v not in built:
+            raise SceneError(path, where, f"unknown object {v!r} (objects: {', '.join(sorted(built))})")
+        return v
+
+    results = out.get("results")
+    if results is None:
+        results = [list(raw)[-1]]
+    if not isinstance(results, list) or not results:
+        raise SceneError(path, "output.results", f"must be a non-empty list of object names, got {results!r}")
+    results = [objname(f"output.results[{i}]", r) for i, r in enumerate(results)]
+    before = objname("output.before", out["before"]) if "before" in out else None
+    formats = out.get("formats", ["ply"])
+    if not isinstance(formats, list) or not formats or any(f not in FORMATS for f in formats):
+        raise SceneError(path, "output.formats", f"must be a list drawn from {list(FORMATS)}, got {formats!r}")
+
+    if "voxel_size" in gr and "resolution" in gr:
+        raise SceneError(path, "grid", "give voxel_size or resolution, not both")
+    voxel = resolution = None
+    if "voxel_size" in gr:
+        voxel = conv("grid.voxel_size", "num", gr["voxel_size"])
+        if voxel <= 0:
+            raise SceneError(path, "grid.voxel_size", f"must be positive, got {voxel!r}")
+    elif "resolution" in gr:
+        resolution = conv("grid.resolution", "int", gr["resolution"])
+        if resolution < 8:
+            raise SceneError(path, "grid.resolution", f"must be at least 8, got {resolution!r}")
+    else:
+        resolution = 128
+    band = conv("grid.band", "int", gr.get("band", 3))
+    if band < 1:
+        raise SceneError(path, "grid.band", f"must be at least 1, got {band!r}")
+    budget = None
+    if "memory_budget_gib" in gr:
+        gib = conv("grid.memory_budget_gib", "num", gr["memory_budget_gib"])
+        if gib <= 0:
+            raise SceneError(path, "grid.memory_budget_gib", f"must be positive, got {gib!r}")
+        budget = int(gib * 2 ** 30)
+    method = conv("mesh.method", "str", me.get("method", "marching_cubes"))
+    if method not in ("marching_cubes", "vdb"):
+        raise SceneError(path, "mesh.method", f"must be 'marching_cubes' or 'vdb', got {method!r}")
+    adaptivity = conv("mesh.adaptivity", "num", me.get("adaptivity", 0.0))
+    if not 0 <= adaptivity <= 1 or (adaptivity and method != "vdb"):
+        raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
+    flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
+    rec = _reconstruct_section(data, path, conv, objname, built, before, seed)
+    secs = None
+    if "sections" in data:
+        st = table(data, "sections", path)
+        if "reference" not in st or "levels" not in st or "pole" not in st:
+            raise SceneError(path, "sections", "needs reference, levels and pole")
+        lv = st["levels"]
+        if not isinstance(lv, list) or not lv or not all(isnum(x) for x in lv):
+            raise SceneError(path, "sections.levels", f"must be a list of heights, got {lv!r}")
+        ms = st.get("methods", ["naive_rbf", "csrbf"])
+        if not isinstance(ms, list) or not ms or any(m not in ("naive_rbf", "csrbf") for m in ms):
+            raise SceneError(path, "sections.methods", f"must be a list drawn from ['naive_rbf', 'csrbf'], got {ms!r}")
+        secs = {"reference": objname("sections.reference", st["reference"]), "levels": [float(x) for x in lv],
+                "pole": conv("sections.pole", "vec3", st["pole"]), "methods": ms}
+    return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
+                 band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
+                 flags["preview"], inputs, rec, secs)
+
+
+def _reconstruct_section(data, path, conv, objname, built, before, seed):
+    """Check ``[reconstruct]``; returns a dict of restore() arguments (or None)."""
+    from ..restoration import METHODS
+
+    if "reconstruct" not in data:
+        return None
+    rc = table(data, "reconstruct", path)
+    for key in ("damaged", "region"):
+        if key not in rc:
+            raise SceneError(path, f"reconstruct.{key}", "missing (the section needs damaged and region)")
+    rec = {"damaged": objname("reconstruct.damaged", rc["damaged"]),
+           "region": objname("reconstruct.region", rc["region"])}
+    rec["s2"] = objname("reconstruct.s2", rc["s2"]) if "s2" in rc else None
+    ref = rc.get("reference", before)
+    rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
+    methods = rc.get("methods", list(METHODS))
+    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods) \
+            or len(set(methods)) < len(methods):
+        raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(METHODS)}, got {methods!r}")
+    rec["methods"] = methods
+    cp = rc.get("control_points", 20)
+    if isinstance(cp, list):
+        if len(cp) < 3 or not all(isinstance(x, list) and len(x) == 3 and all(isnum(y) for y in x) for x in cp):
+            raise SceneError(path, "reconstruct.control_points", "must be a count or a list of at least 3 points [x, y, z]")
+        cp = np.array(cp, dtype=np.float64)
+    else:
+        cp = conv("reconstruct.control_points", "int", cp)
+        if cp < 3:
+            raise SceneError(path, "reconstruct.control_points", f"must be at least 3, got {cp}")
+    rec["control_points"] = cp
+    for key, low in (("population", 5), ("generations", 1), ("steps", 1), ("m", 2)):
+        if key in rc:
+            v = conv(f"reconstruct.{key}", "int", rc[key])
+            if v < low:
+                raise SceneError(path, f"reconstruct.{key}", f"must be at least {low}, got {v}")
+            rec[key] = v
+    if "lambda" in rc:
+        lam = conv("reconstruct.lambda", "num", rc["lambda"])
+        if lam < 0:
+            raise SceneError(path, "reconstruct.lambda", f"must be >= 0, got {lam!r}")
+        rec["lam"] = lam
+    from ..restoration.optimizers import OPTIMIZERS
+    if "optimizer" in rc:
+        o = conv("reconstruct.optimizer", "str", rc["optimizer"])
+        if o not in OPTIMIZERS:
+            raise SceneError(path, "reconstruct.optimizer", f"must be one of {sorted(OPTIMIZERS)}, got {o!r}")
+        rec["optimizer"] = o
+    rec["seed"] = conv("reconstruct.seed", "int", rc.get("seed", seed))
+    rec["panel"] = conv("reconstruct.panel", "bool", rc.get("panel", True))
+    return rec
+
+
+def scene_voxel_size(scene, override=None):
+    """The voxel size a run uses: ``override``, the scene's, or largest extent / resolution."""
+    if override is not None:
+        if not isnum(override) or not np.isfinite(override) or override <= 0:
+            raise SceneError(scene.path, "--voxel-size", f"must be a positive number, got {override!r}")
+        return float(override)
+    if scene.voxel_size is not None:
+        return scene.voxel_size
+    ext = 0.0
+    for name in scene.results + ([scene.before] if scene.before else []):
+        lo, hi = scene.bounds.get(name, scene.objects[name].bounds)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise SceneError(scene.path, f"objects.{name}", "is unbounded: give it bounds = [[..], [..]]")
+        ext = max(ext, float((hi - lo).max()))
+    return ext / scene.resolution

@@ -1,0 +1,125 @@
+"""The scene format: which sections, keys and object types exist, and the checks that
+turn a TOML value into a parameter (``_convert``).  Pure data and checks: nothing here
+builds a Shape or touches a file."""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .. import shapes
+from ..errors import SceneError
+from ..shapes import models
+
+# parameter kinds: num, int, str, bool, vec3, num|vec3, num|vec2, path
+TYPES = {
+    "sphere": (shapes.sphere, {"radius": "num", "center": "vec3"}),
+    "box": (shapes.box, {"size": "num|vec3", "center": "vec3", "rounding": "num"}),
+    "cylinder": (shapes.cylinder, {"radius": "num", "height": "num", "center": "vec3", "axis": "vec3"}),
+    "cone": (shapes.cone, {"radius": "num", "height": "num", "center": "vec3", "axis": "vec3",
+                           "top_radius": "num"}),
+    "torus": (shapes.torus, {"major": "num", "minor": "num", "center": "vec3", "axis": "vec3"}),
+    "ellipsoid": (shapes.ellipsoid, {"radii": "vec3", "center": "vec3"}),
+    "halfspace": (shapes.halfspace, {"point": "vec3", "normal": "vec3"}),
+    "drill": (shapes.drill, {"entry": "vec3", "direction": "vec3", "diameter": "num", "depth": "num",
+                             "tip": "str", "tip_angle": "num"}),
+    "molar": (models.molar, {"size": "num", "height": "num", "resolution": "int", "cusp_height": "num",
+                             "fissure_depth": "num", "wall_exponent": "num", "base": "num",
+                             "center": "vec3"}),
+    "elevation": (shapes.load_elevation, {"file": "path", "spacing": "num|vec2", "origin": "vec3",
+                                          "base": "num", "scale": "num"}),
+}
+REQUIRED = {
+    "sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height"),
+    "cone": ("radius", "height"), "torus": ("major", "minor"), "ellipsoid": ("radii",),
+    "halfspace": ("point", "normal"), "drill": ("entry", "direction", "diameter", "depth"),
+    "molar": (), "elevation": ("file", "spacing"),
+}
+COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
+SECTIONS = {
+    "scene": {"name", "description", "seed"},
+    "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
+    "mesh": {"method", "adaptivity"},
+    "output": {"results", "before", "formats", "vdb", "project", "preview"},
+    "reconstruct": {"damaged", "region", "s2", "reference", "methods", "control_points", "population",
+                    "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
+    "sections": {"reference", "levels", "pole", "methods"},
+}
+PANEL_TITLES = {"damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
+                "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
+FORMATS = ("ply", "stl", "obj", "off")
+OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")     # usable in expressions and file names
+SCENE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*\Z")
+
+
+@dataclass
+class Scene:
+    path: Path
+    name: str
+    description: str
+    seed: int
+    objects: dict
+    bounds: dict
+    results: list
+    before: str | None
+    voxel_size: float | None
+    resolution: int | None
+    band: int
+    memory_budget: int | None
+    method: str
+    adaptivity: float
+    formats: list
+    write_vdb: bool
+    write_project: bool
+    write_preview: bool
+    inputs: list = field(default_factory=list)
+    reconstruct: dict | None = None
+    sections: dict | None = None
+
+
+def isnum(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def convert(kind, value, err, base_dir):
+    """Check ``value`` against ``kind``; ``err(msg)`` raises a SceneError at the key."""
+    if kind == "num":
+        if not isnum(value):
+            err(f"must be a number, got {value!r}")
+        return float(value)
+    if kind == "int":
+        if not isinstance(value, int) or isinstance(value, bool):
+            err(f"must be a whole number, got {value!r}")
+        return value
+    if kind == "str":
+        if not isinstance(value, str):
+            err(f"must be a string, got {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            err(f"must be true or false, got {value!r}")
+        return value
+    if kind == "path":
+        if not isinstance(value, str):
+            err(f"must be a file path (string), got {value!r}")
+        p = Path(value)
+        return p if p.is_absolute() else base_dir / p
+    if kind in ("vec3", "num|vec3", "num|vec2"):
+        if kind.startswith("num|") and isnum(value):
+            return float(value)
+        n = int(kind[-1])
+        if not (isinstance(value, list) and len(value) == n and all(isnum(x) for x in value)):
+            err(f"must be {'a number or ' if kind.startswith('num|') else ''}a list of {n} numbers, got {value!r}")
+        return [float(x) for x in value]
+    raise AssertionError(kind)
+
+
+def table(data, key, path):
+    v = data.get(key, {})
+    if not isinstance(v, dict):
+        raise SceneError(path, key, f"must be a table, got {v!r}")
+    unknown = set(v) - SECTIONS[key]
+    if unknown:
+        raise SceneError(path, f"{key}.{sorted(unknown)[0]}",
+                         f"unknown key (known: {', '.join(sorted(SECTIONS[key]))})")
+    return v

@@ -1,0 +1,59 @@
+"""Small helpers shared by every stage: progress bars, memory figures, unit vectors.
+
+Nothing here knows about Shapes, grids or meshes.
+"""
+import os
+import sys
+
+import numpy as np
+from tqdm import tqdm
+
+DEFAULT_RESOLUTION = 128   # voxels along the largest extent when no voxel size is given
+
+
+def progress_bar(items, desc, enabled=True, total=None):
+    """Wrap ``items`` in a tqdm bar on stderr that appears only after one second of work."""
+    return tqdm(items, desc=desc, disable=not enabled, delay=1.0, file=sys.stderr, total=total,
+                leave=False, dynamic_ncols=True)
+
+
+def default_budget():
+    """Half of this machine's physical memory, in bytes."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+
+
+def gib(n):
+    """``n`` bytes as a string in GiB with two decimals (``"1.50 GiB"``)."""
+    return f"{n / 2 ** 30:.2f} GiB"
+
+
+def unit(v):
+    """``v`` scaled to unit length along its last axis (zero vectors stay zero).
+
+    Parameters
+    ----------
+    v : (..., 3) array_like of float
+
+    Returns
+    -------
+    (..., 3) ndarray of float64
+    """
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def default_voxel_size(lo, hi):
+    """The voxel size used when none is given: the largest extent of the box
+    ``lo..hi`` over :data:`DEFAULT_RESOLUTION` (128).
+
+    Parameters
+    ----------
+    lo, hi : (3,) array_like of float
+        Corners of a bounding box, world units.
+
+    Returns
+    -------
+    float
+        Voxel size in world units.
+    """
+    return float((np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)).max()) \
+        / DEFAULT_RESOLUTION
