@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.restoration.fill import FillError, boundary_loops, fill_elevation, fill_mesh, hole_stats
+from volcsg.restoration.rims import boundary_loops
+from volcsg.restoration.fill import FillError, fill_elevation, fill_mesh, hole_stats
 from volcsg.meshing.mesh import Mesh
 
 

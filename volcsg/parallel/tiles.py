@@ -27,7 +27,6 @@ with the neighbours that come later).
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 

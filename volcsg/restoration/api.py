@@ -45,9 +45,9 @@ from ..util import default_voxel_size
 from .blend import LAMBDA, blend
 from .graft import Grafted, cavity_core
 from .measures import mesh_folds, rim_angles
+from .options import METHODS
 from .rims import find_rims, hole_axis
 
-METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
 
 
 @dataclass

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import MeshFileError, ParameterError, VolcsgError
+from ..errors import ParameterError, VolcsgError
 from ..fields import rbf
 from ..meshing.mesh import Mesh
 from ..meshing.validation import validate

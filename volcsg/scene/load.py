@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import ParameterError, SceneError, VolcsgError
 from ..shapes.base import Shape
 from .expr import ExprError, parse
+from .reconstruct import reconstruct_section, sections_section
 from .schema import (COMMON, FORMATS, OBJECT_NAME, REQUIRED, SCENE_NAME, SECTIONS, TYPES, Scene, convert,
                      isnum, table)
 
@@ -201,75 +202,11 @@ def load_scene(path):
     if not 0 <= adaptivity <= 1 or (adaptivity and method != "vdb"):
         raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
     flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
-    rec = _reconstruct_section(data, path, conv, objname, built, before, seed)
-    secs = None
-    if "sections" in data:
-        st = table(data, "sections", path)
-        if "reference" not in st or "levels" not in st or "pole" not in st:
-            raise SceneError(path, "sections", "needs reference, levels and pole")
-        lv = st["levels"]
-        if not isinstance(lv, list) or not lv or not all(isnum(x) for x in lv):
-            raise SceneError(path, "sections.levels", f"must be a list of heights, got {lv!r}")
-        ms = st.get("methods", ["naive_rbf", "csrbf"])
-        if not isinstance(ms, list) or not ms or any(m not in ("naive_rbf", "csrbf") for m in ms):
-            raise SceneError(path, "sections.methods", f"must be a list drawn from ['naive_rbf', 'csrbf'], got {ms!r}")
-        secs = {"reference": objname("sections.reference", st["reference"]), "levels": [float(x) for x in lv],
-                "pole": conv("sections.pole", "vec3", st["pole"]), "methods": ms}
+    rec = reconstruct_section(data, path, conv, objname, built, before, seed)
+    secs = sections_section(data, path, conv, objname)
     return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
                  band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
                  flags["preview"], inputs, rec, secs)
-
-
-def _reconstruct_section(data, path, conv, objname, built, before, seed):
-    """Check ``[reconstruct]``; returns a dict of restore() arguments (or None)."""
-    from ..restoration import METHODS
-
-    if "reconstruct" not in data:
-        return None
-    rc = table(data, "reconstruct", path)
-    for key in ("damaged", "region"):
-        if key not in rc:
-            raise SceneError(path, f"reconstruct.{key}", "missing (the section needs damaged and region)")
-    rec = {"damaged": objname("reconstruct.damaged", rc["damaged"]),
-           "region": objname("reconstruct.region", rc["region"])}
-    rec["s2"] = objname("reconstruct.s2", rc["s2"]) if "s2" in rc else None
-    ref = rc.get("reference", before)
-    rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
-    methods = rc.get("methods", list(METHODS))
-    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods) \
-            or len(set(methods)) < len(methods):
-        raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(METHODS)}, got {methods!r}")
-    rec["methods"] = methods
-    cp = rc.get("control_points", 20)
-    if isinstance(cp, list):
-        if len(cp) < 3 or not all(isinstance(x, list) and len(x) == 3 and all(isnum(y) for y in x) for x in cp):
-            raise SceneError(path, "reconstruct.control_points", "must be a count or a list of at least 3 points [x, y, z]")
-        cp = np.array(cp, dtype=np.float64)
-    else:
-        cp = conv("reconstruct.control_points", "int", cp)
-        if cp < 3:
-            raise SceneError(path, "reconstruct.control_points", f"must be at least 3, got {cp}")
-    rec["control_points"] = cp
-    for key, low in (("population", 5), ("generations", 1), ("steps", 1), ("m", 2)):
-        if key in rc:
-            v = conv(f"reconstruct.{key}", "int", rc[key])
-            if v < low:
-                raise SceneError(path, f"reconstruct.{key}", f"must be at least {low}, got {v}")
-            rec[key] = v
-    if "lambda" in rc:
-        lam = conv("reconstruct.lambda", "num", rc["lambda"])
-        if lam < 0:
-            raise SceneError(path, "reconstruct.lambda", f"must be >= 0, got {lam!r}")
-        rec["lam"] = lam
-    from ..restoration.optimizers import OPTIMIZERS
-    if "optimizer" in rc:
-        o = conv("reconstruct.optimizer", "str", rc["optimizer"])
-        if o not in OPTIMIZERS:
-            raise SceneError(path, "reconstruct.optimizer", f"must be one of {sorted(OPTIMIZERS)}, got {o!r}")
-        rec["optimizer"] = o
-    rec["seed"] = conv("reconstruct.seed", "int", rc.get("seed", seed))
-    rec["panel"] = conv("reconstruct.panel", "bool", rc.get("panel", True))
-    return rec
 
 
 def scene_voxel_size(scene, override=None):

@@ -16,6 +16,7 @@ from ..errors import EmptyResultError, SceneError, VolcsgError
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from .load import scene_voxel_size
+from .reconstruct import rebuild_sections, restore_all
 from .schema import PANEL_TITLES
 
 
@@ -67,21 +68,8 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
 
     restorations = {}
     if scene.reconstruct is not None:
-        restorations = _restore_all(scene, h, say, computed, cluster)
-    rebuilt = {}
-    if scene.sections is not None:
-        from ..restoration import from_sections
-        sc = scene.sections
-        for meth in sc["methods"]:
-            say(f"rebuilding {sc['reference']} from {len(sc['levels'])} sections and a pole with {meth}")
-            try:
-                _, rep, grid, m = from_sections(scene.objects[sc["reference"]], sc["levels"], sc["pole"],
-                                                method=meth, voxel_size=h)
-            except VolcsgError as e:
-                raise SceneError(scene.path, "sections", f"{meth}: {e}") from None
-            computed[f"sections_{meth}"] = (grid, m, validate(m), {"rebuild": rep["seconds"]})
-            rebuilt[f"sections_{meth}"] = rep
-            say(f"{meth}: max error {rep['max_error']:.4g} ({100 * rep['max_error_relative']:.1f}% of the radius)")
+        restorations = restore_all(scene, h, say, computed, cluster)
+    rebuilt = rebuild_sections(scene, h, say, computed) if scene.sections is not None else {}
 
     outdir.mkdir(parents=True, exist_ok=True)
     staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
@@ -112,34 +100,6 @@ def _jsonable(x):
     if isinstance(x, np.ndarray):
         return x.tolist()
     return x
-
-
-def _restore_all(scene, h, say, computed, cluster=None):
-    """Every method of ``[reconstruct]`` on the same hole; adds ``restored_<method>`` meshes."""
-    from ..restoration import restore
-
-    rec = scene.reconstruct
-    obj = scene.objects
-    args = {k: v for k, v in rec.items() if k not in ("damaged", "region", "s2", "reference", "methods", "panel")}
-    out = {}
-    for method in rec["methods"]:
-        say(f"restoring {rec['damaged']} with {method}")
-        try:
-            r = restore(obj[rec["damaged"]], obj[rec["region"]], s2=obj[rec["s2"]] if rec["s2"] else None,
-                        method=method, voxel_size=h,
-                        reference=obj[rec["reference"]] if rec["reference"] else None, log=say,
-                        cluster=cluster, **args)
-        except EmptyResultError as e:
-            raise SceneError(scene.path, "reconstruct", f"{method}: the restored solid is empty: {e}") from None
-        except VolcsgError as e:
-            raise SceneError(scene.path, "reconstruct", f"{method}: {e}") from None
-        name = f"restored_{method}"
-        rep = validate(r.mesh)
-        computed[name] = (r.grid, r.mesh, rep, {"restore": r.report["seconds"]})
-        out[name] = (method, r)
-        say(f"{method}: hole max {r.report.get('hole_max', float('nan')):.4g}, "
-            f"{'valid' if rep.ok else 'INVALID'} ({r.report['seconds']:.2f} s)")
-    return out
 
 
 def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None, restorations=None):
