@@ -28,7 +28,19 @@ RADII = np.array([1.0, 0.7, 0.5])
 
 
 def ellipsoid_foot(p):
-    """Nearest point on the ellipsoid (Newton iterations on the foot-point equation)."""
+    """Nearest point on the ellipsoid of radii ``RADII`` (Newton iterations on the
+    foot-point equation).
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray
+        Points, world units.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        Their nearest points on the ellipsoid.
+    """
     q = np.abs(p)
     t = np.zeros(len(p))
     r2 = RADII ** 2
@@ -41,10 +53,34 @@ def ellipsoid_foot(p):
 
 
 def sphere_foot(p):
+    """Nearest point on the unit sphere.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray
+        Points (not the centre), world units.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        Their nearest points on the sphere.
+    """
     return p / np.linalg.norm(p, axis=1, keepdims=True)
 
 
 def torus_foot(p):
+    """Nearest point on the torus of radii ``R_TORUS``, ``r_TORUS`` about z.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray
+        Points (off the z axis and the ring), world units.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        Their nearest points on the torus.
+    """
     rho = np.hypot(p[:, 0], p[:, 1])
     ring = np.column_stack([p[:, 0] / rho * R_TORUS, p[:, 1] / rho * R_TORUS, np.zeros(len(p))])
     d = p - ring
@@ -62,6 +98,22 @@ CASES = {
 
 
 def holed(case, h=0.02):
+    """The case's solid meshed at voxel ``h`` with its hole cut out.
+
+    Parameters
+    ----------
+    case : str
+        A key of ``CASES``.
+    h : float
+        Voxel size, world units.
+
+    Returns
+    -------
+    holey : Mesh
+        The mesh without the faces whose centres' feet lie in the hole.
+    whole : Mesh
+        The intact mesh.
+    """
     shape, in_hole, foot = CASES[case]
     m = volcsg.mesh(volcsg.sample(shape, h))
     c = m.vertices[m.faces].mean(axis=1)
@@ -69,6 +121,21 @@ def holed(case, h=0.02):
 
 
 def errors(case, mesh):
+    """Distance from 200k area-weighted samples of ``mesh`` to the case's exact surface.
+
+    Parameters
+    ----------
+    case : str
+        A key of ``CASES``.
+    mesh : Mesh
+        A filled mesh.
+
+    Returns
+    -------
+    dict
+        ``hole_max``, ``hole_rms`` (inside the hole; None when no sample falls there)
+        and ``away_rms`` (outside it), world units.
+    """
     _, in_hole, foot = CASES[case]
     p, _ = surface_samples(mesh, 200000, seed=3)
     f = foot(p)
@@ -81,6 +148,22 @@ def errors(case, mesh):
 
 
 def meshlab(mesh, which):
+    """Fill ``mesh`` with one of MeshLab's fillers (pymeshlab).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh with a hole.
+    which : {"close_holes", "poisson"}
+        ``meshing_close_holes``, or screened Poisson reconstruction at depth 8.
+
+    Returns
+    -------
+    Mesh
+        The filled mesh.
+    float
+        The filler's seconds.
+    """
     import pymeshlab
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces.astype(np.int32)))
@@ -99,6 +182,22 @@ METHODS = ("volcsg csrbf", "volcsg global", "meshlab close_holes", "meshlab pois
 
 
 def run(cases, config, methods=METHODS):
+    """Fill every case with every method, printing a line per fill.
+
+    Parameters
+    ----------
+    cases : sequence of str
+        Keys of ``CASES``.
+    config : dict
+        More :func:`volcsg.fields.rbf.fit` options for ``volcsg csrbf``.
+    methods : sequence of str
+        Names from ``METHODS``.
+
+    Returns
+    -------
+    list of dict
+        Per fill: ``case``, ``method``, ``seconds``, ``valid`` and the :func:`errors`.
+    """
     rows = []
     for case in cases:
         holey, _ = holed(case)
@@ -111,7 +210,7 @@ def run(cases, config, methods=METHODS):
                     h = 0.02 if method.endswith("csrbf") else 0.04
                     out, _, rep = fill_mesh(holey, voxel_size=h, method=method.split()[1],
                                             fit_options=config if method.endswith("csrbf") else None)
-                secs = rep["seconds"]["total"]
+                secs = rep.seconds["total"]
             else:
                 out, secs = meshlab(holey, method.split()[1])
             e = errors(case, out)
@@ -123,6 +222,7 @@ def run(cases, config, methods=METHODS):
 
 
 def main():
+    """The benchmark's command line (see the module's text)."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="the sphere case only")
     ap.add_argument("--json", type=Path)

@@ -77,14 +77,14 @@ def run(names):
         for method in METHODS:
             r = volcsg.restore(c["damaged"], c["region"], s2=c["s2"], method=method, voxel_size=c["h"],
                                reference=c["reference"], control_points=c["control_points"])
-            rep = r.report
+            rep = r.report                      # a RestorationReport
             hm, hr = hole_errors(r.mesh, c["region"], c["reference"])
             row = {"case": name, "method": method, "hole_max": hm, "hole_rms": hr,
-                   "rim_angle_max_deg": rep["rim_angle_max_deg"],
-                   "rim_angle_max_reference_deg": rep["rim_angle_max_reference_deg"],
-                   "folds": rep["folds"], "valid": rep["valid"], "genus": rep["genus"],
-                   "seconds": rep["seconds"], "fitness_initial": rep.get("fitness_initial"),
-                   "fitness_final": rep.get("fitness_final")}
+                   "rim_angle_max_deg": rep.rim_angle_max_deg,
+                   "rim_angle_max_reference_deg": rep.rim_angle_max_reference_deg,
+                   "folds": rep.folds, "valid": rep.valid, "genus": rep.genus,
+                   "seconds": rep.seconds, "fitness_initial": rep.fitness_initial,
+                   "fitness_final": rep.fitness_final}
             rows.append(row)
             _say(row)
         for which in ("close_holes", "poisson"):

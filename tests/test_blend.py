@@ -78,3 +78,17 @@ def test_optimisers_deterministic_and_monotone(name):
     assert a[1] < fitness(init).min()
     c = opt(fitness, init, (lo, hi), 30, seed=8)
     assert not np.array_equal(a[0], c[0])
+
+
+def test_blend_takes_its_options_as_keywords():
+    from volcsg.restoration.blend import blend
+    h = 0.05
+    ball = volcsg.sphere(1.0)
+    drill = volcsg.drill((0, 0, 2.0), (0, 0, -1), 0.8, 1.5)
+    p, n = _surface(ball - drill, drill, h)
+    with pytest.raises(TypeError):
+        blend(p, n, drill, h, 8)
+    r = blend(p, n, drill, h, control=8, steps=1, optimize=False)
+    assert r.steps == 1 and len(r.control) == 1 and len(r.control[0][0][0]) == 8
+    assert r.fitness_final == r.fitness_initial == r.fitness[0]["initial"]
+    assert len(r.rim_radii) == len(r.rim_perimeters) == 1 and 0.4 < r.rim_radii[0] < 0.6

@@ -24,9 +24,33 @@ def test_run_writes_everything_and_exits_zero(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "part: valid" in r.stdout and "genus 5" in r.stdout
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["seed"] == 7 and report["ok"]
-    for f in ("part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp"):
+    assert report["seed"] == 7 and report["ok"] and report["voxel_size"] == 0.06
+    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.json"]
+    assert sorted(report["files"]) == sorted(p.name for p in tmp_path.iterdir())
+    for f in report["files"]:
         assert (tmp_path / f).stat().st_size > 0
+    val = report["objects"]["part"]["validation"]
+    assert r.stdout.splitlines() == [
+        f"part: valid, volume {val['volume']:.6g}, genus 5, {val['faces']} faces",
+        f"report: {tmp_path / 'report.json'}"]
+    assert report["methods"] == {}
+
+
+def test_restore_methods_come_from_the_options_and_help_loads_no_numba():
+    from volcsg.restoration.options import METHODS
+
+    scene = ROOT / "scenes" / "csg_classic.toml"
+    r = volcsg_cmd("restore", scene, "--method", "bogus")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert f"argument --method: invalid choice: 'bogus' (choose from {', '.join(map(repr, METHODS))})" in r.stderr
+    r = volcsg_cmd("restore", scene, "--method", METHODS[-1], "-q")          # a valid method, no section
+    assert r.returncode == 2 and "needs a [reconstruct] section" in r.stderr
+    r = volcsg_cmd("restore", "--help")
+    assert r.returncode == 0 and f"({', '.join(METHODS)})" in " ".join(r.stdout.split())
+    code = ("import sys\nfrom volcsg.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print('numba loaded:', 'numba' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stdout.splitlines()[-1] == "numba loaded: False", r.stdout + r.stderr
 
 
 def test_bad_scene_exits_two_without_traceback(tmp_path):

@@ -144,7 +144,7 @@ def test_restore_on_the_cluster_gives_the_serial_restoration(cluster, method):
     a = volcsg.restore(ball - drill, drill, **kw)
     b = volcsg.restore(ball - drill, drill, cluster=cluster, **kw)
     same_mesh(a.mesh, b.mesh)
-    assert b.report["hole_max"] == pytest.approx(a.report["hole_max"], rel=1e-9)
+    assert b.report.hole_max == pytest.approx(a.report.hole_max, rel=1e-9)
     assert b.grid.stats["cluster"]["workers"] == 2
 
 

@@ -8,7 +8,7 @@ import pytest
 
 import volcsg
 from volcsg.restoration.rims import boundary_loops
-from volcsg.restoration.fill import FillError, fill_elevation, fill_mesh, hole_stats
+from volcsg.restoration.fill import FillError, FillReport, fill_elevation, fill_mesh, hole_stats
 from volcsg.meshing.mesh import Mesh
 
 
@@ -26,11 +26,29 @@ def test_holes_are_found_with_perimeters(holey_ball):
 
 
 def test_fill_closes_the_hole_and_keeps_the_rest(holey_ball):
-    out, _, rep = fill_mesh(holey_ball, voxel_size=0.05, samples=4000)
-    assert rep["ok"] and rep["holes_before"]["count"] == 1 and rep["holes_after"]["count"] == 0
-    assert rep["distance_away_from_holes"]["hausdorff"] < 0.01
+    out, field, rep = fill_mesh(holey_ball, voxel_size=0.05, samples=4000)
+    assert isinstance(rep, FillReport) and rep.kind == "mesh"
+    assert rep.ok and rep.method == "csrbf" and rep.voxel_size == 0.05 and rep.samples == 4000
+    assert rep.holes_before["count"] == 1 and len(rep.holes_before["holes"]) == 1
+    assert rep.holes_before["holes"][0]["perimeter"] == pytest.approx(2 * np.pi * np.sqrt(1 - 0.7 ** 2), rel=0.05)
+    assert rep.holes_after == {"count": 0, "boundary_edges": 0}
+    assert rep.repairs["vertices_in"] == len(holey_ball.vertices) and rep.repairs["faces_in"] == len(holey_ball.faces)
+    d = rep.distance_away_from_holes
+    assert d["hausdorff"] < 0.01 and 0 < d["mean"] <= d["rms"] <= d["hausdorff"]
+    assert 0 < d["vertices"] < len(out.vertices)
+    assert rep.validation["boundary_edges"] == 0 and rep.validation["genus"] == 0
+    assert rep.fit is field.report and rep.fit["method"] == "csrbf" and rep.gap_warnings == []
+    parts = ("repair", "fit", "sample_and_mesh", "validate_and_measure")
+    assert rep.seconds["total"] == pytest.approx(sum(rep.seconds[k] for k in parts))
     r = np.linalg.norm(out.vertices, axis=1)
     assert np.abs(r - 1).max() < 0.06
+    # report.json's keys, in order; the command line's files only once it sets them
+    d = rep.to_dict()
+    assert list(d) == ["ok", "method", "voxel_size", "repairs", "holes_before", "holes_after",
+                       "distance_away_from_holes", "validation", "fit", "gap_warnings", "samples", "seconds"]
+    assert d["holes_before"] is rep.holes_before and d["samples"] == 4000
+    rep.input, rep.output = "in.stl", "out.ply"
+    assert list(rep.to_dict())[-2:] == ["input", "output"] and rep.to_dict()["output"] == "out.ply"
 
 
 def test_messy_mesh_is_repaired_then_filled(holey_ball):
@@ -41,8 +59,12 @@ def test_messy_mesh_is_repaired_then_filled(holey_ball):
     small = volcsg.mesh(volcsg.sample(volcsg.sphere(0.3, (2.5, 0, 0)), 0.05))
     messy = Mesh(np.vstack([v, small.vertices]), np.vstack([f, small.faces + len(v)]))
     out, _, rep = fill_mesh(messy, voxel_size=0.05, samples=5000)
-    assert rep["repairs"]["vertices_out"] < rep["repairs"]["vertices_in"]
-    assert rep["ok"] and rep["validation"]["components"] == 2 and rep["holes_after"]["count"] == 0
+    assert rep.repairs["vertices_in"] == len(messy.vertices) and rep.repairs["faces_in"] == len(messy.faces)
+    used = len(np.unique(holey_ball.faces))                  # the ball's vertices that faces use
+    assert rep.repairs["vertices_out"] == used + len(small.vertices)   # duplicates merged, nothing lost
+    assert rep.repairs["faces_out"] == len(messy.faces)
+    assert rep.holes_before["count"] == 1 and rep.samples == 5000
+    assert rep.ok and rep.validation["components"] == 2 and rep.holes_after == {"count": 0, "boundary_edges": 0}
 
 
 def test_fill_errors():
@@ -64,6 +86,8 @@ def test_elevation_nan_region_is_filled_smoothly():
     holes[(X - 0.2) ** 2 + Y ** 2 < 0.16] = np.nan
     filled, info = fill_elevation(holes, x[1] - x[0])
     assert info["filled_cells"] == np.isnan(holes).sum() > 100
+    assert info["fit"]["method"] == "csrbf" and info["fit"]["points"] == np.isfinite(holes).sum()
+    assert fill_elevation(H, x[1] - x[0])[1] == {"filled_cells": 0}
     assert np.abs(filled - H)[np.isnan(holes)].max() < 0.01
     assert np.array_equal(filled[~np.isnan(holes)], H[~np.isnan(holes)])
     with pytest.raises(FillError, match="no finite value"):
@@ -80,9 +104,17 @@ def test_cli_fill_mesh_and_height_map(tmp_path, holey_ball):
     r = cli("fill", tmp_path / "holey.stl", "-o", tmp_path / "out" / "ball.ply", "--voxel-size", "0.05",
             "--samples", "4000", "-q")
     assert r.returncode == 0, r.stderr
+    out = tmp_path / "out" / "ball.ply"
+    assert r.stdout.splitlines()[0] == f"{out}: valid; holes before 1, after 0"
+    assert r.stdout.splitlines()[-1] == f"report: {tmp_path / 'out' / 'report.json'}"
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
-    assert rep["holes_after"]["count"] == 0 and rep["ok"]
-    assert volcsg.validate(volcsg.load_mesh(tmp_path / "out" / "ball.ply")).ok
+    assert list(rep) == ["ok", "method", "voxel_size", "repairs", "holes_before", "holes_after",
+                         "distance_away_from_holes", "validation", "fit", "gap_warnings", "samples", "seconds",
+                         "input", "output"]
+    assert rep["ok"] and rep["method"] == "csrbf" and rep["voxel_size"] == 0.05 and rep["samples"] == 4000
+    assert rep["holes_before"]["count"] == 1 and rep["holes_after"] == {"count": 0, "boundary_edges": 0}
+    assert rep["input"] == str(tmp_path / "holey.stl") and rep["output"] == str(out)
+    assert volcsg.validate(volcsg.load_mesh(out)).ok
     x = np.linspace(-1, 1, 41)
     X, Y = np.meshgrid(x, x)
     H = 1 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2)
@@ -90,7 +122,16 @@ def test_cli_fill_mesh_and_height_map(tmp_path, holey_ball):
     np.save(tmp_path / "map.npy", H)
     r = cli("fill", tmp_path / "map.npy", "--spacing", 0.05, "--base", 0.1, "-o", tmp_path / "m" / "map.ply", "-q")
     assert r.returncode == 0, r.stderr
-    assert np.isfinite(np.load(tmp_path / "m" / "map.heights.npy")).all()
+    nan = int(np.isnan(H).sum())
+    assert r.stdout.splitlines()[0] == f"{tmp_path / 'm' / 'map.ply'}: valid; {nan} NaN cells filled, holes after 0"
+    filled = np.load(tmp_path / "m" / "map.heights.npy")
+    assert np.isfinite(filled).all() and np.array_equal(filled[~np.isnan(H)], H[~np.isnan(H)])
+    rep = json.loads((tmp_path / "m" / "report.json").read_text())
+    assert list(rep) == ["ok", "voxel_size", "nan_cells", "filled_cells", "fit", "holes_after", "validation",
+                         "seconds", "input", "output", "heights_file"]
+    assert rep["ok"] and rep["nan_cells"] == rep["filled_cells"] == nan
+    assert rep["holes_after"] == {"count": 0, "boundary_edges": 0} and rep["fit"]["method"] == "csrbf"
+    assert rep["heights_file"] == str(tmp_path / "m" / "map.heights.npy")
 
 
 @pytest.mark.parametrize("name, content, match", [

@@ -121,11 +121,28 @@ def test_normals_are_estimated_and_oriented_outward():
 
 def test_gap_too_wide_warning_fires():
     p = _capped_sphere(z_cut=0.2)
-    with pytest.warns(rbf.GapWarning, match=r"gap of [\d.]+ in the points is too wide for the coarsest support radius [\d.]+ to bridge"):
-        rbf.fit(p, normals=p, support=0.1, levels=1)
+    with pytest.warns(rbf.GapWarning, match=r"gap of [\d.]+ in the points is too wide for the coarsest support radius [\d.]+ to bridge") as rec:
+        f = rbf.fit(p, normals=p, support=0.1, levels=1)
+    assert rec[0].filename == __file__                 # the warning points at fit()'s caller
+    assert f"radius {0.1:.4g} to bridge" in str(rec[0].message) and f.report["gaps"][0] > 0.2
     with warnings.catch_warnings():
         warnings.simplefilter("error", rbf.GapWarning)
         rbf.fit(p, normals=p)                      # automatic levels bridge it
+
+
+def test_fit_options_are_keyword_only_and_reported():
+    p = _capped_sphere(n=500)
+    with pytest.raises(TypeError):
+        rbf.fit(p, p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", rbf.GapWarning)
+        f = rbf.fit(p, normals=p, support=0.3, levels=2, kernel="wendland_c4")
+    rep = f.report
+    assert rep["method"] == "csrbf" and rep["kernel"] == "wendland_c4" and rep["points"] == len(p)
+    assert rep["support"] == 0.3 and [lv["support"] for lv in rep["levels"]] == pytest.approx([0.6, 0.3])
+    assert rep["beta"] == pytest.approx(0.6 / 5) and f.beta == rep["beta"]
+    assert rep["constraints"] == sum(lv["centers"] for lv in rep["levels"]) == sum(lv.n for lv in f.levels)
+    assert [lv.rho for lv in f.levels] == pytest.approx([0.6, 0.3])
 
 
 def test_rbf_field_is_a_csg_component():

@@ -42,12 +42,18 @@ def test_restore_scene_end_to_end(tmp_path, capsys):
     assert main(["restore", str(f), "-o", str(out), "-q"]) == 0
     rep = json.loads((out / "report.json").read_text())
     assert set(rep["methods"]) == {"csrbf", "blend_ga"}
-    for m in rep["methods"].values():
-        for key in ("hole_rms", "hole_max", "rim_angle_max_deg", "folds", "bending_energy", "fitness",
-                    "valid", "seconds"):
-            assert key in m
-    assert rep["methods"]["csrbf"]["hole_max"] < 0.05
-    assert len(rep["methods"]["blend_ga"]["fitness"][0]["best"]) == 5
+    for name, m in rep["methods"].items():
+        assert m["method"] == name and m["valid"] is True and m["genus"] == 0 and m["problems"] == []
+        assert 0 < m["hole_rms"] <= m["hole_max"]
+        assert 0 < m["rim_angle_mean_deg"] <= m["rim_angle_max_deg"] < 90
+        assert m["folds"] == m["folds_mesh"] + m["folds_map"] + m["folds_normal"]
+        assert m["voxel_size"] == 0.08 and m["rims"] == 1 and m["seconds"] > 0
+    csrbf, ga = rep["methods"]["csrbf"], rep["methods"]["blend_ga"]
+    assert csrbf["hole_max"] < 0.05
+    assert csrbf["fitness"] is None and csrbf["bending_energy"] is None and "synthetic_points" not in csrbf
+    assert ga["bending_energy"] > 0 and ga["synthetic_points"] > 0 and ga["steps"] == 5
+    assert len(ga["fitness"]) == 5 and len(ga["fitness"][0]["best"]) == 5
+    assert ga["fitness_final"] <= ga["fitness_initial"]
     assert (out / "restored_blend_ga.ply").is_file() and (out / "restoration.png").is_file()
     assert rep["objects"]["restored_csrbf"]["role"] == "restored"
     assert "csrbf: hole max" in capsys.readouterr().out
@@ -58,6 +64,11 @@ def test_restore_scene_end_to_end(tmp_path, capsys):
     (("methods = [\"csrbf\", \"blend_ga\"]", "methods = [\"magic\"]"), "reconstruct.methods"),
     (("control_points = 10", "control_points = 2"), "reconstruct.control_points"),
     (("generations = 5", "generations = 0"), "reconstruct.generations"),
+    (("generations = 5", "generations = 5\nlambda = -1.0"), "reconstruct.lambda"),
+    (("generations = 5", "generations = 5\noptimizer = \"annealing\""), "reconstruct.optimizer"),
+    (("generations = 5", "generations = 5\nsteps = 0"), "reconstruct.steps"),
+    (("generations = 5", "generations = 5\nm = 1"), "reconstruct.m"),
+    (("control_points = 10", "control_points = [[0.0, 0.0], [1.0, 0.0]]"), "reconstruct.control_points"),
     (("population = 8", "popsize = 8"), "reconstruct.popsize"),
     (("control_points = 10", "control_points = 900"), "more than the rim allows"),
 ])

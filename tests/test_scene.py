@@ -26,12 +26,37 @@ def test_every_shipped_scene_runs(tmp_path, path):
         assert volcsg.validate(volcsg.load_mesh(tmp_path / f"{name}.ply")).ok
     saved = json.loads((tmp_path / "report.json").read_text())
     assert saved["ok"] and saved["voxel_size"] == COARSE.get(scene.name, 0.1)
+    assert saved["scene"] == scene.name and saved["seed"] == scene.seed
+    assert saved["files"][-1] == "report.json"
+    assert sorted(saved["files"]) == sorted(p.name for p in tmp_path.iterdir())
+    for name in scene.results:
+        assert saved["objects"][name]["role"] == "result" and saved["objects"][name]["valid"]
+    # the restorations' reports (report.json's "methods"), one per method of [reconstruct]
+    methods = scene.reconstruct["methods"] if scene.reconstruct else []
+    assert list(saved["methods"]) == methods
+    for m in methods:
+        rep, obj = saved["methods"][m], saved["objects"][f"restored_{m}"]
+        assert rep["method"] == m and rep["voxel_size"] == saved["voxel_size"]
+        assert rep["valid"] is True and obj["valid"] and obj["role"] == "restored"
+        assert rep["genus"] == obj["validation"]["genus"]
+        assert obj["files"] == [f"restored_{m}.{fmt}" for fmt in scene.formats] + (
+            [f"restored_{m}.vdb"] if scene.write_vdb else [])
+    sections = scene.sections["methods"] if scene.sections else []
+    assert list(saved.get("sections", {})) == sections
+    for m in sections:
+        assert saved["sections"][m]["method"] == m and saved["sections"][m]["valid"] is True
 
 
 def test_csg_classic_is_genus_five(tmp_path):
     report = run_scene(load_scene(Path(__file__).parent.parent / "scenes" / "csg_classic.toml"),
                        tmp_path, voxel_size=0.04)
     assert report["objects"]["part"]["validation"]["genus"] == 5
+    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.json"]
+    part = report["objects"]["part"]
+    assert part["role"] == "result" and part["valid"] and part["files"] == ["part.ply", "part.obj", "part.vdb"]
+    assert part["mesh"] == {"method": "marching_cubes", "vertices": part["validation"]["vertices"],
+                            "faces": part["validation"]["faces"]}
+    assert report["methods"] == {} and "sections" not in report and report["seed"] == 0
 
 
 def test_drilled_molar_loses_the_drill_volume(tmp_path):

@@ -67,7 +67,8 @@ def test_a_tile_boundary_through_the_surface_leaves_no_crack():
     ball = volcsg.sphere(1.0, center=(0.13, -0.07, 0.21))
     h = 1.0 / 40
     g, m, st = extract(ball, h)
-    assert st["tiles"] == 8
+    assert st["tiles"] == 8 and st["tile_size"] == TILE and st["processes"] == 1 and st["cluster"] is None
+    assert "shared_left" not in st and g.stats["tiles"] == 8 and g.stats["active_blocks"] > 0
     on_cut = np.isclose(m.vertices / h % TILE, 0).any(axis=1)
     assert on_cut.sum() > 100                        # vertices sit on the tile faces
     rep = volcsg.validate(m)
@@ -88,6 +89,7 @@ def test_molar_tiles_equal_serial_and_stream_to_ply(tmp_path):
     assert g3 is None and none is None
     streamed = volcsg.load_mesh(out)
     assert st["shared_left"] == 0                    # every tile-face vertex met all its sharers
+    assert st["shared_peak"] > 0 and st["tiles"] > 1
     same_mesh(m, streamed, tol=1e-5 * h * 100)       # PLY stores float32
     assert not list(tmp_path.glob(".molar*"))       # no temporary left behind
 

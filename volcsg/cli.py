@@ -62,9 +62,34 @@ def _cluster(args, log):
     return cluster
 
 
+class _Methods:
+    """The restoration methods as ``restore --method``'s choices: the tuple
+    :data:`volcsg.restoration.options.METHODS`, read when first needed (on parsing
+    ``--method`` or formatting its help), since importing :mod:`volcsg.restoration`
+    loads numba, which ``volcsg --help`` should not wait for."""
+
+    @staticmethod
+    def _names():
+        from .restoration.options import METHODS
+        return METHODS
+
+    def __contains__(self, name):
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
 def _parser():
     p = _Parser(prog="volcsg", description="Implicit-volume CSG on OpenVDB voxels.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_scene_commands(sub)
+    _add_file_commands(sub)
+    return p
+
+
+def _add_scene_commands(sub):
+    """``run``, ``restore`` and ``extract``: the commands that read a scene file."""
     r = sub.add_parser("run", help="run a scene file into an output folder")
     r.add_argument("scene", type=Path)
     r.add_argument("-o", "--outdir", type=Path, default=Path("out"))
@@ -75,8 +100,8 @@ def _parser():
     rs = sub.add_parser("restore", help="run a scene's [reconstruct] section (and its objects)")
     rs.add_argument("scene", type=Path)
     rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
-    rs.add_argument("--method", nargs="+", default=None, choices=("naive_rbf", "csrbf", "blend", "blend_ga"),
-                    help="override the section's methods")
+    rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
+                    help="override the section's methods (%(choices)s)")
     rs.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     rs.add_argument("--seed", type=int, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -90,6 +115,10 @@ def _parser():
     x.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
     x.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(x)
+
+
+def _add_file_commands(sub):
+    """``fill``, ``validate`` and ``info``: the commands that read a mesh, grid or map file."""
     f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
     f.add_argument("input", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
@@ -108,7 +137,6 @@ def _parser():
     v.add_argument("--json", action="store_true", help="print the full report as JSON")
     i = sub.add_parser("info", help="describe a .vdb grid or a mesh file")
     i.add_argument("file", type=Path)
-    return p
 
 
 def _run(args):
@@ -184,10 +212,39 @@ def _extract(args):
 
 def _fill(args):
     from .io.atomic import atomic_path
-    from .io.formats import FORMATS
     from .meshing.mesh import load_mesh
     from .restoration.fill import fill_height_map, fill_mesh
     from .shapes.data import HEIGHT_FORMATS
+
+    report_path = _fill_report_path(args)
+    if not args.quiet:
+        print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
+    heights = None
+    if args.input.suffix.lower() in HEIGHT_FORMATS:
+        if args.spacing is None:
+            raise VolcsgError(f"{args.input}: a height map needs --spacing")
+        out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
+                                               voxel_size=args.voxel_size, progress=not args.quiet)
+    else:
+        out, _, report = fill_mesh(load_mesh(args.input), voxel_size=args.voxel_size, method=args.method,
+                                   samples=args.samples, seed=args.seed, progress=not args.quiet)
+    report.input, report.output = str(args.input), str(args.output)
+    out.save(args.output)
+    if heights is not None:
+        import numpy as np
+        hp = args.output.with_suffix(".heights.npy")
+        with atomic_path(hp) as tmp:
+            np.save(tmp, heights)
+        report.heights_file = str(hp)
+    with atomic_path(report_path) as tmp:
+        Path(tmp).write_text(json.dumps(report.to_dict(), indent=2))
+    _print_fill(args.output, report, report_path)
+    return EXIT_OK if report.ok else EXIT_INVALID
+
+
+def _fill_report_path(args):
+    """``fill``'s report path, once its output, input and voxel size are checked."""
+    from .io.formats import FORMATS
 
     if args.output.suffix.lower() not in FORMATS:
         raise VolcsgError(f"{args.output}: output must be a mesh file ({', '.join(FORMATS)})")
@@ -197,40 +254,22 @@ def _fill(args):
         raise VolcsgError(f"{args.input}: refusing to overwrite the input")
     if args.voxel_size is not None and not (args.voxel_size > 0 and args.voxel_size < float("inf")):
         raise VolcsgError(f"--voxel-size: must be a positive number, got {args.voxel_size}")
-    extra = {}
-    if not args.quiet:
-        print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
-    if args.input.suffix.lower() in HEIGHT_FORMATS:
-        if args.spacing is None:
-            raise VolcsgError(f"{args.input}: a height map needs --spacing")
-        out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
-                                               voxel_size=args.voxel_size, progress=not args.quiet)
-        extra["heights"] = heights
+    return report_path
+
+
+def _print_fill(output, report, report_path):
+    """``fill``'s summary of a :class:`volcsg.restoration.fill.FillReport` on stdout."""
+    state = "valid" if report.ok else "INVALID (" + "; ".join(report.validation["problems"]) + ")"
+    if report.kind == "mesh":
+        print(f"{output}: {state}; holes before {report.holes_before['count']}, "
+              f"after {report.holes_after['count']}")
     else:
-        out, _, report = fill_mesh(load_mesh(args.input), voxel_size=args.voxel_size, method=args.method,
-                                   samples=args.samples, seed=args.seed, progress=not args.quiet)
-    report["input"], report["output"] = str(args.input), str(args.output)
-    out.save(args.output)
-    if "heights" in extra:
-        import numpy as np
-        hp = args.output.with_suffix(".heights.npy")
-        with atomic_path(hp) as tmp:
-            np.save(tmp, extra["heights"])
-        report["heights_file"] = str(hp)
-    with atomic_path(report_path) as tmp:
-        Path(tmp).write_text(json.dumps(report, indent=2))
-    state = "valid" if report["ok"] else "INVALID (" + "; ".join(report["validation"]["problems"]) + ")"
-    if "holes_before" in report:
-        print(f"{args.output}: {state}; holes before {report['holes_before']['count']}, "
-              f"after {report['holes_after']['count']}")
-    else:
-        print(f"{args.output}: {state}; {report['filled_cells']} NaN cells filled, "
-              f"holes after {report['holes_after']['count']}")
-    if "distance_away_from_holes" in report:
-        d = report["distance_away_from_holes"]
+        print(f"{output}: {state}; {report.filled_cells} NaN cells filled, "
+              f"holes after {report.holes_after['count']}")
+    if report.distance_away_from_holes is not None:
+        d = report.distance_away_from_holes
         print(f"  distance to the input away from the holes: max {d['hausdorff']:.4g}, mean {d['mean']:.4g}")
     print(f"report: {report_path}")
-    return EXIT_OK if report["ok"] else EXIT_INVALID
 
 
 def _validate(args):
@@ -265,6 +304,25 @@ def _info(args):
 
 
 def main(argv=None):
+    """The ``volcsg`` command (see the module's text).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit code: 0 success, 1 a result fails validation (its files are still
+        written), 2 bad input (a one-line message on stderr, nothing written), 130
+        interrupted.
+
+    Raises
+    ------
+    SystemExit
+        From argument parsing: ``--help`` (code 0) or bad arguments (code 2).
+    """
     args = _parser().parse_args(argv)
     handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill, "validate": _validate,
                "info": _info}[args.command]

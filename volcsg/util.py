@@ -12,18 +12,54 @@ DEFAULT_RESOLUTION = 128   # voxels along the largest extent when no voxel size 
 
 
 def progress_bar(items, desc, enabled=True, total=None):
-    """Wrap ``items`` in a tqdm bar on stderr that appears only after one second of work."""
+    """Wrap ``items`` in a tqdm bar on stderr that appears only after one second of work.
+
+    Parameters
+    ----------
+    items : iterable
+    desc : str
+        Label of the bar.
+    enabled : bool
+        False gives a disabled bar (iterates silently).
+    total : int, optional
+        Number of items, for iterables without ``len``.
+
+    Returns
+    -------
+    tqdm.tqdm
+        Iterate over it as over ``items``; the bar is removed when done.
+    """
     return tqdm(items, desc=desc, disable=not enabled, delay=1.0, file=sys.stderr, total=total,
                 leave=False, dynamic_ncols=True)
 
 
 def default_budget():
-    """Half of this machine's physical memory, in bytes."""
+    """Half of this machine's physical memory, in bytes.
+
+    Returns
+    -------
+    int
+    """
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
 
 
 def gib(n):
-    """``n`` bytes as a string in GiB with two decimals (``"1.50 GiB"``)."""
+    """``n`` bytes as a string in GiB with two decimals (``"1.50 GiB"``).
+
+    Parameters
+    ----------
+    n : int or float
+        Bytes.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> gib(3 * 2 ** 29)
+    '1.50 GiB'
+    """
     return f"{n / 2 ** 30:.2f} GiB"
 
 

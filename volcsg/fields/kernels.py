@@ -44,7 +44,21 @@ def _phi(kind, r):
 
 
 def phi(kernel, r):
-    """Vectorised kernel values for ``r = d / rho`` (numpy)."""
+    """Vectorised kernel values for ``r = d / rho`` (numpy).
+
+    Parameters
+    ----------
+    kernel : {"wendland_c2", "wendland_c4", "wendland_c6"}
+        Kernel name (a KeyError for others).
+    r : array_like of float
+        Distances over the support radius, ``r >= 0``.
+
+    Returns
+    -------
+    ndarray of float64
+        The Wendland function of the module docstring; 0 for ``r >= 1``.  ``phi(0) = 1``
+        for every kernel.
+    """
     r = np.asarray(r, dtype=np.float64)
     t = np.clip(1.0 - r, 0.0, None)
     k = KERNELS[kernel]
@@ -93,7 +107,35 @@ def _keys(cells):
 
 
 class CellTable:
-    """Centres ``(M, 3)`` and weights ``(M,)`` bucketed by cells of edge ``rho``."""
+    """Centres ``(M, 3)`` and weights ``(M,)`` bucketed by cells of edge ``rho``.
+
+    Centres are sorted by cell key; an open-addressing hash maps each occupied cell
+    to its run of centres, so the centres within ``rho`` of a point lie in the 27
+    cells around it.
+
+    Parameters
+    ----------
+    centers : (M, 3) array_like of float
+        Kernel centres, world units.
+    weights : (M,) array_like of float
+        Their coefficients, in the order of ``centers``.
+    rho : float
+        Support radius (the cell edge), world units; not checked for sign.
+
+    Attributes
+    ----------
+    order : (M,) ndarray of int64
+        ``centers[order]`` is the table's (sorted) order.
+    centers, weights : ndarray of float64
+        In the table's order.
+    rho : float
+
+    Raises
+    ------
+    ValueError
+        If some cell coordinate ``floor(c / rho)`` reaches ``2^20 - 2`` in magnitude
+        (``rho`` too small for the extent of the centres).
+    """
 
     def __init__(self, centers, weights, rho):
         centers = np.ascontiguousarray(centers, dtype=np.float64)
@@ -114,14 +156,49 @@ class CellTable:
         self.mask = size - 1
 
     def set_weights(self, weights):
-        """Replace the weights (given in the original centre order)."""
+        """Replace the weights (given in the original centre order).
+
+        Parameters
+        ----------
+        weights : (M,) array_like of float
+        """
         self.weights = np.ascontiguousarray(np.asarray(weights, dtype=np.float64)[self.order])
 
     def add_sum(self, points, out, kind):
+        """Add ``sum_j w_j phi(|x_i - c_j| / rho)`` to ``out`` (in place), for every point.
+
+        Only centres strictly closer than ``rho`` contribute.  Parallel over points
+        (numba).
+
+        Parameters
+        ----------
+        points : (N, 3) array_like of float
+            World units.
+        out : (N,) ndarray of float64
+            Accumulator, updated in place.
+        kind : int
+            Kernel code, ``KERNELS[name]``.
+        """
         _sum(np.ascontiguousarray(points, dtype=np.float64), self.centers, self.weights, self.rho,
              self.tkeys, self.tslot, self.mask, self.start, self.count, kind, out)
 
     def add_interval(self, lo, hi, flo, fhi, kind):
+        """Add proven bounds of the sum over each of ``B`` boxes to ``flo``, ``fhi``.
+
+        Each term lies between the kernel's values at the box's farthest and nearest
+        points from its centre (Wendland functions decrease with distance); negative
+        weights swap the two.  A box spanning more cells than there are centres visits
+        every centre instead.
+
+        Parameters
+        ----------
+        lo, hi : (B, 3) array_like of float
+            Box corners, world units.
+        flo, fhi : (B,) ndarray of float64
+            Accumulators of the lower and upper bounds, updated in place.
+        kind : int
+            Kernel code, ``KERNELS[name]``.
+        """
         _interval(np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64),
                   self.centers, self.weights, self.rho, self.tkeys, self.tslot, self.mask,
                   self.start, self.count, kind, flo, fhi)
@@ -218,7 +295,24 @@ def _term(lo, hi, i, centers, m, inv, kind):
 # -- references (numpy + scipy), for the tests ----------------------------------------------
 
 def sum_reference(points, centers, weights, rho, kernel):
-    """``sum_j w_j phi(|x_i - c_j| / rho)`` with a KD-tree pair list."""
+    """``sum_j w_j phi(|x_i - c_j| / rho)`` with a KD-tree pair list.
+
+    The numpy/scipy reference for :meth:`CellTable.add_sum` (tests only).
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray of float
+    centers : (M, 3) ndarray of float
+    weights : (M,) array_like of float
+    rho : float
+        Support radius, world units.
+    kernel : str
+        Kernel name, a key of ``KERNELS``.
+
+    Returns
+    -------
+    (N,) ndarray of float64
+    """
     from scipy.spatial import cKDTree
 
     d = cKDTree(points).sparse_distance_matrix(cKDTree(centers), rho, output_type="coo_matrix")
@@ -227,7 +321,22 @@ def sum_reference(points, centers, weights, rho, kernel):
 
 
 def interval_reference(lo, hi, centers, weights, rho, kernel):
-    """The same bounds as ``add_interval``, by brute force over every centre."""
+    """The same bounds as ``add_interval``, by brute force over every centre.
+
+    Parameters
+    ----------
+    lo, hi : (B, 3) ndarray of float
+        Box corners.
+    centers : (M, 3) ndarray of float
+    weights : (M,) array_like of float
+    rho : float
+    kernel : str
+        Kernel name, a key of ``KERNELS``.
+
+    Returns
+    -------
+    flo, fhi : (B,) ndarray of float64
+    """
     near = np.linalg.norm(np.clip(centers[None], lo[:, None], hi[:, None]) - centers[None], axis=2)
     far = np.linalg.norm(np.maximum(np.abs(centers[None] - lo[:, None]), np.abs(hi[:, None] - centers[None])),
                          axis=2)
@@ -273,8 +382,27 @@ def _poisson(points, order, r, tkeys, tslot, mask, start, count, sorted_index):
 
 
 def poisson_subsample(points, r):
-    """Indices of a subset of ``points (N, 3)`` no two closer than ``r``, such that
-    every point is within ``r`` of a kept one (greedy, in input order; deterministic)."""
+    """Indices of a subset of ``points (N, 3)`` no two closer than ``r``.
+
+    Every point is within ``r`` of a kept one (greedy, in input order: a point is kept
+    unless an earlier kept point lies strictly closer than ``r``; deterministic).
+
+    Parameters
+    ----------
+    points : (N, 3) array_like of float
+    r : float
+        Minimum separation, world units (> 0; not checked).
+
+    Returns
+    -------
+    (K,) ndarray of int64
+        Indices of the kept points, increasing.
+
+    Raises
+    ------
+    ValueError
+        If ``r`` is too small for the extent of the points (see :class:`CellTable`).
+    """
     points = np.ascontiguousarray(points, dtype=np.float64)
     t = CellTable(points, np.zeros(len(points)), r)
     keep = _poisson(points, np.arange(len(points)), float(r), t.tkeys, t.tslot, t.mask, t.start,
@@ -283,7 +411,17 @@ def poisson_subsample(points, r):
 
 
 def poisson_reference(points, r):
-    """The same greedy subsample with a KD-tree and a Python loop (tests only)."""
+    """The same greedy subsample with a KD-tree and a Python loop (tests only).
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray of float
+    r : float
+
+    Returns
+    -------
+    (K,) ndarray of int64
+    """
     from scipy.spatial import cKDTree
 
     tree = cKDTree(points)
@@ -333,8 +471,26 @@ def _rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, fill, ind
 
 
 def kernel_matrix(table, kind, ridge=0.0):
-    """The SPD matrix ``A_ij = phi(|c_i - c_j| / rho) + ridge delta_ij`` of ``table``'s
-    centres (in the table's sorted order) as ``(indptr, indices, data)``."""
+    """The sparse kernel matrix of ``table``'s centres in CSR form.
+
+    ``A_ij = phi(|c_i - c_j| / rho) + ridge delta_ij`` (symmetric positive definite),
+    in the table's sorted order; only pairs strictly closer than ``rho`` are stored.
+
+    Parameters
+    ----------
+    table : CellTable
+    kind : int
+        Kernel code, ``KERNELS[name]``.
+    ridge : float
+        Added to the diagonal.
+
+    Returns
+    -------
+    indptr : (M + 1,) ndarray of int64
+    indices : (nnz,) ndarray of int64
+    data : (nnz,) ndarray of float64
+        For ``scipy.sparse.csr_matrix((data, indices, indptr))``.
+    """
     t = table
     n = len(t.centers)
     counts = np.zeros(n, dtype=np.int64)
@@ -438,8 +594,29 @@ def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, 
 
 
 def add_taylor(table, kind, centres, radii, val, grad):
-    """Add the level's value and gradient at ``centres (B, 3)`` into ``val``, ``grad``;
-    return the bound ``H (B,)`` on the Hessian norm within ``radii`` of each centre."""
+    """Add one level's value and gradient at ``centres`` and bound its Hessian nearby.
+
+    Parameters
+    ----------
+    table : CellTable
+    kind : int
+        Kernel code, ``KERNELS[name]``.
+    centres : (B, 3) array_like of float
+        Points (box centres), world units.
+    radii : (B,) array_like of float
+        Radius around each centre that the Hessian bound must cover, world units.
+    val : (B,) ndarray of float64
+        Updated in place: ``+= sum_j w_j phi(|x - c_j| / rho)``.
+    grad : (B, 3) ndarray of float64
+        Updated in place: ``+=`` the gradient of that sum.
+
+    Returns
+    -------
+    (B,) ndarray of float64
+        ``H = HESSIAN[kind] / rho^2 * sum of |w_j|`` over the centres within
+        ``rho + radii`` of each point: a bound on the spectral norm of the level's
+        Hessian within ``radii`` of it.
+    """
     absw = np.zeros(len(centres))
     _taylor(np.ascontiguousarray(centres, dtype=np.float64), np.ascontiguousarray(radii, dtype=np.float64),
             table.centers, table.weights, table.rho, table.tkeys, table.tslot, table.mask, table.start,

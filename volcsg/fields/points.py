@@ -37,12 +37,14 @@ def pca_normals(p, hint, cloud, k=16):
     cloud : (C, 3) ndarray of float64
         The points whose neighbourhoods give the tangent planes.
     k : int
-        Neighbours per point.
+        Neighbours per point (at most ``C`` are used).
 
     Returns
     -------
     (N, 3) ndarray of float64
-        Unit normals; ``hint`` itself when ``p`` is empty.
+        Unit normals, the eigenvector of the smallest eigenvalue of each
+        neighbourhood's covariance, flipped where its dot product with ``hint`` is
+        negative; ``hint`` itself when ``p`` is empty.
     """
     if len(p) == 0:
         return hint
@@ -53,9 +55,31 @@ def pca_normals(p, hint, cloud, k=16):
 
 
 def estimate_normals(points, k=12):
-    """Unit normals ``(N, 3)`` by local PCA over ``k`` neighbours, oriented consistently
-    by propagation along a minimum spanning tree of the neighbour graph (Hoppe et al.
-    1992), then outward (away from the centroid on the whole)."""
+    """Unit normals by local PCA, oriented consistently.
+
+    Normals are the smallest principal axis of each point's ``k`` nearest neighbours,
+    oriented by propagation along a minimum spanning tree of the neighbour graph
+    (Hoppe et al. 1992, edge weight ``1 - |n_i . n_j|``), then outward: in each
+    connected component the highest point's normal is turned to ``+z`` first, and the
+    whole component is flipped if its normals point towards the centroid of all
+    points on the whole.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like of float
+        At least 2 points, world units.
+    k : int
+        Neighbours per point (at most ``N - 1``).
+
+    Returns
+    -------
+    (N, 3) ndarray of float64
+
+    Raises
+    ------
+    ParameterError
+        If ``points`` does not have shape ``(N, 3)``.
+    """
     from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
     p = as_points(points)
@@ -109,6 +133,17 @@ def vertex_normals(m):
 
 
 def spacing(points):
-    """Median distance from a point to its nearest neighbour."""
+    """Median distance from a point to its nearest neighbour.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like of float
+        At least 2 points, world units.
+
+    Returns
+    -------
+    float
+        World units.
+    """
     d, _ = cKDTree(points).query(points, k=2)
     return float(np.median(d[:, 1]))

@@ -1,6 +1,6 @@
 """RBF fields: scattered surface points to an implicit volume (a Shape, f > 0 inside).
 
-``fit(points, normals=None, ...)`` builds a **multi-level compactly supported RBF**
+``fit(points, *, normals=None, ...)`` builds a **multi-level compactly supported RBF**
 field in the manner of Ohtake, Belyaev and Seidel's hierarchical CSRBF (2003): a
 negative constant base ``f_0 = -beta`` (outside), then levels ``l = 0..L-1`` with
 supports ``rho_l`` shrinking by ``level_ratio`` down to the finest support; level
@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
@@ -101,7 +102,26 @@ def inner_radius(points, normals, n=300, steps=12, seed=0):
 
     Computed on a Poisson-disk thinning of the points (spacing 1/60 of the extent): a
     coarse estimate is all the level choice needs, and from deep inside a round object
-    every point is nearly equidistant, the worst case for a k-d tree query."""
+    every point is nearly equidistant, the worst case for a k-d tree query.
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray
+        Surface points, world units.
+    normals : (N, 3) ndarray
+        Their outward unit normals.
+    n : int
+        How many (thinned) points to measure at, picked at random.
+    steps : int
+        Bisection steps per point.
+    seed : int
+        Seed of the pick.
+
+    Returns
+    -------
+    float
+        The median inner radius, world units.
+    """
     ext = float(np.ptp(points, axis=0).max())
     keep = poisson_subsample(points, ext / 60.0)
     pts, nrm_all = points[keep], normals[keep]
@@ -125,6 +145,23 @@ def gaps(points, normals, h=None, k=16):
     A point is on a rim when the largest angle between its neighbours, projected on
     its tangent plane, exceeds 120 degrees; rim points closer than ``4 h`` (``h`` the
     point spacing) form one rim, whose diameter is its box diagonal.
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray
+        Surface points, world units.
+    normals : (N, 3) ndarray
+        Their unit normals.
+    h : float, optional
+        The point spacing, world units; default the median nearest-neighbour distance.
+    k : int
+        Neighbours per point for the angle criterion.
+
+    Returns
+    -------
+    list of float
+        The rims' diameters, world units, largest first; empty when fewer than three
+        points are on rims.
     """
     from scipy.sparse.csgraph import connected_components
 
@@ -176,7 +213,24 @@ def _offsets(points, normals, eps, tree):
 
 
 def assemble_reference(centers, rho, kernel, ridge):
-    """The level's kernel matrix through a KD-tree pair list (the tests' reference)."""
+    """The level's kernel matrix through a KD-tree pair list (the tests' reference).
+
+    Parameters
+    ----------
+    centers : (N, 3) ndarray
+        The level's centres, world units.
+    rho : float
+        Its support radius, world units.
+    kernel : str
+        A name in :data:`volcsg.fields.kernels.KERNELS`.
+    ridge : float
+        Added to the diagonal.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        The symmetric ``(N, N)`` matrix ``phi(|c_i - c_j| / rho) + ridge * I``.
+    """
     pairs = cKDTree(centers).query_pairs(rho, output_type="ndarray")
     d = np.linalg.norm(centers[pairs[:, 0]] - centers[pairs[:, 1]], axis=1)
     v = phi(kernel, d / rho)
@@ -188,7 +242,33 @@ def assemble_reference(centers, rho, kernel, ridge):
 
 
 def solve_spd(a, b, tol=1e-8, maxiter=2000):
-    """CG with a Jacobi preconditioner; returns ``(x, iterations, relative residual)``."""
+    """Solve the SPD system ``a x = b`` by CG with a Jacobi preconditioner.
+
+    Parameters
+    ----------
+    a : (N, N) sparse matrix
+        Symmetric positive definite.
+    b : (N,) ndarray
+        The right-hand side.
+    tol : float
+        Relative residual at which CG stops.
+    maxiter : int
+        The most CG iterations.
+
+    Returns
+    -------
+    x : (N,) ndarray
+        The solution.
+    iterations : int
+        CG iterations run.
+    residual : float
+        ``|a x - b| / |b|``.
+
+    Raises
+    ------
+    FitError
+        CG did not converge and the relative residual is above 1e-3.
+    """
     diag = a.diagonal()
     m = sparse.diags(1.0 / diag)
     it = [0]
@@ -204,7 +284,19 @@ def solve_spd(a, b, tol=1e-8, maxiter=2000):
 
 
 class Level:
-    """One CSRBF level: centres, weights, support ``rho``, kernel."""
+    """One CSRBF level: centres, weights, support ``rho``, kernel.
+
+    Parameters
+    ----------
+    centers : (N, 3) ndarray
+        The centres, world units.
+    weights : (N,) ndarray
+        Their weights (in the centres' order).
+    rho : float
+        The support radius, world units.
+    kernel : str
+        A name in :data:`volcsg.fields.kernels.KERNELS`.
+    """
 
     def __init__(self, centers, weights, rho, kernel):
         self.rho, self.kernel, self.kind = float(rho), kernel, KERNELS[kernel]
@@ -213,20 +305,43 @@ class Level:
 
     @property
     def centers(self):
+        """``(N, 3)`` ndarray: the centres, in the cell table's order."""
         return self.table.centers
 
     @property
     def weights(self):
+        """``(N,)`` ndarray: the weights, in the cell table's order."""
         return self.table.weights
 
     def add(self, points, out):
+        """Add the level's sum at ``points (P, 3)`` to ``out (P,)`` in place.
+
+        Parameters
+        ----------
+        points : (P, 3) ndarray
+            Query points, world units.
+        out : (P,) ndarray of float64
+            Accumulates ``sum_j w_j phi(|p - c_j| / rho)``.
+        """
         self.table.add_sum(points, out, self.kind)
 
 
 class RBFField(Shape):
     """A fitted multi-level CSRBF field, ``f = -beta + sum_l sum_j w_lj phi(|x - c_lj| / rho_l)``.
 
-    Attributes: ``levels`` (list of Level), ``beta``, ``report`` (dict of fit figures).
+    Parameters
+    ----------
+    levels : list of Level
+        Coarsest first.
+    beta : float
+        The field's value far outside is ``-beta``.
+    report : dict
+        The fit's figures (see :func:`fit`).
+
+    Attributes
+    ----------
+    levels, beta, report
+        As given; the bounds are the centres' box grown by each level's support.
     """
 
     def __init__(self, levels, beta, report):
@@ -267,7 +382,19 @@ class GlobalRBFField(Shape):
     """The naive global polyharmonic spline (scipy ``RBFInterpolator``), intersected with
     the constraints' box grown by 10 % so that it is bounded.  Its Lipschitz constant
     (``sum |w| + |grad of the linear part|`` for the biharmonic kernel) makes the sparse
-    sampler's skipping a proof."""
+    sampler's skipping a proof.
+
+    Parameters
+    ----------
+    interp : scipy.interpolate.RBFInterpolator
+        The fitted spline.
+    box : tuple of (3,) ndarray
+        ``(lo, hi)``, world units: the field is cut to it.
+    report : dict
+        The fit's figures.
+    lipschitz : float or None
+        A Lipschitz bound of the spline, when known.
+    """
 
     def __init__(self, interp, box, report, lipschitz):
         self.interp, self.report = interp, report
@@ -279,8 +406,14 @@ class GlobalRBFField(Shape):
 
 
 def _fit_global(p, n, v, kernel, seconds0):
+    """``fit(method="global")`` on checked points: the naive global spline."""
     from scipy.interpolate import RBFInterpolator
 
+    kernel = "polyharmonic1" if kernel == "wendland_c2" else kernel
+    if kernel not in POLYHARMONIC:
+        raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
+    if n is None and v is None:
+        n = estimate_normals(p)
     if v is None:
         eps = 0.5 * spacing(p)
         q, qv = _offsets(p, n, eps, cKDTree(p))
@@ -310,24 +443,64 @@ def _fit_global(p, n, v, kernel, seconds0):
     return GlobalRBFField(interp, (lo - grow, hi + grow), report, lip)
 
 
-def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
+@dataclass(frozen=True)
+class _Options:
+    """The ``method="csrbf"`` options of :func:`fit` (see there), checked by :meth:`check`."""
+    kernel: str
+    support: object
+    levels: object
+    level_ratio: float
+    ridge: float
+    tol: float
+    offset_ratio: float
+    separation: float
+    coarsest: float
+    coarse_separation: float
+    coarse_levels: int
+    guide_support: object
+
+    def check(self):
+        """Raise ParameterError for the first option out of its range (the same order as ever)."""
+        if self.kernel not in KERNELS:
+            raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {self.kernel!r}")
+        if not (isinstance(self.level_ratio, (int, float)) and self.level_ratio > 1):
+            raise ParameterError(f"level_ratio must be a number > 1, got {self.level_ratio!r}")
+        for name in ("tol", "offset_ratio", "separation", "coarsest", "coarse_separation"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not 0 < val < float("inf"):
+                raise ParameterError(f"{name} must be a positive number, got {val!r}")
+        ridge = self.ridge
+        if isinstance(ridge, bool) or not isinstance(ridge, (int, float)) or not 0 <= ridge < float("inf"):
+            raise ParameterError(f"ridge must be a number >= 0, got {ridge!r}")
+
+    @property
+    def guide_separation(self):
+        """The guides' Poisson-disk separation at every level they reach, in units of the
+        level's support: the coarsest level's separation."""
+        return self.coarse_separation if 0 < self.coarse_levels else self.separation
+
+
+def fit(points, *, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
         levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3,
         coarsest=4.0, coarse_separation=0.15, coarse_levels=2, guides=None, guide_support=None):
     """Fit an implicit RBF field through surface ``points``.
+
+    Every option after ``points`` is keyword-only.
 
     Parameters
     ----------
     points : (N, 3) array_like
         Surface samples, world units.
     normals : (N, 3) array_like, optional
-        Outward normals; estimated (and oriented) from the points when not given.
+        Outward normals (any length; normalised here); estimated (and oriented) from
+        the points when not given.
     values : (N,) array_like, optional
         Fit these values instead of an implicit surface (no off-surface points).
     kernel : str
         ``"wendland_c2" | "wendland_c4" | "wendland_c6"`` (``csrbf``) or
         ``"polyharmonic1" | "polyharmonic3"`` (``global``: r and r^3).
     support : float, optional
-        Finest support radius; default 3 x the median point spacing.
+        Finest support radius, world units; default 3 x the median point spacing.
     method : {"csrbf", "global"}
     levels : int, optional
         Number of levels.  Default: the coarsest support is ``coarsest`` times the
@@ -346,6 +519,8 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         Off-surface distance ``eps`` in units of the level's support.
     separation : float
         Minimum distance between a level's centres, in units of its support.
+    coarsest : float
+        The automatic coarsest support, in units of the median inner radius.
     coarse_separation, coarse_levels : float, int
         The ``coarse_levels`` coarsest levels use this (denser) Poisson-disk separation
         in units of their support, and are solved by dense Cholesky while small: the
@@ -354,125 +529,179 @@ def fit(points, normals=None, values=None, kernel="wendland_c2", support=None, m
         Surface points that only the levels with support ``>= guide_support`` fit (with
         their off-surface points): synthetic points, such as the blend's, shape the field
         where there is no data without their small-scale noise reaching the fine levels.
+    guide_support : float, optional
+        The smallest support, world units, of the levels that fit the guides; needed
+        with ``guides``.
 
     Returns
     -------
     RBFField or GlobalRBFField
         A Shape; ``.report`` holds levels, constraints, CG iterations and residuals, gaps
         and seconds.
+
+    Raises
+    ------
+    ParameterError
+        An option out of its range (method, kernel, support, levels, ratios...).
+    FitError
+        Points that cannot be fitted (fewer than 10, collinear, non-finite, normals or
+        values that do not match), guides without ``guide_support`` or with
+        ``values``, a global system above ``GLOBAL_MAX`` constraints, or conjugate
+        gradients that do not converge.
+
+    Warns
+    -----
+    GapWarning
+        Given ``support`` and ``levels``, the coarsest support cannot bridge the widest
+        gap among the points.
     """
     t0 = time.perf_counter()
     if method not in ("csrbf", "global"):
         raise ParameterError(f"method must be 'csrbf' or 'global', got {method!r}")
     p, n, v = _check_points(points, normals, values)
     if method == "global":
-        kernel = "polyharmonic1" if kernel == "wendland_c2" else kernel
-        if kernel not in POLYHARMONIC:
-            raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
-        if n is None and v is None:
-            n = estimate_normals(p)
         return _fit_global(p, n, v, kernel, t0)
-    if kernel not in KERNELS:
-        raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {kernel!r}")
-    if not (isinstance(level_ratio, (int, float)) and level_ratio > 1):
-        raise ParameterError(f"level_ratio must be a number > 1, got {level_ratio!r}")
-    for name, val in (("tol", tol), ("offset_ratio", offset_ratio), ("separation", separation),
-                      ("coarsest", coarsest), ("coarse_separation", coarse_separation)):
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not 0 < val < float("inf"):
-            raise ParameterError(f"{name} must be a positive number, got {val!r}")
-    if isinstance(ridge, bool) or not isinstance(ridge, (int, float)) or not 0 <= ridge < float("inf"):
-        raise ParameterError(f"ridge must be a number >= 0, got {ridge!r}")
+    opt = _Options(kernel, support, levels, level_ratio, ridge, tol, offset_ratio, separation, coarsest,
+                   coarse_separation, coarse_levels, guide_support)
+    opt.check()
     if n is None and v is None:
         n = estimate_normals(p)
-    gp = gn = None
-    if guides is not None:
-        if v is not None:
-            raise FitError("guides only go with an implicit surface (normals), not values")
-        gp, gn, _ = _check_points(guides[0], guides[1], None) if len(guides[0]) >= 10 else (None, None, None)
-        if guide_support is None or not guide_support > 0:
-            raise FitError("guides need a positive guide_support")
+    gp, gn = _check_guides(guides, v, opt)
     h = spacing(p)
-    if support is None:
-        rho_f = 3.0 * h
-    else:
-        if isinstance(support, bool) or not isinstance(support, (int, float)) or not support > 0:
-            raise ParameterError(f"support must be a positive number, got {support!r}")
-        rho_f = float(support)
-    extent = float(np.ptp(p, axis=0).max())
-    if v is None:                     # wide gaps show on a thinned copy too, 4x cheaper
-        thin = poisson_subsample(p, 2.0 * h)
-        holes = gaps(p[thin], n[thin], spacing(p[thin]))
-    else:
-        holes = []
+    rho_f = _finest_support(opt.support, h)
+    holes = _gaps_of(p, n, v, h)
     widest = holes[0] if holes else 0.0
-    tree = cKDTree(p)
+    rhos = _supports(p, n, v, rho_f, widest, opt)
+    _gap_check(widest, rhos)
+    if gp is not None and rhos[0] < opt.guide_support:
+        gp = gn = None                # no level is wide enough for the guides
+    # off-surface points must not cross any data, the guides' included
+    tree_off = cKDTree(p) if gp is None else cKDTree(np.vstack([p, gp]))
+    beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
+    subsets = _subsets(p, rhos, opt)
+    built, per_level = [], []
+    for rho, idx in zip(rhos, subsets):
+        tl = time.perf_counter()
+        c, target = _constraints(p, n, v, idx, rho, (gp, gn), tree_off, opt)
+        level, stats = _solve_level(c, _residual(target, beta, built, c), rho, opt)
+        built.append(level)
+        per_level.append({**stats, "seconds": time.perf_counter() - tl})
+    report = {"method": "csrbf", "kernel": opt.kernel, "points": int(len(p)), "spacing": h,
+              "support": rho_f, "levels": per_level, "constraints": int(sum(x["centers"] for x in per_level)),
+              "gaps": holes[:10], "beta": beta, "seconds": time.perf_counter() - t0}
+    return RBFField(built, beta, report)
+
+
+def _check_guides(guides, v, opt):
+    """The guides' checked ``(points, unit normals)``, or ``(None, None)`` (none, or under 10)."""
+    if guides is None:
+        return None, None
+    if v is not None:
+        raise FitError("guides only go with an implicit surface (normals), not values")
+    gp, gn, _ = _check_points(guides[0], guides[1], None) if len(guides[0]) >= 10 else (None, None, None)
+    if opt.guide_support is None or not opt.guide_support > 0:
+        raise FitError("guides need a positive guide_support")
+    return gp, gn
+
+
+def _finest_support(support, h):
+    """The finest support radius: ``support``, or 3 x the point spacing ``h``."""
+    if support is None:
+        return 3.0 * h
+    if isinstance(support, bool) or not isinstance(support, (int, float)) or not support > 0:
+        raise ParameterError(f"support must be a positive number, got {support!r}")
+    return float(support)
+
+
+def _gaps_of(p, n, v, h):
+    """The gaps among the points (:func:`gaps`, largest first); none for values."""
+    if v is not None:
+        return []
+    thin = poisson_subsample(p, 2.0 * h)        # wide gaps show on a thinned copy too, 4x cheaper
+    return gaps(p[thin], n[thin], spacing(p[thin]))
+
+
+def _supports(p, n, v, rho_f, widest, opt):
+    """The levels' support radii, coarsest first, down to ``rho_f``."""
+    levels = opt.levels
     if levels is None:
         # the coarsest support: a few times the object's typical inner radius (a support
         # much wider than the object's thickness blurs opposite sides together), and
         # enough to bridge the widest gap; levels spaced geometrically down to rho_f
         # values (a height field, no thickness to respect): the widest support fits best
+        extent = float(np.ptp(p, axis=0).max())
         r_in = inner_radius(p, n) if v is None else 0.4 * extent
-        top = max(coarsest * r_in, 0.5 * widest, rho_f)
-        levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(level_ratio) - 1e-9)))
-        ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else level_ratio
+        top = max(opt.coarsest * r_in, 0.5 * widest, rho_f)
+        levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(opt.level_ratio) - 1e-9)))
+        ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else opt.level_ratio
     elif isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
         raise ParameterError(f"levels must be a whole number >= 1, got {levels!r}")
     else:
-        ratio = level_ratio
-    rhos = [rho_f * ratio ** (levels - 1 - l) for l in range(levels)]
-    if widest > 2 * rhos[0]:          # supports from the rim meet in the middle of the hole
+        ratio = opt.level_ratio
+    return [rho_f * ratio ** (levels - 1 - l) for l in range(levels)]
+
+
+def _gap_check(widest, rhos):
+    """Warn (:class:`GapWarning`, at :func:`fit`'s caller) when the coarsest support
+    cannot bridge the widest gap: supports from the rim must meet in its middle."""
+    if widest > 2 * rhos[0]:
         warnings.warn(GapWarning(
             f"a gap of {widest:.4g} in the points is too wide for the coarsest support radius "
             f"{rhos[0]:.4g} to bridge (supports from its rim reach {2 * rhos[0]:.4g} across): the "
-            "field will not close it; use more levels or a larger support"), stacklevel=2)
-    if gp is not None and rhos[0] < guide_support:
-        gp = gn = None                # no level is wide enough for the guides
-    # off-surface points must not cross any data, the guides' included
-    tree_off = tree if gp is None else cKDTree(np.vstack([p, gp]))
-    beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
+            "field will not close it; use more levels or a larger support"), stacklevel=3)
+
+
+def _subsets(p, rhos, opt):
+    """Each level's Poisson-disk subset of the points (indices), coarsest first; nested:
+    each coarser subset thins the finer one."""
     subsets, idx = [], np.arange(len(p))
-    for l, rho in list(enumerate(rhos))[::-1]:   # nested: each coarser subset thins the finer one
-        sep = coarse_separation if l < coarse_levels else separation
+    for l, rho in list(enumerate(rhos))[::-1]:
+        sep = opt.coarse_separation if l < opt.coarse_levels else opt.separation
         idx = idx[poisson_subsample(p[idx], sep * rho)]
         subsets.append(idx)
-    subsets = subsets[::-1]
-    built, per_level = [], []
-    for l, rho in enumerate(rhos):
-        tl = time.perf_counter()
-        idx = subsets[l]                       # a minimum separation keeps CG fast
-        if v is None:
-            q, qv = _offsets(p[idx], n[idx], offset_ratio * rho, tree_off)
-            c = np.vstack([p[idx], q])
-            target = np.concatenate([np.zeros(len(idx)), qv])
-            if gp is not None and rho >= guide_support:
-                gi = poisson_subsample(gp, sep * rho)
-                gq, gqv = _offsets(gp[gi], gn[gi], offset_ratio * rho, tree_off)
-                c = np.vstack([c, gp[gi], gq])
-                target = np.concatenate([target, np.zeros(len(gi)), gqv])
-        else:
-            c, target = p[idx], v[idx]
-        resid = target.copy()
-        resid -= -beta
-        for lv in built:
-            acc = np.zeros(len(c))
-            lv.add(c, acc)
-            resid -= acc
-        level = Level(c, np.zeros(len(c)), rho, kernel)
-        indptr, indices, data = kernel_matrix(level.table, level.kind, ridge)
-        a = sparse.csr_matrix((data, indices, indptr), shape=(len(c), len(c)))
-        if len(c) <= DENSE_MAX:                 # small (coarse) levels: dense Cholesky
-            from scipy.linalg import cho_factor, cho_solve
-            b = resid[level.table.order]
-            w = cho_solve(cho_factor(a.toarray()), b)
-            iters, res = 0, float(np.linalg.norm(a @ w - b) / max(np.linalg.norm(b), 1e-300))
-        else:
-            w, iters, res = solve_spd(a, resid[level.table.order], tol=tol)
-        level.table.weights = w                 # already in the table's order
-        built.append(level)
-        per_level.append({"support": rho, "centers": int(len(c)), "nnz": int(a.nnz),
-                          "cg_iterations": iters, "relative_residual": res,
-                          "seconds": time.perf_counter() - tl})
-    report = {"method": "csrbf", "kernel": kernel, "points": int(len(p)), "spacing": h,
-              "support": rho_f, "levels": per_level, "constraints": int(sum(x["centers"] for x in per_level)),
-              "gaps": holes[:10], "beta": beta, "seconds": time.perf_counter() - t0}
-    return RBFField(built, beta, report)
+    return subsets[::-1]
+
+
+def _constraints(p, n, v, idx, rho, guides, tree_off, opt):
+    """One level's constraint points and target values: the subset ``idx`` and its
+    off-surface points (and the guides' where the support reaches them), or its values."""
+    if v is not None:
+        return p[idx], v[idx]
+    q, qv = _offsets(p[idx], n[idx], opt.offset_ratio * rho, tree_off)
+    c = np.vstack([p[idx], q])
+    target = np.concatenate([np.zeros(len(idx)), qv])
+    gp, gn = guides
+    if gp is not None and rho >= opt.guide_support:
+        gi = poisson_subsample(gp, opt.guide_separation * rho)
+        gq, gqv = _offsets(gp[gi], gn[gi], opt.offset_ratio * rho, tree_off)
+        c = np.vstack([c, gp[gi], gq])
+        target = np.concatenate([target, np.zeros(len(gi)), gqv])
+    return c, target
+
+
+def _residual(target, beta, built, c):
+    """What a new level at ``c`` must add: the target less the base and the levels so far."""
+    resid = target.copy()
+    resid -= -beta
+    for lv in built:
+        acc = np.zeros(len(c))
+        lv.add(c, acc)
+        resid -= acc
+    return resid
+
+
+def _solve_level(c, resid, rho, opt):
+    """The Level through centres ``c`` interpolating ``resid``, and its figures."""
+    level = Level(c, np.zeros(len(c)), rho, opt.kernel)
+    indptr, indices, data = kernel_matrix(level.table, level.kind, opt.ridge)
+    a = sparse.csr_matrix((data, indices, indptr), shape=(len(c), len(c)))
+    if len(c) <= DENSE_MAX:                 # small (coarse) levels: dense Cholesky
+        from scipy.linalg import cho_factor, cho_solve
+        b = resid[level.table.order]
+        w = cho_solve(cho_factor(a.toarray()), b)
+        iters, res = 0, float(np.linalg.norm(a @ w - b) / max(np.linalg.norm(b), 1e-300))
+    else:
+        w, iters, res = solve_spd(a, resid[level.table.order], tol=opt.tol)
+    level.table.weights = w                 # already in the table's order
+    return level, {"support": rho, "centers": int(len(c)), "nnz": int(a.nnz),
+                   "cg_iterations": iters, "relative_residual": res}

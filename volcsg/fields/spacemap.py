@@ -44,7 +44,21 @@ def _check(name, a, n=None):
 
 
 def monomials(n, degree):
-    """Exponent tuples of the monomials of total degree <= ``degree`` in n variables."""
+    """Exponent tuples of the monomials of total degree <= ``degree`` in n variables.
+
+    Parameters
+    ----------
+    n : int
+        Number of variables.
+    degree : int
+        Largest total degree.
+
+    Returns
+    -------
+    (P, n) ndarray of int64
+        One row of exponents per monomial, by increasing total degree (the constant
+        first).
+    """
     out = []
     for d in range(degree + 1):
         for combo in combinations_with_replacement(range(n), d):
@@ -58,14 +72,60 @@ def monomials(n, degree):
 class SpaceMap:
     """The volume spline ``U`` with ``U(d_i) = q_i - d_i`` (see the module docstring).
 
+    Calling the map is :meth:`displacement`: ``sm(x) = U(x)``.
+
     Parameters
     ----------
     q : (M, n) array_like
-        Control points on the non-deformed object.
+        Control points on the non-deformed object (n = 2 or 3, world units).
     d : (M, n) array_like
         Their destinations; must be distinct.
     m : int
         Order of the bending energy (``2m > n``); 2 by default.
+
+    Attributes
+    ----------
+    n, m : int
+        Dimension and order.
+    q, d, h : (M, n) ndarray of float64
+        Control points, destinations and displacements ``h = q - d``.
+    w : (M, n) ndarray of float64
+        Kernel weights.
+    a : (P, n) ndarray of float64
+        Coefficients of the polynomial part (degree ``m - 1``, monomials ``powers``).
+    energy_matrix : (M, M) ndarray of float64
+        Bookstein's bending-energy matrix ``A^-1``.
+
+    Raises
+    ------
+    ParameterError
+        If ``q`` or ``d`` is not a finite ``(M, 2)`` or ``(M, 3)`` array, their shapes
+        differ, ``m`` is not a whole number with ``2m > n``, two destinations coincide,
+        there are fewer control points than polynomial terms, the destinations are
+        degenerate for the polynomial part (all on a line or plane), or the system is
+        singular.
+
+    Notes
+    -----
+    As in the paper (section 2), ``U`` minimises the bending energy
+    ``Phi(U) = int sum_{|a| = m} m!/a! (D^a U)^2`` subject to ``q_i = U(d_i) + d_i``.
+    It is ``U(x) = sum_j w_j phi(|x - d_j|) + p(x)`` with ``phi`` the Green's
+    function (n = 3, m = 2: ``phi(r) = -r``; n = 2, m = 2: ``r^2 log r``) and ``p`` a
+    polynomial of degree ``m - 1``; ``(w, a)`` solve::
+
+        [K  P] [w]   [h]
+        [P' 0] [a] = [0],    K_ij = phi(|d_i - d_j|),  P_it = d_i^(powers_t).
+
+    The bending energy is ``sum over components c of h_c^T A^-1 h_c`` with ``h = q - d``
+    and ``A^-1`` the upper-left ``M x M`` block of the inverse system matrix.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1.0]])
+    >>> sm = SpaceMap(d + 0.5, d)          # a translation: affine, no bending
+    >>> bool(np.allclose(sm.displacement(d), 0.5))
+    True
     """
 
     def __init__(self, q, d, m=2):
@@ -138,7 +198,25 @@ class SpaceMap:
 
     # the map --------------------------------------------------------------------------
     def displacement(self, x, block=4096):
-        """``U(x)``: ``(N, n)`` displacements at points ``x (N, n)``."""
+        """``U(x)``: ``(N, n)`` displacements at points ``x (N, n)``.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+            Points in the deformed space.
+        block : int
+            Points per evaluation block (bounds the ``(block, M)`` temporaries).
+
+        Returns
+        -------
+        (N, n) ndarray of float64
+            ``U(x)``; ``U(d_i) = h_i`` at the destinations.
+
+        Raises
+        ------
+        ParameterError
+            If ``x`` does not have ``n`` columns.
+        """
         x = self._check_x(x)
         out = np.empty_like(x)
         for s in range(0, len(x), block):
@@ -150,21 +228,71 @@ class SpaceMap:
     __call__ = displacement
 
     def influence(self, x):
-        """``G (N, M)`` with ``U'(x) = G @ h'`` for any displacements ``h' (M, n)`` at these
-        nodes: the spline is linear in its data, so one matrix serves every candidate set
-        of destinations (the genetic optimiser's whole population) at once."""
+        """The matrix ``G`` with ``U'(x) = G @ h'`` for any node displacements ``h'``.
+
+        The spline is linear in its data, so one matrix serves every candidate set of
+        destinations (the genetic optimiser's whole population) at once.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+            Points in the deformed space.
+
+        Returns
+        -------
+        (N, M) ndarray of float64
+            ``G = [phi(|x - d|), poly(x)] @ L^-1[:, :M]``; ``G @ self.h`` equals
+            ``displacement(x)``.
+
+        Raises
+        ------
+        ParameterError
+            If ``x`` does not have ``n`` columns.
+        """
         x = self._check_x(x)
         r = np.linalg.norm(x[:, None] - self.d[None], axis=2)
         M = len(self.d)
         return np.hstack([self._phi(r), self._poly(x)]) @ self._linv[:, :M]
 
     def inverse(self, x):
-        """The inverse mapping ``q = U(x) + x``: deformed-space points to original ones."""
+        """The inverse mapping ``q = U(x) + x``: deformed-space points to original ones.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+
+        Returns
+        -------
+        (N, n) ndarray of float64
+            ``x + U(x)``; ``q_i`` at ``d_i``.
+
+        Raises
+        ------
+        ParameterError
+            If ``x`` does not have ``n`` columns.
+        """
         x = self._check_x(x)
         return x + self.displacement(x)
 
     def jacobian(self, x, block=2048):
-        """``I + grad U`` at ``x``: ``(N, n, n)``, rows the components of the map."""
+        """``I + grad U`` at ``x``: ``(N, n, n)``, rows the components of the map.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+        block : int
+            Points per evaluation block.
+
+        Returns
+        -------
+        (N, n, n) ndarray of float64
+            ``J[i, c, k] = d(x + U(x))_c / dx_k`` at ``x_i``, analytically.
+
+        Raises
+        ------
+        ParameterError
+            If ``x`` does not have ``n`` columns.
+        """
         x = self._check_x(x)
         out = np.empty((len(x), self.n, self.n))
         for s in range(0, len(x), block):
@@ -186,11 +314,27 @@ class SpaceMap:
         return out
 
     def jacobian_det(self, x):
-        """Determinant of the inverse map's Jacobian; ``<= 0`` marks folding."""
+        """Determinant of the inverse map's Jacobian; ``<= 0`` marks folding.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+
+        Returns
+        -------
+        (N,) ndarray of float64
+        """
         return np.linalg.det(self.jacobian(x))
 
     def bending_energy(self):
-        """``sum over components c of h_c^T A^-1 h_c`` (paper, section 3); >= 0."""
+        """Bending energy ``sum_c h_c^T A^-1 h_c`` (paper, section 3); >= 0 up to rounding.
+
+        Zero exactly when the displacements are an affine function of the destinations.
+
+        Returns
+        -------
+        float
+        """
         return float(np.einsum("mc,mk,kc->", self.h, self.energy_matrix, self.h))
 
     def warp(self, shape, bounds):
@@ -198,12 +342,37 @@ class SpaceMap:
 
         ``bounds`` (a pair of 3-vectors) is required: where the warped solid lies
         depends on U everywhere, which no cheap argument bounds.
+
+        Parameters
+        ----------
+        shape : Shape
+        bounds : pair of (3,) array_like of float
+            World box of the warped solid; the field is also clipped to it.
+
+        Returns
+        -------
+        Mapped
+            ``min(f(x + U(x)), box(x))`` with ``box`` the L-infinity field of ``bounds``
+            (:func:`volcsg.shapes.base.inside_box`), so the solid never leaves them.  It
+            has no interval bound, so every block inside ``bounds`` is sampled.
+
+        Raises
+        ------
+        ParameterError
+            If ``shape`` is not a Shape, the map is not 3-D, or ``bounds`` is not finite
+            with ``lo < hi``.
+        BoundsError
+            If ``bounds`` is None.
         """
         return Mapped(shape, self, bounds)
 
 
 class Mapped(Shape):
-    """A Shape warped by a :class:`SpaceMap` (no interval bound: sampled densely)."""
+    """A Shape warped by a :class:`SpaceMap` (no interval bound: sampled densely).
+
+    ``f'(x) = min(f(x + U(x)), inside_box(x, lo, hi))``: the warped field, clipped to
+    its bounds.  Built by :meth:`SpaceMap.warp`.
+    """
 
     def __init__(self, shape, spacemap, bounds):
         if not isinstance(shape, Shape):

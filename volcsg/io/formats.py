@@ -36,16 +36,20 @@ def write_mesh(path, vertices, faces, colors=None):
     Parameters
     ----------
     path : str or Path
-        Target file; ``.ply`` (binary), ``.stl`` (binary), ``.obj`` or ``.off``.
+        Target file; ``.ply`` (binary), ``.stl`` (binary), ``.obj`` or ``.off``
+        (extension case-insensitive).
     vertices : (V, 3) ndarray of float64
     faces : (F, 3) ndarray of int
+        Written as int32.
     colors : (V, 3) or (V, 4) ndarray of uint8, optional
-        Written where the format stores vertex colours.
+        Written where the format stores vertex colours (not STL); RGB gets an opaque
+        alpha.
 
     Raises
     ------
     MeshFileError
-        Unknown extension, or the writer failed (nothing is left at ``path``).
+        Unknown extension, or the writer failed (nothing new is left at ``path``; an
+        earlier file there is kept).
     """
     import pymeshlab
 
@@ -95,7 +99,8 @@ def _text_nonfinite(path):
 def read_mesh(path):
     """Read a triangle mesh from PLY, STL (ascii or binary), OBJ or OFF.
 
-    Duplicated STL vertices are merged.
+    Duplicated STL vertices are merged.  Text files are scanned for ``nan``/``inf``
+    coordinates first, since MeshLab's readers drop such vertices silently.
 
     Parameters
     ----------
@@ -106,7 +111,9 @@ def read_mesh(path):
     vertices : (V, 3) ndarray of float64
     faces : (F, 3) ndarray of int
     colors : (V, 3|4) ndarray of uint8 or None
-        Vertex colours when the file stores real ones.
+        Vertex colours when the file stores real ones (MeshLab reports uniform white
+        for a file without colours, so a uniform colour reads as None; always None for
+        STL).
 
     Raises
     ------

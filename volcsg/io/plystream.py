@@ -15,9 +15,32 @@ class StreamAborted(RuntimeError):
 
 
 class PlyStream:
-    """Write a binary PLY mesh tile by tile.  Vertices inside a tile are written at
-    once; those on a tile's faces are kept (position -> index) until every tile that
-    shares them has come.  ``close()`` writes the header and joins the parts, atomically."""
+    """Write a binary PLY mesh tile by tile.
+
+    Vertices inside a tile are written at once; those on a tile's faces are kept
+    (position -> index) until every tile that shares them has come.  ``close()`` writes
+    the header and joins the parts, atomically.  Vertices go to temporary files beside
+    ``path`` as little-endian float32 (world units), faces as int32.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PLY file; a temporary file beside it is created at once.
+    voxel_size : float
+        World units per voxel (vertices arrive in index units).
+
+    Attributes
+    ----------
+    nv, nf : int
+        Vertices and faces written so far.
+    shared_peak : int
+        Most tile-face vertices held at once.
+
+    Notes
+    -----
+    Call exactly one of :meth:`close` and :meth:`abort`; if ``close`` raises, call
+    ``abort`` to remove the temporary file.
+    """
 
     def __init__(self, path, voxel_size):
         self.path, self.h = path, voxel_size
@@ -31,6 +54,23 @@ class PlyStream:
         self.shared_peak = 0
 
     def add(self, origin, vertices, faces):
+        """Append one tile's triangles.
+
+        Parameters
+        ----------
+        origin : (3,) array_like of int
+            The tile's origin, on the lattice of multiples of ``MC_BRICK``.
+        vertices : (V, 3) ndarray of float64
+            Vertices in index units (after :func:`volcsg.meshing.bricks.place`).
+        faces : (F, 3) ndarray of int
+            Indices into ``vertices``, wound as marching cubes winds them (inward); they
+            are reversed to outward, and faces that collapse after sharing are dropped.
+
+        Notes
+        -----
+        A vertex on ``k`` tile planes is expected from exactly ``2^k`` tiles; it is
+        forgotten after the last of them has been added.
+        """
         on_face = on_brick_faces(origin, vertices)
         ids = np.empty(len(vertices), dtype=np.int64)
         inner = np.flatnonzero(~on_face)
@@ -64,6 +104,10 @@ class PlyStream:
         self.nf += len(f)
 
     def close(self):
+        """Write the header and the parts, then rename the file onto ``path``.
+
+        The temporary vertex and face files are closed in every case.
+        """
         try:
             with open(self._tmp, "wb") as out:
                 out.write((f"ply\nformat binary_little_endian 1.0\ncomment volcsg tiled mesh\n"
@@ -80,6 +124,7 @@ class PlyStream:
             self._f.close()
 
     def abort(self):
+        """Drop everything written so far; an earlier file at ``path`` is kept."""
         self._v.close()
         self._f.close()
         self._atomic.__exit__(StreamAborted, StreamAborted("aborted"), None)

@@ -32,7 +32,24 @@ def _decimate(mesh, max_faces):
 
 
 def render(panels, path, max_faces=20000, size=4.0):
-    """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side."""
+    """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side.
+
+    Every panel is seen from the same camera (elevation 50 degrees, azimuth -60
+    degrees) at the same scale: a cube around all the meshes' vertices.  Faces are
+    Lambert-shaded, two-sided.  Written atomically, with matplotlib's Agg backend.
+
+    Parameters
+    ----------
+    panels : list of (str, Mesh)
+        Titles and meshes; at least one, each with vertices.
+    path : str or Path
+        The PNG file.
+    max_faces : int
+        Meshes with more faces are decimated for the picture only (vertex clustering
+        with pymeshlab) to about this many.
+    size : float
+        Height of the picture and width of each panel, in inches (110 dpi).
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

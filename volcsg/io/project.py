@@ -10,10 +10,31 @@ from .atomic import atomic_path
 
 
 def save_project(path, layers):
-    """Write a MeshLab project ``path`` (.mlp) bundling ``layers``, a dict of
-    label -> Mesh (anything with ``save(path)``)
-    or -> the path of an existing mesh file; meshes are written beside it as PLY.
-    Returns the list of files written."""
+    """Write a MeshLab project bundling ``layers``.
+
+    Each Mesh is written beside the project as ``<stem>.<label>.ply``; a path is
+    referenced as it is.  Paths in the project are relative to its folder, and every
+    layer gets the identity matrix.  The project file is written atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The project file; must end in ``.mlp``.
+    layers : dict
+        Label -> Mesh (anything with ``save(path)``) or -> the path of an existing
+        mesh file.  Labels are used verbatim in the file names.
+
+    Returns
+    -------
+    list of Path
+        The files written: the layers' PLY files, then the project.
+
+    Raises
+    ------
+    MeshFileError
+        If ``path`` does not end in ``.mlp`` (checked before anything is written), or
+        a layer's ``save`` fails.
+    """
     path = Path(path)
     if path.suffix.lower() != ".mlp":
         raise MeshFileError(f"{path}: a MeshLab project must end in .mlp")

@@ -20,7 +20,17 @@ ZERO_NUDGE = 1e-3             # in voxels: |f| below this is moved to +-this
 def weld(vertices, faces):
     """Merge vertices at exactly the same position; drop faces that collapse.
 
-    Returns ``(vertices (V', 3), faces (F', 3))``.
+    Parameters
+    ----------
+    vertices : (V, 3) ndarray of float
+    faces : (F, 3) ndarray of int
+
+    Returns
+    -------
+    vertices : (V', 3) ndarray
+        The distinct positions, sorted lexicographically (``np.unique``).
+    faces : (F', 3) ndarray of int
+        Re-indexed faces, without those that have two equal corners after merging.
     """
     uniq, inverse = np.unique(vertices, axis=0, return_inverse=True)
     f = inverse.reshape(-1)[faces]
@@ -35,10 +45,27 @@ def _nudge(a, eps):
 
 
 def brick_triangles(a, eps):
-    """Marching cubes (scikit-image, Lewiner) of the F-rep samples ``a``: ``(vertices
-    (V, 3) float32 in voxels from a's first sample, faces (F, 3) int32 as skimage winds
-    them)``, or None when ``a`` has no sign change.  ``a`` is nudged in place (``|a| <
-    eps`` moves to ``+-eps``).  Add the brick's origin in float64 (exact)."""
+    """Marching cubes (scikit-image, Lewiner) of one brick of F-rep samples.
+
+    ``a`` is nudged in place (``|a| < eps`` moves to ``+-eps``, keeping the sign; 0
+    becomes ``+eps``) so that no vertex sits on a sample.  Add the brick's origin in
+    float64 (exact) with :func:`place`.
+
+    Parameters
+    ----------
+    a : (nx, ny, nz) ndarray of float32
+        Samples, ``> 0`` inside.
+    eps : float
+        Nudge, in the units of ``a`` (world units: ``ZERO_NUDGE * voxel_size``).
+
+    Returns
+    -------
+    (vertices, faces) or None
+        ``vertices (V, 3) float32`` in voxels from ``a``'s first sample and
+        ``faces (F, 3) int32`` as skimage winds them (inward for ``f > 0`` inside);
+        None when an axis of ``a`` has fewer than 2 samples or ``a`` has no sign
+        change.
+    """
     from skimage.measure import marching_cubes
 
     if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
@@ -51,31 +78,90 @@ def brick_triangles(a, eps):
 
 
 def place(vertices, origin):
-    """Brick-local float32 vertices to float64 index units (exact: integer offsets)."""
+    """Brick-local float32 vertices to float64 index units (exact: integer offsets).
+
+    Parameters
+    ----------
+    vertices : (V, 3) ndarray of float32
+        Brick-local vertex positions, voxels.
+    origin : (3,) array_like of int
+        Index of the brick's first sample.
+
+    Returns
+    -------
+    (V, 3) ndarray of float64
+        ``vertices + origin``.
+    """
     return vertices.astype(np.float64) + np.asarray(origin)
 
 
 def brick_origins(lo, hi):
-    """Origins of the ``MC_BRICK`` bricks, on the lattice of multiples of ``MC_BRICK``
-    (so every mesher, serial or tiled, cuts the grid in the same places), that cover
-    the cells of the inclusive index box ``[lo, hi]``."""
+    """Origins of the ``MC_BRICK`` bricks covering the cells of ``[lo, hi]``.
+
+    The bricks lie on the lattice of multiples of ``MC_BRICK`` (so every mesher,
+    serial or tiled, cuts the grid in the same places).
+
+    Parameters
+    ----------
+    lo, hi : (3,) ndarray of int
+        Inclusive index box.
+
+    Returns
+    -------
+    (K, 3) ndarray of int64
+        Brick origins, in C order (x slowest).
+    """
     starts = [np.arange(lo[k] // MC_BRICK * MC_BRICK, hi[k], MC_BRICK) for k in range(3)]
     return np.stack(np.meshgrid(*starts, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
 def on_brick_faces(origin, vertices):
-    """Which of a brick's vertices (index units) lie on its faces (shared with neighbours)."""
+    """Which of a brick's vertices (index units) lie on its faces (shared with neighbours).
+
+    Parameters
+    ----------
+    origin : (3,) array_like of int
+        The brick's origin.
+    vertices : (V, 3) ndarray of float64
+        Vertices in index units (after :func:`place`).
+
+    Returns
+    -------
+    (V,) ndarray of bool
+        True where a coordinate equals ``origin`` or ``origin + MC_BRICK`` exactly.
+    """
     o = np.asarray(origin)
     return np.any((vertices == o) | (vertices == o + MC_BRICK), axis=1)
 
 
 def join(pieces, voxel_size):
-    """Weld ``[(origin, vertices in index units, faces)]`` from bricks into outward-wound
-    world arrays ``(vertices, faces)``.  A brick's vertices are its own except those on
-    its faces, so only those are merged (by exact position) across bricks.  Vertices
-    come out sorted (x, then y, then z), faces in brick order: the same arrays however
-    the bricks were computed (downstream steps such as Poisson-disk thinning depend on
-    the order)."""
+    """Weld bricks' triangles into outward-wound world arrays.
+
+    A brick's vertices are its own except those on its faces, so only those are merged
+    (by exact position) across bricks.  Vertices come out sorted (x, then y, then z),
+    faces in brick order: the same arrays however the bricks were computed
+    (downstream steps such as Poisson-disk thinning depend on the order).
+
+    Parameters
+    ----------
+    pieces : list of (origin, vertices, faces)
+        Per brick: its origin, its vertices in index units (:func:`place`) and its
+        faces as :func:`brick_triangles` winds them.
+    voxel_size : float
+        World units per voxel.
+
+    Returns
+    -------
+    vertices : (V, 3) ndarray of float64
+        World units.
+    faces : (F, 3) ndarray of int64
+        Wound outward (skimage's winding reversed); faces that collapse are dropped.
+
+    Raises
+    ------
+    EmptyResultError
+        If ``pieces`` is empty.
+    """
     if not pieces:
         raise EmptyResultError("the grid holds no surface")
     on = [on_brick_faces(o, v) for o, v, _ in pieces]

@@ -35,11 +35,31 @@ BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per sur
 class Mesh:
     """A triangle mesh in world units, wound outward.
 
+    The arrays are copied and made read-only, so derived figures (``signed_volume``,
+    ``area``) can be cached.  The winding is not checked here (see
+    :func:`volcsg.meshing.validation.validate`).
+
     Parameters
     ----------
     vertices : (V, 3) array_like of float
+        Vertex positions, world units; reshaped to ``(-1, 3)``.
     faces : (F, 3) array_like of int
+        Vertex indices of each triangle, counter-clockwise seen from outside;
+        reshaped to ``(-1, 3)``.
     colors : (V, 3) or (V, 4) array_like of uint8, optional
+        Per-vertex RGB or RGBA colours.
+
+    Attributes
+    ----------
+    vertices : (V, 3) ndarray of float64, read-only
+    faces : (F, 3) ndarray of int64, read-only
+    colors : (V, 3) or (V, 4) ndarray of uint8, read-only, or None
+
+    Raises
+    ------
+    ParameterError
+        If a face index is outside ``0 .. V - 1``, a vertex coordinate is not finite,
+        or ``colors`` is not ``(V, 3)`` or ``(V, 4)``.
     """
 
     def __init__(self, vertices, faces, colors=None):
@@ -64,24 +84,65 @@ class Mesh:
 
     @cached_property
     def signed_volume(self):
-        """Signed volume (positive when wound outward), by the divergence theorem."""
+        """Signed volume (positive when wound outward), by the divergence theorem.
+
+        ``sum over faces of a . (b x c) / 6``, in cubic world units; cached.
+        """
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
     @cached_property
     def area(self):
+        """Total surface area, in square world units (cached)."""
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return float(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
 
     @property
     def bounds(self):
+        """Axis-aligned box of the vertices.
+
+        Returns
+        -------
+        lo, hi : (3,) ndarray of float64
+            Elementwise minimum and maximum of ``vertices`` (a ValueError for a mesh with
+            no vertices).
+        """
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def with_colors(self, colors):
+        """The same vertices and faces with per-vertex ``colors``.
+
+        Parameters
+        ----------
+        colors : (V, 3) or (V, 4) array_like of uint8, or None
+
+        Returns
+        -------
+        Mesh
+            A new Mesh (the arrays are copied).
+
+        Raises
+        ------
+        ParameterError
+            If ``colors`` does not have shape ``(V, 3)`` or ``(V, 4)``.
+        """
         return Mesh(self.vertices, self.faces, colors)
 
     def save(self, path):
-        """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``."""
+        """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``.
+
+        Written atomically; colours are kept by PLY, OBJ and OFF and dropped by STL.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Raises
+        ------
+        MeshFileError
+            If the extension is unknown or the writer fails (see
+            :func:`volcsg.io.formats.write_mesh`).
+        """
         write_mesh(path, self.vertices, self.faces, self.colors)
 
 
@@ -129,8 +190,33 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
     ----------
     grid : Grid
     method : {"marching_cubes", "vdb"}
+        ``"marching_cubes"``: scikit-image's Lewiner marching cubes brick by brick
+        (128^3 cells, one voxel of overlap), welded by exact position, with samples
+        closer to zero than 1e-3 voxel nudged off it.  ``"vdb"``: OpenVDB's
+        ``convertToPolygons``, quads split and vertices welded.
     adaptivity : float in [0, 1]
         Only for ``"vdb"``: 0 keeps every polygon, larger merges flat regions.
+    progress : bool
+        Show a progress bar over bricks (marching cubes only).
+    memory_budget : int, optional
+        Bytes the meshing may use; default half of physical memory.
+
+    Returns
+    -------
+    Mesh
+        Vertices in world units, sorted by x, then y, then z (both methods); no
+        colours.
+
+    Raises
+    ------
+    ParameterError
+        If ``grid`` is not a Grid, ``method`` is unknown, ``adaptivity`` is not a
+        number in [0, 1], or ``adaptivity`` is non-zero with ``"marching_cubes"``.
+    MemoryBudgetError
+        If the estimate (about 200 bytes per surface voxel, taken as
+        ``active_voxels / (2 band)``) exceeds the budget.
+    EmptyResultError
+        If the grid has no active voxels or no surface.
     """
     if not isinstance(grid, Grid):
         raise ParameterError(f"mesh() takes a Grid, got {type(grid).__name__}")

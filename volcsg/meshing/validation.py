@@ -17,6 +17,37 @@ from .mesh import Mesh
 
 @dataclass
 class Report:
+    """The outcome of :func:`validate`.
+
+    Attributes
+    ----------
+    ok : bool
+        True when ``problems`` is empty: manifold3d's status is ``NoError``, no edge is
+        a boundary, non-manifold or misoriented, and the signed volume is positive.
+    status : str
+        manifold3d's status name (``"NoError"``, ...), or ``"Empty"`` for no faces.
+    volume : float
+        manifold3d's volume when the status is ``NoError``, else the mesh's signed
+        volume (cubic world units).
+    area : float
+        Surface area (manifold3d's, or the mesh's own when the status is not
+        ``NoError``), square world units.
+    genus : int or None
+        None unless the status is ``NoError``.
+    components : int
+        Connected components (0 unless the status is ``NoError``).
+    boundary_edges : int
+        Undirected edges used by one face.
+    nonmanifold_edges : int
+        Undirected edges used by more than two faces.
+    vertices, faces : int
+        Counts.
+    bounds : list
+        ``[lo, hi]`` as lists of 3 floats; ``[]`` for a mesh with no faces.
+    problems : list of str
+        One sentence per failed check.
+    """
+
     ok: bool
     status: str
     volume: float
@@ -31,15 +62,46 @@ class Report:
     problems: list = field(default_factory=list)
 
     def to_dict(self):
+        """The report as a plain dict (``dataclasses.asdict``).
+
+        Returns
+        -------
+        dict
+        """
         return asdict(self)
 
     def to_json(self, indent=2):
+        """The report as JSON text.
+
+        Parameters
+        ----------
+        indent : int
+            Passed to :func:`json.dumps`.
+
+        Returns
+        -------
+        str
+        """
         return json.dumps(self.to_dict(), indent=indent)
 
 
 def edge_census(faces):
-    """Directed edges ``e (3F, 2)``, the index of each one's undirected edge ``inv (3F,)``
-    and how many faces use each undirected edge ``cnt``."""
+    """The edges of a triangle mesh, directed and undirected.
+
+    Parameters
+    ----------
+    faces : (F, 3) ndarray of int
+
+    Returns
+    -------
+    e : (3F, 2) ndarray of int64
+        Directed edges ``(0, 1)``, ``(1, 2)``, ``(2, 0)`` of every face (all first
+        edges, then all second, then all third).
+    inv : (3F,) ndarray of int64
+        Index of each directed edge's undirected edge.
+    cnt : (U,) ndarray of int64
+        Number of directed edges (faces) on each undirected edge.
+    """
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
     lo, hi = e.min(axis=1), e.max(axis=1)
     key = lo * (int(faces.max()) + 1) + hi          # one int64 per undirected edge
@@ -48,7 +110,21 @@ def edge_census(faces):
 
 
 def edge_counts(faces):
-    """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``."""
+    """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``.
+
+    Parameters
+    ----------
+    faces : (F, 3) ndarray of int
+
+    Returns
+    -------
+    boundary : int
+        Edges used by exactly one face.
+    nonmanifold : int
+        Edges used by more than two faces.
+    misoriented : int
+        Edges used by two faces that traverse it in the same direction.
+    """
     e, inv, cnt = edge_census(faces)
     boundary = int(np.count_nonzero(cnt == 1))
     nonmanifold = int(np.count_nonzero(cnt > 2))
@@ -59,7 +135,26 @@ def edge_counts(faces):
 
 
 def validate(mesh):
-    """Check ``mesh`` with manifold3d and our own edge census; returns a Report."""
+    """Check ``mesh`` with manifold3d and our own edge census; returns a Report.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Vertices are passed to manifold3d as float32.
+
+    Returns
+    -------
+    Report
+        ``ok`` only when the mesh is closed, 2-manifold, consistently oriented and
+        outward (positive signed volume), and manifold3d reports ``NoError``.  A mesh
+        with no faces gives ``ok=False`` and status ``"Empty"`` without calling
+        manifold3d.
+
+    Raises
+    ------
+    ParameterError
+        If ``mesh`` is not a Mesh.
+    """
     import manifold3d as m3d
 
     if not isinstance(mesh, Mesh):

@@ -1,10 +1,10 @@
-"""Dask clusters for the tile-parallel path (:mod:`volcsg.tiles`).
+"""Dask clusters for the tile-parallel path (:mod:`volcsg.parallel.tiles`).
 
 This is the only module that imports Dask, and nothing imports it unless a run asks
 for workers or a scheduler: the single-process path pays no Dask import cost.
 
     >>> with Cluster(workers=2) as c:                 # a LocalCluster of 2 processes
-    ...     grid, mesh, stats = volcsg.tiles.extract(shape, 0.01, cluster=c)
+    ...     grid, mesh, stats = volcsg.parallel.tiles.extract(shape, 0.01, cluster=c)
     >>> Cluster(scheduler="tcp://10.0.0.5:8786")      # a cluster that already runs
 
 The Shape is scattered to every worker once (``broadcast``), so each tile's task
@@ -24,8 +24,17 @@ from .tiles import TileError, run_tile
 
 
 def peak_rss():
-    """This process's peak resident memory in bytes: Linux's VmHWM, which starts afresh
-    at exec (``ru_maxrss`` carries the parent's peak over fork and exec)."""
+    """This process's peak resident memory in bytes.
+
+    Linux's ``VmHWM`` from ``/proc/self/status``, which starts afresh at exec
+    (``ru_maxrss`` carries the parent's peak over fork and exec); where that file
+    cannot be read, ``ru_maxrss`` times 1024.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
     try:
         with open("/proc/self/status") as f:
             for line in f:
@@ -40,6 +49,11 @@ def peak_rss():
 class Cluster:
     """A Dask cluster to run tiles on.
 
+    Give exactly one of ``workers`` and ``scheduler``.  A local cluster runs one
+    thread per worker process, with ``NUMBA_NUM_THREADS`` set to the worker's share of
+    the cores and BLAS/OpenMP pools at one thread.  Usable as a context manager
+    (closed on exit).
+
     Parameters
     ----------
     workers : int, optional
@@ -48,6 +62,20 @@ class Cluster:
         Address of a running Dask scheduler (``tcp://host:8786``) to use instead.
     memory_limit : str or int
         Per-worker memory limit of a local cluster (Dask's "auto": RAM / workers).
+
+    Attributes
+    ----------
+    client : distributed.Client
+
+    Raises
+    ------
+    ParameterError
+        If both or neither of ``workers`` and ``scheduler`` are given, or ``workers``
+        is not a whole number >= 1.
+    VolcsgError
+        If the scheduler cannot be reached within 10 seconds.
+    ImportError
+        If Dask's ``distributed`` is not installed.
     """
 
     def __init__(self, workers=None, scheduler=None, memory_limit="auto"):
@@ -84,6 +112,7 @@ class Cluster:
     # -- facts -----------------------------------------------------------------------
     @property
     def dashboard_link(self):
+        """URL of the Dask dashboard, or None when the scheduler has none."""
         try:
             return self.client.dashboard_link
         except KeyError:     # no dashboard (bokeh missing on the scheduler)
@@ -91,24 +120,68 @@ class Cluster:
 
     @property
     def workers(self):
+        """Number of workers the scheduler knows now."""
         return len(self.client.scheduler_info(n_workers=-1)["workers"])
 
     def describe(self):
+        """Plain facts for a run's stats.
+
+        Returns
+        -------
+        dict
+            ``kind`` (``"local"`` or ``"remote"``), ``scheduler`` (its address),
+            ``workers`` (their number) and ``dashboard`` (a URL or None).
+        """
         return {"kind": "local" if self._local is not None else "remote",
                 "scheduler": self.client.scheduler.address, "workers": self.workers,
                 "dashboard": self.dashboard_link}
 
     def worker_pids(self):
-        """``{worker address: pid}``."""
+        """``{worker address: pid}``.
+
+        Returns
+        -------
+        dict of str to int
+        """
         return self.client.run(os.getpid)
 
     def peak_rss(self):
-        """``{worker address: peak resident memory in bytes}`` of each worker process."""
+        """``{worker address: peak resident memory in bytes}`` of each worker process.
+
+        Returns
+        -------
+        dict of str to int
+            See :func:`peak_rss`.
+        """
         return self.client.run(peak_rss)
 
     # -- work ------------------------------------------------------------------------
     def map_tiles(self, shape, plan, tiles):
-        """Run every tile; yield TileResults as they complete (any order)."""
+        """Run every tile; yield TileResults as they complete (any order).
+
+        The shape is scattered to every worker once; each task carries a reference to
+        it, the plan and its tile origin.  Outstanding tasks are cancelled and the
+        scattered shape released when the generator finishes or is closed.
+
+        Parameters
+        ----------
+        shape : Shape
+            Must pickle.
+        plan : volcsg.parallel.tiles.Plan
+        tiles : iterable of (3,) array_like of int
+            Tile origins.
+
+        Yields
+        ------
+        volcsg.parallel.tiles.TileResult
+
+        Raises
+        ------
+        VolcsgError
+            If the shape cannot be sent to the workers (pickling failed).
+        TileError
+            If a tile failed, or its worker died every time it ran it.
+        """
         from dask.distributed import as_completed
         from distributed.scheduler import KilledWorker
 
@@ -140,6 +213,7 @@ class Cluster:
             remote.release()
 
     def close(self):
+        """Close the client and, for a local cluster, the cluster itself."""
         self.client.close()
         if self._local is not None:
             self._local.close()

@@ -1,6 +1,6 @@
 """Tile-parallel sampling and meshing: the grid and mesh of ``sample`` + ``mesh``, one
 128^3 tile at a time, on any executor (in this process, or a Dask cluster through
-:class:`volcsg.cluster.Cluster`).
+:class:`volcsg.parallel.cluster.Cluster`).
 
 A tile is the index box ``[o, o + 128)`` with ``o`` on the lattice of multiples of 128,
 the same lattice the serial marching cubes cuts its bricks on.  Its task gets the
@@ -67,13 +67,16 @@ class Plan:
     want_mesh: bool = True
 
     def box(self, origin):
-        """World box ``(lo, hi)`` of the tile at index ``origin``."""
+        """World box ``(lo, hi)``, two ``(3,)`` arrays in world units, of the tile at
+        voxel index ``origin`` (3 ints)."""
         o = np.asarray(origin)
         return o * self.voxel_size, (o + TILE - 1) * self.voxel_size
 
 
 @dataclass
 class TileResult:
+    """What one tile's task returns (see the fields); ``seconds`` is the task's time and
+    ``pid`` the process that ran it."""
     origin: tuple
     blocks: np.ndarray       # (B, 3) int64 origins of the tile's own active blocks
     values: np.ndarray       # (B, 4, 4, 4) float32 F-rep samples of those blocks
@@ -86,7 +89,33 @@ class TileResult:
 
 
 def plan(shape, voxel_size, bounds=None, band=3, grid=True, mesh=True):
-    """The run's Plan and the origins ``(T, 3)`` of the tiles the surface may meet."""
+    """The run's Plan and the tiles the surface may meet.
+
+    Parameters
+    ----------
+    shape : Shape
+        The solid.
+    voxel_size : float
+        World units.
+    bounds : tuple of (3,) array_like, optional
+        ``(lo, hi)``, world units (as for :func:`volcsg.sample`).
+    band : int
+        Narrow-band half-width, voxels.
+    grid, mesh : bool
+        Whether the tiles return their samples, and their triangles.
+
+    Returns
+    -------
+    Plan
+        What every tile's task needs besides the Shape.
+    (T, 3) int64 ndarray
+        The tiles' origins, voxel indices (multiples of ``TILE``).
+
+    Raises
+    ------
+    ParameterError, BoundsError
+        Bad arguments (as for :func:`volcsg.sample`).
+    """
     h, band, lo, hi = check_args("extract", shape, voxel_size, bounds, band)
     i0, i1, root, roots = domain(lo, hi, h, band)
     leaves, _ = refine(shape, h, band, roots, root, i1, stop=LEAF)   # leaves never straddle tiles
@@ -96,7 +125,27 @@ def plan(shape, voxel_size, bounds=None, band=3, grid=True, mesh=True):
 
 
 def run_tile(shape, plan, origin):
-    """One tile's task (see the module's text); raises TileError naming the tile."""
+    """One tile's task (see the module's text).
+
+    Parameters
+    ----------
+    shape : Shape
+        The solid.
+    plan : Plan
+        The run's plan (:func:`plan`).
+    origin : (3,) sequence of int
+        The tile's origin, voxel indices.
+
+    Returns
+    -------
+    TileResult
+        The tile's own active blocks and their samples, and its triangles.
+
+    Raises
+    ------
+    TileError
+        The task failed; the message names the tile and its world box.
+    """
     try:
         return _tile(shape, plan, np.asarray(origin, dtype=np.int64))
     except TileError:
@@ -119,25 +168,7 @@ def _tile(shape, plan, o):
     axes = [i0[k] + root * np.arange(k0[k], k1[k] + 1) for k in range(3)]
     roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     blocks, pruned = refine(shape, h, band, roots, root, i1, region=(rlo, rhi))
-    bg = np.float32(band * h)
-    # proven signs of the pruned nodes (they never overlap), painted on a map of 4^3 blocks
-    # (every node is aligned to blocks); outside the domain is outside
-    nb = TILE // BLOCK + 1
-    signs = np.full((nb,) * 3, -bg, dtype=np.float32)
-    for nodes, size, inside in pruned:
-        k = size // BLOCK
-        rel = (nodes - o) // BLOCK
-        val = np.where(inside, bg, -bg).astype(np.float32)
-        if k <= 2:                                      # small nodes start inside the map
-            cells = (rel[:, None, :] + _cube(k)[None, :, :]).reshape(-1, 3)
-            ok = np.all(cells < nb, axis=1)
-            signs[cells[ok, 0], cells[ok, 1], cells[ok, 2]] = np.repeat(val, k ** 3)[ok]
-            continue
-        for r, v in zip(rel, val):
-            s0, s1 = np.maximum(r, 0), np.minimum(r + k, nb)
-            signs[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]] = v
-    a = np.repeat(np.repeat(np.repeat(signs, BLOCK, 0), BLOCK, 1), BLOCK, 2)[:TILE + 1, :TILE + 1, :TILE + 1]
-    a = np.ascontiguousarray(a)
+    a = _proven_signs(pruned, o, np.float32(band * h))
     # active voxels: the tile's own blocks whole, the overlap's blocks only their first layer
     rel_b = blocks - o
     own = np.all(rel_b < TILE, axis=1)                      # blocks start inside [o, o + TILE]
@@ -160,6 +191,28 @@ def _tile(shape, plan, o):
                       time.perf_counter() - t0, os.getpid())
 
 
+def _proven_signs(pruned, o, bg):
+    """The tile's ``(TILE + 1)^3`` float32 samples, every voxel set to ``+-bg`` by the proven
+    sign of its pruned node (they never overlap; every node is aligned to 4^3 blocks, so
+    they are painted on a map of blocks); outside the domain is outside."""
+    nb = TILE // BLOCK + 1
+    signs = np.full((nb,) * 3, -bg, dtype=np.float32)
+    for nodes, size, inside in pruned:
+        k = size // BLOCK
+        rel = (nodes - o) // BLOCK
+        val = np.where(inside, bg, -bg).astype(np.float32)
+        if k <= 2:                                      # small nodes start inside the map
+            cells = (rel[:, None, :] + _cube(k)[None, :, :]).reshape(-1, 3)
+            ok = np.all(cells < nb, axis=1)
+            signs[cells[ok, 0], cells[ok, 1], cells[ok, 2]] = np.repeat(val, k ** 3)[ok]
+            continue
+        for r, v in zip(rel, val):
+            s0, s1 = np.maximum(r, 0), np.minimum(r + k, nb)
+            signs[s0[0]:s1[0], s0[1]:s1[1], s0[2]:s1[2]] = v
+    a = np.repeat(np.repeat(np.repeat(signs, BLOCK, 0), BLOCK, 1), BLOCK, 2)[:TILE + 1, :TILE + 1, :TILE + 1]
+    return np.ascontiguousarray(a)
+
+
 def _empty(plan, o, t0):
     return TileResult(tuple(int(x) for x in o), np.zeros((0, 3), np.int64),
                       np.zeros((0, BLOCK, BLOCK, BLOCK), np.float32), np.zeros((0, 3), np.float32),
@@ -175,83 +228,138 @@ def extract(shape, voxel_size, bounds=None, band=3, cluster=None, grid=True, mes
             progress=False):
     """Sample and mesh ``shape`` tile by tile.
 
+    The grid and mesh equal those of :func:`volcsg.sample` + :func:`volcsg.mesh`
+    (vertex for vertex, in the same order), whatever the order in which the tiles
+    arrive.
+
     Parameters
     ----------
     shape : Shape
+        The solid (F-rep, f > 0 inside).
     voxel_size : float
-    bounds, band : as for :func:`volcsg.sample`
-    cluster : volcsg.cluster.Cluster, optional
+        World units.
+    bounds : tuple of (3,) array_like, optional
+        ``(lo, hi)``, world units; default the shape's own bounds (as for
+        :func:`volcsg.sample`).
+    band : int
+        Narrow-band half-width, voxels (as for :func:`volcsg.sample`).
+    cluster : volcsg.parallel.cluster.Cluster, optional
         Run the tiles there; default: one after another in this process.
     grid : bool
         Assemble the tiles' samples into a Grid (OpenVDB) here.
     mesh : bool
         Mesh the tiles (False: the grid only).
-    ply : path, optional
+    ply : str or Path, optional
         Stream the mesh to this PLY file instead of returning a Mesh.
     progress : bool
         A progress bar over tiles.
 
     Returns
     -------
-    (Grid or None, Mesh or None, stats dict)
+    Grid or None
+        The assembled grid (``grid=True``), its ``stats`` updated with the run's.
+    Mesh or None
+        The mesh (``mesh=True`` and no ``ply``).
+    dict
+        ``tiles``, ``tile_size`` (voxels), ``seconds_plan``, ``seconds_tiles``,
+        ``seconds_in_tasks``, ``processes``, ``cluster`` and, with ``ply``,
+        ``shared_left`` and ``shared_peak`` (tile-face vertices of the stream).
 
     Raises
     ------
-    ParameterError, BoundsError, EmptyResultError, TileError
+    ParameterError, BoundsError
+        Bad arguments (as for :func:`volcsg.sample`).
+    EmptyResultError
+        No tile meets the surface, or every sample is on one side.
+    TileError
+        A tile's task failed; the message names the tile.  The PLY file is not written.
     """
     t0 = time.perf_counter()
     p, tiles = plan(shape, voxel_size, bounds, band, grid=grid, mesh=mesh or ply is not None)
     if len(tiles) == 0:
         raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
     t1 = time.perf_counter()
-    h = p.voxel_size
-    g = vdb.new_grid(h, background=p.band * h) if grid else None
-    stream = PlyStream(ply, h) if ply is not None else None
+    asm = _Assembler(p, grid, ply)
     results = cluster.map_tiles(shape, p, tiles) if cluster is not None else _serial_map(shape, p, tiles)
-    pieces, fmin, fmax, busy, nblocks, workers, streamed = {}, np.inf, -np.inf, 0.0, 0, set(), {}
-    brick = np.empty((TILE,) * 3, dtype=np.float32)
-    nb = TILE // BLOCK
-    by_block = brick.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
     try:
         for r in progress_bar(results, "tiles", enabled=progress, total=len(tiles)):
-            fmin, fmax = min(fmin, r.fmin), max(fmax, r.fmax)
-            busy += r.seconds
-            workers.add(r.pid)
-            if g is not None and len(r.blocks):
-                brick.fill(np.nan)
-                a, b, c = ((r.blocks - np.asarray(r.origin)) // BLOCK).T
-                by_block[a, b, c] = r.values
-                vdb.write_block(g, r.origin, brick)
-                nblocks += len(r.blocks)
-            if len(r.faces):
-                v = place(r.vertices, r.origin)
-                if stream is not None:
-                    stream.add(r.origin, v, r.faces)
-                else:
-                    pieces[r.origin] = (v, r.faces)
-        if not (fmin < 0 < fmax):
-            raise EmptyResultError(f"the shape has no surface inside its bounds at voxel size {h:g}: "
-                                   f"every sample is {'outside' if fmax <= 0 else 'inside'}")
-        m = None
-        if stream is not None:
-            streamed = {"shared_left": len(stream._shared), "shared_peak": stream.shared_peak}
-            stream.close()
-            stream = None
-        elif p.want_mesh:
-            m = Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
+            asm.add(r)
+        m = asm.finish_mesh()
     finally:
-        if stream is not None:          # not closed: a tile failed, or an interrupt
-            stream.abort()
-    out = None
-    if g is not None:
-        vdb.finish(g)
-        out = Grid(g, h, p.band, {"voxel_size": h, "band": p.band, "block_size": BLOCK,
-                                  "domain_index_box": [list(p.i0), [x - 1 for x in p.i1]],
-                                  "active_blocks": nblocks})
+        asm.abort()                     # a stream not closed: a tile failed, or an interrupt
+    out = asm.finish_grid()
     t2 = time.perf_counter()
     stats = {"tiles": int(len(tiles)), "tile_size": TILE, "seconds_plan": t1 - t0,
-             "seconds_tiles": t2 - t1, "seconds_in_tasks": busy, "processes": len(workers),
-             "cluster": None if cluster is None else cluster.describe(), **streamed}
+             "seconds_tiles": t2 - t1, "seconds_in_tasks": asm.busy, "processes": len(asm.workers),
+             "cluster": None if cluster is None else cluster.describe(), **asm.streamed}
     if out is not None:
         out.stats.update(stats)
     return out, m, stats
+
+
+class _Assembler:
+    """Takes the tiles' results as they arrive (any order): their blocks into the grid,
+    their triangles into the pieces of the mesh (or the PLY stream), and their value
+    ranges and times."""
+
+    def __init__(self, plan, grid, ply):
+        h = plan.voxel_size
+        self.plan = plan
+        self.grid = vdb.new_grid(h, background=plan.band * h) if grid else None
+        self.stream = PlyStream(ply, h) if ply is not None else None
+        self.pieces, self.fmin, self.fmax, self.busy, self.nblocks = {}, np.inf, -np.inf, 0.0, 0
+        self.workers, self.streamed = set(), {}
+        self.brick = np.empty((TILE,) * 3, dtype=np.float32)
+        nb = TILE // BLOCK
+        self.by_block = self.brick.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
+
+    def add(self, r):
+        """Take one TileResult."""
+        self.fmin, self.fmax = min(self.fmin, r.fmin), max(self.fmax, r.fmax)
+        self.busy += r.seconds
+        self.workers.add(r.pid)
+        if self.grid is not None and len(r.blocks):
+            self.brick.fill(np.nan)
+            a, b, c = ((r.blocks - np.asarray(r.origin)) // BLOCK).T
+            self.by_block[a, b, c] = r.values
+            vdb.write_block(self.grid, r.origin, self.brick)
+            self.nblocks += len(r.blocks)
+        if len(r.faces):
+            v = place(r.vertices, r.origin)
+            if self.stream is not None:
+                self.stream.add(r.origin, v, r.faces)
+            else:
+                self.pieces[r.origin] = (v, r.faces)
+
+    def finish_mesh(self):
+        """After the last tile: the Mesh (None when streamed or not meshed); closes the stream.
+
+        Raises EmptyResultError when every sample was on one side of the surface."""
+        h = self.plan.voxel_size
+        if not (self.fmin < 0 < self.fmax):
+            raise EmptyResultError(f"the shape has no surface inside its bounds at voxel size {h:g}: "
+                                   f"every sample is {'outside' if self.fmax <= 0 else 'inside'}")
+        if self.stream is not None:
+            self.streamed = {"shared_left": len(self.stream._shared), "shared_peak": self.stream.shared_peak}
+            self.stream.close()
+            self.stream = None
+            return None
+        if self.plan.want_mesh:
+            pieces = self.pieces
+            return Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
+        return None
+
+    def abort(self):
+        """Drop the PLY stream if it is still open (the output file is not written)."""
+        if self.stream is not None:
+            self.stream.abort()
+
+    def finish_grid(self):
+        """The assembled Grid, or None without one."""
+        if self.grid is None:
+            return None
+        p, h = self.plan, self.plan.voxel_size
+        vdb.finish(self.grid)
+        return Grid(self.grid, h, p.band, {"voxel_size": h, "band": p.band, "block_size": BLOCK,
+                                           "domain_index_box": [list(p.i0), [x - 1 for x in p.i1]],
+                                           "active_blocks": self.nblocks})

@@ -9,7 +9,10 @@ measures (:mod:`.measures`), the hemisphere test (:mod:`.sections`) and hole fil
 meshes and height maps (:mod:`.fill`).  The drill is a primitive
 (:func:`volcsg.drill`).
 """
-from .api import METHODS, Restoration, restore
-from .sections import from_sections
+from .api import Restoration, restore
+from .options import METHODS, RestoreOptions
+from .report import RestorationReport, SectionsReport
+from .sections import Rebuilt, from_sections
 
-__all__ = ["METHODS", "Restoration", "restore", "from_sections"]
+__all__ = ["METHODS", "RestoreOptions", "Restoration", "RestorationReport", "SectionsReport", "Rebuilt",
+           "restore", "from_sections"]

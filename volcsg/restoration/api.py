@@ -15,9 +15,9 @@ Methods:
 
 * ``"naive_rbf"``: a global polyharmonic spline (scipy) through a subsample of the
   patch (the paper's Figure 4b);
-* ``"csrbf"``: the multi-level CSRBF field (:func:`volcsg.rbf.fit`) through the patch,
+* ``"csrbf"``: the multi-level CSRBF field (:func:`volcsg.fields.rbf.fit`) through the patch,
   without the blend;
-* ``"blend"``: the paper's space-mapping blend (:mod:`volcsg.blend`) with the initial
+* ``"blend"``: the paper's space-mapping blend (:mod:`volcsg.restoration.blend`) with the initial
   destinations (Figure 4c), its synthetic points added to the CSRBF data;
 * ``"blend_ga"``: the same with the destinations tuned by the genetic optimiser
   (Figure 4d).
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,30 +39,68 @@ from ..fields import rbf
 from ..fields.points import poisson_subsample, vertex_normals
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
-from ..shapes.base import Shape, positive
-from ..shapes.primitives import box, halfspace
+from ..shapes.base import Shape
 from ..util import default_voxel_size
-from .blend import LAMBDA, blend
-from .graft import Grafted, cavity_core
-from .measures import mesh_folds, rim_angles
-from .options import METHODS
+from .blend import blend
+from .graft import Grafted, cavity_core, fill_zone
+from .measures import hole_errors, mesh_folds, rim_angles
+from .options import LAMBDA, METHODS, RestoreOptions
+from .report import RestorationReport
 from .rims import find_rims, hole_axis
 
+__all__ = ["METHODS", "Restoration", "restore", "surface_points"]
 
 
 @dataclass
 class Restoration:
+    """A restored solid, with its field, figures, grid and mesh.
+
+    Attributes
+    ----------
+    shape : Grafted
+        The restored solid ``damaged | ((field | core) & zone)``: a Shape like any other.
+    field : Shape
+        The fitted field alone (without the cavity core and the zone).
+    report : RestorationReport
+        The restoration's figures; ``report.to_dict()`` is what a scene's
+        ``report.json`` holds under ``methods``.
+    grid : Grid
+        The restored solid sampled at the voxel size.
+    mesh : Mesh
+        Its mesh.
+    blend : BlendResult or None
+        The blend's synthetic surface and figures (the blend methods only).
+    """
+
     shape: Shape
     field: Shape
-    report: dict = field(default_factory=dict)
+    report: RestorationReport | None = None
     grid: object = None
     mesh: object = None
     blend: object = None
 
 
 def surface_points(shape, voxel_size, exclude=None, margin=0.0):
-    """Vertices and outward unit normals of ``shape``'s mesh at ``voxel_size``, without
-    the points within ``margin`` of ``exclude`` (a Shape: ``exclude(p) > -margin``)."""
+    """Vertices and outward unit normals of a shape's mesh.
+
+    Parameters
+    ----------
+    shape : Shape
+        A bounded solid.
+    voxel_size : float
+        Sampling and meshing resolution, world units.
+    exclude : Shape, optional
+        Drop the vertices where ``exclude(p) > -margin``.
+    margin : float
+        See ``exclude``, world units.
+
+    Returns
+    -------
+    points : (P, 3) ndarray of float
+        Marching-cubes vertices, world units.
+    normals : (P, 3) ndarray of float
+        Their area-weighted outward unit normals.
+    """
     _, m = sample_mesh(shape, voxel_size)
     vn, _ = vertex_normals(m)
     keep = np.ones(len(m.vertices), dtype=bool)
@@ -71,113 +109,185 @@ def surface_points(shape, voxel_size, exclude=None, margin=0.0):
     return m.vertices[keep], vn[keep]
 
 
-def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
+def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
             reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
             optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None,
             cluster=None):
     """Fill the part of ``damaged`` that ``region`` removed.
 
+    Every argument is checked (:class:`~volcsg.restoration.options.RestoreOptions`)
+    before anything is sampled.
+
     Parameters
     ----------
-    damaged, region : Shape
+    damaged : Shape
+        The damaged solid (bounded), e.g. ``tooth - drill``.
+    region : Shape
+        A region that covers the missing part (the drill).
     s2 : Shape, optional
         An object the user places in the hole (a model of the lost part): its surface that
         faces out of the hole joins the data of every method, and the blend stretches the
         rim onto it.
     method : {"blend_ga", "blend", "csrbf", "naive_rbf"}
-    control_points : int or (M, 3) array
-        Rim control points: how many (evenly spaced), or the points themselves.
+        The restoration method (see the module docstring).
+    control_points : int or (M, 3) array_like of float
+        Rim control points q: how many (evenly spaced, >= 3), or the points themselves
+        (world units; snapped to the rim).
     seed : int
         Seeds the optimiser and the subsamples: a run is reproducible.
     voxel_size : float, optional
-        Surface sampling and meshing resolution; default 1/128 of the extent.
+        Surface sampling and meshing resolution, world units; default 1/128 of the extent.
     reference : Shape, optional
         The undamaged solid, if known: the report then gives the error inside the hole.
     steps, population, generations, lam, m, optimizer
         The blend's stretching steps, the optimiser's population and generations, the
-        weight of the bending energy in the fitness, the spline's order (m = 2: the paper
-        saw folding with m = 3), and the optimiser (see :mod:`volcsg.blend`).
+        weight lambda of the bending energy in the fitness, the spline's order (m = 2:
+        the paper saw folding with m = 3), and the optimiser (see :mod:`volcsg.restoration.blend`).
     grow : float, optional
-        How far beyond ``region`` the field may add material; default 2 voxels.
+        How far beyond ``region`` the field may add material, world units; default
+        2 voxels.
     patch : float, optional
-        Surface within this distance of the region is fitted; default 1.5 x the rim
-        radius (the rest of the object cannot influence the fill).
+        Surface within this distance of the region is fitted, world units; default
+        1.5 x the rim radius + 4 voxels (the rest of the object cannot influence the fill).
     max_global : int
         Surface points for ``naive_rbf`` (its constraints are about 3x this).
-    cluster : volcsg.cluster.Cluster, optional
+    log : callable, optional
+        Called with a progress line per stage.
+    cluster : volcsg.parallel.cluster.Cluster, optional
         Sample and mesh the damaged and the restored solids tile by tile on it.
+
+    Returns
+    -------
+    Restoration
+        ``shape`` the restored solid, ``report`` a :class:`RestorationReport`, ``grid``
+        and ``mesh`` of the restored solid at ``voxel_size``, ``blend`` the blend's
+        :class:`~volcsg.restoration.blend.BlendResult` (blend methods).
+
+    Raises
+    ------
+    ParameterError
+        For an option out of range or of the wrong type (naming it and its value), a
+        damaged, region, s2 or reference that is no Shape, an unbounded damaged solid,
+        a region that removes (nearly) all of the surface or does not cut it (no rim),
+        control points that do not fit the rim, an ``s2`` outside the hole.
     """
+    _check_shapes(damaged, region, s2, reference)
+    opts = RestoreOptions(method=method, control_points=control_points, seed=seed, voxel_size=voxel_size,
+                          steps=steps, population=population, generations=generations, lam=lam, m=m,
+                          optimizer=optimizer, grow=grow, patch=patch, max_global=max_global)
     say = log or (lambda msg: None)
-    if not isinstance(damaged, Shape) or not isinstance(region, Shape):
-        raise ParameterError("restore() takes Shapes for damaged and region")
-    if s2 is not None and not isinstance(s2, Shape):
-        raise ParameterError(f"s2 must be a Shape, got {type(s2).__name__}")
-    if method not in METHODS:
-        raise ParameterError(f"method must be one of {METHODS}, got {method!r}")
+    h = default_voxel_size(*damaged.bounds) if opts.voxel_size is None else opts.voxel_size
+    g = 2 * h if opts.grow is None else opts.grow
+    t0 = time.perf_counter()
+    P, N, rv, removed = _surviving_surface(damaged, region, h, g, cluster)
+    rims = find_rims(P, N, region, h, g, removed=removed)
+    P, N = _local_patch(P, N, rv, rims, h, opts.patch)
+    core = cavity_core(region, rims, h)
+    s2_pts = None if s2 is None else _s2_data(s2, damaged, region, rims, h)
+    t_data = time.perf_counter()
+    say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
+    bl = guides = None
+    if opts.blends:                       # blend() finds its own rims on P (see there why)
+        bl = blend(P, N, region, h, control=opts.control_points, steps=opts.steps, s2=s2_pts,
+                   optimize=opts.method == "blend_ga", population=opts.population,
+                   generations=opts.generations, lam=opts.lam, m=opts.m, seed=opts.seed,
+                   optimizer=opts.optimizer, log=say)
+        guides = _guides(bl, s2, h)
+    pts, nrm = _fit_data(P, N, s2_pts, opts)
+    t_blend = time.perf_counter()
+    fld, gaps = _fit_field(pts, nrm, guides, rims, opts.method)
+    t_fit = time.perf_counter()
+    restored = Grafted(damaged, fld if core is None else (fld | core), fill_zone(region, rims, pts, h, g))
+    grid, out = sample_mesh(restored, h, cluster=cluster)
+    t_mesh = time.perf_counter()
+    blended = _blend_figures(bl)
+    measured = _measure(out, restored, region, reference, rims, h, blended["folds_map"] + blended["folds_normal"])
+    t_end = time.perf_counter()
+    report = RestorationReport(
+        method=opts.method, voxel_size=h, points=int(len(P)), rims=len(rims), **blended, gap_warnings=gaps,
+        **measured, seconds_data=t_data - t0, seconds_blend=t_blend - t_data, seconds_fit=t_fit - t_blend,
+        seconds_mesh=t_mesh - t_fit, seconds_measure=t_end - t_mesh, seconds=t_end - t0)
+    say(f"{opts.method}: {'valid' if report.valid else 'INVALID'}, {report.seconds:.2f} s")
+    return Restoration(restored, fld, report, grid, out, bl)
+
+
+def _check_shapes(damaged, region, s2, reference):
+    """The solids restore() takes must be Shapes, and the damaged one bounded."""
+    for name, x in (("damaged", damaged), ("region", region)):
+        if not isinstance(x, Shape):
+            raise ParameterError(f"restore() takes Shapes for damaged and region: {name} is a {type(x).__name__}")
+    for name, x in (("s2", s2), ("reference", reference)):
+        if x is not None and not isinstance(x, Shape):
+            raise ParameterError(f"{name} must be a Shape, got {type(x).__name__}")
     if not damaged.bounded:
         raise ParameterError("the damaged shape must be bounded")
-    lo, hi = damaged.bounds
-    h = default_voxel_size(lo, hi) if voxel_size is None else positive(voxel_size, "voxel_size")
-    g = 2 * h if grow is None else positive(grow, "grow")
-    t0 = time.perf_counter()
+
+
+def _surviving_surface(damaged, region, h, g, cluster):
+    """The damaged solid's surface (marching-cubes vertices at ``h``, through
+    :func:`volcsg.pipeline.sample_mesh`) outside the region grown by ``g``: the points,
+    their normals, the region's values there, and the vertices that were cut."""
     _, dm = sample_mesh(damaged, h, cluster=cluster)
     vn, _ = vertex_normals(dm)
     rv = region(dm.vertices)
     surv = rv < -g
-    P, N = dm.vertices[surv], vn[surv]
-    if len(P) < 10:
+    if np.count_nonzero(surv) < 10:
         raise ParameterError("the region removes (nearly) all of the damaged surface: nothing to fill from")
-    rims = find_rims(P, N, region, h, g, removed=dm.vertices[~surv])
-    reach = 1.5 * max(r.radius for r in rims) + 4 * h if patch is None else positive(patch, "patch")
-    local = rv[surv] > -reach
+    return dm.vertices[surv], vn[surv], rv[surv], dm.vertices[~surv]
+
+
+def _local_patch(P, N, rv, rims, h, patch):
+    """The surviving points within ``patch`` of the region (default 1.5 rim radii + 4
+    voxels), thinned to one per voxel (marching-cubes vertices lie ~0.6 voxels apart)."""
+    reach = 1.5 * max(r.radius for r in rims) + 4 * h if patch is None else patch
+    local = rv > -reach
     P, N = P[local], N[local]
-    # marching-cubes vertices lie ~0.6 voxels apart: thin them to one per voxel
     keep = poisson_subsample(P, h)
-    P, N = P[keep], N[keep]
-    core = cavity_core(region, rims, h)
-    s2_pts = None
+    return P[keep], N[keep]
+
+
+def _s2_data(s2, damaged, region, rims, h):
+    """The points and normals of ``s2``'s surface inside the hole that face out of it."""
+    s2p, s2n = surface_points(s2, h)
+    inhole = (region(s2p) > 0) & (damaged(s2p) < 0)
+    if inhole.mean() < 0.5:
+        raise ParameterError(f"s2 lies outside the hole: only {100 * inhole.mean():.0f}% of its surface "
+                             "is inside the region and outside the damaged solid")
+    # the part of s2 that faces out of the hole joins the surface
+    axis, _ = hole_axis(rims)
+    use = inhole & (s2n @ axis > 0.7)
+    if use.sum() < 4:
+        raise ParameterError("s2 shows no surface facing out of the hole")
+    return s2p[use], s2n[use]
+
+
+def _guides(bl, s2, h):
+    """The blend's synthetic points as guides of the fit, without those the last step
+    pushed into ``s2`` (they are not surface)."""
+    gp, gn = bl.points, bl.normals
     if s2 is not None:
-        s2p, s2n = surface_points(s2, h)
-        inhole = (region(s2p) > 0) & (damaged(s2p) < 0)
-        if inhole.mean() < 0.5:
-            raise ParameterError(f"s2 lies outside the hole: only {100 * inhole.mean():.0f}% of its surface "
-                                 "is inside the region and outside the damaged solid")
-        # the part of s2 that faces out of the hole joins the surface
-        axis, _ = hole_axis(rims)
-        use = inhole & (s2n @ axis > 0.7)
-        if use.sum() < 4:
-            raise ParameterError("s2 shows no surface facing out of the hole")
-        s2_pts = (s2p[use], s2n[use])
-    t_data = time.perf_counter()
-    report = {"method": method, "voxel_size": h, "points": int(len(P)), "rims": len(rims),
-              "seconds_data": t_data - t0}
-    say(f"{method}: {len(P)} surface points around {len(rims)} rim(s)")
-    bl = guides = None
+        out_s2 = s2(gp) < -2 * h
+        gp, gn = gp[out_s2], gn[out_s2]
+    return gp, gn
+
+
+def _fit_data(P, N, s2_pts, opts):
+    """The points the field is fitted through: the patch and ``s2``'s, for ``naive_rbf``
+    a random subsample of ``max_global`` of them."""
     pts, nrm = P, N
-    if method in ("blend", "blend_ga"):
-        bl = blend(P, N, region, h, control=control_points, steps=steps, s2=s2_pts,
-                   optimize=method == "blend_ga", population=population, generations=generations,
-                   lam=lam, m=m, seed=seed, optimizer=optimizer, log=say)
-        gp, gn = bl.points, bl.normals
-        if s2 is not None:                       # what the last step pushed into s2 is not surface
-            out_s2 = s2(gp) < -2 * h
-            gp, gn = gp[out_s2], gn[out_s2]
-        guides = (gp, gn)
-        report.update({"synthetic_points": int(len(bl.points)), "steps": bl.steps,
-                       "fitness": bl.fitness, "fitness_final": bl.fitness_final,
-                       "fitness_initial": bl.fitness_initial, "bending_energy": bl.bending_energy,
-                       "folds_map": bl.folds_map, "folds_normal": bl.folds_normal,
-                       "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1]})
-    else:
-        report.update({"fitness": None, "bending_energy": None, "folds_map": 0, "folds_normal": 0})
     if s2_pts is not None:
         pts, nrm = np.vstack([pts, s2_pts[0]]), np.vstack([nrm, s2_pts[1]])
-    if method == "naive_rbf":
-        rng = np.random.default_rng(seed)
-        if len(pts) > max_global:
-            pick = rng.choice(len(pts), size=max_global, replace=False)
+    if opts.method == "naive_rbf":
+        rng = np.random.default_rng(opts.seed)
+        if len(pts) > opts.max_global:
+            pick = rng.choice(len(pts), size=opts.max_global, replace=False)
             pts, nrm = pts[pick], nrm[pick]
-    t_blend = time.perf_counter()
+    return pts, nrm
+
+
+def _fit_field(pts, nrm, guides, rims, method):
+    """The fill's field (global spline for ``naive_rbf``, else the CSRBF field with the
+    blend's guides) and the gap warnings of its fit."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", rbf.GapWarning)
         if method == "naive_rbf":
@@ -185,46 +295,30 @@ def restore(damaged, region, s2=None, method="blend_ga", control_points=20, seed
         else:
             fld = rbf.fit(pts, normals=nrm, guides=guides,
                           guide_support=0.3 * max(r.radius for r in rims))
-    t_fit = time.perf_counter()
-    zone = region.offset(g) if region.distance_outside else region
-    # the fill stays within the data's box, and along the hole's axis at most a
-    # tenth of the rim radius above the highest data point: an RBF field through an open patch
-    # can turn positive again far from its data (a phantom sheet), and proving it
-    # negative block by block would cost most of the sampling anyway
-    rmax = max(r.radius for r in rims)
-    dlo, dhi = pts.min(axis=0) - 0.5 * rmax, pts.max(axis=0) + 0.5 * rmax
-    zone = zone & box(dhi - dlo, center=(dlo + dhi) / 2)
-    axis, one_way = hole_axis(rims)
-    if one_way:
-        top = float((pts @ axis).max()) + 0.1 * rmax + 2 * h
-        zone = zone & halfspace(axis * top, axis)
-    restored = Grafted(damaged, fld if core is None else (fld | core), zone)
-    report["gap_warnings"] = [str(w.message) for w in caught]
-    grid, out = sample_mesh(restored, h, cluster=cluster)
-    t_mesh = time.perf_counter()
+    return fld, [str(w.message) for w in caught]
+
+
+def _blend_figures(bl):
+    """The report's figures of the blend (placeholders for a method without it)."""
+    if bl is None:
+        return {"fitness": None, "bending_energy": None, "folds_map": 0, "folds_normal": 0}
+    return {"synthetic_points": int(len(bl.points)), "steps": bl.steps, "fitness": bl.fitness,
+            "fitness_final": bl.fitness_final, "fitness_initial": bl.fitness_initial,
+            "bending_energy": bl.bending_energy, "folds_map": bl.folds_map, "folds_normal": bl.folds_normal,
+            "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1]}
+
+
+def _measure(out, restored, region, reference, rims, h, blend_folds):
+    """The report's measures of the restored mesh: validity, rim angles, folds (the
+    mesh's and ``blend_folds``) and, with a reference, the errors inside the hole."""
     rep = validate(out)
-    report["valid"] = rep.ok
-    report["genus"] = rep.genus
-    report["problems"] = rep.problems
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
-    report["rim_angle_max_deg"] = float(angles.max())
-    report["rim_angle_mean_deg"] = float(angles.mean())
     fm = mesh_folds(out, region, h)
-    report["folds_mesh"] = fm
-    report["folds"] = int(fm + report["folds_map"] + report["folds_normal"])
+    fig = {"valid": rep.ok, "genus": rep.genus, "problems": rep.problems,
+           "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
+           "folds_mesh": fm, "folds": int(fm + blend_folds)}
     if reference is not None:
-        v = out.vertices
-        inside = region(v) > 0
-        err = np.abs(reference(v[inside])) if inside.any() else np.zeros(1)
-        report["hole_max"] = float(err.max())
-        report["hole_rms"] = float(np.sqrt(np.mean(err ** 2)))
+        fig["hole_max"], fig["hole_rms"] = hole_errors(out, region, reference)
         ref_angles = np.concatenate([rim_angles(reference, r, h) for r in rims])
-        report["rim_angle_max_reference_deg"] = float(ref_angles.max())
-    t_end = time.perf_counter()
-    report["seconds_blend"] = t_blend - t_data
-    report["seconds_fit"] = t_fit - t_blend
-    report["seconds_mesh"] = t_mesh - t_fit
-    report["seconds_measure"] = t_end - t_mesh
-    report["seconds"] = t_end - t0
-    say(f"{method}: {'valid' if rep.ok else 'INVALID'}, {report['seconds']:.2f} s")
-    return Restoration(restored, fld, report, grid, out, bl)
+        fig["rim_angle_max_reference_deg"] = float(ref_angles.max())
+    return fig

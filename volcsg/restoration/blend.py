@@ -16,7 +16,7 @@ region that removed material:
    next step come from the same quadrics (the paper's closing remark: use the known
    geometry of the new state).  A second ring of control points, ``w`` further out on the
    surface, is held fixed (the paper's "fixation" crosses, Figure 3).
-3. **The map.**  The volume spline of order ``m`` (:class:`volcsg.spacemap.SpaceMap`)
+3. **The map.**  The volume spline of order ``m`` (:class:`volcsg.fields.spacemap.SpaceMap`)
    carries every surface point of the sheet (the band of width ``w`` behind the
    contour) forward: ``x -> x + V(x)`` with ``V(q_i) = d_i - q_i`` and ``V = 0`` on the
    fixed ring.  Mapped points that land past the old contour are the new synthetic
@@ -60,25 +60,92 @@ from ..errors import ParameterError
 from ..fields.points import pca_normals, poisson_subsample
 from ..util import unit
 from .optimizers import OPTIMIZERS
+from .options import LAMBDA
 from .rims import control_points, find_rims, tangent
 from .stretch import StretchStep, frame, hermite, paths
 
-LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
+__all__ = ["LAMBDA", "BlendResult", "blend"]
 
 
 @dataclass
 class BlendResult:
-    points: np.ndarray                  # synthetic surface points
+    """The blend's synthetic surface and its figures.
+
+    Attributes
+    ----------
+    points : (S, 3) ndarray of float
+        Synthetic surface points in the hole, world units.
+    normals : (S, 3) ndarray of float
+        Their outward unit normals.
+    control : list of list of tuple
+        Per rim, per stretching step: ``(q, d)``, the control points q and destinations
+        d of the step, (M, 3) arrays.
+    fitness : list of dict
+        Per rim and stretching step, in the order they ran: ``{"rim", "step",
+        "initial", "best"}``, the initial creature's fitness and the best fitness per
+        generation.
+    fitness_final : float
+        Sum over rims and steps of the chosen creatures' fitness.
+    fitness_initial : float
+        The same for the initial creatures of those steps.
+    bending_energy : float
+        Sum over rims and steps of the chosen maps' bending energy.
+    folds_map : int
+        Sheet points where the map folds (Jacobian determinant <= 0).
+    folds_normal : int
+        Synthetic points whose mapped normal flipped against the sheet's.
+    steps : int
+        Stretching steps run, over all rims.
+    rim_perimeters, rim_radii : list of float
+        Perimeter and radius of each rim the blend stretched, world units.
+    """
+
+    points: np.ndarray
     normals: np.ndarray
-    control: list                       # per rim, per step: (q, d) arrays
-    fitness: list                       # per rim and step: best fitness per generation
-    fitness_final: float                # sum over rims and steps of the chosen creatures' fitness
-    fitness_initial: float              # the same for the unoptimised creatures of those steps
+    control: list
+    fitness: list
+    fitness_final: float
+    fitness_initial: float
     bending_energy: float
-    folds_map: int                      # sheet points where det J <= 0
-    folds_normal: int                   # synthetic points whose normal flipped
+    folds_map: int
+    folds_normal: int
     steps: int
-    report: dict = field(default_factory=dict)
+    rim_perimeters: list = field(default_factory=list)
+    rim_radii: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Settings:
+    """The blend's checked arguments, shared by every rim and step."""
+    region: object
+    h: float
+    control: object
+    steps: int
+    s2: tuple | None
+    optimize: bool
+    population: int
+    generations: int
+    lam: float
+    m: int
+    seed: int
+    opt: object
+    width: float | None
+    say: object
+
+
+@dataclass
+class _Tally:
+    """What the steps produce, in the order they run (the sums too: summing per rim
+    first would change the floating-point results)."""
+    points: list = field(default_factory=list)
+    normals: list = field(default_factory=list)
+    control: list = field(default_factory=list)
+    fitness: list = field(default_factory=list)
+    f_final: float = 0.0
+    f_init: float = 0.0
+    energy: float = 0.0
+    folds_map: int = 0
+    folds_normal: int = 0
 
 
 def _one_layer(p, nrm, data, data_n, h, radius=5.0):
@@ -107,96 +174,157 @@ def _consistent(p, nrm, hint, cos=0.5):
     return p[ok], nrm[ok]
 
 
-def blend(surf_p, surf_n, region, h, control=20, steps=5, s2=None, optimize=True, population=30,
+def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=True, population=30,
           generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None):
-    """Synthetic surface points in the hole (see the module docstring).
+    """Synthetic surface points in the hole: the paper's blend (see the module docstring).
 
-    ``surf_p, surf_n``: the surviving surface near the hole (points, outward normals),
-    cut ``2 h`` outside ``region``.  ``s2``: ``(points, normals)`` of the surface of an
-    object placed in the hole; each control point then heads for its nearest point of
-    it, reaching it at the last step.  Returns a :class:`BlendResult`.
+    The options are taken as they are: :class:`volcsg.restoration.options.RestoreOptions`
+    checks them (:func:`volcsg.restore` builds one before it samples anything).
+
+    Parameters
+    ----------
+    surf_p : (P, 3) ndarray of float
+        The surviving surface near the hole, cut ``2 h`` outside ``region``, world units.
+    surf_n : (P, 3) ndarray of float
+        Its outward unit normals.
+    region : Shape
+        The region that removed material (the drill).
+    h : float
+        Voxel size, world units.
+    control : int or (M, 3) array_like of float
+        The rims' control points q: how many per rim (evenly spaced), or the points
+        themselves (a hole with one rim only).
+    steps : int
+        Stretching steps per rim.
+    s2 : tuple of two (K, 3) ndarray of float, optional
+        ``(points, normals)`` of the surface of an object placed in the hole (the part
+        that faces out of it); each control point then heads for its nearest point of
+        it, reaching it at the last step.
+    optimize : bool
+        Tune the destinations d with ``optimizer`` (else the initial destinations).
+    population, generations : int
+        The optimiser's population and generations.
+    lam : float
+        Weight lambda of the scaled bending energy in the fitness.
+    m : int
+        Order of the volume spline.
+    seed : int
+        Seeds the initial populations and the optimiser.
+    optimizer : str or callable
+        A name from :data:`volcsg.restoration.optimizers.OPTIMIZERS`, or a callable
+        ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)``.
+    width : float, optional
+        Width of the sheet behind the contour, world units; default
+        ``max(1.5 step, 4 h)``.
+    log : callable, optional
+        Called with a progress line per step.
+
+    Returns
+    -------
+    BlendResult
+
+    Raises
+    ------
+    ParameterError
+        When the region does not cut the surface (no rim), when control points are
+        given for a hole with several rims, or when the control points do not fit the
+        rim (:func:`volcsg.restoration.rims.control_points`).
     """
-    say = log or (lambda msg: None)
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ParameterError(f"steps must be a whole number >= 1, got {steps!r}")
-    for name, val, low in (("population", population, 5), ("generations", generations, 1)):
-        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < low:
-            raise ParameterError(f"{name} must be a whole number >= {low}, got {val!r}")
-    if isinstance(lam, bool) or not isinstance(lam, (int, float)) or not 0 <= lam < float("inf"):
-        raise ParameterError(f"lambda must be a number >= 0, got {lam!r}")
-    if callable(optimizer):
-        opt = optimizer
-    elif optimizer in OPTIMIZERS:
-        opt = OPTIMIZERS[optimizer]
-    else:
-        raise ParameterError(f"optimizer must be one of {sorted(OPTIMIZERS)} or a callable, got {optimizer!r}")
+    opt = optimizer if callable(optimizer) else OPTIMIZERS[optimizer]
+    # the rims of the points given (thinned, cut at 2 h): restore()'s own rims come from
+    # the unthinned marching-cubes vertices cut at `grow`, and touch the removed ones;
+    # their loops, radii and so the step lengths differ, and so would the blend
     rims = find_rims(surf_p, surf_n, region, h, 2 * h)
     if not isinstance(control, (int, np.integer)) and len(rims) > 1:
         raise ParameterError(f"the hole has {len(rims)} rims: give a control point count, not points")
-    syn_p, syn_n, ctrl, fit_hist = [], [], [], []
-    f_final = f_init = energy = 0.0
-    folds_map = folds_normal = 0
+    cfg = _Settings(region, h, control, steps, s2, optimize, population, generations, lam, m, seed, opt,
+                    width, log or (lambda msg: None))
+    tally = _Tally()
     for ri, rim in enumerate(rims):
-        q, n, inward = control_points(rim, control, h)
-        step = rim.radius / (steps + 1)
-        w = max(1.5 * step, 4 * h) if width is None else float(width)
-        sp, sn = surf_p, surf_n
-        ctrl.append([])
-        for k in range(steps):
-            if k == 0:
-                fr = frame(q, n, inward, cKDTree(surf_p), surf_p, max(w, 4 * h))
-            if k == 0 and s2 is not None:
-                curve = paths(q, fr, s2[0])
-            path = None if s2 is None else hermite(*curve, (k + 1) / steps)
-            st = StretchStep(q, n, inward, fr, step, w, h, lam, m, (sp, sn), path)
-            f0 = float(st.fitness(st.d0)[0])
-            if optimize:
-                init = st.population(population, seed + 7919 * k + 104729 * ri)
-                best, fbest, hist = opt(st.fitness, init, st.bounds(), generations, seed + k + 1000 * ri)
-                d = np.asarray(best).reshape(-1, 3)
-                fbest = float(st.fitness(d.reshape(-1))[0])
-                hist = [min(f0, x) for x in hist] if hist else [fbest]
-            else:
-                d, fbest, hist = st.d0, f0, [f0]
-            fit_hist.append({"rim": ri, "step": k, "initial": f0, "best": hist})
-            f_final += fbest
-            f_init += f0
-            fwd, x, nn, det = st.apply(d)
-            energy += fwd.bending_energy()
-            folds_map += int(np.count_nonzero(det <= 0))
-            # keep mapped points that landed past the old contour
-            _, j = cKDTree(q).query(x)
-            past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
-            past &= region(x) > -2 * h
-            _, jd = cKDTree(d).query(x)         # ... and not beyond the new contour
-            past &= np.sum((x - d[jd]) * st.b[jd], axis=1) < h
-            flipped = past & (np.sum(nn * st.sheet_n, axis=1) < 0)
-            folds_normal += int(np.count_nonzero(flipped))
-            past &= ~flipped & (det > 0)          # a folded piece of the sheet is no data
-            syn_p.append(x[past])
-            syn_n.append(nn[past])
-            ctrl[-1].append((q.copy(), d.copy()))
-            say(f"blend rim {ri} step {k + 1}/{steps}: fitness {f0:.4g} -> {fbest:.4g}, "
-                f"{int(past.sum())} synthetic points")
-            # the new state: the contour at its destinations, normals carried by the map
-            n = st.normals_at(d)
-            inward = unit(tangent(inward, n))
-            q = d
-            sp = np.vstack([sp, x[past]])
-            sn = np.vstack([sn, nn[past]])
+        _stretch_rim(ri, rim, surf_p, surf_n, cfg, tally)
+    p, nrm = _clean_synthetic(tally.points, tally.normals, surf_p, surf_n, s2, h)
+    return BlendResult(p, nrm, tally.control, tally.fitness, tally.f_final, tally.f_init, tally.energy,
+                       tally.folds_map, tally.folds_normal, sum(len(c) for c in tally.control),
+                       [r.perimeter for r in rims], [r.radius for r in rims])
+
+
+def _stretch_rim(ri, rim, surf_p, surf_n, cfg, tally):
+    """Stretch rim ``ri`` across the hole in ``cfg.steps`` stretching steps."""
+    q, n, inward = control_points(rim, cfg.control, cfg.h)
+    step = rim.radius / (cfg.steps + 1)
+    w = max(1.5 * step, 4 * cfg.h) if cfg.width is None else float(cfg.width)
+    fr = frame(q, n, inward, cKDTree(surf_p), surf_p, max(w, 4 * cfg.h))
+    curve = None if cfg.s2 is None else paths(q, fr, cfg.s2[0])
+    sp, sn = surf_p, surf_n
+    tally.control.append([])
+    for k in range(cfg.steps):
+        path = None if curve is None else hermite(*curve, (k + 1) / cfg.steps)
+        st = StretchStep(q, n, inward, fr, step, w, cfg.h, cfg.lam, cfg.m, (sp, sn), path)
+        d, new_p, new_n = _one_step(st, ri, k, cfg, tally)
+        # the new state: the contour at its destinations, normals carried by the map
+        n = st.normals_at(d)
+        inward = unit(tangent(inward, n))
+        q = d
+        sp = np.vstack([sp, new_p])
+        sn = np.vstack([sn, new_n])
+
+
+def _one_step(st, ri, k, cfg, tally):
+    """Step ``k`` of rim ``ri``: choose the destinations, map the sheet, keep what landed
+    past the old contour; returns the destinations and the new synthetic points."""
+    q, h = st.q, cfg.h
+    d, f0, fbest, hist = _choose_destinations(st, ri, k, cfg)
+    tally.fitness.append({"rim": ri, "step": k, "initial": f0, "best": hist})
+    tally.f_final += fbest
+    tally.f_init += f0
+    fwd, x, nn, det = st.apply(d)
+    tally.energy += fwd.bending_energy()
+    tally.folds_map += int(np.count_nonzero(det <= 0))
+    # keep mapped points that landed past the old contour
+    _, j = cKDTree(q).query(x)
+    past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
+    past &= cfg.region(x) > -2 * h
+    _, jd = cKDTree(d).query(x)         # ... and not beyond the new contour
+    past &= np.sum((x - d[jd]) * st.b[jd], axis=1) < h
+    flipped = past & (np.sum(nn * st.sheet_n, axis=1) < 0)
+    tally.folds_normal += int(np.count_nonzero(flipped))
+    past &= ~flipped & (det > 0)          # a folded piece of the sheet is no data
+    tally.points.append(x[past])
+    tally.normals.append(nn[past])
+    tally.control[-1].append((q.copy(), d.copy()))
+    cfg.say(f"blend rim {ri} step {k + 1}/{cfg.steps}: fitness {f0:.4g} -> {fbest:.4g}, "
+            f"{int(past.sum())} synthetic points")
+    return d, x[past], nn[past]
+
+
+def _choose_destinations(st, ri, k, cfg):
+    """The step's destinations: the optimiser's best creature, or the initial ones;
+    with the initial and the chosen fitness and the best fitness per generation."""
+    f0 = float(st.fitness(st.d0)[0])
+    if not cfg.optimize:
+        return st.d0, f0, f0, [f0]
+    init = st.population(cfg.population, cfg.seed + 7919 * k + 104729 * ri)
+    best, fbest, hist = cfg.opt(st.fitness, init, st.bounds(), cfg.generations, cfg.seed + k + 1000 * ri)
+    d = np.asarray(best).reshape(-1, 3)
+    fbest = float(st.fitness(d.reshape(-1))[0])
+    hist = [min(f0, x) for x in hist] if hist else [fbest]
+    return d, f0, fbest, hist
+
+
+def _clean_synthetic(syn_p, syn_n, surf_p, surf_n, s2, h):
+    """One layer of synthetic points: none within 1.5 voxels of the data or of another
+    one, normals refitted and consistent with the mapped ones, on the local layer."""
     p = np.vstack(syn_p) if syn_p else np.zeros((0, 3))
     nrm = np.vstack(syn_n) if syn_n else np.zeros((0, 3))
-    if len(p):
-        # one layer: no synthetic point within 1.5 voxels of the data or of another one
-        far = cKDTree(surf_p if s2 is None else np.vstack([surf_p, s2[0]])).query(p)[0] > 1.5 * h
-        p, nrm = p[far], nrm[far]
-        keep = poisson_subsample(p, 1.5 * h) if len(p) else np.zeros(0, dtype=np.int64)
-        p, nrm = p[keep], nrm[keep]
-        fitted = pca_normals(p, nrm, np.vstack([surf_p, p]))
-        p, nrm = _consistent(p, fitted, nrm)
-        p, nrm = _one_layer(p, nrm, surf_p if s2 is None else np.vstack([surf_p, s2[0]]),
-                            surf_n if s2 is None else np.vstack([surf_n, s2[1]]), h)
-    return BlendResult(p, nrm, ctrl, fit_hist, f_final, f_init, energy, folds_map, folds_normal,
-                       sum(len(c) for c in ctrl),
-                       {"rims": len(rims), "rim_perimeters": [r.perimeter for r in rims],
-                        "rim_radii": [r.radius for r in rims]})
+    if not len(p):
+        return p, nrm
+    data_p = surf_p if s2 is None else np.vstack([surf_p, s2[0]])
+    data_n = surf_n if s2 is None else np.vstack([surf_n, s2[1]])
+    far = cKDTree(data_p).query(p)[0] > 1.5 * h
+    p, nrm = p[far], nrm[far]
+    keep = poisson_subsample(p, 1.5 * h) if len(p) else np.zeros(0, dtype=np.int64)
+    p, nrm = p[keep], nrm[keep]
+    fitted = pca_normals(p, nrm, np.vstack([surf_p, p]))
+    p, nrm = _consistent(p, fitted, nrm)
+    p, nrm = _one_layer(p, nrm, data_p, data_n, h)
+    return p, nrm

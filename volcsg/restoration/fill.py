@@ -6,13 +6,15 @@ components) with pymeshlab, finds the holes (boundary loops), fits an RBF field
 (:func:`volcsg.fields.rbf.fit`) to area-weighted surface samples with their face normals,
 samples, meshes and validates it, and reports the holes before and after, their
 perimeters, the distance from the output to the input away from the holes, and
-times.  ``fill_elevation(heights)`` fills the NaN region of a height map with a 2-D
-multi-level CSRBF of the heights and returns the completed map.
+times (a :class:`FillReport`).  ``fill_elevation(heights)`` fills the NaN region of a
+height map with a 2-D multi-level CSRBF of the heights and returns the completed map;
+``fill_height_map(path, ...)`` does so for a file and meshes the elevation solid.
 """
 from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -30,12 +32,107 @@ class FillError(VolcsgError, ValueError):
     """A mesh or map that cannot be filled; nothing is written."""
 
 
+# the keys of FillReport.to_dict(), in order: a mesh's fill, a height map's, then the files
+_MESH_KEYS = ("ok", "method", "voxel_size", "repairs", "holes_before", "holes_after",
+              "distance_away_from_holes", "validation", "fit", "gap_warnings", "samples", "seconds")
+_MAP_KEYS = ("ok", "voxel_size", "nan_cells", "filled_cells", "fit", "holes_after", "validation", "seconds")
+_FILE_KEYS = ("input", "output", "heights_file")
+
+
+@dataclass
+class FillReport:
+    """What a fill did: the holes before and after, the fit, the validation, times.
+
+    Parameters
+    ----------
+    kind : {"mesh", "height_map"}
+        What was filled (:func:`fill_mesh` or :func:`fill_height_map`); it picks the
+        keys of :meth:`to_dict`.
+    ok : bool
+        The output mesh is valid (watertight, manifold, outward).
+    voxel_size : float
+        The sampling voxel size, world units.
+    holes_after : dict
+        ``{"count": boundary loops of the output, "boundary_edges": ...}``.
+    validation : dict
+        The output's :meth:`volcsg.meshing.validation.Report.to_dict`.
+    fit : dict or None
+        The RBF field's report (None: a height map without NaN cells).
+    seconds : dict
+        Times by step, ``"total"`` among them, seconds.
+    method : str, optional
+        Meshes: ``"csrbf"`` or ``"global"``.
+    repairs : dict, optional
+        Meshes: vertex and face counts before and after the repair.
+    holes_before : dict, optional
+        Meshes: ``{"count": ..., "holes": the 50 largest (vertices, perimeter, diameter)}``.
+    distance_away_from_holes : dict, optional
+        Meshes: ``hausdorff``, ``mean``, ``rms`` (world units) and ``vertices`` of the
+        distance from the output's vertices away from the holes to the input.
+    gap_warnings : list of str, optional
+        Meshes: the fit's :class:`volcsg.fields.rbf.GapWarning` messages.
+    samples : int, optional
+        Meshes: the surface samples fitted.
+    nan_cells, filled_cells : int, optional
+        Height maps: the NaN cells read, and those filled.
+    input, output, heights_file : str, optional
+        The files, when the command line wrote them (added to :meth:`to_dict` when set).
+    """
+    kind: str
+    ok: bool
+    voxel_size: float
+    holes_after: dict
+    validation: dict
+    fit: dict | None
+    seconds: dict
+    method: str | None = None
+    repairs: dict | None = None
+    holes_before: dict | None = None
+    distance_away_from_holes: dict | None = None
+    gap_warnings: list | None = None
+    samples: int | None = None
+    nan_cells: int | None = None
+    filled_cells: int | None = None
+    input: str | None = None
+    output: str | None = None
+    heights_file: str | None = None
+
+    def to_dict(self):
+        """The report as a dict (``report.json``): the keys of its kind, in their order,
+        then ``input``, ``output`` and ``heights_file`` where set.
+
+        Returns
+        -------
+        dict
+        """
+        out = {k: getattr(self, k) for k in (_MESH_KEYS if self.kind == "mesh" else _MAP_KEYS)}
+        out.update({k: getattr(self, k) for k in _FILE_KEYS if getattr(self, k) is not None})
+        return out
+
+
 def repair(mesh):
-    """Clean ``mesh`` with pymeshlab; returns ``(Mesh, dict of what was changed)``.
+    """Clean ``mesh`` with pymeshlab.
 
     Merges duplicated vertices, removes duplicated, degenerate and non-manifold faces
     and unreferenced vertices, makes the winding coherent per component and turns each
     closed-ish component outward (positive signed volume).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh to clean.
+
+    Returns
+    -------
+    Mesh
+        The cleaned mesh.
+    dict
+        ``vertices_in``, ``faces_in``, ``vertices_out``, ``faces_out``.
+
+    Raises
+    ------
+    FillError
+        No face is left after the cleaning.
     """
     import pymeshlab
 
@@ -83,7 +180,21 @@ def _orient_outward(v, f):
 
 
 def hole_stats(mesh, loops=None):
-    """Perimeter and diameter (box diagonal of the rim) of each hole, largest first."""
+    """Perimeter and diameter (box diagonal of the rim) of each hole, largest first.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh with holes.
+    loops : list of (K,) int ndarray, optional
+        Its boundary loops (vertex indices); found when not given.
+
+    Returns
+    -------
+    list of dict
+        Per hole: ``vertices`` (int), ``perimeter`` and ``diameter`` (world units),
+        by decreasing perimeter.
+    """
     loops = boundary_loops(mesh) if loops is None else loops
     out = []
     for loop in loops:
@@ -95,7 +206,24 @@ def hole_stats(mesh, loops=None):
 
 
 def surface_samples(mesh, n, seed=0):
-    """``n`` area-weighted random points on ``mesh`` with their faces' unit normals."""
+    """Area-weighted random points on ``mesh`` with their faces' unit normals.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The surface; faces of zero area are skipped.
+    n : int
+        The number of points.
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    points : (n, 3) ndarray
+        World units.
+    normals : (n, 3) ndarray
+        Unit normals of the faces the points lie on.
+    """
     tri = mesh.vertices[mesh.faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     area = 0.5 * np.linalg.norm(cross, axis=1)
@@ -113,8 +241,18 @@ def surface_samples(mesh, n, seed=0):
 
 
 def distance_to(measure, reference):
-    """Unsigned distance from every vertex of ``measure`` to the surface of
-    ``reference`` (pymeshlab), ``(V,)``."""
+    """Unsigned distance from every vertex of ``measure`` to the surface of ``reference``
+    (pymeshlab).
+
+    Parameters
+    ----------
+    measure, reference : Mesh
+
+    Returns
+    -------
+    (V,) ndarray
+        One distance per vertex of ``measure``, world units.
+    """
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
@@ -125,8 +263,25 @@ def distance_to(measure, reference):
 
 
 def near_holes(points, surface, loops, radius):
-    """Mask of ``points`` whose nearest point of ``surface`` samples lies within
-    ``radius`` of a hole rim: the points that belong to a fill, not to the input."""
+    """Which ``points`` belong to a fill, not to the input: those whose nearest sample of
+    ``surface`` lies within ``radius`` of a hole rim.
+
+    Parameters
+    ----------
+    points : (P, 3) ndarray
+        World units.
+    surface : Mesh
+        The input surface (with holes).
+    loops : list of (K,) int ndarray
+        Its boundary loops (vertex indices).
+    radius : float
+        World units.
+
+    Returns
+    -------
+    (P,) bool ndarray
+        All False when there is no loop.
+    """
     if not loops:
         return np.zeros(len(points), dtype=bool)
     rim = surface.vertices[np.concatenate(loops)]
@@ -139,13 +294,77 @@ def near_holes(points, surface, loops, radius):
 
 def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progress=False,
               fit_options=None):
-    """Fill the holes of ``mesh`` (a Mesh); returns ``(Mesh, field, report dict)``.
+    """Fill the holes of ``mesh``: repair it, fit an RBF field to its surface, mesh that.
 
-    ``voxel_size`` defaults to 1/128 of the mesh's largest extent; ``samples`` (surface
-    points for the fit) defaults to about one per voxel-size squared of area, within
-    [2000, 100000] (``method="global"`` at most 3000, its refusal limit / 3).
+    Parameters
+    ----------
+    mesh : Mesh
+        The mesh with holes (any mess: duplicates, flipped faces, several components).
+    voxel_size : float, optional
+        World units; default 1/128 of the mesh's largest extent.
+    method : {"csrbf", "global"}
+        The field (:func:`volcsg.fields.rbf.fit`).
+    samples : int, optional
+        Surface points for the fit; default about one per voxel-size squared of area,
+        within [2000, 100000] (``method="global"``: at most 3000, its refusal limit / 3).
+    seed : int
+        Seed of the surface sampling.
+    progress : bool
+        A progress bar while sampling the field.
+    fit_options : dict, optional
+        More keyword arguments of :func:`volcsg.fields.rbf.fit`.
+
+    Returns
+    -------
+    Mesh
+        The filled solid's mesh.
+    RBFField or GlobalRBFField
+        The fitted field.
+    FillReport
+        ``kind="mesh"``: holes before and after, distance away from the holes, fit,
+        validation, times.
+
+    Raises
+    ------
+    ParameterError
+        ``mesh`` is not a Mesh, or ``voxel_size`` is not positive.
+    FillError
+        The mesh encloses nothing (under two faces, collinear or flat), or nothing is
+        left after the repair.
+    FitError
+        The field cannot be fitted.
     """
     t0 = time.perf_counter()
+    _check_fillable(mesh)
+    fixed, repairs = repair(mesh)
+    loops = boundary_loops(fixed)
+    holes = hole_stats(fixed, loops)
+    h = default_voxel_size(*mesh.bounds) if voxel_size is None else float(voxel_size)
+    if not np.isfinite(h) or h <= 0:
+        raise ParameterError(f"voxel_size must be positive, got {voxel_size!r}")
+    if samples is None:
+        samples = int(np.clip(fixed.area / h ** 2, 2000, 100000 if method == "csrbf" else 3000))
+    t1 = time.perf_counter()
+    field, gap_warnings = _fit_surface(fixed, samples, seed, method, fit_options)
+    t2 = time.perf_counter()
+    _, out = sample_mesh(field, h, progress=progress)
+    t3 = time.perf_counter()
+    rep = validate(out)
+    away = _distance_away_from_holes(out, fixed, loops, h)
+    t4 = time.perf_counter()
+    report = FillReport(
+        kind="mesh", ok=rep.ok, method=method, voxel_size=h, repairs=repairs,
+        holes_before={"count": len(holes), "holes": holes[:50]},
+        holes_after={"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
+        distance_away_from_holes=away, validation=rep.to_dict(), fit=field.report,
+        gap_warnings=gap_warnings, samples=int(samples),
+        seconds={"repair": t1 - t0, "fit": t2 - t1, "sample_and_mesh": t3 - t2,
+                 "validate_and_measure": t4 - t3, "total": t4 - t0})
+    return out, field, report
+
+
+def _check_fillable(mesh):
+    """Refuse what is not a Mesh, or a mesh that encloses nothing (few faces, a line, a plane)."""
     if not isinstance(mesh, Mesh):
         raise ParameterError(f"fill_mesh() takes a Mesh, got {type(mesh).__name__}")
     if len(mesh.faces) < 2:
@@ -158,50 +377,52 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
         raise FillError("all vertices are collinear: the mesh has no surface")
     if rank < 3:
         raise FillError("the mesh is flat (all vertices in one plane): it bounds no volume")
-    fixed, repairs = repair(mesh)
-    loops = boundary_loops(fixed)
-    holes = hole_stats(fixed, loops)
-    h = default_voxel_size(*mesh.bounds) if voxel_size is None else float(voxel_size)
-    if not np.isfinite(h) or h <= 0:
-        raise ParameterError(f"voxel_size must be positive, got {voxel_size!r}")
-    if samples is None:
-        samples = int(np.clip(fixed.area / h ** 2, 2000, 100000 if method == "csrbf" else 3000))
-    t1 = time.perf_counter()
+
+
+def _fit_surface(fixed, samples, seed, method, fit_options):
+    """The RBF field through ``samples`` surface points of ``fixed``, and its gap warnings."""
     pts, nrm = surface_samples(fixed, samples, seed)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", rbf.GapWarning)
         field = rbf.fit(pts, normals=nrm, method=method, **(fit_options or {}))
-    gap_warnings = [str(w.message) for w in caught if issubclass(w.category, rbf.GapWarning)]
-    t2 = time.perf_counter()
-    _, out = sample_mesh(field, h, progress=progress)
-    t3 = time.perf_counter()
-    rep = validate(out)
+    return field, [str(w.message) for w in caught if issubclass(w.category, rbf.GapWarning)]
+
+
+def _distance_away_from_holes(out, fixed, loops, h):
+    """Distance figures from the vertices of ``out`` outside the fills to ``fixed``."""
     fill = near_holes(out.vertices, fixed, loops, radius=3 * h)
     dist = distance_to(out, fixed)
     away = dist[~fill] if np.any(~fill) else dist
-    t4 = time.perf_counter()
-    report = {
-        "ok": rep.ok,
-        "method": method,
-        "voxel_size": h,
-        "repairs": repairs,
-        "holes_before": {"count": len(holes), "holes": holes[:50]},
-        "holes_after": {"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
-        "distance_away_from_holes": {"hausdorff": float(away.max()), "mean": float(away.mean()),
-                                     "rms": float(np.sqrt(np.mean(away ** 2))), "vertices": int(len(away))},
-        "validation": rep.to_dict(),
-        "fit": field.report,
-        "gap_warnings": gap_warnings,
-        "samples": int(samples),
-        "seconds": {"repair": t1 - t0, "fit": t2 - t1, "sample_and_mesh": t3 - t2,
-                    "validate_and_measure": t4 - t3, "total": t4 - t0},
-    }
-    return out, field, report
+    return {"hausdorff": float(away.max()), "mean": float(away.mean()),
+            "rms": float(np.sqrt(np.mean(away ** 2))), "vertices": int(len(away))}
 
 
 def fill_elevation(heights, spacing, support=None):
-    """Fill the NaN cells of ``heights (ny, nx)`` with a 2-D multi-level CSRBF fitted to
-    the valid cells (their values interpolated); returns ``(filled, report)``."""
+    """Fill the NaN cells of a height map with a 2-D multi-level CSRBF fitted to the
+    valid cells (their values interpolated).
+
+    Parameters
+    ----------
+    heights : (ny, nx) array_like
+        Heights, world units; NaN (or infinite) where missing.  At least 4 x 4.
+    spacing : float or (2,) sequence of float
+        Cell spacing along x and y, world units.
+    support : float, optional
+        The finest support of the fit, world units (default: :func:`volcsg.fields.rbf.fit`'s).
+
+    Returns
+    -------
+    filled : (ny, nx) ndarray
+        The heights with the missing cells filled, clipped at 0.
+    info : dict
+        ``filled_cells`` and, when there were any, ``fit`` (the field's report) and
+        ``seconds``.
+
+    Raises
+    ------
+    FillError
+        Not a 2-D array of at least 4 x 4, or no finite value at all.
+    """
     hgt = np.asarray(heights, dtype=np.float64)
     if hgt.ndim != 2 or min(hgt.shape) < 4:
         raise FillError(f"elevation data must be a 2-D array of at least 4x4, got shape {hgt.shape}")
@@ -224,8 +445,41 @@ def fill_elevation(heights, spacing, support=None):
 
 def fill_height_map(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0, voxel_size=None,
                     progress=False):
-    """Fill the NaN cells of a height-map file and mesh the completed elevation solid;
-    returns ``(Mesh, report, filled heights)``."""
+    """Fill the NaN cells of a height-map file and mesh the completed elevation solid.
+
+    Parameters
+    ----------
+    path : str or Path
+        The height map (a format of :data:`volcsg.shapes.data.HEIGHT_FORMATS`).
+    spacing : sequence of float
+        One spacing (x and y) or two, world units.
+    origin : (3,) sequence of float
+        World position of the map's cell (row 0, column 0) at height 0.
+    base : float
+        Height of the solid's bottom above the origin, world units.
+    scale : float
+        World units per stored height unit.
+    voxel_size : float, optional
+        World units; default 1/128 of the solid's largest extent.
+    progress : bool
+        A progress bar while sampling.
+
+    Returns
+    -------
+    Mesh
+        The elevation solid's mesh.
+    FillReport
+        ``kind="height_map"``: NaN and filled cells, fit, holes after, validation, time.
+    (ny, nx) ndarray
+        The filled heights (scaled).
+
+    Raises
+    ------
+    FillError
+        The map is not 2-D, or cannot be filled (see :func:`fill_elevation`).
+    VolcsgError
+        The file cannot be read, or its heights make no solid.
+    """
     from ..shapes.data import check_heights, elevation, read_height_map
 
     t0 = time.perf_counter()
@@ -239,8 +493,9 @@ def fill_height_map(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0, 
     h = default_voxel_size(lo, hi) if voxel_size is None else float(voxel_size)
     _, out = sample_mesh(shape, h, progress=progress)
     rep = validate(out)
-    report = {"ok": rep.ok, "voxel_size": h, "nan_cells": int(np.count_nonzero(~np.isfinite(raw))),
-              "filled_cells": info["filled_cells"], "fit": info.get("fit"),
-              "holes_after": {"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
-              "validation": rep.to_dict(), "seconds": {"total": time.perf_counter() - t0}}
+    report = FillReport(
+        kind="height_map", ok=rep.ok, voxel_size=h, nan_cells=int(np.count_nonzero(~np.isfinite(raw))),
+        filled_cells=info["filled_cells"], fit=info.get("fit"),
+        holes_after={"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
+        validation=rep.to_dict(), seconds={"total": time.perf_counter() - t0})
     return out, report, filled

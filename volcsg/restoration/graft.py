@@ -17,8 +17,22 @@ from .rims import hole_axis
 
 
 class Grafted(Shape):
-    """``damaged | (field & zone)`` with min/max, evaluating ``field`` only at points
-    where ``zone > damaged`` (elsewhere the result is ``damaged`` whatever the field)."""
+    """The restored solid ``damaged | (field & zone)``, with min and max.
+
+    ``field`` is evaluated only at the points where ``zone > damaged`` (elsewhere the
+    result is ``damaged`` whatever the field), so the surviving surface is kept exactly
+    and the field costs nothing away from the hole.  Values and intervals equal those
+    of the CSG expression.
+
+    Parameters
+    ----------
+    damaged : Shape
+        The damaged solid.
+    field : Shape
+        The fill: the fitted field (with the cavity core, ``field | core``).
+    zone : Shape
+        Where the fill may add material (see :func:`fill_zone`).
+    """
 
     def __init__(self, damaged, field, zone):
         self.damaged, self.field, self.zone = damaged, field, zone
@@ -47,11 +61,69 @@ class Grafted(Shape):
 
 
 def cavity_core(region, rims, h, margin=2.0):
-    """The part of ``region`` deeper (along the rims' mean outward normal) than the lowest
-    rim point by ``margin`` voxels: material there is missing whatever the cap's shape,
-    so the restored solid includes it unconditionally."""
+    """The part of ``region`` deeper than the rim: filled whatever the cap's shape.
+
+    Deeper means along the rims' mean outward normal, below the lowest rim point by
+    ``margin`` voxels: material there is missing whatever the cap's shape, so the
+    restored solid includes it unconditionally.
+
+    Parameters
+    ----------
+    region : Shape
+        The region that removed material (the drill).
+    rims : list of Rim
+        The hole's rims (:func:`volcsg.restoration.rims.find_rims`).
+    h : float
+        Voxel size, world units.
+    margin : float
+        Depth below the lowest rim point, voxels.
+
+    Returns
+    -------
+    core : Shape or None
+        ``region & halfspace``; None for a through hole (its rims face apart, so the
+        hole has no bottom).
+    """
     axis, one_way = hole_axis(rims)
     if not one_way:
         return None
     low = min(float((r.points @ axis).min()) for r in rims)
     return region & halfspace(axis * (low - margin * h), axis)
+
+
+def fill_zone(region, rims, pts, h, g):
+    """Where the fill may add material: the grown region, within reach of its data.
+
+    The zone is ``region`` grown by ``g`` (when the region's field is a distance
+    outside it), cut to the data's box widened by half the largest rim radius and, for
+    a hole that faces one way, along the hole's axis to at most a tenth of that radius
+    (+ 2 voxels) above the highest data point: an RBF field through an open patch can
+    turn positive again far from its data (a phantom sheet), and proving it negative
+    block by block would cost most of the sampling anyway.
+
+    Parameters
+    ----------
+    region : Shape
+        The region that removed material (the drill).
+    rims : list of Rim
+        The hole's rims (:func:`volcsg.restoration.rims.find_rims`).
+    pts : (N, 3) ndarray of float
+        The points the field was fitted through, world units.
+    h : float
+        Voxel size, world units.
+    g : float
+        How far beyond ``region`` the fill may reach, world units.
+
+    Returns
+    -------
+    zone : Shape
+    """
+    zone = region.offset(g) if region.distance_outside else region
+    rmax = max(r.radius for r in rims)
+    dlo, dhi = pts.min(axis=0) - 0.5 * rmax, pts.max(axis=0) + 0.5 * rmax
+    zone = zone & box(dhi - dlo, center=(dlo + dhi) / 2)
+    axis, one_way = hole_axis(rims)
+    if one_way:
+        top = float((pts @ axis).max()) + 0.1 * rmax + 2 * h
+        zone = zone & halfspace(axis * top, axis)
+    return zone

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -13,11 +14,61 @@ from ..pipeline import sample_mesh
 from ..shapes.base import positive
 from ..shapes.primitives import halfspace
 from ..util import default_voxel_size, unit
+from .report import SectionsReport
+
+__all__ = ["Rebuilt", "from_sections", "section_points"]
+
+
+class Rebuilt(NamedTuple):
+    """What :func:`from_sections` returns; unpacks as ``shape, report, grid, mesh``.
+
+    Attributes
+    ----------
+    shape : Shape
+        The rebuilt solid: the field cut at the lowest level.
+    report : SectionsReport
+        Its figures; ``report.to_dict()`` is what a scene's ``report.json`` holds under
+        ``sections``.
+    grid : Grid
+        The rebuilt solid sampled at the voxel size.
+    mesh : Mesh
+        Its mesh.
+    """
+
+    shape: object
+    report: SectionsReport
+    grid: object
+    mesh: object
 
 
 def section_points(reference, level, h, axis=2):
-    """Points and in-plane outward normals of ``reference``'s cross-section at
-    ``x[axis] = level`` (marching squares on a slice sampled at ``h``)."""
+    """Points and in-plane outward normals of a cross-section of ``reference``.
+
+    Marching squares on the slice ``x[axis] = level`` sampled at ``h``.
+
+    Parameters
+    ----------
+    reference : Shape
+        A bounded solid.
+    level : float
+        Where the section plane cuts the axis, world units.
+    h : float
+        Sampling step of the slice, world units.
+    axis : {0, 1, 2}
+        The axis the plane is perpendicular to.
+
+    Returns
+    -------
+    points : (P, 3) ndarray of float
+        Points of the section's contours, world units.
+    normals : (P, 3) ndarray of float
+        Outward unit normals in the plane (no component along ``axis``).
+
+    Raises
+    ------
+    ParameterError
+        When the plane misses ``reference``.
+    """
     from skimage.measure import find_contours
 
     lo, hi = reference.bounds
@@ -44,12 +95,42 @@ def section_points(reference, level, h, axis=2):
 
 
 def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, axis=2):
-    """Rebuild a solid from cross-sections of ``reference`` at ``levels`` (along ``axis``)
-    and one ``pole`` point (normal along the axis): the paper's hemisphere test.
+    """Rebuild a solid from cross-sections and a pole point: the paper's hemisphere test.
 
-    Returns ``(shape, report)``; the report gives the largest distance from the rebuilt
-    surface (between the lowest level and the pole) to the reference's surface, absolute
-    and relative to the reference's half-extent across the axis.
+    The sections of ``reference`` at ``levels`` (along ``axis``), thinned to points
+    about 4 voxels apart, and the ``pole`` (its normal along the axis, away from the
+    sections) are fitted by a field; the solid is the field cut at the lowest level.
+
+    Parameters
+    ----------
+    reference : Shape
+        The solid whose sections are taken (bounded).
+    levels : sequence of float
+        Section levels along ``axis``, world units (at least one).
+    pole : (3,) array_like of float
+        The pole point, world units.
+    method : {"naive_rbf", "csrbf"}
+        A global polyharmonic spline, or the multi-level CSRBF field.
+    voxel_size : float, optional
+        Sampling resolution of the sections and of the rebuilt solid, world units;
+        default 1/128 of the reference's extent.
+    axis : {0, 1, 2}
+        The axis the section planes are perpendicular to.
+
+    Returns
+    -------
+    Rebuilt
+        ``(shape, report, grid, mesh)``, a named tuple: the rebuilt solid, its
+        :class:`~volcsg.restoration.report.SectionsReport` (the largest and RMS distance
+        from the rebuilt surface, beyond the lowest level towards the pole, to the
+        reference's surface, absolute and relative to the reference's half-extent across
+        the axis), its grid and its mesh.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown method, a voxel size that is not a positive number, no levels, or
+        a level where the plane misses the reference.
     """
     if method not in ("naive_rbf", "csrbf"):
         raise ParameterError(f"method must be 'naive_rbf' or 'csrbf', got {method!r}")
@@ -78,8 +159,8 @@ def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, 
     others = [k for k in range(3) if k != axis]
     half = 0.5 * float((hi - lo)[others].max())
     rep = validate(out)
-    report = {"method": method, "levels": levels, "pole": pole.tolist(), "points": int(len(pts)),
-              "max_error": float(err.max()), "rms_error": float(np.sqrt(np.mean(err ** 2))),
-              "max_error_relative": float(err.max() / half), "valid": rep.ok,
-              "seconds": time.perf_counter() - t0}
-    return solid, report, grid, out
+    report = SectionsReport(method=method, levels=levels, pole=pole.tolist(), points=int(len(pts)),
+                            max_error=float(err.max()), rms_error=float(np.sqrt(np.mean(err ** 2))),
+                            max_error_relative=float(err.max() / half), valid=rep.ok,
+                            seconds=time.perf_counter() - t0)
+    return Rebuilt(solid, report, grid, out)

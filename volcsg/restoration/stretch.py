@@ -2,7 +2,9 @@
 contour's control points ``q_i``, the volume spline that carries the sheet, the gluing
 spots (``SPOT x SPOT`` samples per control point) and the fitness
 ``sum r_ij + lambda h^T A^-1 h`` of a population of creatures (``3M`` destination
-coordinates each), with ``h = q - d`` the displacement of the spline's nodes."""
+coordinates each), with ``h`` the displacements of the spline's nodes (the spline runs
+original-to-deformed, the paper's roles of ``q`` and ``d`` swapped: a contour node's
+displacement is ``d_i - q_i``)."""
 from __future__ import annotations
 
 import numpy as np
@@ -33,7 +35,32 @@ def _quadrics(q, n, tau, v, tree, pts, radius):
 
 
 def frame(q, n, inward, tree, pts, radius):
-    """Each control point's frame (tau along the rim, v into the hole, n) and quadric."""
+    """Each control point's frame and the quadric of the surface around it.
+
+    Parameters
+    ----------
+    q : (M, 3) ndarray of float
+        Control points q_i on the rim, world units.
+    n : (M, 3) ndarray of float
+        Their unit surface normals.
+    inward : (M, 3) ndarray of float
+        Unit directions into the hole.
+    tree : scipy.spatial.cKDTree
+        Tree of ``pts``.
+    pts : (P, 3) ndarray of float
+        The surviving surface points, world units.
+    radius : float
+        The quadrics are fitted to the points within this distance, behind the
+        contour, world units.
+
+    Returns
+    -------
+    frame : tuple
+        ``(q0, tau, v, n, coef)``: a copy of ``q``, unit vectors along the rim, into the
+        hole and along the normal ((M, 3) each), and the coefficients (M, 6) of the
+        least-squares quadric ``z = c0 + c1 x + c2 y + c3 x^2 + c4 x y + c5 y^2`` in
+        that frame (zero where fewer than 6 points were found).
+    """
     tau = unit(tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
     v = unit(np.cross(n, tau))
     v[np.sum(v * inward, axis=1) < 0] *= -1.0
@@ -42,9 +69,26 @@ def frame(q, n, inward, tree, pts, radius):
 
 
 def paths(q, frame, s2_points):
-    """Each control point's path to ``s2``: a cubic Hermite curve that leaves the rim
-    along the surface (tangent to its quadric, towards the target) and reaches the
-    nearest point of ``s2``'s outward surface along the chord."""
+    """Each control point's path to ``s2``, a cubic Hermite curve.
+
+    The curve leaves the rim along the surface (tangent to its quadric, towards the
+    target) and reaches the nearest point of ``s2``'s outward surface along the chord.
+
+    Parameters
+    ----------
+    q : (M, 3) ndarray of float
+        Control points q_i on the rim, world units.
+    frame : tuple
+        Their frames and quadrics, from :func:`frame`.
+    s2_points : (K, 3) ndarray of float
+        Points of ``s2``'s surface that faces out of the hole, world units.
+
+    Returns
+    -------
+    p0, p1, t0, t1 : (M, 3) ndarray of float
+        The curves' ends (the control points and their targets on ``s2``) and their
+        tangents there; :func:`hermite` evaluates them.
+    """
     _, j = cKDTree(s2_points).query(q)
     target = s2_points[j]
     q0, tau0, v0, n0, c0 = frame
@@ -58,6 +102,21 @@ def paths(q, frame, s2_points):
 
 
 def hermite(p0, p1, t0, t1, t):
+    """Points of cubic Hermite curves at parameter ``t``.
+
+    Parameters
+    ----------
+    p0, p1 : (M, 3) ndarray of float
+        The curves' start and end points.
+    t0, t1 : (M, 3) ndarray of float
+        Their tangents at the start and at the end.
+    t : float
+        Curve parameter, 0 (``p0``) to 1 (``p1``).
+
+    Returns
+    -------
+    points : (M, 3) ndarray of float
+    """
     return ((2 * t ** 3 - 3 * t ** 2 + 1) * p0 + (t ** 3 - 2 * t ** 2 + t) * t0
             + (-2 * t ** 3 + 3 * t ** 2) * p1 + (t ** 3 - t ** 2) * t1)
 
@@ -82,32 +141,106 @@ class StretchStep:
     ``(1 - phi)`` of the step, plus
     ``(1 - phi)`` of the creature's deviation from the initial destinations: the sheet
     slides over the surface, and the map stays linear in the creature.
+
+    Parameters
+    ----------
+    q : (M, 3) ndarray of float
+        The contour's control points q_i at the start of the step, world units.
+    n : (M, 3) ndarray of float
+        Their surface normals (unused: the normals come from the quadrics of ``frame``).
+    inward : (M, 3) ndarray of float
+        Unit directions into the hole, in the floating plane.
+    frame : tuple
+        ``(q0, tau0, v0, n0, coef)`` from :func:`frame`: the rim points where the
+        control points started, their frames ((M, 3) each: along the rim, into the
+        hole, the normal) and quadric coefficients (M, 6).
+    step : float
+        Length of the step along the bisector, world units (without a path).
+    width : float
+        Width of the sheet behind the contour, world units.
+    h : float
+        Voxel size, world units.
+    lam : float
+        Weight lambda of the scaled bending energy in the fitness.
+    m : int
+        Order of the volume spline.
+    sheet : tuple of two (P, 3) ndarray of float
+        Surface points and outward unit normals (real and synthetic so far); those
+        within ``width`` of the contour form the sheet.
+    path : (M, 3) ndarray of float, optional
+        The destinations on the paths to ``s2`` (:func:`hermite`); they replace the
+        bisector and become the initial destinations.
+
+    Attributes
+    ----------
+    d0 : (M, 3) ndarray of float
+        The initial destinations d_i (the initial creature).
+    b : (M, 3) ndarray of float
+        Unit stretching directions (bisectors in the floating plane, or along the path).
+    s : (M,) ndarray of float
+        Step lengths, world units.
+    nodes : (Nn, 3) ndarray of float
+        Nodes of the spline: contour, rings, fixed ring, two anchors.
+    h0 : (Nn, 3) ndarray of float
+        The nodes' displacements at the initial creature.
+    prop : (Nn,) ndarray of float
+        Each node's share of the creature's deviation from ``d0``.
+    sheet_p, sheet_n : (P, 3) ndarray of float
+        The sheet: surface points behind the contour and their normals.
+    spot : (K, 3) ndarray of float
+        The gluing spots: ``SPOT x SPOT`` samples per control point (K = 25 M).
+    escale : float
+        Scale of the bending energy: it equals the residuals at ``d0``.
     """
 
     RINGS = 2
 
     def __init__(self, q, n, inward, frame, step, width, h, lam, m, sheet, path=None):
-        M = len(q)
-        self.q, self.lam, self.M = q, lam, M
-        q0, tau0, v0, n0, c0 = frame
+        self.q, self.lam, self.M = q, lam, len(q)
         self.frame = frame
+        self._xq, self._yq = self._local(q)
+        n = self._grad_n(self._xq, self._yq)
+        self._destinations(n, inward, step, h, path)
+        self.nodes, self.h0, self.prop = self._nodes(n, width)
+        self.base = SpaceMap(self.nodes, self.nodes, m=m)       # the identity; linear in h
+        self.energy = self.base.energy_matrix
+        self.sheet_p, self.sheet_n = self._sheet(sheet, width)
+        self.spot, self.spot_owner = self._gluing_spots(n, width)
+        self.spot0, self.g_dev = self._spot_influence()
+        self.escale = self._energy_scale(h)
 
-        def local(p):
-            rel = p - q0
-            return np.sum(rel * tau0, axis=1), np.sum(rel * v0, axis=1)
+    # -- the control points' quadrics (the frame of the real surface where each started)
 
-        def onq(ux, uy):
-            z = _qz(c0, ux, uy) - c0[:, 0]
-            return q0 + ux[:, None] * tau0 + uy[:, None] * v0 + z[:, None] * n0
+    def _local(self, p):
+        """Tangent coordinates ``(x, y)`` of ``p (M, 3)`` in the control points' frames."""
+        q0, tau0, v0, n0, c0 = self.frame
+        rel = p - q0
+        return np.sum(rel * tau0, axis=1), np.sum(rel * v0, axis=1)
 
-        def grad_n(ux, uy):
-            qx = c0[:, 1] + 2 * c0[:, 3] * ux + c0[:, 4] * uy
-            qy = c0[:, 2] + c0[:, 4] * ux + 2 * c0[:, 5] * uy
-            return unit(n0 - qx[:, None] * tau0 - qy[:, None] * v0)
+    def _on_quadric(self, ux, uy):
+        """The points of the control points' quadrics at tangent coordinates ``(ux, uy)``."""
+        q0, tau0, v0, n0, c0 = self.frame
+        z = _qz(c0, ux, uy) - c0[:, 0]
+        return q0 + ux[:, None] * tau0 + uy[:, None] * v0 + z[:, None] * n0
 
-        self._local, self._grad_n = local, grad_n
-        xq, yq = local(q)
-        n = grad_n(xq, yq)
+    def _grad_n(self, ux, uy):
+        """The quadrics' unit normals at tangent coordinates ``(ux, uy)``."""
+        q0, tau0, v0, n0, c0 = self.frame
+        qx = c0[:, 1] + 2 * c0[:, 3] * ux + c0[:, 4] * uy
+        qy = c0[:, 2] + c0[:, 4] * ux + 2 * c0[:, 5] * uy
+        return unit(n0 - qx[:, None] * tau0 - qy[:, None] * v0)
+
+    def _along(self, t):
+        """Points ``t`` along b from q (``t < 0``: behind), on the quadrics."""
+        return self._on_quadric(self._xq + t * self._bl[:, 0], self._yq + t * self._bl[:, 1])
+
+    # -- the parts of __init__
+
+    def _destinations(self, n, inward, step, h, path):
+        """The stretching directions b (bisectors, or along the path), the step lengths s
+        and the initial destinations d0."""
+        q, M = self.q, self.M
+        q0, tau0, v0, n0, c0 = self.frame
         e1 = unit(np.roll(q, 1, axis=0) - q)
         e2 = unit(np.roll(q, -1, axis=0) - q)
         b = e1 + e2
@@ -121,19 +254,20 @@ class StretchStep:
             s = np.maximum(np.linalg.norm(tangent(path - q, n), axis=1), 0.5 * h)
         self.b, self.s = b, s
         # b in the frame's tangent coordinates
-        bl = unit(np.stack([np.sum(b * tau0, axis=1), np.sum(b * v0, axis=1)], axis=1))
-
-        def along(t):                           # t along b from q (t < 0: behind), on the quadric
-            return onq(xq + t * bl[:, 0], yq + t * bl[:, 1])
-
-        self.d0 = along(s) if path is None else path.copy()
+        self._bl = unit(np.stack([np.sum(b * tau0, axis=1), np.sum(b * v0, axis=1)], axis=1))
+        self.d0 = self._along(s) if path is None else path.copy()
         self.towards_s2 = path is not None
+
+    def _nodes(self, n, width):
+        """The spline's nodes, their displacements at the initial creature (h0) and their
+        shares of the creature's deviation (prop)."""
+        q, M, s = self.q, self.M, self.s
         nodes, h0, prop = [q], [self.d0 - q], [np.ones(M)]
         for k in range(1, self.RINGS + 2):
             phi = k / (self.RINGS + 1)
-            p0 = along(-phi * width * np.ones(M))
+            p0 = self._along(-phi * width * np.ones(M))
             nodes.append(p0)
-            h0.append(along(-phi * width + (1 - phi) * s) - p0 if phi < 1 else np.zeros((M, 3)))
+            h0.append(self._along(-phi * width + (1 - phi) * s) - p0 if phi < 1 else np.zeros((M, 3)))
             prop.append(np.full(M, 1 - phi))
         # two fixed anchors on the contour's axis, well above and below it: the nodes of
         # a flat sheet are coplanar, which leaves the linear part of the spline undefined
@@ -142,18 +276,22 @@ class StretchStep:
         nodes.append(np.array([c + reach * ax, c - reach * ax]))
         h0.append(np.zeros((2, 3)))
         prop.append(np.zeros(2))
-        self.nodes = np.vstack(nodes)
-        self.h0 = np.vstack(h0)
-        self.prop = np.concatenate(prop)                        # (Nn,) share of the deviation
-        self.base = SpaceMap(self.nodes, self.nodes, m=m)       # the identity; linear in h
-        self.energy = self.base.energy_matrix
-        # the sheet: surface points within `width` of the contour (densified), behind it
+        return np.vstack(nodes), np.vstack(h0), np.concatenate(prop)    # prop: (Nn,)
+
+    def _sheet(self, sheet, width):
+        """The sheet: surface points within ``width`` of the contour (densified), behind it."""
+        q = self.q
         sp, sn = sheet
         dense = np.vstack([(1 - t) * q + t * np.roll(q, -1, axis=0) for t in np.linspace(0, 1, 8, endpoint=False)])
         dd, _ = cKDTree(dense).query(sp, distance_upper_bound=width)
         pick = np.flatnonzero(np.isfinite(dd))
-        self.sheet_p, self.sheet_n = sp[pick], sn[pick]
-        # gluing spots: SPOT x SPOT samples on the quadric, along the contour and behind it
+        return sp[pick], sn[pick]
+
+    def _gluing_spots(self, n, width):
+        """Gluing spots: SPOT x SPOT samples on the quadric, along the contour and behind
+        it; returns the samples (K, 3) and their control points' indices (K,)."""
+        q, M, bl, xq, yq = self.q, self.M, self._bl, self._xq, self._yq
+        q0, tau0, v0, n0, c0 = self.frame
         tang = unit(tangent(np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0), n))
         tl = np.stack([np.sum(tang * tau0, axis=1), np.sum(tang * v0, axis=1)], axis=1)
         edge = np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1)
@@ -167,35 +305,97 @@ class StretchStep:
         own = np.repeat(np.arange(M), SPOT * SPOT)
         ux, uy = ux.reshape(-1), uy.reshape(-1)
         z = _qz(c0[own], ux, uy) - c0[own, 0]
-        self.spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
-        self.spot_owner = own
+        spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
+        return spot, own
+
+    def _spot_influence(self):
+        """The gluing spots mapped by the initial creature (K, 3), and how they move with
+        each control point's deviation from it (K, M): the map is linear in the creature."""
         g = self.base.influence(self.spot)                      # (K, Nn)
-        self.spot0 = self.spot + g @ self.h0
+        spot0 = self.spot + g @ self.h0
         # node j (block r, control point i = j mod M) deviates by prop_j times creature i's
-        self.g_dev = (g[:, :-2] * self.prop[None, :-2]).reshape(len(g), -1, M).sum(axis=1)
-        # lambda weighs the bending energy against the residuals at the initial creature:
-        # the raw energy's scale depends on the node spacing (units of length^(3-2m)+2)
+        g_dev = (g[:, :-2] * self.prop[None, :-2]).reshape(len(g), -1, self.M).sum(axis=1)
+        return spot0, g_dev
+
+    def _energy_scale(self, h):
+        """lambda weighs the bending energy against the residuals at the initial creature:
+        the raw energy's scale depends on the node spacing (units of length^(3-2m)+2)."""
         r0, e0 = self.terms(self.d0)
         floor = 0.01 * h * len(self.spot)
-        self.escale = max(float(r0[0]), floor) / max(float(e0[0]), 1e-300)
+        return max(float(r0[0]), floor) / max(float(e0[0]), 1e-300)
+
+    # -- the fitness of creatures and the map they give
 
     def heights(self, creatures):
-        """Node displacements ``(S, Nn, 3)`` for creatures ``(S, 3M)``."""
+        """The spline's node displacements for each creature.
+
+        The displacement of a node is its new place minus the node (for the contour's
+        nodes ``d_i - q_i``): the heights of the swapped-role spline
+        ``SpaceMap(q=nodes + heights, d=nodes)``.
+
+        Parameters
+        ----------
+        creatures : (S, 3M) or (3M,) array_like of float
+            Destination coordinates, ``d_i`` flattened, world units.
+
+        Returns
+        -------
+        heights : (S, Nn, 3) ndarray of float
+        """
         dev = np.atleast_2d(creatures).reshape(-1, self.M, 3) - self.d0[None]
         reps = (len(self.nodes) - 2) // self.M
         dev = np.concatenate([np.tile(dev, (1, reps, 1)), np.zeros((len(dev), 2, 3))], axis=1)
         return self.h0[None] + self.prop[None, :, None] * dev
 
     def normals_at(self, d):
-        """Surface normals at destinations ``d`` from the control points' quadrics."""
+        """Surface normals at the destinations, from the control points' quadrics.
+
+        Parameters
+        ----------
+        d : (M, 3) ndarray of float
+            Destinations d_i, world units.
+
+        Returns
+        -------
+        normals : (M, 3) ndarray of float
+            Unit normals of each control point's quadric below its destination.
+        """
         return self._grad_n(*self._local(d))
 
     def bounds(self, spread=0.1):
+        """The optimiser's box: each destination coordinate within ``spread`` steps of d0.
+
+        Parameters
+        ----------
+        spread : float
+            Half-width of the box, in step lengths ``s_i``.
+
+        Returns
+        -------
+        lo, hi : (3M,) ndarray of float
+            Lower and upper bounds of the creature's coordinates, world units.
+        """
         r = spread * np.repeat(self.s, 3)
         x0 = self.d0.reshape(-1)
         return x0 - r, x0 + r
 
     def population(self, size, seed, spread=0.04):
+        """The optimiser's initial population: random distortions of the initial creature.
+
+        Parameters
+        ----------
+        size : int
+            Creatures.
+        seed : int
+            Seed of the normal deviates.
+        spread : float
+            Standard deviation of the distortion, in step lengths ``s_i``.
+
+        Returns
+        -------
+        population : (size, 3M) ndarray of float
+            The first creature is d0; all lie within :meth:`bounds`.
+        """
         lo, hi = self.bounds()
         rng = np.random.default_rng(seed)
         x0 = self.d0.reshape(-1)
@@ -204,6 +404,22 @@ class StretchStep:
         return np.clip(pop, lo, hi)
 
     def terms(self, creatures):
+        """The two terms of the fitness: residuals on the gluing spots, bending energy.
+
+        Parameters
+        ----------
+        creatures : (S, 3M) or (3M,) array_like of float
+            Destination coordinates, world units.
+
+        Returns
+        -------
+        residuals : (S,) ndarray of float
+            Sum over the gluing spots of the mapped sample's distance from its control
+            point's quadric, world units (towards ``s2``: only samples still over the
+            real surface count).
+        energy : (S,) ndarray of float
+            The map's raw bending energy ``sum_c h_c^T A^-1 h_c``.
+        """
         c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
         dev = c - self.d0[None]                                 # (S, M, 3)
         mapped = self.spot0[None] + np.einsum("km,smc->skc", self.g_dev, dev)
@@ -222,11 +438,40 @@ class StretchStep:
         return resid, energy
 
     def fitness(self, creatures):
+        """Fitness of each creature: ``residuals + lambda * escale * bending energy``.
+
+        Parameters
+        ----------
+        creatures : (S, 3M) or (3M,) array_like of float
+            Destination coordinates, world units.
+
+        Returns
+        -------
+        fitness : (S,) ndarray of float
+            Lower is better.
+        """
         r, e = self.terms(creatures)
         return r + self.lam * self.escale * e
 
     def apply(self, d):
-        """Map the sheet with destinations ``d``: the forward map, its Jacobians."""
+        """Map the sheet with the destinations ``d``.
+
+        Parameters
+        ----------
+        d : (M, 3) ndarray of float
+            Destinations d_i, world units.
+
+        Returns
+        -------
+        fwd : SpaceMap
+            The forward (original-to-deformed) map: ``fwd.inverse(x)`` moves ``x``.
+        x : (P, 3) ndarray of float
+            The sheet's points, mapped.
+        normals : (P, 3) ndarray of float
+            Their unit normals carried by the map (``J^-T n``).
+        det : (P,) ndarray of float
+            The map's Jacobian determinant at the sheet's points (<= 0: a fold).
+        """
         hh = self.heights(d.reshape(1, -1))[0]
         fwd = SpaceMap(self.nodes + hh, self.nodes, m=self.base.m)
         x = fwd.inverse(self.sheet_p)

@@ -29,10 +29,25 @@ BRICK = 64          # voxels per brick edge when copying into the VDB tree
 class Grid:
     """A Shape sampled on a sparse OpenVDB FloatGrid.
 
+    Made by :func:`sample` (or :func:`volcsg.parallel.tiles.extract`) and
+    :func:`load_grid`; values read through this class are F-rep (``> 0`` inside).
+
+    Parameters
+    ----------
+    vdb_grid : pyopenvdb.FloatGrid
+        The level-set grid.
+    voxel_size : float
+        Edge length of a voxel in world units.
+    band : int
+        Narrow-band half-width in voxels.
+    stats : dict, optional
+        Figures from sampling; copied.
+
     Attributes
     ----------
     vdb_grid : pyopenvdb.FloatGrid
-        The level-set grid (OpenVDB sign inside; use :mod:`volcsg.vdb` to read it).
+        The level-set grid (OpenVDB sign, negative inside; use
+        :mod:`volcsg.sampling.vdb` to read it with the F-rep sign).
     voxel_size : float
         Edge length of a voxel in world units.
     band : int
@@ -49,28 +64,89 @@ class Grid:
 
     @property
     def active_voxels(self):
+        """Number of active voxels in the tree."""
         return int(self.vdb_grid.activeVoxelCount())
 
     def index_bbox(self):
-        """Inclusive index box of the active voxels ``(lo (3,), hi (3,))``."""
+        """Inclusive index box of the active voxels.
+
+        Returns
+        -------
+        (lo, hi) : pair of (3,) ndarray of int64, or None
+            Voxel indices (voxel ``ijk`` lies at world ``ijk * voxel_size``); None when the
+            grid has no active voxel.
+        """
         return vdb.active_bbox(self.vdb_grid)
 
     def values(self, ijk_lo, shape):
-        """F-rep values of the voxel block starting at ``ijk_lo`` of ``shape`` (float32)."""
+        """F-rep values of a box of voxels.
+
+        Parameters
+        ----------
+        ijk_lo : (3,) array_like of int
+            Index of the box's first voxel.
+        shape : (3,) array_like of int
+            Number of voxels along each axis.
+
+        Returns
+        -------
+        ndarray of float32, shape ``shape``
+            Values at voxels ``ijk_lo .. ijk_lo + shape - 1``; ``> 0`` inside.  Inactive
+            voxels read ``+-band * voxel_size`` (the background) with the sign of the
+            region they lie in.
+        """
         return vdb.read_block(self.vdb_grid, ijk_lo, shape)
 
     def save(self, path):
-        """Write the grid to a ``.vdb`` file (atomically: temporary file, then rename)."""
+        """Write the grid to a ``.vdb`` file (atomically: temporary file, then rename).
+
+        The metadata ``volcsg_band`` (the band) and ``volcsg_sign`` are added to the grid
+        (in place) and written with it.
+
+        Parameters
+        ----------
+        path : str or Path
+            Target file; missing parent folders are created.
+
+        Notes
+        -----
+        Errors of the OpenVDB writer propagate as they are; nothing is left at ``path``
+        then (an earlier file there is kept).
+        """
         with atomic_path(path) as tmp:
             vdb.save(self.vdb_grid, tmp, {"volcsg_band": self.band,
                                           "volcsg_sign": "openvdb: negative inside"})
 
     def info(self):
+        """Plain figures about the grid (name, voxel size, active voxels, memory, ...).
+
+        Returns
+        -------
+        dict
+            See :func:`volcsg.sampling.vdb.stats`.
+        """
         return vdb.stats(self.vdb_grid)
 
 
 def load_grid(path):
-    """Read a Grid from a ``.vdb`` file written by volcsg or any OpenVDB tool."""
+    """Read a Grid from a ``.vdb`` file written by volcsg or any OpenVDB tool.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.vdb`` file; its first FloatGrid is read.
+
+    Returns
+    -------
+    Grid
+        Its voxel size from the grid's transform, its band from the ``volcsg_band``
+        metadata (3 when absent) and ``stats = {"source": path}``.
+
+    Raises
+    ------
+    MeshFileError
+        If the file is missing, unreadable, or holds no float grid.
+    """
     g = vdb.load(path)
     band = g.metadata.get("volcsg_band", 3)
     return Grid(g, vdb.voxel_size(g), band, {"source": str(Path(path))})
@@ -78,6 +154,10 @@ def load_grid(path):
 
 def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=False):
     """Sample ``shape`` on a sparse narrow-band OpenVDB grid.
+
+    Only the ``4^3`` blocks that the octree cannot prove to lie farther than ``band``
+    voxels from the surface are evaluated; their values are exact (not clamped).
+    Voxel ``ijk`` lies at world ``ijk * voxel_size``.
 
     Parameters
     ----------
@@ -97,10 +177,25 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     Returns
     -------
     Grid
+        With ``stats`` holding ``voxel_size``, ``band``, ``block_size``,
+        ``domain_index_box``, ``active_blocks``, ``domain_blocks``, ``active_leaves``,
+        ``evaluated_points``, ``dense_points``, ``seconds_blocks`` and
+        ``seconds_sampling``.
 
     Raises
     ------
-    ParameterError, BoundsError, MemoryBudgetError, EmptyResultError
+    ParameterError
+        If ``shape`` is not a Shape, ``voxel_size`` is not a finite positive number,
+        ``band`` is not a whole number >= 1, or ``bounds`` is not a finite pair of
+        3-vectors with ``lo < hi``.
+    BoundsError
+        If ``bounds`` is None and the shape is unbounded.
+    MemoryBudgetError
+        If the active blocks (predicted during refinement, or counted after it) would
+        need more than ``memory_budget`` bytes; raised before voxel data is allocated.
+    EmptyResultError
+        If no block may hold the surface, or no evaluated sample changes sign (the
+        shape is empty in, or fills, the bounds at this voxel size).
     """
     h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
     budget = default_budget() if memory_budget is None else int(memory_budget)

@@ -22,6 +22,26 @@ INTERVAL_BATCH = 1 << 16   # boxes per interval call (a box's bound never depend
 
 
 def check_bounds(shape, bounds):
+    """The world box to sample: ``bounds`` checked, or the shape's own.
+
+    Parameters
+    ----------
+    shape : Shape
+    bounds : pair of (3,) array_like of float, or None
+        ``(lo, hi)``; None takes ``shape.bounds``.
+
+    Returns
+    -------
+    lo, hi : (3,) ndarray of float64
+
+    Raises
+    ------
+    BoundsError
+        If ``bounds`` is None and the shape is unbounded.
+    ParameterError
+        If ``bounds`` is not a pair of 3-vectors, is not finite, or has ``lo >= hi`` on
+        an axis.
+    """
     if bounds is None:
         lo, hi = shape.bounds
         if not shape.bounded:
@@ -38,7 +58,34 @@ def check_bounds(shape, bounds):
 
 
 def check_args(caller, shape, voxel_size, bounds, band):
-    """Checked ``(voxel_size, band, lo, hi)`` for sampling ``shape``, or ParameterError."""
+    """Checked ``(voxel_size, band, lo, hi)`` for sampling ``shape``, or ParameterError.
+
+    Parameters
+    ----------
+    caller : str
+        Name of the calling function, for the error message.
+    shape : Shape
+    voxel_size : float
+        Voxel edge length, world units.
+    bounds : pair of (3,) array_like of float, or None
+        See :func:`check_bounds`.
+    band : int
+        Narrow-band half-width in voxels.
+
+    Returns
+    -------
+    voxel_size : float
+    band : int
+    lo, hi : (3,) ndarray of float64
+
+    Raises
+    ------
+    ParameterError
+        If ``shape`` is not a Shape, ``voxel_size`` is not a finite positive number,
+        ``band`` is not a whole number >= 1 (bools refused), or ``bounds`` is invalid.
+    BoundsError
+        If ``bounds`` is None and the shape is unbounded.
+    """
     if not isinstance(shape, Shape):
         raise ParameterError(f"{caller}() takes a Shape, got {type(shape).__name__}")
     h = positive(voxel_size, "voxel_size")
@@ -55,8 +102,29 @@ def _children(origins, size):
 
 
 def domain(lo, hi, voxel_size, band):
-    """The sampled index range ``(i0, i1)`` (aligned to OpenVDB leaves) around the world
-    box ``[lo, hi]``, the octree's root node size and the root nodes' origins."""
+    """The sampled index range around a world box, and the octree's root nodes.
+
+    Parameters
+    ----------
+    lo, hi : (3,) ndarray of float
+        World box, world units.
+    voxel_size : float
+        Voxel edge length, world units.
+    band : int
+        Narrow-band half-width in voxels.
+
+    Returns
+    -------
+    i0, i1 : (3,) ndarray of int64
+        Half-open index range ``[i0, i1)``: ``floor(lo / h) - band - 1`` rounded down
+        and ``ceil(hi / h) + band + 2`` rounded up to multiples of ``LEAF`` (8).
+    size : int
+        Edge of a root node in voxels: ``LEAF`` doubled until at most
+        ``MAX_ROOT_NODES`` roots cover the range.
+    roots : (R, 3) ndarray of int64
+        Origins of the root nodes, from ``i0`` in steps of ``size`` (the last ones may
+        reach past ``i1``).
+    """
     h = voxel_size
     i0 = (np.floor(lo / h).astype(np.int64) - band - 1) // LEAF * LEAF
     i1 = -((-(np.ceil(hi / h).astype(np.int64) + band + 2)) // LEAF) * LEAF
@@ -70,12 +138,55 @@ def domain(lo, hi, voxel_size, band):
 
 
 def refine(shape, voxel_size, band, nodes, size, i1, stop=BLOCK, region=None, memory_budget=None):
-    """Octree refinement on proven intervals, from ``nodes`` of edge ``size`` down to
-    edge ``stop``: a node survives while the shape's interval over its box grown by
-    ``band`` voxels contains zero.  Returns the surviving origins ``(N, 3)`` and, when
-    ``region = (lo, hi)`` (inclusive index box) is given, only nodes meeting the region
-    are followed and the pruned ones come back as ``[(origins, size, inside)]`` (their
-    sign is proven: ``inside`` where the interval is positive)."""
+    """Octree refinement on proven intervals.
+
+    From ``nodes`` of edge ``size`` down to edge ``stop``: a node survives while the
+    shape's interval over its box grown by ``band`` voxels contains zero; survivors
+    are split into 8 children (those with an origin at or past ``i1`` on any axis are
+    dropped) and the edge halves.
+
+    Parameters
+    ----------
+    shape : Shape
+    voxel_size : float
+        Voxel edge length, world units.
+    band : int
+        Narrow-band half-width in voxels.
+    nodes : (N, 3) ndarray of int64
+        Origins of the starting nodes (voxel indices).
+    size : int
+        Their edge in voxels (a power of two times ``stop``).
+    i1 : (3,) ndarray of int64
+        Exclusive upper end of the index domain.
+    stop : int
+        Edge at which refinement stops (``BLOCK``, 4, by default).
+    region : pair of (3,) array_like of int, optional
+        Inclusive index box ``(lo, hi)``: only nodes meeting it are followed.
+    memory_budget : int, optional
+        Bytes; before each split the number of ``BLOCK^3`` blocks is predicted
+        (surviving nodes times 4 per remaining halving) and checked against it.
+
+    Returns
+    -------
+    nodes : (K, 3) ndarray of int64
+        Origins of the surviving nodes of edge ``stop`` (or of the last edge reached).
+    pruned : list of (origins (P, 3) int64, size int, inside (P,) bool)
+        Only when ``region`` is given (else empty): the nodes dropped at each level,
+        with ``inside`` True where the interval proved ``f > 0`` (else ``f < 0``).
+
+    Raises
+    ------
+    MemoryBudgetError
+        If the predicted block count times ``BYTES_PER_BLOCK`` exceeds
+        ``memory_budget``.
+
+    Notes
+    -----
+    A node with origin ``o`` covers voxels ``o .. o + size - 1``; its interval box is
+    ``[o h - band h, (o + size - 1) h + band h]`` (``h`` the voxel size), so a block is
+    dropped only when no sample of it, nor any point within ``band`` voxels, can be on
+    the surface.  Intervals are asked ``INTERVAL_BATCH`` boxes at a time.
+    """
     h = voxel_size
     margin = band * h
     pruned = []
@@ -114,9 +225,34 @@ def refine(shape, voxel_size, band, nodes, size, i1, stop=BLOCK, region=None, me
 
 
 def active_blocks(shape, voxel_size, lo, hi, band, memory_budget):
-    """Origins ``(B, 3) int64`` of the ``BLOCK^3`` blocks that the surface may reach
-    within ``band`` voxels, and the index range ``(i0, i1)`` of the sampled domain
-    (aligned to OpenVDB blocks).  Found by octree refinement on proven intervals."""
+    """The ``BLOCK^3`` blocks that the surface may reach within ``band`` voxels.
+
+    Found by octree refinement (:func:`refine`) from the root nodes of :func:`domain`.
+
+    Parameters
+    ----------
+    shape : Shape
+    voxel_size : float
+        Voxel edge length, world units.
+    lo, hi : (3,) ndarray of float
+        World box to sample.
+    band : int
+        Narrow-band half-width in voxels.
+    memory_budget : int or None
+        Bytes allowed for the predicted blocks; None skips the check.
+
+    Returns
+    -------
+    blocks : (B, 3) ndarray of int64
+        Origins (voxel indices) of the active blocks.
+    (i0, i1) : pair of (3,) ndarray of int64
+        Half-open index range of the sampled domain, aligned to OpenVDB leaves (8).
+
+    Raises
+    ------
+    MemoryBudgetError
+        If the predicted block count exceeds ``memory_budget``.
+    """
     i0, i1, size, roots = domain(lo, hi, voxel_size, band)
     blocks, _ = refine(shape, voxel_size, band, roots, size, i1, memory_budget=memory_budget)
     return blocks, (i0, i1)

@@ -22,7 +22,21 @@ LIBRARY_VERSION = _vdb.LIBRARY_VERSION
 
 
 def new_grid(voxel_size, background, name="volcsg"):
-    """An empty level-set FloatGrid whose inactive voxels read as F-rep ``-background``."""
+    """An empty level-set FloatGrid whose inactive voxels read as F-rep ``-background``.
+
+    Parameters
+    ----------
+    voxel_size : float
+        Voxel edge length, world units (linear transform, index 0 at the world origin).
+    background : float
+        Background value in world units (OpenVDB sign: positive outside).
+    name : str
+        Grid name.
+
+    Returns
+    -------
+    pyopenvdb.FloatGrid
+    """
     g = _vdb.FloatGrid(float(background))
     g.transform = _vdb.createLinearTransform(voxelSize=float(voxel_size))
     g.gridClass = _vdb.GridClass.LEVEL_SET
@@ -33,21 +47,48 @@ def new_grid(voxel_size, background, name="volcsg"):
 def write_block(grid, ijk, values):
     """Copy F-rep ``values (nx, ny, nz)`` into ``grid`` starting at voxel ``ijk``.
 
-    NaN entries mean "no sample" and are left inactive (background).
+    NaN entries mean "no sample" and are left inactive (background).  Values are
+    negated to OpenVDB's sign and stored as float32; a value equal to the background
+    also stays inactive (OpenVDB's ``copyFromArray`` with tolerance 0).
+
+    Parameters
+    ----------
+    grid : pyopenvdb.FloatGrid
+    ijk : (3,) array_like of int
+        Index of the first voxel.
+    values : (nx, ny, nz) ndarray of float
+        F-rep values (``> 0`` inside), NaN where there is no sample.
     """
     v = np.where(np.isnan(values), grid.background, -values).astype(np.float32)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
 
 
 def finish(grid):
-    """Give inactive voxels the sign of the region they lie in and prune the tree."""
+    """Give inactive voxels the sign of the region they lie in and prune the tree.
+
+    Runs OpenVDB's ``signedFloodFill`` then ``prune`` on ``grid`` in place.
+    """
     grid.signedFloodFill()
     grid.prune()
 
 
 def read_block(grid, ijk, shape):
-    """F-rep values of voxels ``ijk .. ijk + shape - 1`` as ``float32 shape`` (inactive
-    voxels read as ``+-background`` with the sign of their region)."""
+    """F-rep values of voxels ``ijk .. ijk + shape - 1``.
+
+    Parameters
+    ----------
+    grid : pyopenvdb.FloatGrid
+    ijk : (3,) array_like of int
+        Index of the first voxel.
+    shape : (3,) array_like of int
+        Voxels along each axis.
+
+    Returns
+    -------
+    ndarray of float32, shape ``shape``
+        ``> 0`` inside; inactive voxels read as ``+-background`` with the sign of their
+        region.
+    """
     a = np.empty(tuple(int(s) for s in shape), dtype=np.float32)
     grid.copyToArray(a, ijk=tuple(int(i) for i in ijk))
     np.negative(a, out=a)
@@ -55,7 +96,12 @@ def read_block(grid, ijk, shape):
 
 
 def active_bbox(grid):
-    """Inclusive index box ``(lo (3,), hi (3,))`` of the active voxels, or None if none."""
+    """Inclusive index box ``(lo (3,), hi (3,))`` of the active voxels, or None if none.
+
+    Returns
+    -------
+    (lo, hi) : pair of (3,) ndarray of int64, or None
+    """
     if grid.activeVoxelCount() == 0:
         return None
     lo, hi = grid.evalActiveVoxelBoundingBox()
@@ -63,11 +109,25 @@ def active_bbox(grid):
 
 
 def voxel_size(grid):
+    """The voxel edge length of ``grid`` in world units (x component of its transform).
+
+    Returns
+    -------
+    float
+    """
     return float(grid.transform.voxelSize()[0])
 
 
 def stats(grid):
-    """Plain figures about ``grid`` for reports and ``volcsg info``."""
+    """Plain figures about ``grid`` for reports and ``volcsg info``.
+
+    Returns
+    -------
+    dict
+        ``name``, ``voxel_size``, ``background`` (OpenVDB sign), ``active_voxels``,
+        ``leaf_nodes``, ``memory_bytes``, ``index_bbox`` (``[lo, hi]`` lists or None)
+        and ``metadata`` (values other than int, float, str and bool as strings).
+    """
     box = active_bbox(grid)
     return {
         "name": grid.name,
@@ -83,8 +143,22 @@ def stats(grid):
 
 
 def to_polygons(grid, adaptivity=0.0):
-    """OpenVDB's mesher at the zero level: ``(points (V,3) float64 world, triangles (F,3)
-    int64)`` with quads split, as OpenVDB winds them (inward)."""
+    """OpenVDB's mesher at the zero level, quads split into triangles.
+
+    Parameters
+    ----------
+    grid : pyopenvdb.FloatGrid
+    adaptivity : float
+        OpenVDB's adaptivity in [0, 1]: 0 keeps every polygon (not checked here).
+
+    Returns
+    -------
+    points : (V, 3) ndarray of float64
+        Vertices, world units.
+    triangles : (F, 3) ndarray of int64
+        As OpenVDB winds them (inward); each quad ``(a, b, c, d)`` becomes
+        ``(a, b, c)`` and ``(a, c, d)``, after the original triangles.
+    """
     pts, tris, quads = grid.convertToPolygons(0.0, float(adaptivity))
     tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
     quads = np.asarray(quads, dtype=np.int64).reshape(-1, 4)
@@ -93,14 +167,42 @@ def to_polygons(grid, adaptivity=0.0):
 
 
 def save(grid, path, metadata=None):
-    """Write ``grid`` (with ``metadata``) to a ``.vdb`` file at ``path``."""
+    """Write ``grid`` (with ``metadata``) to a ``.vdb`` file at ``path``.
+
+    Parameters
+    ----------
+    grid : pyopenvdb.FloatGrid
+        Written as it is; ``metadata`` is set on it in place first.
+    path : str or Path
+    metadata : dict, optional
+        Key-value pairs stored in the grid's metadata.
+
+    Notes
+    -----
+    Not atomic by itself (:meth:`Grid.save <volcsg.sampling.grid.Grid.save>` wraps it
+    in :func:`volcsg.io.atomic.atomic_path`); errors of the OpenVDB writer propagate.
+    """
     for k, v in (metadata or {}).items():
         grid[k] = v
     _vdb.write(str(path), grids=[grid])
 
 
 def load(path):
-    """Read the first FloatGrid from a ``.vdb`` file, or raise MeshFileError."""
+    """Read the first FloatGrid from a ``.vdb`` file, or raise MeshFileError.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pyopenvdb.FloatGrid
+
+    Raises
+    ------
+    MeshFileError
+        If ``path`` is not a file, OpenVDB cannot read it, or it holds no float grid.
+    """
     p = Path(path)
     if not p.is_file():
         raise MeshFileError(f"{p}: no such file")

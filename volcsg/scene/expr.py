@@ -24,6 +24,18 @@ from ..shapes.base import Shape
 
 
 class ExprError(VolcsgError):
+    """A CSG expression is malformed or cannot be evaluated.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    text : str, optional
+        The expression.
+    pos : int, optional
+        0-based offset into ``text``; the message names column ``pos + 1``.
+    """
+
     def __init__(self, message, text=None, pos=None):
         self.message, self.text, self.pos = message, text, pos
         where = f" at column {pos + 1} of {text!r}" if text is not None and pos is not None else ""
@@ -40,6 +52,27 @@ _TOKEN = re.compile(r"""
 
 
 def tokenize(text):
+    """Split an expression into tokens.
+
+    Parameters
+    ----------
+    text : str
+        The expression.
+
+    Returns
+    -------
+    list of (kind, value, pos)
+        ``kind`` is ``"number"``, ``"string"`` (quotes included), ``"name"`` or
+        ``"op"`` (one of ``| & - ~ ( ) , = [ ]``); ``pos`` is the 0-based offset in
+        ``text``.  White space is dropped and the list ends with
+        ``("end", "", len(text))``.
+
+    Raises
+    ------
+    ExprError
+        At the first character that starts no token (a string with a backslash
+        included).
+    """
     out, pos = [], 0
     while pos < len(text):
         m = _TOKEN.match(text, pos)
@@ -103,9 +136,11 @@ class _Parser:
         self.i = 0
 
     def peek(self):
+        """The current token, not consumed."""
         return self.toks[self.i]
 
     def take(self, value=None):
+        """Consume the current token, which must have ``value`` when given."""
         tok = self.toks[self.i]
         if value is not None and tok[1] != value:
             found = "the end" if tok[0] == "end" else repr(tok[1])
@@ -114,6 +149,7 @@ class _Parser:
         return tok
 
     def parse(self):
+        """The whole text: ``expr`` followed by the end."""
         if self.peek()[0] == "end":
             raise ExprError("empty expression", self.text, 0)
         v = self.union()
@@ -134,15 +170,19 @@ class _Parser:
         return left
 
     def union(self):
+        """``expr := inter ('|' inter)*``: union."""
         return self._binary(self.inter, "|", lambda a, b: a | b)
 
     def inter(self):
+        """``inter := diff ('&' diff)*``: intersection."""
         return self._binary(self.diff, "&", lambda a, b: a & b)
 
     def diff(self):
+        """``diff := unary ('-' unary)*``: difference."""
         return self._binary(self.unary, "-", lambda a, b: a - b)
 
     def unary(self):
+        """``unary := '~' unary | '-' unary | atom``: complement, negative number."""
         tok = self.peek()
         if tok[1] == "~":
             self.take()
@@ -159,6 +199,7 @@ class _Parser:
         return self.atom()
 
     def atom(self):
+        """``atom := NUMBER | STRING | NAME | call | '(' expr ')' | list``."""
         kind, value, pos = self.take()
         if kind == "number":
             return float(value)
@@ -185,6 +226,7 @@ class _Parser:
         raise ExprError(f"unexpected {found}", self.text, pos)
 
     def call(self, name, pos):
+        """``NAME '(' [arg (',' arg)*] ')'``, ``arg := NAME '=' expr | expr``."""
         if name not in FUNCTIONS:
             raise ExprError(f"unknown function {name!r} (known: {', '.join(sorted(FUNCTIONS))})", self.text, pos)
         self.take("(")
@@ -221,8 +263,31 @@ class _Parser:
 
 
 def parse(text, resolve):
-    """Evaluate the CSG expression ``text``; ``resolve(name, text, pos)`` returns the
-    value of a name (or raises ExprError)."""
+    """Evaluate the CSG expression ``text``.
+
+    Parameters
+    ----------
+    text : str
+        The expression (grammar in the module docstring).
+    resolve : callable
+        ``resolve(name, text, pos)`` returns the value of a name (or raises
+        ExprError).
+
+    Returns
+    -------
+    Shape, float, str or list
+        The value: numbers are floats, ``[...]`` a list, ``a | b``, ``a & b``, ``a - b``
+        and ``~a`` Shapes.
+
+    Raises
+    ------
+    ExprError
+        If ``text`` is not a string or is empty, on a syntax error, an operator applied
+        to something other than shapes (``-`` prefix: other than a number), an unknown
+        function, arguments that do not fit the function's signature, or a VolcsgError
+        raised by the function (re-raised as an ExprError with the column of the call).
+        Errors raised by ``resolve`` propagate unchanged.
+    """
     if not isinstance(text, str):
         raise ExprError(f"an expression must be a string, got {type(text).__name__}")
     return _Parser(text, resolve).parse()

@@ -33,11 +33,48 @@ from .schema import (COMMON, FORMATS, OBJECT_NAME, REQUIRED, SCENE_NAME, SECTION
 
 
 def load_scene(path):
-    """Read and check a scene file; returns a :class:`Scene` with every object built.
+    """Read and check a scene file and build every object in it.
 
-    Raises SceneError naming the file and key for any mistake.
+    Parameters
+    ----------
+    path : str or Path
+        The scene file (TOML).  Relative file names inside it (an elevation's
+        ``file``) are taken from the scene file's folder.
+
+    Returns
+    -------
+    Scene
+        The checked options, with every object built as a :class:`volcsg.Shape`
+        (``scene.objects``, by name) and the optional bounds of each, world units.
+
+    Raises
+    ------
+    SceneError
+        For any mistake (a missing file, invalid TOML, an unknown section, key, type or
+        name, a bad value, a cycle between objects); the message names the file and
+        the key (``objects.drill.diameter``).  Raised before any heavy work.
     """
     path = Path(path)
+    data = _read_toml(path)
+    conv = _converter(path)
+    sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
+    name, description, seed = _scene_options(sc, path, conv)
+    objects = _ObjectBuilder(path, _object_specs(data, path), conv)
+    for obj in objects.raw:
+        objects.build(obj, [])
+    results, before, formats = _output_options(out, path, objects)
+    voxel, resolution, band, budget = _grid_options(gr, path, conv)
+    method, adaptivity = _mesh_options(me, path, conv)
+    flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
+    rec = reconstruct_section(data, path, conv, objects.objname, objects.built, before, seed)
+    secs = sections_section(data, path, conv, objects.objname)
+    return Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
+                 resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
+                 flags["preview"], objects.inputs, rec, secs)
+
+
+def _read_toml(path):
+    """The scene file's TOML as a dict, its sections checked against the known ones."""
     if not path.is_file():
         raise SceneError(path, None, "no such scene file")
     try:
@@ -50,20 +87,32 @@ def load_scene(path):
     if unknown:
         raise SceneError(path, sorted(unknown)[0],
                          f"unknown section (known: objects, {', '.join(sorted(SECTIONS))})")
+    return data
+
+
+def _converter(path):
+    """``conv(where, kind, value)``: :func:`.schema.convert` raising a SceneError at ``where``."""
     base_dir = path.parent
 
     def conv(where, kind, value):
         def err(msg):
             raise SceneError(path, where, msg)
         return convert(kind, value, err, base_dir)
+    return conv
 
-    sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
+
+def _scene_options(sc, path, conv):
+    """``[scene]``: ``(name, description, seed)``; the name defaults to the file's stem."""
     name = conv("scene.name", "str", sc.get("name", path.stem))
     if not SCENE_NAME.match(name):
         raise SceneError(path, "scene.name", f"must be letters, digits, '_', '-' or '.' (it names files), got {name!r}")
     description = conv("scene.description", "str", sc.get("description", ""))
     seed = conv("scene.seed", "int", sc.get("seed", 0))
+    return name, description, seed
 
+
+def _object_specs(data, path):
+    """``[objects]``: the raw table of object specs, by name (names checked)."""
     raw = data.get("objects")
     if not isinstance(raw, dict) or not raw:
         raise SceneError(path, "objects", "a scene needs at least one object under [objects]")
@@ -71,108 +120,144 @@ def load_scene(path):
     if bad:
         raise SceneError(path, f"objects.{bad[0]}", "an object name must be a letter or '_' followed by "
                          "letters, digits or '_' (it is used in expressions and file names)")
-    built, bounds, inputs = {}, {}, []
+    return raw
 
-    def build(obj, stack):
-        if obj in built:
-            return built[obj]
+
+class _ObjectBuilder:
+    """Builds the scene's objects from their specs, each once; an expression builds the
+    objects it names first.  Collects ``built`` (name -> Shape), ``bounds`` (name ->
+    ``(lo, hi)``) and ``inputs`` (the files the objects read)."""
+
+    def __init__(self, path, raw, conv):
+        self.path, self.raw, self.conv = path, raw, conv
+        self.built, self.bounds, self.inputs = {}, {}, []
+
+    def build(self, obj, stack):
+        """The Shape of object ``obj``; ``stack``: the objects whose expressions led here."""
+        if obj in self.built:
+            return self.built[obj]
         if obj in stack:
             cycle = " -> ".join(stack[stack.index(obj):] + [obj])
-            raise SceneError(path, f"objects.{stack[-1]}", f"cycle between objects: {cycle}")
-        spec = raw[obj]
+            raise SceneError(self.path, f"objects.{stack[-1]}", f"cycle between objects: {cycle}")
+        spec = self.raw[obj]
         where = f"objects.{obj}"
         if isinstance(spec, str):
             spec = {"expr": spec}
         if not isinstance(spec, dict):
-            raise SceneError(path, where, f"must be a table or an expression string, got {spec!r}")
+            raise SceneError(self.path, where, f"must be a table or an expression string, got {spec!r}")
         if ("type" in spec) == ("expr" in spec):
-            raise SceneError(path, where, "needs exactly one of 'type' or 'expr'")
+            raise SceneError(self.path, where, "needs exactly one of 'type' or 'expr'")
         if "expr" in spec:
-            text = conv(f"{where}.expr", "str", spec["expr"])
-            extra = set(spec) - COMMON
-            if extra:
-                raise SceneError(path, f"{where}.{sorted(extra)[0]}", "unknown key for an expression object")
-
-            def resolve(ref, _text, _pos):
-                if ref not in raw:
-                    known = ", ".join(sorted(raw))
-                    raise SceneError(path, where, f"unknown name {ref!r} in {text!r} (objects: {known})")
-                return build(ref, stack + [obj])
-            try:
-                shape = parse(text, resolve)
-            except ExprError as e:
-                raise SceneError(path, where, str(e)) from None
-            if not isinstance(shape, Shape):
-                raise SceneError(path, where, f"{text!r} is not a shape")
+            shape = self._expression_object(obj, spec, where, stack)
         else:
-            kind = conv(f"{where}.type", "str", spec["type"])
-            if kind not in TYPES:
-                raise SceneError(path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
-            fn, params = TYPES[kind]
-            kwargs = {}
-            for key, value in spec.items():
-                if key in COMMON:
-                    continue
-                if key not in params:
-                    raise SceneError(path, f"{where}.{key}",
-                                     f"unknown parameter for {kind} (known: {', '.join(params)})")
-                kwargs[key] = conv(f"{where}.{key}", params[key], value)
-            missing = [k for k in REQUIRED[kind] if k not in kwargs]
-            if missing:
-                raise SceneError(path, f"{where}.{missing[0]}", f"missing (a {kind} needs {', '.join(REQUIRED[kind])})")
-            if kind == "elevation":
-                inputs.append(kwargs["file"])
-                kwargs["path"] = kwargs.pop("file")
-            try:
-                shape = fn(**kwargs)
-            except VolcsgError as e:
-                msg = str(e)
-                key = next((k for k in kwargs if msg.startswith(k + " ")), None)
-                raise SceneError(path, f"{where}.{key}" if key else where, msg) from None
+            shape = self._typed_object(spec, where)
+        shape = self._transforms(shape, spec, where)
+        if "bounds" in spec:
+            self.bounds[obj] = self._bounds(spec["bounds"], where)
+        self.built[obj] = shape
+        return shape
+
+    def objname(self, where, v):
+        """``v`` checked as the name of a built object (the key ``where`` in messages)."""
+        v = self.conv(where, "str", v)
+        if v not in self.built:
+            raise SceneError(self.path, where, f"unknown object {v!r} (objects: {', '.join(sorted(self.built))})")
+        return v
+
+    def _expression_object(self, obj, spec, where, stack):
+        text = self.conv(f"{where}.expr", "str", spec["expr"])
+        extra = set(spec) - COMMON
+        if extra:
+            raise SceneError(self.path, f"{where}.{sorted(extra)[0]}", "unknown key for an expression object")
+
+        def resolve(ref, _text, _pos):
+            if ref not in self.raw:
+                known = ", ".join(sorted(self.raw))
+                raise SceneError(self.path, where, f"unknown name {ref!r} in {text!r} (objects: {known})")
+            return self.build(ref, stack + [obj])
+        try:
+            shape = parse(text, resolve)
+        except ExprError as e:
+            raise SceneError(self.path, where, str(e)) from None
+        if not isinstance(shape, Shape):
+            raise SceneError(self.path, where, f"{text!r} is not a shape")
+        return shape
+
+    def _typed_object(self, spec, where):
+        kind = self.conv(f"{where}.type", "str", spec["type"])
+        if kind not in TYPES:
+            raise SceneError(self.path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
+        fn, params = TYPES[kind]
+        kwargs = self._parameters(kind, params, spec, where)
+        if kind == "elevation":
+            self.inputs.append(kwargs["file"])
+            kwargs["path"] = kwargs.pop("file")
+        try:
+            return fn(**kwargs)
+        except VolcsgError as e:
+            msg = str(e)
+            key = next((k for k in kwargs if msg.startswith(k + " ")), None)
+            raise SceneError(self.path, f"{where}.{key}" if key else where, msg) from None
+
+    def _parameters(self, kind, params, spec, where):
+        kwargs = {}
+        for key, value in spec.items():
+            if key in COMMON:
+                continue
+            if key not in params:
+                raise SceneError(self.path, f"{where}.{key}",
+                                 f"unknown parameter for {kind} (known: {', '.join(params)})")
+            kwargs[key] = self.conv(f"{where}.{key}", params[key], value)
+        missing = [k for k in REQUIRED[kind] if k not in kwargs]
+        if missing:
+            raise SceneError(self.path, f"{where}.{missing[0]}", f"missing (a {kind} needs {', '.join(REQUIRED[kind])})")
+        return kwargs
+
+    def _transforms(self, shape, spec, where):
+        conv = self.conv
         try:
             if "scale" in spec:
                 shape = shape.scale(conv(f"{where}.scale", "num|vec3", spec["scale"]))
             if "rotate" in spec:
                 rot = spec["rotate"]
                 if not isinstance(rot, dict) or set(rot) - {"axis", "degrees", "about"} or "degrees" not in rot:
-                    raise SceneError(path, f"{where}.rotate", "must be a table {axis = [..], degrees = .., about = [..]}")
+                    raise SceneError(self.path, f"{where}.rotate",
+                                     "must be a table {axis = [..], degrees = .., about = [..]}")
                 shape = shape.rotate(conv(f"{where}.rotate.axis", "vec3", rot.get("axis", [0, 0, 1])),
                                      conv(f"{where}.rotate.degrees", "num", rot["degrees"]),
                                      conv(f"{where}.rotate.about", "vec3", rot.get("about", [0, 0, 0])))
             if "translate" in spec:
                 shape = shape.translate(conv(f"{where}.translate", "vec3", spec["translate"]))
         except ParameterError as e:
-            raise SceneError(path, where, str(e)) from None
-        if "bounds" in spec:
-            b = spec["bounds"]
-            ok = (isinstance(b, list) and len(b) == 2 and all(isinstance(x, list) and len(x) == 3
-                                                               and all(isnum(y) for y in x) for x in b))
-            if not ok or any(b[0][k] >= b[1][k] for k in range(3)):
-                raise SceneError(path, f"{where}.bounds", f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] with lo < hi, got {b!r}")
-            bounds[obj] = (np.array(b[0], float), np.array(b[1], float))
-        built[obj] = shape
+            raise SceneError(self.path, where, str(e)) from None
         return shape
 
-    for obj in raw:
-        build(obj, [])
+    def _bounds(self, b, where):
+        ok = (isinstance(b, list) and len(b) == 2 and all(isinstance(x, list) and len(x) == 3
+                                                           and all(isnum(y) for y in x) for x in b))
+        if not ok or any(b[0][k] >= b[1][k] for k in range(3)):
+            raise SceneError(self.path, f"{where}.bounds",
+                             f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] with lo < hi, got {b!r}")
+        return np.array(b[0], float), np.array(b[1], float)
 
-    def objname(where, v):
-        v = conv(where, "str", v)
-        if v not in built:
-            raise SceneError(path, where, f"unknown object {v!r} (objects: {', '.join(sorted(built))})")
-        return v
 
+def _output_options(out, path, objects):
+    """``[output]``: ``(results, before, formats)``; results default to the last object."""
     results = out.get("results")
     if results is None:
-        results = [list(raw)[-1]]
+        results = [list(objects.raw)[-1]]
     if not isinstance(results, list) or not results:
         raise SceneError(path, "output.results", f"must be a non-empty list of object names, got {results!r}")
-    results = [objname(f"output.results[{i}]", r) for i, r in enumerate(results)]
-    before = objname("output.before", out["before"]) if "before" in out else None
+    results = [objects.objname(f"output.results[{i}]", r) for i, r in enumerate(results)]
+    before = objects.objname("output.before", out["before"]) if "before" in out else None
     formats = out.get("formats", ["ply"])
     if not isinstance(formats, list) or not formats or any(f not in FORMATS for f in formats):
         raise SceneError(path, "output.formats", f"must be a list drawn from {list(FORMATS)}, got {formats!r}")
+    return results, before, formats
 
+
+def _grid_options(gr, path, conv):
+    """``[grid]``: ``(voxel_size or None, resolution or None, band, memory budget in bytes or None)``."""
     if "voxel_size" in gr and "resolution" in gr:
         raise SceneError(path, "grid", "give voxel_size or resolution, not both")
     voxel = resolution = None
@@ -195,22 +280,43 @@ def load_scene(path):
         if gib <= 0:
             raise SceneError(path, "grid.memory_budget_gib", f"must be positive, got {gib!r}")
         budget = int(gib * 2 ** 30)
+    return voxel, resolution, band, budget
+
+
+def _mesh_options(me, path, conv):
+    """``[mesh]``: ``(method, adaptivity)``."""
     method = conv("mesh.method", "str", me.get("method", "marching_cubes"))
     if method not in ("marching_cubes", "vdb"):
         raise SceneError(path, "mesh.method", f"must be 'marching_cubes' or 'vdb', got {method!r}")
     adaptivity = conv("mesh.adaptivity", "num", me.get("adaptivity", 0.0))
     if not 0 <= adaptivity <= 1 or (adaptivity and method != "vdb"):
         raise SceneError(path, "mesh.adaptivity", f"must be in [0, 1], and only with method 'vdb'; got {adaptivity!r}")
-    flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
-    rec = reconstruct_section(data, path, conv, objname, built, before, seed)
-    secs = sections_section(data, path, conv, objname)
-    return Scene(path, name, description, seed, built, bounds, results, before, voxel, resolution,
-                 band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                 flags["preview"], inputs, rec, secs)
+    return method, adaptivity
 
 
 def scene_voxel_size(scene, override=None):
-    """The voxel size a run uses: ``override``, the scene's, or largest extent / resolution."""
+    """The voxel size a run of ``scene`` uses.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene (:func:`load_scene`).
+    override : float, optional
+        A voxel size that wins over the scene's (the command line's ``--voxel-size``),
+        world units.
+
+    Returns
+    -------
+    float
+        ``override``; else the scene's ``grid.voxel_size``; else the largest extent of
+        the results (and ``before``) divided by ``grid.resolution``.  World units.
+
+    Raises
+    ------
+    SceneError
+        ``override`` is not a positive finite number, or a result to size the grid
+        by is unbounded and has no ``bounds``.
+    """
     if override is not None:
         if not isnum(override) or not np.isfinite(override) or override <= 0:
             raise SceneError(scene.path, "--voxel-size", f"must be a positive number, got {override!r}")

@@ -3,15 +3,55 @@ key in every message) and their runs (every method on the same hole, the
 hemisphere rebuilt from sections)."""
 from __future__ import annotations
 
-import numpy as np
-
 from ..errors import EmptyResultError, SceneError, VolcsgError
 from ..meshing.validation import validate
 from .schema import isnum, table
 
 
+# the [reconstruct] keys that are options of restore(), and their names there
+_OPTION_KEYS = {"control_points": "control_points", "population": "population",
+                "generations": "generations", "steps": "steps", "m": "m", "lambda": "lam",
+                "optimizer": "optimizer", "seed": "seed"}
+_SCENE_KEYS = {name: key for key, name in _OPTION_KEYS.items()}
+
+
 def reconstruct_section(data, path, conv, objname, built, before, seed):
-    """Check ``[reconstruct]``; returns a dict of restore() arguments (or None)."""
+    """Check a scene's ``[reconstruct]`` section.
+
+    The options of :func:`volcsg.restore` are checked by
+    :class:`~volcsg.restoration.options.RestoreOptions` (their single home); this
+    function checks the section's own keys (the objects, the list of methods, the
+    panel) and points every error at its key.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed scene file.
+    path : str or Path
+        The scene file, for the messages.
+    conv : callable
+        ``conv(where, kind, value)``: the scene's type check and conversion of a value.
+    objname : callable
+        ``objname(where, name)``: the name of a defined object, checked.
+    built : dict
+        The scene's objects (unused).
+    before : str or None
+        The scene's ``before`` object: the default reference.
+    seed : int
+        The scene's seed: the default of ``reconstruct.seed``.
+
+    Returns
+    -------
+    dict or None
+        None without the section; else the objects' names (``damaged``, ``region``,
+        ``s2``, ``reference``), ``methods``, ``panel``, and the restore() options the
+        section gives (``control_points`` and ``seed`` always).
+
+    Raises
+    ------
+    SceneError
+        Naming the file and the key (``reconstruct.<key>``) at fault.
+    """
     from ..restoration import METHODS
 
     if "reconstruct" not in data:
@@ -30,40 +70,51 @@ def reconstruct_section(data, path, conv, objname, built, before, seed):
             or len(set(methods)) < len(methods):
         raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(METHODS)}, got {methods!r}")
     rec["methods"] = methods
-    cp = rc.get("control_points", 20)
-    if isinstance(cp, list):
-        if len(cp) < 3 or not all(isinstance(x, list) and len(x) == 3 and all(isnum(y) for y in x) for x in cp):
-            raise SceneError(path, "reconstruct.control_points", "must be a count or a list of at least 3 points [x, y, z]")
-        cp = np.array(cp, dtype=np.float64)
-    else:
-        cp = conv("reconstruct.control_points", "int", cp)
-        if cp < 3:
-            raise SceneError(path, "reconstruct.control_points", f"must be at least 3, got {cp}")
-    rec["control_points"] = cp
-    for key, low in (("population", 5), ("generations", 1), ("steps", 1), ("m", 2)):
-        if key in rc:
-            v = conv(f"reconstruct.{key}", "int", rc[key])
-            if v < low:
-                raise SceneError(path, f"reconstruct.{key}", f"must be at least {low}, got {v}")
-            rec[key] = v
-    if "lambda" in rc:
-        lam = conv("reconstruct.lambda", "num", rc["lambda"])
-        if lam < 0:
-            raise SceneError(path, "reconstruct.lambda", f"must be >= 0, got {lam!r}")
-        rec["lam"] = lam
-    from ..restoration.optimizers import OPTIMIZERS
-    if "optimizer" in rc:
-        o = conv("reconstruct.optimizer", "str", rc["optimizer"])
-        if o not in OPTIMIZERS:
-            raise SceneError(path, "reconstruct.optimizer", f"must be one of {sorted(OPTIMIZERS)}, got {o!r}")
-        rec["optimizer"] = o
-    rec["seed"] = conv("reconstruct.seed", "int", rc.get("seed", seed))
+    rec.update(_restore_options(rc, path, seed))
     rec["panel"] = conv("reconstruct.panel", "bool", rc.get("panel", True))
     return rec
 
 
+def _restore_options(rc, path, seed):
+    """The restore() options that ``[reconstruct]`` gives, checked by RestoreOptions; a
+    refused one raises a SceneError at its key."""
+    from ..restoration.options import OptionError, RestoreOptions
+
+    given = {name: rc[key] for key, name in _OPTION_KEYS.items() if key in rc}
+    given.setdefault("control_points", 20)
+    given.setdefault("seed", seed)
+    try:
+        opts = RestoreOptions(**given)
+    except OptionError as e:
+        raise SceneError(path, f"reconstruct.{_SCENE_KEYS[e.option]}", str(e)) from None
+    return {name: getattr(opts, name) for name in given}
+
+
 def sections_section(data, path, conv, objname):
-    """Check ``[sections]``; returns a dict of from_sections() arguments (or None)."""
+    """Check a scene's ``[sections]`` section.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed scene file.
+    path : str or Path
+        The scene file, for the messages.
+    conv : callable
+        ``conv(where, kind, value)``: the scene's type check and conversion of a value.
+    objname : callable
+        ``objname(where, name)``: the name of a defined object, checked.
+
+    Returns
+    -------
+    dict or None
+        None without the section; else the from_sections() arguments: ``reference``
+        (an object's name), ``levels``, ``pole`` and ``methods``.
+
+    Raises
+    ------
+    SceneError
+        Naming the file and the key (``sections.<key>``) at fault.
+    """
     if "sections" not in data:
         return None
     st = table(data, "sections", path)
@@ -80,7 +131,32 @@ def sections_section(data, path, conv, objname):
 
 
 def restore_all(scene, h, say, computed, cluster=None):
-    """Every method of ``[reconstruct]`` on the same hole; adds ``restored_<method>`` meshes."""
+    """Run every method of ``[reconstruct]`` on the same hole.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene with a ``[reconstruct]`` section.
+    h : float
+        Voxel size, world units.
+    say : callable
+        Called with progress lines.
+    computed : dict
+        Name -> ``(grid, mesh, validation, seconds)``; ``restored_<method>`` entries
+        are added.
+    cluster : volcsg.parallel.cluster.Cluster, optional
+        Sample and mesh tile by tile on it.
+
+    Returns
+    -------
+    dict
+        ``restored_<method>`` -> ``(method, Restoration)``.
+
+    Raises
+    ------
+    SceneError
+        When a method fails (naming it).
+    """
     from ..restoration import restore
 
     rec = scene.reconstruct
@@ -100,15 +176,41 @@ def restore_all(scene, h, say, computed, cluster=None):
             raise SceneError(scene.path, "reconstruct", f"{method}: {e}") from None
         name = f"restored_{method}"
         rep = validate(r.mesh)
-        computed[name] = (r.grid, r.mesh, rep, {"restore": r.report["seconds"]})
+        computed[name] = (r.grid, r.mesh, rep, {"restore": r.report.seconds})
         out[name] = (method, r)
-        say(f"{method}: hole max {r.report.get('hole_max', float('nan')):.4g}, "
-            f"{'valid' if rep.ok else 'INVALID'} ({r.report['seconds']:.2f} s)")
+        hole_max = float("nan") if r.report.hole_max is None else r.report.hole_max
+        say(f"{method}: hole max {hole_max:.4g}, "
+            f"{'valid' if rep.ok else 'INVALID'} ({r.report.seconds:.2f} s)")
     return out
 
 
 def rebuild_sections(scene, h, say, computed):
-    """Every method of ``[sections]``; adds ``sections_<method>`` meshes to ``computed``."""
+    """Run every method of ``[sections]``.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene with a ``[sections]`` section.
+    h : float
+        Voxel size, world units.
+    say : callable
+        Called with progress lines.
+    computed : dict
+        Name -> ``(grid, mesh, validation, seconds)``; ``sections_<method>`` entries
+        are added.
+
+    Returns
+    -------
+    dict
+        ``sections_<method>`` -> the report as a dict
+        (:meth:`~volcsg.restoration.report.SectionsReport.to_dict`), as ``report.json``
+        holds it under ``sections``.
+
+    Raises
+    ------
+    SceneError
+        When a method fails (naming it).
+    """
     from ..restoration import from_sections
 
     rebuilt = {}
@@ -116,11 +218,12 @@ def rebuild_sections(scene, h, say, computed):
     for meth in sc["methods"]:
         say(f"rebuilding {sc['reference']} from {len(sc['levels'])} sections and a pole with {meth}")
         try:
-            _, rep, grid, m = from_sections(scene.objects[sc["reference"]], sc["levels"], sc["pole"],
-                                            method=meth, voxel_size=h)
+            rb = from_sections(scene.objects[sc["reference"]], sc["levels"], sc["pole"], method=meth,
+                               voxel_size=h)
         except VolcsgError as e:
             raise SceneError(scene.path, "sections", f"{meth}: {e}") from None
-        computed[f"sections_{meth}"] = (grid, m, validate(m), {"rebuild": rep["seconds"]})
-        rebuilt[f"sections_{meth}"] = rep
-        say(f"{meth}: max error {rep['max_error']:.4g} ({100 * rep['max_error_relative']:.1f}% of the radius)")
+        rep = rb.report
+        computed[f"sections_{meth}"] = (rb.grid, rb.mesh, validate(rb.mesh), {"rebuild": rep.seconds})
+        rebuilt[f"sections_{meth}"] = rep.to_dict()
+        say(f"{meth}: max error {rep.max_error:.4g} ({100 * rep.max_error_relative:.1f}% of the radius)")
     return rebuilt

@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,19 +21,89 @@ from .reconstruct import rebuild_sections, restore_all
 from .schema import PANEL_TITLES
 
 
-def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=None, cluster=None):
-    """Run ``scene`` into ``outdir``; returns the report dict (``report["ok"]``).
+@dataclass
+class _Run:
+    """One run of a scene: its settings and, once computed, every object's
+    ``(grid, mesh, validation report, seconds)`` by name."""
+    scene: object
+    voxel_size: float
+    seed: int
+    t_start: float
+    say: object
+    names: list                                        # the scene's own objects, ``before`` first
+    computed: dict = field(default_factory=dict)
+    restorations: dict = field(default_factory=dict)   # restored_<method> -> (method, Restoration)
+    rebuilt: dict = field(default_factory=dict)        # sections_<method> -> report dict
 
-    Every object is sampled, meshed and validated before anything is written.  With a
-    :class:`volcsg.cluster.Cluster`, objects are sampled and meshed tile by tile on it
-    (the same meshes; see :mod:`volcsg.tiles`).
+    @property
+    def written(self):
+        """The objects whose meshes are written, in the order of the files."""
+        return self.names + list(self.restorations) + list(self.rebuilt)
+
+
+def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=None, cluster=None):
+    """Run ``scene`` into ``outdir``: sample, mesh and validate every object, then write.
+
+    Every object is sampled, meshed and validated (and every restoration of
+    ``[reconstruct]`` and rebuild of ``[sections]`` run) before anything is written;
+    the files go to a staging folder first and are moved into place at the end, so a
+    failed run leaves ``outdir`` as it was.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene (:func:`volcsg.scene.load_scene`).
+    outdir : str or Path
+        The output folder; created if missing.
+    voxel_size : float, optional
+        Overrides the scene's voxel size, world units.
+    seed : int, optional
+        Overrides the scene's seed (recorded in the report).
+    progress : bool
+        Progress bars while sampling.
+    log : callable, optional
+        ``log(message)`` for progress messages; default: silent.
+    cluster : volcsg.parallel.cluster.Cluster, optional
+        Sample and mesh the objects tile by tile on it (the same meshes; see
+        :mod:`volcsg.parallel.tiles`).
+
+    Returns
+    -------
+    dict
+        The report written as ``report.json``: ``ok`` (every result and restoration
+        valid), ``objects`` (per object: role, validation, sampling, mesh, seconds,
+        files), ``files``, ``methods`` (the restorations' reports), ``voxel_size``,
+        ``seed``, ``versions`` and, with ``[sections]``, ``sections``.
+
+    Raises
+    ------
+    SceneError
+        An output would overwrite an input file, an object is empty at this voxel
+        size, or sampling, meshing or a restoration fails; names the object or section.
     """
-    say = log or (lambda msg: None)
     t_start = time.perf_counter()
-    h = scene_voxel_size(scene, voxel_size)
-    seed = scene.seed if seed is None else seed
+    run = _Run(scene, scene_voxel_size(scene, voxel_size), scene.seed if seed is None else seed, t_start,
+               log or (lambda msg: None), _object_names(scene))
     outdir = Path(outdir)
-    names = ([scene.before] if scene.before and scene.before not in scene.results else []) + scene.results
+    _check_overwrite(scene, outdir, _planned_files(scene, run.names))
+    for name in run.names:
+        run.computed[name] = _sample_object(run, name, progress, cluster)
+    if scene.reconstruct is not None:
+        run.restorations = restore_all(scene, run.voxel_size, run.say, run.computed, cluster)
+    if scene.sections is not None:
+        run.rebuilt = rebuild_sections(scene, run.voxel_size, run.say, run.computed)
+    report = _stage_and_move(run, outdir, log)
+    run.say(f"wrote {len(report['files'])} files to {outdir}")
+    return report
+
+
+def _object_names(scene):
+    """The scene's objects to sample: ``before`` (unless it is a result), then the results."""
+    return ([scene.before] if scene.before and scene.before not in scene.results else []) + scene.results
+
+
+def _planned_files(scene, names):
+    """Every file name a run of ``scene`` may write."""
     extra = [f"restored_{m}" for m in scene.reconstruct["methods"]] if scene.reconstruct else []
     extra += [f"sections_{m}" for m in scene.sections["methods"]] if scene.sections else []
     planned = [f"{n}.{fmt}" for n in names + extra for fmt in scene.formats]
@@ -40,53 +111,56 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
     planned += ["preview.png"] if scene.write_preview else []
     planned += [f"{scene.name}.mlp"] if scene.write_project else []
+    return planned
+
+
+def _check_overwrite(scene, outdir, planned):
+    """Refuse a run whose outputs would overwrite the scene file or a file it reads."""
     protected = {Path(p).resolve() for p in [scene.path] + scene.inputs}
     for f in planned:
         if (outdir / f).resolve() in protected:
             raise SceneError(scene.path, "output", f"would overwrite the input file {outdir / f}")
 
-    computed = {}
-    for name in names:
-        t0 = time.perf_counter()
-        say(f"{name}: sampling at voxel size {h:.5g}")
-        try:
-            grid, m = sample_mesh(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
-                                  cluster=cluster, method=scene.method, adaptivity=scene.adaptivity,
-                                  memory_budget=scene.memory_budget, progress=progress)
-            t1 = time.perf_counter()
-        except EmptyResultError as e:
-            raise SceneError(scene.path, f"objects.{name}",
-                             f"is empty at voxel size {h:.5g}: {e} (does a drill or difference remove "
-                             "the whole object?)") from None
-        except VolcsgError as e:
-            raise SceneError(scene.path, f"objects.{name}", str(e)) from None
-        rep = validate(m)
-        t3 = time.perf_counter()
-        say(f"{name}: {len(m.faces)} triangles, {'valid' if rep.ok else 'INVALID: ' + '; '.join(rep.problems)}"
+
+def _sample_object(run, name, progress, cluster):
+    """Sample, mesh and validate one object: ``(grid, mesh, validation, seconds)``."""
+    scene, h = run.scene, run.voxel_size
+    t0 = time.perf_counter()
+    run.say(f"{name}: sampling at voxel size {h:.5g}")
+    try:
+        grid, m = sample_mesh(scene.objects[name], h, bounds=scene.bounds.get(name), band=scene.band,
+                              cluster=cluster, method=scene.method, adaptivity=scene.adaptivity,
+                              memory_budget=scene.memory_budget, progress=progress)
+        t1 = time.perf_counter()
+    except EmptyResultError as e:
+        raise SceneError(scene.path, f"objects.{name}",
+                         f"is empty at voxel size {h:.5g}: {e} (does a drill or difference remove "
+                         "the whole object?)") from None
+    except VolcsgError as e:
+        raise SceneError(scene.path, f"objects.{name}", str(e)) from None
+    rep = validate(m)
+    t3 = time.perf_counter()
+    run.say(f"{name}: {len(m.faces)} triangles, {'valid' if rep.ok else 'INVALID: ' + '; '.join(rep.problems)}"
             f" ({t3 - t0:.2f} s)")
-        computed[name] = (grid, m, rep, {"sample_and_mesh": t1 - t0, "validate": t3 - t1})
+    return grid, m, rep, {"sample_and_mesh": t1 - t0, "validate": t3 - t1}
 
-    restorations = {}
-    if scene.reconstruct is not None:
-        restorations = restore_all(scene, h, say, computed, cluster)
-    rebuilt = rebuild_sections(scene, h, say, computed) if scene.sections is not None else {}
 
+def _stage_and_move(run, outdir, log):
+    """Write every output into a staging folder in ``outdir``, then move them into place."""
     outdir.mkdir(parents=True, exist_ok=True)
     staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
     if staging.exists():
         shutil.rmtree(staging)
     staging.mkdir()
     try:
-        report = _write_outputs(scene, staging, computed, names + list(restorations) + list(rebuilt), h,
-                                seed, t_start, log, restorations)
-        if rebuilt:
-            report["sections"] = {n.split("_", 1)[1]: r for n, r in rebuilt.items()}
+        report = _write_outputs(run, staging, log)
+        if run.rebuilt:
+            report["sections"] = {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}
             (staging / "report.json").write_text(json.dumps(report, indent=2))
         for f in sorted(os.listdir(staging)):
             os.replace(staging / f, outdir / f)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    say(f"wrote {len(report['files'])} files to {outdir}")
     return report
 
 
@@ -102,17 +176,28 @@ def _jsonable(x):
     return x
 
 
-def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None, restorations=None):
-    import numpy
-    from ..io.preview import render
-    from ..io.project import save_project
-    from ..sampling.vdb import LIBRARY_VERSION
-
-    objects, files = {}, []
+def _write_outputs(run, staging, log=None):
+    """Meshes, grids, previews and the project into ``staging``, then ``report.json``."""
+    scene = run.scene
     say = log or (lambda msg: None)
     say(f"writing {', '.join(scene.formats)}{' and .vdb' if scene.write_vdb else ''} files")
-    for name in names:
-        grid, m, rep, secs = computed[name]
+    objects, files = _write_meshes(run, staging)
+    if scene.write_preview:
+        say("rendering preview.png")
+        files += _write_previews(run, staging)
+    if scene.write_project:
+        files += _write_project(run, staging, files)
+    report = _report(run, objects, files)
+    (staging / "report.json").write_text(json.dumps(report, indent=2))
+    return report
+
+
+def _write_meshes(run, staging):
+    """Every object's mesh (each format) and grid; returns ``(objects report, file names)``."""
+    scene = run.scene
+    objects, files = {}, []
+    for name in run.written:
+        grid, m, rep, secs = run.computed[name]
         own = []
         for fmt in scene.formats:
             m.save(staging / f"{name}.{fmt}")
@@ -122,7 +207,7 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None, 
             own.append(f"{name}.vdb")
         files += own
         objects[name] = {
-            "role": ("restored" if name in (restorations or {}) else
+            "role": ("restored" if name in run.restorations else
                      "result" if name in scene.results else "before"),
             "valid": rep.ok,
             "validation": rep.to_dict(),
@@ -131,36 +216,56 @@ def _write_outputs(scene, staging, computed, names, h, seed, t_start, log=None, 
             "seconds": secs,
             "files": own,
         }
-    if scene.write_preview:
-        say("rendering preview.png")
-        panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in names
-                  if n not in (restorations or {})]
-        render(panels, staging / "preview.png")
-        files.append("preview.png")
-        if restorations and scene.reconstruct["panel"]:
-            dam = scene.reconstruct["damaged"]
-            fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
-            fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in restorations.items()]
-            render(fig, staging / "restoration.png")
-            files.append("restoration.png")
-    if scene.write_project:
-        layers = {n: (staging / f"{n}.ply" if "ply" in scene.formats else computed[n][1]) for n in names}
-        written = save_project(staging / f"{scene.name}.mlp", layers)
-        files += [p.name for p in written if p.name not in files]
-    ok = all(computed[n][2].ok for n in scene.results + list(restorations or {}))
-    report = {
+    return objects, files
+
+
+def _write_previews(run, staging):
+    """``preview.png`` of every object but the restorations, and with restorations and
+    ``[reconstruct] panel``, ``restoration.png``; returns the file names."""
+    from ..io.preview import render
+
+    scene, computed = run.scene, run.computed
+    panels = [(("before: " if n == scene.before else "") + n, computed[n][1]) for n in run.written
+              if n not in run.restorations]
+    render(panels, staging / "preview.png")
+    files = ["preview.png"]
+    if run.restorations and scene.reconstruct["panel"]:
+        dam = scene.reconstruct["damaged"]
+        fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
+        fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in run.restorations.items()]
+        render(fig, staging / "restoration.png")
+        files.append("restoration.png")
+    return files
+
+
+def _write_project(run, staging, files):
+    """The MeshLab project of every object; returns the names it wrote not in ``files``."""
+    from ..io.project import save_project
+
+    scene = run.scene
+    layers = {n: (staging / f"{n}.ply" if "ply" in scene.formats else run.computed[n][1]) for n in run.written}
+    written = save_project(staging / f"{scene.name}.mlp", layers)
+    return [p.name for p in written if p.name not in files]
+
+
+def _report(run, objects, files):
+    """The run's report (``report.json``'s content, ``sections`` added later)."""
+    from ..sampling.vdb import LIBRARY_VERSION
+
+    scene = run.scene
+    ok = all(run.computed[n][2].ok for n in scene.results + list(run.restorations))
+    return {
         "scene": scene.name,
         "scene_file": str(scene.path),
         "description": scene.description,
         "ok": ok,
-        "voxel_size": h,
-        "seed": seed,
+        "voxel_size": run.voxel_size,
+        "seed": run.seed,
         "objects": objects,
         "files": files + ["report.json"],
-        "methods": {meth: _jsonable(r.report) for meth, r in (restorations or {}).values()},
-        "seconds_total": time.perf_counter() - t_start,
+        "methods": {meth: _jsonable(r.report.to_dict() if hasattr(r.report, "to_dict") else r.report)
+                    for meth, r in run.restorations.values()},
+        "seconds_total": time.perf_counter() - run.t_start,
         "versions": {"volcsg": __version__, "openvdb": ".".join(map(str, LIBRARY_VERSION)),
-                     "numpy": numpy.__version__},
+                     "numpy": np.__version__},
     }
-    (staging / "report.json").write_text(json.dumps(report, indent=2))
-    return report

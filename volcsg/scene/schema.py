@@ -1,5 +1,5 @@
 """The scene format: which sections, keys and object types exist, and the checks that
-turn a TOML value into a parameter (``_convert``).  Pure data and checks: nothing here
+turn a TOML value into a parameter (``convert``).  Pure data and checks: nothing here
 builds a Shape or touches a file."""
 from __future__ import annotations
 

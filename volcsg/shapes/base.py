@@ -28,13 +28,33 @@ BLOCK_POINTS = 1 << 16
 
 #: Interval values are clipped to this magnitude before R-function arithmetic, so that
 #: infinite bounds (a half-space, a complement) never produce ``inf - inf``.
-_BIG = 1e100
+BIG = 1e100
 
 
 def as_points(points, name="points"):
     """Return ``points`` as a C-contiguous ``(N, 3) float64`` array, or raise.
 
     A single point of shape ``(3,)`` becomes ``(1, 3)``.
+
+    Parameters
+    ----------
+    points : (N, 3) or (3,) array_like of float
+        Points in world units.
+    name : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    (N, 3) ndarray of float64
+        C-contiguous; a copy unless ``points`` already was such an array.
+
+    Raises
+    ------
+    ParameterError
+        If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
+    ValueError or TypeError
+        If ``points`` cannot be converted to float64 at all (not converted to
+        ParameterError).
     """
     p = np.asarray(points, dtype=np.float64)
     if p.ndim == 1 and p.shape[0] == 3:
@@ -45,7 +65,25 @@ def as_points(points, name="points"):
 
 
 def vec3(value, name):
-    """A finite 3-vector from ``value``, or a ParameterError naming ``name``."""
+    """A finite 3-vector from ``value``, or a ParameterError naming ``name``.
+
+    Parameters
+    ----------
+    value : array_like of float
+        Anything that reshapes to exactly three numbers (``(3,)``, ``(1, 3)``, ...).
+    name : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    (3,) ndarray of float64
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not numeric, does not hold exactly three numbers, or holds a NaN
+        or an infinity.
+    """
     try:
         v = np.asarray(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -58,7 +96,27 @@ def vec3(value, name):
 
 
 def positive(value, name, allow_zero=False):
-    """A finite positive float from ``value``, or a ParameterError naming ``name``."""
+    """A finite positive float from ``value``, or a ParameterError naming ``name``.
+
+    Parameters
+    ----------
+    value : int or float
+        A Python or NumPy scalar number; ``bool`` is refused.
+    name : str
+        Name of the argument, used in the error message.
+    allow_zero : bool
+        Accept ``0`` as well (then the check is "non-negative").
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not a number (strings, arrays and bools are refused), is not
+        finite, is negative, or is zero while ``allow_zero`` is False.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterError(f"{name} must be a number, got {value!r}")
     v = float(value)
@@ -69,7 +127,24 @@ def positive(value, name, allow_zero=False):
 
 
 def number(value, name):
-    """A finite float from ``value``, or a ParameterError naming ``name``."""
+    """A finite float from ``value``, or a ParameterError naming ``name``.
+
+    Parameters
+    ----------
+    value : int or float
+        A Python or NumPy scalar number; ``bool`` is refused.
+    name : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not a scalar number or is NaN or infinite.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterError(f"{name} must be a number, got {value!r}")
     v = float(value)
@@ -79,7 +154,25 @@ def number(value, name):
 
 
 def unit(value, name):
-    """A unit 3-vector from ``value``; a zero vector is an error."""
+    """A unit 3-vector from ``value``; a zero vector is an error.
+
+    Parameters
+    ----------
+    value : (3,) array_like of float
+        A direction, of any non-zero length.
+    name : str
+        Name of the argument, used in the error message.
+
+    Returns
+    -------
+    (3,) ndarray of float64
+        ``value / |value|``.
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not three finite numbers (see :func:`vec3`) or is the zero vector.
+    """
     v = vec3(value, name)
     n = np.linalg.norm(v)
     if n == 0:
@@ -88,12 +181,40 @@ def unit(value, name):
 
 
 def inside_box(p, lo, hi):
-    """``(N,)``: positive inside the box ``[lo, hi]``, the L-infinity distance to its faces."""
+    """A box field: positive inside the box ``[lo, hi]``, negative outside.
+
+    The value is ``min_k min(p_k - lo_k, hi_k - p_k)``: inside, the distance to the
+    nearest face; outside, minus the largest amount by which a coordinate leaves its
+    range (the L-infinity distance to the box).  It is 1-Lipschitz.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray of float
+        Points in world units.
+    lo, hi : (3,) ndarray of float
+        Corners of the box, world units.
+
+    Returns
+    -------
+    (N,) ndarray of float64
+    """
     return np.min(np.minimum(p - lo, hi - p), axis=1)
 
 
 def box_corners(lo, hi):
-    """The 8 corners of each of ``B`` boxes: ``(B, 8, 3)``."""
+    """The 8 corners of each of ``B`` boxes.
+
+    Parameters
+    ----------
+    lo, hi : (B, 3) ndarray of float
+        Lower and upper corners of the boxes.
+
+    Returns
+    -------
+    (B, 8, 3) ndarray of float64
+        Corner ``i`` takes ``hi`` on axis ``k`` where bit ``k`` of ``i`` is set and
+        ``lo`` elsewhere (corner 0 is ``lo``, corner 7 is ``hi``).
+    """
     sel = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
     return np.where(sel[None, :, :], hi[:, None, :], lo[:, None, :])
 
@@ -101,11 +222,32 @@ def box_corners(lo, hi):
 class Shape:
     """Base class of every F-rep object.
 
+    A Shape maps points ``(N, 3)`` (world units) to values ``(N,)`` with ``f > 0``
+    inside, ``f = 0`` on the surface and ``f < 0`` outside.  Users build Shapes with
+    the constructors of :mod:`volcsg.shapes.primitives` and :mod:`volcsg.shapes.csg`
+    (or the operators ``|``, ``&``, ``-``, ``~``) rather than with this class.
+
     Subclasses implement ``_eval(p)`` on one block of points and set ``_bounds``;
     they either declare ``lipschitz`` (a proven bound on ``|grad f|``) or override
     ``_interval``.  ``distance_outside`` is True where ``f(p) <= -dist(p, solid)``
     outside the solid (exact signed distance fields and their max-unions), which lets
     ``offset`` grow the bounds by the offset distance.
+
+    Parameters
+    ----------
+    bounds : pair of (3,) array_like of float
+        ``(lo, hi)``, a conservative axis-aligned box outside which ``f <= 0``; entries
+        may be infinite.
+
+    Attributes
+    ----------
+    lipschitz : float or None
+        Proven bound on ``|grad f|``, or None when the class bounds ``f`` otherwise
+        (or not at all).
+    distance_outside : bool
+        Whether ``f(p) <= -dist(p, solid)`` holds outside the solid.
+    children : tuple of Shape
+        The operands of a CSG or transform node; empty for a primitive.
     """
 
     lipschitz: float | None = None
@@ -118,7 +260,26 @@ class Shape:
 
     # -- evaluation -------------------------------------------------------------------
     def __call__(self, points):
-        """Evaluate ``f`` at ``points (N, 3)``; returns ``(N,) float64``."""
+        """Evaluate ``f`` at ``points``.
+
+        The points are evaluated in blocks of :data:`BLOCK_POINTS` so that temporaries
+        stay small.
+
+        Parameters
+        ----------
+        points : (N, 3) or (3,) array_like of float
+            Points in world units.
+
+        Returns
+        -------
+        (N,) ndarray of float64
+            Field values: ``> 0`` inside, ``0`` on the surface, ``< 0`` outside.
+
+        Raises
+        ------
+        ParameterError
+            If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
+        """
         p = as_points(points)
         out = np.empty(len(p), dtype=np.float64)
         for s in range(0, len(p), BLOCK_POINTS):
@@ -129,10 +290,26 @@ class Shape:
         raise NotImplementedError
 
     def interval(self, lo, hi):
-        """Proven bounds ``(fmin, fmax)``, each ``(B,)``, of ``f`` over boxes ``[lo, hi]``.
+        """Proven bounds ``(fmin, fmax)`` of ``f`` over each of ``B`` boxes ``[lo, hi]``.
 
-        ``lo`` and ``hi`` are ``(B, 3)``.  A bound may be infinite where nothing can be
-        proven; it is never tighter than the truth.
+        A bound may be infinite where nothing can be proven; it is never tighter than the
+        truth.  The sparse sampler skips a block only where ``fmin > 0`` or ``fmax < 0``.
+
+        Parameters
+        ----------
+        lo, hi : (B, 3) or (3,) array_like of float
+            Lower and upper corners of the boxes, world units.
+
+        Returns
+        -------
+        fmin, fmax : (B,) ndarray of float64
+            ``fmin <= f(p) <= fmax`` for every ``p`` in the box.
+
+        Notes
+        -----
+        With a Lipschitz constant ``L`` (and no specialised bound) the interval is
+        ``f(c) -+ L r`` with ``c`` the box centre and ``r`` half its diagonal; without
+        either, ``(-inf, inf)``.
         """
         lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
         hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
@@ -148,9 +325,26 @@ class Shape:
         return v - self.lipschitz * r, v + self.lipschitz * r
 
     def gradient(self, points, eps=None):
-        """Central-difference gradient of ``f`` at ``points (N, 3)``: ``(N, 3)``.
+        """Central-difference gradient of ``f`` at ``points``.
 
-        ``eps`` defaults to ``1e-6`` times the largest finite extent of the bounds.
+        Parameters
+        ----------
+        points : (N, 3) or (3,) array_like of float
+            Points in world units.
+        eps : float, optional
+            Step in world units; defaults to ``1e-6`` times the largest finite extent of
+            the bounds (``1e-6`` for a shape with no finite extent).
+
+        Returns
+        -------
+        (N, 3) ndarray of float64
+            ``(f(p + eps e_k) - f(p - eps e_k)) / (2 eps)`` for ``k = x, y, z``.  It points
+            into the solid (``f`` grows inwards).
+
+        Raises
+        ------
+        ParameterError
+            If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
         """
         p = as_points(points)
         if eps is None:
@@ -167,7 +361,11 @@ class Shape:
     # -- bounds -----------------------------------------------------------------------
     @property
     def bounds(self):
-        """Conservative box ``(lo, hi)`` (copies, ``(3,)`` each; may hold infinities)."""
+        """Conservative box ``(lo, hi)`` outside which ``f <= 0``.
+
+        Returns copies, ``(3,)`` float64 each; entries may be infinite (a half-space, a
+        complement).
+        """
         return self._bounds[0].copy(), self._bounds[1].copy()
 
     @property
@@ -196,17 +394,75 @@ class Shape:
         raise TypeError("a Shape has no truth value; evaluate it at points instead")
 
     def mapped(self, spacemap, bounds):
-        """This shape warped by a :class:`volcsg.spacemap.SpaceMap`: ``f(x + U(x))``."""
+        """This shape warped by a space map: ``f'(x) = f(x + U(x))``.
+
+        Parameters
+        ----------
+        spacemap : volcsg.fields.spacemap.SpaceMap
+            A 3-D space map.
+        bounds : pair of (3,) array_like of float
+            World box of the warped solid (required; see :meth:`SpaceMap.warp
+            <volcsg.fields.spacemap.SpaceMap.warp>`).
+
+        Returns
+        -------
+        Shape
+            A :class:`volcsg.fields.spacemap.Mapped` node.
+
+        Raises
+        ------
+        ParameterError
+            If the map is not 3-D or ``bounds`` is not finite with ``lo < hi``.
+        BoundsError
+            If ``bounds`` is None.
+        """
         return spacemap.warp(self, bounds)
 
     def offset(self, distance):
-        """The solid grown (``distance > 0``) or shrunk (``< 0``) by adding to ``f``."""
+        """The solid grown (``distance > 0``) or shrunk (``< 0``) by adding to ``f``.
+
+        Same as ``offset(self, distance)`` (:func:`volcsg.shapes.csg.offset`), without
+        explicit bounds.
+
+        Parameters
+        ----------
+        distance : float
+            Added to ``f``, world units.
+
+        Returns
+        -------
+        Shape
+
+        Raises
+        ------
+        ParameterError
+            If ``distance`` is not a finite number.
+        BoundsError
+            If ``distance > 0`` and the field is not a distance outside the solid
+            (``distance_outside`` False): the grown extent cannot be proven.
+        """
         from .csg import offset
         return offset(self, distance)
 
     # -- transforms -------------------------------------------------------------------
     def transform(self, matrix):
-        """Apply a 4x4 affine ``matrix`` (world = matrix @ local); see :class:`Transformed`."""
+        """Apply a 4x4 affine ``matrix`` (world = matrix @ local); see :class:`Transformed`.
+
+        Parameters
+        ----------
+        matrix : (4, 4) array_like of float
+            Homogeneous affine matrix; its last row must be ``0 0 0 1``.
+
+        Returns
+        -------
+        Transformed
+
+        Raises
+        ------
+        ParameterError
+            If ``matrix`` is not a finite 4x4 array, its last row is not ``0 0 0 1``
+            (within ``np.allclose``), or its linear part has ``|det| < 1e-12``.
+        """
         m = np.asarray(matrix, dtype=np.float64)
         if m.shape != (4, 4) or not np.all(np.isfinite(m)):
             raise ParameterError(f"transform matrix must be a finite 4x4 array, got shape {m.shape}")
@@ -218,11 +474,52 @@ class Shape:
         return Transformed(self, a, m[:3, 3])
 
     def translate(self, offset):
-        """Move by ``offset (3,)``."""
+        """Move by ``offset``.
+
+        Parameters
+        ----------
+        offset : (3,) array_like of float
+            Translation, world units.
+
+        Returns
+        -------
+        Transformed
+
+        Raises
+        ------
+        ParameterError
+            If ``offset`` is not three finite numbers.
+        """
         return Transformed(self, np.eye(3), vec3(offset, "offset"))
 
     def rotate(self, axis, degrees, about=(0.0, 0.0, 0.0)):
-        """Rotate by ``degrees`` (right-handed) about ``axis`` through point ``about``."""
+        """Rotate by ``degrees`` (right-handed) about ``axis`` through point ``about``.
+
+        Parameters
+        ----------
+        axis : (3,) array_like of float
+            Rotation axis (any non-zero length).
+        degrees : float
+            Angle in degrees, counter-clockwise when seen from the tip of ``axis``
+            (the axis pointing at the viewer).
+        about : (3,) array_like of float
+            A point on the axis, world units.
+
+        Returns
+        -------
+        Transformed
+
+        Raises
+        ------
+        ParameterError
+            If ``axis`` is zero or not three finite numbers, ``degrees`` is not a finite
+            number, or ``about`` is not three finite numbers.
+
+        Notes
+        -----
+        The matrix is Rodrigues' ``R = I + sin(t) K + (1 - cos(t)) K^2`` with ``K`` the
+        cross-product matrix of the unit axis; the field stays a distance.
+        """
         u = unit(axis, "axis")
         t = np.radians(number(degrees, "degrees"))
         k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
@@ -231,7 +528,30 @@ class Shape:
         return Transformed(self, r, c - r @ c)
 
     def scale(self, factor, about=(0.0, 0.0, 0.0)):
-        """Scale uniformly (a number) or per axis (three numbers) about ``about``."""
+        """Scale uniformly (a number) or per axis (three numbers) about ``about``.
+
+        Parameters
+        ----------
+        factor : float or (3,) array_like of float
+            Positive scale factor(s).
+        about : (3,) array_like of float
+            The fixed point, world units.
+
+        Returns
+        -------
+        Transformed
+
+        Raises
+        ------
+        ParameterError
+            If a factor is not positive and finite, or ``about`` is not three finite
+            numbers.
+
+        Notes
+        -----
+        A non-uniform scale multiplies ``f`` by the smallest factor (see
+        :class:`Transformed`), so the field stays 1-Lipschitz but is no longer a distance.
+        """
         if np.ndim(factor) == 0:
             s = np.full(3, positive(factor, "scale factor"))
         else:
@@ -247,7 +567,24 @@ class Transformed(Shape):
 
     ``f(p) = s * child(A^-1 (p - t))`` with ``s`` the smallest singular value of ``A``,
     so the Lipschitz constant is preserved and, for a similarity, so is the distance.
-    Nested transforms are folded into one.
+    Nested transforms are folded into one.  Built by :meth:`Shape.transform`,
+    :meth:`Shape.translate`, :meth:`Shape.rotate` and :meth:`Shape.scale`.
+
+    Parameters
+    ----------
+    child : Shape
+        The shape in local coordinates.
+    a : (3, 3) array_like of float
+        Linear part ``A`` (non-singular; not checked here).
+    t : (3,) array_like of float
+        Translation ``t``, world units.
+
+    Notes
+    -----
+    Bounds: a diagonal ``A`` maps the child's box exactly (infinite entries stay
+    infinite); otherwise a bounded child's 8 corners are mapped and boxed, and an
+    unbounded child gives an unbounded result.  Intervals evaluate the child over the
+    box around the 8 mapped corners of each query box.
     """
 
     def __init__(self, child, a, t):

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import BoundsError, ParameterError
-from .base import _BIG, Shape, number, positive
+from .base import BIG, Shape, number, positive
 
 KINDS = ("minmax", "rfunc")
 
@@ -37,20 +37,69 @@ def _shape(x, name):
 
 
 def r_union(a, b):
+    """Rvachev's R-union ``a + b + sqrt(a^2 + b^2)``.
+
+    Positive where ``a > 0`` or ``b > 0``; monotone non-decreasing in each argument, so
+    its value at interval bounds bounds it over the interval.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+
+    Returns
+    -------
+    ndarray of float64
+    """
     return a + b + np.hypot(a, b)
 
 
 def r_intersection(a, b):
+    """Rvachev's R-intersection ``a + b - sqrt(a^2 + b^2)``.
+
+    Positive where ``a > 0`` and ``b > 0``; monotone non-decreasing in each argument.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+
+    Returns
+    -------
+    ndarray of float64
+    """
     return a + b - np.hypot(a, b)
 
 
 def hull(boxes):
-    """The smallest box ``(lo, hi)`` holding every box of ``boxes``."""
+    """The smallest box ``(lo, hi)`` holding every box of ``boxes``.
+
+    Parameters
+    ----------
+    boxes : sequence of pairs of (3,) ndarray of float
+        Boxes ``(lo, hi)``; entries may be infinite.
+
+    Returns
+    -------
+    lo, hi : (3,) ndarray of float64
+        Elementwise minimum of the ``lo`` and maximum of the ``hi``.
+    """
     return (np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0))
 
 
 def meet(boxes):
-    """The box ``(lo, hi)`` common to every box of ``boxes`` (may be empty: lo > hi)."""
+    """The box ``(lo, hi)`` common to every box of ``boxes`` (may be empty: lo > hi).
+
+    Parameters
+    ----------
+    boxes : sequence of pairs of (3,) ndarray of float
+        Boxes ``(lo, hi)``; entries may be infinite.
+
+    Returns
+    -------
+    lo, hi : (3,) ndarray of float64
+        Elementwise maximum of the ``lo`` and minimum of the ``hi``.
+    """
     return (np.max([b[0] for b in boxes], axis=0), np.min([b[1] for b in boxes], axis=0))
 
 
@@ -78,12 +127,22 @@ class _NAry(Shape):
     def _interval(self, lo, hi):
         ivs = [c._interval(lo, hi) for c in self.children]
         op = self._minmax if self.kind == "minmax" else self._rfunc
-        los = [np.clip(i[0], -_BIG, _BIG) for i in ivs]
-        his = [np.clip(i[1], -_BIG, _BIG) for i in ivs]
+        los = [np.clip(i[0], -BIG, BIG) for i in ivs]
+        his = [np.clip(i[1], -BIG, BIG) for i in ivs]
         return self._fold(los, op), self._fold(his, op)
 
 
 class Union(_NAry):
+    """Union node: the maximum of the operands' fields, or their R-union.
+
+    ``f = max(f_1, ..., f_n)`` (``kind="minmax"``) or the left fold of :func:`r_union`
+    (``kind="rfunc"``).
+
+    Bounds are the hull of the operands' bounds.  With ``"minmax"`` it is Lipschitz
+    with the largest operand constant (when all have one), and a distance outside when
+    every operand is.  Built by :func:`union` or ``a | b``.
+    """
+
     _minmax = staticmethod(np.maximum)
     _rfunc = staticmethod(r_union)
 
@@ -93,6 +152,15 @@ class Union(_NAry):
 
 
 class Intersection(_NAry):
+    """Intersection node: the minimum of the operands' fields, or their R-intersection.
+
+    ``f = min(f_1, ..., f_n)`` (``kind="minmax"``) or the left fold of
+    :func:`r_intersection` (``kind="rfunc"``).
+
+    Bounds are the common part of the operands' bounds.  Built by
+    :func:`intersection`, :func:`difference`, ``a & b`` or ``a - b``.
+    """
+
     _minmax = staticmethod(np.minimum)
     _rfunc = staticmethod(r_intersection)
 
@@ -101,6 +169,11 @@ class Intersection(_NAry):
 
 
 class Complement(Shape):
+    """Complement node: ``-f``, everything outside the operand; unbounded.
+
+    Built by :func:`complement` or ``~a``.
+    """
+
     def __init__(self, shape):
         self.child = shape
         self.children = (shape,)
@@ -124,7 +197,11 @@ def _sq_range(lo, hi):
 
 
 class Blend(Shape):
-    """Pasko's blending union or intersection of two shapes."""
+    """Pasko's blending union or intersection of two shapes.
+
+    ``f = R(f1, f2) + a0 / (1 + (f1/a1)^2 + (f2/a2)^2)`` with ``R`` the R-union or the
+    R-intersection.  Built by :func:`blend_union` and :func:`blend_intersection`.
+    """
 
     def __init__(self, a, b, a0, a1, a2, union_, bounds):
         self.children = (a, b)
@@ -140,7 +217,7 @@ class Blend(Shape):
         return self._r(f1, f2) + self._disp(f1, f2)
 
     def _interval(self, lo, hi):
-        (l1, h1), (l2, h2) = ((np.clip(x, -_BIG, _BIG) for x in c._interval(lo, hi))
+        (l1, h1), (l2, h2) = ((np.clip(x, -BIG, BIG) for x in c._interval(lo, hi))
                               for c in self.children)
         s1, t1 = _sq_range(l1, h1)
         s2, t2 = _sq_range(l2, h2)
@@ -151,6 +228,12 @@ class Blend(Shape):
 
 
 class Offset(Shape):
+    """Offset node: ``f + distance``, the operand grown (``distance > 0``) or shrunk.
+
+    Keeps the operand's Lipschitz constant and ``distance_outside`` flag.  Built by
+    :func:`offset` or :meth:`Shape.offset`.
+    """
+
     def __init__(self, shape, distance, bounds):
         self.child = shape
         self.children = (shape,)
@@ -199,21 +282,94 @@ def _with_bounds(result_bounds, bounds):
 # -- public API ---------------------------------------------------------------------------
 
 def union(*shapes, kind="minmax"):
-    """Union of two or more shapes (``a | b``)."""
+    """Union of two or more shapes (``a | b``).
+
+    Parameters
+    ----------
+    *shapes : Shape
+        Two or more operands.
+    kind : {"minmax", "rfunc"}
+        ``"minmax"``: ``max(f1, f2, ...)``; ``"rfunc"``: Rvachev's R-union
+        ``f1 + f2 + sqrt(f1^2 + f2^2)``, folded from the left (C1 away from
+        ``f1 = f2 = 0``).
+
+    Returns
+    -------
+    Shape
+        A :class:`Union`; bounds the hull of the operands' bounds.
+
+    Raises
+    ------
+    ParameterError
+        If fewer than two shapes are given, an operand is not a Shape, or ``kind`` is
+        unknown.
+
+    Notes
+    -----
+    Both operators are monotone non-decreasing in each argument, so the interval over
+    a box is the operator applied to the operands' lower and to their upper bounds
+    (clipped to ``-+BIG`` first, so infinite bounds never give ``inf - inf``).
+    """
     if len(shapes) < 2:
         raise ParameterError("union needs at least two shapes")
     return Union([_shape(s, "union argument") for s in shapes], _check_kind(kind))
 
 
 def intersection(*shapes, kind="minmax"):
-    """Intersection of two or more shapes (``a & b``)."""
+    """Intersection of two or more shapes (``a & b``).
+
+    Parameters
+    ----------
+    *shapes : Shape
+        Two or more operands.
+    kind : {"minmax", "rfunc"}
+        ``"minmax"``: ``min(f1, f2, ...)``; ``"rfunc"``: Rvachev's R-intersection
+        ``f1 + f2 - sqrt(f1^2 + f2^2)``, folded from the left.
+
+    Returns
+    -------
+    Shape
+        An :class:`Intersection`; bounds the common part of the operands' bounds
+        (possibly empty).
+
+    Raises
+    ------
+    ParameterError
+        If fewer than two shapes are given, an operand is not a Shape, or ``kind`` is
+        unknown.
+    """
     if len(shapes) < 2:
         raise ParameterError("intersection needs at least two shapes")
     return Intersection([_shape(s, "intersection argument") for s in shapes], _check_kind(kind))
 
 
 def difference(a, *others, kind="minmax"):
-    """``a`` minus every shape in ``others`` (``a - b``): ``a & ~b & ...``; bounds of ``a``."""
+    """``a`` minus every shape in ``others`` (``a - b``): ``a & ~b & ...``; bounds of ``a``.
+
+    Parameters
+    ----------
+    a : Shape
+        The shape to cut from.
+    *others : Shape
+        One or more shapes to remove.
+    kind : {"minmax", "rfunc"}
+        As for :func:`intersection`.
+
+    Returns
+    -------
+    Shape
+        An :class:`Intersection` of ``a`` and the :class:`Complement` of each other.
+
+    Raises
+    ------
+    ParameterError
+        If ``others`` is empty, an operand is not a Shape, or ``kind`` is unknown.
+
+    Examples
+    --------
+    >>> from volcsg.shapes.primitives import box, cylinder
+    >>> part = difference(box(2.0), cylinder(0.3, 3.0))
+    """
     if not others:
         raise ParameterError("difference needs at least two shapes")
     a = _shape(a, "difference argument")
@@ -222,7 +378,23 @@ def difference(a, *others, kind="minmax"):
 
 
 def complement(shape):
-    """Everything outside ``shape`` (``~a``); unbounded."""
+    """Everything outside ``shape`` (``~a``); unbounded.
+
+    Parameters
+    ----------
+    shape : Shape
+
+    Returns
+    -------
+    Shape
+        A :class:`Complement`, ``-f``, with infinite bounds: sample it with explicit
+        bounds or intersect it with a bounded shape.
+
+    Raises
+    ------
+    ParameterError
+        If ``shape`` is not a Shape.
+    """
     return Complement(_shape(shape, "complement argument"))
 
 
@@ -241,12 +413,84 @@ def _blend(a, b, a0, a1, a2, bounds, union_):
 
 
 def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
-    """Pasko's blending union of ``a`` and ``b`` (see the module docstring)."""
+    """Pasko's blending union of ``a`` and ``b`` (see the module docstring).
+
+    Parameters
+    ----------
+    a, b : Shape
+        The operands.
+    a0 : float
+        Amount of the blend: ``> 0`` adds material along the seam, ``< 0`` removes it,
+        ``0`` gives the plain R-union.
+    a1, a2 : float
+        Reach of the blend along ``a`` and ``b`` (> 0), in units of the fields.
+    bounds : pair of (3,) array_like of float, optional
+        Bounds of the result.  Needed when ``a0 > 0`` and an operand is not a distance
+        outside its solid; otherwise computed.
+
+    Returns
+    -------
+    Shape
+        A :class:`Blend`.
+
+    Raises
+    ------
+    ParameterError
+        If an operand is not a Shape, ``a0`` is not a finite number, ``a1`` or ``a2``
+        is not a finite positive number, or ``bounds`` has ``lo >= hi`` on an axis.
+    BoundsError
+        If ``a0 > 0``, ``bounds`` is None and one of the operands does not have
+        ``distance_outside``.
+
+    Notes
+    -----
+    ``f = f1 + f2 + sqrt(f1^2 + f2^2) + a0 / (1 + (f1/a1)^2 + (f2/a2)^2)``.  Without
+    ``bounds`` the result's bounds are the hull of the operands', grown when
+    ``a0 > 0`` by the smallest margin ``delta`` at which
+    ``(2 - sqrt 2) delta (1 + k delta^2) >= a0`` with ``k = 1/a1^2 + 1/a2^2`` (found by
+    bisection).  The interval adds the displacement's range, bounded through the
+    ranges of ``f1^2`` and ``f2^2``, to the R-union of the operands' bounds.
+    """
     return _blend(a, b, a0, a1, a2, bounds, True)
 
 
 def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
-    """Pasko's blending intersection of ``a`` and ``b``."""
+    """Pasko's blending intersection of ``a`` and ``b``.
+
+    Parameters
+    ----------
+    a, b : Shape
+        The operands.
+    a0 : float
+        Amount of the blend: ``> 0`` adds material along the seam, ``< 0`` removes it,
+        ``0`` gives the plain R-intersection.
+    a1, a2 : float
+        Reach of the blend along ``a`` and ``b`` (> 0), in units of the fields.
+    bounds : pair of (3,) array_like of float, optional
+        Bounds of the result.  Needed when ``a0 > 0`` and an operand is not a distance
+        outside its solid; otherwise computed.
+
+    Returns
+    -------
+    Shape
+        A :class:`Blend`.
+
+    Raises
+    ------
+    ParameterError
+        If an operand is not a Shape, ``a0`` is not a finite number, ``a1`` or ``a2``
+        is not a finite positive number, or ``bounds`` has ``lo >= hi`` on an axis.
+    BoundsError
+        If ``a0 > 0``, ``bounds`` is None and one of the operands does not have
+        ``distance_outside``.
+
+    Notes
+    -----
+    ``f = f1 + f2 - sqrt(f1^2 + f2^2) + a0 / (1 + (f1/a1)^2 + (f2/a2)^2)``.  Without
+    ``bounds`` the result's bounds are the common part of the operands', grown when
+    ``a0 > 0`` by the smallest ``delta`` with ``delta (1 + k delta^2) >= a0``,
+    ``k = 1 / max(a1, a2)^2``.
+    """
     return _blend(a, b, a0, a1, a2, bounds, False)
 
 
@@ -255,6 +499,29 @@ def offset(shape, distance, bounds=None):
 
     Growing (``distance > 0``) a shape whose field is not a distance outside it needs
     explicit ``bounds``, since the new extent cannot be proven.
+
+    Parameters
+    ----------
+    shape : Shape
+    distance : float
+        Added to the field, world units where ``f`` is a distance: ``> 0`` grows,
+        ``< 0`` shrinks.
+    bounds : pair of (3,) array_like of float, optional
+        Bounds of the result.  Default: the shape's bounds, grown by ``distance`` on
+        every side when ``distance > 0`` (kept as they are when shrinking).
+
+    Returns
+    -------
+    Shape
+        An :class:`Offset`.
+
+    Raises
+    ------
+    ParameterError
+        If ``shape`` is not a Shape, ``distance`` is not a finite number, or ``bounds``
+        has ``lo >= hi`` on an axis.
+    BoundsError
+        If ``distance > 0``, ``bounds`` is None and ``shape.distance_outside`` is False.
     """
     shape = _shape(shape, "offset argument")
     d = number(distance, "distance")

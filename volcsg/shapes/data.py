@@ -23,6 +23,25 @@ _PAD = 3  # samples of edge padding around the map before computing spline coeff
 
 
 class Elevation(Shape):
+    """Field of the solid under a height map (see the module docstring).
+
+    ``f(p) = min(h(x, y) - z, z - base, distance to the rectangle's sides)`` with
+    ``z = p_z - origin[2]`` and ``h`` the cubic B-spline interpolant of the
+    edge-padded heights.  Built by :func:`elevation` and :func:`load_elevation`.
+
+    Raises
+    ------
+    ParameterError
+        From the constructor, if no spline coefficient rises above ``base``.
+
+    Notes
+    -----
+    Bounds: the map's rectangle in x and y, ``origin[2] + base`` to ``origin[2]`` plus
+    the largest spline coefficient in z.  The interval over a box bounds ``h`` by the
+    min/max of the coefficients whose supports meet the box's footprint (convex-hull
+    property), read from cached sliding-window min/max filters.
+    """
+
     def __init__(self, heights, spacing, origin, base):
         ny, nx = heights.shape
         self.heights = heights
@@ -49,7 +68,20 @@ class Elevation(Shape):
         return u, v
 
     def height(self, x, y):
-        """Interpolated height ``h(x, y)`` above ``z0`` (clamped to the map's rectangle)."""
+        """Interpolated height ``h(x, y)`` above ``z0`` (clamped to the map's rectangle).
+
+        Parameters
+        ----------
+        x, y : array_like of float
+            World coordinates (broadcast against each other).  Points outside the map's
+            rectangle take the height at the nearest point of its border.
+
+        Returns
+        -------
+        ndarray of float64
+            Heights above ``origin[2]`` in world units, of the broadcast shape of ``x``
+            and ``y``.
+        """
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         u, v = self._uv(x.reshape(-1), y.reshape(-1))
         out = ndimage.map_coordinates(self.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
@@ -118,7 +150,26 @@ def _spacing2(spacing):
 
 
 def check_heights(heights, source="heights"):
-    """Return ``heights`` as a finite, non-negative 2-D float64 array, or raise naming ``source``."""
+    """Return ``heights`` as a finite, non-negative 2-D float64 array, or raise naming ``source``.
+
+    Parameters
+    ----------
+    heights : (ny, nx) array_like of number
+        Height samples.
+    source : str
+        What to name in error messages (a file name, for example).
+
+    Returns
+    -------
+    (ny, nx) ndarray of float64
+        A new array.
+
+    Raises
+    ------
+    ParameterError
+        If ``heights`` is not 2-D, is smaller than 4x4, is not numeric, holds a NaN or
+        infinity (the message names the first one's row and column) or a negative value.
+    """
     h = np.asarray(heights)
     if h.ndim != 2 or min(h.shape) < 4:
         raise ParameterError(f"{source}: elevation data must be a 2-D array of at least 4x4, got shape {h.shape}")
@@ -142,14 +193,32 @@ def elevation(heights, spacing, origin=(0.0, 0.0, 0.0), base=0.0):
     ----------
     heights : (ny, nx) array_like
         Heights ``>= 0`` above ``origin[2]``; row ``i``, column ``j`` lies at
-        ``x = origin[0] + j * sx``, ``y = origin[1] + i * sy``.
+        ``x = origin[0] + j * sx``, ``y = origin[1] + i * sy``.  At least 4x4.
     spacing : float or (sx, sy)
         Sample spacing in world units.
     origin : (3,) array_like
         World position of sample ``[0, 0]`` at height zero.
     base : float
         Height of the solid's flat bottom above ``origin[2]``; the solid is where
-        ``base < z - origin[2] < h(x, y)``.
+        ``base < z - origin[2] < h(x, y)`` inside the map's rectangle.
+
+    Returns
+    -------
+    Shape
+        An :class:`Elevation` over the rectangle ``origin[:2]`` to
+        ``origin[:2] + ((nx - 1) sx, (ny - 1) sy)``.
+
+    Raises
+    ------
+    ParameterError
+        If ``heights`` fails :func:`check_heights`, ``spacing`` is not one or two
+        finite positive numbers, ``origin`` is not three finite numbers, ``base`` is
+        negative or not finite, or the heights never rise above ``base``.
+
+    Notes
+    -----
+    ``h`` is the cubic B-spline interpolant (C2) of the heights, padded by 3 samples of
+    edge values; ``f = min(h(x, y) - z, z - base, distance to the rectangle's sides)``.
     """
     h = check_heights(heights)
     return Elevation(h, _spacing2(spacing), vec3(origin, "origin"),
@@ -160,8 +229,32 @@ HEIGHT_FORMATS = (".npy", ".csv", ".png", ".tif", ".tiff")
 
 
 def read_height_map(path, scale=1.0):
-    """The raw 2-D array of a height-map file (``.npy``, ``.csv``, 16-bit ``.png``,
-    ``.tif``) times ``scale``; NaNs are kept (see :func:`check_heights`)."""
+    """The raw 2-D array of a height-map file times ``scale``.
+
+    NaNs are kept (see :func:`check_heights`).
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npy``, ``.csv`` (comma-separated; empty fields read as NaN), ``.png`` (read
+        with Pillow, typically 16-bit grey) or ``.tif``/``.tiff`` file.
+    scale : float
+        World units per stored unit (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+        The file's array times ``scale``; its shape is not checked here.
+
+    Raises
+    ------
+    MeshFileError
+        If ``path`` is not a file, its extension is not one of the formats, or the
+        reader fails.
+    ParameterError
+        If the data are not numeric or ``scale`` is not a finite positive number
+        (checked after reading).
+    """
     path = Path(path)
     if not path.is_file():
         raise MeshFileError(f"{path}: no such elevation file")
@@ -189,7 +282,37 @@ def read_height_map(path, scale=1.0):
 
 
 def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
-    """Read a height map from ``.npy``, ``.csv``, 16-bit ``.png`` or ``.tif``; heights
-    are multiplied by ``scale`` (world units per stored unit)."""
+    """Read a height map and build the solid under it.
+
+    The file is read by :func:`read_height_map` (``.npy``, ``.csv``, 16-bit ``.png`` or
+    ``.tif``); heights are multiplied by ``scale`` (world units per stored unit), then
+    checked by :func:`check_heights` and passed to :func:`elevation`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The height-map file.
+    spacing : float or (sx, sy)
+        Sample spacing in world units.
+    origin : (3,) array_like
+        World position of sample ``[0, 0]`` at height zero.
+    base : float
+        Height of the flat bottom above ``origin[2]``.
+    scale : float
+        World units per stored unit (> 0).
+
+    Returns
+    -------
+    Shape
+        An :class:`Elevation`.
+
+    Raises
+    ------
+    MeshFileError
+        If the file is missing, of an unknown format or unreadable.
+    ParameterError
+        If the data are not a valid height map (error messages name the file) or an
+        argument is invalid, as for :func:`elevation`.
+    """
     h = check_heights(read_height_map(path, scale), source=str(path))
     return elevation(h, spacing, origin, base)

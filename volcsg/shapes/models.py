@@ -16,9 +16,41 @@ from .data import elevation
 
 def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
                   wall_exponent=6.0):
-    """Height map ``(resolution, resolution)`` of the crown over ``[-size/2, size/2]^2``
-    and its sample spacing.  Heights are 0 outside the footprint.  ``cusp_height`` and
-    ``fissure_depth`` default to 0.23 and 0.13 of ``height``."""
+    """Height map of a synthetic molar crown and its sample spacing.
+
+    The map is ``(resolution, resolution)`` over ``[-size/2, size/2]^2`` (rows are y,
+    columns are x).  Heights are 0 outside the super-elliptic footprint.
+
+    Parameters
+    ----------
+    size : float
+        Width of the square map, world units (mm for a tooth; > 0).
+    height : float
+        Nominal crown height, world units (> 0); cusps and the occlusal dome may rise
+        a little above it.
+    resolution : int
+        Samples per side (>= 16).
+    cusp_height : float, optional
+        Height of the tallest cusp (>= 0); default ``0.23 * height``.
+    fissure_depth : float, optional
+        Depth of the fissures and fossa (>= 0); default ``0.13 * height``.
+    wall_exponent : float
+        Steepness of the side walls (larger is steeper); not checked.
+
+    Returns
+    -------
+    heights : (resolution, resolution) ndarray of float64
+        Non-negative heights, world units.
+    spacing : float
+        Sample spacing ``size / (resolution - 1)``, world units.
+
+    Raises
+    ------
+    ParameterError
+        If ``size`` or ``height`` is not a finite positive number, ``cusp_height`` or
+        ``fissure_depth`` is negative, ``resolution`` is not a whole number >= 16, or
+        ``cusp_height + fissure_depth >= height``.
+    """
     size, height = positive(size, "size"), positive(height, "height")
     ch = 0.23 * height if cusp_height is None else positive(cusp_height, "cusp_height", allow_zero=True)
     fd = 0.13 * height if fissure_depth is None else positive(fissure_depth, "fissure_depth", allow_zero=True)
@@ -49,9 +81,32 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
 
 def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
           wall_exponent=6.0, base=0.4, center=(0.0, 0.0, 0.0)):
-    """A synthetic molar crown as an elevation Shape, ``size`` wide (mm) and about
-    ``height`` tall, its footprint centred on ``center`` and its flat bottom at
-    ``center[2] + base``."""
+    """A synthetic molar crown as an elevation Shape.
+
+    ``size`` wide (mm) and about ``height`` tall, its footprint centred on ``center``
+    and its flat bottom at ``center[2] + base``.  Deterministic: the same arguments
+    give the same heights.
+
+    Parameters
+    ----------
+    size, height, resolution, cusp_height, fissure_depth, wall_exponent
+        As for :func:`molar_heights`.
+    base : float
+        Height of the flat bottom above ``center[2]``, world units (>= 0).
+    center : (3,) array_like of float
+        Centre of the footprint; ``center[2]`` is the map's height zero.
+
+    Returns
+    -------
+    Shape
+        An :class:`~volcsg.shapes.data.Elevation`.
+
+    Raises
+    ------
+    ParameterError
+        As for :func:`molar_heights`, and if ``center`` is not three finite numbers,
+        ``base`` is negative or the crown never rises above ``base``.
+    """
     h, dx = molar_heights(size, height, resolution, cusp_height, fissure_depth, wall_exponent)
     c = vec3(center, "center")
     return elevation(h, dx, origin=(c[0] - size / 2, c[1] - size / 2, c[2]), base=base)

@@ -35,6 +35,12 @@ class _Primitive(Shape):
 
 
 class Sphere(_Primitive):
+    """Ball field ``f(p) = radius - |p - center|``: exact signed distance.
+
+    Its interval over a box is exact: ``radius`` minus the farthest and the nearest
+    distance from ``center`` to the box.  Built by :func:`sphere`.
+    """
+
     def __init__(self, radius, center):
         self.radius, self.center = radius, center
         super().__init__((center - radius, center + radius))
@@ -50,6 +56,12 @@ class Sphere(_Primitive):
 
 
 class Box(_Primitive):
+    """Rounded axis-aligned box field: the exact signed distance.
+
+    With ``q = |p - center| - (half - rounding)`` (per axis),
+    ``f(p) = rounding - |max(q, 0)| - min(max_k q_k, 0)``.  Built by :func:`box`.
+    """
+
     def __init__(self, size, center, rounding):
         self.half, self.center, self.rounding = size / 2, center, rounding
         super().__init__((center - size / 2, center + size / 2))
@@ -72,6 +84,13 @@ class _Axial(_Primitive):
 
 
 class Cylinder(_Axial):
+    """Capped cylinder field: the exact signed distance.
+
+    With ``(rho, z)`` the radial and axial coordinates about ``center`` and ``axis``
+    and ``d = (rho - radius, |z| - height / 2)``,
+    ``f(p) = -(min(max(d), 0) + |max(d, 0)|)``.  Built by :func:`cylinder`.
+    """
+
     def __init__(self, radius, height, center, axis):
         self.radius, self.h2, self.center, self.axis = radius, height / 2, center, axis
         super().__init__(_axis_bounds(center, axis, -height / 2, height / 2, radius))
@@ -83,7 +102,15 @@ class Cylinder(_Axial):
 
 
 class Cone(_Axial):
-    """Frustum from radius ``r0`` at the base (``center``) to ``r1`` at ``center + height*axis``."""
+    """Frustum from radius ``r0`` at the base (``center``) to ``r1`` at ``center + height*axis``.
+
+    ``f(p) = min(n0 (r0 - rho) + n1 z, z, height - z)`` with ``(rho, z)`` the radial and
+    axial coordinates and ``(n0, n1) = (height, r1 - r0) / hypot(height, r1 - r0)`` the
+    unit normal of the side: the minimum of the signed distances to the side cone and
+    the two cap planes.  It is 1-Lipschitz and exact inside, but outside, beyond the
+    rims and the apex, it underestimates the distance (``f > -dist``), although the class
+    inherits ``distance_outside = True``.  Built by :func:`cone`.
+    """
 
     def __init__(self, radius, height, center, axis, top_radius):
         self.r0, self.r1, self.height, self.center, self.axis = radius, top_radius, height, center, axis
@@ -98,6 +125,12 @@ class Cone(_Axial):
 
 
 class Torus(_Axial):
+    """Torus field ``f(p) = minor - hypot(rho - major, z)``: exact signed distance.
+
+    ``(rho, z)`` are the radial and axial coordinates about ``center`` and ``axis``.
+    Built by :func:`torus`.
+    """
+
     def __init__(self, major, minor, center, axis):
         self.major, self.minor, self.center, self.axis = major, minor, center, axis
         super().__init__(_axis_bounds(center, axis, -minor, minor, major + minor))
@@ -108,7 +141,10 @@ class Torus(_Axial):
 
 
 class Ellipsoid(Shape):
-    """``f = min(r) * (1 - |(p - c) / r|)``: 1-Lipschitz, exact on the surface."""
+    """``f = min(r) * (1 - |(p - c) / r|)``: 1-Lipschitz, exact on the surface.
+
+    Not a distance field (``distance_outside`` is False).  Built by :func:`ellipsoid`.
+    """
 
     lipschitz = 1.0
 
@@ -121,7 +157,11 @@ class Ellipsoid(Shape):
 
 
 class HalfSpace(_Primitive):
-    """The solid behind a plane: ``f = (point - p) . n``, inside where ``n`` points away."""
+    """The solid behind a plane: ``f = (point - p) . n``, inside where ``n`` points away.
+
+    An exact signed distance.  Its bounds are infinite except, for an axis-aligned
+    ``n``, on the side the normal points to.  Built by :func:`halfspace`.
+    """
 
     def __init__(self, point, normal):
         self.point, self.normal = point, normal
@@ -142,8 +182,12 @@ class Drill(_Axial):
     """A drill-hole solid: shank from ``entry`` along ``direction``, then the tip.
 
     ``depth`` is the distance from ``entry`` to the deepest point of the tip.  The
-    field is the max-union of a capped cylinder and the tip (ball, cone or nothing),
-    so it is 1-Lipschitz and exact outside.
+    field is the max-union of a capped cylinder (the shank, from ``z = 0`` to the
+    tip's start) and the tip: a ball of the drill's radius (``"ball"``), a cone of the
+    included tip angle, written as the minimum of two plane distances (``"cone"``), or
+    nothing (``"flat"``).  It is 1-Lipschitz and exact outside for the ball and flat
+    tips; around a cone tip, outside, it underestimates the distance (``f > -dist``).
+    Built by :func:`drill`.
     """
 
     def __init__(self, entry, direction, diameter, depth, tip, tip_angle):
@@ -175,13 +219,68 @@ class Drill(_Axial):
 # -- public constructors (checked) ------------------------------------------------------
 
 def sphere(radius, center=(0.0, 0.0, 0.0)):
-    """Ball of ``radius`` about ``center``."""
+    """Ball of ``radius`` about ``center``.
+
+    Parameters
+    ----------
+    radius : float
+        Radius, world units (> 0).
+    center : (3,) array_like of float
+        Centre, world units.
+
+    Returns
+    -------
+    Shape
+        A :class:`Sphere`; bounds ``center -+ radius``.
+
+    Raises
+    ------
+    ParameterError
+        If ``radius`` is not a finite positive number or ``center`` not three finite
+        numbers.
+
+    Notes
+    -----
+    ``f(p) = radius - |p - center|``, the exact signed distance.
+
+    Examples
+    --------
+    >>> s = sphere(1.0)
+    >>> float(s([0.0, 0.0, 0.0])[0])
+    1.0
+    """
     return Sphere(positive(radius, "radius"), vec3(center, "center"))
 
 
 def box(size, center=(0.0, 0.0, 0.0), rounding=0.0):
-    """Axis-aligned box with full edge lengths ``size`` (a number or three), edges
-    rounded by ``rounding`` (at most half the shortest edge)."""
+    """Axis-aligned box with full edge lengths ``size``, edges rounded by ``rounding``.
+
+    Parameters
+    ----------
+    size : float or (3,) array_like of float
+        Full edge length(s), world units: one number for a cube, three for a cuboid.
+    center : (3,) array_like of float
+        Centre, world units.
+    rounding : float
+        Radius of the rounded edges and corners, world units; ``0`` for sharp edges,
+        at most half the shortest edge.
+
+    Returns
+    -------
+    Shape
+        A :class:`Box`; bounds ``center -+ size / 2``.
+
+    Raises
+    ------
+    ParameterError
+        If a size is not a finite positive number, ``rounding`` is negative or more than
+        half the shortest edge, or ``center`` is not three finite numbers.
+
+    Notes
+    -----
+    With ``q = |p - center| - (size / 2 - rounding)`` per axis,
+    ``f(p) = rounding - |max(q, 0)| - min(max_k q_k, 0)``: the exact signed distance.
+    """
     s = np.full(3, positive(size, "size")) if np.ndim(size) == 0 else vec3(size, "size")
     if np.any(s <= 0):
         raise ParameterError(f"size must be positive, got {size!r}")
@@ -192,20 +291,103 @@ def box(size, center=(0.0, 0.0, 0.0), rounding=0.0):
 
 
 def cylinder(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
-    """Capped cylinder of full length ``height`` centred on ``center`` along ``axis``."""
+    """Capped cylinder of full length ``height`` centred on ``center`` along ``axis``.
+
+    Parameters
+    ----------
+    radius : float
+        Radius, world units (> 0).
+    height : float
+        Full length along the axis, world units (> 0); the caps lie at
+        ``center -+ height / 2 * axis``.
+    center : (3,) array_like of float
+        Centre, world units.
+    axis : (3,) array_like of float
+        Direction of the axis (any non-zero length; normalised).
+
+    Returns
+    -------
+    Shape
+        A :class:`Cylinder`, the exact signed distance.
+
+    Raises
+    ------
+    ParameterError
+        If ``radius`` or ``height`` is not a finite positive number, ``center`` is not
+        three finite numbers, or ``axis`` is zero.
+    """
     return Cylinder(positive(radius, "radius"), positive(height, "height"), vec3(center, "center"),
                     unit(axis, "axis"))
 
 
 def cone(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), top_radius=0.0):
-    """Cone (or frustum when ``top_radius > 0``) with its base of ``radius`` centred on
-    ``center`` and its apex (top) at ``center + height * axis``."""
+    """Cone (or frustum when ``top_radius > 0``) with its base on ``center``.
+
+    The base of ``radius`` is centred on ``center``, the apex (top) at
+    ``center + height * axis``.
+
+    Parameters
+    ----------
+    radius : float
+        Base radius, world units (> 0).
+    height : float
+        Distance from base to top along the axis, world units (> 0).
+    center : (3,) array_like of float
+        Centre of the base, world units.
+    axis : (3,) array_like of float
+        Direction from base to top (any non-zero length; normalised).
+    top_radius : float
+        Radius of the top, world units (>= 0; 0 makes a pointed cone; it may exceed
+        ``radius``).
+
+    Returns
+    -------
+    Shape
+        A :class:`Cone`.
+
+    Raises
+    ------
+    ParameterError
+        If ``radius`` or ``height`` is not a finite positive number, ``top_radius`` is
+        negative or not finite, ``center`` is not three finite numbers, or ``axis`` is
+        zero.
+
+    Notes
+    -----
+    ``f = min(n0 (radius - rho) + n1 z, z, height - z)`` with ``(rho, z)`` the radial and
+    axial coordinates and ``(n0, n1)`` the unit normal of the side: 1-Lipschitz, but
+    outside it underestimates the distance beyond the rims (see :class:`Cone`).
+    """
     return Cone(positive(radius, "radius"), positive(height, "height"), vec3(center, "center"),
                 unit(axis, "axis"), positive(top_radius, "top_radius", allow_zero=True))
 
 
 def torus(major, minor, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
-    """Torus with tube radius ``minor`` around a circle of radius ``major``."""
+    """Torus with tube radius ``minor`` around a circle of radius ``major``.
+
+    Parameters
+    ----------
+    major : float
+        Radius of the centre circle, world units (> 0).
+    minor : float
+        Radius of the tube, world units (``0 < minor < major``).
+    center : (3,) array_like of float
+        Centre, world units.
+    axis : (3,) array_like of float
+        Normal of the centre circle's plane (any non-zero length; normalised).
+
+    Returns
+    -------
+    Shape
+        A :class:`Torus`: ``f = minor - hypot(rho - major, z)``, the exact signed
+        distance.
+
+    Raises
+    ------
+    ParameterError
+        If ``major`` or ``minor`` is not a finite positive number, ``minor >= major``,
+        ``center`` is not three finite numbers, or ``axis`` is zero.
+    """
     R, r = positive(major, "major"), positive(minor, "minor")
     if r >= R:
         raise ParameterError(f"minor radius ({r:g}) must be smaller than major radius ({R:g})")
@@ -213,7 +395,31 @@ def torus(major, minor, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
 
 
 def ellipsoid(radii, center=(0.0, 0.0, 0.0)):
-    """Axis-aligned ellipsoid with semi-axes ``radii (3,)``."""
+    """Axis-aligned ellipsoid with semi-axes ``radii``.
+
+    Parameters
+    ----------
+    radii : (3,) array_like of float
+        Semi-axes along x, y, z, world units (each > 0).
+    center : (3,) array_like of float
+        Centre, world units.
+
+    Returns
+    -------
+    Shape
+        An :class:`Ellipsoid`; bounds ``center -+ radii``.
+
+    Raises
+    ------
+    ParameterError
+        If ``radii`` is not three finite positive numbers or ``center`` not three finite
+        numbers.
+
+    Notes
+    -----
+    ``f = min(radii) * (1 - |(p - center) / radii|)``: 1-Lipschitz and zero exactly on
+    the surface, but not a distance away from it.
+    """
     r = vec3(radii, "radii")
     if np.any(r <= 0):
         raise ParameterError(f"radii must be positive, got {radii!r}")
@@ -221,15 +427,68 @@ def ellipsoid(radii, center=(0.0, 0.0, 0.0)):
 
 
 def halfspace(point, normal):
-    """Everything behind the plane through ``point``; ``normal`` points outward."""
+    """Everything behind the plane through ``point``; ``normal`` points outward.
+
+    Parameters
+    ----------
+    point : (3,) array_like of float
+        A point on the plane, world units.
+    normal : (3,) array_like of float
+        Outward normal (any non-zero length; normalised).
+
+    Returns
+    -------
+    Shape
+        A :class:`HalfSpace`, ``f = (point - p) . normal``; unbounded unless ``normal``
+        is along an axis, and then bounded on one side only.
+
+    Raises
+    ------
+    ParameterError
+        If ``point`` is not three finite numbers or ``normal`` is zero.
+    """
     return HalfSpace(vec3(point, "point"), unit(normal, "normal"))
 
 
 def drill(entry, direction, diameter, depth, tip="ball", tip_angle=118.0):
-    """The solid a drill removes: its axis starts at ``entry`` (which may lie outside
-    the object) and runs along ``direction``; ``depth`` is the distance from ``entry``
-    to the deepest point of the tip.  ``tip`` is ``"ball"``, ``"cone"`` (with the
-    included ``tip_angle`` in degrees, 118 for a twist drill) or ``"flat"``."""
+    """The solid a drill removes.
+
+    Its axis starts at ``entry`` (which may lie outside the object) and runs along
+    ``direction``; ``depth`` is the distance from ``entry`` to the deepest point of the
+    tip.  Subtract it from a part: ``part - drill(...)``.
+
+    Parameters
+    ----------
+    entry : (3,) array_like of float
+        Start of the hole's axis, world units.
+    direction : (3,) array_like of float
+        Drilling direction (any non-zero length; normalised).
+    diameter : float
+        Hole diameter, world units (> 0).
+    depth : float
+        Distance from ``entry`` to the deepest point of the tip, world units; it must
+        exceed the tip's length.
+    tip : {"ball", "cone", "flat"}
+        Shape of the bottom: a hemisphere, a cone, or a flat end.
+    tip_angle : float
+        Included angle of a ``"cone"`` tip in degrees, strictly between 0 and 180 (118
+        for a twist drill); checked for every tip, used only by ``"cone"``.
+
+    Returns
+    -------
+    Shape
+        A :class:`Drill`; bounds the box around the cylinder from ``entry`` to
+        ``entry + depth * direction``.
+
+    Raises
+    ------
+    ParameterError
+        If ``entry`` is not three finite numbers, ``direction`` is zero, ``diameter``
+        or ``depth`` is not a finite positive number, ``tip`` is not one of the three
+        names, ``tip_angle`` is not in (0, 180), or ``depth`` is not greater than the
+        tip's length (``diameter / 2`` for a ball, ``diameter / 2 / tan(tip_angle / 2)``
+        for a cone).
+    """
     e = vec3(entry, "entry")
     u = unit(direction, "direction")
     d = positive(diameter, "diameter")

@@ -1,0 +1,176 @@
+"""The house rules of the package, checked on its source (issue 10).
+
+* no function longer than 60 lines outside numba kernels (from ``def`` to its last
+  line, the docstring not counted);
+* no module imports another module's private (underscore) name;
+* no import cycle except ``shapes.base <-> shapes.csg`` (the operators on Shape build
+  csg nodes, and csg nodes are Shapes; base imports csg inside the operator methods);
+* every Python snippet of the README runs.
+"""
+import ast
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+PKG = ROOT / "volcsg"
+MAX_LINES = 60
+ALLOWED_CYCLES = [{"volcsg.shapes.base", "volcsg.shapes.csg"}]
+
+
+def _modules():
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = list(rel.parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        yield ".".join(parts), path, ast.parse(path.read_text())
+
+
+def _is_package(name):
+    return (ROOT / name.replace(".", "/") / "__init__.py").exists()
+
+
+def _is_module(name):
+    return _is_package(name) or (ROOT / (name.replace(".", "/") + ".py")).exists()
+
+
+def _resolve(module, node, path):
+    """Absolute name of the module a ``from ... import`` names."""
+    if node.level == 0:
+        return node.module or ""
+    base = module.split(".")
+    if path.name != "__init__.py":
+        base = base[:-1]
+    base = base[:len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _body_lines(fn):
+    """Lines of ``fn`` from ``def`` to its end, less its docstring."""
+    n = fn.end_lineno - fn.lineno + 1
+    body = fn.body
+    if body and isinstance(body[0], ast.Expr) and isinstance(getattr(body[0], "value", None), ast.Constant) \
+            and isinstance(body[0].value.value, str):
+        n -= body[0].end_lineno - body[0].lineno + 1
+    return n
+
+
+def _numba(fn):
+    return any("njit" in ast.unparse(d) or "numba" in ast.unparse(d) for d in fn.decorator_list)
+
+
+def test_no_long_functions():
+    long = []
+    for name, path, tree in _modules():
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not _numba(node):
+                n = _body_lines(node)
+                if n > MAX_LINES:
+                    long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
+    assert not long, "functions over 60 lines (docstring excluded):\n" + "\n".join(long)
+
+
+def test_no_private_imports_across_modules():
+    bad = []
+    for name, path, tree in _modules():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                src = _resolve(name, node, path)
+                for alias in node.names:
+                    if alias.name.startswith("_") and not alias.name.startswith("__"):
+                        bad.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {alias.name} from {src}")
+    assert not bad, "\n".join(bad)
+
+
+def _graph():
+    edges = {}
+    for name, path, tree in _modules():
+        out = edges.setdefault(name, set())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                src = _resolve(name, node, path)
+                if not src.startswith("volcsg"):
+                    continue
+                for alias in node.names:
+                    sub = f"{src}.{alias.name}"
+                    out.add(sub if _is_module(sub) else src)
+            elif isinstance(node, ast.Import):
+                out.update(a.name for a in node.names if a.name.startswith("volcsg"))
+        out.discard(name)
+    return edges
+
+
+def _cycles(edges):
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, comps, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(comp)
+
+    for v in list(edges):
+        if v not in index:
+            visit(v)
+    return comps
+
+
+def test_import_graph_has_only_the_documented_cycle():
+    comps = _cycles(_graph())
+    extra = [sorted(c) for c in comps if c not in ALLOWED_CYCLES]
+    assert not extra, f"import cycles: {extra}"
+
+
+def test_format_layer_does_not_import_mesh():
+    for name, out in _graph().items():
+        if name.startswith("volcsg.io"):
+            assert "volcsg.meshing.mesh" not in out and "volcsg.meshing" not in out, name
+
+
+def test_only_vdb_imports_pyopenvdb_and_only_cluster_imports_dask():
+    for name, path, tree in _modules():
+        text = path.read_text()
+        if re.search(r"^\s*import pyopenvdb|^\s*from pyopenvdb", text, re.M):
+            assert name == "volcsg.sampling.vdb", path
+        if re.search(r"^\s*(from|import) (dask|distributed)", text, re.M):
+            assert name == "volcsg.parallel.cluster", path
+
+
+def _readme_snippets():
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+def test_readme_has_python_snippets():
+    assert len(_readme_snippets()) >= 2
+
+
+@pytest.mark.parametrize("k", range(len(_readme_snippets())))
+def test_readme_snippet_runs(k, tmp_path):
+    code = _readme_snippets()[k]
+    shutil.copytree(ROOT / "scenes", tmp_path / "scenes")       # as from the repository's root
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, f"README snippet {k} failed:\n{code}\n--- stderr:\n{r.stderr[-3000:]}"

@@ -1,0 +1,169 @@
+"""The figures of a restoration and of the hemisphere test, as typed reports.
+
+:class:`RestorationReport` is :attr:`Restoration.report <volcsg.restoration.api.Restoration>`
+and :class:`SectionsReport` the report of :func:`volcsg.from_sections`.  Each
+``to_dict()`` gives the keys and values that a scene's ``report.json`` holds under
+``methods`` and ``sections``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+# present only when the method ran the blend / only when the undamaged solid was given
+_BLEND_ONLY = ("synthetic_points", "steps", "fitness_final", "fitness_initial", "control_points")
+_REFERENCE_ONLY = ("hole_max", "hole_rms", "rim_angle_max_reference_deg")
+
+
+@dataclass(kw_only=True)
+class RestorationReport:
+    """The figures of one :func:`volcsg.restore` run.
+
+    Attributes
+    ----------
+    method : str
+        The restoration method.
+    voxel_size : float
+        Sampling and meshing resolution, world units.
+    points : int
+        Surface points of the fitted patch (after thinning to one per voxel).
+    rims : int
+        Rim loops of the hole (a blind hole has one, a through hole two).
+    synthetic_points : int or None
+        Synthetic surface points the blend added; None without the blend.
+    steps : int or None
+        Stretching steps run, over all rims; None without the blend.
+    fitness : list of dict or None
+        Per rim and stretching step: ``{"rim", "step", "initial", "best"}``, the
+        fitness of the initial creature and the best fitness per generation; None
+        without the blend.
+    fitness_final, fitness_initial : float or None
+        Sum over rims and steps of the chosen creatures' fitness, and of the initial
+        creatures' fitness; None without the blend.
+    bending_energy : float or None
+        Sum of the bending energy of the chosen maps; None without the blend.
+    folds_map : int
+        Sheet points where the map folds (Jacobian determinant <= 0).
+    folds_normal : int
+        Synthetic points whose mapped normal flipped against the sheet's.
+    control_points : list or None
+        ``[[q, d]]``: the control points q and destinations d of the first stretching
+        step of the first rim, each an (M, 3) nested list; None without the blend.
+    gap_warnings : list of str
+        The gap warnings of the field's fit.
+    valid : bool
+        Whether the restored mesh is a closed, manifold, consistently oriented surface.
+    genus : int
+        Genus of the restored mesh.
+    problems : list of str
+        What the validation found wrong (empty when valid).
+    rim_angle_max_deg, rim_angle_mean_deg : float
+        Largest and mean angle between the surface normals 3 voxels either side of the
+        rim points, degrees.
+    folds_mesh : int
+        Faces inside the hole that turn against their neighbourhood.
+    folds : int
+        ``folds_mesh + folds_map + folds_normal``.
+    hole_max, hole_rms : float or None
+        Largest and RMS ``|reference(v)|`` over the restored mesh's vertices inside the
+        region, world units (for a distance field); None without a reference.
+    rim_angle_max_reference_deg : float or None
+        The reference's own largest rim angle, degrees; None without a reference.
+    seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
+        Wall-clock time of the stages and in all.
+    """
+
+    method: str
+    voxel_size: float
+    points: int
+    rims: int
+    seconds_data: float = 0.0
+    synthetic_points: int | None = None
+    steps: int | None = None
+    fitness: list | None = None
+    fitness_final: float | None = None
+    fitness_initial: float | None = None
+    bending_energy: float | None = None
+    folds_map: int = 0
+    folds_normal: int = 0
+    control_points: list | None = None
+    gap_warnings: list = field(default_factory=list)
+    valid: bool = False
+    genus: int = 0
+    problems: list = field(default_factory=list)
+    rim_angle_max_deg: float = 0.0
+    rim_angle_mean_deg: float = 0.0
+    folds_mesh: int = 0
+    folds: int = 0
+    hole_max: float | None = None
+    hole_rms: float | None = None
+    rim_angle_max_reference_deg: float | None = None
+    seconds_blend: float = 0.0
+    seconds_fit: float = 0.0
+    seconds_mesh: float = 0.0
+    seconds_measure: float = 0.0
+    seconds: float = 0.0
+
+    def to_dict(self):
+        """The report as ``report.json`` holds it under ``methods``.
+
+        Returns
+        -------
+        dict
+            Every attribute, in declaration order, except the blend's figures
+            (``synthetic_points``, ``steps``, ``fitness_final``, ``fitness_initial``,
+            ``control_points``) for a method without the blend and the reference's
+            (``hole_max``, ``hole_rms``, ``rim_angle_max_reference_deg``) when none was
+            given.  Values are not copied.
+        """
+        skip = set()
+        if self.synthetic_points is None:
+            skip.update(_BLEND_ONLY)
+        if self.hole_max is None:
+            skip.update(_REFERENCE_ONLY)
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
+
+
+@dataclass(kw_only=True)
+class SectionsReport:
+    """The figures of one :func:`volcsg.from_sections` run (the paper's hemisphere test).
+
+    Attributes
+    ----------
+    method : {"naive_rbf", "csrbf"}
+        The field fitted through the sections.
+    levels : list of float
+        The section levels along the axis, sorted, world units.
+    pole : list of float
+        The pole point, ``[x, y, z]``.
+    points : int
+        Points of the fit (thinned section points and the pole).
+    max_error, rms_error : float
+        Largest and RMS ``|reference(v)|`` over the rebuilt mesh's vertices more than
+        2 voxels beyond the lowest level (towards the pole), world units.
+    max_error_relative : float
+        ``max_error`` over the reference's half-extent across the axis.
+    valid : bool
+        Whether the rebuilt mesh is a closed, manifold surface.
+    seconds : float
+        Wall-clock time of the rebuild.
+    """
+
+    method: str
+    levels: list
+    pole: list
+    points: int
+    max_error: float
+    rms_error: float
+    max_error_relative: float
+    valid: bool
+    seconds: float
+
+    def to_dict(self):
+        """The report as ``report.json`` holds it under ``sections``.
+
+        Returns
+        -------
+        dict
+            Every attribute, in declaration order.  Values are not copied.
+        """
+        return {f.name: getattr(self, f.name) for f in fields(self)}
