@@ -121,7 +121,7 @@ def hermite(p0, p1, t0, t1, t):
             + (-2 * t ** 3 + 3 * t ** 2) * p1 + (t ** 3 - t ** 2) * t1)
 
 
-def _qz(coef, x, y):
+def quadric_height(coef, x, y):
     return (coef[..., 0] + coef[..., 1] * x + coef[..., 2] * y + coef[..., 3] * x * x
             + coef[..., 4] * x * y + coef[..., 5] * y * y)
 
@@ -220,7 +220,7 @@ class StretchStep:
     def _on_quadric(self, ux, uy):
         """The points of the control points' quadrics at tangent coordinates ``(ux, uy)``."""
         q0, tau0, v0, n0, c0 = self.frame
-        z = _qz(c0, ux, uy) - c0[:, 0]
+        z = quadric_height(c0, ux, uy) - c0[:, 0]
         return q0 + ux[:, None] * tau0 + uy[:, None] * v0 + z[:, None] * n0
 
     def _grad_n(self, ux, uy):
@@ -304,7 +304,7 @@ class StretchStep:
             - gv[None, None, :] * bl[:, None, None, 1]
         own = np.repeat(np.arange(M), SPOT * SPOT)
         ux, uy = ux.reshape(-1), uy.reshape(-1)
-        z = _qz(c0[own], ux, uy) - c0[own, 0]
+        z = quadric_height(c0[own], ux, uy) - c0[own, 0]
         spot = q0[own] + ux[:, None] * tau0[own] + uy[:, None] * v0[own] + z[:, None] * n0[own]
         return spot, own
 
@@ -429,7 +429,7 @@ class StretchStep:
         x = np.einsum("skc,kc->sk", rel, tau0[o])
         y = np.einsum("skc,kc->sk", rel, v0[o])
         z = np.einsum("skc,kc->sk", rel, n0[o])
-        r = np.abs(z - (_qz(c0[o][None], x, y) - c0[o][None, :, 0]))
+        r = np.abs(z - (quadric_height(c0[o][None], x, y) - c0[o][None, :, 0]))
         if self.towards_s2:                 # the path, not the quadric, models the hole:
             r = r * (y < 0)                 # only the glue onto the real surface counts
         resid = r.sum(axis=1)
