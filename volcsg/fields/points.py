@@ -15,7 +15,7 @@ from ..shapes.base import as_points
 from ..util import unit
 from .kernels import poisson_subsample
 
-__all__ = ["pca_normals", "estimate_normals", "vertex_normals", "spacing", "poisson_subsample"]
+__all__ = ["pca_normals", "estimate_normals", "vertex_normals", "spacing", "poisson_subsample", "smooth_points"]
 
 
 def _pca(cloud, idx):
@@ -147,3 +147,48 @@ def spacing(points):
     """
     d, _ = cKDTree(points).query(points, k=2)
     return float(np.median(d[:, 1]))
+
+
+def smooth_points(p, hint, radius, k=24, iters=2):
+    """Moving-least-squares smoothing of a point set that samples one surface sheet.
+
+    Each point moves onto the plane fitted (local PCA) to its neighbours within
+    ``radius`` (at most ``k`` of them), and takes that plane's normal, turned to agree
+    with ``hint``; repeated ``iters`` times.  Noise across the sheet (points of
+    several stretching steps at slightly different depths) is removed; the sheet's
+    shape at scales above ``radius`` is kept.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray of float64
+        Points, world units.
+    hint : (N, 3) ndarray of float64
+        Unit normals the results must agree with in sign.
+    radius : float
+        Neighbourhood radius, world units.
+    k : int
+        Most neighbours per point.
+    iters : int
+        Smoothing passes.
+
+    Returns
+    -------
+    points, normals : (N, 3) ndarray of float64
+        ``p`` and ``hint`` themselves when there are fewer than 4 points.
+    """
+    if len(p) < 4:
+        return p, hint
+    x, n = p.copy(), hint.copy()
+    kk = min(k, len(p))
+    for _ in range(iters):
+        d, j = cKDTree(x).query(x, k=kk)
+        w = (d <= radius).astype(np.float64)                      # (N, k); the point itself always counts
+        cnt = w.sum(axis=1, keepdims=True)
+        centre = np.einsum("nk,nkc->nc", w, x[j]) / cnt
+        rel = (x[j] - centre[:, None]) * w[:, :, None]
+        normal = np.linalg.eigh(np.einsum("nki,nkj->nij", rel, rel))[1][:, :, 0]
+        normal[np.sum(normal * hint, axis=1) < 0] *= -1.0
+        few = cnt[:, 0] < 4                                       # no plane from fewer points
+        x = np.where(few[:, None], x, x - np.sum((x - centre) * normal, axis=1, keepdims=True) * normal)
+        n = np.where(few[:, None], n, normal)
+    return x, n

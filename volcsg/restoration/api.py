@@ -43,10 +43,16 @@ from ..shapes.base import Shape
 from ..util import default_voxel_size
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import hole_errors, mesh_folds, rim_angles
+from .measures import hole_errors, mesh_folds, rim_angles, roughness, roughness_summary, surface_error
 from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
+from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
+from .template import TemplateFit, align, model_surface
+
+# the synthetic points guide the levels of the fit whose support is at least this many rim
+# radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
+GUIDE_SUPPORT = 0.6
 
 __all__ = ["METHODS", "Restoration", "restore", "surface_points"]
 
@@ -109,8 +115,8 @@ def surface_points(shape, voxel_size, exclude=None, margin=0.0):
     return m.vertices[keep], vn[keep]
 
 
-def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, seed=0, voxel_size=None,
-            reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
+def restore(damaged, region, *, s2=None, template=None, method="blend_ga", control_points=20, seed=0,
+            voxel_size=None, reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
             optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None,
             cluster=None):
     """Fill the part of ``damaged`` that ``region`` removed.
@@ -128,6 +134,13 @@ def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, s
         An object the user places in the hole (a model of the lost part): its surface that
         faces out of the hole joins the data of every method, and the blend stretches the
         rim onto it.
+    template : Shape, optional
+        A model of the intact object (e.g. a library tooth), roughly in place: with the
+        blend methods it is aligned to the surviving surface (ICP, rotation + uniform
+        scale + translation), warped by the space map so that it glues to the rim
+        (``blend_ga`` tunes the map), and its material fills the hole
+        (:mod:`volcsg.restoration.template`).  ``naive_rbf`` and ``csrbf`` ignore it
+        (the report says so).
     method : {"blend_ga", "blend", "csrbf", "naive_rbf"}
         The restoration method (see the module docstring).
     control_points : int or (M, 3) array_like of float
@@ -169,9 +182,11 @@ def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, s
         For an option out of range or of the wrong type (naming it and its value), a
         damaged, region, s2 or reference that is no Shape, an unbounded damaged solid,
         a region that removes (nearly) all of the surface or does not cut it (no rim),
-        control points that do not fit the rim, an ``s2`` outside the hole.
+        control points that do not fit the rim, an ``s2`` outside the hole, a template
+        that cannot be aligned (too far, too small, no overlap with the surviving
+        surface) or a template with a hole of several rims.
     """
-    _check_shapes(damaged, region, s2, reference)
+    _check_shapes(damaged, region, s2, reference, template)
     opts = RestoreOptions(method=method, control_points=control_points, seed=seed, voxel_size=voxel_size,
                           steps=steps, population=population, generations=generations, lam=lam, m=m,
                           optimizer=optimizer, grow=grow, patch=patch, max_global=max_global)
@@ -179,13 +194,38 @@ def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, s
     h = default_voxel_size(*damaged.bounds) if opts.voxel_size is None else opts.voxel_size
     g = 2 * h if opts.grow is None else opts.grow
     t0 = time.perf_counter()
-    P, N, rv, removed = _surviving_surface(damaged, region, h, g, cluster)
-    rims = find_rims(P, N, region, h, g, removed=removed)
-    P, N = _local_patch(P, N, rv, rims, h, opts.patch)
+    P_all, N_all, rv, removed = _surviving_surface(damaged, region, h, g, cluster)
+    rims = find_rims(P_all, N_all, region, h, g, removed=removed)
+    P, N = _local_patch(P_all, N_all, rv, rims, h, opts.patch)
+    say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
+    times = {"seconds_data": time.perf_counter() - t0}
+    if template is not None and opts.blends:
+        fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times)
+    else:
+        fill = _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times)
+        if template is not None:
+            fill["figures"]["template"] = {"ignored": True, "reason": f"{opts.method} fills from the "
+                                           "surviving surface alone; only blend and blend_ga fit a template"}
+    t_mesh0 = time.perf_counter()
+    grid, out = sample_mesh(fill["shape"], h, cluster=cluster)
+    t_mesh = time.perf_counter()
+    measured = _measure(out, fill["shape"], region, reference, rims, h, fill["figures"], cluster,
+                        fill.get("spacemap"))
+    t_end = time.perf_counter()
+    report = RestorationReport(
+        method=opts.method, voxel_size=h, points=int(len(P)), rims=len(rims), **fill["figures"], **measured,
+        **times, seconds_mesh=t_mesh - t_mesh0, seconds_measure=t_end - t_mesh, seconds=t_end - t0)
+    say(f"{opts.method}: {'valid' if report.valid else 'INVALID'}, {report.seconds:.2f} s")
+    return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"])
+
+
+def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times):
+    """The fill by a fitted field: the blend's synthetic points (blend methods) and the
+    surface (and ``s2``'s) through the CSRBF field or the global spline, grafted with
+    the cavity core inside the fill zone."""
+    t0 = time.perf_counter()
     core = cavity_core(region, rims, h)
     s2_pts = None if s2 is None else _s2_data(s2, damaged, region, rims, h)
-    t_data = time.perf_counter()
-    say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
     bl = guides = None
     if opts.blends:                       # blend() finds its own rims on P (see there why)
         bl = blend(P, N, region, h, control=opts.control_points, steps=opts.steps, s2=s2_pts,
@@ -196,27 +236,62 @@ def restore(damaged, region, *, s2=None, method="blend_ga", control_points=20, s
     pts, nrm = _fit_data(P, N, s2_pts, opts)
     t_blend = time.perf_counter()
     fld, gaps = _fit_field(pts, nrm, guides, rims, opts.method)
-    t_fit = time.perf_counter()
-    restored = Grafted(damaged, fld if core is None else (fld | core), fill_zone(region, rims, pts, h, g))
-    grid, out = sample_mesh(restored, h, cluster=cluster)
-    t_mesh = time.perf_counter()
-    blended = _blend_figures(bl)
-    measured = _measure(out, restored, region, reference, rims, h, blended["folds_map"] + blended["folds_normal"])
-    t_end = time.perf_counter()
-    report = RestorationReport(
-        method=opts.method, voxel_size=h, points=int(len(P)), rims=len(rims), **blended, gap_warnings=gaps,
-        **measured, seconds_data=t_data - t0, seconds_blend=t_blend - t_data, seconds_fit=t_fit - t_blend,
-        seconds_mesh=t_mesh - t_fit, seconds_measure=t_end - t_mesh, seconds=t_end - t0)
-    say(f"{opts.method}: {'valid' if report.valid else 'INVALID'}, {report.seconds:.2f} s")
-    return Restoration(restored, fld, report, grid, out, bl)
+    times["seconds_blend"], times["seconds_fit"] = t_blend - t0, time.perf_counter() - t_blend
+    shape = Grafted(damaged, fld if core is None else (fld | core), fill_zone(region, rims, pts, h, g))
+    return {"shape": shape, "field": fld, "blend": bl, "figures": {**_blend_figures(bl), "gap_warnings": gaps}}
 
 
-def _check_shapes(damaged, region, s2, reference):
+def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, say, cluster, times):
+    """The fill from a model: align it, warp it onto the rim (tuned by the optimiser for
+    ``blend_ga``) and graft its material inside the grown region."""
+    t0 = time.perf_counter()
+    if len(rims) != 1:
+        raise ParameterError(f"a template fills a hole with one rim; this one has {len(rims)} "
+                             "(a through hole): use csrbf or blend without a template")
+    tp, tn = model_surface(template, h, cluster=cluster)
+    al = align(tp, tn, surviving[0], surviving[1], h)
+    say(f"template aligned: scale {al.scale:.4f}, turned {al.angle_deg:.2f} deg, RMS {al.rms:.4g}")
+    aligned = template.transform(al.matrix)
+    fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m)
+    best, hist = _tune_template(fit, opts)
+    sm = fit.spacemap(best)
+    zone = region.offset(g) if region.distance_outside else region
+    lo = np.maximum(zone.bounds[0], damaged.bounds[0] - g)
+    hi = np.minimum(zone.bounds[1], damaged.bounds[1] + g)
+    warped = aligned.mapped(sm, bounds=(lo, hi))
+    times["seconds_blend"], times["seconds_fit"] = time.perf_counter() - t0, 0.0
+    f0, fb = float(fit.fitness(fit.x0[None])[0]), float(fit.fitness(best[None])[0])
+    say(f"template fit: fitness {f0:.4g} -> {fb:.4g}")
+    figures = {"synthetic_points": 0, "steps": 1, "fitness": [{"rim": 0, "step": 0, "initial": f0, "best": hist}],
+               "fitness_final": fb, "fitness_initial": f0, "bending_energy": sm.bending_energy(),
+               "folds_map": 0, "folds_normal": 0, "gap_warnings": [],
+               "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
+               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes))}}
+    return {"shape": Grafted(damaged, warped, zone), "field": warped, "blend": fit, "figures": figures,
+            "spacemap": sm}
+
+
+def _tune_template(fit, opts):
+    """The creature the optimiser picks (``blend_ga``) or the initial one (``blend``),
+    and the best fitness per generation."""
+    if opts.method != "blend_ga":
+        return fit.x0, [float(fit.fitness(fit.x0[None])[0])]
+    opt = opts.optimizer if callable(opts.optimizer) else OPTIMIZERS[opts.optimizer]
+    f0 = float(fit.fitness(fit.x0[None])[0])
+    best, fbest, hist = opt(fit.fitness, fit.population(opts.population, opts.seed), fit.bounds(),
+                            opts.generations, opts.seed)
+    best = np.asarray(best, dtype=np.float64).reshape(-1)
+    if float(fit.fitness(best[None])[0]) > f0:        # never worse than the initial creature
+        best = fit.x0
+    return best, [min(f0, x) for x in hist] if hist else [f0]
+
+
+def _check_shapes(damaged, region, s2, reference, template=None):
     """The solids restore() takes must be Shapes, and the damaged one bounded."""
     for name, x in (("damaged", damaged), ("region", region)):
         if not isinstance(x, Shape):
             raise ParameterError(f"restore() takes Shapes for damaged and region: {name} is a {type(x).__name__}")
-    for name, x in (("s2", s2), ("reference", reference)):
+    for name, x in (("s2", s2), ("reference", reference), ("template", template)):
         if x is not None and not isinstance(x, Shape):
             raise ParameterError(f"{name} must be a Shape, got {type(x).__name__}")
     if not damaged.bounded:
@@ -294,7 +369,7 @@ def _fit_field(pts, nrm, guides, rims, method):
             fld = rbf.fit(pts, normals=nrm, method="global")
         else:
             fld = rbf.fit(pts, normals=nrm, guides=guides,
-                          guide_support=0.3 * max(r.radius for r in rims))
+                          guide_support=GUIDE_SUPPORT * max(r.radius for r in rims))
     return fld, [str(w.message) for w in caught]
 
 
@@ -308,17 +383,26 @@ def _blend_figures(bl):
             "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1]}
 
 
-def _measure(out, restored, region, reference, rims, h, blend_folds):
-    """The report's measures of the restored mesh: validity, rim angles, folds (the
-    mesh's and ``blend_folds``) and, with a reference, the errors inside the hole."""
+def _measure(out, restored, region, reference, rims, h, figures, cluster=None, spacemap=None):
+    """The report's measures of the restored mesh, independent of any fitness: validity,
+    rim angles, folds (the mesh's, and the map's and the flipped normals in
+    ``figures``, updated for a template's map), roughness inside the region and, with
+    a reference, the errors inside the hole and the reference's own roughness there."""
     rep = validate(out)
+    if spacemap is not None:                   # the warp folds where its Jacobian turns
+        v = out.vertices[region(out.vertices) > 0]
+        figures["folds_map"] = int(np.count_nonzero(spacemap.jacobian_det(v) <= 0)) if len(v) else 0
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
     fm = mesh_folds(out, region, h)
     fig = {"valid": rep.ok, "genus": rep.genus, "problems": rep.problems,
            "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
-           "folds_mesh": fm, "folds": int(fm + blend_folds)}
+           "folds_mesh": fm, "folds": int(fm + figures["folds_map"] + figures["folds_normal"]),
+           "roughness_deg": roughness_summary(roughness(out, region, h))}
     if reference is not None:
         fig["hole_max"], fig["hole_rms"] = hole_errors(out, region, reference)
         ref_angles = np.concatenate([rim_angles(reference, r, h) for r in rims])
         fig["rim_angle_max_reference_deg"] = float(ref_angles.max())
+        _, ref_mesh = sample_mesh(reference, h, cluster=cluster)
+        fig["roughness_reference_deg"] = roughness_summary(roughness(ref_mesh, region, h))
+        fig["hole_surface_rms"], fig["hole_surface_max"] = surface_error(out, region, ref_mesh)
     return fig

@@ -57,12 +57,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError
-from ..fields.points import pca_normals, poisson_subsample
+from ..fields.points import pca_normals, poisson_subsample, smooth_points
 from ..util import unit
 from .optimizers import OPTIMIZERS
 from .options import LAMBDA
 from .rims import control_points, find_rims, tangent
 from .stretch import StretchStep, frame, hermite, paths
+
+SMOOTH_RADIUS = 4.0            # voxels: the synthetic sheet is smoothed at this scale
 
 __all__ = ["LAMBDA", "BlendResult", "blend"]
 
@@ -313,7 +315,8 @@ def _choose_destinations(st, ri, k, cfg):
 
 def _clean_synthetic(syn_p, syn_n, surf_p, surf_n, s2, h):
     """One layer of synthetic points: none within 1.5 voxels of the data or of another
-    one, normals refitted and consistent with the mapped ones, on the local layer."""
+    one, normals refitted and consistent with the mapped ones, on the local layer,
+    smoothed across the sheet (:func:`~volcsg.fields.points.smooth_points`)."""
     p = np.vstack(syn_p) if syn_p else np.zeros((0, 3))
     nrm = np.vstack(syn_n) if syn_n else np.zeros((0, 3))
     if not len(p):
@@ -327,4 +330,6 @@ def _clean_synthetic(syn_p, syn_n, surf_p, surf_n, s2, h):
     fitted = pca_normals(p, nrm, np.vstack([surf_p, p]))
     p, nrm = _consistent(p, fitted, nrm)
     p, nrm = _one_layer(p, nrm, data_p, data_n, h)
-    return p, nrm
+    # points of several steps lie at slightly different depths: a field through them
+    # exactly is lumpy (8.8 deg mean roughness on the molar against 2.7 smoothed)
+    return smooth_points(p, nrm, SMOOTH_RADIUS * h)

@@ -107,3 +107,101 @@ def hole_errors(m, region, reference):
     inside = region(v) > 0
     err = np.abs(reference(v[inside])) if inside.any() else np.zeros(1)
     return float(err.max()), float(np.sqrt(np.mean(err ** 2)))
+
+
+def _neighbour_mean_normals(c, fn, rows, radius):
+    """Area-weighted mean normal (unnormalised) of the faces within ``radius`` of each
+    face centre ``c[rows]``, in batches (bounded memory)."""
+    tree = cKDTree(c)
+    out = np.empty((len(rows), 3))
+    for s in range(0, len(rows), 4096):
+        nb = tree.query_ball_point(c[rows[s:s + 4096]], radius)
+        counts = np.array([len(x) for x in nb])
+        flat = np.fromiter((j for x in nb for j in x), dtype=np.int64, count=int(counts.sum()))
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        out[s:s + 4096] = np.add.reduceat(fn[flat], starts, axis=0)
+    return out
+
+
+def roughness(m, region, h, radius=3.0):
+    """How rough a mesh is inside ``region``, as a user sees it.
+
+    For every face whose centre lies inside ``region``: the angle between its normal
+    and the area-weighted mean normal of the faces within ``radius`` voxels.  A smooth
+    surface sampled at ``h`` gives a degree or less; lumps, ridges and folds give tens.
+    Measured on the mesh alone, independently of any fitness.
+
+    Parameters
+    ----------
+    m : Mesh
+    region : Shape
+        The region whose faces count (the drill).
+    h : float
+        Voxel size, world units.
+    radius : float
+        Neighbourhood radius, voxels.
+
+    Returns
+    -------
+    (F,) ndarray of float64
+        Angles in degrees, one per face inside the region (empty when none is).
+    """
+    tri = m.vertices[m.faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])      # length: twice the area
+    c = tri.mean(axis=1)
+    inside = np.flatnonzero(region(c) > 0)
+    if not len(inside):
+        return np.zeros(0)
+    mean = _neighbour_mean_normals(c, fn, inside, radius * h)
+    own = fn[inside]
+    cos = np.sum(mean * own, axis=1) / np.maximum(np.linalg.norm(mean, axis=1) * np.linalg.norm(own, axis=1),
+                                                  1e-300)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def roughness_summary(angles):
+    """``{"mean", "p99", "max"}`` of :func:`roughness` angles (degrees; None when empty)."""
+    if not len(angles):
+        return {"mean": None, "p99": None, "max": None}
+    return {"mean": float(angles.mean()), "p99": float(np.percentile(angles, 99)), "max": float(angles.max())}
+
+
+def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
+    """Area-weighted RMS distance from the faces of ``m`` inside ``region`` to the
+    surface of ``reference_mesh`` (the intact solid), sampled densely near the region.
+
+    Parameters
+    ----------
+    m : Mesh
+        The restored mesh.
+    region : Shape
+        The faces whose centre lies inside it count.
+    reference_mesh : Mesh
+        The intact solid's mesh (at the same voxel size or finer).
+    samples : int
+        Area-weighted random points on the reference's faces near the region.
+    seed : int
+
+    Returns
+    -------
+    rms, max : float
+        World units; ``nan`` when no face lies inside the region.
+    """
+    tri = m.vertices[m.faces]
+    c = tri.mean(axis=1)
+    inside = region(c) > 0
+    if not inside.any():
+        return float("nan"), float("nan")
+    area = 0.5 * np.linalg.norm(np.cross(tri[inside, 1] - tri[inside, 0], tri[inside, 2] - tri[inside, 0]), axis=1)
+    rt = reference_mesh.vertices[reference_mesh.faces]
+    rt = rt[region(rt.mean(axis=1)) > -0.25 * float(np.ptp(c[inside], axis=0).max())]
+    ra = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1)
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(rt), size=samples, p=ra / ra.sum())
+    u, w = rng.random(samples), rng.random(samples)
+    flip = u + w > 1
+    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+    t = rt[face]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
+    d, _ = cKDTree(pts).query(c[inside])
+    return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field, fields
 
 # present only when the method ran the blend / only when the undamaged solid was given
 _BLEND_ONLY = ("synthetic_points", "steps", "fitness_final", "fitness_initial", "control_points")
-_REFERENCE_ONLY = ("hole_max", "hole_rms", "rim_angle_max_reference_deg")
+_REFERENCE_ONLY = ("hole_max", "hole_rms", "rim_angle_max_reference_deg", "roughness_reference_deg",
+                   "hole_surface_rms", "hole_surface_max")
 
 
 @dataclass(kw_only=True)
@@ -68,6 +69,20 @@ class RestorationReport:
         region, world units (for a distance field); None without a reference.
     rim_angle_max_reference_deg : float or None
         The reference's own largest rim angle, degrees; None without a reference.
+    roughness_deg : dict
+        ``{"mean", "p99", "max"}`` of :func:`~volcsg.restoration.measures.roughness`
+        over the restored mesh's faces inside the region, degrees.
+    roughness_reference_deg : dict or None
+        The same of the reference's mesh at the same voxel size (its faces inside the
+        region); None without a reference.
+    hole_surface_rms, hole_surface_max : float or None
+        Area-weighted RMS and largest distance from the restored faces inside the region
+        to the reference's surface (densely sampled), world units
+        (:func:`~volcsg.restoration.measures.surface_error`); None without a reference.
+    template : dict or None
+        With a template: ``{"ignored": False, "alignment": {scale, angle_deg,
+        translation, rms, overlap, iterations}, "nodes"}``, or ``{"ignored": True,
+        "reason"}`` for a method that does not use it; None without one.
     seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
         Wall-clock time of the stages and in all.
     """
@@ -97,6 +112,11 @@ class RestorationReport:
     hole_max: float | None = None
     hole_rms: float | None = None
     rim_angle_max_reference_deg: float | None = None
+    roughness_deg: dict | None = None
+    roughness_reference_deg: dict | None = None
+    hole_surface_rms: float | None = None
+    hole_surface_max: float | None = None
+    template: dict | None = None
     seconds_blend: float = 0.0
     seconds_fit: float = 0.0
     seconds_mesh: float = 0.0
@@ -120,6 +140,8 @@ class RestorationReport:
             skip.update(_BLEND_ONLY)
         if self.hole_max is None:
             skip.update(_REFERENCE_ONLY)
+        if self.template is None:
+            skip.add("template")
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
 
 

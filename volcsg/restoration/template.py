@@ -263,15 +263,15 @@ class TemplateFit:
         return r + self.lam * self.escale * e
 
     def bounds(self, spread=None):
-        """The creature's box: each counterpart within a quarter sheet width of its projection."""
-        r = 0.25 * self.width if spread is None else spread
+        """The creature's box: each counterpart within a tenth of a sheet width of its projection."""
+        r = 0.1 * self.width if spread is None else spread
         return self.x0 - r, self.x0 + r
 
     def population(self, size, seed, spread=None):
         """``size`` random distortions of the initial creature (the first is it), in the box."""
         lo, hi = self.bounds()
         rng = np.random.default_rng(seed)
-        s = 0.1 * self.width if spread is None else spread
+        s = 0.01 * self.width if spread is None else spread   # wider: most creatures glue worse than x0
         pop = self.x0 + rng.normal(0.0, s, (size, len(self.x0)))
         pop[0] = self.x0
         return np.clip(pop, lo, hi)
