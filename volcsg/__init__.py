@@ -12,7 +12,7 @@ Sign convention, everywhere: ``f(p) > 0`` inside, ``f(p) = 0`` on the surface,
     True
 """
 from .errors import (BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError,
-                     ParameterError, SceneError, VolcsgError)
+                     ParameterError, SceneError, TemplateError, VolcsgError)
 from .io.project import save_project
 from .meshing import Mesh, Report, load_mesh, mesh, validate
 from .pipeline import sample_mesh
@@ -44,5 +44,5 @@ __all__ = [
     "offset", "elevation", "load_elevation", "models", "sample", "Grid", "load_grid", "mesh",
     "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
     "from_sections", "fit", "VolcsgError", "ParameterError",
-    "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError",
+    "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError",
 ]

@@ -38,3 +38,8 @@ class SceneError(VolcsgError):
         self.message = message
         loc = f"{self.path}: {where}: " if where else f"{self.path}: "
         super().__init__(loc + message)
+
+
+class TemplateError(ParameterError):
+    """A template (model) that cannot be used for a restoration: it cannot be aligned to
+    the surviving surface, or the hole has several rims."""

@@ -81,3 +81,38 @@ def render(panels, path, max_faces=20000, size=4.0):
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
+
+
+def plot_optimiser(generations, path, title=""):
+    """A PNG of the optimiser's progress: best fitness, and the patch's roughness and
+    hole error where known, against the generation.
+
+    Parameters
+    ----------
+    generations : list of dict
+        ``{"generation", "fitness"}`` and optionally ``"roughness_deg"`` (degrees) and
+        ``"hole_rms"`` (world units) per checkpoint; a missing or None value is not drawn.
+    path : str or Path
+        The PNG to write (atomically).
+    title : str
+        Drawn above the first panel.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [("fitness", "best fitness"), ("roughness_deg", "roughness (deg)"), ("hole_rms", "hole RMS")]
+    rows = [r for r in rows if any(g.get(r[0]) is not None for g in generations)]
+    fig, axes = plt.subplots(len(rows), 1, figsize=(5.0, 1.8 * len(rows) + 0.4), dpi=110, sharex=True,
+                             squeeze=False)
+    for ax, (key, label) in zip(axes[:, 0], rows):
+        pts = [(g["generation"], g[key]) for g in generations if g.get(key) is not None]
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=1.2)
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("generation")
+    axes[0, 0].set_title(title, fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)

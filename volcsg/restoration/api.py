@@ -34,21 +34,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, TemplateError
 from ..fields import rbf
 from ..fields.points import poisson_subsample, vertex_normals
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from ..shapes.base import Shape
-from ..util import default_voxel_size
+from ..util import default_voxel_size, unit
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import hole_errors, mesh_folds, rim_angles, roughness, roughness_summary, surface_error
+from .measures import (hole_errors, mesh_folds, rim_angles, roughness, roughness_summary, surface_error,
+                       top_error)
 from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
-from .template import TemplateFit, align, model_surface
+from .template import Recorder, TemplateFit, align, model_surface, quality
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
@@ -199,8 +200,10 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
     P, N = _local_patch(P_all, N_all, rv, rims, h, opts.patch)
     say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
     times = {"seconds_data": time.perf_counter() - t0}
+    ref_mesh = None if reference is None else sample_mesh(reference, h, cluster=cluster)[1]
     if template is not None and opts.blends:
-        fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times)
+        fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times,
+                              ref_mesh)
     else:
         fill = _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times)
         if template is not None:
@@ -209,7 +212,7 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
     t_mesh0 = time.perf_counter()
     grid, out = sample_mesh(fill["shape"], h, cluster=cluster)
     t_mesh = time.perf_counter()
-    measured = _measure(out, fill["shape"], region, reference, rims, h, fill["figures"], cluster,
+    measured = _measure(out, fill["shape"], region, reference, ref_mesh, rims, h, fill["figures"],
                         fill.get("spacemap"))
     t_end = time.perf_counter()
     report = RestorationReport(
@@ -241,20 +244,23 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times):
     return {"shape": shape, "field": fld, "blend": bl, "figures": {**_blend_figures(bl), "gap_warnings": gaps}}
 
 
-def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, say, cluster, times):
+def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, say, cluster, times, ref_mesh):
     """The fill from a model: align it, warp it onto the rim (tuned by the optimiser for
     ``blend_ga``) and graft its material inside the grown region."""
     t0 = time.perf_counter()
     if len(rims) != 1:
-        raise ParameterError(f"a template fills a hole with one rim; this one has {len(rims)} "
+        raise TemplateError(f"a template fills a hole with one rim; this one has {len(rims)} "
                              "(a through hole): use csrbf or blend without a template")
     tp, tn = model_surface(template, h, cluster=cluster)
     al = align(tp, tn, surviving[0], surviving[1], h)
     say(f"template aligned: scale {al.scale:.4f}, turned {al.angle_deg:.2f} deg, RMS {al.rms:.4g}")
     aligned = template.transform(al.matrix)
     fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m)
-    best, hist = _tune_template(fit, opts)
+    rec = Recorder(fit.fitness)
+    best, hist = _tune_template(fit, rec, opts)
     sm = fit.spacemap(best)
+    model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ al.matrix[:3, :3].T))   # aligned samples
+    tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
     zone = region.offset(g) if region.distance_outside else region
     lo = np.maximum(zone.bounds[0], damaged.bounds[0] - g)
     hi = np.minimum(zone.bounds[1], damaged.bounds[1] + g)
@@ -266,19 +272,48 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                "fitness_final": fb, "fitness_initial": f0, "bending_energy": sm.bending_energy(),
                "folds_map": 0, "folds_normal": 0, "gap_warnings": [],
                "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
-               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes))}}
+               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked}}
     return {"shape": Grafted(damaged, warped, zone), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
 
 
-def _tune_template(fit, opts):
+def _track_quality(fit, rec, model, region, ref_mesh, h, checkpoints=10):
+    """Does a lower fitness give a better patch?  The quality (roughness, and the error
+    against the reference's mesh when given) of the best creature so far at up to
+    ``checkpoints`` generations, and the rank correlation between fitness and quality
+    over the first and the last population the optimiser evaluated."""
+    from scipy.stats import spearmanr
+
+    near = region(model[0]) > -4 * h
+    keep = poisson_subsample(model[0][near], 1.5 * h)
+    mp, mn = model[0][near][keep], model[1][near][keep]
+    ref_pts = None if ref_mesh is None else ref_mesh.vertices
+    running, best = [], (np.inf, None)
+    for f, c in rec.best:
+        best = min(best, (f, c), key=lambda t: t[0])
+        running.append(best)
+    picks = sorted(set(np.linspace(0, len(running) - 1, min(checkpoints, len(running))).round().astype(int)))
+    q = quality(fit, np.array([running[i][1] for i in picks]), mp, mn, region, ref_pts, h)
+    per_gen = [{"generation": int(i), "fitness": running[i][0], **qi} for i, qi in zip(picks, q)]
+    corr = {}
+    for which, (pop, fpop) in (("first", rec.first), ("last", rec.last)):
+        qp = quality(fit, pop, mp, mn, region, ref_pts, h)
+        corr[which] = {"creatures": int(len(pop))}
+        for key in ("roughness_deg", "hole_rms"):
+            vals = [x[key] for x in qp]
+            if all(v is not None for v in vals) and np.ptp(vals) > 0:
+                corr[which][key] = float(spearmanr(fpop, vals)[0])
+    return {"generations": per_gen, "rank_correlation": corr}
+
+
+def _tune_template(fit, fitness, opts):
     """The creature the optimiser picks (``blend_ga``) or the initial one (``blend``),
-    and the best fitness per generation."""
+    and the best fitness per generation; ``fitness`` is ``fit.fitness`` or a wrapper."""
     if opts.method != "blend_ga":
         return fit.x0, [float(fit.fitness(fit.x0[None])[0])]
     opt = opts.optimizer if callable(opts.optimizer) else OPTIMIZERS[opts.optimizer]
     f0 = float(fit.fitness(fit.x0[None])[0])
-    best, fbest, hist = opt(fit.fitness, fit.population(opts.population, opts.seed), fit.bounds(),
+    best, fbest, hist = opt(fitness, fit.population(opts.population, opts.seed), fit.bounds(),
                             opts.generations, opts.seed)
     best = np.asarray(best, dtype=np.float64).reshape(-1)
     if float(fit.fitness(best[None])[0]) > f0:        # never worse than the initial creature
@@ -383,7 +418,7 @@ def _blend_figures(bl):
             "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1]}
 
 
-def _measure(out, restored, region, reference, rims, h, figures, cluster=None, spacemap=None):
+def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, spacemap=None):
     """The report's measures of the restored mesh, independent of any fitness: validity,
     rim angles, folds (the mesh's, and the map's and the flipped normals in
     ``figures``, updated for a template's map), roughness inside the region and, with
@@ -402,7 +437,7 @@ def _measure(out, restored, region, reference, rims, h, figures, cluster=None, s
         fig["hole_max"], fig["hole_rms"] = hole_errors(out, region, reference)
         ref_angles = np.concatenate([rim_angles(reference, r, h) for r in rims])
         fig["rim_angle_max_reference_deg"] = float(ref_angles.max())
-        _, ref_mesh = sample_mesh(reference, h, cluster=cluster)
         fig["roughness_reference_deg"] = roughness_summary(roughness(ref_mesh, region, h))
         fig["hole_surface_rms"], fig["hole_surface_max"] = surface_error(out, region, ref_mesh)
+        fig["top_error"] = top_error(out, ref_mesh, region, hole_axis(rims)[0])
     return fig

@@ -205,3 +205,28 @@ def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
     pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
     d, _ = cKDTree(pts).query(c[inside])
     return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())
+
+
+def top_error(m, reference_mesh, region, axis):
+    """How far the restored surface's highest point inside ``region`` lies from the
+    reference's, along ``axis`` (the hole's outward axis): for a drilled cusp, the
+    error of the rebuilt cusp tip's height (positive: too high).
+
+    Parameters
+    ----------
+    m, reference_mesh : Mesh
+    region : Shape
+    axis : (3,) array_like of float
+        Unit outward direction of the hole.
+
+    Returns
+    -------
+    float
+        World units; ``nan`` when either mesh has no vertex inside the region.
+    """
+    a = np.asarray(axis, dtype=np.float64)
+    tops = []
+    for mesh in (m, reference_mesh):
+        v = mesh.vertices[region(mesh.vertices) > 0]
+        tops.append(float((v @ a).max()) if len(v) else float("nan"))
+    return tops[0] - tops[1]

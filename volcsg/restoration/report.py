@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields
 # present only when the method ran the blend / only when the undamaged solid was given
 _BLEND_ONLY = ("synthetic_points", "steps", "fitness_final", "fitness_initial", "control_points")
 _REFERENCE_ONLY = ("hole_max", "hole_rms", "rim_angle_max_reference_deg", "roughness_reference_deg",
-                   "hole_surface_rms", "hole_surface_max")
+                   "hole_surface_rms", "hole_surface_max", "top_error")
 
 
 @dataclass(kw_only=True)
@@ -79,6 +79,10 @@ class RestorationReport:
         Area-weighted RMS and largest distance from the restored faces inside the region
         to the reference's surface (densely sampled), world units
         (:func:`~volcsg.restoration.measures.surface_error`); None without a reference.
+    top_error : float or None
+        Height of the restored surface's highest point inside the region along the
+        hole's axis, less the reference's (a rebuilt cusp tip's error), world units;
+        None without a reference.
     template : dict or None
         With a template: ``{"ignored": False, "alignment": {scale, angle_deg,
         translation, rms, overlap, iterations}, "nodes"}``, or ``{"ignored": True,
@@ -116,6 +120,7 @@ class RestorationReport:
     roughness_reference_deg: dict | None = None
     hole_surface_rms: float | None = None
     hole_surface_max: float | None = None
+    top_error: float | None = None
     template: dict | None = None
     seconds_blend: float = 0.0
     seconds_fit: float = 0.0

@@ -6,8 +6,9 @@ tooth".  Three steps:
 
 1. **Alignment** (:func:`align`): the model's surface is moved onto the surviving
    surface outside the hole by a similarity (rotation, uniform scale, translation),
-   iterating closest points (ICP) with Umeyama's closed-form fit; pairs whose
-   normals disagree or that lie far apart are left out.  A model that cannot be
+   iterating closest points (ICP): a few steps of Umeyama's closed-form fit, then
+   linearised point-to-plane steps (which do not slide along the surface); pairs
+   whose normals disagree or that lie far apart are left out.  A model that cannot be
    aligned (too far, too small, no overlap) is a ParameterError.
 2. **The space map** (:class:`TemplateFit`): nodes ``d_i`` on the patient side (the
    rim's control points and two rings of surviving surface behind them) and their
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import ParameterError
+from ..errors import TemplateError
 from ..fields.points import poisson_subsample, vertex_normals
 from ..fields.spacemap import SpaceMap
 from ..pipeline import sample_mesh
@@ -45,6 +46,10 @@ from .stretch import SPOT, frame, quadric_height
 ICP_ITERATIONS = 40
 ALIGN_MAX_RMS = 0.02       # of the surviving surface's extent: worse is "cannot be aligned"
 ALIGN_MIN_OVERLAP = 0.5    # share of surviving points that must find a model point nearby
+ALIGN_MAX_START = 0.1      # of the extent: the median distance to the model before ICP ("roughly in place")
+ALIGN_MAX_ANGLE = 30.0     # degrees, and a scale within 1/1.5 .. 1.5: a larger similarity is no alignment
+ALIGN_MAX_SCALE = 1.5
+
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,41 @@ def _similarity(x, y):
     return s, rot, my - s * rot @ mx
 
 
+def _rodrigues(w):
+    """The rotation matrix of the rotation vector ``w (3,)`` (radians)."""
+    t = float(np.linalg.norm(w))
+    if t < 1e-15:
+        return np.eye(3)
+    k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / t
+    return np.eye(3) + np.sin(t) * k + (1 - np.cos(t)) * (k @ k)
+
+
+def _plane_step(x, y, n):
+    """One linearised point-to-plane step: the small rotation ``w``, scale ``ds`` (about
+    the centroid of ``x``) and translation ``t`` that minimise
+    ``sum(((x + w x (x - c) + ds (x - c) + t - y) . n)^2)``; returns the 4x4 update."""
+    c = x.mean(axis=0)
+    xc = x - c
+    a = np.hstack([np.cross(xc, n), np.sum(xc * n, axis=1, keepdims=True), n])      # (K, 7)
+    r = -np.sum((x - y) * n, axis=1)
+    sol = np.linalg.lstsq(a, r, rcond=None)[0]
+    rot, ds, t = _rodrigues(sol[:3]), sol[3], sol[4:]
+    m = np.eye(4)
+    m[:3, :3] = (1 + ds) * rot
+    m[:3, 3] = c + t - (1 + ds) * rot @ c
+    return m
+
+
+def _pairs(model_points, model_normals, m4, ps, ns, h, cut):
+    """Closest model point (under ``m4``) of each patient point, and which pairs count:
+    normals within 45 degrees and distance under ``cut(distances)`` (at least 2 voxels)."""
+    moved = model_points @ m4[:3, :3].T + m4[:3, 3]
+    rot = m4[:3, :3] / np.cbrt(np.linalg.det(m4[:3, :3]))
+    dist, j = cKDTree(moved).query(ps)
+    agree = np.sum((model_normals[j] @ rot.T) * ns, axis=1) > 0.7
+    return moved, dist, j, agree & (dist < max(cut(dist), 2 * h))
+
+
 def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITERATIONS):
     """Align a model's surface onto the surviving surface by ICP with a similarity.
 
@@ -115,37 +155,57 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
 
     Raises
     ------
-    ParameterError
-        When the model cannot be aligned: fewer than half of the surviving points find
+    TemplateError
+        (a ParameterError) When the model cannot be aligned: it is not roughly in place
+        (the surviving surface lies over 10 % of its extent from it on the median before
+        ICP), the similarity found turns it over 30 degrees or scales it beyond
+        1/1.5..1.5, or fewer than half of the surviving points find
         a model point with an agreeing normal, or the RMS distance stays above 2 % of
         the surviving surface's extent (the model is too far, too small or another
         shape).
     """
     sub = poisson_subsample(points, 4 * h)
     ps, ns = points[sub], normals[sub]
-    s, rot, t = 1.0, np.eye(3), np.zeros(3)
     extent = float(np.ptp(points, axis=0).max())
+    m4 = np.eye(4)
+    start = float(np.median(cKDTree(model_points).query(ps)[0]))
+    if start > ALIGN_MAX_START * extent:
+        raise TemplateError(
+            f"the template cannot be aligned to the surviving surface: it is not roughly in place (the "
+            f"surviving surface lies {start:.3g} from it on the median, over {100 * ALIGN_MAX_START:.0f}% of "
+            f"the object's extent {extent:.3g}); move it near the damaged object first")
     for it in range(iterations):
-        tree = cKDTree(s * model_points @ rot.T + t)
-        dist, j = tree.query(ps)
-        ok = (np.sum((model_normals[j] @ rot.T) * ns, axis=1) > 0.7) & (dist < max(3 * np.median(dist), 2 * h))
+        # a few point-to-point (Umeyama) steps find the basin; point-to-plane steps then
+        # converge without sliding along the surface (rotations about a near-symmetry)
+        moved, dist, j, ok = _pairs(model_points, model_normals, m4, ps, ns, h, lambda d: 3 * np.median(d))
         if np.count_nonzero(ok) < 10:
             break
-        s, rot, t = _similarity(model_points[j[ok]], ps[ok])
-    tree = cKDTree(s * model_points @ rot.T + t)
-    dist, j = tree.query(ps)
-    ok = (np.sum((model_normals[j] @ rot.T) * ns, axis=1) > 0.7) & (dist < 4 * h)
+        if it < 5:
+            s, rot, t = _similarity(model_points[j[ok]], ps[ok])
+            m4 = np.eye(4)
+            m4[:3, :3], m4[:3, 3] = s * rot, t
+        else:
+            step = _plane_step(moved[j[ok]], ps[ok], ns[ok])
+            m4 = step @ m4
+            if np.abs(step - np.eye(4)).max() < 1e-7:
+                break
+    moved, dist, j, ok = _pairs(model_points, model_normals, m4, ps, ns, h, lambda d: 4 * h)
     overlap = float(np.mean(ok))
     rms = float(np.sqrt(np.mean(dist[ok] ** 2))) if ok.any() else float("inf")
     if overlap < ALIGN_MIN_OVERLAP or rms > ALIGN_MAX_RMS * extent:
-        raise ParameterError(
+        raise TemplateError(
             f"the template cannot be aligned to the surviving surface: after ICP only {100 * overlap:.0f}% of "
             f"it lies within 4 voxels of the template (need {100 * ALIGN_MIN_OVERLAP:.0f}%), RMS "
             f"{rms:.3g} (limit {ALIGN_MAX_RMS * extent:.3g}); is the template too far, too small or another shape?")
-    m4 = np.eye(4)
-    m4[:3, :3], m4[:3, 3] = s * rot, t
+    s = float(np.cbrt(np.linalg.det(m4[:3, :3])))
+    rot = m4[:3, :3] / s
     angle = float(np.degrees(np.arccos(np.clip((np.trace(rot) - 1) / 2, -1.0, 1.0))))
-    return Alignment(m4, s, angle, t, rms, overlap, it + 1)
+    if angle > ALIGN_MAX_ANGLE or not 1 / ALIGN_MAX_SCALE <= s <= ALIGN_MAX_SCALE:
+        raise TemplateError(
+            f"the template cannot be aligned to the surviving surface: it would have to be turned "
+            f"{angle:.1f} degrees and scaled by {s:.3g} (limits {ALIGN_MAX_ANGLE:.0f} degrees, "
+            f"{1 / ALIGN_MAX_SCALE:.2f}..{ALIGN_MAX_SCALE:.2f}); is it the right model, of the right size?")
+    return Alignment(m4, s, angle, m4[:3, 3].copy(), rms, overlap, it + 1)
 
 
 def project(shape, p, normals, h, iters=6):
@@ -293,3 +353,111 @@ def model_surface(model, h, cluster=None):
     _, tm = sample_mesh(model, h, cluster=cluster)
     vn, _ = vertex_normals(tm)
     return tm.vertices, unit(vn)
+
+
+def warped_surface(spacemap, points, normals, iters=4):
+    """Where the warp carries the model's surface: the points ``x`` with
+    ``x + U(x) = p`` for model surface points ``p``, and their normals ``J^T n``.
+
+    Solved by fixed-point iteration ``x <- p - U(x)`` (the map is close to the
+    identity: the displacements are small against their spacing).
+
+    Parameters
+    ----------
+    spacemap : SpaceMap
+        The template's map (``U(d_i) = q_i - d_i``: patient side to model side).
+    points, normals : (N, 3) ndarray of float64
+        Surface samples of the aligned model and their unit outward normals.
+    iters : int
+
+    Returns
+    -------
+    points, normals : (N, 3) ndarray of float64
+        The warped surface, patient space; unit normals.
+    """
+    x = points.copy()
+    for _ in range(iters):
+        x = points - spacemap.displacement(x)
+    jac = spacemap.jacobian(x)                          # rows: components of x + U(x)
+    return x, unit(np.einsum("nij,ni->nj", jac, normals))
+
+
+def point_roughness(points, normals, radius):
+    """The angle between each point's normal and the mean normal of the points within
+    ``radius`` (degrees): :func:`~volcsg.restoration.measures.roughness` for a point
+    sample of a surface."""
+    tree = cKDTree(points)
+    mean = np.array([normals[nb].sum(axis=0) for nb in tree.query_ball_point(points, radius)])
+    cos = np.sum(unit(mean) * normals, axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+class Recorder:
+    """Wraps a fitness function and keeps, per call (one generation of a vectorised
+    optimiser), the best creature and its fitness, and the last batch evaluated (the
+    final population), and the first batch (the initial population)."""
+
+    def __init__(self, fitness):
+        self.fitness, self.best, self.first, self.last = fitness, [], None, None
+
+    def __call__(self, creatures):
+        c = np.atleast_2d(creatures)
+        f = self.fitness(c)
+        i = int(np.argmin(f))
+        self.best.append((float(f[i]), c[i].copy()))
+        self.last = (c.copy(), f.copy())
+        if self.first is None:
+            self.first = self.last
+        return f
+
+
+def quality(fit, creatures, model_pts, model_nrm, region, reference_pts, h):
+    """What a user would see of the patch each creature makes, without meshing it.
+
+    Parameters
+    ----------
+    fit : TemplateFit
+    creatures : (S, 3M) ndarray
+    model_pts, model_nrm : (T, 3) ndarray
+        The aligned model's surface samples and normals.
+    region : Shape
+        The hole's region: only warped points inside it count.
+    reference_pts : (R, 3) ndarray or None
+        Dense samples of the intact surface (for the hole error).
+    h : float
+        Voxel size.
+
+    Returns
+    -------
+    list of dict
+        Per creature: ``roughness_deg`` (mean point roughness within 3 voxels) and
+        ``hole_rms`` (RMS distance to the reference samples; None without them).
+    """
+    tree = None if reference_pts is None else cKDTree(reference_pts)
+    near = region(model_pts) > -4 * h
+    out = []
+    for c in creatures:
+        x, n = warped_surface(fit.spacemap(c), model_pts[near], model_nrm[near])
+        inside = region(x) > 0
+        rough = float(point_roughness(x[inside], n[inside], 3 * h).mean()) if inside.sum() > 3 else None
+        rms = None
+        if tree is not None and inside.any():
+            rms = float(np.sqrt(np.mean(tree.query(x[inside])[0] ** 2)))
+        out.append({"roughness_deg": rough, "hole_rms": rms})
+    return out
+
+
+def views(fit, spacemap, voxel_size):
+    """Meshes of the aligned model and of the whole model warped by ``spacemap``, for a
+    picture (sampled at ``voxel_size``, typically coarser than the restoration's: the
+    warped model has no interval bound and is sampled densely in its box).
+
+    Returns
+    -------
+    aligned, warped : Mesh
+    """
+    lo, hi = fit.model.bounds
+    pad = 0.05 * (hi - lo)
+    _, aligned = sample_mesh(fit.model, voxel_size)
+    _, warped = sample_mesh(fit.model.mapped(spacemap, bounds=(lo - pad, hi + pad)), voxel_size)
+    return aligned, warped

@@ -3,7 +3,7 @@ key in every message) and their runs (every method on the same hole, the
 hemisphere rebuilt from sections)."""
 from __future__ import annotations
 
-from ..errors import EmptyResultError, SceneError, VolcsgError
+from ..errors import EmptyResultError, SceneError, TemplateError, VolcsgError
 from ..meshing.validation import validate
 from .schema import isnum, table
 
@@ -63,6 +63,7 @@ def reconstruct_section(data, path, conv, objname, built, before, seed):
     rec = {"damaged": objname("reconstruct.damaged", rc["damaged"]),
            "region": objname("reconstruct.region", rc["region"])}
     rec["s2"] = objname("reconstruct.s2", rc["s2"]) if "s2" in rc else None
+    rec["template"] = objname("reconstruct.template", rc["template"]) if "template" in rc else None
     ref = rc.get("reference", before)
     rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
     methods = rc.get("methods", list(METHODS))
@@ -161,20 +162,26 @@ def restore_all(scene, h, say, computed, cluster=None):
 
     rec = scene.reconstruct
     obj = scene.objects
-    args = {k: v for k, v in rec.items() if k not in ("damaged", "region", "s2", "reference", "methods", "panel")}
+    args = {k: v for k, v in rec.items()
+            if k not in ("damaged", "region", "s2", "template", "reference", "methods", "panel")}
     out = {}
     for method in rec["methods"]:
         say(f"restoring {rec['damaged']} with {method}")
         try:
             r = restore(obj[rec["damaged"]], obj[rec["region"]], s2=obj[rec["s2"]] if rec["s2"] else None,
-                        method=method, voxel_size=h,
+                        template=obj[rec["template"]] if rec["template"] else None, method=method, voxel_size=h,
                         reference=obj[rec["reference"]] if rec["reference"] else None, log=say,
                         cluster=cluster, **args)
         except EmptyResultError as e:
             raise SceneError(scene.path, "reconstruct", f"{method}: the restored solid is empty: {e}") from None
+        except TemplateError as e:
+            raise SceneError(scene.path, "reconstruct.template", f"{method}: {e}") from None
         except VolcsgError as e:
             raise SceneError(scene.path, "reconstruct", f"{method}: {e}") from None
         name = f"restored_{method}"
+        if r.report.template is not None and not r.report.template["ignored"] and rec["panel"]:
+            from ..restoration.template import views
+            r.template_views = views(r.blend, r.field.map, 2.5 * h)
         rep = validate(r.mesh)
         computed[name] = (r.grid, r.mesh, rep, {"restore": r.report.seconds})
         out[name] = (method, r)

@@ -108,6 +108,9 @@ def _planned_files(scene, names):
     extra += [f"sections_{m}" for m in scene.sections["methods"]] if scene.sections else []
     planned = [f"{n}.{fmt}" for n in names + extra for fmt in scene.formats]
     planned += ["restoration.png"] if extra else []
+    rec = scene.reconstruct or {}
+    planned += ["template.png"] if rec.get("template") else []
+    planned += ["optimiser_blend_ga.png"] if "blend_ga" in rec.get("methods", []) else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
     planned += ["preview.png"] if scene.write_preview else []
     planned += [f"{scene.name}.mlp"] if scene.write_project else []
@@ -235,6 +238,49 @@ def _write_previews(run, staging):
         fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in run.restorations.items()]
         render(fig, staging / "restoration.png")
         files.append("restoration.png")
+        files += _template_panel(run, staging)
+    files += _optimiser_plots(run, staging)
+    return files
+
+
+def _template_panel(run, staging):
+    """``template.png``: the model aligned, the model warped, the result and the intact
+    solid, for the last restoration that fitted the scene's template."""
+    from ..io.preview import render
+
+    fitted = [(n, r) for n, (_, r) in run.restorations.items() if getattr(r, "template_views", None)]
+    if not fitted:
+        return []
+    name, r = fitted[-1]
+    fig = [(PANEL_TITLES["template"], r.template_views[0]), (PANEL_TITLES["warped"], r.template_views[1]),
+           (name, run.computed[name][1])]
+    ref = run.scene.reconstruct["reference"]
+    if ref in run.computed:
+        fig.append((PANEL_TITLES["intact"], run.computed[ref][1]))
+    render(fig, staging / "template.png")
+    return ["template.png"]
+
+
+def _optimiser_plots(run, staging):
+    """``optimiser_<method>.png`` for every restoration the optimiser tuned: the best
+    fitness per generation, and with a template the patch's roughness and hole error
+    at the same generations."""
+    from ..io.preview import plot_optimiser
+
+    files = []
+    for name, (meth, r) in run.restorations.items():
+        if meth != "blend_ga" or not r.report.fitness:
+            continue
+        tracked = (r.report.template or {}).get("generations")
+        if tracked:
+            gens = tracked
+        else:                                   # the point blend: fitness per step, end to end
+            gens, start = [], 0
+            for step in r.report.fitness:
+                gens += [{"generation": start + i, "fitness": f} for i, f in enumerate(step["best"])]
+                start += len(step["best"])
+        plot_optimiser(gens, staging / f"optimiser_{meth}.png", title=f"{run.scene.name}: {meth}")
+        files.append(f"optimiser_{meth}.png")
     return files
 
 

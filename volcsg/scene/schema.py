@@ -41,11 +41,12 @@ SECTIONS = {
     "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
     "mesh": {"method", "adaptivity"},
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
-    "reconstruct": {"damaged", "region", "s2", "reference", "methods", "control_points", "population",
+    "reconstruct": {"damaged", "region", "s2", "template", "reference", "methods", "control_points", "population",
                     "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
     "sections": {"reference", "levels", "pole", "methods"},
 }
-PANEL_TITLES = {"damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
+PANEL_TITLES = {"template": "model (aligned)", "warped": "model (warped)", "intact": "intact",
+                "damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
                 "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
 FORMATS = ("ply", "stl", "obj", "off")
 OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")     # usable in expressions and file names
