@@ -7,12 +7,20 @@ of scenes/drilled_molar.toml with its S2 cusp model, a unit sphere, a torus, an
 ellipsoid's cusp) and fills it with volcsg.restore's four methods (naive global RBF,
 CSRBF, blend, blend + GA) and with MeshLab's two fillers, which get the damaged mesh
 with the cavity's faces cut away (an open hole): ``meshing_close_holes`` and screened
-Poisson (depth 8).  Figures: error inside the hole against the intact solid
+Poisson (depth 8).  The template cases restore a patient molar from a misplaced library molar
+(``restore(template=...)``): the pair of scenes/molar_from_template.toml, and a pair the
+defaults were not tuned on (other cusp heights and fissures, another cusp drilled, the
+model turned the other way, smaller, offset elsewhere); csrbf there ignores the template.
+Figures: error inside the hole against the intact solid
 (``|reference(p)|`` at 200k area-weighted samples of the output inside the drill: the exact distance for
 the sphere and torus, the field of the ellipsoid and the molar's elevation field), the
 largest normal-angle jump across the rim (volcsg methods), folds (faces that turn
-against their neighbourhood inside the hole, plus the map's own folds), manifold3d's
-verdict, and seconds.  One process, same holes, this machine.
+against their neighbourhood inside the hole, plus the map's own folds), the roughness
+inside the hole (mean angle between a face's normal and its 3-voxel neighbourhood's,
+degrees, measured on the mesh alone; the intact surface's at the same faces beside it),
+the area-weighted RMS distance to the intact mesh (``surface``), manifold3d's verdict,
+and seconds.  For blend_ga with a template: the rank correlation (Spearman) between
+fitness and the patch's quality over the optimiser's first and last populations.  One process, same holes, this machine.
 """
 from __future__ import annotations
 
@@ -25,13 +33,29 @@ import numpy as np
 import volcsg
 from volcsg.restoration.fill import surface_samples
 from volcsg.meshing.mesh import Mesh
-from volcsg.restoration.measures import mesh_folds
+from volcsg.restoration.measures import mesh_folds, roughness
 from volcsg.scene import load_scene
 
 from fill import meshlab as meshlab_fill      # benchmarks/fill.py: the same MeshLab calls
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")
+CASES = ("molar", "sphere", "torus", "ellipsoid", "molar_template", "molar_template_new")
+
+
+def template_cases():
+    """Patient/library molar pairs: the shipped scene's, and one the defaults never saw."""
+    sc = load_scene(ROOT / "scenes" / "molar_from_template.toml")
+    o = sc.objects
+    out = {"molar_template": dict(damaged=o["damaged"], region=o["drill"], s2=None, reference=o["patient"],
+                                  template=o["library"], h=10.0 / 256, control_points=20, generations=200)}
+    patient = volcsg.models.molar(cusp_height=1.5, fissure_depth=1.0)
+    library = (volcsg.models.molar(cusp_height=1.85, fissure_depth=0.75).scale(0.98)
+               .rotate((-0.3, 0.2, 1.0), -4.0, about=(0.0, 0.0, 3.0)).translate((-0.12, 0.18, -0.04)))
+    d = volcsg.drill(entry=(-1.5, 1.5, 9.0), direction=(0, 0, -1), diameter=2.4, depth=5.0, tip="ball")
+    out["molar_template_new"] = dict(damaged=patient - d, region=d, s2=None, reference=patient, template=library,
+                                     h=10.0 / 256, control_points=20, generations=200)
+    return out
 
 
 def cases():
@@ -48,6 +72,7 @@ def cases():
     ell = volcsg.ellipsoid((1.0, 0.7, 0.5))
     d = volcsg.drill((0.0, 0.0, 1.5), (0, 0, -1), 0.6, 1.3)
     out["ellipsoid"] = dict(damaged=ell - d, region=d, s2=None, reference=ell, h=0.02, control_points=20)
+    out.update(template_cases())
     return out
 
 
@@ -74,24 +99,35 @@ def run(names):
     all_cases = cases()
     for name in names:
         c = all_cases[name]
-        for method in METHODS:
+        extra = {k: c[k] for k in ("template", "generations") if k in c}
+        for method in (("csrbf", "blend", "blend_ga") if "template" in c else METHODS):
             r = volcsg.restore(c["damaged"], c["region"], s2=c["s2"], method=method, voxel_size=c["h"],
-                               reference=c["reference"], control_points=c["control_points"])
+                               reference=c["reference"], control_points=c["control_points"], **extra)
             rep = r.report                      # a RestorationReport
             hm, hr = hole_errors(r.mesh, c["region"], c["reference"])
-            row = {"case": name, "method": method, "hole_max": hm, "hole_rms": hr,
+            tm = rep.template or {}
+            row = {"case": name, "method": method + (" +template" if tm and not tm["ignored"] else ""),
+                   "hole_max": hm, "hole_rms": hr,
+                   "surface_rms": rep.hole_surface_rms, "top_error": rep.top_error,
+                   "roughness": rep.roughness_deg["mean"], "roughness_p99": rep.roughness_deg["p99"],
+                   "roughness_reference": rep.roughness_reference_deg["mean"],
                    "rim_angle_max_deg": rep.rim_angle_max_deg,
                    "rim_angle_max_reference_deg": rep.rim_angle_max_reference_deg,
                    "folds": rep.folds, "valid": rep.valid, "genus": rep.genus,
                    "seconds": rep.seconds, "fitness_initial": rep.fitness_initial,
-                   "fitness_final": rep.fitness_final}
+                   "fitness_final": rep.fitness_final, "rank_correlation": tm.get("rank_correlation")}
             rows.append(row)
             _say(row)
         for which in ("close_holes", "poisson"):
             m, secs = meshlab(c["damaged"], c["region"], c["h"], which)
             hm, hr = hole_errors(m, c["region"], c["reference"])
             rep = volcsg.validate(m)
+            rough = roughness(m, c["region"], c["h"])
             row = {"case": name, "method": f"meshlab {which}", "hole_max": hm, "hole_rms": hr,
+                   "surface_rms": None, "top_error": None,
+                   "roughness": float(rough.mean()) if len(rough) else None,
+                   "roughness_p99": float(np.percentile(rough, 99)) if len(rough) else None,
+                   "roughness_reference": None,
                    "rim_angle_max_deg": None, "folds": mesh_folds(m, c["region"], c["h"]),
                    "valid": rep.ok, "genus": rep.genus, "seconds": secs}
             rows.append(row)
@@ -101,15 +137,18 @@ def run(names):
 
 def _say(r):
     f = (lambda x, k: "   -  " if x is None else f"{x:{k}}")
-    print(f"{r['case']:10} {r['method']:20} hole max {f(r['hole_max'], '.4f')} rms {f(r['hole_rms'], '.4f')}  "
-          f"rim {f(r['rim_angle_max_deg'], '5.1f')} deg  folds {r['folds']:4d}  valid={r['valid']} "
-          f"genus={r['genus']}  {r['seconds']:6.2f} s", flush=True)
+    print(f"{r['case']:18} {r['method']:20} hole max {f(r['hole_max'], '.4f')} rms {f(r['hole_rms'], '.4f')} "
+          f"surface {f(r['surface_rms'], '.4f')}  rough {f(r['roughness'], '5.2f')} "
+          f"(intact {f(r['roughness_reference'], '4.2f')}) p99 {f(r['roughness_p99'], '5.1f')}  "
+          f"rim {f(r['rim_angle_max_deg'], '5.1f')} deg  top {f(r['top_error'], '+.3f')}  folds {r['folds']:4d}  "
+          f"valid={r['valid']} genus={r['genus']}  {r['seconds']:6.2f} s", flush=True)
+    if r.get("rank_correlation"):
+        print(f"{'':18} fitness vs quality, Spearman: {r['rank_correlation']}", flush=True)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", nargs="+", default=["molar", "sphere", "torus", "ellipsoid"],
-                    choices=["molar", "sphere", "torus", "ellipsoid"])
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     rows = run(args.cases)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.restoration.rims import boundary_loops
 from volcsg.restoration.fill import FillError, FillReport, fill_elevation, fill_mesh, hole_stats
 from volcsg.meshing.mesh import Mesh
 

@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 import volcsg
-from volcsg.sampling import vdb
 from volcsg.errors import BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError, ParameterError
 from volcsg.sampling.octree import BLOCK
 

@@ -1,7 +1,6 @@
 """Tiles in this process: the same grid and mesh as sample() + mesh(), seams closed,
 the PLY stream, failures that name their tile, and every kind of Shape pickling."""
 import pickle
-import sys
 from pathlib import Path
 
 import cloudpickle
