@@ -15,7 +15,8 @@ from ..shapes.base import as_points
 from ..util import unit
 from .kernels import poisson_subsample
 
-__all__ = ["pca_normals", "estimate_normals", "vertex_normals", "spacing", "poisson_subsample", "smooth_points"]
+__all__ = ["pca_normals", "estimate_normals", "vertex_normals", "spacing", "poisson_subsample", "smooth_points",
+           "sample_triangles"]
 
 
 def _pca(cloud, idx):
@@ -192,3 +193,34 @@ def smooth_points(p, hint, radius, k=24, iters=2):
         x = np.where(few[:, None], x, x - np.sum((x - centre) * normal, axis=1, keepdims=True) * normal)
         n = np.where(few[:, None], n, normal)
     return x, n
+
+
+def sample_triangles(tri, n, seed=0):
+    """``n`` area-weighted random points on the triangles ``tri``, with their unit normals.
+
+    Parameters
+    ----------
+    tri : (F, 3, 3) ndarray of float64
+        Triangle corners, world units; zero-area triangles are never drawn.
+    n : int
+        How many points.
+    seed : int
+        Seeds the draw: the same triangles and seed give the same points.
+
+    Returns
+    -------
+    points, normals : (n, 3) ndarray of float64
+    """
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    good = area > 0
+    tri, cross, area = tri[good], cross[good], area[good]
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(tri), size=n, p=area / area.sum())
+    u, w = rng.random(n), rng.random(n)
+    flip = u + w > 1
+    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+    t = tri[face]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
+    nrm = cross[face] / np.linalg.norm(cross[face], axis=1, keepdims=True)
+    return pts, nrm

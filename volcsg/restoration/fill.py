@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, VolcsgError
 from ..fields import rbf
+from ..fields.points import sample_triangles
 from ..meshing.mesh import Mesh
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
@@ -206,38 +207,19 @@ def hole_stats(mesh, loops=None):
 
 
 def surface_samples(mesh, n, seed=0):
-    """Area-weighted random points on ``mesh`` with their faces' unit normals.
+    """``n`` area-weighted random points on ``mesh`` with their faces' unit normals.
 
     Parameters
     ----------
     mesh : Mesh
-        The surface; faces of zero area are skipped.
     n : int
-        The number of points.
     seed : int
-        Seed of the random generator.
 
     Returns
     -------
-    points : (n, 3) ndarray
-        World units.
-    normals : (n, 3) ndarray
-        Unit normals of the faces the points lie on.
+    points, normals : (n, 3) ndarray of float64
     """
-    tri = mesh.vertices[mesh.faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    good = area > 0
-    tri, cross, area = tri[good], cross[good], area[good]
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(tri), size=n, p=area / area.sum())
-    u, w = rng.random(n), rng.random(n)
-    flip = u + w > 1
-    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
-    t = tri[face]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
-    nrm = cross[face] / np.linalg.norm(cross[face], axis=1, keepdims=True)
-    return pts, nrm
+    return sample_triangles(mesh.vertices[mesh.faces], n, seed)
 
 
 def distance_to(measure, reference):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..fields.points import vertex_normals
+from ..fields.points import sample_triangles, vertex_normals
 from ..util import unit
 
 
@@ -76,11 +76,7 @@ def mesh_folds(m, region, h, radius=3.0):
     inside = np.flatnonzero(region(c) > 0)
     if not len(inside):
         return 0
-    nb = cKDTree(c).query_ball_point(c[inside], radius * h)
-    counts = np.array([len(x) for x in nb])
-    flat = np.fromiter((j for x in nb for j in x), dtype=np.int64, count=int(counts.sum()))
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    mean = np.add.reduceat(fn[flat], starts, axis=0)
+    mean = _neighbour_mean_normals(c, fn, inside, radius * h)
     return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
 
 
@@ -195,14 +191,7 @@ def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
     area = 0.5 * np.linalg.norm(np.cross(tri[inside, 1] - tri[inside, 0], tri[inside, 2] - tri[inside, 0]), axis=1)
     rt = reference_mesh.vertices[reference_mesh.faces]
     rt = rt[region(rt.mean(axis=1)) > -0.25 * float(np.ptp(c[inside], axis=0).max())]
-    ra = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1)
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(rt), size=samples, p=ra / ra.sum())
-    u, w = rng.random(samples), rng.random(samples)
-    flip = u + w > 1
-    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
-    t = rt[face]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + w[:, None] * (t[:, 2] - t[:, 0])
+    pts, _ = sample_triangles(rt, samples, seed)
     d, _ = cKDTree(pts).query(c[inside])
     return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())
 
