@@ -1,11 +1,78 @@
 """Atomic writes: every file volcsg writes goes to a temporary beside it and is renamed
-into place, so a failed write never leaves a partial file or clobbers an earlier one."""
+into place, so a failed write never leaves a partial file or clobbers an earlier one.
+
+Temporaries and staging folders carry the writing process's id
+(``.<stem>.volcsg-<pid>.<random><suffix>``, ``.staging-<pid>``): a process that was
+killed (SIGKILL, a power cut) leaves them behind, and the next write into the same
+folder removes those whose process is gone (:func:`clean_stale`).
+"""
 from __future__ import annotations
 
 import contextlib
 import os
+import re
+import shutil
 import tempfile
 from pathlib import Path
+
+_STALE = re.compile(r"\.(?:.+\.volcsg-(\d+)\..*|staging-(\d+))\Z")
+_cleaned = set()
+
+
+def _alive(pid):
+    """Whether a process with this id exists (ours counts as alive)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(folder):
+    """Remove the temporaries and staging folders that killed volcsg processes left in
+    ``folder``; returns the names removed.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder volcsg writes into; missing is fine.
+
+    Returns
+    -------
+    list of str
+        The names removed (files and staging folders whose writing process is gone).
+    """
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        m = _STALE.match(name)
+        if not m or _alive(int(m.group(1) or m.group(2))):
+            continue
+        path = os.path.join(folder, name)
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        removed.append(name)
+    return removed
+
+
+def staging_dir(folder):
+    """A fresh staging folder ``folder/.staging-<pid>`` (stale ones cleaned first)."""
+    clean_stale(folder)
+    path = Path(folder) / f".staging-{os.getpid()}"
+    if path.exists():
+        shutil.rmtree(path)
+    path.mkdir()
+    return path
 
 
 @contextlib.contextmanager
@@ -36,7 +103,11 @@ def atomic_path(path):
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    folder = str(path.parent.resolve())
+    if folder not in _cleaned:                   # once per folder and process
+        _cleaned.add(folder)
+        clean_stale(folder)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.volcsg-{os.getpid()}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)

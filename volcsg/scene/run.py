@@ -3,6 +3,7 @@ the restorations) first, then write every file into a staging folder and move th
 into place, so a failed run writes nothing and an input file is never overwritten."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -14,6 +15,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import EmptyResultError, SceneError, VolcsgError
+from ..io.atomic import staging_dir
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from .load import scene_voxel_size
@@ -113,16 +115,25 @@ def _planned_files(scene, names):
     planned += ["optimiser_blend_ga.png"] if "blend_ga" in rec.get("methods", []) else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
     planned += ["preview.png"] if scene.write_preview else []
-    planned += [f"{scene.name}.mlp"] if scene.write_project else []
+    if scene.write_project:
+        planned.append(f"{scene.name}.mlp")
+        if "ply" not in scene.formats:          # the project's own layer meshes
+            planned += [f"{scene.name}.{n}.ply" for n in names + extra]
     return planned
 
 
 def _check_overwrite(scene, outdir, planned):
-    """Refuse a run whose outputs would overwrite the scene file or a file it reads."""
+    """Refuse a run whose outputs would overwrite the scene file or a file it reads
+    (compared by resolved path: links and ``..`` included), or land on a folder."""
     protected = {Path(p).resolve() for p in [scene.path] + scene.inputs}
+    if outdir.exists() and not outdir.is_dir():
+        raise SceneError(scene.path, "output", f"the output folder {outdir} is a file")
     for f in planned:
-        if (outdir / f).resolve() in protected:
+        target = (outdir / f).resolve()
+        if target in protected:
             raise SceneError(scene.path, "output", f"would overwrite the input file {outdir / f}")
+        if target.is_dir():
+            raise SceneError(scene.path, "output", f"an output would replace the folder {outdir / f}")
 
 
 def _sample_object(run, name, progress, cluster):
@@ -149,19 +160,24 @@ def _sample_object(run, name, progress, cluster):
 
 
 def _stage_and_move(run, outdir, log):
-    """Write every output into a staging folder in ``outdir``, then move them into place."""
+    """Write every output into a staging folder in ``outdir``, then move them into place
+    as one set: ``report.json`` is the manifest (it lists the files): the old one is
+    removed before the first file moves and the new one moves last, so a run killed
+    half-way leaves a folder without ``report.json`` (incomplete, and said so by its
+    absence) rather than a report that describes files of two runs."""
     outdir.mkdir(parents=True, exist_ok=True)
-    staging = Path(os.path.join(outdir, f".staging-{os.getpid()}"))
-    if staging.exists():
-        shutil.rmtree(staging)
-    staging.mkdir()
+    staging = staging_dir(outdir)
     try:
         report = _write_outputs(run, staging, log)
         if run.rebuilt:
             report["sections"] = {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}
             (staging / "report.json").write_text(json.dumps(report, indent=2))
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(outdir / "report.json")
         for f in sorted(os.listdir(staging)):
-            os.replace(staging / f, outdir / f)
+            if f != "report.json":
+                os.replace(staging / f, outdir / f)
+        os.replace(staging / "report.json", outdir / "report.json")
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return report
