@@ -20,6 +20,7 @@ import numpy as np
 from . import vdb
 from ..io.atomic import atomic_path
 from ..errors import EmptyResultError, MemoryBudgetError
+from ..shapes.tape import Compiled, compile_shape
 from ..util import default_budget, gib, progress_bar
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args
 
@@ -179,8 +180,9 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     Grid
         With ``stats`` holding ``voxel_size``, ``band``, ``block_size``,
         ``domain_index_box``, ``active_blocks``, ``domain_blocks``, ``active_leaves``,
-        ``evaluated_points``, ``dense_points``, ``seconds_blocks`` and
-        ``seconds_sampling``.
+        ``evaluated_points``, ``dense_points``, ``seconds_blocks``,
+        ``seconds_sampling`` and ``compiled`` (whether the values came from the tape of
+        :func:`volcsg.shapes.tape.compile_shape`).
 
     Raises
     ------
@@ -211,7 +213,8 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
-    blocks = _write_blocks(grid, shape, blocks, i0, h, progress)
+    values = compile_shape(shape)       # the tape for values; intervals stayed on the original
+    blocks = _write_blocks(grid, values, blocks, i0, h, progress)
     vdb.finish(grid)
     t2 = time.perf_counter()
     stats = {
@@ -226,6 +229,7 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
         "dense_points": int(np.prod(i1 - i0)),
         "seconds_blocks": t1 - t0,
         "seconds_sampling": t2 - t1,
+        "compiled": isinstance(values, Compiled),
     }
     return Grid(grid, h, band, stats)
 
@@ -242,6 +246,8 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
     starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
     ends = np.r_[starts[1:], len(blocks)]
     block = np.empty((BRICK,) * 3, dtype=np.float32)
+    nb = BRICK // BLOCK
+    by_block = block.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
     fmin, fmax = np.inf, -np.inf
     for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
         group = blocks[s:e]
@@ -250,9 +256,8 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
         vals = shape(pts).astype(np.float32).reshape(len(group), BLOCK, BLOCK, BLOCK)
         fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
         block.fill(np.nan)
-        rel = group - origin
-        for (a, b, c), v in zip(rel, vals):
-            block[a:a + BLOCK, b:b + BLOCK, c:c + BLOCK] = v
+        a, b, c = ((group - origin) // BLOCK).T
+        by_block[a, b, c] = vals
         vdb.write_block(grid, origin, block)
     if not (fmin < 0 < fmax):
         raise EmptyResultError("the shape has no surface inside its bounds at voxel size "

@@ -1,0 +1,200 @@
+"""The tape (volcsg.shapes.tape) is held equal to the numpy evaluators it replaces."""
+import logging
+import pickle
+
+import cloudpickle
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg.shapes import (blend_intersection, blend_union, box, complement, cone, cylinder, difference,
+                           drill, ellipsoid, halfspace, intersection, offset, sphere, torus, union)
+from volcsg.shapes.base import Shape
+from volcsg.shapes.tape import Compiled, compile_shape
+
+RTOL = ATOL = 1e-12
+
+
+def points(n=6000, lo=-2.5, hi=2.5, seed=7):
+    return np.random.default_rng(seed).uniform(lo, hi, (n, 3))
+
+
+def assert_same(shape, p=None):
+    c = compile_shape(shape)
+    assert isinstance(c, Compiled)
+    p = points() if p is None else p
+    want, got = shape(p), c(p)
+    assert (want > 0).any() and (want < 0).any()          # the points span inside and outside
+    assert np.allclose(got, want, rtol=RTOL, atol=ATOL), np.abs(got - want).max()
+    return c
+
+
+PRIMITIVES = {
+    "sphere": sphere(1.2, center=(0.1, -0.2, 0.3)),
+    "box": box((2.0, 1.5, 1.0), center=(0.2, 0.0, -0.1)),
+    "box_rounded": box((2.0, 1.5, 1.0), center=(0.2, 0.0, -0.1), rounding=0.3),
+    "cylinder": cylinder(0.6, 2.0, center=(0.1, 0.2, 0.0), axis=(1.0, 2.0, 0.5)),
+    "cone": cone(1.0, 1.8, center=(0.0, 0.0, -0.9), axis=(0.3, -0.2, 1.0)),
+    "cone_frustum": cone(1.0, 1.8, center=(0.0, 0.0, -0.9), top_radius=0.4),
+    "cone_flared": cone(0.3, 1.5, axis=(1.0, 0.0, 0.0), top_radius=1.1),
+    "torus": torus(1.2, 0.4, center=(0.0, 0.1, 0.0), axis=(0.0, 1.0, 1.0)),
+    "ellipsoid": ellipsoid((1.5, 0.8, 1.1), center=(0.1, 0.0, 0.2)),
+    "halfspace": halfspace((0.2, 0.1, 0.0), (1.0, -1.0, 0.5)),
+    "drill_ball": drill((0.0, 0.0, 2.0), (0.1, 0.0, -1.0), 0.8, 3.0, tip="ball"),
+    "drill_cone": drill((0.0, 0.0, 2.0), (0.0, 0.2, -1.0), 0.8, 3.0, tip="cone"),
+    "drill_cone_60": drill((-2.0, 0.0, 0.0), (1.0, 0.0, 0.0), 1.0, 3.0, tip="cone", tip_angle=60.0),
+    "drill_flat": drill((0.0, 0.0, 2.0), (0.0, 0.0, -1.0), 0.8, 3.0, tip="flat"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PRIMITIVES))
+def test_every_primitive(name):
+    assert_same(PRIMITIVES[name])
+
+
+def _transformed():
+    b, s = box(1.5, rounding=0.2), sphere(0.8)
+    return {
+        "translate": b.translate((0.3, -0.2, 0.1)),
+        "rotate": b.rotate((1.0, 1.0, 0.0), 37.0, about=(0.2, 0.0, 0.0)),
+        "scale": b.scale(1.7),
+        "scale_axes": s.scale((1.5, 0.7, 1.2), about=(0.1, 0.1, 0.1)),
+        "general": cylinder(0.4, 2.0).transform([[1.2, 0.3, 0, 0.1], [0, 0.8, 0.2, 0], [0.1, 0, 1.1, -0.2],
+                                                [0, 0, 0, 1]]),
+        "folded": b.rotate((0, 0, 1), 20).translate((0.5, 0, 0)).scale(0.9),
+        "nested": (b.rotate((0, 1, 0), 30) | s.translate((0.5, 0.5, 0)).scale((1.2, 1.0, 0.8))).rotate(
+            (1, 0, 0), 45).translate((0.0, 0.2, 0.0)),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_transformed()))
+def test_transforms(name):
+    assert_same(_transformed()[name])
+
+
+OPERANDS = [box(1.8), sphere(1.2, center=(0.3, 0, 0)), cylinder(0.5, 3.0, axis=(0, 1, 0)),
+            torus(1.0, 0.3)]
+
+
+@pytest.mark.parametrize("kind", ["minmax", "rfunc"])
+@pytest.mark.parametrize("op", [union, intersection, difference])
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_csg_operators_fold_like_numpy(op, kind, n):
+    assert_same(op(*OPERANDS[:n], kind=kind))
+
+
+@pytest.mark.parametrize("op", [blend_union, blend_intersection])
+@pytest.mark.parametrize("a0", [0.5, -0.3, 0.0])
+def test_blends(op, a0):
+    assert_same(op(box(1.5), sphere(1.0, center=(0.6, 0, 0)), a0=a0, a1=0.7, a2=1.3))
+
+
+def test_offsets_complements_and_a_deep_tree():
+    classic = (box(2.0) & sphere(1.35)) - (cylinder(0.5, 3.0, axis=(1, 0, 0)) | cylinder(0.5, 3.0, axis=(0, 1, 0))
+                                           | cylinder(0.5, 3.0))
+    assert_same(offset(sphere(1.0), 0.2))
+    assert_same(offset(box(2.0), -0.3))
+    assert_same(complement(torus(1.0, 0.4)))
+    assert_same(classic)
+    deep = blend_union(offset(classic.rotate((1, 1, 1), 25), -0.05), ~(~sphere(0.7, center=(1, 1, 0))),
+                       a0=0.2, bounds=((-3, -3, -3), (3, 3, 3)))
+    deep = intersection(deep, halfspace((0, 0, 0.8), (0, 0, 1)), kind="rfunc").scale(1.1)
+    c = assert_same(deep)
+    assert c.depths[1] == 3                       # world, scaled, rotated coordinates
+
+
+def _elevation():
+    x = np.linspace(-1, 1, 41)
+    X, Y = np.meshgrid(x, x)
+    return volcsg.elevation(0.5 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2), x[1] - x[0],
+                            origin=(-1, -1, 0), base=0.1)
+
+
+class Plain(Shape):
+    """A user subclass: not in the tape's table, evaluated with numpy."""
+    lipschitz = 1.0
+
+    def __init__(self):
+        super().__init__(((-1, -1, -1), (1, 1, 1)))
+
+    def _eval(self, p):
+        return 0.9 - np.abs(p).sum(axis=1)
+
+
+def test_external_leaves_are_evaluated_with_numpy_at_their_local_points(caplog):
+    e = _elevation()
+    tree = (e.rotate((0, 0, 1), 30).translate((0.1, 0, 0)) | sphere(0.4, center=(0, 0, 1.0))) \
+        - cylinder(0.2, 3.0).scale(1.3)
+    tree = union(tree.rotate((1, 0, 0), 10), Plain().scale(0.5))
+    with caplog.at_level(logging.INFO, logger="volcsg"):
+        c = assert_same(tree, points(lo=-1.5, hi=1.5))
+    assert c.fallback == ("Elevation", "Plain")
+    assert "Elevation" in caplog.text and "Plain" in caplog.text
+    assert compile_shape(e) is e and compile_shape(e.scale(2.0)).__class__ is not Compiled   # nothing to compile
+
+
+def test_an_rbf_field_is_an_external_leaf():
+    from volcsg.fields import rbf
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(800, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    f = rbf.fit(v, normals=v)
+    c = assert_same(f - cylinder(0.3, 3.0), points(lo=-1.3, hi=1.3))
+    assert c.fallback == (type(f).__name__,)
+
+
+def test_compiled_keeps_bounds_intervals_and_pickles():
+    s = PRIMITIVES["drill_cone"] | box(1.0).rotate((0, 1, 0), 10)
+    c = compile_shape(s)
+    assert compile_shape(c) is c
+    for a, b in zip(c.bounds, s.bounds):
+        assert np.array_equal(a, b)
+    lo, hi = points(50), points(50) + 0.3
+    assert all(np.array_equal(a, b) for a, b in zip(c.interval(lo, hi), s.interval(lo, hi)))
+    assert c.lipschitz == s.lipschitz and c.distance_outside == s.distance_outside
+    p = points(100)
+    for back in (pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c))):
+        assert np.array_equal(back(p), c(p))
+    assert len(c(np.zeros((0, 3)))) == 0
+    outer = compile_shape(c.translate((0.1, 0, 0)) - sphere(0.3))      # a compiled subtree is inlined
+    assert not outer.externals
+    assert_same(s.translate((0.1, 0, 0)) - sphere(0.3))
+    assert np.array_equal(outer(p), compile_shape(s.translate((0.1, 0, 0)) - sphere(0.3))(p))
+
+
+def test_the_tape_can_be_turned_off(monkeypatch):
+    monkeypatch.setenv("VOLCSG_TAPE", "0")
+    s = box(1.0) | sphere(0.7)
+    assert compile_shape(s) is s
+
+
+class Opaque(Shape):
+    """Wraps a shape so that the tape cannot see into it (the numpy reference)."""
+
+    def __init__(self, inner):
+        self.inner, self.lipschitz = inner, inner.lipschitz
+        super().__init__(inner._bounds)
+
+    def _eval(self, p):
+        return self.inner._eval(p)
+
+    def _interval(self, lo, hi):
+        return self.inner._interval(lo, hi)
+
+
+@pytest.mark.parametrize("name", ["classic", "molar"])
+def test_sample_with_and_without_the_tape(name):
+    if name == "classic":
+        s = (box(2.0) & sphere(1.35)) - (cylinder(0.5, 3.0, axis=(1, 0, 0)) | cylinder(0.5, 3.0, axis=(0, 1, 0))
+                                         | cylinder(0.5, 3.0))
+        h = 0.04
+    else:
+        s = (_elevation() - drill((0.2, 0.1, 1.0), (0, 0, -1), 0.3, 0.8, tip="cone")).rotate((0, 0, 1), 15)
+        h = 0.03
+    g1, g2 = volcsg.sample(s, h), volcsg.sample(Opaque(s), h)
+    assert g1.stats["compiled"] and not g2.stats["compiled"]
+    assert g1.stats["active_blocks"] == g2.stats["active_blocks"] and g1.active_voxels == g2.active_voxels
+    lo, hi = g2.index_bbox()
+    assert np.array_equal(np.asarray(g1.index_bbox()), np.asarray((lo, hi)))
+    a, b = g1.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3)
+    assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=0, atol=1e-6)

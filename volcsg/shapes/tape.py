@@ -1,0 +1,438 @@
+"""A libfive-style tape: a Shape tree flattened once into instructions, run by numba.
+
+``compile_shape(shape)`` walks the tree once and writes its nodes in postfix order as
+instructions over a small stack of value registers: a leaf pushes its value, an
+operator pops its operands and pushes its result, and a
+:class:`~volcsg.shapes.base.Transformed` node pushes the transformed coordinates on a
+stack of coordinate registers before its subtree and pops them after it (multiplying
+the subtree's value by the transform's ``s``).  N-ary unions and intersections are
+folded from the left, as :class:`~volcsg.shapes.csg.Union` does.
+
+The kernel runs in parallel over chunks of :data:`CHUNK` points; as in libfive, a
+register holds one value per point of the chunk, and each instruction is one tight
+loop over the chunk (one loop per opcode, so that the compiler vectorises it and the
+dispatch is paid once per chunk, not once per point: about 6x faster than a
+point-by-point interpreter on the classic CSG part).  The registers are allocated once
+per chunk; there is no numpy temporary per node.  The kernel is compiled on first use
+(a few seconds) and cached on disk by numba.
+
+Nodes the tape has no instruction for (data fields, RBF fields, grafts, space maps,
+user subclasses: anything whose exact type is not in the table) become *external*
+leaves: before the kernel runs, each is evaluated with numpy at its local points
+(through the Transformed nodes above it, exactly as their ``_eval`` would) and its
+values are passed in as a row of the kernel's ``ext`` array.  So a partly compilable
+tree still gains.
+
+The instructions use the same floating-point formulas as the numpy evaluators
+(``np.linalg.norm`` of three components is ``sqrt((x*x + y*y) + z*z)``, left folds in
+the same order, and so on): values equal ``shape._eval`` bit for bit for axis-aligned
+primitives and within a few units in the last place elsewhere (numpy's matrix products
+go through BLAS, which may fuse or reorder the three products of a dot product).
+
+Interval bounds are not compiled: a :class:`Compiled` shape delegates ``_interval``,
+``lipschitz`` and ``distance_outside`` to the original, which it keeps.  Setting the
+environment variable ``VOLCSG_TAPE=0`` turns compilation off (``compile_shape``
+returns its argument), for benchmarks and debugging.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+
+import numba
+import numpy as np
+
+from .base import Shape, Transformed
+from .csg import Blend, Complement, Intersection, Offset, Union
+from .primitives import Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus
+
+log = logging.getLogger("volcsg")
+
+# opcodes
+SPHERE, BOX, CYLINDER, CONE, TORUS, ELLIPSOID, HALFSPACE, DRILL = range(8)
+MAX, MIN, RUNION, RINTER, NEG, ADDC, BLEND = range(10, 17)
+PUSHX, POPX = 20, 21
+EXT = 30
+TIPS = {"flat": 0, "ball": 1, "cone": 2}
+
+CHUNK = 128        # points per parallel work item: each instruction loops over them
+
+
+# -- kernel ---------------------------------------------------------------------------------
+
+@numba.njit(cache=True, inline="always")
+def _norm3(x, y, z):
+    return np.sqrt((x * x + y * y) + z * z)
+
+
+@numba.njit(cache=True, inline="always")
+def _rz(x, y, z, q, k):
+    dx, dy, dz = x - q[k], y - q[k + 1], z - q[k + 2]
+    ax, ay, az = q[k + 3], q[k + 4], q[k + 5]
+    w = (dx * ax + dy * ay) + dz * az
+    return _norm3(dx - w * ax, dy - w * ay, dz - w * az), w
+
+
+@numba.njit(cache=True, inline="always")
+def _capped(rho, z, radius, h2):
+    d0, d1 = rho - radius, abs(z) - h2
+    m0, m1 = max(d0, 0.0), max(d1, 0.0)
+    return -(min(max(d0, d1), 0.0) + np.sqrt(m0 * m0 + m1 * m1))
+
+
+@numba.njit(cache=True, inline="always")
+def _sphere(x, y, z, q, k):
+    return q[k + 3] - _norm3(x - q[k], y - q[k + 1], z - q[k + 2])
+
+
+@numba.njit(cache=True, inline="always")
+def _box(x, y, z, q, k):
+    qx = abs(x - q[k]) - q[k + 3]
+    qy = abs(y - q[k + 1]) - q[k + 4]
+    qz = abs(z - q[k + 2]) - q[k + 5]
+    outside = _norm3(max(qx, 0.0), max(qy, 0.0), max(qz, 0.0))
+    inside = min(max(max(qx, qy), qz), 0.0)
+    return q[k + 6] - outside - inside
+
+
+@numba.njit(cache=True, inline="always")
+def _cylinder(x, y, z, q, k):
+    rho, w = _rz(x, y, z, q, k)
+    return _capped(rho, w, q[k + 6], q[k + 7])
+
+
+@numba.njit(cache=True, inline="always")
+def _cone(x, y, z, q, k):
+    rho, w = _rz(x, y, z, q, k)
+    side = q[k + 7] * (q[k + 6] - rho) + q[k + 8] * w
+    return min(min(side, w), q[k + 9] - w)
+
+
+@numba.njit(cache=True, inline="always")
+def _torus(x, y, z, q, k):
+    rho, w = _rz(x, y, z, q, k)
+    return q[k + 7] - math.hypot(rho - q[k + 6], w)
+
+
+@numba.njit(cache=True, inline="always")
+def _ellipsoid(x, y, z, q, k):
+    n = _norm3((x - q[k]) / q[k + 3], (y - q[k + 1]) / q[k + 4], (z - q[k + 2]) / q[k + 5])
+    return q[k + 6] * (1.0 - n)
+
+
+@numba.njit(cache=True, inline="always")
+def _halfspace(x, y, z, q, k):
+    return ((q[k] - x) * q[k + 3] + (q[k + 1] - y) * q[k + 4]) + (q[k + 2] - z) * q[k + 5]
+
+
+@numba.njit(cache=True, inline="always")
+def _drill(x, y, z, q, k):
+    rho, w = _rz(x, y, z, q, k)
+    radius, shank, tip = q[k + 6], q[k + 7], q[k + 8]
+    f = _capped(rho, w - shank / 2, radius, shank / 2)
+    if tip == 1.0:
+        f = max(f, radius - math.hypot(rho, w - shank))
+    elif tip == 2.0:
+        side = (q[k + 9] * (radius - rho) - radius * (w - shank)) / q[k + 10]
+        f = max(f, min(side, w - shank))
+    return f
+
+
+@numba.njit(cache=True)
+def _leaves(op, x, y, z, q, k, v, m):
+    # v[i] = the leaf's value at (x[i], y[i], z[i]), i < m: one loop per opcode
+    if op == SPHERE:
+        for i in range(m):
+            v[i] = _sphere(x[i], y[i], z[i], q, k)
+    elif op == BOX:
+        for i in range(m):
+            v[i] = _box(x[i], y[i], z[i], q, k)
+    elif op == CYLINDER:
+        for i in range(m):
+            v[i] = _cylinder(x[i], y[i], z[i], q, k)
+    elif op == CONE:
+        for i in range(m):
+            v[i] = _cone(x[i], y[i], z[i], q, k)
+    elif op == TORUS:
+        for i in range(m):
+            v[i] = _torus(x[i], y[i], z[i], q, k)
+    elif op == ELLIPSOID:
+        for i in range(m):
+            v[i] = _ellipsoid(x[i], y[i], z[i], q, k)
+    elif op == HALFSPACE:
+        for i in range(m):
+            v[i] = _halfspace(x[i], y[i], z[i], q, k)
+    else:
+        for i in range(m):
+            v[i] = _drill(x[i], y[i], z[i], q, k)
+
+
+@numba.njit(cache=True, inline="always")
+def _blend(a, b, q, k):
+    r = a + b + math.hypot(a, b) if q[k + 3] == 1.0 else a + b - math.hypot(a, b)
+    t1, t2 = a / q[k + 1], b / q[k + 2]
+    return r + q[k] / ((1.0 + t1 * t1) + t2 * t2)
+
+
+@numba.njit(cache=True)
+def _binaries(op, a, b, q, k, m):
+    # a[i] = op(a[i], b[i]), i < m: the left operand is overwritten
+    if op == MAX:
+        for i in range(m):
+            a[i] = max(a[i], b[i])
+    elif op == MIN:
+        for i in range(m):
+            a[i] = min(a[i], b[i])
+    elif op == RUNION:
+        for i in range(m):
+            a[i] = a[i] + b[i] + math.hypot(a[i], b[i])
+    elif op == RINTER:
+        for i in range(m):
+            a[i] = a[i] + b[i] - math.hypot(a[i], b[i])
+    else:
+        for i in range(m):
+            a[i] = _blend(a[i], b[i], q, k)
+
+
+@numba.njit(cache=True)
+def _push_x(c, d, q, k, m):
+    # d = A^-1 (c - t) for the m points of the coordinate rows c (3, CHUNK)
+    for i in range(m):
+        dx, dy, dz = c[0, i] - q[k], c[1, i] - q[k + 1], c[2, i] - q[k + 2]
+        for j in range(3):
+            r = k + 3 + 3 * j
+            d[j, i] = (dx * q[r] + dy * q[r + 1]) + dz * q[r + 2]
+
+
+@numba.njit(cache=True)
+def _chunk(i0, m, code, q, ext, vs, cs):
+    sp, lv = 0, 0
+    for j in range(code.shape[0]):
+        op, k = code[j, 0], code[j, 1]
+        if op < MAX:
+            _leaves(op, cs[lv, 0], cs[lv, 1], cs[lv, 2], q, k, vs[sp], m)
+            sp += 1
+        elif op <= BLEND and op != NEG and op != ADDC:
+            sp -= 1
+            _binaries(op, vs[sp - 1], vs[sp], q, k, m)
+        elif op == NEG:
+            for i in range(m):
+                vs[sp - 1, i] = -vs[sp - 1, i]
+        elif op == ADDC:
+            for i in range(m):
+                vs[sp - 1, i] = vs[sp - 1, i] + q[k]
+        elif op == PUSHX:
+            _push_x(cs[lv], cs[lv + 1], q, k, m)
+            lv += 1
+        elif op == POPX:
+            lv -= 1
+            for i in range(m):
+                vs[sp - 1, i] = q[k] * vs[sp - 1, i]
+        else:
+            for i in range(m):
+                vs[sp, i] = ext[k, i0 + i]
+            sp += 1
+
+
+@numba.njit(cache=True, parallel=True)
+def _run(points, code, q, ext, nv, nc, out):
+    n = points.shape[0]
+    for c in numba.prange((n + CHUNK - 1) // CHUNK):
+        i0 = c * CHUNK
+        m = min(n, i0 + CHUNK) - i0
+        vs = np.empty((nv, CHUNK))
+        cs = np.empty((nc, 3, CHUNK))
+        for i in range(m):
+            cs[0, 0, i], cs[0, 1, i], cs[0, 2, i] = points[i0 + i, 0], points[i0 + i, 1], points[i0 + i, 2]
+        _chunk(i0, m, code, q, ext, vs, cs)
+        for i in range(m):
+            out[i0 + i] = vs[0, i]
+
+
+# -- compiler -------------------------------------------------------------------------------
+
+def _frame_params(s):
+    return [*s.center, *s.axis]
+
+
+def _drill_params(s):
+    tip = TIPS[s.tip]
+    tl = s.tip_length if tip == 2 else 0.0
+    length = float(np.hypot(s.tip_length, s.radius)) if tip == 2 else 1.0
+    return [*_frame_params(s), s.radius, s.shank, float(tip), tl, length]
+
+
+#: exact type -> (opcode, parameters) of the leaves the tape computes itself
+LEAVES = {
+    Sphere: (SPHERE, lambda s: [*s.center, s.radius]),
+    Box: (BOX, lambda s: [*s.center, *(s.half - s.rounding), s.rounding]),
+    Cylinder: (CYLINDER, lambda s: [*_frame_params(s), s.radius, s.h2]),
+    Cone: (CONE, lambda s: [*_frame_params(s), s.r0, s._n[0], s._n[1], s.height]),
+    Torus: (TORUS, lambda s: [*_frame_params(s), s.major, s.minor]),
+    Ellipsoid: (ELLIPSOID, lambda s: [*s.center, *s.radii, s.radii.min()]),
+    HalfSpace: (HALFSPACE, lambda s: [*s.point, *s.normal]),
+    Drill: (DRILL, _drill_params),
+}
+
+
+class _Builder:
+    """Collects instructions, parameters and external leaves while walking a tree."""
+
+    def __init__(self):
+        self.code, self.params, self.externals, self.fallback = [], [], [], set()
+        self.sp, self.nv, self.lv, self.nc, self.leaves = 0, 1, 0, 1, 0
+
+    def emit(self, op, params=(), push=0):
+        self.code.append((op, len(self.params)))
+        self.params.extend(float(v) for v in params)
+        self.sp += push
+        self.nv = max(self.nv, self.sp)
+
+    def node(self, s, chain):
+        t = type(s)
+        if t in LEAVES:
+            op, make = LEAVES[t]
+            self.emit(op, make(s), push=1)
+            self.leaves += 1
+        elif t is Transformed:
+            self.emit(PUSHX, [*s.t, *s.a_inv.reshape(-1)])
+            self.lv += 1
+            self.nc = max(self.nc, self.lv + 1)
+            self.node(s.child, chain + (s,))
+            self.lv -= 1
+            self.emit(POPX, [s.s])
+        elif t is Union or t is Intersection:
+            self.fold(s, chain)
+        elif t is Compiled:                 # a compiled subtree: its tree, inlined
+            self.node(s.original, chain)
+        elif t is Complement:
+            self.node(s.child, chain)
+            self.emit(NEG)
+        elif t is Offset:
+            self.node(s.child, chain)
+            self.emit(ADDC, [s.distance])
+        elif t is Blend:
+            self.node(s.children[0], chain)
+            self.node(s.children[1], chain)
+            self.emit(BLEND, [s.a0, s.a1, s.a2, 1.0 if s.union else 0.0], push=-1)
+        else:
+            self.code.append((EXT, len(self.externals)))
+            self.externals.append((s, chain))
+            self.fallback.add(t.__name__)
+            self.sp += 1
+            self.nv = max(self.nv, self.sp)
+
+    def fold(self, s, chain):
+        if s.kind == "minmax":
+            op = MAX if type(s) is Union else MIN
+        else:
+            op = RUNION if type(s) is Union else RINTER
+        self.node(s.children[0], chain)
+        for c in s.children[1:]:
+            self.node(c, chain)
+            self.emit(op, push=-1)
+
+
+class Compiled(Shape):
+    """A Shape evaluated by its tape (see the module docstring); made by :func:`compile_shape`.
+
+    Values come from the numba kernel (external leaves from numpy); bounds, intervals,
+    ``lipschitz`` and ``distance_outside`` are the original's.  It pickles (plain numpy
+    arrays and the original shape).
+
+    Parameters
+    ----------
+    original : Shape
+        The tree that was compiled.
+    code : (M, 2) ndarray of int64
+        Instructions ``(opcode, parameter offset or external column)``.
+    params : (P,) ndarray of float64
+        The instructions' parameters.
+    externals : list of (Shape, tuple of Transformed)
+        The external leaves and the Transformed nodes above each, outermost first.
+    depths : (int, int)
+        Depths of the value stack and of the coordinate stack.
+
+    Attributes
+    ----------
+    original : Shape
+        The tree that was compiled.
+    fallback : tuple of str
+        Type names of the nodes evaluated with numpy (external leaves).
+    """
+
+    def __init__(self, original, code, params, externals, depths):
+        self.original = original
+        self.children = (original,)
+        self.code = np.ascontiguousarray(code, dtype=np.int64).reshape(-1, 2)
+        self.params = np.ascontiguousarray(params, dtype=np.float64)
+        self.externals = list(externals)
+        self.depths = (int(depths[0]), int(depths[1]))
+        self.lipschitz = original.lipschitz
+        self.distance_outside = original.distance_outside
+        self.fallback = tuple(sorted({type(s).__name__ for s, _ in self.externals}))
+        super().__init__(original._bounds)
+
+    def external_values(self, p):
+        """Values of the external leaves at ``p``, each at its own local points.
+
+        Parameters
+        ----------
+        p : (N, 3) ndarray of float64
+            Points in world units.
+
+        Returns
+        -------
+        (E, N) ndarray of float64
+            Row ``e``: external leaf ``e`` evaluated with numpy at ``p`` mapped through
+            the Transformed nodes above it (as their ``_eval`` maps them).
+        """
+        ext = np.zeros((len(self.externals), len(p)))
+        for e, (s, chain) in enumerate(self.externals):
+            q = p
+            for t in chain:
+                q = t._local(q)
+            ext[e] = s._eval(q)
+        return ext
+
+    def _eval(self, p):
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        out = np.empty(len(p))
+        if len(p):
+            _run(p, self.code, self.params, self.external_values(p), self.depths[0], self.depths[1], out)
+        return out
+
+    def _interval(self, lo, hi):
+        return self.original._interval(lo, hi)
+
+
+def compile_shape(shape):
+    """Flatten ``shape`` into a tape evaluated by a numba kernel.
+
+    Parameters
+    ----------
+    shape : Shape
+        Any Shape tree.
+
+    Returns
+    -------
+    Shape
+        A :class:`Compiled` shape with the same bounds, intervals and (to rounding)
+        values; or ``shape`` itself when it has no node the tape computes (every leaf
+        external), when it already is a Compiled shape, or when the environment
+        variable ``VOLCSG_TAPE`` is ``0``.
+
+    Notes
+    -----
+    Logs once (logger ``"volcsg"``, INFO) the node types evaluated with numpy.
+    """
+    if isinstance(shape, Compiled) or os.environ.get("VOLCSG_TAPE", "1") == "0":
+        return shape
+    b = _Builder()
+    b.node(shape, ())
+    if b.leaves == 0:
+        return shape
+    if b.fallback:
+        log.info("tape: %s evaluated with numpy (not compiled)", ", ".join(sorted(b.fallback)))
+    return Compiled(shape, b.code, b.params, b.externals, (b.nv, b.nc))
