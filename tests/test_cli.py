@@ -104,6 +104,10 @@ def test_failed_run_keeps_earlier_outputs(tmp_path):
     r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "0.08", "-q")
     assert r.returncode == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "1e-5", "-q")
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "0.0003", "-q")
     assert r.returncode == 2 and "over the budget" in r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    # finer still: refused by the voxel count (issue 13) before the budget is even estimated
+    r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "1e-5", "-q")
+    assert r.returncode == 2 and "--voxel-size" in r.stderr and "at most 8192" in r.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before

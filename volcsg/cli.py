@@ -11,25 +11,60 @@
     volcsg info FILE
 
 Exit codes: 0 success; 1 the result fails validation (its files are still written
-and the report marks it invalid); 2 bad input (a message naming the file and key,
-no traceback, nothing written).
+and the report marks it invalid); 2 bad input (one line naming the file and key or
+option, no traceback, nothing written); 130 interrupted (Ctrl-C, one line).
+
+Every JSON the command prints or writes is strict (no ``NaN``/``Infinity``: see
+:mod:`volcsg.io.jsonsafe`).  The ceilings of the options are below.
 """
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
+import math
+import os
+import signal
 import sys
+import threading
+import time
+import warnings
 from pathlib import Path
 
 from .errors import VolcsgError
+from .io.atomic import interrupts_deferred
 
-EXIT_OK, EXIT_INVALID, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+# Ceilings of the command's options (issue 13: no input may eat the machine), checked
+# when the arguments are parsed or, for those that need the input's extent, right
+# after the input is read and before anything is fitted, sampled or written.
+MAX_SAMPLES = 10 ** 7           # fill --samples: surface points of the fit
+MIN_VOXELS_PER_EXTENT = 4       # fill --voxel-size <= largest extent / 4
+MAX_VOXELS_PER_EXTENT = 8192    # fill --voxel-size >= largest extent / 8192
+MIN_SPACING = 1e-9              # fill --spacing: world units
+MAX_WORKERS = 4 * (os.cpu_count() or 1)   # --workers: local processes
+MAX_MESSAGE = 2000              # characters of an error line; longer ones are cut in the middle
+
+
+def one_line(text):
+    """``text`` with every run of white space (newlines included) collapsed to one space.
+
+    Parameters
+    ----------
+    text : object
+        A message (an exception's text, ...); ``str()`` is applied.
+
+    Returns
+    -------
+    str
+        The message on one line, stripped.
+    """
+    return " ".join(str(text).split())
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        self.print_usage(sys.stderr)
-        print(f"volcsg: error: {message}", file=sys.stderr)
+        print(f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)
 
 
@@ -40,7 +75,50 @@ def _workers(text):
         n = 0
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    if n > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_WORKERS} (4 x this machine's CPUs), got {text!r}")
     return n
+
+
+def _seed(text):
+    """A seed: a whole number >= 0 (and below 2^63)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n < 2 ** 63:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 0 to 2^63 - 1, got {text!r}")
+    return n
+
+
+def _samples(text):
+    """fill's ``--samples``: a whole number from 1 to :data:`MAX_SAMPLES`."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to {MAX_SAMPLES}, got {text!r}")
+    return n
+
+
+def _finite(text):
+    """A finite number."""
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return x
+
+
+def _positive(text):
+    """A finite number > 0."""
+    x = _finite(text)
+    if x <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return x
 
 
 def _cluster_args(p):
@@ -93,8 +171,8 @@ def _add_scene_commands(sub):
     r = sub.add_parser("run", help="run a scene file into an output folder")
     r.add_argument("scene", type=Path)
     r.add_argument("-o", "--outdir", type=Path, default=Path("out"))
-    r.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
-    r.add_argument("--seed", type=int, default=None, help="override the scene's seed")
+    r.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
+    r.add_argument("--seed", type=_seed, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(r)
     rs = sub.add_parser("restore", help="run a scene's [reconstruct] section (and its objects)")
@@ -102,8 +180,8 @@ def _add_scene_commands(sub):
     rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
     rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
                     help="override the section's methods (%(choices)s)")
-    rs.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
-    rs.add_argument("--seed", type=int, default=None, help="override the section's seed")
+    rs.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
+    rs.add_argument("--seed", type=_seed, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(rs)
     x = sub.add_parser("extract", help="one object of a scene, tile by tile, its mesh streamed to PLY "
@@ -112,7 +190,7 @@ def _add_scene_commands(sub):
     x.add_argument("-o", "--output", type=Path, required=True, help="the PLY file to stream the mesh to")
     x.add_argument("--object", default=None, help="which object (default: the scene's last result)")
     x.add_argument("--vdb", type=Path, default=None, help="also write the grid assembled from the tiles")
-    x.add_argument("--voxel-size", type=float, default=None, help="override the scene's voxel size")
+    x.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
     x.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(x)
 
@@ -122,15 +200,19 @@ def _add_file_commands(sub):
     f = sub.add_parser("fill", help="fill the holes of a mesh, or the NaN region of a height map")
     f.add_argument("input", type=Path)
     f.add_argument("-o", "--output", type=Path, required=True, help="output mesh (.ply .stl .obj .off)")
-    f.add_argument("--voxel-size", type=float, default=None, help="default: 1/128 of the largest extent")
+    f.add_argument("--voxel-size", type=_positive, default=None,
+                   help=f"default: 1/128 of the largest extent (from 1/{MAX_VOXELS_PER_EXTENT} "
+                        f"to 1/{MIN_VOXELS_PER_EXTENT} of it)")
     f.add_argument("--method", choices=("csrbf", "global"), default="csrbf")
-    f.add_argument("--seed", type=int, default=0, help="seed of the surface sampling")
-    f.add_argument("--samples", type=int, default=None, help="surface samples for the fit")
+    f.add_argument("--seed", type=_seed, default=0, help="seed of the surface sampling")
+    f.add_argument("--samples", type=_samples, default=None,
+                   help=f"surface samples for the fit (1 to {MAX_SAMPLES})")
     f.add_argument("--report", type=Path, default=None, help="default: report.json beside the output")
-    f.add_argument("--spacing", type=float, nargs="+", default=None, help="height maps: sample spacing")
-    f.add_argument("--origin", type=float, nargs=3, default=(0.0, 0.0, 0.0), help="height maps")
-    f.add_argument("--base", type=float, default=0.0, help="height maps: bottom above the origin")
-    f.add_argument("--scale", type=float, default=1.0, help="height maps: world units per stored unit")
+    f.add_argument("--spacing", type=_positive, nargs="+", default=None,
+                   help=f"height maps: sample spacing, one or two (x y) numbers above {MIN_SPACING:g}")
+    f.add_argument("--origin", type=_finite, nargs=3, default=(0.0, 0.0, 0.0), help="height maps")
+    f.add_argument("--base", type=_finite, default=0.0, help="height maps: bottom above the origin")
+    f.add_argument("--scale", type=_positive, default=1.0, help="height maps: world units per stored unit")
     f.add_argument("-q", "--quiet", action="store_true")
     v = sub.add_parser("validate", help="check a mesh file for watertightness (manifold3d)")
     v.add_argument("mesh", type=Path)
@@ -161,7 +243,7 @@ def _run(args):
             cluster.close()
     for name, obj in report["objects"].items():
         val = obj["validation"]
-        state = "valid" if obj["valid"] else "INVALID (" + "; ".join(val["problems"]) + ")"
+        state = "valid" if obj["valid"] else "INVALID (" + "; ".join(map(one_line, val["problems"])) + ")"
         print(f"{name}: {state}, volume {val['volume']:.6g}, genus {val['genus']}, "
               f"{val['faces']} faces")
     for meth, rep in report.get("methods", {}).items():
@@ -212,32 +294,40 @@ def _extract(args):
 
 def _fill(args):
     from .io.atomic import atomic_path
+    from .io.jsonsafe import dumps_strict
     from .meshing.mesh import load_mesh
     from .restoration.fill import fill_height_map, fill_mesh
     from .shapes.data import HEIGHT_FORMATS
 
     report_path = _fill_report_path(args)
-    if not args.quiet:
-        print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
     heights = None
     if args.input.suffix.lower() in HEIGHT_FORMATS:
-        if args.spacing is None:
-            raise VolcsgError(f"{args.input}: a height map needs --spacing")
+        _check_spacing(args)
+        _check_fill_voxel_size(args, _height_map_extent(args))
+        if not args.quiet:
+            print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
         out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
                                                voxel_size=args.voxel_size, progress=not args.quiet)
     else:
-        out, _, report = fill_mesh(load_mesh(args.input), voxel_size=args.voxel_size, method=args.method,
+        mesh = load_mesh(args.input)
+        lo, hi = mesh.bounds
+        _check_fill_voxel_size(args, float((hi - lo).max()) if len(mesh.vertices) else None)
+        if not args.quiet:
+            print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
+        out, _, report = fill_mesh(mesh, voxel_size=args.voxel_size, method=args.method,
                                    samples=args.samples, seed=args.seed, progress=not args.quiet)
     report.input, report.output = str(args.input), str(args.output)
-    out.save(args.output)
-    if heights is not None:
-        import numpy as np
-        hp = args.output.with_suffix(".heights.npy")
-        with atomic_path(hp) as tmp:
-            np.save(tmp, heights)
-        report.heights_file = str(hp)
-    with atomic_path(report_path) as tmp:
-        Path(tmp).write_text(json.dumps(report.to_dict(), indent=2))
+    hp = args.output.with_suffix(".heights.npy") if heights is not None else None
+    report.heights_file = str(hp) if hp is not None else report.heights_file
+    text = dumps_strict(report.to_dict(), indent=2)
+    with interrupts_deferred():           # the outputs as a set: a Ctrl-C now waits for the last
+        out.save(args.output)
+        if hp is not None:
+            import numpy as np
+            with atomic_path(hp) as tmp:
+                np.save(tmp, heights)
+        with atomic_path(report_path) as tmp:
+            Path(tmp).write_text(text)
     _print_fill(args.output, report, report_path)
     return EXIT_OK if report.ok else EXIT_INVALID
 
@@ -257,9 +347,52 @@ def _fill_report_path(args):
     return report_path
 
 
+def _check_spacing(args):
+    """A height map's ``--spacing``: given, one or two numbers above :data:`MIN_SPACING`."""
+    if args.spacing is None:
+        raise VolcsgError(f"{args.input}: a height map needs --spacing")
+    if len(args.spacing) > 2:
+        raise VolcsgError(f"{args.input}: --spacing: one number (x and y) or two (x y), got {len(args.spacing)}")
+    if min(args.spacing) <= MIN_SPACING:
+        raise VolcsgError(f"{args.input}: --spacing: must be above {MIN_SPACING:g}, got {min(args.spacing)!r}")
+
+
+def _height_map_extent(args):
+    """The largest extent of a height map's solid (footprint and height range), or
+    None without ``--voxel-size`` (the file is then read once, by the fill)."""
+    if args.voxel_size is None:
+        return None
+    import numpy as np
+    from .shapes.data import read_height_map
+
+    raw = read_height_map(args.input, args.scale)
+    if raw.ndim != 2:
+        return None          # the fill says why
+    sx, sy = (args.spacing * 2)[:2]
+    ext = [(raw.shape[1] - 1) * sx, (raw.shape[0] - 1) * sy]
+    finite = raw[np.isfinite(raw)]
+    if finite.size:
+        ext.append(float(finite.max()) - min(float(finite.min()), 0.0) + abs(args.base))
+    return max(ext)
+
+
+def _check_fill_voxel_size(args, extent):
+    """``--voxel-size`` within [extent / :data:`MAX_VOXELS_PER_EXTENT`, extent /
+    :data:`MIN_VOXELS_PER_EXTENT`] of the input's largest ``extent`` (None: unknown)."""
+    h = args.voxel_size
+    if h is None or extent is None or not math.isfinite(extent) or extent <= 0:
+        return
+    if h > extent / MIN_VOXELS_PER_EXTENT:
+        raise VolcsgError(f"{args.input}: --voxel-size: {h!r} is more than 1/{MIN_VOXELS_PER_EXTENT} of the "
+                          f"input's largest extent ({extent:.4g}): at most {extent / MIN_VOXELS_PER_EXTENT:.4g}")
+    if h < extent / MAX_VOXELS_PER_EXTENT:
+        raise VolcsgError(f"{args.input}: --voxel-size: {h!r} gives more than {MAX_VOXELS_PER_EXTENT} voxels "
+                          f"along the input's largest extent ({extent:.4g}): at least {extent / MAX_VOXELS_PER_EXTENT:.4g}")
+
+
 def _print_fill(output, report, report_path):
     """``fill``'s summary of a :class:`volcsg.restoration.fill.FillReport` on stdout."""
-    state = "valid" if report.ok else "INVALID (" + "; ".join(report.validation["problems"]) + ")"
+    state = "valid" if report.ok else "INVALID (" + "; ".join(map(one_line, report.validation["problems"])) + ")"
     if report.kind == "mesh":
         print(f"{output}: {state}; holes before {report.holes_before['count']}, "
               f"after {report.holes_after['count']}")
@@ -277,9 +410,10 @@ def _validate(args):
 
     rep = validate(load_mesh(args.mesh))
     if args.json:
-        print(rep.to_json())
+        from .io.jsonsafe import dumps_strict
+        print(dumps_strict(rep.to_dict(), indent=2))
     else:
-        state = "valid (watertight, manifold, outward)" if rep.ok else "INVALID: " + "; ".join(rep.problems)
+        state = "valid (watertight, manifold, outward)" if rep.ok else "INVALID: " + "; ".join(map(one_line, rep.problems))
         print(f"{args.mesh}: {state}")
         print(f"  volume {rep.volume:.6g}, area {rep.area:.6g}, genus {rep.genus}, "
               f"components {rep.components}, {rep.vertices} vertices, {rep.faces} faces")
@@ -287,16 +421,18 @@ def _validate(args):
 
 
 def _info(args):
+    from .io.jsonsafe import dumps_strict
+
     if args.file.suffix.lower() == ".vdb":
         from .sampling.grid import load_grid
-        print(json.dumps(load_grid(args.file).info(), indent=2))
+        print(dumps_strict(load_grid(args.file).info(), indent=2))
         return EXIT_OK
     from .meshing import load_mesh, validate
 
     m = load_mesh(args.file)
     rep = validate(m)
     lo, hi = m.bounds
-    print(json.dumps({"file": str(args.file), "vertices": len(m.vertices), "faces": len(m.faces),
+    print(dumps_strict({"file": str(args.file), "vertices": len(m.vertices), "faces": len(m.faces),
                       "colors": m.colors is not None, "bounds": [lo.tolist(), hi.tolist()],
                       "valid": rep.ok, "volume": rep.volume, "area": rep.area, "genus": rep.genus,
                       "components": rep.components, "boundary_edges": rep.boundary_edges}, indent=2))
@@ -316,27 +452,72 @@ def main(argv=None):
     int
         The exit code: 0 success, 1 a result fails validation (its files are still
         written), 2 bad input (a one-line message on stderr, nothing written), 130
-        interrupted.
+        interrupted (Ctrl-C at any moment, the lazy imports included: one line).
 
     Raises
     ------
     SystemExit
-        From argument parsing: ``--help`` (code 0) or bad arguments (code 2).
+        From argument parsing: ``--help`` (code 0) or bad arguments (code 2, one line).
     """
-    args = _parser().parse_args(argv)
-    handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill, "validate": _validate,
-               "info": _info}[args.command]
     try:
-        return handler(args)
-    except VolcsgError as e:
-        print(f"volcsg: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as e:  # the environment refused a file operation (permissions, disk full)
-        print(f"volcsg: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        with warnings.catch_warnings(), _interrupts_not_swallowed():
+            warnings.showwarning = _show_warning
+            args = _parser().parse_args(argv)
+            handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill,
+                       "validate": _validate, "info": _info}[args.command]
+            return handler(args)
     except KeyboardInterrupt:
-        print("volcsg: interrupted", file=sys.stderr)
-        return 130
+        return _fail("interrupted", EXIT_INTERRUPTED)
+    except VolcsgError as e:
+        return _fail(f"error: {one_line(e)}")
+    except OSError as e:  # the environment refused a file operation (permissions, disk full)
+        return _fail(f"error: {one_line(e)}")
+    except RecursionError:  # a nesting no explicit limit caught: still bad input, not a crash
+        return _fail("error: input nested too deeply")
+    except MemoryError:     # an allocation the budgets did not foresee
+        return _fail("error: out of memory (try a coarser voxel size or resolution)")
+
+
+@contextlib.contextmanager
+def _interrupts_not_swallowed():
+    """Within: a Ctrl-C that lands in a callback from C (llvmlite's, a ``__del__``), where
+    Python only prints the KeyboardInterrupt as "ignored", is signalled again a moment
+    later from a helper thread, so that it is raised where the program goes on (the main
+    thread, once the callback has returned) and the command exits 130."""
+    previous = sys.unraisablehook
+
+    def resignal():
+        time.sleep(0.01)
+        signal.raise_signal(signal.SIGINT)
+
+    def hook(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) \
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            threading.Thread(target=resignal, daemon=True).start()
+        else:
+            previous(unraisable)
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """:func:`warnings.showwarning` for the command: one line, no source line."""
+    print(f"volcsg: warning: {category.__name__}: {one_line(message)}", file=file or sys.stderr)
+
+
+def _fail(message, code=EXIT_BAD_INPUT):
+    """Print ``volcsg: <message>`` on one line of stderr; return ``code``.  A second
+    Ctrl-C while printing still exits with ``code``."""
+    if len(message) > MAX_MESSAGE:       # a value quoted whole (a list of a million numbers)
+        message = message[:MAX_MESSAGE - 200] + " ... " + message[-195:]
+    try:
+        print(f"volcsg: {message}", file=sys.stderr)
+    except KeyboardInterrupt:
+        pass
+    return code
 
 
 if __name__ == "__main__":

@@ -12,7 +12,9 @@ import contextlib
 import os
 import re
 import shutil
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 _STALE = re.compile(r"\.(?:.+\.volcsg-(\d+)\..*|staging-(\d+))\Z")
@@ -118,3 +120,22 @@ def atomic_path(path):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def interrupts_deferred():
+    """Context manager: a Ctrl-C (SIGINT) inside the block is held back until the block
+    ends, then raised as KeyboardInterrupt; for moving a set of files that belong
+    together.  Outside the main thread (where signals cannot be handled) it does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if got:
+        raise KeyboardInterrupt

@@ -39,7 +39,6 @@ from ..meshing.mesh import Mesh
 from ..sampling import vdb
 from ..sampling.grid import Grid
 from ..sampling.octree import BLOCK, LEAF, check_args, domain, refine
-from ..shapes.tape import compile_shape
 from ..util import progress_bar
 
 TILE = MC_BRICK
@@ -176,6 +175,8 @@ def _tile(shape, plan, o):
     inner = (rel_b[own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
     edge = (rel_b[~own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
     rel = np.vstack([inner, edge[np.all(edge <= TILE, axis=1)]])
+    from ..shapes.tape import compile_shape     # loads numba: only in a tile's task
+
     vals = compile_shape(shape)((rel + o) * h).astype(np.float32)     # the tape, as sample() uses
     a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals
     mine = vals[:len(inner)].reshape(-1, BLOCK, BLOCK, BLOCK)

@@ -18,6 +18,16 @@ from .optimizers import OPTIMIZERS
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")   # every restoration method, in the paper's order
 LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
 
+# Ceilings of the options (issue 13: no input may run until killed or eat the machine).
+# The defaults are far below them; a run at the ceilings is slow but finishes.
+MAX_POPULATION = 1000          # creatures per generation of the optimiser
+MAX_GENERATIONS = 10000        # generations of the optimiser
+MAX_STEPS = 100                # stretching steps of the blend
+MAX_CONTROL_POINTS = 1000      # rim control points (a count or the points themselves)
+MAX_M = 10                     # order of the volume spline
+MAX_GLOBAL = 100000            # surface points of naive_rbf (its dense system is ~3x this squared)
+MAX_SEED = 2 ** 63 - 1         # seeds must fit numpy's generators
+
 
 class OptionError(ParameterError):
     """A :class:`~volcsg.errors.ParameterError` that names the option at fault.
@@ -33,10 +43,12 @@ class OptionError(ParameterError):
         self.option = option
 
 
-def _whole(name, low):
+def _whole(name, low, high):
     def check(value):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise OptionError(name, f"{name} must be a whole number >= {low}, got {value!r}")
+        if value > high:
+            raise OptionError(name, f"{name} must be at most {high}, got {value!r}")
         return value
     return check
 
@@ -62,6 +74,9 @@ def _control_points(value):
     if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
         if value < 3:
             raise OptionError("control_points", f"control_points must be at least 3, got {int(value)}")
+        if value > MAX_CONTROL_POINTS:
+            raise OptionError("control_points", f"control_points must be at most {MAX_CONTROL_POINTS}, "
+                                                f"got {int(value)}")
         return int(value)
     got = f"an array of shape {value.shape}" if isinstance(value, np.ndarray) else repr(value)
     bad = f"control_points must be a count (>= 3) or an (M >= 3, 3) array of points, got {got}"
@@ -71,6 +86,9 @@ def _control_points(value):
         raise OptionError("control_points", bad) from None
     if q.ndim != 2 or q.shape[1] != 3 or len(q) < 3 or not np.all(np.isfinite(q)):
         raise OptionError("control_points", bad)
+    if len(q) > MAX_CONTROL_POINTS:
+        raise OptionError("control_points", f"control_points must be at most {MAX_CONTROL_POINTS} points, "
+                                            f"got {len(q)}")
     return tuple(tuple(p) for p in q.tolist())
 
 
@@ -89,11 +107,12 @@ def _optimizer(value):
 
 
 _CHECKS = {
-    "method": _method, "control_points": _control_points, "seed": _whole("seed", 0),
-    "voxel_size": _positive_or_none("voxel_size"), "steps": _whole("steps", 1),
-    "population": _whole("population", 5), "generations": _whole("generations", 1), "lam": _lam,
-    "m": _whole("m", 2), "optimizer": _optimizer, "grow": _positive_or_none("grow"),
-    "patch": _positive_or_none("patch"), "max_global": _whole("max_global", 1),
+    "method": _method, "control_points": _control_points, "seed": _whole("seed", 0, MAX_SEED),
+    "voxel_size": _positive_or_none("voxel_size"), "steps": _whole("steps", 1, MAX_STEPS),
+    "population": _whole("population", 5, MAX_POPULATION),
+    "generations": _whole("generations", 1, MAX_GENERATIONS), "lam": _lam,
+    "m": _whole("m", 2, MAX_M), "optimizer": _optimizer, "grow": _positive_or_none("grow"),
+    "patch": _positive_or_none("patch"), "max_global": _whole("max_global", 1, MAX_GLOBAL),
 }
 
 
@@ -106,7 +125,8 @@ class RestoreOptions:
     method : {"blend_ga", "blend", "csrbf", "naive_rbf"}
         The restoration method (see :data:`METHODS`).
     control_points : int or (M, 3) array_like of float
-        The rim's control points q: how many, evenly spaced (at least 3), or the points
+        The rim's control points q: how many, evenly spaced (3 to
+        :data:`MAX_CONTROL_POINTS`), or the points
         themselves (world units; snapped to the rim).  Points are kept as a tuple of
         ``(x, y, z)`` tuples, so the options stay immutable and comparable.
     seed : int
@@ -115,15 +135,15 @@ class RestoreOptions:
         Surface sampling and meshing resolution, world units; None: 1/128 of the
         damaged solid's extent.
     steps : int
-        Stretching steps of the blend (>= 1).
+        Stretching steps of the blend (1 to :data:`MAX_STEPS`).
     population : int
-        Creatures per generation of the optimiser (>= 5).
+        Creatures per generation of the optimiser (5 to :data:`MAX_POPULATION`).
     generations : int
-        Generations of the optimiser (>= 1).
+        Generations of the optimiser (1 to :data:`MAX_GENERATIONS`).
     lam : float
         Weight lambda of the (scaled) bending energy in the fitness (>= 0).
     m : int
-        Order of the volume spline (>= 2; the paper saw folding with m = 3).
+        Order of the volume spline (2 to :data:`MAX_M`; the paper saw folding with m = 3).
     optimizer : str or callable
         A name from :data:`volcsg.restoration.optimizers.OPTIMIZERS`, or a callable
         ``optimizer(fitness, init, bounds, generations, seed) -> (x, f, history)``.
@@ -133,7 +153,8 @@ class RestoreOptions:
         Surface within this distance of the region is fitted, world units; None: 1.5 x
         the rim radius + 4 voxels.
     max_global : int
-        Surface points for ``naive_rbf`` (>= 1; its constraints are about 3x this).
+        Surface points for ``naive_rbf`` (1 to :data:`MAX_GLOBAL`; its constraints are
+        about 3x this).
 
     Raises
     ------

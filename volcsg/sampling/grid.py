@@ -20,7 +20,6 @@ import numpy as np
 from . import vdb
 from ..io.atomic import atomic_path
 from ..errors import EmptyResultError, MemoryBudgetError
-from ..shapes.tape import Compiled, compile_shape
 from ..util import default_budget, gib, progress_bar
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args
 
@@ -213,6 +212,8 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
+    from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
+
     values = compile_shape(shape)       # the tape for values; intervals stayed on the original
     blocks = _write_blocks(grid, values, blocks, i0, h, progress)
     vdb.finish(grid)

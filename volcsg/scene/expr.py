@@ -11,16 +11,26 @@ Grammar (precedence as in Python, lowest first, so scenes read like the Python A
     arg     := NAME '=' expr | expr
 
 Names resolve through a callback (to scene objects); calls go only to the functions
-in :data:`FUNCTIONS`.  Errors raise :class:`ExprError` with the column.
+in :data:`FUNCTIONS`.  Errors raise :class:`ExprError` with the column.  Nesting
+(parentheses, brackets, calls, prefix ``~`` and ``-``) deeper than :data:`MAX_DEPTH`
+levels is refused with a clean ExprError, well before Python's recursion limit.
 """
 from __future__ import annotations
 
 import inspect
+import math
 import re
 
 from ..errors import VolcsgError
 from ..shapes import csg
 from ..shapes.base import Shape
+
+
+# The deepest nesting an expression may have: each level of '(' '[' a call, '~' or a
+# prefix '-' costs the parser about five Python frames, so 64 stays far below the
+# interpreter's recursion limit (1000) even inside a chain of objects.
+MAX_DEPTH = 64
+_QUOTED = 80      # the longest expression a message quotes whole; longer ones: this much of it
 
 
 class ExprError(VolcsgError):
@@ -38,7 +48,13 @@ class ExprError(VolcsgError):
 
     def __init__(self, message, text=None, pos=None):
         self.message, self.text, self.pos = message, text, pos
-        where = f" at column {pos + 1} of {text!r}" if text is not None and pos is not None else ""
+        where = ""
+        if text is not None and pos is not None:
+            where = f" at column {pos + 1} of {text!r}"
+            if len(text) > _QUOTED:           # a long expression: the part around the column
+                lo = max(0, min(pos - _QUOTED // 2, len(text) - _QUOTED))
+                where = (f" at column {pos + 1} of a {len(text)}-character expression, near "
+                         f"{text[lo:lo + _QUOTED]!r}")
         super().__init__(message + where)
 
 
@@ -134,6 +150,17 @@ class _Parser:
         self.text, self.resolve = text, resolve
         self.toks = tokenize(text)
         self.i = 0
+        self.depth = 0
+
+    def enter(self, pos):
+        """One level deeper (at offset ``pos``); refused beyond :data:`MAX_DEPTH`."""
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise ExprError(f"nesting deeper than {MAX_DEPTH} levels", self.text, pos)
+
+    def leave(self):
+        """One level back up."""
+        self.depth -= 1
 
     def peek(self):
         """The current token, not consumed."""
@@ -186,13 +213,17 @@ class _Parser:
         tok = self.peek()
         if tok[1] == "~":
             self.take()
+            self.enter(tok[2])
             v = self.unary()
+            self.leave()
             if not isinstance(v, Shape):
                 raise ExprError(f"'~' needs a shape, got {_describe(v)}", self.text, tok[2])
             return ~v
         if tok[1] == "-":
             self.take()
+            self.enter(tok[2])
             v = self.unary()
+            self.leave()
             if isinstance(v, Shape) or not isinstance(v, float):
                 raise ExprError(f"unary '-' applies to numbers only, got {_describe(v)}", self.text, tok[2])
             return -v
@@ -202,14 +233,19 @@ class _Parser:
         """``atom := NUMBER | STRING | NAME | call | '(' expr ')' | list``."""
         kind, value, pos = self.take()
         if kind == "number":
+            if not math.isfinite(float(value)):
+                raise ExprError(f"the number {value} is too large", self.text, pos)
             return float(value)
         if kind == "string":
             return value[1:-1]
         if value == "(":
+            self.enter(pos)
             v = self.union()
             self.take(")")
+            self.leave()
             return v
         if value == "[":
+            self.enter(pos)
             items = []
             if self.peek()[1] != "]":
                 items.append(self.union())
@@ -217,6 +253,7 @@ class _Parser:
                     self.take()
                     items.append(self.union())
             self.take("]")
+            self.leave()
             return items
         if kind == "name":
             if self.peek()[1] == "(":
@@ -230,6 +267,7 @@ class _Parser:
         if name not in FUNCTIONS:
             raise ExprError(f"unknown function {name!r} (known: {', '.join(sorted(FUNCTIONS))})", self.text, pos)
         self.take("(")
+        self.enter(pos)
         args, kwargs = [], {}
         if self.peek()[1] != ")":
             while True:
@@ -249,6 +287,7 @@ class _Parser:
                     break
                 self.take()
         self.take(")")
+        self.leave()
         fn = FUNCTIONS[name]
         try:
             inspect.signature(fn).bind(*args, **kwargs)
@@ -282,7 +321,8 @@ def parse(text, resolve):
     Raises
     ------
     ExprError
-        If ``text`` is not a string or is empty, on a syntax error, an operator applied
+        If ``text`` is not a string or is empty, on a syntax error, nesting deeper than
+        :data:`MAX_DEPTH` levels, an operator applied
         to something other than shapes (``-`` prefix: other than a number), an unknown
         function, arguments that do not fit the function's signature, or a VolcsgError
         raised by the function (re-raised as an ExprError with the column of the call).

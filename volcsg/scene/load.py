@@ -28,8 +28,9 @@ from ..errors import ParameterError, SceneError, VolcsgError
 from ..shapes.base import Shape
 from .expr import ExprError, parse
 from .reconstruct import reconstruct_section, sections_section
-from .schema import (COMMON, FORMATS, OBJECT_NAME, REQUIRED, SCENE_NAME, SECTIONS, TYPES, Scene, convert,
-                     isnum, table)
+from .schema import (COMMON, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET_GIB, MAX_OBJECT_DEPTH, MAX_RESOLUTION,
+                     MAX_SCENE_BYTES, MAX_SHAPE_DEPTH, MAX_VOXELS_PER_AXIS, OBJECT_NAME, REQUIRED, RESERVED_PREFIXES,
+                     SCENE_NAME, SECTIONS, TYPES, Scene, convert, isfinite, isnum, table)
 
 
 def load_scene(path):
@@ -52,25 +53,35 @@ def load_scene(path):
     SceneError
         For any mistake (a missing file, invalid TOML, an unknown section, key, type or
         name, a bad value, a cycle between objects); the message names the file and
-        the key (``objects.drill.diameter``).  Raised before any heavy work.
+        the key (``objects.drill.diameter``).  Raised before any heavy work: the
+        ceilings of :mod:`.schema` (``MAX_RESOLUTION``, ``MAX_VOXELS_PER_AXIS``,
+        ``MAX_BAND``, ``MAX_OBJECT_DEPTH``, ``MAX_SHAPE_DEPTH``, ...) are checked here,
+        before anything is sampled.
     """
     path = Path(path)
     data = _read_toml(path)
     conv = _converter(path)
     sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
     name, description, seed = _scene_options(sc, path, conv)
-    objects = _ObjectBuilder(path, _object_specs(data, path), conv)
-    for obj in objects.raw:
-        objects.build(obj, [])
-    results, before, formats = _output_options(out, path, objects)
     voxel, resolution, band, budget = _grid_options(gr, path, conv)
+    objects = _ObjectBuilder(path, _object_specs(data, path), conv)
+    try:
+        for obj in objects.raw:
+            objects.build(obj, [])
+    except RecursionError:      # a combination the explicit depth limits let through
+        raise SceneError(path, "objects", "nesting too deep (objects and expressions nested beyond "
+                                          "what the loader handles)") from None
+    results, before, formats = _output_options(out, path, objects)
     method, adaptivity = _mesh_options(me, path, conv)
     flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
     rec = reconstruct_section(data, path, conv, objects.objname, objects.built, before, seed)
     secs = sections_section(data, path, conv, objects.objname)
-    return Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
-                 resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                 flags["preview"], objects.inputs, rec, secs)
+    scene = Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
+                  resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
+                  flags["preview"], objects.inputs, rec, secs)
+    if voxel is not None:
+        check_voxel_count(scene, voxel, "grid.voxel_size")
+    return scene
 
 
 def _read_toml(path):
@@ -78,9 +89,19 @@ def _read_toml(path):
     if not path.is_file():
         raise SceneError(path, None, "no such scene file")
     try:
+        size = path.stat().st_size
+    except OSError as e:
+        raise SceneError(path, None, f"cannot read: {e}") from None
+    if size > MAX_SCENE_BYTES:
+        raise SceneError(path, None, f"a scene file may hold at most {MAX_SCENE_BYTES >> 20} MiB, this one "
+                                     f"{size / 2 ** 20:.1f} MiB (data belongs in an elevation's file)")
+    try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise SceneError(path, None, f"not valid TOML: {e}") from None
+    except RecursionError:      # tomllib parses nested arrays and inline tables recursively
+        raise SceneError(path, None, "not valid TOML: nesting too deep (arrays or inline tables "
+                                     "nested hundreds of levels)") from None
     except (UnicodeDecodeError, OSError) as e:
         raise SceneError(path, None, f"cannot read: {e}") from None
     unknown = set(data) - set(SECTIONS) - {"objects"}
@@ -108,6 +129,8 @@ def _scene_options(sc, path, conv):
         raise SceneError(path, "scene.name", f"must be letters, digits, '_', '-' or '.' (it names files), got {name!r}")
     description = conv("scene.description", "str", sc.get("description", ""))
     seed = conv("scene.seed", "int", sc.get("seed", 0))
+    if seed < 0:
+        raise SceneError(path, "scene.seed", f"must be a whole number >= 0, got {seed!r}")
     return name, description, seed
 
 
@@ -120,6 +143,11 @@ def _object_specs(data, path):
     if bad:
         raise SceneError(path, f"objects.{bad[0]}", "an object name must be a letter or '_' followed by "
                          "letters, digits or '_' (it is used in expressions and file names)")
+    taken = [k for k in raw if k.startswith(RESERVED_PREFIXES)]
+    if taken:
+        names = ", ".join(p + "<method>" for p in RESERVED_PREFIXES)
+        raise SceneError(path, f"objects.{taken[0]}",
+                         f"the names {names} are reserved for the restorations' outputs: rename the object")
     return raw
 
 
@@ -139,6 +167,9 @@ class _ObjectBuilder:
         if obj in stack:
             cycle = " -> ".join(stack[stack.index(obj):] + [obj])
             raise SceneError(self.path, f"objects.{stack[-1]}", f"cycle between objects: {cycle}")
+        if len(stack) >= MAX_OBJECT_DEPTH:
+            raise SceneError(self.path, f"objects.{stack[-1]}", f"objects nested deeper than {MAX_OBJECT_DEPTH} "
+                             f"levels (an expression names an object whose expression names another ...)")
         spec = self.raw[obj]
         where = f"objects.{obj}"
         if isinstance(spec, str):
@@ -154,6 +185,9 @@ class _ObjectBuilder:
         shape = self._transforms(shape, spec, where)
         if "bounds" in spec:
             self.bounds[obj] = self._bounds(spec["bounds"], where)
+        if shape_depth(shape) > MAX_SHAPE_DEPTH:
+            raise SceneError(self.path, where, f"its CSG tree is nested deeper than {MAX_SHAPE_DEPTH} operations "
+                             "(split it, or use union(a, b, c, ...) for long chains)")
         self.built[obj] = shape
         return shape
 
@@ -234,10 +268,10 @@ class _ObjectBuilder:
 
     def _bounds(self, b, where):
         ok = (isinstance(b, list) and len(b) == 2 and all(isinstance(x, list) and len(x) == 3
-                                                           and all(isnum(y) for y in x) for x in b))
+                                                           and all(isfinite(y) for y in x) for x in b))
         if not ok or any(b[0][k] >= b[1][k] for k in range(3)):
             raise SceneError(self.path, f"{where}.bounds",
-                             f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] with lo < hi, got {b!r}")
+                             f"must be [[xlo, ylo, zlo], [xhi, yhi, zhi]] of finite numbers with lo < hi, got {b!r}")
         return np.array(b[0], float), np.array(b[1], float)
 
 
@@ -267,18 +301,19 @@ def _grid_options(gr, path, conv):
             raise SceneError(path, "grid.voxel_size", f"must be positive, got {voxel!r}")
     elif "resolution" in gr:
         resolution = conv("grid.resolution", "int", gr["resolution"])
-        if resolution < 8:
-            raise SceneError(path, "grid.resolution", f"must be at least 8, got {resolution!r}")
+        if not 8 <= resolution <= MAX_RESOLUTION:
+            raise SceneError(path, "grid.resolution", f"must be from 8 to {MAX_RESOLUTION}, got {resolution!r}")
     else:
         resolution = 128
     band = conv("grid.band", "int", gr.get("band", 3))
-    if band < 1:
-        raise SceneError(path, "grid.band", f"must be at least 1, got {band!r}")
+    if not 1 <= band <= MAX_BAND:
+        raise SceneError(path, "grid.band", f"must be from 1 to {MAX_BAND} voxels, got {band!r}")
     budget = None
     if "memory_budget_gib" in gr:
         gib = conv("grid.memory_budget_gib", "num", gr["memory_budget_gib"])
-        if gib <= 0:
-            raise SceneError(path, "grid.memory_budget_gib", f"must be positive, got {gib!r}")
+        if not 0 < gib <= MAX_MEMORY_BUDGET_GIB:
+            raise SceneError(path, "grid.memory_budget_gib",
+                             f"must be positive and at most {MAX_MEMORY_BUDGET_GIB} GiB, got {gib!r}")
         budget = int(gib * 2 ** 30)
     return voxel, resolution, band, budget
 
@@ -314,12 +349,14 @@ def scene_voxel_size(scene, override=None):
     Raises
     ------
     SceneError
-        ``override`` is not a positive finite number, or a result to size the grid
-        by is unbounded and has no ``bounds``.
+        ``override`` is not a positive finite number or would give more than
+        :data:`.schema.MAX_VOXELS_PER_AXIS` voxels along the scene's largest extent,
+        or a result to size the grid by is unbounded and has no ``bounds``.
     """
     if override is not None:
         if not isnum(override) or not np.isfinite(override) or override <= 0:
             raise SceneError(scene.path, "--voxel-size", f"must be a positive number, got {override!r}")
+        check_voxel_count(scene, float(override), "--voxel-size")
         return float(override)
     if scene.voxel_size is not None:
         return scene.voxel_size
@@ -329,4 +366,74 @@ def scene_voxel_size(scene, override=None):
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise SceneError(scene.path, f"objects.{name}", "is unbounded: give it bounds = [[..], [..]]")
         ext = max(ext, float((hi - lo).max()))
+    if not np.isfinite(ext):
+        raise SceneError(scene.path, "objects", f"the results' extent is not a finite number ({ext!r})")
     return ext / scene.resolution
+
+
+def _sized_objects(scene):
+    """The names of the scene's objects that a run samples or restores at the voxel size."""
+    names = scene.results + ([scene.before] if scene.before else [])
+    rec, sec = scene.reconstruct or {}, scene.sections or {}
+    names += [rec[k] for k in ("damaged", "region", "reference") if rec.get(k)]
+    names += [sec["reference"]] if sec.get("reference") else []
+    return names
+
+
+def check_voxel_count(scene, h, where):
+    """Refuse a voxel size that gives too many voxels along the scene's largest extent.
+
+    Parameters
+    ----------
+    scene : Scene
+        A loaded scene.
+    h : float
+        The voxel size, world units (positive and finite).
+    where : str
+        The key or option that gave ``h`` (``"grid.voxel_size"``, ``"--voxel-size"``),
+        for the message.
+
+    Raises
+    ------
+    SceneError
+        At ``where``, if the largest extent of a bounded result, ``before`` or object
+        of ``[reconstruct]`` / ``[sections]`` spans more than
+        :data:`.schema.MAX_VOXELS_PER_AXIS` voxels (unbounded objects are skipped:
+        sizing them fails later, before sampling).
+    """
+    ext = 0.0
+    for name in _sized_objects(scene):
+        lo, hi = scene.bounds.get(name, scene.objects[name].bounds)
+        span = np.asarray(hi, float) - np.asarray(lo, float)
+        if np.all(np.isfinite(span)):
+            ext = max(ext, float(span.max()))
+    if ext / h > MAX_VOXELS_PER_AXIS:
+        raise SceneError(scene.path, where, f"{h!r} gives {ext / h:.4g} voxels along the largest extent "
+                         f"({ext:.4g}); at most {MAX_VOXELS_PER_AXIS} (use a voxel size >= "
+                         f"{ext / MAX_VOXELS_PER_AXIS:.4g})")
+
+
+def shape_depth(shape):
+    """The depth of a Shape's tree of operations (its ``children``), found without recursion.
+
+    Parameters
+    ----------
+    shape : Shape
+        Any shape.
+
+    Returns
+    -------
+    int
+        1 for a primitive; 1 + the deepest child's depth for an operation or a
+        transform.  Shared subtrees are visited once.
+    """
+    depth, stack = {}, [shape]
+    while stack:
+        s = stack[-1]
+        todo = [c for c in getattr(s, "children", ()) if id(c) not in depth]
+        if todo:
+            stack.extend(todo)
+            continue
+        stack.pop()
+        depth[id(s)] = 1 + max((depth[id(c)] for c in getattr(s, "children", ())), default=0)
+    return depth[id(shape)]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from ..errors import EmptyResultError, SceneError, TemplateError, VolcsgError
 from ..meshing.validation import validate
-from .schema import isnum, table
+from .schema import MAX_SECTION_LEVELS, isfinite, table
 
 
 # the [reconstruct] keys that are options of restore(), and their names there
@@ -122,8 +122,10 @@ def sections_section(data, path, conv, objname):
     if "reference" not in st or "levels" not in st or "pole" not in st:
         raise SceneError(path, "sections", "needs reference, levels and pole")
     lv = st["levels"]
-    if not isinstance(lv, list) or not lv or not all(isnum(x) for x in lv):
-        raise SceneError(path, "sections.levels", f"must be a list of heights, got {lv!r}")
+    if not isinstance(lv, list) or not lv or not all(isfinite(x) for x in lv):
+        raise SceneError(path, "sections.levels", f"must be a list of finite heights, got {lv!r}")
+    if len(lv) > MAX_SECTION_LEVELS:
+        raise SceneError(path, "sections.levels", f"at most {MAX_SECTION_LEVELS} levels, got {len(lv)}")
     ms = st.get("methods", ["naive_rbf", "csrbf"])
     if not isinstance(ms, list) or not ms or any(m not in ("naive_rbf", "csrbf") for m in ms):
         raise SceneError(path, "sections.methods", f"must be a list drawn from ['naive_rbf', 'csrbf'], got {ms!r}")

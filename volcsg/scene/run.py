@@ -4,7 +4,6 @@ into place, so a failed run writes nothing and an input file is never overwritte
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
 import time
@@ -15,7 +14,8 @@ import numpy as np
 
 from .. import __version__
 from ..errors import EmptyResultError, SceneError, VolcsgError
-from ..io.atomic import staging_dir
+from ..io.atomic import interrupts_deferred, staging_dir
+from ..io.jsonsafe import dumps_strict
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from .load import scene_voxel_size
@@ -165,21 +165,26 @@ def _stage_and_move(run, outdir, log):
     removed before the first file moves and the new one moves last, so a run killed
     half-way leaves a folder without ``report.json`` (incomplete, and said so by its
     absence) rather than a report that describes files of two runs."""
+    created = not outdir.exists()
     outdir.mkdir(parents=True, exist_ok=True)
     staging = staging_dir(outdir)
     try:
         report = _write_outputs(run, staging, log)
         if run.rebuilt:
             report["sections"] = {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}
-            (staging / "report.json").write_text(json.dumps(report, indent=2))
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(outdir / "report.json")
-        for f in sorted(os.listdir(staging)):
-            if f != "report.json":
-                os.replace(staging / f, outdir / f)
-        os.replace(staging / "report.json", outdir / "report.json")
+            (staging / "report.json").write_text(dumps_strict(report, indent=2))
+        with interrupts_deferred():          # a Ctrl-C now waits until the set has moved
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(outdir / "report.json")
+            for f in sorted(os.listdir(staging)):
+                if f != "report.json":
+                    os.replace(staging / f, outdir / f)
+            os.replace(staging / "report.json", outdir / "report.json")
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        with interrupts_deferred():
+            shutil.rmtree(staging, ignore_errors=True)
+            if created and not any(outdir.iterdir()):
+                outdir.rmdir()               # a failed first run leaves no empty folder
     return report
 
 
@@ -207,7 +212,7 @@ def _write_outputs(run, staging, log=None):
     if scene.write_project:
         files += _write_project(run, staging, files)
     report = _report(run, objects, files)
-    (staging / "report.json").write_text(json.dumps(report, indent=2))
+    (staging / "report.json").write_text(dumps_strict(report, indent=2))
     return report
 
 

@@ -3,6 +3,7 @@ turn a TOML value into a parameter (``convert``).  Pure data and checks: nothing
 builds a Shape or touches a file."""
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +50,20 @@ PANEL_TITLES = {"template": "model (aligned)", "warped": "model (warped)", "inta
                 "damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
                 "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
 FORMATS = ("ply", "stl", "obj", "off")
+# Ceilings of the scene format, checked when a scene is loaded, before anything is
+# allocated (issue 13: no input may eat the machine).  Keep them here, in one place.
+MAX_SCENE_BYTES = 16 << 20     # a scene file (TOML text) is read whole: 16 MiB
+MAX_SECTION_LEVELS = 1000      # [sections] levels: one rebuild section each
+MAX_RESOLUTION = 8192          # [grid] resolution: voxels along the largest extent
+MAX_VOXELS_PER_AXIS = 8192     # extent / voxel_size along the largest extent ([grid] voxel_size, --voxel-size)
+MAX_BAND = 64                  # [grid] band: narrow-band half-width, voxels
+MAX_MEMORY_BUDGET_GIB = 1 << 20  # [grid] memory_budget_gib (1 PiB: beyond any machine, keeps the int sane)
+MAX_OBJECT_DEPTH = 64          # objects naming objects naming objects ... (a = "b", b = "c", ...)
+MAX_SHAPE_DEPTH = 128          # nodes deep in one object's CSG tree (evaluating and pickling it recurse;
+                               # pickle fails near 300 nodes deep)
+# objects may not be named like the restorations' outputs (restored_<method>, sections_<method>)
+RESERVED_PREFIXES = ("restored_", "sections_")
+
 OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")     # usable in expressions and file names
 SCENE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*\Z")
 
@@ -79,7 +94,13 @@ class Scene:
 
 
 def isnum(v):
+    """Whether ``v`` is a TOML number (int or float, not bool; NaN and infinities included)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def isfinite(v):
+    """Whether ``v`` is a finite TOML number (not bool, NaN or an infinity)."""
+    return isnum(v) and math.isfinite(v)
 
 
 def convert(kind, value, err, base_dir):
@@ -87,6 +108,8 @@ def convert(kind, value, err, base_dir):
     if kind == "num":
         if not isnum(value):
             err(f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            err(f"must be a finite number, got {value!r}")
         return float(value)
     if kind == "int":
         if not isinstance(value, int) or isinstance(value, bool):
@@ -107,10 +130,13 @@ def convert(kind, value, err, base_dir):
         return p if p.is_absolute() else base_dir / p
     if kind in ("vec3", "num|vec3", "num|vec2"):
         if kind.startswith("num|") and isnum(value):
+            if not math.isfinite(value):
+                err(f"must be a finite number, got {value!r}")
             return float(value)
         n = int(kind[-1])
-        if not (isinstance(value, list) and len(value) == n and all(isnum(x) for x in value)):
-            err(f"must be {'a number or ' if kind.startswith('num|') else ''}a list of {n} numbers, got {value!r}")
+        if not (isinstance(value, list) and len(value) == n and all(isfinite(x) for x in value)):
+            err(f"must be {'a number or ' if kind.startswith('num|') else ''}a list of {n} finite numbers, "
+                f"got {value!r}")
         return [float(x) for x in value]
     raise AssertionError(kind)
 

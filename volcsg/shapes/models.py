@@ -13,6 +13,11 @@ from ..errors import ParameterError
 from .base import positive, vec3
 from .data import elevation
 
+# Ceiling of molar_heights' resolution: its work arrays are resolution^2 float64 maps
+# (a dozen of them alive at once), so 4097 samples a side is about 1.6 GB at the peak;
+# the scene loader builds the molar when it loads, so this is checked before allocating.
+MAX_RESOLUTION = 4097
+
 
 def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
                   wall_exponent=6.0):
@@ -29,7 +34,7 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
         Nominal crown height, world units (> 0); cusps and the occlusal dome may rise
         a little above it.
     resolution : int
-        Samples per side (>= 16).
+        Samples per side, from 16 to :data:`MAX_RESOLUTION` (4097).
     cusp_height : float, optional
         Height of the tallest cusp (>= 0); default ``0.23 * height``.
     fissure_depth : float, optional
@@ -48,14 +53,16 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
     ------
     ParameterError
         If ``size`` or ``height`` is not a finite positive number, ``cusp_height`` or
-        ``fissure_depth`` is negative, ``resolution`` is not a whole number >= 16, or
+        ``fissure_depth`` is negative, ``resolution`` is not a whole number from 16 to
+        :data:`MAX_RESOLUTION`, or
         ``cusp_height + fissure_depth >= height``.
     """
     size, height = positive(size, "size"), positive(height, "height")
     ch = 0.23 * height if cusp_height is None else positive(cusp_height, "cusp_height", allow_zero=True)
     fd = 0.13 * height if fissure_depth is None else positive(fissure_depth, "fissure_depth", allow_zero=True)
-    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 16:
-        raise ParameterError(f"resolution must be a whole number >= 16, got {resolution!r}")
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) \
+            or not 16 <= resolution <= MAX_RESOLUTION:
+        raise ParameterError(f"resolution must be a whole number from 16 to {MAX_RESOLUTION}, got {resolution!r}")
     if ch + fd >= height:
         raise ParameterError(f"cusp_height + fissure_depth ({ch + fd:g}) must be below height ({height:g})")
     n = int(resolution)

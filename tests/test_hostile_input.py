@@ -1,0 +1,304 @@
+"""Issue 13: nothing a user feeds volcsg crashes it, hangs it, eats the machine or
+overwrites their files.  Every refusal is exit 2 with one stderr line naming the file
+and the key or option, no traceback, and nothing written; Ctrl-C is exit 130."""
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from volcsg.cli import main, one_line
+from volcsg.errors import SceneError
+from volcsg.io.jsonsafe import dumps_strict, strict_json
+from volcsg.restoration.options import OptionError, RestoreOptions
+from volcsg.scene import load_scene
+from volcsg.scene.expr import MAX_DEPTH, ExprError, parse
+from volcsg.scene.load import shape_depth
+from volcsg.shapes.models import molar_heights
+
+ROOT = Path(__file__).parent.parent
+PY = sys.executable
+BALL = '[objects.ball]\ntype = "sphere"\nradius = 1.0\n'
+RECONSTRUCT = """
+[objects.drill]
+type = "drill"
+entry = [0.3, 0.2, 2.0]
+direction = [0.0, 0.0, -1.0]
+diameter = 0.8
+depth = 1.5
+[objects]
+damaged = "ball - drill"
+[reconstruct]
+damaged = "damaged"
+region = "drill"
+reference = "ball"
+methods = ["csrbf"]
+"""
+
+
+def refused(capsys, argv, *named, out=None):
+    """Run the CLI; assert exit 2, one stderr line naming ``named``, no traceback, no output."""
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as e:      # refused while parsing the arguments
+        rc = e.code
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for word in named:
+        assert word in lines[0], lines[0]
+    if out is not None:
+        assert not Path(out).exists() or not any(Path(out).iterdir())
+    return lines[0]
+
+
+def scene_refused(tmp_path, capsys, text, key, *more):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    out = tmp_path / "out"
+    return refused(capsys, ["run", p, "-o", out, "-q"], str(p), key, *more, out=out)
+
+
+# -- scene files ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, key, ceiling", [
+    (BALL + "[grid]\nvoxel_size = nan\n", "grid.voxel_size", "finite"),
+    (BALL + "[grid]\nvoxel_size = inf\n", "grid.voxel_size", "finite"),
+    (BALL + "[grid]\nvoxel_size = 1e-6\n", "grid.voxel_size", "8192"),
+    (BALL + "[grid]\nresolution = 1000000\n", "grid.resolution", "8192"),
+    (BALL + "[grid]\nband = 9223372036854775807\n", "grid.band", "64"),
+    (BALL + "[grid]\nmemory_budget_gib = nan\n", "grid.memory_budget_gib", "finite"),
+    (BALL + "[grid]\nmemory_budget_gib = inf\n", "grid.memory_budget_gib", "finite"),
+    (BALL + "[grid]\nmemory_budget_gib = 1e300\n", "grid.memory_budget_gib", "at most"),
+    (BALL + "[grid]\nmemory_budget_gib = -1.0\n", "grid.memory_budget_gib", "positive"),
+    ('[objects.ball]\ntype = "sphere"\nradius = nan\n', "objects.ball.radius", "finite"),
+    ('[objects.ball]\ntype = "sphere"\nradius = 1.0\ncenter = [0, inf, 0]\n', "objects.ball.center", "finite"),
+    ("[scene]\nseed = -1\n" + BALL, "scene.seed", ">= 0"),
+    ('[objects.restored_csrbf]\ntype = "sphere"\nradius = 1.0\n', "objects.restored_csrbf", "reserved"),
+    ('[objects.sections_naive_rbf]\ntype = "sphere"\nradius = 1.0\n', "objects.sections_naive_rbf", "reserved"),
+    ('[objects.ball]\ntype = "sphere"\nradius = 1.0\nbounds = [[nan, 0, 0], [1, 1, 1]]\n', "objects.ball.bounds",
+     "finite"),
+    (BALL + '[objects]\nout = "offset(ball, 1e999)"\n', "objects.out", "too large"),
+    (BALL + '[sections]\nreference = "ball"\nlevels = [0.0, nan]\npole = [0, 0, 1]\n', "sections.levels", "finite"),
+    (BALL + '[sections]\nreference = "ball"\nlevels = [' + "0.0, " * 1001 + ']\npole = [0, 0, 1]\n',
+     "sections.levels", "1000"),
+    (BALL + "# " + "x" * (17 << 20) + "\n", "s.toml", "16 MiB"),
+    (BALL + RECONSTRUCT + "population = 1000000\n", "reconstruct.population", "1000"),
+    (BALL + RECONSTRUCT + "generations = 1000000000\n", "reconstruct.generations", "10000"),
+    (BALL + RECONSTRUCT + "steps = 1000000\n", "reconstruct.steps", "100"),
+    (BALL + RECONSTRUCT + "control_points = 100000\n", "reconstruct.control_points", "1000"),
+])
+def test_scene_ceilings(tmp_path, capsys, text, key, ceiling):
+    scene_refused(tmp_path, capsys, text, key, ceiling)
+
+
+def test_voxel_size_override_is_counted(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(BALL)
+    out = tmp_path / "out"
+    refused(capsys, ["run", p, "-o", out, "--voxel-size", "1e-7", "-q"], str(p), "--voxel-size", "8192", out=out)
+    refused(capsys, ["run", p, "-o", out, "--voxel-size", "nan", "-q"], "--voxel-size", out=out)
+    refused(capsys, ["run", p, "-o", out, "--seed", "-1", "-q"], "--seed", out=out)
+
+
+def test_deep_parentheses_are_a_clean_error(tmp_path, capsys):
+    line = scene_refused(tmp_path, capsys, BALL + '[objects]\nout = "' + "(" * 5000 + "ball" + ")" * 5000 + '"\n',
+                         "objects.out", f"nesting deeper than {MAX_DEPTH} levels")
+    assert len(line) < 400           # the expression is quoted around the column, not whole
+
+
+@pytest.mark.parametrize("text", ["(" * 5000 + "a" + ")" * 5000, "~" * 5000 + "a", "-" * 5000 + "1",
+                                  "[" * 5000 + "]" * 5000, "offset(" * 5000 + "a" + ", 1)" * 5000])
+def test_expression_depth_limit(text):
+    with pytest.raises(ExprError, match=f"nesting deeper than {MAX_DEPTH} levels"):
+        parse(text, lambda name, text, pos: None)
+
+
+def test_expression_at_the_depth_limit_parses():
+    from volcsg import sphere
+    s = sphere(1.0)
+    assert parse("(" * MAX_DEPTH + "a" + ")" * MAX_DEPTH, lambda *_: s) is s
+
+
+def test_deep_toml_array(tmp_path, capsys):
+    scene_refused(tmp_path, capsys, "x = " + "[" * 5000 + "]" * 5000 + "\n" + BALL, "nesting too deep")
+
+
+def test_long_object_chain(tmp_path, capsys):
+    chain = "[objects]\n" + "".join(f'o{i} = "o{i + 1}"\n' for i in range(10000))
+    text = chain + '[objects.o10000]\ntype = "sphere"\nradius = 1.0\n'
+    scene_refused(tmp_path, capsys, text, "objects.o", "nested deeper than 64")
+
+
+def test_long_operator_chain(tmp_path, capsys):
+    scene_refused(tmp_path, capsys, BALL + '[objects]\nout = "' + " | ".join(["ball"] * 5000) + '"\n',
+                  "objects.out", "deeper than 128")
+
+
+def test_nested_objects_and_expressions_together(tmp_path, capsys):
+    chain = "".join(f'o{i} = "' + "(" * 60 + f"o{i + 1}" + ")" * 60 + '"\n' for i in range(63))
+    text = "[objects]\n" + chain + '[objects.o63]\ntype = "sphere"\nradius = 1.0\n'
+    scene_refused(tmp_path, capsys, text, "objects", "nest")
+
+
+def test_shape_depth_counts_without_recursion():
+    from volcsg import sphere
+    s = a = sphere(1.0)
+    for _ in range(3000):
+        s = s | a
+    assert shape_depth(s) == 3001 and shape_depth(a) == 1
+
+
+def test_huge_molar_resolution_is_refused_before_allocating(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[objects.tooth]\ntype = "molar"\nresolution = 20000\n')
+    code = ("import resource, sys, time; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30));"
+            "from volcsg.cli import main; t = time.perf_counter();"
+            f"rc = main(['run', {str(p)!r}, '-o', {str(tmp_path / 'out')!r}, '-q']);"
+            "print(f'{rc} {time.perf_counter() - t:.3f}')")
+    r = subprocess.run([PY, "-c", code], capture_output=True, text=True, timeout=120)
+    rc, seconds = r.stdout.split()
+    assert rc == "2" and float(seconds) < 1.0, r.stderr
+    assert r.stderr.count("\n") == 1 and "objects.tooth.resolution" in r.stderr and "4097" in r.stderr
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="4097"):
+        molar_heights(resolution=4098)
+
+
+@pytest.mark.parametrize("option, value, ceiling", [
+    ("population", 1001, "1000"), ("generations", 10001, "10000"), ("steps", 101, "100"),
+    ("control_points", 1001, "1000"), ("max_global", 10 ** 9, "at most"), ("m", 10 ** 6, "at most"),
+])
+def test_restore_option_ceilings(option, value, ceiling):
+    with pytest.raises(OptionError, match=ceiling) as info:
+        RestoreOptions(**{option: value})
+    assert info.value.option == option
+
+
+# -- fill, validate, info ---------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ball_mesh(tmp_path_factory):
+    import volcsg
+    d = tmp_path_factory.mktemp("ball")
+    volcsg.sample_mesh(volcsg.sphere(1.0), 0.2)[1].save(d / "ball.ply")
+    return d / "ball.ply"
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--samples", "-5"], "--samples"), (["--samples", "1000000000"], "--samples"),
+    (["--samples", "1e9"], "--samples"), (["--seed", "-1"], "--seed"),
+    (["--voxel-size", "1e300"], "--voxel-size"), (["--voxel-size", "1e-300"], "--voxel-size"),
+    (["--voxel-size", "nan"], "--voxel-size"), (["--voxel-size", "-1"], "--voxel-size"),
+    (["--origin", "0", "nan", "0"], "--origin"), (["--frobnicate"], "unrecognized arguments"),
+])
+def test_fill_option_ceilings(tmp_path, capsys, ball_mesh, args, option):
+    out = tmp_path / "o"
+    refused(capsys, ["fill", ball_mesh, "-o", out / "f.ply", "-q", *args], option, out=out)
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--spacing", "1e-300"], "--spacing"), (["--spacing", "1", "1", "1"], "--spacing"),
+    (["--spacing", "inf"], "--spacing"), (["--spacing", "0.1", "--voxel-size", "100"], "--voxel-size"),
+    (["--spacing", "0.1", "--scale", "nan"], "--scale"),
+])
+def test_fill_height_map_options(tmp_path, capsys, args, option):
+    import numpy as np
+    np.save(tmp_path / "h.npy", np.ones((20, 20)))
+    out = tmp_path / "o"
+    refused(capsys, ["fill", tmp_path / "h.npy", "-o", out / "f.ply", "-q", *args], option, out=out)
+
+
+def test_fill_report_is_strict_json(tmp_path, capsys, ball_mesh):
+    out = tmp_path / "o" / "f.ply"
+    assert main(["fill", str(ball_mesh), "-o", str(out), "-q", "--voxel-size", "0.25"]) in (0, 1)
+    json.loads((out.parent / "report.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-strict: {c}"))
+
+
+def test_workers_ceiling(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(BALL)
+    refused(capsys, ["run", p, "-o", tmp_path / "out", "--workers", "100000"], "--workers", "at most")
+
+
+def test_info_and_validate_print_strict_json(tmp_path, capsys):
+    f = tmp_path / "big.obj"     # finite coordinates whose area and volume overflow
+    f.write_text("v 0 0 0\nv 1e308 0 0\nv 0 1e308 0\nv 0 0 1e308\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+
+    def strict(text):
+        return json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    main(["info", str(f)])
+    info = strict(capsys.readouterr().out)
+    assert info["area"] is None and info["area_nonfinite"] == "inf"
+    main(["validate", str(f), "--json"])
+    rep = strict(capsys.readouterr().out)
+    assert rep["volume"] is None and rep["volume_nonfinite"] == "nan"
+
+
+def test_strict_json_helper():
+    import numpy as np
+    obj = {"a": float("nan"), "b": [1.0, float("inf")], "c": np.float64("-inf"), "d": np.arange(2),
+           "e": (Path("x"), np.int64(3), np.bool_(True)), 4: None}
+    assert strict_json(obj) == {"a": None, "a_nonfinite": "nan", "b": [1.0, None], "c": None,
+                                "c_nonfinite": "-inf", "d": [0, 1], "e": ["x", 3, True], "4": None}
+    json.loads(dumps_strict(obj))
+    with pytest.raises(ValueError):
+        json.dumps({"x": math.nan}, allow_nan=False)
+
+
+def test_messages_are_one_line():
+    assert one_line("a\n  b\tc\n") == "a b c"
+    e = SceneError("s.toml", "objects.x", "first line\nsecond line")
+    assert one_line(e) == "s.toml: objects.x: first line second line"
+
+
+def test_argparse_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["run"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "scene" in err
+
+
+# -- Ctrl-C -----------------------------------------------------------------------------
+
+def test_ctrl_c_exits_130_one_line_nothing_written(tmp_path):
+    # `volcsg run` once `import volcsg` is done (an interrupt inside the package's own
+    # import, before main() runs, is outside main's reach): "ready", then Ctrl-C 1 s into
+    # main, while it imports or samples (a fine voxel size: sampling takes seconds, so the
+    # interrupt does not land in run.py's final moves, see the report of issue 13)
+    out = tmp_path / "out"
+    code = ("import sys, volcsg.cli; print('ready', file=sys.stderr, flush=True);"
+            f"sys.exit(volcsg.cli.main(['run', {str(ROOT / 'scenes' / 'csg_classic.toml')!r}, '-o', {str(out)!r}, "
+            "'--voxel-size', '0.008', '-q']))")
+    p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stderr.readline() == "ready\n"
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert err.splitlines() == ["volcsg: interrupted"]
+    assert not out.exists() or not os.listdir(out)
+
+
+def test_keyboard_interrupt_during_lazy_imports(monkeypatch, capsys):
+    import volcsg.cli as cli
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "_parser", interrupted)
+    assert main(["info", "x.vdb"]) == 130
+    assert capsys.readouterr().err == "volcsg: interrupted\n"
+
+
+def test_a_huge_value_is_quoted_short(tmp_path, capsys):
+    text = '[objects.a]\ntype = "sphere"\nradius = 1.0\ncenter = [' + ",".join(["1"] * 100000) + "]\n"
+    line = scene_refused(tmp_path, capsys, text, "objects.a.center")
+    assert len(line) < 2100
