@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import MeshFileError
 from .atomic import atomic_path
+from .readers import check_mesh_file
 
 # extension -> (save options, whether vertex colours are stored)
 FORMATS = {
@@ -73,34 +74,13 @@ def write_mesh(path, vertices, faces, colors=None):
             raise MeshFileError(f"{path}: cannot write mesh: {e}") from None
 
 
-_NONFINITE = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
-
-
-def _text_nonfinite(path):
-    """Line number of the first coordinate line holding nan/inf in a text mesh file, or
-    None.  (MeshLab's readers drop such vertices silently and shift the indices.)"""
-    with open(path, "rb") as fh:
-        head = fh.read(512)
-        if b"\0" in head or (head[:3] == b"ply" and b"format ascii" not in head):
-            return None                    # binary: the loaded values are checked instead
-        fh.seek(0)
-        for no, raw in enumerate(fh, 1):
-            toks = raw.decode("latin-1").split()
-            if not toks or not any(t.lower() in _NONFINITE for t in toks):
-                continue
-            first = toks[0].lower()
-            numeric = all(t.lower() in _NONFINITE or t.replace(".", "", 1).replace("e", "", 1)
-                          .replace("-", "").replace("+", "").isdigit() for t in toks)
-            if first in ("v", "vn", "vertex") or numeric:
-                return no
-    return None
-
-
 def read_mesh(path):
     """Read a triangle mesh from PLY, STL (ascii or binary), OBJ or OFF.
 
-    Duplicated STL vertices are merged.  Text files are scanned for ``nan``/``inf``
-    coordinates first, since MeshLab's readers drop such vertices silently.
+    Duplicated STL vertices are merged.  The file is checked first by
+    :func:`volcsg.io.readers.check_mesh_file` (header grammar, counts against the file
+    size, numbers finite, face indices in range), since MeshLab's readers trust their
+    input: they crash on a bad face index and drop non-finite vertices silently.
 
     Parameters
     ----------
@@ -118,8 +98,8 @@ def read_mesh(path):
     Raises
     ------
     MeshFileError
-        Missing, empty or unreadable file, unknown extension, no triangles, or a
-        non-finite coordinate.
+        Missing, empty or unreadable file, unknown extension, no triangles, a malformed
+        file (the message names the line or byte offset), or a non-finite coordinate.
     """
     import pymeshlab
 
@@ -129,14 +109,12 @@ def read_mesh(path):
         raise MeshFileError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
-    bad_line = _text_nonfinite(path)
-    if bad_line is not None:
-        raise MeshFileError(f"{path}: line {bad_line} has a NaN or infinite coordinate")
+    check_mesh_file(path)                  # MeshLab's readers trust their input: check it first
     ms = pymeshlab.MeshSet()
     try:
         ms.load_new_mesh(str(path))
     except pymeshlab.PyMeshLabException as e:
-        raise MeshFileError(f"{path}: cannot read mesh: {str(e).strip()}") from None
+        raise MeshFileError(f"{path}: cannot read mesh: {' '.join(str(e).split())}") from None
     cm = ms.current_mesh()
     if cm.face_number() == 0:
         raise MeshFileError(f"{path}: holds no triangles")

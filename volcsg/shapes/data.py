@@ -227,33 +227,150 @@ def elevation(heights, spacing, origin=(0.0, 0.0, 0.0), base=0.0):
 
 HEIGHT_FORMATS = (".npy", ".csv", ".png", ".tif", ".tiff")
 
+MAX_HEIGHT_CELLS = 16384 ** 2     # the most samples a height-map file may claim (2^28)
+MAX_CSV_BYTES = 64 * 1024 ** 2    # the largest .csv height map read
+_IMAGE_MODES = ("L", "I", "I;16", "I;16L", "I;16B", "I;16N", "F")
+
+
+def _cells_ok(path, shape, dtype):
+    """Refuse a claimed shape or dtype before anything is decoded."""
+    if len(shape) > 2:
+        raise MeshFileError(f"{path}: elevation data must be 2-D, the file claims shape {tuple(shape)}")
+    if dtype.kind not in "iuf":
+        raise MeshFileError(f"{path}: elevation data must be real numbers, the file holds {dtype} "
+                            f"({'complex' if dtype.kind == 'c' else 'not numeric'})")
+    n = int(np.prod([int(d) for d in shape], dtype=object)) if len(shape) else 1
+    if n > MAX_HEIGHT_CELLS:
+        raise MeshFileError(f"{path}: the file claims {' x '.join(map(str, shape))} = {n} samples, "
+                            f"more than the {MAX_HEIGHT_CELLS} (16384^2) a height map may have")
+    return n
+
+
+def _read_npy(path):
+    """A .npy array, its header (shape, dtype, size) checked before the data are read."""
+    with open(path, "rb") as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh, max_header_size=10000)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh, max_header_size=10000)
+            else:
+                raise ValueError(f"unsupported .npy version {version}")
+        except (ValueError, SyntaxError, TypeError) as e:
+            raise MeshFileError(f"{path}: cannot read elevation data: {' '.join(str(e).split())}") from None
+        n = _cells_ok(path, shape, dtype)
+        need, have = n * dtype.itemsize, path.stat().st_size - fh.tell()
+    if have < need:
+        raise MeshFileError(f"{path}: truncated: shape {shape} of {dtype} needs {need} bytes of data, "
+                            f"the file has {have}")
+    return np.load(path, allow_pickle=False)
+
+
+def _read_png(path):
+    """A greyscale PNG's pixels, its size and mode checked on the lazily opened header."""
+    from PIL import Image
+
+    with open(path, "rb") as fh:
+        head = fh.read(24)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":   # before Pillow's own limit
+        _cells_ok(path, (int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")),
+                  np.dtype(np.uint8))
+    with Image.open(path) as im:
+        w, h = im.size
+        _cells_ok(path, (h, w), np.dtype(np.uint8))
+        if im.mode not in _IMAGE_MODES:
+            raise MeshFileError(f"{path}: elevation images must be greyscale (L, I;16, I or F), "
+                                f"this one is {im.mode}")
+        im.load()
+        return np.array(im)
+
+
+def _read_tiff(path):
+    """A TIFF's first series, its shape and dtype checked before it is decoded."""
+    import logging
+
+    import tifffile
+
+    log = logging.getLogger("tifffile")
+    level, log.level = log.level, logging.CRITICAL   # its warnings would be more lines on stderr
+    try:
+        with tifffile.TiffFile(path) as tif:
+            if not tif.series:
+                raise MeshFileError(f"{path}: cannot read elevation data: no image in the file")
+            series = tif.series[0]
+            _cells_ok(path, series.shape, np.dtype(series.dtype))
+            return series.asarray()
+    finally:
+        log.level = level
+
+
+def _read_csv(path):
+    """A comma-separated table; an empty field is NaN (a hole), any other text is an error."""
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise MeshFileError(f"{path}: {path.stat().st_size} bytes, larger than the {MAX_CSV_BYTES} "
+                            f"a .csv height map may have (use .npy)")
+    rows = []
+    with open(path, "rb") as fh:
+        for no, raw in enumerate(fh, 1):
+            if not raw.strip():
+                continue
+            try:
+                rows.append(np.array([float(f) if f.strip() else np.nan for f in raw.split(b",")]))
+            except ValueError:
+                bad = next(f for f in raw.split(b",") if f.strip() and not _is_float(f))
+                raise MeshFileError(f"{path}: line {no}: {bad.strip()[:40].decode('latin-1')!r} "
+                                    f"is not a number") from None
+            if len(rows[-1]) != len(rows[0]):
+                raise MeshFileError(f"{path}: line {no}: {len(rows[-1])} fields, the first row has "
+                                    f"{len(rows[0])}")
+    if not rows:
+        raise MeshFileError(f"{path}: no elevation data (empty file)")
+    return np.array(rows, dtype=np.float64)
+
+
+def _is_float(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+_READERS = {".npy": _read_npy, ".csv": _read_csv, ".png": _read_png, ".tif": _read_tiff, ".tiff": _read_tiff}
+
 
 def read_height_map(path, scale=1.0):
     """The raw 2-D array of a height-map file times ``scale``.
 
-    NaNs are kept (see :func:`check_heights`).
+    NaNs are kept: they are the holes :func:`volcsg.restoration.fill.fill_height_map`
+    fills (see :func:`check_heights`).  The file's dimensions and type are checked
+    before its data are decoded: at most :data:`MAX_HEIGHT_CELLS` (16384^2) samples,
+    at most 2 dimensions, real numbers (no complex, object or text arrays).
 
     Parameters
     ----------
     path : str or Path
-        A ``.npy``, ``.csv`` (comma-separated; empty fields read as NaN), ``.png`` (read
-        with Pillow, typically 16-bit grey) or ``.tif``/``.tiff`` file.
+        A ``.npy``, ``.csv`` (comma-separated; empty fields read as NaN, at most
+        :data:`MAX_CSV_BYTES`), ``.png`` (greyscale, read with Pillow, typically
+        16-bit) or ``.tif``/``.tiff`` file.
     scale : float
         World units per stored unit (> 0).
 
     Returns
     -------
     ndarray of float64
-        The file's array times ``scale``; its shape is not checked here.
+        The file's array times ``scale``; whether it is 2-D and at least 4x4 is not
+        checked here.
 
     Raises
     ------
     MeshFileError
-        If ``path`` is not a file, its extension is not one of the formats, or the
-        reader fails.
+        If ``path`` is not a file, its extension is not one of the formats, the reader
+        fails, the file claims too many samples or more than 2 dimensions, holds
+        complex or non-numeric data, or an infinite height (the message names the file).
     ParameterError
-        If the data are not numeric or ``scale`` is not a finite positive number
-        (checked after reading).
+        If ``scale`` is not a finite positive number.
     """
     path = Path(path)
     if not path.is_file():
@@ -261,24 +378,25 @@ def read_height_map(path, scale=1.0):
     ext = path.suffix.lower()
     if ext not in HEIGHT_FORMATS:
         raise MeshFileError(f"{path}: unknown elevation format {ext!r} (use .npy, .csv, .png, .tif)")
+    scale = positive(scale, "scale")
     try:
-        if ext == ".npy":
-            data = np.load(path, allow_pickle=False)
-        elif ext == ".csv":
-            data = np.genfromtxt(path, delimiter=",", ndmin=2)   # empty fields read as NaN
-        elif ext == ".png":
-            from PIL import Image
-            with Image.open(path) as im:
-                data = np.array(im)
-        else:
-            import tifffile
-            data = tifffile.imread(path)
-    except (ValueError, OSError) as e:
-        raise MeshFileError(f"{path}: cannot read elevation data: {e}") from None
-    data = np.asarray(data)
-    if not np.issubdtype(data.dtype, np.number):
-        raise ParameterError(f"{path}: elevation data must be numeric, got {data.dtype}")
-    return data.astype(np.float64) * positive(scale, "scale")
+        data = np.asarray(_READERS[ext](path))
+    except MeshFileError:
+        raise
+    except (ValueError, OSError, SyntaxError, EOFError, MemoryError) as e:
+        raise MeshFileError(f"{path}: cannot read elevation data: {' '.join(str(e).split())}") from None
+    except Exception as e:  # noqa: BLE001 - Pillow's DecompressionBombError and the like
+        raise MeshFileError(f"{path}: cannot read elevation data: {type(e).__name__}: "
+                            f"{' '.join(str(e).split())}") from None
+    _cells_ok(path, data.shape, data.dtype)
+    with np.errstate(over="ignore"):
+        out = data.astype(np.float64) * scale
+    inf = np.isinf(out)
+    if inf.any():
+        r = np.argwhere(inf)[0]
+        raise MeshFileError(f"{path}: {int(inf.sum())} infinite height(s), the first at index "
+                            f"{tuple(int(i) for i in r)} (a hole is NaN, not infinity)")
+    return out
 
 
 def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
@@ -309,7 +427,9 @@ def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
     Raises
     ------
     MeshFileError
-        If the file is missing, of an unknown format or unreadable.
+        If the file is missing, of an unknown format or unreadable, claims more than
+        :data:`MAX_HEIGHT_CELLS` samples or 2 dimensions, or holds complex, non-numeric
+        or infinite data (see :func:`read_height_map`).
     ParameterError
         If the data are not a valid height map (error messages name the file) or an
         argument is invalid, as for :func:`elevation`.

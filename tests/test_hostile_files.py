@@ -1,0 +1,291 @@
+"""Hostile input files: nothing a user feeds volcsg crashes it, hangs it or eats the machine.
+
+Each file of a corpus generated here (bad face indices, counts of -1 and 10^12,
+truncated binaries, broken grammar, non-finite and non-numeric numbers, images and
+arrays that claim 100000^2 samples, complex and infinite height maps, empty files,
+random bytes) goes through ``volcsg validate``, ``volcsg info`` and ``volcsg fill`` in
+a subprocess with a timeout and an address-space ceiling: exit code 2, one line on
+stderr naming the file, no traceback, nothing written.  A property-based test mutates
+small valid files byte by byte and reads them through :func:`volcsg.load_mesh` in a
+subprocess: it loads or raises MeshFileError, never dies of a signal or another error.
+"""
+import resource
+import struct
+import subprocess
+import sys
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+TIMEOUT = 20                 # seconds per command
+MEMORY = 3 * 1024 ** 3       # address-space ceiling per command (bytes)
+
+TET_V = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)]
+TET_F = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+
+
+def _limits():
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY, MEMORY))
+
+
+def run(args, timeout=TIMEOUT):
+    """Run ``args`` (a python -c/-m command line) under the time and memory ceilings."""
+    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=_limits)
+
+
+# ----------------------------------------------------------------------------- valid files
+def obj_text(v=TET_V, f=TET_F, one_based=True):
+    lines = [f"v {x} {y} {z}" for x, y, z in v]
+    return "\n".join(lines + ["f " + " ".join(str(i + one_based) for i in t) for t in f]) + "\n"
+
+
+def off_text(v=TET_V, f=TET_F, counts=None):
+    head = counts if counts is not None else f"{len(v)} {len(f)} 0"
+    return "\n".join(["OFF", head] + [f"{x} {y} {z}" for x, y, z in v]
+                     + [f"3 {a} {b} {c}" for a, b, c in f]) + "\n"
+
+
+def ply_ascii(v=TET_V, f=TET_F, nv=None, nf=None):
+    head = ["ply", "format ascii 1.0", f"element vertex {len(v) if nv is None else nv}",
+            "property float x", "property float y", "property float z",
+            f"element face {len(f) if nf is None else nf}", "property list uchar int vertex_indices",
+            "end_header"]
+    return "\n".join(head + [f"{x} {y} {z}" for x, y, z in v] + [f"3 {a} {b} {c}" for a, b, c in f]) + "\n"
+
+
+def ply_binary(v=TET_V, f=TET_F, nv=None, nf=None, count_type="uchar", count=3):
+    head = ("ply\nformat binary_little_endian 1.0\n"
+            f"element vertex {len(v) if nv is None else nv}\n"
+            "property float x\nproperty float y\nproperty float z\n"
+            f"element face {len(f) if nf is None else nf}\n"
+            f"property list {count_type} int vertex_indices\nend_header\n").encode()
+    cfmt = {"uchar": "<B", "char": "<b", "int": "<i"}[count_type]
+    body = b"".join(struct.pack("<3f", *p) for p in v)
+    body += b"".join(struct.pack(cfmt, count) + struct.pack("<3i", *t) for t in f)
+    return head + body
+
+
+def stl_binary(v=TET_V, f=TET_F, n=None):
+    out = b"\0" * 80 + struct.pack("<I", len(f) if n is None else n)
+    for t in f:
+        out += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *v[i]) for i in t) + b"\0\0"
+    return out
+
+
+def stl_ascii(v=TET_V, f=TET_F, loop=True):
+    lines = ["solid t"]
+    for t in f:
+        lines += ["facet normal 0 0 0"] + (["outer loop"] if loop else [])
+        lines += [f"vertex {' '.join(map(str, v[i]))}" for i in t] + (["endloop"] if loop else []) + ["endfacet"]
+    return "\n".join(lines + ["endsolid t"]) + "\n"
+
+
+# ----------------------------------------------------------------------------- hostile files
+def png_claiming(w, h):
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64))
+            + chunk(b"IEND", b""))
+
+
+def tiff_claiming(w, h):
+    tags = [(256, 4, w), (257, 4, h), (258, 3, 16), (259, 3, 1), (262, 3, 1), (273, 4, 8 + 2 + 10 * 12 + 4),
+            (277, 3, 1), (278, 4, h), (279, 4, 2 * w * h % 2 ** 32)]
+    ifd = struct.pack("<H", len(tags)) + b"".join(
+        struct.pack("<HHII", t, k, 1, val) if k == 4 else struct.pack("<HHIHH", t, k, 1, val, 0) for t, k, val in tags)
+    return b"II*\0" + struct.pack("<I", 8) + ifd + struct.pack("<I", 0) + b"\0" * 64
+
+
+def npy_header(shape, descr="<f8"):
+    d = repr({"descr": descr, "fortran_order": False, "shape": shape}).encode()
+    d += b" " * ((64 - (10 + len(d) + 1) % 64) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(d)) + d
+
+
+def npy_of(a):
+    import io
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+def _random(n, seed):
+    return np.random.default_rng(seed).integers(0, 256, n, dtype=np.uint8).tobytes()
+
+
+MAP = np.tile(np.linspace(1.0, 2.0, 8), (8, 1))
+INF_MAP = MAP.copy()
+INF_MAP[3, 4] = np.inf
+NEG_INF_MAP = MAP.copy()
+NEG_INF_MAP[2, 2] = -np.inf
+
+CORPUS = {
+    # OBJ
+    "bad_index.obj": obj_text(f=[(0, 1, 8), (0, 2, 3)]),
+    "neg_out_of_range.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -5\n",
+    "zero_index.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n",
+    "bad_normal_index.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//7 3//1\n",
+    "nan.obj": obj_text(v=[(0, 0, 0), ("nan", 0, 0), (0, 1, 0), (0, 0, 1)]),
+    "inf.obj": obj_text(v=[(0, 0, 0), (1, 0, 0), (0, "-inf", 0), (0, 0, 1)]),
+    "text_coordinate.obj": obj_text(v=[(0, 0, 0), (1, "abc", 0), (0, 1, 0), (0, 0, 1)]),
+    "unknown_keyword.obj": obj_text() + "curv 0 1 2\n",
+    "short_face.obj": "v 0 0 0\nv 1 0 0\nf 1 2\n",
+    "mtllib_dev_zero.obj": "mtllib /dev/zero\n" + obj_text(),
+    "mtllib_directory.obj": "mtllib .\n" + obj_text(),
+    # OFF
+    "bad_index.off": off_text(f=[(0, 1, 9), (0, 2, 3)]),
+    "negative_count.off": off_text(counts="-4 4 0"),
+    "huge_count.off": off_text(counts="1000000000000 4 0"),
+    "huge_faces.off": off_text(counts="4 1000000000000 0"),
+    "nan.off": off_text(v=[(0, 0, 0), (1, 0, "nan"), (0, 1, 0), (0, 0, 1)]),
+    "text_coordinate.off": off_text(v=[(0, 0, 0), (1, 0, "x1"), (0, 1, 0), (0, 0, 1)]),
+    "truncated.off": off_text()[:-20],
+    "not_off.off": "NOT AN OFF FILE\n1 2 3\n",
+    # PLY ascii
+    "bad_index_ascii.ply": ply_ascii(f=[(0, 1, 7), (0, 2, 3)]),
+    "negative_count_ascii.ply": ply_ascii(nv=-1),
+    "huge_count_ascii.ply": ply_ascii(nv=10 ** 12),
+    "huge_faces_ascii.ply": ply_ascii(nf=10 ** 12),
+    "nan_ascii.ply": ply_ascii(v=[(0, 0, 0), (1, 0, 0), ("nan", 1, 0), (0, 0, 1)]),
+    "text_coordinate_ascii.ply": ply_ascii(v=[(0, 0, 0), (1, 0, 0), ("one", 1, 0), (0, 0, 1)]),
+    "no_end_header.ply": "ply\nformat ascii 1.0\nelement vertex 3\n" + "comment x\n" * 10000,
+    "bad_format.ply": ply_ascii().replace("ascii 1.0", "ascii 2.0"),
+    # PLY binary
+    "bad_index_binary.ply": ply_binary(f=[(0, 1, 2), (0, 1, 1 << 30)]),
+    "negative_index_binary.ply": ply_binary(f=[(0, 1, 2), (0, -3, 1)]),
+    "huge_count_binary.ply": ply_binary(nv=10 ** 12),
+    "huge_faces_binary.ply": ply_binary(nf=10 ** 12),
+    "negative_count_binary.ply": ply_binary(nf=-5),
+    "negative_list_binary.ply": ply_binary(count_type="char", count=-3),
+    "huge_list_binary.ply": ply_binary(count_type="int", count=2 ** 31 - 1),
+    "truncated_binary.ply": ply_binary()[:-7],
+    "no_properties_binary.ply": ply_binary().replace(b"element face", b"element junk 1000000000000\nelement face"),
+    "inf_binary.ply": ply_binary(v=[(0, 0, 0), (1, 0, 0), (0, float("inf"), 0), (0, 0, 1)]),
+    # STL
+    "truncated.stl": stl_binary()[:-13],
+    "claims_billion.stl": stl_binary(n=10 ** 9),
+    "nan_binary.stl": stl_binary(v=[(0, 0, 0), (1, 0, float("nan")), (0, 1, 0), (0, 0, 1)]),
+    "no_loop.stl": stl_ascii(loop=False),
+    "nan_ascii.stl": stl_ascii(v=[(0, 0, 0), (1, 0, 0), (0, "inf", 0), (0, 0, 1)]),
+    "text_ascii.stl": stl_ascii(v=[(0, 0, 0), (1, 0, 0), (0, "zz", 0), (0, 0, 1)]),
+    "no_endsolid.stl": stl_ascii().replace("endsolid t\n", ""),
+    # height maps
+    "huge.png": png_claiming(100000, 100000),
+    "huge.tif": tiff_claiming(100000, 100000),
+    "huge.npy": npy_header((100000, 100000)),
+    "huge_1d.npy": npy_header((10 ** 12,)),
+    "three_d.npy": npy_of(np.ones((4, 4, 4))),
+    "complex.npy": npy_of(MAP + 1j),
+    "text.npy": npy_of(np.full((8, 8), "a")),
+    "inf.npy": npy_of(INF_MAP),
+    "neg_inf.npy": npy_of(NEG_INF_MAP),
+    "truncated.npy": npy_of(MAP)[:-10],
+    "inf.csv": "\n".join(",".join(map(str, r)) for r in INF_MAP) + "\n",
+    "text.csv": "\n".join(",".join(map(str, r)) for r in MAP).replace("2.0", "two") + "\n",
+    "rgb.png": None,
+    # empty files and random bytes with a valid extension
+    **{f"empty{ext}": b"" for ext in (".ply", ".obj", ".off", ".stl", ".npy", ".png", ".tif", ".csv")},
+    **{f"random{ext}": _random(4000, k) for k, ext in enumerate((".ply", ".obj", ".off", ".stl", ".npy",
+                                                                 ".png", ".tif", ".csv"))},
+    "random_header.ply": b"ply\nformat binary_little_endian 1.0\n" + _random(4000, 99),
+    "random_solid.stl": b"solid " + _random(4000, 98),
+}
+
+
+def _write(path, content):
+    if content is None:                              # rgb.png: a colour image
+        from PIL import Image
+        Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(path)
+    elif isinstance(content, str):
+        path.write_text(content)
+    else:
+        path.write_bytes(content)
+
+
+COMMANDS = {
+    "validate": lambda f, out: ["validate", f],
+    "info": lambda f, out: ["info", f],
+    "fill": lambda f, out: ["fill", f, "-o", out, "--spacing", "0.1", "-q"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(CORPUS))
+def test_hostile_file_is_refused_cleanly(tmp_path, name):
+    path = tmp_path / name
+    _write(path, CORPUS[name])
+    out = tmp_path / "out" / "out.ply"
+    for command, argv in COMMANDS.items():
+        r = run(["-m", "volcsg.cli", *argv(path, out)])
+        where = f"volcsg {command} {name}: rc {r.returncode}, stderr {r.stderr!r}"
+        assert r.returncode == 2, where
+        assert "Traceback" not in r.stderr, where
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and str(path) in lines[0], where
+        assert not out.exists() and not (tmp_path / "out" / "report.json").exists(), where
+        assert not any(p.name.startswith("out") and p.is_file() for p in tmp_path.rglob("*")), where
+
+
+def test_valid_small_files_still_load(tmp_path):
+    import volcsg
+
+    files = {"t.obj": obj_text(), "t.off": off_text(), "a.ply": ply_ascii(), "b.ply": ply_binary(),
+             "b.stl": stl_binary(), "a.stl": stl_ascii(),
+             "slash.obj": obj_text().replace("f 1 3 2", "f 1/1 3/1 2/1").replace("v 0 0 0", "vt 0 0\nv 0 0 0"),
+             "neg.obj": obj_text() + "f -4 -3 -2\n"}
+    for name, content in files.items():
+        _write(tmp_path / name, content)
+        m = volcsg.load_mesh(tmp_path / name)
+        assert len(m.faces) >= 4 and len(m.vertices) == 4, name
+
+
+# ----------------------------------------------------------------------------- mutations
+LOADER = ("import sys, volcsg\nfrom volcsg.errors import MeshFileError\n"
+          "try:\n    volcsg.load_mesh(sys.argv[1])\nexcept MeshFileError as e:\n"
+          "    msg = str(e)\n    assert '\\n' not in msg and sys.argv[1] in msg, msg\n    sys.exit(3)\n")
+
+SEEDS = {".ply": ply_binary(), ".obj": obj_text().encode(), ".off": off_text().encode(),
+         ".stl": stl_binary(), ".stl_ascii": stl_ascii().encode(), ".ply_ascii": ply_ascii().encode()}
+
+mutation = st.tuples(st.sampled_from(["flip", "insert", "delete", "truncate"]),
+                     st.floats(0, 1), st.integers(0, 255))
+
+
+def mutate(data, mutations):
+    b = bytearray(data)
+    for op, where, byte in mutations:
+        i = min(int(where * len(b)), max(len(b) - 1, 0))
+        if op == "flip" and b:
+            b[i] ^= 1 << (byte % 8)
+        elif op == "insert":
+            b.insert(i, byte)
+        elif op == "delete" and b:
+            del b[i]
+        elif op == "truncate":
+            del b[i:]
+    return bytes(b)
+
+
+@pytest.mark.parametrize("name, content", [
+    ("renamed_list.ply", ply_binary().replace(b"vertex_indices", b"vertex_iodices")),
+    ("trailing_byte.stl", stl_ascii().encode()[:-1] + b"\x8a"),
+])
+def test_mesh_lab_refusals_are_one_line_mesh_file_errors(tmp_path, name, content):
+    (tmp_path / name).write_bytes(content)        # found by the mutation test below
+    r = run(["-c", LOADER, tmp_path / name])
+    assert r.returncode == 3, r.stderr
+
+
+@pytest.mark.parametrize("kind", sorted(SEEDS))
+@settings(max_examples=25, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mutations=st.lists(mutation, min_size=1, max_size=4))
+def test_mutated_files_load_or_raise_mesh_file_error(tmp_path, kind, mutations):
+    path = tmp_path / ("m" + kind.split("_")[0])
+    path.write_bytes(mutate(SEEDS[kind], mutations))
+    r = run(["-c", LOADER, path])
+    assert r.returncode in (0, 3), f"rc {r.returncode} for {mutate(SEEDS[kind], mutations)!r}: {r.stderr[-2000:]}"
