@@ -72,6 +72,24 @@ def write_mesh(path, vertices, faces, colors=None):
             ms.save_current_mesh(tmp, **save_kw)
         except pymeshlab.PyMeshLabException as e:
             raise MeshFileError(f"{path}: cannot write mesh: {e}") from None
+        if ext == ".obj":
+            _name_obj_header(tmp, Path(path).name)
+
+
+def _name_obj_header(tmp, name):
+    """MeshLab's OBJ header names the file it wrote (our temporary): put the real name
+    there, so no output carries a temporary name and a run's bytes do not depend on it."""
+    with open(tmp, "rb") as fh:
+        head = fh.read(4096)
+    tag = b"# Object "
+    at = head.find(tag)
+    if at < 0:
+        return
+    end = head.find(b"\n", at)
+    with open(tmp, "rb") as fh:
+        data = fh.read()
+    with open(tmp, "wb") as fh:
+        fh.write(data[:at + len(tag)] + name.encode("utf-8", "replace") + data[end:])
 
 
 def read_mesh(path):
