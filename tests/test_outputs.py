@@ -108,3 +108,17 @@ def test_report_json_moves_last_and_the_old_one_goes_first(tmp_path, monkeypatch
     assert "report.json" not in moved[:1]
     assert not [n for n in os.listdir(out) if n.startswith(".staging-")]
     volcsg.load_mesh(out / "ball.ply")                       # what moved is whole
+
+
+def test_fill_refuses_to_write_its_filled_heights_over_the_input(tmp_path, capsys):
+    import numpy as np
+    from volcsg.cli import main
+
+    heights = np.full((20, 20), 1.0)
+    heights[8:12, 8:12] = np.nan
+    src = tmp_path / "map.heights.npy"
+    np.save(src, heights)
+    before = src.read_bytes()
+    assert main(["fill", str(src), "-o", str(tmp_path / "map.ply"), "--spacing", "0.1", "-q"]) == 2
+    assert "refusing to overwrite the input" in capsys.readouterr().err
+    assert src.read_bytes() == before and not (tmp_path / "map.ply").exists()

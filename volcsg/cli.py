@@ -340,8 +340,10 @@ def _fill_report_path(args):
         raise VolcsgError(f"{args.output}: output must be a mesh file ({', '.join(FORMATS)})")
     report_path = args.report or args.output.parent / "report.json"
     ins = args.input.resolve()
-    if ins in (args.output.resolve(), report_path.resolve()):
-        raise VolcsgError(f"{args.input}: refusing to overwrite the input")
+    derived = args.output.with_suffix(".heights.npy")           # a height map's filled heights
+    if ins in (args.output.resolve(), report_path.resolve(), derived.resolve()):
+        raise VolcsgError(f"{args.input}: refusing to overwrite the input (an output of this fill would be "
+                          "written there)")
     if args.voxel_size is not None and not (args.voxel_size > 0 and args.voxel_size < float("inf")):
         raise VolcsgError(f"--voxel-size: must be a positive number, got {args.voxel_size}")
     return report_path
