@@ -20,12 +20,22 @@ from volcsg.parallel.tiles import TileError, extract
 from test_tiles import SCENES, Broken, same_mesh
 
 cloudpickle.register_pickle_by_value(sys.modules["test_tiles"])   # workers cannot import tests/
+THREAD_SETTINGS = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
 
 
 @pytest.fixture(scope="module")
 def cluster():
     with Cluster(workers=2) as c:
         yield c
+
+
+def test_the_cluster_leaves_this_process_thread_settings_alone(cluster):
+    # Dask's nanny writes pre-spawn-environ into this process's environment; a changed
+    # NUMBA_NUM_THREADS here made numba refuse every later compilation (a fresh clone's
+    # cold kernel cache compiles after the cluster tests)
+    assert {k: os.environ.get(k) for k in THREAD_SETTINGS} == THREAD_SETTINGS
+    threads = cluster.client.run(lambda: os.environ.get("NUMBA_NUM_THREADS"))
+    assert set(threads.values()) == {str(max(1, (os.cpu_count() or 1) // 2))}
 
 
 def serial(shape, h):

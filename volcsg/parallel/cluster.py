@@ -100,13 +100,17 @@ class Cluster:
             # (64 KiB) fixes glibc's mmap threshold at 128 KiB, so every tile's temporaries
             # are fresh pages (tiles ran ~1.5x slower in a worker than here); these keep
             # them in the heap.  One numba thread per worker's share of the cores.
-            env = {"NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1",
-                   "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                   "MALLOC_TRIM_THRESHOLD_": str(64 << 20), "MALLOC_MMAP_THRESHOLD_": str(16 << 20)}
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+            # The nanny applies pre-spawn-environ to *this* process's os.environ, so only
+            # what must be there at exec (glibc's) goes there; the thread counts go to the
+            # workers alone (``env=``, set in the child before numba loads): a changed
+            # NUMBA_NUM_THREADS here makes numba refuse every later compilation
+            malloc = {"MALLOC_TRIM_THRESHOLD_": str(64 << 20), "MALLOC_MMAP_THRESHOLD_": str(16 << 20)}
+            threads_env = {"NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1",
+                           "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": malloc}):
                 self._local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                            memory_limit=memory_limit, dashboard_address=":0",
-                                           silence_logs=logging.ERROR)
+                                           silence_logs=logging.ERROR, env=threads_env)
             self.client = Client(self._local)
 
     # -- facts -----------------------------------------------------------------------
