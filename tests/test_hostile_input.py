@@ -16,7 +16,6 @@ from volcsg.cli import main, one_line
 from volcsg.errors import SceneError
 from volcsg.io.jsonsafe import dumps_strict, strict_json
 from volcsg.restoration.options import OptionError, RestoreOptions
-from volcsg.scene import load_scene
 from volcsg.scene.expr import MAX_DEPTH, ExprError, parse
 from volcsg.scene.load import shape_depth
 from volcsg.shapes.models import molar_heights

@@ -6,7 +6,7 @@ import pytest
 
 import volcsg
 from volcsg.cli import main
-from volcsg.restoration.template import align, model_surface
+from volcsg.restoration.template import align, surface_points
 
 H = 0.05
 
@@ -104,9 +104,9 @@ def test_template_must_be_a_shape():
 
 def test_align_recovers_a_known_similarity():
     shape = volcsg.union(volcsg.ellipsoid((1.0, 0.7, 0.5)), volcsg.sphere(0.3, center=(0.4, 0.2, 0.35)))
-    pts, nrm = model_surface(shape, 0.06)
+    pts, nrm = surface_points(shape, 0.06)
     moved = shape.scale(1.03).rotate((0, 0, 1), 2.5).translate((0.03, 0.0, -0.02))
-    mp, mn = model_surface(moved, 0.06)
+    mp, mn = surface_points(moved, 0.06)
     al = align(pts, nrm, mp, mn, 0.06)
     assert al.scale == pytest.approx(1.03, abs=0.01)
     assert al.angle_deg == pytest.approx(2.5, abs=0.3)

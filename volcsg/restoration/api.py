@@ -49,7 +49,7 @@ from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
-from .template import Recorder, TemplateFit, align, model_surface, quality
+from .template import Recorder, TemplateFit, align, quality, surface_points
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
@@ -85,35 +85,6 @@ class Restoration:
     grid: object = None
     mesh: object = None
     blend: object = None
-
-
-def surface_points(shape, voxel_size, exclude=None, margin=0.0):
-    """Vertices and outward unit normals of a shape's mesh.
-
-    Parameters
-    ----------
-    shape : Shape
-        A bounded solid.
-    voxel_size : float
-        Sampling and meshing resolution, world units.
-    exclude : Shape, optional
-        Drop the vertices where ``exclude(p) > -margin``.
-    margin : float
-        See ``exclude``, world units.
-
-    Returns
-    -------
-    points : (P, 3) ndarray of float
-        Marching-cubes vertices, world units.
-    normals : (P, 3) ndarray of float
-        Their area-weighted outward unit normals.
-    """
-    _, m = sample_mesh(shape, voxel_size)
-    vn, _ = vertex_normals(m)
-    keep = np.ones(len(m.vertices), dtype=bool)
-    if exclude is not None:
-        keep = exclude(m.vertices) < -margin
-    return m.vertices[keep], vn[keep]
 
 
 def restore(damaged, region, *, s2=None, template=None, method="blend_ga", control_points=20, seed=0,
@@ -251,7 +222,7 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     if len(rims) != 1:
         raise TemplateError(f"a template fills a hole with one rim; this one has {len(rims)} "
                              "(a through hole): use csrbf or blend without a template")
-    tp, tn = model_surface(template, h, cluster=cluster)
+    tp, tn = surface_points(template, h, cluster=cluster)
     al = align(tp, tn, surviving[0], surviving[1], h)
     say(f"template aligned: scale {al.scale:.4f}, turned {al.angle_deg:.2f} deg, RMS {al.rms:.4g}")
     aligned = template.transform(al.matrix)

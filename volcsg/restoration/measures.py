@@ -76,7 +76,7 @@ def mesh_folds(m, region, h, radius=3.0):
     inside = np.flatnonzero(region(c) > 0)
     if not len(inside):
         return 0
-    mean = _neighbour_mean_normals(c, fn, inside, radius * h)
+    mean = neighbour_sums(c, fn, inside, radius * h)
     return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
 
 
@@ -105,9 +105,22 @@ def hole_errors(m, region, reference):
     return float(err.max()), float(np.sqrt(np.mean(err ** 2)))
 
 
-def _neighbour_mean_normals(c, fn, rows, radius):
-    """Area-weighted mean normal (unnormalised) of the faces within ``radius`` of each
-    face centre ``c[rows]``, in batches (bounded memory)."""
+def neighbour_sums(c, fn, rows, radius):
+    """Sum of the vectors ``fn`` of the points ``c`` within ``radius`` of each ``c[rows]``
+    (for face centres and face normals: their area-weighted mean normal, unnormalised),
+    in batches of 4096 (bounded memory).
+
+    Parameters
+    ----------
+    c : (N, 3) ndarray of float64
+    fn : (N, 3) ndarray of float64
+    rows : (R,) ndarray of int
+    radius : float
+
+    Returns
+    -------
+    (R, 3) ndarray of float64
+    """
     tree = cKDTree(c)
     out = np.empty((len(rows), 3))
     for s in range(0, len(rows), 4096):
@@ -148,7 +161,7 @@ def roughness(m, region, h, radius=3.0):
     inside = np.flatnonzero(region(c) > 0)
     if not len(inside):
         return np.zeros(0)
-    mean = _neighbour_mean_normals(c, fn, inside, radius * h)
+    mean = neighbour_sums(c, fn, inside, radius * h)
     own = fn[inside]
     cos = np.sum(mean * own, axis=1) / np.maximum(np.linalg.norm(mean, axis=1) * np.linalg.norm(own, axis=1),
                                                   1e-300)

@@ -40,6 +40,7 @@ from ..fields.points import poisson_subsample, vertex_normals
 from ..fields.spacemap import SpaceMap
 from ..pipeline import sample_mesh
 from ..util import unit
+from .measures import neighbour_sums
 from .rims import control_points as rim_control_points
 from .stretch import SPOT, frame, quadric_height
 
@@ -343,16 +344,25 @@ class TemplateFit:
         return SpaceMap(counter, self.nodes, m=self.m)
 
 
-def model_surface(model, h, cluster=None):
-    """The model's surface samples and unit normals at voxel size ``h`` (its mesh's vertices).
+def surface_points(shape, voxel_size, cluster=None):
+    """Vertices and outward unit normals of a shape's mesh (through
+    :func:`volcsg.pipeline.sample_mesh`).
+
+    Parameters
+    ----------
+    shape : Shape
+        A bounded solid.
+    voxel_size : float
+        Sampling and meshing resolution, world units.
+    cluster : volcsg.parallel.cluster.Cluster, optional
 
     Returns
     -------
-    points, normals : (T, 3) ndarray of float64
+    points, normals : (P, 3) ndarray of float64
+        Marching-cubes vertices, world units, and their area-weighted outward unit normals.
     """
-    _, tm = sample_mesh(model, h, cluster=cluster)
-    vn, _ = vertex_normals(tm)
-    return tm.vertices, unit(vn)
+    _, m = sample_mesh(shape, voxel_size, cluster=cluster)
+    return m.vertices, vertex_normals(m)[0]
 
 
 def warped_surface(spacemap, points, normals, iters=4):
@@ -386,8 +396,7 @@ def point_roughness(points, normals, radius):
     """The angle between each point's normal and the mean normal of the points within
     ``radius`` (degrees): :func:`~volcsg.restoration.measures.roughness` for a point
     sample of a surface."""
-    tree = cKDTree(points)
-    mean = np.array([normals[nb].sum(axis=0) for nb in tree.query_ball_point(points, radius)])
+    mean = neighbour_sums(points, normals, np.arange(len(points)), radius)
     cos = np.sum(unit(mean) * normals, axis=1)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 

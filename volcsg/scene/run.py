@@ -170,9 +170,6 @@ def _stage_and_move(run, outdir, log):
     staging = staging_dir(outdir)
     try:
         report = _write_outputs(run, staging, log)
-        if run.rebuilt:
-            report["sections"] = {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}
-            (staging / "report.json").write_text(dumps_strict(report, indent=2))
         with interrupts_deferred():          # a Ctrl-C now waits until the set has moved
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(outdir / "report.json")
@@ -316,7 +313,7 @@ def _write_project(run, staging, files):
 
 
 def _report(run, objects, files):
-    """The run's report (``report.json``'s content, ``sections`` added later)."""
+    """The run's report (``report.json``'s content)."""
     from ..sampling.vdb import LIBRARY_VERSION
 
     scene = run.scene
@@ -330,9 +327,9 @@ def _report(run, objects, files):
         "seed": run.seed,
         "objects": objects,
         "files": files + ["report.json"],
-        "methods": {meth: _jsonable(r.report.to_dict() if hasattr(r.report, "to_dict") else r.report)
-                    for meth, r in run.restorations.values()},
+        "methods": {meth: _jsonable(r.report.to_dict()) for meth, r in run.restorations.values()},
         "seconds_total": time.perf_counter() - run.t_start,
         "versions": {"volcsg": __version__, "openvdb": ".".join(map(str, LIBRARY_VERSION)),
                      "numpy": np.__version__},
+        **({"sections": {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}} if run.rebuilt else {}),
     }
