@@ -106,7 +106,7 @@ BALL = '[objects.ball]\ntype = "sphere"\nradius = 1.0\n'
     ('[objects]\n', r"objects: a scene needs at least one object"),
     ('[objects."../evil"]\ntype = "sphere"\nradius = 1.0\n', r"objects\.\.\./evil: an object name must be"),
     ('[scene]\nname = "../up"\n' + BALL, r"scene\.name: must be letters"),
-    ('[objects.e]\ntype = "elevation"\nfile = "nope.npy"\nspacing = 0.1\n', r"objects\.e: .*nope\.npy: no such elevation file"),
+    ('[objects.e]\ntype = "elevation"\nfile = "nope.npy"\nspacing = 0.1\n', r"objects\.e\.file: .*nope\.npy: no such elevation file"),
     (BALL + '[objects.h]\ntype = "halfspace"\npoint = [0, 0, 0]\nnormal = [0, 0, 1]\n[output]\nresults = ["h"]\n',
      r"objects\.h: is unbounded"),
 ])

@@ -21,6 +21,7 @@ from .shapes import models
 from .shapes import (Shape, blend_intersection, blend_union, box, complement, cone, cylinder,
                      difference, drill, elevation, ellipsoid, halfspace, intersection,
                      load_elevation, offset, sphere, torus, union)
+from .shapes import Volume, from_mesh, load_volume
 
 __version__ = "0.1.0"
 
@@ -41,7 +42,7 @@ def __getattr__(name):
 __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",
-    "offset", "elevation", "load_elevation", "models", "sample", "Grid", "load_grid", "mesh",
+    "offset", "elevation", "load_elevation", "Volume", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
     "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
     "from_sections", "fit", "VolcsgError", "ParameterError",
     "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError",

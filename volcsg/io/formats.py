@@ -1,6 +1,9 @@
-"""Mesh files through pymeshlab (PLY, STL, OBJ, OFF), as plain arrays.
+"""Mesh files as plain arrays: PLY, STL, OBJ, OFF through pymeshlab; 3MF and GLB
+through trimesh.
 
-A format registry maps an extension to the pymeshlab save options it takes.  This
+A format registry maps an extension to the pymeshlab save options it takes; 3MF (a
+solid for printing and CAD: one object, units millimetres, as manifold's guidance asks)
+and GLB (binary glTF 2.0, for viewers) go through trimesh's exchange layer.  This
 layer reads and writes ``(vertices, faces, colors)`` arrays and never imports the
 Mesh class (:func:`volcsg.load_mesh` and :meth:`volcsg.Mesh.save` wrap it), as
 trimesh's ``exchange/`` does.  Writes are atomic (:mod:`volcsg.io.atomic`).
@@ -22,12 +25,16 @@ FORMATS = {
     ".obj": ({}, True),
     ".off": ({}, True),
 }
+# extension -> trimesh file type; vertex colours are kept by GLB only
+TRIMESH = {".3mf": "3mf", ".glb": "glb"}
+MAX_UNZIPPED = 4 << 30   # a 3MF's parts may unpack to at most 4 GiB (zip bombs)
+MAX_RATIO = 1000         # ... and to at most 1000x their compressed size
 
 
 def _format(path):
     ext = Path(path).suffix.lower()
-    if ext not in FORMATS:
-        raise MeshFileError(f"{path}: unknown mesh format {ext!r} (use {', '.join(FORMATS)})")
+    if ext not in FORMATS and ext not in TRIMESH:
+        raise MeshFileError(f"{path}: unknown mesh format {ext!r} (use {', '.join([*FORMATS, *TRIMESH])})")
     return ext
 
 
@@ -52,9 +59,11 @@ def write_mesh(path, vertices, faces, colors=None):
         Unknown extension, or the writer failed (nothing new is left at ``path``; an
         earlier file there is kept).
     """
+    ext = _format(path)
+    if ext in TRIMESH:
+        return _write_trimesh(path, ext, vertices, faces, colors)
     import pymeshlab
 
-    ext = _format(path)
     opts, colour_ok = FORMATS[ext]
     kw = {}
     if colors is not None and colour_ok:
@@ -119,14 +128,16 @@ def read_mesh(path):
         Missing, empty or unreadable file, unknown extension, no triangles, a malformed
         file (the message names the line or byte offset), or a non-finite coordinate.
     """
-    import pymeshlab
-
     path = Path(path)
     ext = _format(path)
     if not path.is_file():
         raise MeshFileError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
+    if ext in TRIMESH:
+        return _read_trimesh(path, ext)
+    import pymeshlab
+
     check_mesh_file(path)                  # MeshLab's readers trust their input: check it first
     ms = pymeshlab.MeshSet()
     try:
@@ -149,3 +160,103 @@ def read_mesh(path):
     if not np.all(np.isfinite(v)):
         raise MeshFileError(f"{path}: has non-finite vertex coordinates")
     return v, f, colors
+
+
+def _write_trimesh(path, ext, vertices, faces, colors):
+    """3MF or GLB through trimesh, atomically; a 3MF's random UUIDs are made
+    deterministic (derived from the file name) so that a run's bytes repeat."""
+    import trimesh
+
+    m = trimesh.Trimesh(vertices=np.asarray(vertices, np.float64), faces=np.asarray(faces, np.int64),
+                        vertex_colors=colors if (colors is not None and ext == ".glb") else None,
+                        process=False)
+    m.metadata["name"] = Path(path).stem
+    try:
+        data = m.export(file_type=TRIMESH[ext])
+    except Exception as e:      # trimesh raises many types; any of them means "cannot write"
+        raise MeshFileError(f"{path}: cannot write mesh: {' '.join(str(e).split())}") from None
+    if ext == ".3mf":
+        data = _steady_3mf(data, Path(path).name)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+
+def _steady_3mf(data, name):
+    import io
+    import re
+    import uuid
+    import zipfile
+
+    src = zipfile.ZipFile(io.BytesIO(data))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            body = src.read(info)
+            if info.filename.endswith(".model"):
+                count = iter(range(1 << 30))
+                body = re.sub(rb'UUID="[0-9a-fA-F-]{36}"', lambda _: b'UUID="%s"' % str(
+                    uuid.uuid5(uuid.NAMESPACE_URL, f"volcsg:{name}:{next(count)}")).encode(), body)
+            dst.writestr(info, body)
+    return out.getvalue()
+
+
+def _check_container(path, ext):
+    """Refuse what would make trimesh eat the machine: a 3MF zip that unpacks too far,
+    a GLB whose header does not match the file."""
+    import struct
+    import zipfile
+
+    size = path.stat().st_size
+    if ext == ".glb":
+        with open(path, "rb") as fh:
+            head = fh.read(12)
+        if len(head) < 12 or head[:4] != b"glTF":
+            raise MeshFileError(f"{path}: not a binary glTF file (no 'glTF' magic)")
+        version, length = struct.unpack("<II", head[4:])
+        if version != 2 or length != size:
+            raise MeshFileError(f"{path}: glTF header says version {version}, {length} bytes; "
+                                f"the file has {size} (version 2 and the file's size expected)")
+        return
+    try:
+        infos = zipfile.ZipFile(path).infolist()
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        raise MeshFileError(f"{path}: not a 3MF package (not a readable zip: {e})") from None
+    unpacked = sum(i.file_size for i in infos)
+    if unpacked > MAX_UNZIPPED or unpacked > MAX_RATIO * max(size, 1):
+        raise MeshFileError(f"{path}: its parts unpack to {unpacked} bytes from {size}, over the ceiling "
+                            f"({MAX_UNZIPPED} bytes, {MAX_RATIO}x)")
+
+
+def _read_trimesh(path, ext):
+    import trimesh
+
+    _check_container(path, ext)
+    try:
+        m = trimesh.load(str(path), file_type=TRIMESH[ext], force="mesh", process=False)
+    except Exception as e:      # trimesh raises many types on a bad file
+        raise MeshFileError(f"{path}: cannot read mesh: {' '.join(str(e).split()) or type(e).__name__}") from None
+    v = np.asarray(getattr(m, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(getattr(m, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    if len(f) == 0:
+        raise MeshFileError(f"{path}: holds no triangles")
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshFileError(f"{path}: a face indexes vertex {int(f.max())} of {len(v)}")
+    if not np.all(np.isfinite(v)):
+        raise MeshFileError(f"{path}: has non-finite vertex coordinates")
+    colors = None
+    visual = getattr(m, "visual", None)
+    if ext == ".glb" and getattr(visual, "kind", None) == "vertex":
+        colors = np.asarray(visual.vertex_colors, dtype=np.uint8)
+    merged, f = _merge_vertices(v, f)
+    if len(merged) != len(v) or colors is None or len(colors) != len(v):
+        colors = None       # colours are per stored vertex: dropped where vertices merge
+    return merged, f, colors
+
+
+def _merge_vertices(v, f):
+    """Merge vertices at exactly the same position (glTF splits them per primitive)."""
+    uniq, inv = np.unique(v, axis=0, return_inverse=True)
+    if len(uniq) == len(v):
+        return v, f
+    return uniq, inv.reshape(-1)[f]

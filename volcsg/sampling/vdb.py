@@ -214,3 +214,67 @@ def load(path):
     if not floats:
         raise MeshFileError(f"{p}: holds no float grid")
     return floats[0]
+
+
+def level_set_from_mesh(vertices, faces, voxel_size, band):
+    """OpenVDB's mesh-to-level-set converter (``createLevelSetFromPolygons``).
+
+    Parameters
+    ----------
+    vertices : (V, 3) ndarray of float
+        World units.
+    faces : (F, 3) ndarray of int
+        A closed surface (OpenVDB finds inside and outside by flood fill, so the
+        winding does not matter; holes do).
+    voxel_size : float
+        Lattice spacing, world units (index 0 at the world origin).
+    band : float
+        Half-width of the narrow band, voxels.
+
+    Returns
+    -------
+    pyopenvdb.FloatGrid
+        A level set, OpenVDB's sign (negative inside), background ``band * voxel_size``.
+    """
+    return _vdb.FloatGrid.createLevelSetFromPolygons(
+        np.ascontiguousarray(vertices, dtype=np.float32),
+        triangles=np.ascontiguousarray(faces, dtype=np.int32),
+        transform=_vdb.createLinearTransform(voxelSize=float(voxel_size)), halfWidth=float(band))
+
+
+def is_level_set(grid):
+    """Whether ``grid`` is marked as a level set (its grid class)."""
+    return grid.gridClass == _vdb.GridClass.LEVEL_SET
+
+
+def lattice(grid):
+    """The active index box of ``grid`` as a lattice in world units, or None if empty.
+
+    Returns
+    -------
+    lo : (3,) ndarray of int64
+        Index of the first active voxel corner of the box.
+    dims : tuple of int
+        Voxels of the box along each axis.
+    spacing : (3,) ndarray of float64
+        World step per index step along each axis.
+    origin : (3,) ndarray of float64
+        World position of index ``lo``.
+
+    Raises
+    ------
+    ParameterError
+        If the grid's transform is not linear and axis-aligned (a frustum, a rotation).
+    """
+    from ..errors import ParameterError
+    box = active_bbox(grid)
+    if box is None:
+        return None
+    t = grid.transform
+    o = np.array(t.indexToWorld((0.0, 0.0, 0.0)))
+    axes = np.array([np.array(t.indexToWorld(tuple(float(x) for x in np.eye(3)[k]))) - o for k in range(3)])
+    if not t.isLinear or np.any(np.abs(axes - np.diag(np.diag(axes))) > 1e-9 * np.abs(axes).max()) \
+            or np.any(np.diag(axes) <= 0):
+        raise ParameterError(f"grid {grid.name!r}: only axis-aligned linear transforms are supported")
+    lo, hi = box
+    return lo, tuple(int(d) for d in hi - lo + 1), np.diag(axes).copy(), o + lo * np.diag(axes)

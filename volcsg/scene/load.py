@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError, SceneError, VolcsgError
+from ..errors import MeshFileError, ParameterError, SceneError, VolcsgError
 from ..shapes.base import Shape
 from .expr import ExprError, parse
 from .reconstruct import reconstruct_section, sections_section
-from .schema import (COMMON, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET_GIB, MAX_OBJECT_DEPTH, MAX_RESOLUTION,
+from .schema import (COMMON, FILE_ARGUMENT, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET_GIB, MAX_OBJECT_DEPTH, MAX_RESOLUTION,
                      MAX_SCENE_BYTES, MAX_SHAPE_DEPTH, MAX_VOXELS_PER_AXIS, OBJECT_NAME, REQUIRED, RESERVED_PREFIXES,
                      SCENE_NAME, SECTIONS, TYPES, Scene, convert, isfinite, isnum, table)
 
@@ -64,7 +64,7 @@ def load_scene(path):
     sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
     name, description, seed = _scene_options(sc, path, conv)
     voxel, resolution, band, budget = _grid_options(gr, path, conv)
-    objects = _ObjectBuilder(path, _object_specs(data, path), conv)
+    objects = _ObjectBuilder(path, _object_specs(data, path), conv, voxel)
     try:
         for obj in objects.raw:
             objects.build(obj, [])
@@ -156,8 +156,8 @@ class _ObjectBuilder:
     objects it names first.  Collects ``built`` (name -> Shape), ``bounds`` (name ->
     ``(lo, hi)``) and ``inputs`` (the files the objects read)."""
 
-    def __init__(self, path, raw, conv):
-        self.path, self.raw, self.conv = path, raw, conv
+    def __init__(self, path, raw, conv, voxel=None):
+        self.path, self.raw, self.conv, self.voxel = path, raw, conv, voxel
         self.built, self.bounds, self.inputs = {}, {}, []
 
     def build(self, obj, stack):
@@ -223,14 +223,18 @@ class _ObjectBuilder:
             raise SceneError(self.path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
         fn, params = TYPES[kind]
         kwargs = self._parameters(kind, params, spec, where)
-        if kind == "elevation":
+        if kind in FILE_ARGUMENT:
             self.inputs.append(kwargs["file"])
-            kwargs["path"] = kwargs.pop("file")
+            kwargs[FILE_ARGUMENT[kind]] = kwargs.pop("file")
+        if kind == "mesh" and "voxel_size" not in kwargs and self.voxel is not None:
+            kwargs["voxel_size"] = self.voxel    # the mesh's lattice as fine as the scene's grid
         try:
             return fn(**kwargs)
         except VolcsgError as e:
             msg = str(e)
             key = next((k for k in kwargs if msg.startswith(k + " ")), None)
+            if key is None and isinstance(e, MeshFileError) and kind in FILE_ARGUMENT:
+                key = "file"
             raise SceneError(self.path, f"{where}.{key}" if key else where, msg) from None
 
     def _parameters(self, kind, params, spec, where):

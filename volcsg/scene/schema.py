@@ -29,12 +29,17 @@ TYPES = {
                              "center": "vec3"}),
     "elevation": (shapes.load_elevation, {"file": "path", "spacing": "num|vec2", "origin": "vec3",
                                           "base": "num", "scale": "num"}),
+    "mesh": (shapes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num"}),
+    "volume": (shapes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
+                                    "inside": "str"}),
 }
+# types that read a file: the function's argument that takes the scene's ``file``
+FILE_ARGUMENT = {"elevation": "path", "mesh": "mesh", "volume": "path"}
 REQUIRED = {
     "sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height"),
     "cone": ("radius", "height"), "torus": ("major", "minor"), "ellipsoid": ("radii",),
     "halfspace": ("point", "normal"), "drill": ("entry", "direction", "diameter", "depth"),
-    "molar": (), "elevation": ("file", "spacing"),
+    "molar": (), "elevation": ("file", "spacing"), "mesh": ("file",), "volume": ("file",),
 }
 COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
 SECTIONS = {
@@ -49,7 +54,7 @@ SECTIONS = {
 PANEL_TITLES = {"template": "model (aligned)", "warped": "model (warped)", "intact": "intact",
                 "damaged": "(a) damaged", "naive_rbf": "(b) naive RBF", "blend": "(c) blend",
                 "blend_ga": "(d) blend + GA", "csrbf": "CSRBF fill"}
-FORMATS = ("ply", "stl", "obj", "off")
+FORMATS = ("ply", "stl", "obj", "off", "3mf", "glb")
 # Ceilings of the scene format, checked when a scene is loaded, before anything is
 # allocated (issue 13: no input may eat the machine).  Keep them here, in one place.
 MAX_SCENE_BYTES = 16 << 20     # a scene file (TOML text) is read whole: 16 MiB

@@ -8,7 +8,9 @@ from .primitives import sphere, box, cylinder, cone, torus, ellipsoid, halfspace
 from .csg import (union, intersection, difference, complement, blend_union,
                   blend_intersection, offset)
 from .data import elevation, load_elevation
+from .volume import Volume, from_mesh, load_volume
 
 __all__ = ["Shape", "as_points", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid",
            "halfspace", "drill", "union", "intersection", "difference", "complement",
-           "blend_union", "blend_intersection", "offset", "elevation", "load_elevation"]
+           "blend_union", "blend_intersection", "offset", "elevation", "load_elevation",
+           "Volume", "from_mesh", "load_volume"]

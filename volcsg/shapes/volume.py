@@ -1,0 +1,560 @@
+"""Shapes from voxels: a closed mesh or a volume file as an F-rep leaf.
+
+A :class:`Volume` is the trilinear interpolant of samples on a regular lattice (world
+``origin + ijk * spacing``), stored block-sparse as OpenVDB stores it: the lattice is
+cut into leaves of 8^3 cells, a leaf whose samples (its 9^3 corners, one shared apron
+layer included) are all one value is kept as that constant, and only the others are
+stored, as ``(9, 9, 9)`` float32 arrays.  The narrow band of a level set is what is
+stored; inside and outside it the field is the clamped band value (``+band`` voxels
+inside, ``-band`` outside), so the zero set and the signs are exact and memory follows
+the surface, never the box.  A margin of one constant leaf surrounds the data, so the
+field is continuous out to infinity, where it takes the outside value.
+
+Intervals are proven two ways and the tighter wins:
+
+* a trilinear cell lies between its 8 corner samples (it is a convex combination of
+  them), so over a box ``f`` lies between the smallest leaf minimum and the largest
+  leaf maximum of the leaves the box meets; a min/max pyramid over the leaf lattice
+  (2x coarser per level) answers any box with 8 look-ups;
+* the interpolant's Lipschitz constant, computed from the data per leaf: inside a
+  cell each partial derivative is a convex combination of the cell's edge differences
+  along that axis, so ``|grad f| <= sqrt(sum_k (max |diff_k| / spacing_k)^2)`` over
+  the leaf; a box takes the largest constant of the leaves it meets (a max pyramid
+  beside the min/max one) and ``f(centre) +- L r``.
+
+Builders: :func:`from_mesh` (OpenVDB's mesh-to-level-set converter) and
+:func:`load_volume` (a ``.vdb`` level set or fog volume, a ``.npy`` array or an
+``.nrrd`` file, read slab by slab).  Only :mod:`volcsg.sampling.vdb` touches OpenVDB.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MeshFileError, ParameterError
+from .base import Shape, positive, vec3
+
+LEAF = 8                 # cells per leaf edge, as OpenVDB's leaf nodes
+MAX_SAMPLES = 1 << 34    # lattice samples a volume may span (16 G, ~64 GiB dense): a ceiling
+MAX_AXIS = 1 << 16       # samples along one axis
+
+
+class Volume(Shape):
+    """Trilinear field over block-sparse voxel samples (see the module docstring).
+
+    Built by :func:`from_mesh` and :func:`load_volume`, not directly.
+
+    Parameters
+    ----------
+    blocks : (K, 9, 9, 9) ndarray of float32
+        Samples of the stored leaves, their apron layer included.
+    index : (nx, ny, nz) ndarray of int32
+        Leaf lattice: the row of ``blocks`` of each leaf, or -1 for a constant leaf.
+    const : (nx, ny, nz) ndarray of float32
+        The value of each constant leaf (the minimum of a stored one; unused there).
+    spacing, origin : (3,) ndarray of float
+        Sample ``ijk`` of the leaf lattice sits at world ``origin + ijk * spacing``.
+    outside : float
+        The value beyond the lattice.
+    source : str
+        What the samples came from, for ``repr`` and reports.
+
+    Attributes
+    ----------
+    lipschitz : float
+        Proven bound on ``|grad f|`` of the interpolant (from the data).
+    nbytes : int
+        Memory of the stored arrays.
+    """
+
+    def __init__(self, blocks, index, const, spacing, origin, outside, source=""):
+        self.blocks, self.index, self.const = blocks, index, const
+        self.spacing = np.asarray(spacing, dtype=np.float64)
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.outside = float(outside)
+        self.source = source
+        slopes = _leaf_lipschitz(blocks, self.spacing)
+        self.lipschitz = float(slopes.max()) if len(slopes) else 0.0
+        self._levels = _pyramid(index, const, blocks, slopes)
+        super().__init__(self._inside_box())
+
+    def __repr__(self):
+        return (f"Volume({self.source!r}, leaves={len(self.blocks)}, lattice={self.index.shape}, "
+                f"spacing={self.spacing.tolist()})")
+
+    @property
+    def nbytes(self):
+        """Bytes held by the samples, the leaf lattice and the interval pyramid."""
+        return int(self.blocks.nbytes + self.index.nbytes + self.const.nbytes
+                   + sum(a.nbytes + b.nbytes + c.nbytes for a, b, c in self._levels))
+
+    def _inside_box(self):
+        """World box of the leaves that reach above zero (everything if outside does)."""
+        if self.outside > 0:
+            return np.full(3, -np.inf), np.full(3, np.inf)
+        hot = np.argwhere(self._levels[0][1] > 0)
+        if not len(hot):
+            raise ParameterError(f"{self.source}: the volume has no inside (no value above the iso level)")
+        lo = self.origin + hot.min(axis=0) * LEAF * self.spacing
+        hi = self.origin + (hot.max(axis=0) + 1) * LEAF * self.spacing
+        return lo, hi
+
+    def _eval(self, p):
+        u = (p - self.origin) / self.spacing
+        n = np.array(self.index.shape) * LEAF
+        out = np.full(len(p), self.outside)
+        ok = np.all((u >= 0) & (u < n), axis=1)
+        u = u[ok]
+        c = np.floor(u).astype(np.int64)
+        t = u - c
+        b = c // LEAF
+        c -= b * LEAF
+        row = self.index[b[:, 0], b[:, 1], b[:, 2]]
+        val = self.const[b[:, 0], b[:, 1], b[:, 2]].astype(np.float64)
+        s = row >= 0
+        val[s] = _trilinear(self.blocks, row[s], c[s], t[s])
+        out[ok] = val
+        return out
+
+    def _interval(self, lo, hi):
+        a, b, slope = self._leaf_bounds(lo, hi)
+        cen = 0.5 * (lo + hi)
+        r = 0.5 * np.linalg.norm(hi - lo, axis=1) * slope
+        v = self._eval(cen)
+        return np.maximum(a, v - r), np.minimum(b, v + r)
+
+    def _leaf_bounds(self, lo, hi):
+        """Min/max of the leaf bounds, and the largest leaf Lipschitz constant, over the
+        leaves each box meets (pyramid look-up)."""
+        nb = np.array(self.index.shape)
+        b0 = np.floor((lo - self.origin) / self.spacing / LEAF).astype(np.int64)
+        b1 = np.floor((hi - self.origin) / self.spacing / LEAF).astype(np.int64)
+        beyond = np.any((b0 < 0) | (b1 >= nb), axis=1)
+        b0, b1 = np.clip(b0, 0, nb - 1), np.clip(b1, 0, nb - 1)
+        fmin = np.full(len(lo), np.inf)
+        fmax = np.full(len(lo), -np.inf)
+        slope = np.zeros(len(lo))
+        level = np.array([int(s).bit_length() for s in (b1 - b0).max(axis=1)])
+        for lv in np.unique(level):
+            m = level == lv
+            mn, mx, sl = self._levels[min(lv, len(self._levels) - 1)]
+            k0, k1 = b0[m] >> lv, b1[m] >> lv
+            for corner in range(8):
+                sel = [(corner >> k) & 1 for k in range(3)]
+                ijk = tuple(np.minimum(np.where(sel[k], k1[:, k], k0[:, k]), mn.shape[k] - 1) for k in range(3))
+                fmin[m] = np.minimum(fmin[m], mn[ijk])
+                fmax[m] = np.maximum(fmax[m], mx[ijk])
+                slope[m] = np.maximum(slope[m], sl[ijk])
+        fmin[beyond] = np.minimum(fmin[beyond], self.outside)
+        fmax[beyond] = np.maximum(fmax[beyond], self.outside)
+        return fmin, fmax, slope
+
+
+def _trilinear(blocks, row, c, t):
+    """Trilinear interpolation inside stored leaves: ``row (N,)``, cell ``c (N, 3)``
+    (0..7 within the leaf), fraction ``t (N, 3)``."""
+    out = np.zeros(len(row))
+    for corner in range(8):
+        d = [(corner >> k) & 1 for k in range(3)]
+        w = np.ones(len(row))
+        for k in range(3):
+            w *= t[:, k] if d[k] else 1.0 - t[:, k]
+        out += w * blocks[row, c[:, 0] + d[0], c[:, 1] + d[1], c[:, 2] + d[2]]
+    return out
+
+
+def _leaf_lipschitz(blocks, spacing):
+    """Per stored leaf, ``sqrt(sum_k (max |diff_k| / spacing_k)^2)``: a bound on the
+    interpolant's gradient inside it (constant leaves: 0)."""
+    out = np.empty(len(blocks))
+    for s in range(0, len(blocks), 4096):
+        chunk = blocks[s:s + 4096]
+        worst = [np.abs(np.diff(chunk, axis=k + 1)).reshape(len(chunk), -1).max(axis=1) / spacing[k]
+                 for k in range(3)]
+        out[s:s + 4096] = np.sqrt(worst[0] ** 2 + worst[1] ** 2 + worst[2] ** 2)
+    return out
+
+
+def _pyramid(index, const, blocks, slopes):
+    """Per-leaf (min, max, Lipschitz), then 2x coarser levels until one cell remains."""
+    mn = const.astype(np.float32).copy()
+    mx = mn.copy()
+    sl = np.zeros(index.shape, dtype=np.float32)
+    rows = tuple(np.argwhere(index >= 0).T)
+    k = index[index >= 0]
+    if len(k):
+        flat = blocks.reshape(len(blocks), -1)
+        mn[rows] = flat.min(axis=1)[k]
+        mx[rows] = flat.max(axis=1)[k]
+        sl[rows] = np.nextafter(slopes[k].astype(np.float32), np.float32(np.inf))   # rounded up
+    levels = [(mn, mx, sl)]
+    while max(mn.shape) > 1:
+        pad = [(0, n % 2) for n in mn.shape]
+        a, b, c = (np.pad(x, pad, mode="edge") for x in (mn, mx, sl))
+        sh = [n // 2 for n in a.shape]
+        mn = a.reshape(sh[0], 2, sh[1], 2, sh[2], 2).min(axis=(1, 3, 5))
+        mx = b.reshape(sh[0], 2, sh[1], 2, sh[2], 2).max(axis=(1, 3, 5))
+        sl = c.reshape(sh[0], 2, sh[1], 2, sh[2], 2).max(axis=(1, 3, 5))
+        levels.append((mn, mx, sl))
+    return levels
+
+
+class _Builder:
+    """Cuts a lattice of samples, delivered in slabs along z, into 9^3 leaves.
+
+    ``slab(k0, k1)`` returns the F-rep samples of data layers ``k0 .. k1 - 1`` as an
+    ``(nx, ny, k1 - k0)`` array.  The leaf lattice puts one leaf of margin (value
+    ``outside``) before the data on each axis and at least one after it.
+    """
+
+    def __init__(self, dims, outside):
+        self.dims = np.asarray(dims, dtype=np.int64)
+        self.outside = np.float32(outside)
+        self.nb = -(-self.dims // LEAF) + 2
+
+    def build(self, slab):
+        nbx, nby, nbz = (int(n) for n in self.nb)
+        nx, ny, nz = (int(n) for n in self.dims)
+        index = np.full((nbx, nby, nbz), -1, dtype=np.int32)
+        const = np.full((nbx, nby, nbz), self.outside, dtype=np.float32)
+        stored, count = [], 0
+        layer = np.empty((LEAF * nbx + 1, LEAF * nby + 1, LEAF + 1), dtype=np.float32)
+        for bz in range(1, nbz - 1):
+            layer.fill(self.outside)
+            k0 = LEAF * bz - LEAF                      # data layer of the leaf's first sample
+            lo, hi = max(k0, 0), min(k0 + LEAF + 1, nz)
+            if lo < hi:
+                layer[LEAF:LEAF + nx, LEAF:LEAF + ny, lo - k0:hi - k0] = slab(lo, hi)
+            leaves = _leaves(layer, nbx, nby)
+            flat = leaves.reshape(nbx, nby, -1)
+            mn, mx = flat.min(axis=2), flat.max(axis=2)
+            const[:, :, bz] = mn
+            keep = np.argwhere(mn != mx)
+            index[keep[:, 0], keep[:, 1], bz] = np.arange(count, count + len(keep), dtype=np.int32)
+            count += len(keep)
+            stored.append(np.ascontiguousarray(leaves[keep[:, 0], keep[:, 1]]))
+        blocks = np.concatenate(stored) if stored else np.zeros((0, 9, 9, 9), np.float32)
+        return blocks, index, const
+
+
+def _leaves(layer, nbx, nby):
+    """``(nbx, nby, 9, 9, 9)`` overlapping views of a ``(8 nbx + 1, 8 nby + 1, 9)`` layer."""
+    s = layer.strides
+    return np.lib.stride_tricks.as_strided(
+        layer, shape=(nbx, nby, LEAF + 1, LEAF + 1, LEAF + 1),
+        strides=(LEAF * s[0], LEAF * s[1], s[0], s[1], s[2]), writeable=False)
+
+
+def _check_dims(dims, source):
+    dims = tuple(int(d) for d in dims)
+    if len(dims) != 3 or min(dims) < 2:
+        raise ParameterError(f"{source}: a volume needs at least 2 samples along each of 3 axes, got {dims}")
+    if max(dims) > MAX_AXIS or np.prod(dims, dtype=np.float64) > MAX_SAMPLES:
+        raise ParameterError(f"{source}: {dims} samples exceed the ceiling ({MAX_AXIS} per axis, "
+                             f"{MAX_SAMPLES:.3g} in all)")
+    return dims
+
+
+def volume_from_slabs(dims, slab, spacing, origin, outside, source):
+    """A :class:`Volume` from a lattice delivered slab by slab (see :class:`_Builder`).
+
+    Parameters
+    ----------
+    dims : (3,) sequence of int
+        Samples along x, y, z.
+    slab : callable ``(k0, k1) -> (nx, ny, k1 - k0) ndarray``
+        F-rep samples of layers ``k0 .. k1 - 1`` (positive inside).
+    spacing, origin : (3,) array_like of float
+        World position of data sample ``ijk``: ``origin + ijk * spacing``.
+    outside : float
+        The value beyond the data (negative: outside).
+    source : str
+        Name for messages.
+
+    Returns
+    -------
+    Volume
+
+    Raises
+    ------
+    ParameterError
+        Fewer than 2 samples on an axis, more than the ceiling, or no positive sample.
+    """
+    dims = _check_dims(dims, source)
+    spacing = np.asarray(spacing, dtype=np.float64)
+    blocks, index, const = _Builder(dims, outside).build(slab)
+    origin = np.asarray(origin, dtype=np.float64) - LEAF * spacing
+    return Volume(blocks, index, const, spacing, origin, outside, source)
+
+
+# -- meshes -------------------------------------------------------------------------------
+
+def _mesh_arrays(mesh):
+    """``(vertices, faces, name)`` of a Mesh-like object or a mesh file path."""
+    if isinstance(mesh, (str, Path)):
+        from ..io.formats import read_mesh
+        v, f, _ = read_mesh(mesh)
+        return np.asarray(v, np.float64), np.asarray(f, np.int64), str(mesh)
+    if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+        return (np.asarray(mesh.vertices, np.float64).reshape(-1, 3),
+                np.asarray(mesh.faces, np.int64).reshape(-1, 3), "mesh")
+    raise ParameterError(f"from_mesh needs a Mesh or a mesh file path, got {type(mesh).__name__}")
+
+
+def check_closed(faces, name):
+    """Raise a ParameterError unless ``faces`` form a closed, edge-manifold, consistently
+    wound surface (what OpenVDB's converter needs to know inside from outside)."""
+    from ..meshing.validation import edge_counts
+    if len(faces) < 4:
+        raise ParameterError(f"{name}: {len(faces)} triangles cannot enclose a solid")
+    boundary, nonmanifold, misoriented = edge_counts(faces)
+    problems = [f"{n} {what} edges" for n, what in
+                ((boundary, "open"), (nonmanifold, "non-manifold"), (misoriented, "misoriented")) if n]
+    if problems:
+        raise ParameterError(f"{name}: not a closed manifold mesh ({', '.join(problems)}); "
+                             "close it first with `volcsg fill`")
+
+
+def from_mesh(mesh, voxel_size=None, band=3):
+    """A closed triangle mesh as a Shape (``f > 0`` inside), through OpenVDB's converter.
+
+    The mesh becomes a narrow-band signed distance level set (OpenVDB's
+    ``createLevelSetFromPolygons``), kept block-sparse as a :class:`Volume`: ``f`` is
+    the distance to the surface within ``band`` voxels of it, ``+-band`` voxels
+    beyond.  It composes with CSG, drills, ``restore`` and the tiled extractor.
+
+    Parameters
+    ----------
+    mesh : Mesh, object with ``vertices``/``faces``, or str or Path
+        A closed, edge-manifold, consistently wound triangle mesh, or a mesh file
+        (PLY, STL, OBJ, OFF, 3MF, GLB).
+    voxel_size : float, optional
+        Lattice spacing of the level set, world units; defaults to the mesh's largest
+        extent / 128.  Sample the Shape no finer than this: detail below it is gone.
+    band : float
+        Half-width of the stored band in voxels (>= 2; 3 as OpenVDB's default).
+
+    Returns
+    -------
+    Volume
+
+    Raises
+    ------
+    ParameterError
+        An open, non-manifold or misoriented mesh (the message says so and suggests
+        ``volcsg fill``), a bad ``voxel_size`` or ``band``, or a lattice over the
+        ceiling.
+    MeshFileError
+        An unreadable mesh file.
+    """
+    v, f, name = _mesh_arrays(mesh)
+    check_closed(f, name)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    if voxel_size is None:
+        from ..util import default_voxel_size
+        voxel_size = default_voxel_size(lo, hi)
+    h = positive(voxel_size, "voxel_size")
+    band = positive(band, "band")
+    if band < 2:
+        raise ParameterError(f"band must be at least 2 voxels, got {band!r}")
+    _check_dims(np.ceil((hi - lo) / h) + 2 * band + 2, name)
+    from ..sampling import vdb
+    grid = vdb.level_set_from_mesh(v, f, h, band)
+    return volume_from_grid(grid, iso=None, source=name)
+
+
+# -- volumes ------------------------------------------------------------------------------
+
+def volume_from_grid(grid, iso=None, source="grid", inside="high"):
+    """A :class:`Volume` from a pyopenvdb FloatGrid (level set or fog), read slab by slab.
+
+    A level set (OpenVDB sign: negative inside) gives ``f = iso - value`` (``iso``
+    defaults to 0) in world units; any other grid class is a density: ``f = value - iso``
+    (``iso`` defaults to the middle of the active values' range), scaled to world units
+    by the median gradient at the crossings and clamped to ``+-3`` voxels.
+
+    Raises
+    ------
+    ParameterError
+        An empty grid, a transform that is not axis-aligned, or no inside.
+    """
+    from ..sampling import vdb
+    info = vdb.lattice(grid)
+    if info is None:
+        raise ParameterError(f"{source}: the grid has no active voxels")
+    lo, dims, spacing, origin = info
+    level_set = vdb.is_level_set(grid)
+    bg = float(grid.background)
+    if level_set:
+        iso = 0.0 if iso is None else _iso(iso)
+        clamp = bg - abs(iso)
+        if clamp <= 0:
+            raise ParameterError(f"{source}: iso {iso:g} lies outside the level set's band (+-{bg:g})")
+        slab = _level_set_slab(grid, lo, dims, iso, clamp)
+        return volume_from_slabs(dims, slab, spacing, origin, -clamp, source)
+    mn, mx = grid.evalMinMax()
+    iso = 0.5 * (mn + mx) if iso is None else _iso(iso)
+    reader = _grid_reader(grid, lo, dims)
+    return _density_volume(dims, reader, spacing, origin, iso, inside, source, beyond=bg)
+
+
+def _iso(iso):
+    from .base import number
+    return number(iso, "iso")
+
+
+def _level_set_slab(grid, lo, dims, iso, clamp):
+    from ..sampling import vdb
+    def slab(k0, k1):
+        a = vdb.read_block(grid, (lo[0], lo[1], lo[2] + k0), (dims[0], dims[1], k1 - k0))
+        return np.clip(a - np.float32(iso), -clamp, clamp)   # read_block is F-rep: -value
+    return slab
+
+
+def _grid_reader(grid, lo, dims):
+    from ..sampling import vdb
+    def reader(k0, k1):
+        # read_block negates to F-rep; a density keeps OpenVDB's sign
+        return -vdb.read_block(grid, (lo[0], lo[1], lo[2] + k0), (dims[0], dims[1], k1 - k0))
+    return reader
+
+
+def _density_volume(dims, reader, spacing, origin, iso, inside, source, beyond=None):
+    """A Volume of ``s (value - iso) / g``, clamped to 3 voxels, where ``s`` is +1 for
+    ``inside="high"`` and -1 for ``"low"`` and ``g`` the median gradient magnitude at the
+    crossings (so that ``f`` is about a distance near the surface).  ``beyond`` is the
+    raw value around the data (a grid's background), None for "outside"."""
+    if inside not in ("high", "low"):
+        raise ParameterError(f"inside must be 'high' or 'low', got {inside!r}")
+    sign = 1.0 if inside == "high" else -1.0
+    g = _crossing_gradient(dims, reader, spacing, iso) or 1.0
+    clamp = 3.0 * float(np.min(spacing))
+    def slab(k0, k1):
+        a = reader(k0, k1).astype(np.float32)
+        return np.clip(sign * (a - np.float32(iso)) / np.float32(g), -clamp, clamp)
+    outside = -clamp if beyond is None else float(np.clip(sign * (beyond - iso) / g, -clamp, clamp))
+    if outside >= 0:
+        raise ParameterError(f"{source}: the value around the data ({beyond:g}) is inside at iso "
+                             f"{iso:g}; pass inside='low' or another iso")
+    return volume_from_slabs(dims, slab, spacing, origin, outside, source)
+
+
+def _crossing_gradient(dims, reader, spacing, iso):
+    """Median ``|grad value|`` (forward differences) at the cells an iso crossing
+    passes, slab by slab (at most 2^20 samples a slab), or None where nothing crosses."""
+    found = []
+    step = 32
+    for k0 in range(0, dims[2] - 1, step):
+        a = reader(k0, min(k0 + step + 1, dims[2])).astype(np.float64)
+        gx = np.diff(a, axis=0)[:, :-1, :-1] / spacing[0]
+        gy = np.diff(a, axis=1)[:-1, :, :-1] / spacing[1]
+        gz = np.diff(a, axis=2)[:-1, :-1, :] / spacing[2]
+        d = np.sign(a - iso)
+        base = d[:-1, :-1, :-1]
+        cross = (d[1:, :-1, :-1] != base) | (d[:-1, 1:, :-1] != base) | (d[:-1, :-1, 1:] != base)
+        if cross.any():
+            found.append(np.sqrt(gx[cross] ** 2 + gy[cross] ** 2 + gz[cross] ** 2)[:1 << 20])
+    if not found:
+        return None
+    g = float(np.median(np.concatenate(found)))
+    return g if g > 0 else None
+
+
+def _npy_reader(path):
+    try:
+        a = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, EOFError) as e:
+        raise MeshFileError(f"{path}: not a readable .npy array ({' '.join(str(e).split())})") from None
+    if a.ndim != 3 or a.dtype.kind not in "fiub":
+        raise MeshFileError(f"{path}: a volume must be a 3-D numeric array, got shape {a.shape} {a.dtype}")
+    return a
+
+
+def _dense_reader(a, path):
+    def reader(k0, k1):
+        s = np.asarray(a[:, :, k0:k1], dtype=np.float32)
+        if not np.all(np.isfinite(s)):
+            raise MeshFileError(f"{path}: holds NaN or infinite values (layers {k0}..{k1 - 1})")
+        return s
+    return reader
+
+
+def _range(reader, dims):
+    mn, mx = np.inf, -np.inf
+    for k0 in range(0, dims[2], 32):
+        a = reader(k0, min(k0 + 32, dims[2]))
+        mn, mx = min(mn, float(a.min())), max(mx, float(a.max()))
+    return mn, mx
+
+
+def load_volume(path, iso=None, spacing=1.0, origin=(0.0, 0.0, 0.0), inside="high"):
+    """A Shape from a volume file: a ``.vdb`` grid, a ``.npy`` array or an ``.nrrd`` file.
+
+    * ``.vdb``: the first float grid.  A level set keeps its own transform and gives
+      ``f = iso - value`` (OpenVDB is negative inside; ``iso`` defaults to 0); a fog
+      volume gives ``f = value - iso``, as a density below.
+    * ``.npy`` / ``.nrrd``: a 3-D array of densities indexed ``[x, y, z]`` (CT-like),
+      read slab by slab (``.npy`` is memory-mapped; NRRD's raw or gzip data is
+      streamed), with ``f = value - iso`` (``inside="low"``: ``iso - value``) scaled to
+      world units by the median gradient at the crossings and clamped to 3 voxels.
+      ``iso`` defaults to the middle of the value range.  NRRD's ``spacings`` and
+      ``space origin`` are used when the file has them.
+
+    Only the voxels near the iso surface are stored (see :class:`Volume`).
+
+    Parameters
+    ----------
+    path : str or Path
+    iso : float, optional
+        The iso value of the surface.
+    spacing : float or (3,) array_like of float
+        Sample spacing for ``.npy`` (world units per index step, per axis).
+    origin : (3,) array_like of float
+        World position of sample ``[0, 0, 0]`` for ``.npy``.
+    inside : {"high", "low"}
+        Which side of ``iso`` is the solid, for densities.
+
+    Returns
+    -------
+    Volume
+
+    Raises
+    ------
+    MeshFileError
+        A missing or unreadable file, an array that is not 3-D numeric, or NaN values.
+    ParameterError
+        Bad ``iso``, ``spacing``, ``origin`` or ``inside``; a volume over the ceiling;
+        nothing inside at ``iso``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MeshFileError(f"{path}: no such file")
+    ext = path.suffix.lower()
+    if ext == ".vdb":
+        from ..sampling import vdb
+        return volume_from_grid(vdb.load(path), iso=iso, source=str(path), inside=inside)
+    if ext == ".npy":
+        a = _npy_reader(path)
+        sp = _spacing3(spacing)
+        org = vec3(origin, "origin")
+    elif ext == ".nrrd":
+        from ..io.nrrd import read_nrrd
+        a, sp, org = read_nrrd(path, _spacing3(spacing), vec3(origin, "origin"), MAX_SAMPLES)
+    else:
+        raise MeshFileError(f"{path}: unknown volume format {ext!r} (use .vdb, .npy or .nrrd)")
+    dims = _check_dims(a.shape, str(path))
+    reader = _dense_reader(a, path)
+    if iso is None:
+        mn, mx = _range(reader, dims)
+        iso = 0.5 * (mn + mx)
+    return _density_volume(dims, reader, sp, org, _iso(iso), inside, str(path))
+
+
+def _spacing3(spacing):
+    if np.ndim(spacing) == 0:
+        return np.full(3, positive(spacing, "spacing"))
+    s = vec3(spacing, "spacing")
+    if np.any(s <= 0):
+        raise ParameterError(f"spacing must be positive, got {spacing!r}")
+    return s
