@@ -191,3 +191,11 @@ def test_cli_extract_streams_the_run_mesh(tmp_path, capsys, cluster):
     assert main(["extract", scene, "-o", str(tmp_path / "x.stl"), "-q"]) == 2
     assert "written as PLY" in capsys.readouterr().err
     assert not (tmp_path / "x.ply").exists() and not (tmp_path / "x.stl").exists()
+
+
+def test_a_mesh_shape_drilled_gives_the_serial_mesh_on_two_workers(cluster):
+    import manifold3d as m3
+    mm = (m3.Manifold.cube((2, 2, 1.2), center=True) + m3.Manifold.sphere(0.8, 64)).to_mesh()
+    part = volcsg.from_mesh(volcsg.Mesh(mm.vert_properties[:, :3], mm.tri_verts), voxel_size=0.04)
+    st = check(part - volcsg.cylinder(0.35, 3.0), 0.04, cluster)
+    assert st["processes"] == 2

@@ -105,16 +105,18 @@ def test_bad_arguments_name_themselves(tmp_path):
 
 
 def test_a_vdb_level_set_round_trips_inside_its_band(tmp_path):
-    ls = vdb.createLevelSetSphere(radius=1.0, center=(0.1, 0.2, 0.3), voxelSize=0.05, halfWidth=3.0)
+    h = 0.02      # float32 in OpenVDB's transform: the points below fall a hair off the lattice
+    ls = vdb.createLevelSetSphere(radius=1.0, center=(0.1, 0.2, 0.3), voxelSize=h, halfWidth=3.0)
     vdb.write(str(tmp_path / "ls.vdb"), grids=[ls])
     shape = volcsg.load_volume(tmp_path / "ls.vdb")
     acc = ls.getConstAccessor()
     lo, hi = ls.evalActiveVoxelBoundingBox()
-    ijk = np.random.default_rng(0).integers(lo, np.array(hi) + 1, (5000, 3))
+    ijk = np.random.default_rng(0).integers(lo, np.array(hi) + 1, (8000, 3))
+    ijk[:4000, 2] = lo[2]                               # the first layer of the data, too
     on = np.array([acc.isValueOn(tuple(map(int, c))) for c in ijk])
     want = np.array([-acc.getValue(tuple(map(int, c))) for c in ijk[on]])
     assert on.sum() > 500
-    assert np.abs(shape(ijk[on] * 0.05) - want).max() < 1e-6
+    assert np.abs(shape(ijk[on] * h) - want).max() < 1e-6
 
 
 def fog(n=60, h=0.04, radius=0.9):
@@ -331,3 +333,10 @@ def test_the_shipped_scan_and_ct_load_as_solids():
         tooth = scene.objects["tooth"]
         assert isinstance(tooth, volcsg.Volume)
         assert tooth(np.array([[0.0, 0, 3.0]]))[0] > 0 and tooth(np.array([[0.0, 0, 9.0]]))[0] < 0
+
+
+def test_the_compiled_kernel_equals_the_numpy_reference(part):
+    _, shape = part
+    p = np.random.default_rng(5).uniform(-1.6, 1.6, (30000, 3))
+    p[:10] = [[9, 9, 9]] * 10                                   # beyond the lattice
+    assert np.array_equal(shape(p), shape.reference(p))

@@ -101,6 +101,14 @@ class Volume(Shape):
         return lo, hi
 
     def _eval(self, p):
+        from .voxel_kernel import trilinear
+        out = np.empty(len(p))
+        trilinear(np.ascontiguousarray(p), self.origin, self.spacing, self.index, self.const,
+                  self.blocks, self.outside, out)
+        return out
+
+    def reference(self, p):
+        """The field at ``p (N, 3)`` in plain numpy (the kernel's reference, for tests)."""
         u = (p - self.origin) / self.spacing
         n = np.array(self.index.shape) * LEAF
         out = np.full(len(p), self.outside)
@@ -220,7 +228,7 @@ class _Builder:
         const = np.full((nbx, nby, nbz), self.outside, dtype=np.float32)
         stored, count = [], 0
         layer = np.empty((LEAF * nbx + 1, LEAF * nby + 1, LEAF + 1), dtype=np.float32)
-        for bz in range(1, nbz - 1):
+        for bz in range(nbz):
             layer.fill(self.outside)
             k0 = LEAF * bz - LEAF                      # data layer of the leaf's first sample
             lo, hi = max(k0, 0), min(k0 + LEAF + 1, nz)
