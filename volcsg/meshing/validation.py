@@ -134,8 +134,17 @@ def edge_counts(faces):
     return boundary, nonmanifold, misoriented
 
 
+def repeats_directed_edge(faces):
+    """Whether two faces of ``faces (F, 3)`` traverse the same edge in the same direction."""
+    f = np.asarray(faces, dtype=np.int64)
+    n = int(f.max()) + 1
+    key = np.sort(np.concatenate([f[:, 0] * n + f[:, 1], f[:, 1] * n + f[:, 2], f[:, 2] * n + f[:, 0]]))
+    return bool(np.any(key[1:] == key[:-1]))
+
+
 def validate(mesh):
-    """Check ``mesh`` with manifold3d and our own edge census; returns a Report.
+    """Prove ``mesh`` watertight with manifold3d (our edge census names the problems of a
+    mesh it refuses); returns a Report.
 
     Parameters
     ----------
@@ -162,25 +171,31 @@ def validate(mesh):
     problems = []
     if len(mesh.faces) == 0:
         return Report(False, "Empty", 0.0, 0.0, None, 0, 0, 0, len(mesh.vertices), 0, [], ["no faces"])
-    boundary, nonmanifold, misoriented = edge_counts(mesh.faces)
+    m = m3d.Mesh(vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float32),
+                 tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint32))
+    man = m3d.Manifold(m)
+    status = man.status().name
+    # manifold3d pairs every half-edge with an opposite one, so NoError proves the mesh
+    # closed and consistently wound, but it pairs the four half-edges of an edge shared by
+    # four faces too: such an edge repeats a directed edge, which one sort finds.  The
+    # full census runs only to name what is wrong.
+    boundary = nonmanifold = misoriented = 0
+    if status != "NoError" or repeats_directed_edge(mesh.faces):
+        boundary, nonmanifold, misoriented = edge_counts(mesh.faces)
     if boundary:
         problems.append(f"{boundary} boundary edges (holes)")
     if nonmanifold:
         problems.append(f"{nonmanifold} edges shared by more than two faces")
     if misoriented:
         problems.append(f"{misoriented} edges whose faces disagree on orientation")
-    m = m3d.Mesh(vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float32),
-                 tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint32))
-    man = m3d.Manifold(m)
-    status = man.status().name
     if status != "NoError":
         problems.append(f"manifold3d status {status}")
         volume, area, genus, components = mesh.signed_volume, mesh.area, None, 0
     else:
-        volume, area = float(man.volume()), float(man.surface_area())
+        volume, area = float(man.volume()), float(man.surface_area())   # signed: < 0 inside out
         genus, components = int(man.genus()), len(man.decompose())
-        if mesh.signed_volume <= 0:
-            problems.append(f"inside-out: signed volume {mesh.signed_volume:g} <= 0")
+        if volume <= 0:
+            problems.append(f"inside-out: signed volume {volume:g} <= 0")
     lo, hi = mesh.bounds
     ok = not problems
     return Report(ok, status, float(volume), float(area), genus, int(components), boundary,
