@@ -22,6 +22,8 @@ from .shapes import (Shape, blend_intersection, blend_union, box, complement, co
                      difference, drill, elevation, ellipsoid, halfspace, intersection,
                      load_elevation, offset, sphere, torus, union)
 from .shapes import Volume, from_mesh, load_volume
+from .shapes import (bend, circle, circular_array, extrude, mirror, orient, polar_array, polygon,
+                     rectangle, regular_polygon, repeat, revolve, shell, taper, twist)
 
 __version__ = "0.1.0"
 
@@ -42,7 +44,8 @@ def __getattr__(name):
 __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",
-    "offset", "elevation", "load_elevation", "Volume", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
+    "offset", "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
+    "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper", "elevation", "load_elevation", "Volume", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
     "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
     "from_sections", "fit", "VolcsgError", "ParameterError",
     "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError",

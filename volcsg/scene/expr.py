@@ -22,6 +22,7 @@ import math
 import re
 
 from ..errors import VolcsgError
+from .. import shapes
 from ..shapes import csg
 from ..shapes.base import Shape
 
@@ -132,6 +133,10 @@ FUNCTIONS = {
     "translate": _translate,
     "rotate": _rotate,
     "scale": _scale,
+    # the modelling vocabulary (issue 15): profiles, extrude/revolve, shell, repetition, warps
+    **{f.__name__: f for f in (shapes.circle, shapes.rectangle, shapes.polygon, shapes.regular_polygon,
+                               shapes.extrude, shapes.revolve, shapes.shell, shapes.repeat, shapes.mirror,
+                               shapes.polar_array, shapes.twist, shapes.bend, shapes.taper)},
 }
 
 

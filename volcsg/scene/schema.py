@@ -29,6 +29,9 @@ TYPES = {
                              "center": "vec3"}),
     "elevation": (shapes.load_elevation, {"file": "path", "spacing": "num|vec2", "origin": "vec3",
                                           "base": "num", "scale": "num"}),
+    "circle": (shapes.circle, {"radius": "num", "center": "num|vec2"}),
+    "rectangle": (shapes.rectangle, {"size": "num|vec2", "center": "num|vec2", "rounding": "num"}),
+    "regular_polygon": (shapes.regular_polygon, {"n": "int", "radius": "num", "center": "num|vec2"}),
     "mesh": (shapes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num"}),
     "volume": (shapes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
                                     "inside": "str"}),
@@ -40,6 +43,7 @@ REQUIRED = {
     "cone": ("radius", "height"), "torus": ("major", "minor"), "ellipsoid": ("radii",),
     "halfspace": ("point", "normal"), "drill": ("entry", "direction", "diameter", "depth"),
     "molar": (), "elevation": ("file", "spacing"), "mesh": ("file",), "volume": ("file",),
+    "circle": ("radius",), "rectangle": ("size",), "regular_polygon": ("n", "radius"),
 }
 COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
 SECTIONS = {

@@ -9,8 +9,19 @@ from .csg import (union, intersection, difference, complement, blend_union,
                   blend_intersection, offset)
 from .data import elevation, load_elevation
 from .volume import Volume, from_mesh, load_volume
+from .profiles import circle, rectangle, polygon, regular_polygon
+from .modelling import extrude, revolve, shell, repeat, mirror, polar_array, circular_array, orient
+from .warps import twist, bend, taper
+from .base import Shape as _Shape
+
+# one table: each modelling function is also a method (``part.shell(0.1)``), as in sdf
+for _f in (extrude, revolve, shell, repeat, mirror, polar_array, orient, twist, bend, taper):
+    setattr(_Shape, _f.__name__, _f)
+del _f, _Shape
 
 __all__ = ["Shape", "as_points", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid",
            "halfspace", "drill", "union", "intersection", "difference", "complement",
            "blend_union", "blend_intersection", "offset", "elevation", "load_elevation",
-           "Volume", "from_mesh", "load_volume"]
+           "Volume", "from_mesh", "load_volume",
+           "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
+           "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper"]

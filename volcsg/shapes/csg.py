@@ -10,18 +10,32 @@ Pasko's blends add the displacement ``a0 / (1 + (f1/a1)^2 + (f2/a2)^2)`` to the
 R-function (Pasko et al. 1995, HyperFun's ``hfBlendUni``/``hfBlendInt``): ``a0 > 0``
 adds material along the seam, ``a0 < 0`` removes it.
 
-Intervals: max/min and both R-functions are monotone non-decreasing in each argument,
-so their interval is the function of the bounds; the displacement is bounded by the
-ranges of ``f1^2`` and ``f2^2``.
+The joins with one radius (``union(a, b, k=...)``, ``round=``, ``chamfer=``; also for
+``intersection`` and ``difference``) are :class:`Join` nodes: the polynomial smooth
+maximum of fogleman's ``sdf`` and Quilez (``k``: blend width), and the circular round
+and the 45-degree chamfer of mercury's ``hg_sdf`` (``r``: fillet radius, chamfer size).
+
+Intervals: max/min, both R-functions and every join are monotone non-decreasing in
+each argument, so their interval is the function of the bounds; Pasko's displacement
+is bounded by the ranges of ``f1^2`` and ``f2^2``.
+
+Bounds compose through :func:`reach`: every Shape has a proven *reach* ``(lo, hi,
+phi)``, with ``f(p) <= phi(d)`` wherever ``p`` lies at Chebyshev distance ``d`` or more
+outside ``[lo, hi]`` (``phi(d) = -d`` for a distance field, ``0`` for any bounded
+shape).  A blend's reach is its operator applied to its operands' reaches, plus the
+bound of its displacement; its bounds are the box grown to where ``phi`` turns
+non-positive.  So a blend of blends needs no ``bounds=``.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import BoundsError, ParameterError
-from .base import BIG, Shape, number, positive
+from .base import BIG, Shape, Transformed, box_corners, number, positive
 
 KINDS = ("minmax", "rfunc")
+JOINS = ("k", "round", "chamfer")
+SQRT_HALF = np.sqrt(0.5)
 
 
 def _check_kind(kind):
@@ -250,24 +264,333 @@ class Offset(Shape):
         return a + self.distance, b + self.distance
 
 
-def _blend_margin(a0, a1, a2, union_):
-    """How far outside the plain result a Pasko blend with ``a0 > 0`` can reach.
+def smooth_max(a, b, k):
+    """Polynomial smooth maximum of fogleman's ``sdf`` (F-rep union with radius ``k``).
 
-    Outside the box, every distance-outside argument is ``<= -delta`` (``delta`` the
-    L-infinity distance to the box) and the R-function is ``<= -(2 - sqrt 2) delta``
-    (union) or ``<= -delta`` (intersection), while the displacement is at most
-    ``a0 / (1 + delta^2 k)``.  Returns the smallest ``delta`` where the sum is ``<= 0``.
+    ``K = clip(1/2 + (a - b) / (2k), 0, 1)``, ``b + (a - b) K + k K (1 - K)``: equal to
+    ``max(a, b)`` where ``|a - b| >= k``, at most ``k / 4`` above it; monotone in each
+    argument (the weights are ``K`` and ``1 - K``) and shift-equivariant.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    k : float
+        Blend width, units of the fields (> 0).
+
+    Returns
+    -------
+    ndarray of float64
     """
-    c = (2 - np.sqrt(2)) if union_ else 1.0
-    k = (1 / a1 ** 2 + 1 / a2 ** 2) if union_ else 1 / max(a1, a2) ** 2
-    lo, hi = 0.0, a0 / c + 1e-12
-    for _ in range(80):  # bisection on the monotone c*d*(1 + k d^2) - a0
-        mid = 0.5 * (lo + hi)
-        if c * mid * (1 + k * mid * mid) >= a0:
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    w = np.clip(0.5 + 0.5 * (a - b) / k, 0.0, 1.0)
+    return b + (a - b) * w + k * w * (1.0 - w)
+
+
+def smooth_min(a, b, k):
+    """Polynomial smooth minimum: ``-smooth_max(-a, -b, k)`` (F-rep intersection).
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    k : float
+        Blend width (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+    """
+    w = np.clip(0.5 + 0.5 * (b - a) / k, 0.0, 1.0)
+    return b + (a - b) * w - k * w * (1.0 - w)
+
+
+def round_max(a, b, r):
+    """Union with a circular fillet of radius ``r`` (mercury's ``fOpUnionRound``, F-rep).
+
+    ``min(-r, max(a, b)) + hypot(max(r + a, 0), max(r + b, 0))``: ``max(a, b)`` where
+    both values are ``<= -r`` or either is ``>= 0``; monotone in each argument.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    r : float
+        Fillet radius (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+    """
+    return np.minimum(-r, np.maximum(a, b)) + np.hypot(np.maximum(r + a, 0.0), np.maximum(r + b, 0.0))
+
+
+def round_min(a, b, r):
+    """Intersection with its edges rounded to radius ``r``: ``-round_max(-a, -b, r)``.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    r : float
+        Rounding radius (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+    """
+    return np.maximum(r, np.minimum(a, b)) - np.hypot(np.maximum(r - a, 0.0), np.maximum(r - b, 0.0))
+
+
+def chamfer_max(a, b, r):
+    """Union with a 45-degree chamfer of size ``r``: ``max(a, b, (a + b + r) / sqrt 2)``.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    r : float
+        Chamfer size (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+    """
+    return np.maximum(np.maximum(a, b), (a + b + r) * SQRT_HALF)
+
+
+def chamfer_min(a, b, r):
+    """Intersection with its edges chamfered by ``r``: ``min(a, b, (a + b - r) / sqrt 2)``.
+
+    Parameters
+    ----------
+    a, b : ndarray of float
+        Field values (broadcastable).
+    r : float
+        Chamfer size (> 0).
+
+    Returns
+    -------
+    ndarray of float64
+    """
+    return np.minimum(np.minimum(a, b), (a + b - r) * SQRT_HALF)
+
+
+#: (join, union?) -> the binary operator of a :class:`Join`
+JOIN_OPS = {("k", True): smooth_max, ("k", False): smooth_min, ("round", True): round_max,
+            ("round", False): round_min, ("chamfer", True): chamfer_max, ("chamfer", False): chamfer_min}
+
+
+class Join(Shape):
+    """A union or intersection with one radius: smooth (``k``), rounded or chamfered.
+
+    ``f`` is the left fold of the operator (:func:`smooth_max`, :func:`round_max`,
+    :func:`chamfer_max` for a union; the ``_min`` twins for an intersection) over the
+    operands' fields.  Every operator is monotone non-decreasing in each argument, so
+    the interval is the fold of the operands' interval bounds.  Lipschitz: the largest
+    operand constant for ``k`` (the weights sum to 1), ``sqrt 2`` times it for round and
+    chamfer.  Bounds: a union's come from :func:`reach` (a smooth union reaches at
+    most ``k / 4`` past the plain one), an intersection's are the common part of the
+    operands'.  Built by :func:`union`, :func:`intersection` and :func:`difference`
+    with ``k=``, ``round=`` or ``chamfer=``.
+
+    Parameters
+    ----------
+    shapes : sequence of Shape
+        Two or more operands.
+    join : {"k", "round", "chamfer"}
+    radius : float
+        ``k``, the fillet radius or the chamfer size, units of the fields (> 0).
+    union_ : bool
+        Union (True) or intersection.
+    bounds : pair of (3,) array_like of float
+    """
+
+    def __init__(self, shapes, join, radius, union_, bounds):
+        self.children = tuple(shapes)
+        self.join, self.radius, self.union = join, radius, union_
+        self._op = JOIN_OPS[join, union_]
+        lips = [s.lipschitz for s in shapes]
+        if all(l is not None for l in lips):
+            self.lipschitz = max(lips) * (1.0 if join == "k" else float(np.sqrt(2.0)))
+        super().__init__(bounds)
+
+    def _fold(self, values):
+        acc = values[0]
+        for v in values[1:]:
+            acc = self._op(acc, v, self.radius)
+        return acc
+
+    def _eval(self, p):
+        return self._fold([c._eval(p) for c in self.children])
+
+    def _interval(self, lo, hi):
+        ivs = [c._interval(lo, hi) for c in self.children]
+        return (self._fold([np.clip(i[0], -BIG, BIG) for i in ivs]),
+                self._fold([np.clip(i[1], -BIG, BIG) for i in ivs]))
+
+    def reach_bound(self):
+        """The proven reach ``(lo, hi, phi)`` of this node (see :func:`reach`)."""
+        parts = [reach(c) for c in self.children]
+        if self.union:
+            lo, hi = hull([(p[0], p[1]) for p in parts])
+            return lo, hi, lambda d: self._fold([p[2](d) for p in parts])
+        return _meet_reach(parts)
+
+
+# -- reach: how far outside its box a shape can be positive ---------------------------------
+
+def reach(shape):
+    """A proven bound on how far outside a box ``shape`` can still be inside.
+
+    Parameters
+    ----------
+    shape : Shape
+
+    Returns
+    -------
+    lo, hi : (3,) ndarray of float64
+        The reach box (entries may be infinite).
+    phi : callable
+        ``phi(d)`` for ``d`` an ndarray of distances >= 0: non-increasing, and
+        ``f(p) <= phi(d)`` wherever ``p`` lies at Chebyshev (L-infinity) distance
+        ``>= d`` outside ``[lo, hi]``.
+
+    Notes
+    -----
+    A distance field (``distance_outside``) has ``phi(d) = -d`` on its bounds (the
+    Euclidean distance to the solid is at least the Chebyshev distance to its box);
+    any other leaf ``phi = 0`` on its bounds (``f <= 0`` outside them).  Unions take the
+    hull of their operands' boxes and apply their (monotone) operator to the operands'
+    ``phi``; intersections take the common part and the largest ``phi`` (outside the
+    common box by ``d``, a point is at least ``d`` outside one operand's box, and an
+    intersection is at most each operand); a Pasko blend adds the bound of its
+    displacement, an offset its distance; a transform maps the box and scales ``d`` by
+    its largest stretch (times ``sqrt 3`` unless the map is diagonal).  Nodes of other
+    modules give theirs through a ``reach_bound()`` method.
+    """
+    lo, hi = shape._bounds
+    if shape.distance_outside:
+        return lo, hi, (lambda d: -d)
+    if hasattr(shape, "reach_bound"):
+        return shape.reach_bound()
+    t = type(shape)
+    if t is Union or t is Intersection:
+        parts = [reach(c) for c in shape.children]
+        if t is Intersection:
+            return _meet_reach(parts)
+        blo, bhi = hull([(p[0], p[1]) for p in parts])
+        op = np.maximum if shape.kind == "minmax" else r_union
+        return blo, bhi, lambda d: shape._fold([p[2](d) for p in parts], op)
+    if t is Offset:
+        clo, chi, phi = reach(shape.child)
+        return clo, chi, lambda d: phi(d) + shape.distance
+    if t is Blend:
+        return _blend_reach(shape, [reach(c) for c in shape.children])
+    if t is Transformed:
+        return _transformed_reach(shape)
+    return lo, hi, (lambda d: 0.0 * d)
+
+
+def _meet_reach(parts):
+    """Reach of an intersection of operands with reaches ``parts``."""
+    keep = [p for p in parts if np.any(np.isfinite(p[0])) or np.any(np.isfinite(p[1]))]
+    if not keep:
+        return parts[0][0], parts[0][1], (lambda d: 0.0 * d)
+    lo, hi = meet([(p[0], p[1]) for p in keep])
+    return lo, hi, lambda d: np.max([p[2](d) for p in keep], axis=0)
+
+
+def _blend_reach(b, parts):
+    """Reach of a Pasko blend: the R-function of the reaches plus the displacement's bound."""
+    (_, _, p1), (_, _, p2) = parts
+    a0, a1, a2 = b.a0, b.a1, b.a2
+    if b.union:
+        lo, hi = hull([(p[0], p[1]) for p in parts])
+
+        def phi(d):
+            f1, f2 = p1(d), p2(d)
+            disp = a0 / (1 + np.maximum(-f1, 0) ** 2 / a1 ** 2 + np.maximum(-f2, 0) ** 2 / a2 ** 2)
+            return r_union(f1, f2) + (disp if a0 > 0 else 0.0)
+        return lo, hi, phi
+    lo, hi, pmax = _meet_reach(parts)
+
+    def phi_i(d):       # the displacement at the operand whose box the point is outside
+        f1, f2 = p1(d), p2(d)
+        disp = np.maximum(a0 / (1 + np.maximum(-f1, 0) ** 2 / a1 ** 2),
+                          a0 / (1 + np.maximum(-f2, 0) ** 2 / a2 ** 2))
+        return pmax(d) + (disp if a0 > 0 else 0.0)
+    return lo, hi, phi_i
+
+
+def _transformed_reach(t):
+    """Reach of a :class:`Transformed` node from its child's."""
+    clo, chi, phi = reach(t.child)
+    diagonal = not np.any(t.a - np.diag(np.diag(t.a)))
+    stretch = float(np.linalg.svd(t.a, compute_uv=False).max())
+    if diagonal:
+        d = np.diag(t.a)
+        with np.errstate(invalid="ignore"):
+            e1, e2 = d * clo + t.t, d * chi + t.t
+        lo, hi = np.minimum(e1, e2), np.maximum(e1, e2)
+    elif np.all(np.isfinite(clo)) and np.all(np.isfinite(chi)):
+        c = box_corners(clo[None], chi[None])[0] @ t.a.T + t.t
+        lo, hi = c.min(axis=0), c.max(axis=0)
+        stretch *= np.sqrt(3.0)
+    else:
+        return t._bounds[0], t._bounds[1], (lambda d: 0.0 * d)
+    return lo, hi, lambda d: t.s * phi(d / stretch)
+
+
+def reach_margin(phi, scale=1.0):
+    """The smallest ``d >= 0`` (found to about 0.1 %) with ``phi(d) <= 0``, or None.
+
+    Parameters
+    ----------
+    phi : callable
+        Non-increasing bound of :func:`reach`, vectorised over an ndarray of ``d``.
+    scale : float
+        A length of the problem (the box's extent), to start the search from.
+
+    Returns
+    -------
+    float or None
+        None when ``phi`` stays positive up to ``1e12 * scale``.
+    """
+    if phi(np.zeros(1))[0] <= 0:
+        return 0.0
+    d = scale * 2.0 ** np.arange(-40.0, 41.0)
+    ok = np.flatnonzero(phi(d) <= 0)
+    if not len(ok):
+        return None
+    a, b = (d[ok[0] - 1] if ok[0] else 0.0), d[ok[0]]
+    for _ in range(2):      # two passes of 33 points: 1/1024 of the bracket
+        x = np.linspace(a, b, 33)
+        j = int(np.flatnonzero(phi(x) <= 0)[0])
+        a, b = x[max(j - 1, 0)], x[j]
+    return float(b)
+
+
+def reach_bounds(parts, what):
+    """Bounds grown from a reach ``(lo, hi, phi)``, or a BoundsError naming ``what``.
+
+    Parameters
+    ----------
+    parts : (lo, hi, phi)
+        A reach (see :func:`reach`).
+    what : str
+        The operation, for the message.
+
+    Returns
+    -------
+    lo, hi : (3,) ndarray of float64
+    """
+    lo, hi, phi = parts
+    ext = hi - lo
+    ext = ext[np.isfinite(ext)]
+    m = reach_margin(phi, float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
+    if m is None:
+        raise BoundsError(f"{what} can reach outside its arguments' bounds without limit: give bounds=(lo, hi)")
+    return lo - m, hi + m
 
 
 def _with_bounds(result_bounds, bounds):
@@ -281,8 +604,47 @@ def _with_bounds(result_bounds, bounds):
 
 # -- public API ---------------------------------------------------------------------------
 
-def union(*shapes, kind="minmax"):
-    """Union of two or more shapes (``a | b``).
+def _join_option(k, round, chamfer):
+    """``(join, radius)`` from the keyword options, or None for a plain operation."""
+    given = [(n, v) for n, v in zip(JOINS, (k, round, chamfer)) if v is not None]
+    if len(given) > 1:
+        raise ParameterError(f"give at most one of k, round, chamfer, got {', '.join(n for n, _ in given)}")
+    if not given:
+        return None
+    name, value = given[0]
+    return name, positive(value, name)
+
+
+def _joined(shapes, kind, join, union_, what, bounds=None):
+    if len(shapes) < 2:
+        raise ParameterError(f"{what} needs at least two shapes")
+    if join is not None and kind != "minmax":
+        raise ParameterError(f"kind must be 'minmax' with k, round or chamfer, got {kind!r}")
+    _check_kind(kind)
+    if join is None:
+        return (Union if union_ else Intersection)(list(shapes), kind)
+    node = Join(shapes, join[0], join[1], union_, (np.full(3, -np.inf), np.full(3, np.inf)))
+    if bounds is not None:
+        node._bounds = _with_bounds(None, bounds)
+    elif union_:
+        node._bounds = reach_bounds(reach(node), f"a union with {join[0]}")
+    else:
+        node._bounds = meet([s._bounds for s in shapes])
+    return node
+
+
+_JOIN_DOC = """k : float, optional
+        Smooth join of width ``k`` (fogleman's ``sdf``: the polynomial smooth
+        max/min, at most ``k / 4`` from the plain field).
+    round : float, optional
+        Round the edges along which the operands meet with a circular fillet of this
+        radius (mercury's ``hg_sdf``; exact for faces meeting at right angles).
+    chamfer : float, optional
+        Chamfer those edges at 45 degrees by this size."""
+
+
+def union(*shapes, kind="minmax", k=None, round=None, chamfer=None, bounds=None):
+    """Union of two or more shapes (``a | b``), optionally smooth, rounded or chamfered.
 
     Parameters
     ----------
@@ -292,31 +654,46 @@ def union(*shapes, kind="minmax"):
         ``"minmax"``: ``max(f1, f2, ...)``; ``"rfunc"``: Rvachev's R-union
         ``f1 + f2 + sqrt(f1^2 + f2^2)``, folded from the left (C1 away from
         ``f1 = f2 = 0``).
+    %s
+    bounds : pair of (3,) array_like of float, optional
+        Bounds of a joined union, needed only where the operands' :func:`reach` proves
+        none (ignored without a join).
 
     Returns
     -------
     Shape
-        A :class:`Union`; bounds the hull of the operands' bounds.
+        A :class:`Union` (bounds the hull of the operands' bounds), or a :class:`Join`
+        with ``k``, ``round`` or ``chamfer`` (bounds from :func:`reach`: the hull grown
+        by at most ``k``).
 
     Raises
     ------
     ParameterError
-        If fewer than two shapes are given, an operand is not a Shape, or ``kind`` is
-        unknown.
+        If fewer than two shapes are given, an operand is not a Shape, ``kind`` is
+        unknown (or not ``"minmax"`` with a join), more than one of ``k``, ``round``,
+        ``chamfer`` is given, the one given is not a positive number, or ``bounds`` has
+        ``lo >= hi`` on an axis.
+    BoundsError
+        With a join and no ``bounds``, when the operands' reach proves no bound (no
+        operand is a distance field nor built from them).
 
     Notes
     -----
-    Both operators are monotone non-decreasing in each argument, so the interval over
+    Every operator is monotone non-decreasing in each argument, so the interval over
     a box is the operator applied to the operands' lower and to their upper bounds
     (clipped to ``-+BIG`` first, so infinite bounds never give ``inf - inf``).
+
+    Examples
+    --------
+    >>> from volcsg.shapes.primitives import sphere
+    >>> blob = union(sphere(1.0), sphere(1.0, (1.5, 0, 0)), k=0.25)
     """
-    if len(shapes) < 2:
-        raise ParameterError("union needs at least two shapes")
-    return Union([_shape(s, "union argument") for s in shapes], _check_kind(kind))
+    shapes = [_shape(s, "union argument") for s in shapes]
+    return _joined(shapes, kind, _join_option(k, round, chamfer), True, "union", bounds)
 
 
-def intersection(*shapes, kind="minmax"):
-    """Intersection of two or more shapes (``a & b``).
+def intersection(*shapes, kind="minmax", k=None, round=None, chamfer=None):
+    """Intersection of two or more shapes (``a & b``), optionally smooth, rounded or chamfered.
 
     Parameters
     ----------
@@ -325,25 +702,26 @@ def intersection(*shapes, kind="minmax"):
     kind : {"minmax", "rfunc"}
         ``"minmax"``: ``min(f1, f2, ...)``; ``"rfunc"``: Rvachev's R-intersection
         ``f1 + f2 - sqrt(f1^2 + f2^2)``, folded from the left.
+    %s
 
     Returns
     -------
     Shape
-        An :class:`Intersection`; bounds the common part of the operands' bounds
-        (possibly empty).
+        An :class:`Intersection`, or a :class:`Join` with ``k``, ``round`` or
+        ``chamfer``; bounds the common part of the operands' bounds (possibly empty).
 
     Raises
     ------
     ParameterError
-        If fewer than two shapes are given, an operand is not a Shape, or ``kind`` is
-        unknown.
+        If fewer than two shapes are given, an operand is not a Shape, ``kind`` is
+        unknown (or not ``"minmax"`` with a join), or the join options are invalid
+        (see :func:`union`).
     """
-    if len(shapes) < 2:
-        raise ParameterError("intersection needs at least two shapes")
-    return Intersection([_shape(s, "intersection argument") for s in shapes], _check_kind(kind))
+    shapes = [_shape(s, "intersection argument") for s in shapes]
+    return _joined(shapes, kind, _join_option(k, round, chamfer), False, "intersection")
 
 
-def difference(a, *others, kind="minmax"):
+def difference(a, *others, kind="minmax", k=None, round=None, chamfer=None):
     """``a`` minus every shape in ``others`` (``a - b``): ``a & ~b & ...``; bounds of ``a``.
 
     Parameters
@@ -354,27 +732,36 @@ def difference(a, *others, kind="minmax"):
         One or more shapes to remove.
     kind : {"minmax", "rfunc"}
         As for :func:`intersection`.
+    %s
 
     Returns
     -------
     Shape
-        An :class:`Intersection` of ``a`` and the :class:`Complement` of each other.
+        An :class:`Intersection` (or :class:`Join`) of ``a`` and the
+        :class:`Complement` of each other.
 
     Raises
     ------
     ParameterError
-        If ``others`` is empty, an operand is not a Shape, or ``kind`` is unknown.
+        If ``others`` is empty, an operand is not a Shape, ``kind`` is unknown, or the
+        join options are invalid (see :func:`union`).
 
     Examples
     --------
     >>> from volcsg.shapes.primitives import box, cylinder
     >>> part = difference(box(2.0), cylinder(0.3, 3.0))
+    >>> countersunk = difference(box(2.0), cylinder(0.3, 3.0), chamfer=0.1)
     """
     if not others:
         raise ParameterError("difference needs at least two shapes")
     a = _shape(a, "difference argument")
-    return Intersection([a] + [Complement(_shape(o, "difference argument")) for o in others],
-                        _check_kind(kind))
+    shapes = [a] + [Complement(_shape(o, "difference argument")) for o in others]
+    return _joined(shapes, kind, _join_option(k, round, chamfer), False, "difference")
+
+
+for _f in (union, intersection, difference):
+    _f.__doc__ = _f.__doc__ % _JOIN_DOC
+del _f
 
 
 def complement(shape):
@@ -402,14 +789,12 @@ def _blend(a, b, a0, a1, a2, bounds, union_):
     a, b = _shape(a, "blend argument"), _shape(b, "blend argument")
     a0 = number(a0, "a0")
     a1, a2 = positive(a1, "a1"), positive(a2, "a2")
-    plain = hull([a._bounds, b._bounds]) if union_ else meet([a._bounds, b._bounds])
-    if a0 > 0 and bounds is None:
-        if not (a.distance_outside and b.distance_outside):
-            raise BoundsError("a blend with a0 > 0 can reach outside its arguments' bounds: "
-                              "give bounds=(lo, hi), or blend distance fields")
-        m = _blend_margin(a0, a1, a2, union_)
-        plain = (plain[0] - m, plain[1] + m)
-    return Blend(a, b, a0, a1, a2, union_, _with_bounds(plain, bounds))
+    node = Blend(a, b, a0, a1, a2, union_, (np.full(3, -np.inf), np.full(3, np.inf)))
+    if bounds is None:
+        node._bounds = reach_bounds(reach(node), "a blend with a0 > 0")
+    else:
+        node._bounds = _with_bounds(None, bounds)
+    return node
 
 
 def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
@@ -425,8 +810,9 @@ def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
     a1, a2 : float
         Reach of the blend along ``a`` and ``b`` (> 0), in units of the fields.
     bounds : pair of (3,) array_like of float, optional
-        Bounds of the result.  Needed when ``a0 > 0`` and an operand is not a distance
-        outside its solid; otherwise computed.
+        Bounds of the result.  Needed only when ``a0 > 0`` and the operands' reach (see
+        :func:`reach`) proves no bound: distance fields, and blends, offsets, unions and
+        transforms of them, need none.
 
     Returns
     -------
@@ -439,16 +825,16 @@ def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
         If an operand is not a Shape, ``a0`` is not a finite number, ``a1`` or ``a2``
         is not a finite positive number, or ``bounds`` has ``lo >= hi`` on an axis.
     BoundsError
-        If ``a0 > 0``, ``bounds`` is None and one of the operands does not have
-        ``distance_outside``.
+        If ``a0 > 0``, ``bounds`` is None and the operands' reach proves no bound (an
+        operand is neither a distance field nor built from them, as an ellipsoid).
 
     Notes
     -----
     ``f = f1 + f2 + sqrt(f1^2 + f2^2) + a0 / (1 + (f1/a1)^2 + (f2/a2)^2)``.  Without
-    ``bounds`` the result's bounds are the hull of the operands', grown when
-    ``a0 > 0`` by the smallest margin ``delta`` at which
-    ``(2 - sqrt 2) delta (1 + k delta^2) >= a0`` with ``k = 1/a1^2 + 1/a2^2`` (found by
-    bisection).  The interval adds the displacement's range, bounded through the
+    ``bounds`` the result's bounds are the hull of the operands' reach boxes, grown to
+    where the R-union of their reach plus the displacement's bound turns non-positive:
+    for two distance fields the smallest ``delta`` with
+    ``(2 - sqrt 2) delta (1 + k delta^2) >= a0``, ``k = 1/a1^2 + 1/a2^2``.  The interval adds the displacement's range, bounded through the
     ranges of ``f1^2`` and ``f2^2``, to the R-union of the operands' bounds.
     """
     return _blend(a, b, a0, a1, a2, bounds, True)
@@ -467,8 +853,9 @@ def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
     a1, a2 : float
         Reach of the blend along ``a`` and ``b`` (> 0), in units of the fields.
     bounds : pair of (3,) array_like of float, optional
-        Bounds of the result.  Needed when ``a0 > 0`` and an operand is not a distance
-        outside its solid; otherwise computed.
+        Bounds of the result.  Needed only when ``a0 > 0`` and the operands' reach (see
+        :func:`reach`) proves no bound: distance fields, and blends, offsets, unions and
+        transforms of them, need none.
 
     Returns
     -------
@@ -481,15 +868,15 @@ def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
         If an operand is not a Shape, ``a0`` is not a finite number, ``a1`` or ``a2``
         is not a finite positive number, or ``bounds`` has ``lo >= hi`` on an axis.
     BoundsError
-        If ``a0 > 0``, ``bounds`` is None and one of the operands does not have
-        ``distance_outside``.
+        If ``a0 > 0``, ``bounds`` is None and the operands' reach proves no bound (an
+        operand is neither a distance field nor built from them, as an ellipsoid).
 
     Notes
     -----
     ``f = f1 + f2 - sqrt(f1^2 + f2^2) + a0 / (1 + (f1/a1)^2 + (f2/a2)^2)``.  Without
-    ``bounds`` the result's bounds are the common part of the operands', grown when
-    ``a0 > 0`` by the smallest ``delta`` with ``delta (1 + k delta^2) >= a0``,
-    ``k = 1 / max(a1, a2)^2``.
+    ``bounds`` the result's bounds are the common part of the operands' reach boxes,
+    grown when ``a0 > 0`` (for distance fields, by the smallest ``delta`` with
+    ``delta (1 + k delta^2) >= a0``, ``k = 1 / max(a1, a2)^2``).
     """
     return _blend(a, b, a0, a1, a2, bounds, False)
 
@@ -507,8 +894,9 @@ def offset(shape, distance, bounds=None):
         Added to the field, world units where ``f`` is a distance: ``> 0`` grows,
         ``< 0`` shrinks.
     bounds : pair of (3,) array_like of float, optional
-        Bounds of the result.  Default: the shape's bounds, grown by ``distance`` on
-        every side when ``distance > 0`` (kept as they are when shrinking).
+        Bounds of the result.  Default: the shape's bounds, grown when ``distance > 0``
+        to where its :func:`reach` plus ``distance`` turns non-positive (by
+        ``distance`` for a distance field); kept as they are when shrinking.
 
     Returns
     -------
@@ -521,14 +909,20 @@ def offset(shape, distance, bounds=None):
         If ``shape`` is not a Shape, ``distance`` is not a finite number, or ``bounds``
         has ``lo >= hi`` on an axis.
     BoundsError
-        If ``distance > 0``, ``bounds`` is None and ``shape.distance_outside`` is False.
+        If ``distance > 0``, ``bounds`` is None and the shape's :func:`reach` does not
+        prove how far the grown solid extends (its field is neither a distance outside
+        it nor built from distance fields by the operations of this module).
     """
     shape = _shape(shape, "offset argument")
     d = number(distance, "distance")
-    lo, hi = shape.bounds
+    node = Offset(shape, d, shape._bounds)
     if d > 0 and bounds is None:
-        if not shape.distance_outside:
-            raise BoundsError("offset grows a shape whose field is not a distance outside it: "
-                              "give bounds=(lo, hi)")
-        lo, hi = lo - d, hi + d
-    return Offset(shape, d, _with_bounds((lo, hi), bounds))
+        lo, hi, phi = reach(shape)
+        try:
+            node._bounds = reach_bounds((lo, hi, lambda x: phi(x) + d), "offset")
+        except BoundsError:
+            raise BoundsError("offset grows a shape whose field is not a distance outside it, nor "
+                              "a blend of such fields: give bounds=(lo, hi)") from None
+    elif bounds is not None:
+        node._bounds = _with_bounds(None, bounds)
+    return node

@@ -6,7 +6,14 @@ operator pops its operands and pushes its result, and a
 :class:`~volcsg.shapes.base.Transformed` node pushes the transformed coordinates on a
 stack of coordinate registers before its subtree and pops them after it (multiplying
 the subtree's value by the transform's ``s``).  N-ary unions and intersections are
-folded from the left, as :class:`~volcsg.shapes.csg.Union` does.
+folded from the left, as :class:`~volcsg.shapes.csg.Union` does.  The modelling nodes
+(issue 15) work the same way: a :class:`~volcsg.shapes.csg.Join` is a binary
+instruction per operand, a shell a unary one, the 2-D profiles are leaves, and a plain
+extrusion, a revolve and each candidate copy of a repeat push their own coordinate map
+(the section at ``z = 0``; ``(hypot(x, y) - offset, z, 0)``; ``p - i * spacing``) before
+their subtree, which a repeat emits once per copy and folds with ``max``.  A mapped
+subtree with external leaves is made external whole (their numpy evaluation could not
+follow the map).
 
 The kernel runs in parallel over chunks of :data:`CHUNK` points; as in libfive, a
 register holds one value per point of the chunk, and each instruction is one tight
@@ -17,7 +24,8 @@ per chunk; there is no numpy temporary per node.  The kernel is compiled on firs
 (a few seconds) and cached on disk by numba.
 
 Nodes the tape has no instruction for (data fields, RBF fields, grafts, space maps,
-user subclasses: anything whose exact type is not in the table) become *external*
+the warps of :mod:`.warps`, twisted or tapered extrusions, user subclasses: anything
+whose exact type is not in the table) become *external*
 leaves: before the kernel runs, each is evaluated with numpy at its local points
 (through the Transformed nodes above it, exactly as their ``_eval`` would) and its
 values are passed in as a row of the kernel's ``ext`` array.  So a partly compilable
@@ -44,8 +52,10 @@ import numba
 import numpy as np
 
 from .base import Shape, Transformed
-from .csg import Blend, Complement, Intersection, Offset, Union
+from .csg import Blend, Complement, Intersection, Join, Offset, Union, reach
+from .modelling import Extrude, Repeat, Revolve, Shell
 from .primitives import Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus
+from .profiles import Circle, Polygon, Rectangle
 
 log = logging.getLogger("volcsg")
 
@@ -54,6 +64,13 @@ SPHERE, BOX, CYLINDER, CONE, TORUS, ELLIPSOID, HALFSPACE, DRILL = range(8)
 MAX, MIN, RUNION, RINTER, NEG, ADDC, BLEND = range(10, 17)
 PUSHX, POPX = 20, 21
 EXT = 30
+SMAX, SMIN, RMAX, RMIN, CMAX, CMIN = range(40, 46)      # the joins of csg.Join
+SHELL = 50
+PUSHZ0, PUSHREV, PUSHREP, EXTRUDE = range(60, 64)       # section at z = 0, revolve, repeat
+CIRCLE, RECT2, POLYGON = range(70, 73)                  # profiles
+JOIN_CODES = {("k", True): SMAX, ("k", False): SMIN, ("round", True): RMAX, ("round", False): RMIN,
+              ("chamfer", True): CMAX, ("chamfer", False): CMIN}
+SQRT_HALF = math.sqrt(0.5)
 TIPS = {"flat": 0, "ball": 1, "cone": 2}
 
 CHUNK = 128        # points per parallel work item: each instruction loops over them
@@ -195,6 +212,90 @@ def _binaries(op, a, b, q, k, m):
             a[i] = _blend(a[i], b[i], q, k)
 
 
+@numba.njit(cache=True, inline="always")
+def _join(op, a, b, r):
+    if op == SMAX:
+        w = min(max(0.5 + 0.5 * (a - b) / r, 0.0), 1.0)
+        return b + (a - b) * w + r * w * (1.0 - w)
+    if op == SMIN:
+        w = min(max(0.5 + 0.5 * (b - a) / r, 0.0), 1.0)
+        return b + (a - b) * w - r * w * (1.0 - w)
+    if op == RMAX:
+        return min(-r, max(a, b)) + math.hypot(max(r + a, 0.0), max(r + b, 0.0))
+    if op == RMIN:
+        return max(r, min(a, b)) - math.hypot(max(r - a, 0.0), max(r - b, 0.0))
+    if op == CMAX:
+        return max(max(a, b), (a + b + r) * SQRT_HALF)
+    return min(min(a, b), (a + b - r) * SQRT_HALF)
+
+
+@numba.njit(cache=True)
+def _joins(op, a, b, r, m):
+    # a[i] = join(a[i], b[i]), i < m
+    for i in range(m):
+        a[i] = _join(op, a[i], b[i], r)
+
+
+@numba.njit(cache=True, inline="always")
+def _extrude_join(a, b):
+    return max(min(a, b), 0.0) - math.hypot(max(-a, 0.0), max(-b, 0.0))
+
+
+@numba.njit(cache=True, inline="always")
+def _rect2(x, y, q, k):
+    qx = abs(x - q[k]) - q[k + 2]
+    qy = abs(y - q[k + 1]) - q[k + 3]
+    return q[k + 4] - math.hypot(max(qx, 0.0), max(qy, 0.0)) - min(max(qx, qy), 0.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _polygon(x, y, q, k):
+    n = int(q[k])
+    d2, sign = np.inf, 1.0
+    for i in range(n):
+        j = n - 1 if i == 0 else i - 1
+        vx, vy = q[k + 1 + 2 * i], q[k + 2 + 2 * i]
+        ex, ey = q[k + 1 + 2 * j] - vx, q[k + 2 + 2 * j] - vy
+        wx, wy = x - vx, y - vy
+        t = min(max((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        bx, by = wx - ex * t, wy - ey * t
+        d2 = min(d2, bx * bx + by * by)
+        c1, c2, c3 = y >= vy, y < q[k + 2 + 2 * j], ex * wy > ey * wx
+        if (c1 and c2 and c3) or (not c1 and not c2 and not c3):
+            sign = -sign
+    return -sign * np.sqrt(d2)
+
+
+@numba.njit(cache=True)
+def _profiles(op, x, y, q, k, v, m):
+    if op == CIRCLE:
+        for i in range(m):
+            v[i] = q[k + 2] - math.hypot(x[i] - q[k], y[i] - q[k + 1])
+    elif op == RECT2:
+        for i in range(m):
+            v[i] = _rect2(x[i], y[i], q, k)
+    else:
+        for i in range(m):
+            v[i] = _polygon(x[i], y[i], q, k)
+
+
+@numba.njit(cache=True)
+def _push_map(op, c, d, q, k, m):
+    # d = the coordinates a section, a revolve or a repeat copy sees
+    if op == PUSHZ0:
+        for i in range(m):
+            d[0, i], d[1, i], d[2, i] = c[0, i], c[1, i], 0.0
+    elif op == PUSHREV:
+        for i in range(m):
+            d[0, i], d[1, i], d[2, i] = math.hypot(c[0, i], c[1, i]) - q[k], c[2, i], 0.0
+    else:
+        for j in range(3):
+            s, o, n = q[k + j], q[k + 3 + j], q[k + 6 + j]
+            for i in range(m):
+                r = math.floor(c[j, i] / s + 0.5) if s > 0 else 0.0
+                d[j, i] = c[j, i] - min(max(r + o, -n), n) * s
+
+
 @numba.njit(cache=True)
 def _push_x(c, d, q, k, m):
     # d = A^-1 (c - t) for the m points of the coordinate rows c (3, CHUNK)
@@ -229,6 +330,21 @@ def _chunk(i0, m, code, q, ext, vs, cs):
             lv -= 1
             for i in range(m):
                 vs[sp - 1, i] = q[k] * vs[sp - 1, i]
+        elif op >= CIRCLE:
+            _profiles(op, cs[lv, 0], cs[lv, 1], q, k, vs[sp], m)
+            sp += 1
+        elif op >= PUSHZ0 and op < EXTRUDE:
+            _push_map(op, cs[lv], cs[lv + 1], q, k, m)
+            lv += 1
+        elif op == EXTRUDE:
+            for i in range(m):
+                vs[sp - 1, i] = _extrude_join(vs[sp - 1, i], q[k] - abs(cs[lv, 2, i]))
+        elif op == SHELL:
+            for i in range(m):
+                vs[sp - 1, i] = min(vs[sp - 1, i] - q[k], q[k + 1] - vs[sp - 1, i])
+        elif op >= SMAX and op <= CMIN:
+            sp -= 1
+            _joins(op, vs[sp - 1], vs[sp], q[k], m)
         else:
             for i in range(m):
                 vs[sp, i] = ext[k, i0 + i]
@@ -273,6 +389,9 @@ LEAVES = {
     Ellipsoid: (ELLIPSOID, lambda s: [*s.center, *s.radii, s.radii.min()]),
     HalfSpace: (HALFSPACE, lambda s: [*s.point, *s.normal]),
     Drill: (DRILL, _drill_params),
+    Circle: (CIRCLE, lambda s: [*s.center, s.radius]),
+    Rectangle: (RECT2, lambda s: [*s.center, *(s.half - s.rounding), s.rounding]),
+    Polygon: (POLYGON, lambda s: [len(s.vertices), *s.vertices.reshape(-1)]),
 }
 
 
@@ -316,12 +435,58 @@ class _Builder:
             self.node(s.children[0], chain)
             self.node(s.children[1], chain)
             self.emit(BLEND, [s.a0, s.a1, s.a2, 1.0 if s.union else 0.0], push=-1)
+        elif not self.modelling(s, t, chain):
+            self.external(s, chain)
+
+    def external(self, s, chain):
+        """An external leaf: ``s`` evaluated with numpy through the Transformed ``chain``."""
+        self.code.append((EXT, len(self.externals)))
+        self.externals.append((s, chain))
+        self.fallback.add(type(s).__name__)
+        self.sp += 1
+        self.nv = max(self.nv, self.sp)
+
+    def modelling(self, s, t, chain):
+        """Emit the nodes of :mod:`.modelling` and csg joins; False for any other type."""
+        if t is Join:
+            op = JOIN_CODES[s.join, s.union]
+            self.node(s.children[0], chain)
+            for c in s.children[1:]:
+                self.node(c, chain)
+                self.emit(op, [s.radius], push=-1)
+        elif t is Shell:
+            self.node(s.child, chain)
+            self.emit(SHELL, [s.a, s.b])
+        elif (t is Extrude and s.plain) or t is Revolve:
+            if not self.mapped(s.child, PUSHZ0 if t is Extrude else PUSHREV,
+                               [] if t is Extrude else [s.offset]):
+                return False
+            if t is Extrude:
+                self.emit(EXTRUDE, [s.h2])
+        elif t is Repeat:
+            for j, o in enumerate(s.offsets):
+                if not self.mapped(s.child, PUSHREP, [*s.spacing, *o, *s.count]):
+                    return False
+                if j:
+                    self.emit(MAX, push=-1)
         else:
-            self.code.append((EXT, len(self.externals)))
-            self.externals.append((s, chain))
-            self.fallback.add(t.__name__)
-            self.sp += 1
-            self.nv = max(self.nv, self.sp)
+            return False
+        return True
+
+    def mapped(self, child, op, params):
+        """``child`` under the coordinate map ``op``; False (nothing emitted) when the
+        child has external leaves, whose numpy evaluation cannot follow the map."""
+        probe = _Builder()
+        probe.node(child, ())
+        if probe.externals:
+            return False
+        self.emit(op, params)
+        self.lv += 1
+        self.nc = max(self.nc, self.lv + 1)
+        self.node(child, ())
+        self.lv -= 1
+        self.emit(POPX, [1.0])
+        return True
 
     def fold(self, s, chain):
         if s.kind == "minmax":
@@ -405,6 +570,10 @@ class Compiled(Shape):
 
     def _interval(self, lo, hi):
         return self.original._interval(lo, hi)
+
+    def reach_bound(self):
+        """The original's reach (see :func:`volcsg.shapes.csg.reach`)."""
+        return reach(self.original)
 
 
 def compile_shape(shape):
