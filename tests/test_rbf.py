@@ -28,6 +28,21 @@ def test_numba_sum_equals_numpy_reference(cloud, kernel):
     assert np.allclose(out, csrbf.sum_reference(p, c, w, 0.2, kernel), atol=1e-12)
 
 
+@pytest.mark.parametrize("kernel", sorted(KERNELS))
+@pytest.mark.parametrize("n_points", [20000, 300])     # dense groups, and sparse ones that grow
+def test_block_gathered_sum_equals_numpy_reference(cloud, kernel, n_points):
+    c, w = cloud
+    rho = 0.2
+    fine = CellTable(c, w, rho / 2)
+    p = np.random.default_rng(1).uniform(-1.3, 1.3, (n_points, 3))
+    out = np.zeros(len(p))
+    groups = {}
+    csrbf.add_block_sum(fine, rho, p, out, KERNELS[kernel], groups)
+    assert np.allclose(out, csrbf.sum_reference(p, c, w, rho, kernel), atol=1e-12)
+    if n_points == 300:
+        assert max(groups) > rho / 2                     # groups grew past rho / 2 for sparse points
+
+
 def test_numba_interval_equals_reference_and_bounds_values(cloud):
     c, w = cloud
     t = CellTable(c, w, 0.25)

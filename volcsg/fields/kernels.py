@@ -622,3 +622,165 @@ def add_taylor(table, kind, centres, radii, val, grad):
             table.centers, table.weights, table.rho, table.tkeys, table.tslot, table.mask, table.start,
             table.count, kind, val, grad, absw)
     return absw * HESSIAN[kind] / table.rho ** 2
+
+
+# -- block-gathered sums (issue 12) --------------------------------------------------------
+
+@numba.njit(cache=True, inline="always")
+def _phi_masked(kind, r):
+    """``_phi`` without the branch on ``r >= 1`` (the clamp zeroes it), so the loop over
+    a gathered list vectorises."""
+    t = max(1.0 - r, 0.0)
+    if kind == 0:
+        t2 = t * t
+        return t2 * t2 * (4.0 * r + 1.0)
+    if kind == 1:
+        t2 = t * t
+        return t2 * t2 * t2 * (35.0 * r * r + 18.0 * r + 3.0) / 3.0
+    t2 = t * t
+    t4 = t2 * t2
+    return t4 * t4 * (((32.0 * r + 25.0) * r + 8.0) * r + 1.0)
+
+
+@numba.njit(cache=True)
+def _group(points, g):
+    """Points sorted by their cell of edge ``g``: ``(order, run starts, run cells)``."""
+    n = points.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    inv = 1.0 / g
+    for i in range(n):
+        a = np.int64(np.floor(points[i, 0] * inv)) + _OFF
+        b = np.int64(np.floor(points[i, 1] * inv)) + _OFF
+        c = np.int64(np.floor(points[i, 2] * inv)) + _OFF
+        keys[i] = (a * _MUL + b) * _MUL + c
+    order = np.argsort(keys)
+    runs = 1
+    for i in range(1, n):
+        runs += keys[order[i]] != keys[order[i - 1]]
+    starts = np.empty(runs + 1, dtype=np.int64)
+    cells = np.empty((runs, 3), dtype=np.int64)
+    r = 0
+    for i in range(n):
+        k = keys[order[i]]
+        if i == 0 or k != keys[order[i - 1]]:
+            starts[r] = i
+            cells[r, 2] = k % _MUL
+            cells[r, 1] = (k // _MUL) % _MUL
+            cells[r, 0] = k // (_MUL * _MUL)
+            r += 1
+    starts[runs] = n
+    return order, starts, cells
+
+
+@numba.njit(cache=True, fastmath=True)
+def _gathered(kind, x, y, z, gx, gy, gz, gw, inv):
+    """One point against a gathered list: a branch-free loop per kernel, vectorised
+    (fastmath lets the compiler reorder the sum)."""
+    s = 0.0
+    if kind == 0:
+        for m in range(gx.shape[0]):
+            dx, dy, dz = x - gx[m], y - gy[m], z - gz[m]
+            r = np.sqrt(dx * dx + dy * dy + dz * dz) * inv
+            t = max(1.0 - r, 0.0)
+            t2 = t * t
+            s += gw[m] * (t2 * t2 * (4.0 * r + 1.0))
+        return s
+    for m in range(gx.shape[0]):
+        dx, dy, dz = x - gx[m], y - gy[m], z - gz[m]
+        s += gw[m] * _phi_masked(kind, np.sqrt(dx * dx + dy * dy + dz * dz) * inv)
+    return s
+
+
+@numba.njit(cache=True, parallel=True)
+def _block_sum(points, order, starts, cells, big, centers, w, rho, tkeys, tslot, mask, start, count, g, kind,
+               out):
+    inv = 1.0 / rho
+    ginv = 1.0 / g
+    for q in numba.prange(cells.shape[0]):
+        # the fine cells (edge g) that hold every centre within rho of the group's cell (edge big)
+        lo0 = (cells[q, 0] - _OFF) * big - rho
+        lo1 = (cells[q, 1] - _OFF) * big - rho
+        lo2 = (cells[q, 2] - _OFF) * big - rho
+        a0 = np.int64(np.floor(lo0 * ginv)) + _OFF
+        b0 = np.int64(np.floor(lo1 * ginv)) + _OFF
+        c0 = np.int64(np.floor(lo2 * ginv)) + _OFF
+        a1 = np.int64(np.floor((lo0 + big + 2 * rho) * ginv)) + _OFF
+        b1 = np.int64(np.floor((lo1 + big + 2 * rho) * ginv)) + _OFF
+        c1 = np.int64(np.floor((lo2 + big + 2 * rho) * ginv)) + _OFF
+        total = 0
+        for a in range(a0, a1 + 1):
+            for b in range(b0, b1 + 1):
+                base = (a * _MUL + b) * _MUL
+                for c in range(c0, c1 + 1):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot >= 0:
+                        total += count[slot]
+        if total == 0:
+            continue
+        gx = np.empty(total)
+        gy = np.empty(total)
+        gz = np.empty(total)
+        gw = np.empty(total)
+        n = 0
+        for a in range(a0, a1 + 1):
+            for b in range(b0, b1 + 1):
+                base = (a * _MUL + b) * _MUL
+                for c in range(c0, c1 + 1):
+                    slot = _lookup(base + c, tkeys, tslot, mask)
+                    if slot < 0:
+                        continue
+                    for m in range(start[slot], start[slot] + count[slot]):
+                        gx[n] = centers[m, 0]
+                        gy[n] = centers[m, 1]
+                        gz[n] = centers[m, 2]
+                        gw[n] = w[m]
+                        n += 1
+        for k in range(starts[q], starts[q + 1]):
+            i = order[k]
+            out[i] += _gathered(kind, points[i, 0], points[i, 1], points[i, 2], gx, gy, gz, gw, inv)
+
+
+GROUP_POINTS = 16    # points a group should hold on average before its list is gathered
+
+
+def add_block_sum(fine, rho, points, out, kind, groups=None):
+    """Add ``sum_j w_j phi(|x_i - c_j| / rho)`` to ``out`` (in place), block-gathered.
+
+    The points are grouped by cells whose edge is the power of two at or below
+    ``rho / 2`` (doubled while the groups hold fewer than :data:`GROUP_POINTS` points
+    on average, up to ``2 rho``); for each group
+    the centres of the cells of edge ``rho / 2`` within ``rho`` of the group's cell are
+    gathered once into contiguous arrays, and every point of the group is summed
+    against that list without a branch (terms beyond the support are exact zeros), a
+    loop the compiler vectorises.  Parallel over groups.  Same terms as
+    :meth:`CellTable.add_sum`, summed in another order (equal to rounding).
+
+    Parameters
+    ----------
+    fine : CellTable
+        The level's centres and weights bucketed by cells of edge ``rho / 2``.
+    rho : float
+        The support radius.
+    points : (N, 3) array_like of float
+    out : (N,) ndarray of float64
+        Accumulator, updated in place.
+    kind : int
+        Kernel code, ``KERNELS[name]``.
+    groups : dict, optional
+        Groupings of these points by cell edge, filled and reused across the levels of
+        one evaluation (the levels' supports halve, so their cell edges repeat).
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if len(p) == 0:
+        return
+    groups = {} if groups is None else groups
+    big = 2.0 ** np.floor(np.log2(fine.rho))          # a power of two: levels share groupings
+    while True:
+        if big not in groups:
+            groups[big] = _group(p, big)
+        order, starts, cells = groups[big]
+        if len(p) >= GROUP_POINTS * len(cells) or big >= 2 * rho:
+            break
+        big *= 2                                        # groups too small: coarser groups
+    _block_sum(p, order, starts, cells, big, fine.centers, fine.weights, float(rho), fine.tkeys, fine.tslot,
+               fine.mask, fine.start, fine.count, fine.rho, kind, out)

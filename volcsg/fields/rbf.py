@@ -44,7 +44,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, VolcsgError
 from ..shapes.base import Shape, as_points, inside_box
-from .kernels import KERNELS, CellTable, add_taylor, kernel_matrix, phi, poisson_subsample
+from .kernels import KERNELS, CellTable, add_block_sum, add_taylor, kernel_matrix, phi, poisson_subsample
 from .points import estimate_normals, spacing
 
 DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
@@ -313,7 +313,7 @@ class Level:
         """``(N,)`` ndarray: the weights, in the cell table's order."""
         return self.table.weights
 
-    def add(self, points, out):
+    def add(self, points, out, groups=None):
         """Add the level's sum at ``points (P, 3)`` to ``out (P,)`` in place.
 
         Parameters
@@ -322,8 +322,25 @@ class Level:
             Query points, world units.
         out : (P,) ndarray of float64
             Accumulates ``sum_j w_j phi(|p - c_j| / rho)``.
+        groups : dict, optional
+            The points' groupings, shared with the other levels of one evaluation (see
+            :func:`volcsg.fields.kernels.add_block_sum`).
         """
-        self.table.add_sum(points, out, self.kind)
+        add_block_sum(self._gather_table(), self.rho, points, out, self.kind, groups)
+
+    def _gather_table(self):
+        """The centres bucketed by cells of edge ``rho / 2`` for the block-gathered sum,
+        built on first use and again whenever the weights were replaced."""
+        cached = self.__dict__.get("_fine")
+        if cached is None or cached[0] is not self.table.weights:
+            cached = (self.table.weights, CellTable(self.table.centers, self.table.weights, self.rho / 2))
+            self._fine = cached
+        return cached[1]
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_fine", None)          # rebuilt where it is used
+        return state
 
 
 class RBFField(Shape):
@@ -352,8 +369,9 @@ class RBFField(Shape):
 
     def _eval(self, p):
         out = np.full(len(p), -self.beta)
+        groups = {}                  # the points' groupings by cell edge, shared by the levels
         for lv in self.levels:
-            lv.add(p, out)
+            lv.add(p, out, groups)
         return out
 
     def _interval(self, lo, hi):
