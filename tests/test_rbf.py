@@ -243,3 +243,33 @@ def test_guides_reach_only_the_coarse_levels():
     assert used(top)[0] > plain(top)[0]                 # the guides lift the cap
     with pytest.raises(rbf.FitError, match="guide_support"):
         rbf.fit(data, normals=data, guides=(guides, guides))
+
+
+@pytest.mark.parametrize("kernel", sorted(KERNELS))
+def test_taylor_hessian_matches_finite_differences_and_bounds_hold(cloud, kernel):
+    c, w = cloud
+    rho = 0.5
+    t = CellTable(c, w, rho)
+    k = KERNELS[kernel]
+    x = np.random.default_rng(4).uniform(-0.8, 0.8, (50, 3))
+    val, grad, hess = np.zeros(50), np.zeros((50, 3)), np.zeros((50, 6))
+    h2, h3 = csrbf.add_taylor(t, k, x, np.full(50, 0.05), val, grad, hess)
+
+    def f(p):
+        return csrbf.sum_reference(p, c, w, rho, kernel)
+    eps = 1e-4
+    e = np.eye(3) * eps
+    num = np.empty((50, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            num[:, i, j] = (f(x + e[i] + e[j]) - f(x + e[i] - e[j]) - f(x - e[i] + e[j]) + f(x - e[i] - e[j])) / (4 * eps ** 2)
+    got = hess[:, [0, 3, 4, 3, 1, 5, 4, 5, 2]].reshape(50, 3, 3)
+    assert np.allclose(got, num, rtol=1e-4, atol=1e-3 * np.abs(num).max())
+    # the third-order remainder holds at random points within the radius
+    for _ in range(5):
+        d = np.random.default_rng(_).normal(size=(50, 3))
+        d *= (0.05 * np.random.default_rng(_ + 9).uniform(0, 1, (50, 1))) / np.linalg.norm(d, axis=1, keepdims=True)
+        quad = 0.5 * np.einsum("ni,nij,nj->n", d, got, d)
+        rest = f(x + d) - (val + np.einsum("ni,ni->n", grad, d) + quad)
+        assert np.all(np.abs(rest) <= h3 * np.linalg.norm(d, axis=1) ** 3 / 6 + 1e-12)
+        assert np.all(np.abs(rest + quad) <= 0.5 * h2 * np.linalg.norm(d, axis=1) ** 2 + 1e-12)

@@ -527,8 +527,53 @@ def _dphi_over_s(kind, s):
     return -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t2 * t2 * t2 * t
 
 
+#: ``sup over s of |a'(s)| + |b'(s)| + |b(s)| / s`` where the Hessian of
+#: ``x -> phi(|x| / rho)`` is ``(a I + b u u^T) / rho^2`` (``a = phi'/s``, ``b = s a'``,
+#: ``u`` the unit direction): bounds the Lipschitz constant of that Hessian (spectral
+#: norm) by ``HESSIAN_LIPSCHITZ[k] / rho^3`` (C2: 180 at s = 0; C4: 144.5; C6: 194.7,
+#: from a 2-million-point scan of the polynomials), with a 5 % margin.
+HESSIAN_LIPSCHITZ = np.array([180.0, 144.55, 194.7]) * 1.05
+
+
+@numba.njit(cache=True, inline="always")
+def _da_over_s(kind, s):
+    """``a'(s) / s`` with ``a = phi'(s) / s``: the ``u u^T`` part of the Hessian is
+    ``s^2 (a'/s) u u^T`` (finite at 0 except for C2, whose term vanishes there)."""
+    t = 1.0 - s
+    if kind == 0:
+        return 60.0 * t * t / s
+    if kind == 1:
+        t2 = t * t
+        return 560.0 * t2 * t2
+    t2 = t * t
+    return 528.0 * (1.0 + 6.0 * s) * t2 * t2 * t2
+
+
+@numba.njit(cache=True, inline="always")
+def _taylor_term(kind, wm, dx, dy, dz, d2, rho, inv, acc):
+    """Add one centre's value, gradient and Hessian at distance ``(dx, dy, dz)`` to
+    ``acc`` (value, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz)."""
+    s = np.sqrt(d2) * inv
+    acc[0] += wm * _phi(kind, s)
+    a = wm * _dphi_over_s(kind, s) * inv * inv
+    acc[1] += a * dx
+    acc[2] += a * dy
+    acc[3] += a * dz
+    acc[4] += a
+    acc[5] += a
+    acc[6] += a
+    if d2 > 0.0:
+        b = wm * _da_over_s(kind, s) * inv ** 4          # times dx_i dx_j: the u u^T part
+        acc[4] += b * dx * dx
+        acc[5] += b * dy * dy
+        acc[6] += b * dz * dz
+        acc[7] += b * dx * dy
+        acc[8] += b * dx * dz
+        acc[9] += b * dy * dz
+
+
 @numba.njit(cache=True, parallel=True)
-def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, grad, absw):
+def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, grad, hess, absw):
     inv = 1.0 / rho
     rho2 = rho * rho
     n_centers = centers.shape[0]
@@ -542,59 +587,42 @@ def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, 
         b1 = np.int64(np.floor((y + reach) * inv)) + _OFF
         c0 = np.int64(np.floor((z - reach) * inv)) + _OFF
         c1 = np.int64(np.floor((z + reach) * inv)) + _OFF
-        v = 0.0
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
+        acc = np.zeros(10)
         aw = 0.0
         ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
-        for a in range(a0, a1 + 1):
-            if ncells > n_centers:
-                break
-            for b in range(b0, b1 + 1):
-                base = (a * _MUL + b) * _MUL
-                for cc in range(c0, c1 + 1):
-                    slot = _lookup(base + cc, tkeys, tslot, mask)
-                    if slot < 0:
-                        continue
-                    for m in range(start[slot], start[slot] + count[slot]):
-                        dx = x - centers[m, 0]
-                        dy = y - centers[m, 1]
-                        dz = z - centers[m, 2]
-                        d2 = dx * dx + dy * dy + dz * dz
-                        if d2 < reach2:
-                            aw += abs(w[m])
-                            if d2 < rho2:
-                                s = np.sqrt(d2) * inv
-                                v += w[m] * _phi(kind, s)
-                                k = w[m] * _dphi_over_s(kind, s) * inv * inv
-                                gx += k * dx
-                                gy += k * dy
-                                gz += k * dz
         if ncells > n_centers:             # a huge box: visit every centre
             for m in range(n_centers):
-                dx = x - centers[m, 0]
-                dy = y - centers[m, 1]
-                dz = z - centers[m, 2]
+                dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 < reach2:
                     aw += abs(w[m])
                     if d2 < rho2:
-                        s = np.sqrt(d2) * inv
-                        v += w[m] * _phi(kind, s)
-                        k = w[m] * _dphi_over_s(kind, s) * inv * inv
-                        gx += k * dx
-                        gy += k * dy
-                        gz += k * dz
-        val[i] += v
-        grad[i, 0] += gx
-        grad[i, 1] += gy
-        grad[i, 2] += gz
+                        _taylor_term(kind, w[m], dx, dy, dz, d2, rho, inv, acc)
+        else:
+            for a in range(a0, a1 + 1):
+                for b in range(b0, b1 + 1):
+                    base = (a * _MUL + b) * _MUL
+                    for cc in range(c0, c1 + 1):
+                        slot = _lookup(base + cc, tkeys, tslot, mask)
+                        if slot < 0:
+                            continue
+                        for m in range(start[slot], start[slot] + count[slot]):
+                            dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
+                            d2 = dx * dx + dy * dy + dz * dz
+                            if d2 < reach2:
+                                aw += abs(w[m])
+                                if d2 < rho2:
+                                    _taylor_term(kind, w[m], dx, dy, dz, d2, rho, inv, acc)
+        val[i] += acc[0]
+        for k in range(3):
+            grad[i, k] += acc[1 + k]
+        for k in range(6):
+            hess[i, k] += acc[4 + k]
         absw[i] = aw
 
 
-def add_taylor(table, kind, centres, radii, val, grad):
-    """Add one level's value and gradient at ``centres`` and bound its Hessian nearby.
+def add_taylor(table, kind, centres, radii, val, grad, hess=None):
+    """Add one level's value, gradient and Hessian at ``centres``; bound what is left.
 
     Parameters
     ----------
@@ -604,24 +632,31 @@ def add_taylor(table, kind, centres, radii, val, grad):
     centres : (B, 3) array_like of float
         Points (box centres), world units.
     radii : (B,) array_like of float
-        Radius around each centre that the Hessian bound must cover, world units.
+        Radius around each centre that the bounds must cover, world units.
     val : (B,) ndarray of float64
         Updated in place: ``+= sum_j w_j phi(|x - c_j| / rho)``.
     grad : (B, 3) ndarray of float64
         Updated in place: ``+=`` the gradient of that sum.
+    hess : (B, 6) ndarray of float64, optional
+        Updated in place: ``+=`` its Hessian ``(xx, yy, zz, xy, xz, yz)``.
 
     Returns
     -------
-    (B,) ndarray of float64
-        ``H = HESSIAN[kind] / rho^2 * sum of |w_j|`` over the centres within
-        ``rho + radii`` of each point: a bound on the spectral norm of the level's
-        Hessian within ``radii`` of it.
+    h2, h3 : (B,) ndarray of float64
+        With ``S`` the sum of ``|w_j|`` over the centres within ``rho + radii`` of a
+        point: ``h2 = HESSIAN[kind] / rho^2 * S`` bounds the spectral norm of the level's
+        Hessian within ``radii`` of it, and ``h3 = HESSIAN_LIPSCHITZ[kind] / rho^3 * S``
+        the Lipschitz constant of that Hessian there.  So within ``radii``, ``f(c + d)``
+        differs from ``f + g.d`` by at most ``h2 |d|^2 / 2``, and from
+        ``f + g.d + d.H.d / 2`` by at most ``h3 |d|^3 / 6``.
     """
     absw = np.zeros(len(centres))
+    if hess is None:
+        hess = np.zeros((len(centres), 6))
     _taylor(np.ascontiguousarray(centres, dtype=np.float64), np.ascontiguousarray(radii, dtype=np.float64),
             table.centers, table.weights, table.rho, table.tkeys, table.tslot, table.mask, table.start,
-            table.count, kind, val, grad, absw)
-    return absw * HESSIAN[kind] / table.rho ** 2
+            table.count, kind, val, grad, hess, absw)
+    return absw * HESSIAN[kind] / table.rho ** 2, absw * HESSIAN_LIPSCHITZ[kind] / table.rho ** 3
 
 
 # -- block-gathered sums (issue 12) --------------------------------------------------------

@@ -376,9 +376,12 @@ class RBFField(Shape):
 
     def _interval(self, lo, hi):
         """Proven bounds over boxes.  Levels whose support is wide against the box use a
-        second-order Taylor bound at the box centre (value, gradient, and the Hessian
-        bounded by ``sum |w| K / rho^2``): tight, since the levels' large weights cancel
-        in the value but not in a per-term bound.  Narrow levels use per-term bounds."""
+        Taylor bound at the box centre: the value and gradient, then the tighter of two
+        remainders — the Hessian bounded by ``sum |w| K2 / rho^2`` (second order), or the
+        exact Hessian at the centre plus its Lipschitz bound ``sum |w| K3 / rho^3``
+        (third order, far tighter where the box is small against the support).  The
+        levels' large weights cancel in the value, gradient and Hessian but not in a
+        per-term bound.  Narrow levels use per-term bounds."""
         c = 0.5 * (lo + hi)
         half = 0.5 * (hi - lo)
         r = np.linalg.norm(half, axis=1)
@@ -386,14 +389,23 @@ class RBFField(Shape):
         fhi = np.full(len(lo), -self.beta)
         val = np.zeros(len(lo))
         grad = np.zeros((len(lo), 3))
-        rem = np.zeros(len(lo))
+        hess = np.zeros((len(lo), 6))
+        rem2 = np.zeros(len(lo))
+        rem3 = np.zeros(len(lo))
         for lv in self.levels:
             if np.median(r) < 0.5 * lv.rho:
-                rem += 0.5 * add_taylor(lv.table, lv.kind, c, r, val, grad) * r * r
+                h2, h3 = add_taylor(lv.table, lv.kind, c, r, val, grad, hess)
+                rem2 += 0.5 * h2 * r * r
+                rem3 += h3 * r ** 3 / 6.0
             else:
                 lv.table.add_interval(lo, hi, flo, fhi, lv.kind)
         lin = np.einsum("ij,ij->i", np.abs(grad), half)   # max of grad . (p - c) over the box
-        return flo + val - lin - rem, fhi + val + lin + rem
+        a = np.abs(hess)
+        quad = 0.5 * (a[:, 0] * half[:, 0] ** 2 + a[:, 1] * half[:, 1] ** 2 + a[:, 2] * half[:, 2] ** 2
+                      + 2 * (a[:, 3] * half[:, 0] * half[:, 1] + a[:, 4] * half[:, 0] * half[:, 2]
+                             + a[:, 5] * half[:, 1] * half[:, 2]))      # max |d.H.d| / 2 over the box
+        spread = lin + np.minimum(rem2, quad + rem3)
+        return flo + val - spread, fhi + val + spread
 
 
 class GlobalRBFField(Shape):
