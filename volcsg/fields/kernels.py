@@ -819,3 +819,58 @@ def add_block_sum(fine, rho, points, out, kind, groups=None):
         big *= 2                                        # groups too small: coarser groups
     _block_sum(p, order, starts, cells, big, fine.centers, fine.weights, float(rho), fine.tkeys, fine.tslot,
                fine.mask, fine.start, fine.count, fine.rho, kind, out)
+
+
+# -- the naive global polyharmonic spline (the paper's baseline) ---------------------------
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _global_sum(points, centers, w, cubic, shift, scale, poly, out):
+    n = centers.shape[0]
+    for i in numba.prange(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        s = 0.0
+        if cubic:
+            for m in range(n):
+                dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
+                r = np.sqrt(dx * dx + dy * dy + dz * dz)
+                s += w[m] * (r * r * r)
+        else:
+            for m in range(n):
+                dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
+                s -= w[m] * np.sqrt(dx * dx + dy * dy + dz * dz)
+        out[i] = (s + poly[0] + poly[1] * (x - shift[0]) / scale[0] + poly[2] * (y - shift[1]) / scale[1]
+                  + poly[3] * (z - shift[2]) / scale[2])
+
+
+def global_sum(points, centers, weights, cubic, shift, scale, poly):
+    """The global polyharmonic spline ``sum_j w_j phi(|x - c_j|) + p(x)`` at ``points``.
+
+    ``phi(r) = -r`` (``cubic`` False) or ``r^3``; ``p(x) = poly[0] + sum_k poly[k + 1]
+    (x_k - shift_k) / scale_k``.  Every point against every centre, in parallel over
+    points (numba, a vectorised loop).
+
+    Returns
+    -------
+    (N,) ndarray of float64
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    out = np.empty(len(p))
+    _global_sum(p, np.ascontiguousarray(centers, dtype=np.float64), np.ascontiguousarray(weights, dtype=np.float64),
+                bool(cubic), np.asarray(shift, np.float64), np.asarray(scale, np.float64),
+                np.asarray(poly, np.float64), out)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _global_matrix(pts, cubic, m):
+    n = pts.shape[0]
+    for i in numba.prange(n):
+        for j in range(n):
+            dx, dy, dz = pts[i, 0] - pts[j, 0], pts[i, 1] - pts[j, 1], pts[i, 2] - pts[j, 2]
+            r = np.sqrt(dx * dx + dy * dy + dz * dz)
+            m[i, j] = r * r * r if cubic else -r
+
+
+def global_matrix(points, cubic, out):
+    """Fill ``out[:N, :N]`` with ``phi(|x_i - x_j|)`` (``-r`` or ``r^3``), in parallel."""
+    _global_matrix(np.ascontiguousarray(points, dtype=np.float64), bool(cubic), out)

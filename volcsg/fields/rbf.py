@@ -24,7 +24,8 @@ zero and ``f = -beta < 0``, which the interval arithmetic (and so the sparse
 sampler) uses as a proof.
 
 ``method="global"`` is the paper's "naive RBF": one polyharmonic spline through
-all constraints with its linear polynomial, by scipy's ``RBFInterpolator``; it
+all constraints with its linear polynomial (the system scipy's ``RBFInterpolator``
+solves, solved by LU and evaluated by a numba kernel); it
 needs O(N^2) memory and O(N^3) time and is refused above ``GLOBAL_MAX``.
 
 Linear systems: the sparse SPD matrix is assembled straight from the cell table
@@ -44,7 +45,8 @@ from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, VolcsgError
 from ..shapes.base import Shape, as_points, inside_box
-from .kernels import KERNELS, CellTable, add_block_sum, add_taylor, kernel_matrix, phi, poisson_subsample
+from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, global_matrix, global_sum,
+                      kernel_matrix, phi, poisson_subsample)
 from .points import estimate_normals, spacing
 
 DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
@@ -409,36 +411,64 @@ class RBFField(Shape):
 
 
 class GlobalRBFField(Shape):
-    """The naive global polyharmonic spline (scipy ``RBFInterpolator``), intersected with
-    the constraints' box grown by 10 % so that it is bounded.  Its Lipschitz constant
-    (``sum |w| + |grad of the linear part|`` for the biharmonic kernel) makes the sparse
-    sampler's skipping a proof.
+    """The naive global polyharmonic spline ``sum_j w_j phi(|x - c_j|) + p(x)``
+    (``phi(r) = -r`` or ``r^3``, ``p`` linear), intersected with the constraints' box
+    grown by 10 % so that it is bounded.  For ``phi = -r`` its Lipschitz constant
+    ``sum |w| + |grad p|`` makes the sparse sampler's skipping a proof.  Evaluated by a
+    numba kernel (every point against every centre).
 
     Parameters
     ----------
-    interp : scipy.interpolate.RBFInterpolator
-        The fitted spline.
+    centers : (N, 3) ndarray
+        The constraints' points.
+    weights : (N,) ndarray
+    poly : (4,) ndarray
+        ``p(x) = poly[0] + sum_k poly[k + 1] (x_k - shift_k) / scale_k``.
+    shift, scale : (3,) ndarray
+    cubic : bool
+        ``phi(r) = r^3`` instead of ``-r``.
     box : tuple of (3,) ndarray
         ``(lo, hi)``, world units: the field is cut to it.
     report : dict
         The fit's figures.
-    lipschitz : float or None
-        A Lipschitz bound of the spline, when known.
     """
 
-    def __init__(self, interp, box, report, lipschitz):
-        self.interp, self.report = interp, report
-        self.lipschitz = lipschitz
+    def __init__(self, centers, weights, poly, shift, scale, cubic, box, report):
+        self.centers, self.weights, self.poly = centers, weights, poly
+        self.shift, self.scale, self.cubic, self.report = shift, scale, cubic, report
+        self.lipschitz = None if cubic else float(np.abs(weights).sum() + np.linalg.norm(poly[1:] / scale))
         super().__init__(box)
 
     def _eval(self, p):
-        return np.minimum(self.interp(p), inside_box(p, *self._bounds))
+        f = global_sum(p, self.centers, self.weights, self.cubic, self.shift, self.scale, self.poly)
+        return np.minimum(f, inside_box(p, *self._bounds))
+
+
+def _solve_global(pts, vals, cubic):
+    """Weights and the linear polynomial of the polyharmonic spline through ``pts``:
+    the saddle-point system ``[[A, P], [P^T, 0]]`` (``A_ij = phi(|x_i - x_j|)``, ``P``
+    the scaled linear monomials), symmetric indefinite, filled by a numba kernel and
+    solved by LU (LAPACK ``gesv``; OpenBLAS's ``sysv`` took 4x longer here).  The same system as scipy's ``RBFInterpolator(kernel="linear" or "cubic",
+    degree=1)``."""
+    from scipy.linalg.lapack import dgesv
+
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    shift, scale = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-300)
+    n = len(pts)
+    m = np.zeros((n + 4, n + 4), order="F")     # symmetric: the Fortran order LAPACK wants, no copy
+    global_matrix(pts, cubic, m)
+    m[:n, n] = m[n, :n] = 1.0
+    m[:n, n + 1:] = (pts - shift) / scale
+    m[n + 1:, :n] = m[:n, n + 1:].T
+    rhs = np.concatenate([vals, np.zeros(4)])
+    _, _, x, info = dgesv(m, rhs, overwrite_a=True, overwrite_b=True)
+    if info != 0:
+        raise FitError(f"the global spline's system is singular (LAPACK info {info}); are points duplicated?")
+    return x[:n], x[n:], shift, scale
 
 
 def _fit_global(p, n, v, kernel, seconds0):
     """``fit(method="global")`` on checked points: the naive global spline."""
-    from scipy.interpolate import RBFInterpolator
-
     kernel = "polyharmonic1" if kernel == "wendland_c2" else kernel
     if kernel not in POLYHARMONIC:
         raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
@@ -455,22 +485,13 @@ def _fit_global(p, n, v, kernel, seconds0):
                        f"(about {len(pts) ** 2 * 8 / 2 ** 30:.1f} GiB and O(N^3) time); it is refused "
                        f"above {GLOBAL_MAX} constraints: use method='csrbf', or fewer points")
     t = time.perf_counter()
-    interp = RBFInterpolator(pts, vals, kernel=POLYHARMONIC[kernel], degree=1)
-    lip = None
-    if kernel == "polyharmonic1" and all(hasattr(interp, a) for a in ("_coeffs", "_scale", "powers")):
-        # f = sum w_j (-eps |x - c_j|) + a . (x - shift) / scale + b: |grad f| <= eps sum|w| + |a / scale|
-        c = np.asarray(interp._coeffs).reshape(-1)
-        n = len(pts)
-        linear = [k for k, pw in enumerate(interp.powers) if pw.sum() == 1]
-        a = np.zeros(3)
-        for k in linear:
-            a[int(np.argmax(interp.powers[k]))] = c[n + k]
-        lip = float(interp.epsilon * np.abs(c[:n]).sum() + np.linalg.norm(a / np.asarray(interp._scale)))
+    cubic = POLYHARMONIC[kernel] == "cubic"
+    w, poly, shift, scale = _solve_global(pts, vals, cubic)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     grow = 0.1 * (hi - lo).max()
     report = {"method": "global", "kernel": kernel, "constraints": int(len(pts)),
               "seconds": time.perf_counter() - seconds0, "seconds_solve": time.perf_counter() - t}
-    return GlobalRBFField(interp, (lo - grow, hi + grow), report, lip)
+    return GlobalRBFField(np.ascontiguousarray(pts), w, poly, shift, scale, cubic, (lo - grow, hi + grow), report)
 
 
 @dataclass(frozen=True)
