@@ -776,6 +776,7 @@ def _block_sum(points, order, starts, cells, big, centers, w, rho, tkeys, tslot,
 
 
 GROUP_POINTS = 16    # points a group should hold on average before its list is gathered
+GROUP_CHUNK = 1024   # points a thread takes of one group at a time
 
 
 def add_block_sum(fine, rho, points, out, kind, groups=None):
@@ -817,8 +818,22 @@ def add_block_sum(fine, rho, points, out, kind, groups=None):
         if len(p) >= GROUP_POINTS * len(cells) or big >= 2 * rho:
             break
         big *= 2                                        # groups too small: coarser groups
+    starts, cells = _split_runs(starts, cells, GROUP_CHUNK)
     _block_sum(p, order, starts, cells, big, fine.centers, fine.weights, float(rho), fine.tkeys, fine.tslot,
                fine.mask, fine.start, fine.count, fine.rho, kind, out)
+
+
+def _split_runs(starts, cells, chunk):
+    """Cut runs longer than ``chunk`` points into pieces that share their cell (each
+    piece gathers the list again), so that a few big groups still spread over threads."""
+    lengths = np.diff(starts)
+    pieces = -(-lengths // chunk)
+    if np.all(pieces == 1):
+        return starts, cells
+    group = np.repeat(np.arange(len(lengths)), pieces)
+    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    new_starts = starts[group] + (np.arange(len(group)) - first) * chunk
+    return np.append(new_starts, starts[-1]), cells[group]
 
 
 # -- the naive global polyharmonic spline (the paper's baseline) ---------------------------
