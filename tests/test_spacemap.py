@@ -102,3 +102,17 @@ def test_warp_needs_bounds(points3):
     q, d = points3
     with pytest.raises(BoundsError, match="needs bounds"):
         volcsg.sphere(1.0).mapped(SpaceMap(q, d), bounds=None)
+
+
+def test_moved_equals_a_fresh_spline_on_the_same_destinations():
+    rng = np.random.default_rng(7)
+    d = rng.uniform(-1, 1, (30, 3))
+    base = SpaceMap(d, d)
+    q = d + 0.1 * rng.normal(size=d.shape)
+    fresh, moved = SpaceMap(q, d), base.moved(q)
+    x = rng.uniform(-1.5, 1.5, (200, 3))
+    assert np.allclose(moved.displacement(x), fresh.displacement(x), atol=1e-10)
+    assert moved.bending_energy() == pytest.approx(fresh.bending_energy(), rel=1e-9)
+    assert np.allclose(base.displacement(x), 0.0)                 # the base is left as it was
+    with pytest.raises(ParameterError, match="must match"):
+        base.moved(q[:5])

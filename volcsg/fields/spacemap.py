@@ -162,6 +162,38 @@ class SpaceMap:
         self._linv = Linv
         self.energy_matrix = Linv[:M, :M]           # Bookstein's bending-energy matrix A^-1
 
+    def moved(self, q):
+        """The spline with the same destinations ``d`` and new control points ``q``.
+
+        The system matrix depends on ``d`` only, so its inverse is reused: one matrix
+        product instead of an inversion (the blend's stretching steps move the same
+        nodes many times).
+
+        Parameters
+        ----------
+        q : (M, n) array_like of float
+            New control points, in the order of ``d``.
+
+        Returns
+        -------
+        SpaceMap
+            Equal to ``SpaceMap(q, self.d, self.m)``.
+
+        Raises
+        ------
+        ParameterError
+            If ``q`` does not match ``d``'s shape or is not finite.
+        """
+        q = _check("control points q", q, self.n)
+        if q.shape != self.d.shape:
+            raise ParameterError(f"q and d must match: got {q.shape} and {self.d.shape}")
+        new = object.__new__(SpaceMap)
+        new.__dict__.update(self.__dict__)
+        new.q, new.h = q, q - self.d
+        sol = self._linv @ np.vstack([new.h, np.zeros((len(self.powers), self.n))])
+        new.w, new.a = sol[:len(self.d)], sol[len(self.d):]
+        return new
+
     # kernel and its derivative ----------------------------------------------------------
     @property
     def _sign(self):

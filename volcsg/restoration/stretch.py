@@ -473,7 +473,7 @@ class StretchStep:
             The map's Jacobian determinant at the sheet's points (<= 0: a fold).
         """
         hh = self.heights(d.reshape(1, -1))[0]
-        fwd = SpaceMap(self.nodes + hh, self.nodes, m=self.base.m)
+        fwd = self.base.moved(self.nodes + hh)           # same nodes d: the factorised system reused
         x = fwd.inverse(self.sheet_p)
         jac = fwd.jacobian(self.sheet_p)
         det = np.linalg.det(jac)

@@ -341,7 +341,7 @@ class TemplateFit:
         """The volume spline for ``creature``: ``U(d_i) = q_i - d_i`` at every node."""
         counter = self.counter0.copy()
         counter[:self.M] = np.asarray(creature, dtype=np.float64).reshape(self.M, 3)
-        return SpaceMap(counter, self.nodes, m=self.m)
+        return self.base.moved(counter)                  # same nodes: the factorised system reused
 
 
 def surface_points(shape, voxel_size, cluster=None):
