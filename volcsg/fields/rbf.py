@@ -49,7 +49,7 @@ from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, global_matr
                       kernel_matrix, phi, poisson_subsample)
 from .points import estimate_normals, spacing
 
-DENSE_MAX = 4000            # levels up to this many constraints are solved by dense Cholesky
+DENSE_MAX = 1200            # levels up to this many constraints by dense Cholesky; CG (1e-8) beyond it
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
 POLYHARMONIC = {"polyharmonic1": "linear", "polyharmonic3": "cubic"}
 
