@@ -212,3 +212,22 @@ def test_interval_bounds_contain_every_value(name, c, w, seed):
     flo, fhi = shape.interval(lo[None], hi[None])
     v = shape(p)
     assert flo[0] <= v.min() + 1e-9 and v.max() <= fhi[0] + 1e-9
+
+
+@pytest.mark.parametrize("shape", [volcsg.cone(1.0, 0.5, top_radius=0.2),
+                                   volcsg.cone(0.8, 1.0, axis=(1, 0, 1)),
+                                   volcsg.drill((0, 0, 1.5), (0, 0, -1), 1.0, 1.2, tip="cone")],
+                         ids=["frustum", "tilted cone", "cone-tipped drill"])
+def test_cones_are_exact_distances_outside_so_offsets_are_not_clipped(shape):
+    from scipy.spatial import cKDTree
+    m = volcsg.mesh(volcsg.sample(shape, 0.01))
+    tree = cKDTree(m.vertices)
+    q = np.random.default_rng(2).uniform(-2, 2.5, (4000, 3))
+    f = shape(q)
+    out = f < -0.05                                   # beyond rims and apex too
+    d, _ = tree.query(q[out])
+    assert np.abs(-f[out] - d).max() < 0.01           # the mesh's own sampling error
+    grown = shape.offset(0.2)                         # bounds grown by the distance: a proof
+    g = volcsg.mesh(volcsg.sample(grown, 0.02))
+    assert volcsg.validate(g).ok
+    assert np.abs(shape(g.vertices) + 0.2).max() < 0.01   # the whole offset surface, none clipped

@@ -101,27 +101,51 @@ class Cylinder(_Axial):
         return -(np.minimum(d.max(axis=1), 0.0) + np.linalg.norm(np.maximum(d, 0.0), axis=1))
 
 
+def _segment(rho, z, r0, z0, r1, z1):
+    """Distance from ``(rho, z)`` to the segment ``(r0, z0)-(r1, z1)`` of the half-plane
+    (non-degenerate)."""
+    er, ez = r1 - r0, z1 - z0
+    t = np.clip(((rho - r0) * er + (z - z0) * ez) / (er * er + ez * ez), 0.0, 1.0)
+    dr = rho - (r0 + t * er)
+    dz = z - (z0 + t * ez)
+    return np.sqrt(dr * dr + dz * dz)
+
+
+def frustum(rho, z, z0, a, z1, b, length):
+    """Exact signed distance (F-rep) of the frustum from radius ``a`` at ``z = z0`` to
+    ``b >= 0`` at ``z1 > z0``, in the axial coordinates ``(rho, z)`` of a point.
+
+    Inside (a convex trapezoid of the half-plane), the distance to the nearest of the
+    side and the two caps; outside, minus the distance to the nearest of the three
+    boundary segments (the top one only when ``b > 0``).  ``length`` is
+    ``hypot(z1 - z0, b - a)``.
+    """
+    hz, dr = z1 - z0, b - a
+    side = (hz * (a - rho) + dr * (z - z0)) / length
+    inside = np.minimum(np.minimum(side, z - z0), z1 - z)
+    out = np.minimum(_segment(rho, z, 0.0, z0, a, z0), _segment(rho, z, a, z0, b, z1))
+    if b > 0:
+        out = np.minimum(out, _segment(rho, z, 0.0, z1, b, z1))
+    return np.where(inside >= 0, inside, -out)
+
+
 class Cone(_Axial):
     """Frustum from radius ``r0`` at the base (``center``) to ``r1`` at ``center + height*axis``.
 
-    ``f(p) = min(n0 (r0 - rho) + n1 z, z, height - z)`` with ``(rho, z)`` the radial and
-    axial coordinates and ``(n0, n1) = (height, r1 - r0) / hypot(height, r1 - r0)`` the
-    unit normal of the side: the minimum of the signed distances to the side cone and
-    the two cap planes.  It is 1-Lipschitz and exact inside, but outside, beyond the
-    rims and the apex, it underestimates the distance (``f > -dist``), although the class
-    inherits ``distance_outside = True``.  Built by :func:`cone`.
+    The exact signed distance (:func:`frustum`): inside, the distance to the nearest of
+    the side cone and the two cap planes; outside, to the nearest of the side and cap
+    segments in the axial half-plane, so it is exact beyond the rims and the apex too.
+    Built by :func:`cone`.
     """
 
     def __init__(self, radius, height, center, axis, top_radius):
         self.r0, self.r1, self.height, self.center, self.axis = radius, top_radius, height, center, axis
-        length = np.hypot(height, top_radius - radius)
-        self._n = (height / length, (top_radius - radius) / length)
+        self.length = float(np.hypot(height, top_radius - radius))
         super().__init__(_axis_bounds(center, axis, 0.0, height, max(radius, top_radius)))
 
     def _eval(self, p):
         rho, z = self._rz(p)
-        side = self._n[0] * (self.r0 - rho) + self._n[1] * z
-        return np.minimum(np.minimum(side, z), self.height - z)
+        return frustum(rho, z, 0.0, self.r0, self.height, self.r1, self.length)
 
 
 class Torus(_Axial):
@@ -184,9 +208,9 @@ class Drill(_Axial):
     ``depth`` is the distance from ``entry`` to the deepest point of the tip.  The
     field is the max-union of a capped cylinder (the shank, from ``z = 0`` to the
     tip's start) and the tip: a ball of the drill's radius (``"ball"``), a cone of the
-    included tip angle, written as the minimum of two plane distances (``"cone"``), or
-    nothing (``"flat"``).  It is 1-Lipschitz and exact outside for the ball and flat
-    tips; around a cone tip, outside, it underestimates the distance (``f > -dist``).
+    included tip angle (``"cone"``, the exact :func:`frustum` distance of a cone with its
+    apex at ``depth``), or nothing (``"flat"``).  It is 1-Lipschitz and, a max-union of
+    exact distances, exact outside for every tip.
     Built by :func:`drill`.
     """
 
@@ -198,6 +222,7 @@ class Drill(_Axial):
         elif tip == "cone":
             self.tip_length = r / np.tan(np.radians(tip_angle) / 2)
             self.shank = depth - self.tip_length
+            self.length = float(np.hypot(self.tip_length, r))
         else:
             self.shank = depth
         super().__init__(_axis_bounds(entry, direction, 0.0, depth, r))
@@ -210,9 +235,7 @@ class Drill(_Axial):
         if self.tip == "ball":
             f = np.maximum(f, self.radius - np.hypot(rho, z - self.shank))
         elif self.tip == "cone":
-            length = np.hypot(self.tip_length, self.radius)
-            side = (self.tip_length * (self.radius - rho) - self.radius * (z - self.shank)) / length
-            f = np.maximum(f, np.minimum(side, z - self.shank))
+            f = np.maximum(f, frustum(rho, z, self.shank, self.radius, self.depth, 0.0, self.length))
         return f
 
 

@@ -120,10 +120,32 @@ def _cylinder(x, y, z, q, k):
 
 
 @numba.njit(cache=True, inline="always")
+def _segment(rho, w, r0, z0, r1, z1):
+    er, ez = r1 - r0, z1 - z0
+    t = min(max(((rho - r0) * er + (w - z0) * ez) / (er * er + ez * ez), 0.0), 1.0)
+    dr = rho - (r0 + t * er)
+    dz = w - (z0 + t * ez)
+    return np.sqrt(dr * dr + dz * dz)
+
+
+@numba.njit(cache=True, inline="always")
+def _frustum(rho, w, z0, a, z1, b, length):
+    # primitives.frustum, the same operations in the same order
+    hz, dr = z1 - z0, b - a
+    side = (hz * (a - rho) + dr * (w - z0)) / length
+    inside = min(min(side, w - z0), z1 - w)
+    if inside >= 0:
+        return inside
+    out = min(_segment(rho, w, 0.0, z0, a, z0), _segment(rho, w, a, z0, b, z1))
+    if b > 0:
+        out = min(out, _segment(rho, w, 0.0, z1, b, z1))
+    return -out
+
+
+@numba.njit(cache=True, inline="always")
 def _cone(x, y, z, q, k):
     rho, w = _rz(x, y, z, q, k)
-    side = q[k + 7] * (q[k + 6] - rho) + q[k + 8] * w
-    return min(min(side, w), q[k + 9] - w)
+    return _frustum(rho, w, 0.0, q[k + 6], q[k + 7], q[k + 8], q[k + 9])
 
 
 @numba.njit(cache=True, inline="always")
@@ -151,8 +173,7 @@ def _drill(x, y, z, q, k):
     if tip == 1.0:
         f = max(f, radius - math.hypot(rho, w - shank))
     elif tip == 2.0:
-        side = (q[k + 9] * (radius - rho) - radius * (w - shank)) / q[k + 10]
-        f = max(f, min(side, w - shank))
+        f = max(f, _frustum(rho, w, shank, radius, q[k + 9], 0.0, q[k + 10]))
     return f
 
 
@@ -374,9 +395,9 @@ def _frame_params(s):
 
 def _drill_params(s):
     tip = TIPS[s.tip]
-    tl = s.tip_length if tip == 2 else 0.0
-    length = float(np.hypot(s.tip_length, s.radius)) if tip == 2 else 1.0
-    return [*_frame_params(s), s.radius, s.shank, float(tip), tl, length]
+    depth = s.depth if tip == 2 else 0.0
+    length = s.length if tip == 2 else 1.0
+    return [*_frame_params(s), s.radius, s.shank, float(tip), depth, length]
 
 
 #: exact type -> (opcode, parameters) of the leaves the tape computes itself
@@ -384,7 +405,7 @@ LEAVES = {
     Sphere: (SPHERE, lambda s: [*s.center, s.radius]),
     Box: (BOX, lambda s: [*s.center, *(s.half - s.rounding), s.rounding]),
     Cylinder: (CYLINDER, lambda s: [*_frame_params(s), s.radius, s.h2]),
-    Cone: (CONE, lambda s: [*_frame_params(s), s.r0, s._n[0], s._n[1], s.height]),
+    Cone: (CONE, lambda s: [*_frame_params(s), s.r0, s.height, s.r1, s.length]),
     Torus: (TORUS, lambda s: [*_frame_params(s), s.major, s.minor]),
     Ellipsoid: (ELLIPSOID, lambda s: [*s.center, *s.radii, s.radii.min()]),
     HalfSpace: (HALFSPACE, lambda s: [*s.point, *s.normal]),
