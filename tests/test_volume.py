@@ -340,3 +340,13 @@ def test_the_compiled_kernel_equals_the_numpy_reference(part):
     p = np.random.default_rng(5).uniform(-1.6, 1.6, (30000, 3))
     p[:10] = [[9, 9, 9]] * 10                                   # beyond the lattice
     assert np.array_equal(shape(p), shape.reference(p))
+
+
+@pytest.mark.parametrize("ext", ["ply", "off", "glb"])
+def test_a_genuine_uniform_colour_survives_and_no_colour_stays_none(tmp_path, ext):
+    m = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), voxel_size=0.25))
+    c = np.tile(np.array([[200, 10, 30, 255]], np.uint8), (len(m.vertices), 1))
+    m.with_colors(c).save(tmp_path / f"u.{ext}")
+    assert np.array_equal(volcsg.load_mesh(tmp_path / f"u.{ext}").colors, c)
+    m.save(tmp_path / f"n.{ext}")
+    assert volcsg.load_mesh(tmp_path / f"n.{ext}").colors is None

@@ -23,7 +23,7 @@ FORMATS = {
     ".ply": ({"binary": True}, True),
     ".stl": ({"binary": True}, False),
     ".obj": ({}, True),
-    ".off": ({}, True),
+    ".off": ({"save_vertex_normal": False}, True),   # MeshLab misreads its own NCOFF colours
 }
 # extension -> trimesh file type; vertex colours are kept by GLB only
 TRIMESH = {".3mf": "3mf", ".glb": "glb"}
@@ -155,11 +155,33 @@ def read_mesh(path):
     colors = None
     if ext != ".stl" and cm.has_vertex_color():
         c = cm.vertex_color_matrix()
-        if not np.allclose(c, c[:1]):   # MeshLab reports white when a file has none
+        # MeshLab reports white when a file has none: a uniform colour counts only when
+        # the file declares colours
+        if not np.allclose(c, c[:1]) or _declares_colours(path, ext):
             colors = np.clip(np.round(c * 255), 0, 255).astype(np.uint8)
     if not np.all(np.isfinite(v)):
         raise MeshFileError(f"{path}: has non-finite vertex coordinates")
     return v, f, colors
+
+
+def _declares_colours(path, ext):
+    """Whether a PLY, OFF or OBJ file declares per-vertex colours (header properties,
+    the ``COFF`` keyword, or six numbers on the first ``v`` line)."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    if ext == ".ply":
+        end = head.find(b"end_header")
+        props = head[:end if end >= 0 else len(head)].split(b"element")
+        vertex = next((e for e in props if e.strip().startswith(b"vertex")), b"")
+        return any(name in vertex.split() for name in (b"red", b"diffuse_red", b"r"))
+    if ext == ".off":
+        first = head.lstrip().split(None, 1)[:1]
+        return bool(first) and first[0].endswith(b"OFF") and b"C" in first[0][:-3]
+    for line in head.splitlines():
+        t = line.split()
+        if t and t[0] == b"v":
+            return len(t) >= 7
+    return False
 
 
 def _write_trimesh(path, ext, vertices, faces, colors):
