@@ -86,3 +86,19 @@ def test_ascii_stl_with_duplicated_vertices_is_welded(tmp_path):
     assert len(m.vertices) == 4
     rep = volcsg.validate(m)
     assert rep.ok and rep.volume == pytest.approx(1 / 6)
+
+
+@pytest.mark.parametrize("ext", ["obj", "off"])
+def test_written_text_files_pass_the_vectorised_scan(tmp_path, part, ext):
+    """What volcsg (MeshLab) writes is vouched for by the numpy scan of the readers, so
+    a large OBJ or OFF is not checked line by line (seconds at 300k vertices)."""
+    from volcsg.io import readers
+
+    path = tmp_path / f"part.{ext}"
+    part.save(path)
+    nv = len(part.vertices)
+    if ext == "obj":
+        counts, top = readers._obj_scan(path)
+        assert counts[b"v"] == nv and top[b"v"] == nv
+    else:
+        assert readers._off_scan(path, nv, len(part.faces), 2)

@@ -8,6 +8,10 @@ a subprocess with a timeout and an address-space ceiling: exit code 2, one line 
 stderr naming the file, no traceback, nothing written.  A property-based test mutates
 small valid files byte by byte and reads them through :func:`volcsg.load_mesh` in a
 subprocess: it loads or raises MeshFileError, never dies of a signal or another error.
+Legal files the readers once refused (OBJ lines and curves, bytes after the last PLY
+element, OFF variants) load with the right counts, and the numpy scan of OBJ and OFF
+agrees with the line-by-line check on every corpus file and on mutated ones, message
+included.
 """
 import resource
 import struct
@@ -133,7 +137,9 @@ CORPUS = {
     "nan.obj": obj_text(v=[(0, 0, 0), ("nan", 0, 0), (0, 1, 0), (0, 0, 1)]),
     "inf.obj": obj_text(v=[(0, 0, 0), (1, 0, 0), (0, "-inf", 0), (0, 0, 1)]),
     "text_coordinate.obj": obj_text(v=[(0, 0, 0), (1, "abc", 0), (0, 1, 0), (0, 0, 1)]),
-    "unknown_keyword.obj": obj_text() + "curv 0 1 2\n",
+    "unknown_keyword.obj": obj_text() + "xyz 0 1 2\n",
+    "csh.obj": obj_text() + "csh echo hello\n",
+    "call.obj": obj_text() + "call other.obj\n",
     "short_face.obj": "v 0 0 0\nv 1 0 0\nf 1 2\n",
     "mtllib_dev_zero.obj": "mtllib /dev/zero\n" + obj_text(),
     "mtllib_directory.obj": "mtllib .\n" + obj_text(),
@@ -146,6 +152,9 @@ CORPUS = {
     "text_coordinate.off": off_text(v=[(0, 0, 0), (1, 0, "x1"), (0, 1, 0), (0, 0, 1)]),
     "truncated.off": off_text()[:-20],
     "not_off.off": "NOT AN OFF FILE\n1 2 3\n",
+    "homogeneous.off": off_text().replace("OFF", "4OFF"),
+    "dimension.off": off_text().replace("OFF", "nOFF\n3"),
+    "binary.off": b"OFF BINARY\n" + struct.pack(">3i", 4, 4, 0) + b"\0" * 100,
     # PLY ascii
     "bad_index_ascii.ply": ply_ascii(f=[(0, 1, 7), (0, 2, 3)]),
     "negative_count_ascii.ply": ply_ascii(nv=-1),
@@ -289,3 +298,146 @@ def test_mutated_files_load_or_raise_mesh_file_error(tmp_path, kind, mutations):
     path.write_bytes(mutate(SEEDS[kind], mutations))
     r = run(["-c", LOADER, path])
     assert r.returncode in (0, 3), f"rc {r.returncode} for {mutate(SEEDS[kind], mutations)!r}: {r.stderr[-2000:]}"
+
+
+# ----------------------------------------------------------------------------- legal files
+TET_OBJ = obj_text()
+FREEFORM = ("cstype bspline\ndeg 3\ncurv 0.0 1.0 1 2 3 4\ncurv2 1 2\nparm u 0 0 0 0 1 1 1 1\n"
+            "surf 0 1 0 1 1 2 3 4\ntrim 0 1 1\nhole 0 1 1\nscrv 0 1 1\nsp 1 2\nend\n"
+            "con 1 0 1 1 2 0 1 1\nbmat u 1 0 0 1\nstep 1 1\nmg 1 0.5\nlod 1\nmaplib a.mpl\n"
+            "usemap off\nbevel off\nc_interp off\nd_interp off\nshadow_obj /dev/zero\n"
+            "trace_obj /dev/zero\nctech cparm 1\nstech cparm 1 1\n")
+OFF_V = ["0 0 0", "1 0 0", "0 1 0", "0 0 1"]
+OFF_F = "3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"
+
+
+def off_variant(key, extra):
+    return f"{key}\n4 4 0\n" + "".join(f"{v} {extra}\n" for v in OFF_V) + OFF_F
+
+
+LEGAL = {
+    "lines_points.obj": (TET_OBJ + "l 1 2 3\np 4\nl 1/1 2/1\n", 4, 4),
+    "line_to_missing_vertex.obj": (TET_OBJ + "l 1 99\np -7\nl abc\n", 4, 4),
+    "vp_between.obj": ("v 0 0 0\nvp 0.5 0.5\nv 1 0 0\nl 1 2\nv 0 1 0\nv 0 0 1\n"
+                       + "\n".join(TET_OBJ.splitlines()[4:]) + "\n", 4, 4),
+    "freeform.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n" + FREEFORM
+                     + "\n".join(TET_OBJ.splitlines()[4:]) + "\n", 4, 4),
+    "trailing_blank_ascii.ply": (ply_ascii() + "\n\n  \n\t\r\n", 4, 4),
+    "trailing_newline_binary.ply": (ply_binary() + b"\n", 4, 4),
+    "trailing_bytes_binary.ply": (ply_binary() + bytes(range(256)) * 4, 4, 4),
+    "colours.off": (off_variant("COFF", "255 0 0 255"), 4, 4),
+    "normals.off": (off_variant("NOFF", "0 0 1"), 4, 4),
+    "both.off": (off_variant("CNOFF", "0 0 1 255 0 0 255"), 4, 4),
+    "both_swapped.off": (off_variant("NCOFF", "0 0 1 255 0 0 255"), 4, 4),
+    "texture.off": (off_variant("STOFF", "0.5 0.5"), 4, 4),
+    "all.off": (off_variant("STCNOFF", "0 0 1 255 0 0 255 0.5 0.5"), 4, 4),
+    "inline_counts.off": ("OFF 4 4 0\n" + "".join(v + "\n" for v in OFF_V) + OFF_F, 4, 4),
+    "quad.off": ("OFF\n4 2 0\n" + "".join(v + "\n" for v in OFF_V) + "4 0 1 2 3\n3 0 1 3\n", 4, 3),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LEGAL))
+def test_legal_files_load(tmp_path, name):
+    import volcsg
+
+    content, nv, nf = LEGAL[name]
+    _write(tmp_path / name, content)
+    m = volcsg.load_mesh(tmp_path / name)
+    assert (len(m.vertices), len(m.faces)) == (nv, nf)
+    assert np.allclose(np.sort(m.vertices, axis=0), np.sort(np.array(TET_V, float), axis=0))
+
+
+@pytest.mark.parametrize("name, match", [
+    ("homogeneous.off", r"line 1: the OFF variant '4OFF' is not supported"),
+    ("dimension.off", r"line 1: the OFF variant 'nOFF' is not supported"),
+    ("binary.off", r"line 1: binary OFF is not supported"),
+    ("csh.obj", r"line 9: unsupported OBJ keyword 'csh'"),
+    ("call.obj", r"line 9: unsupported OBJ keyword 'call'"),
+    ("unknown_keyword.obj", r"line 9: unsupported OBJ keyword 'xyz'"),
+])
+def test_unsupported_files_are_named(tmp_path, name, match):
+    import volcsg
+    from volcsg.errors import MeshFileError
+
+    _write(tmp_path / name, CORPUS[name])
+    with pytest.raises(MeshFileError, match=match):
+        volcsg.load_mesh(tmp_path / name)
+
+
+# ----------------------------------------------------------------------------- fast scan
+# The OBJ and OFF checks scan a file with numpy first and check it line by line only
+# when the scan cannot vouch for it: the two must agree on every file, message included.
+def _outcome(path, line_by_line=False, chunk=None):
+    from volcsg.errors import MeshFileError
+    from volcsg.io import readers
+
+    saved = readers._obj_scan, readers._off_scan, readers.SCAN_CHUNK
+
+    def unsure(*args):
+        raise readers._Unsure
+    if line_by_line:
+        readers._obj_scan = readers._off_scan = unsure
+    readers.SCAN_CHUNK = chunk or readers.SCAN_CHUNK
+    try:
+        readers.check_mesh_file(path)
+        return "ok"
+    except MeshFileError as e:
+        return str(e)
+    finally:
+        readers._obj_scan, readers._off_scan, readers.SCAN_CHUNK = saved
+
+
+BLENDER_OBJ = ("# Blender\nmtllib missing.mtl\no Tet\nv 0.0 0.0 0.0\nv 1.0 0.0 0.0 1.0\nv 0 1.5e-3 -0\n"
+               "v 0 0 1 0.5 0.5 0.5\nvt 0 0\nvt 1\nvn 0 0 1\nvn -1E+01 .5 5.\ng a\nusemtl m\ns off\n"
+               "f 1/1/1 3/2/1 2/1/1\nf 1//1 2//2 4//1\nf -4 -1 -2\nf 2/1 3/2 4/1  # quad? no\n"
+               "l 1 2 3\n\n  \nf\t2 3 4\r\n")
+COFF = ("COFF\n# comment\n4 4 6\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n\n0 1 0 0 0 255 255\n"
+        "0 0 1 1 1 1 1\n3 0 2 1\n3 0 1 3 1 0 0\n3 0 3 2\n4 1 2 3 0\n")
+SCAN_SEEDS = {".obj": TET_OBJ, "b.obj": BLENDER_OBJ, ".off": off_text(), "c.off": COFF,
+              "i.off": LEGAL["inline_counts.off"][0]}
+
+
+@pytest.mark.parametrize("name", sorted(n for n in [*CORPUS, *LEGAL] if n.endswith((".obj", ".off"))))
+def test_scan_and_line_by_line_agree_on_the_corpus(tmp_path, name):
+    content = CORPUS[name] if name in CORPUS else LEGAL[name][0]
+    _write(tmp_path / name, content)
+    expected = _outcome(tmp_path / name, line_by_line=True)
+    assert _outcome(tmp_path / name) == expected
+    assert _outcome(tmp_path / name, chunk=16) == expected       # lines split over chunks
+
+
+def test_scan_vouches_for_usual_files(tmp_path):
+    from pathlib import Path
+
+    from volcsg.io import readers
+
+    for name in ("t.obj", "b.obj"):
+        (tmp_path / name).write_text(TET_OBJ if name == "t.obj" else BLENDER_OBJ)
+        counts, top = readers._obj_scan(Path(tmp_path / name))
+        assert counts == {b"v": 4, b"vt": 0 if name == "t.obj" else 2, b"vn": 0 if name == "t.obj" else 2}
+    (tmp_path / "t.off").write_text(off_text())
+    assert readers._off_scan(Path(tmp_path / "t.off"), 4, 4, 2)
+
+
+TEXT = b"0123456789 .-+eE/\n\t#vfntl"
+
+
+@settings(max_examples=300, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.sampled_from(sorted(SCAN_SEEDS)), chunk=st.sampled_from([None, 16, 40]),
+       edits=st.lists(st.tuples(st.sampled_from(["set", "insert", "delete"]), st.floats(0, 1),
+                                st.one_of(st.sampled_from(list(TEXT)), st.integers(0, 255))),
+                      min_size=1, max_size=4))
+def test_scan_and_line_by_line_agree_on_mutations(tmp_path, seed, chunk, edits):
+    data = bytearray(SCAN_SEEDS[seed].encode())
+    for op, where, byte in edits:
+        i = min(int(where * len(data)), len(data))
+        if op == "set" and i < len(data):
+            data[i] = byte
+        elif op == "insert":
+            data.insert(i, byte)
+        elif op == "delete" and i < len(data):
+            del data[i]
+    path = tmp_path / ("m" + seed[-4:])
+    path.write_bytes(bytes(data))
+    assert _outcome(path, chunk=chunk) == _outcome(path, line_by_line=True), bytes(data)

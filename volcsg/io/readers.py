@@ -9,6 +9,11 @@ naming the file and the line or byte offset: claimed counts are compared with th
 file's size before anything is allocated from them, every number is numeric and
 every coordinate finite, every face index is in range.  A file that passes is one
 MeshLab reads safely; :func:`check_mesh_file` picks the check by extension.
+
+OBJ and OFF text is first scanned with numpy a megabyte at a time (the "fast text
+scan" below); only a file the scan cannot vouch for is read again line by line, and
+that check words every message.  What MeshLab skips is skipped here too: OBJ
+elements that are not triangles, and data after the last PLY element.
 """
 from __future__ import annotations
 
@@ -28,7 +33,6 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 _PLY_FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _FACE_LISTS = ("vertex_indices", "vertex_index")
-_OFF_KEY = re.compile(r"^(ST)?C?N?C?OFF$")
 
 
 def _fail(path, where, what):
@@ -153,6 +157,11 @@ def check_ply(path):
         is negative or larger than the file can hold, a face indexes a vertex that is
         not there, or a coordinate is non-finite or not a number.  The message names
         the file and the line (ascii) or byte offset (binary).
+
+    Notes
+    -----
+    Data after the last element (trailing newlines, padding, a writer's extra bytes)
+    are not read, ascii or binary: MeshLab stops after the last element too.
     """
     path = Path(path)
     with open(path, "rb") as fh:
@@ -229,8 +238,7 @@ def _ply_binary(path, elements, offset, nv, order):
                 pos = _ply_fixed(path, fh, pos, name, count, props, order)
             else:
                 pos = _ply_lists(path, fh, pos, name, count, props, order, nv)
-    if pos != size:
-        _fail(path, f"byte {pos}", f"{size - pos} byte(s) after the last element (bad counts or types)")
+    # bytes after the last element (a newline, padding) are left alone: MeshLab ignores them
 
 
 def _ply_min_record(name, props):
@@ -340,16 +348,236 @@ def _ply_check_faces(path, rec, pos, itemsize, first, name, props, nv):
                   f"face {first + r} index {v} out of range (the file has {nv} vertices)")
 
 
+# ----------------------------------------------------------------------------- fast text scan
+# The OBJ and OFF checks first try a vectorised scan of the file in chunks of whole
+# lines: every byte is mapped to a class, and the grammar of numbers and face indices
+# is checked on the class array (pairs of neighbouring classes, the few markers of a
+# token, integer values of the face indices) with numpy.  The scan only decides
+# "all good" or "not sure": on any doubt the line-by-line check runs from the start,
+# so every error message is the line-by-line check's, naming the first bad line.
+SCAN_CHUNK = 1 << 20          # bytes of text per vectorised step (whole lines; fits a cache)
+SCAN_MAX_LINE = 200           # longer number lines go to the line-by-line check
+SCAN_MAX_PYTHON_LINES = 1 << 16   # comments and other lines per chunk handled one by one
+
+_W, _N, _D, _P, _S, _E, _SL, _X, _H = range(9)   # blank, newline, digit, . + - e / other #
+_CLASS = bytearray([_X] * 256)
+for _chars, _code in ((b" \t\r\x0b\x0c", _W), (b"\n", _N), (b"0123456789", _D), (b".", _P),
+                      (b"+-", _S), (b"eE", _E), (b"/", _SL), (b"#", _H)):
+    for _ch in _chars:
+        _CLASS[_ch] = _code
+_CLASS = bytes(_CLASS)
+
+
+def _pairs(pairs):
+    """The byte codes ``prev << 4 | cur`` of the allowed neighbouring classes."""
+    return bytes(sorted({(p << 4) | q for p, q in pairs}))
+
+
+# neighbours allowed in number lines ([+-]?(d+.?d*|.d+)([eE][+-]?d+)?) and face lines
+_B = (_W, _N)
+_PAIRS_OK = _pairs([(p, q) for p in _B for q in (*_B, _S, _D, _P)]
+                   + [(_S, _D), (_S, _P), (_D, _D), (_D, _P), (_D, _E), (_P, _D), (_P, _E), (_E, _S),
+                      (_E, _D)] + [(q, b) for q in (_D, _P) for b in _B]
+                   + [(_D, _SL), (_SL, _D), (_SL, _SL)])
+_PAIRS_PLAIN = bytes(x for x in _PAIRS_OK if x & 15 != _P or x >> 4 == _D)   # but '.' after no digit
+_NEUTRAL, _NUMBERS, _CORNERS, _INTEGERS = range(4)     # line kinds of a scan
+
+
+class _Unsure(Exception):
+    """The vectorised scan cannot vouch for the file: check it line by line."""
+
+
+def _chunks(path, offset=0):
+    """Whole lines of the file from byte ``offset`` on, a chunk at a time, each ending
+    in a newline and followed by 8 more (:class:`_Scan` reads past the end); a line
+    longer than a chunk raises :class:`_Unsure`."""
+    pad = b"\n" * 8
+    with open(path, "rb") as fh:
+        fh.seek(offset)
+        rest = b""
+        while True:
+            data = fh.read(SCAN_CHUNK)
+            if not data:
+                if rest:
+                    yield rest + b"\n" + pad
+                return
+            cut = data.rfind(b"\n") + 1
+            if cut == 0:
+                if len(rest) + len(data) > SCAN_CHUNK:
+                    raise _Unsure
+                rest += data
+                continue
+            yield b"".join([rest, memoryview(data)[:cut], pad])
+            rest = data[cut:]
+
+
+class _Scan:
+    """One chunk of text as classes: ``a`` the bytes (8 more readable past the end),
+    ``c`` their classes (comments cut to blanks; ``buf`` holds them), ``starts`` and
+    ``ends`` of its lines (``ends`` at the newlines)."""
+
+    def __init__(self, padded):
+        self.padded = np.frombuffer(padded, np.uint8)         # the chunk and 8 newlines
+        self.a = self.padded[:-8]
+        self.buf = bytearray(memoryview(padded)[:-8]).translate(_CLASS)
+        self.c = c = np.frombuffer(self.buf, np.uint8)
+        self.ends = np.flatnonzero(c == _N)
+        self.starts = np.concatenate([[0], self.ends[:-1] + 1])
+        if self.buf.find(_H) < 0:
+            return
+        hashes = np.flatnonzero(c == _H)
+        if len(hashes) > SCAN_MAX_PYTHON_LINES:
+            raise _Unsure
+        line = np.searchsorted(self.ends, hashes)
+        first = np.concatenate([[True], line[1:] != line[:-1]])
+        for h, i in zip(hashes[first], line[first]):
+            c[h:self.ends[i]] = _W
+
+    def tokens(self):
+        """Tokens per line (runs of non-blank classes)."""
+        c = self.c
+        start = np.empty(len(c), bool)
+        start[0] = c[0] > _N
+        np.greater(c[1:], _N, out=start[1:])
+        start[1:] &= c[:-1] <= _N
+        first = np.flatnonzero(start)
+        return np.diff(np.searchsorted(first, self.starts), append=len(first))
+
+    def blank(self, lines):
+        """Blank the bytes of ``lines`` (indices) but their newlines."""
+        if len(lines) > SCAN_MAX_PYTHON_LINES:
+            raise _Unsure
+        for i in lines:
+            self.c[self.starts[i]:self.ends[i]] = _W
+
+    def check(self, kinds):
+        """Check every pair of neighbouring classes, and the tokens of the lines of
+        kind ``_NUMBERS`` against the number grammar; :class:`_Unsure` if not good."""
+        c, buf = self.c, self.buf
+        pairs = bytearray(len(c) - 1)
+        p = np.frombuffer(pairs, np.uint8)
+        np.left_shift(c[:-1], 4, out=p)
+        p |= c[1:]
+        odd = pairs.translate(None, _PAIRS_PLAIN)    # bad neighbours and '.' after no digit
+        if odd.translate(None, _PAIRS_OK) or (_N << 4 | int(c[0])) not in _PAIRS_OK:
+            raise _Unsure                         # an 'other' byte, or a bad neighbour
+        if ((self.ends - self.starts > SCAN_MAX_LINE) & (kinds == _NUMBERS)).any():
+            raise _Unsure
+        if c[0] == _P or odd:
+            dots = np.flatnonzero(c == _P)    # a '.' after no digit needs one after it
+            if ((c[dots - 1] != _D) & ((c[dots + 1] <= _N) | (c[dots + 1] == _E))).any():
+                raise _Unsure
+        marks = buf.translate(None, bytes([_D, _S, _SL]))
+        if any(bytes(m) in marks for m in ((_P, _P), (_E, _E), (_E, _P))):
+            raise _Unsure                     # one '.' and one 'e' per number, in that order
+        if buf.find(_E) >= 0:                 # exponents of at most 2 digits: never infinite
+            exps = np.flatnonzero(c == _E)
+            at = exps + 1 + (c[exps + 1] == _S)              # c[-1] is a newline: no overrun
+            end = len(c) - 1
+            if ((c[np.minimum(at + 1, end)] == _D) & (c[np.minimum(at + 2, end)] == _D)).any():
+                raise _Unsure
+
+    def runs(self, kinds, kind, allowed):
+        """The digit runs (:class:`_Runs`) of the lines of ``kind``, whose bytes must
+        all be of the ``allowed`` classes, or :class:`_Unsure`."""
+        lines = np.flatnonzero(kinds == kind)
+        if not len(lines):
+            return _Runs(self.padded[:8], self.c[:0], self.buf.count(_SL))
+        if lines[-1] - lines[0] + 1 == len(lines):        # one block of lines: views
+            lo, hi = self.starts[lines[0]], self.ends[lines[-1]] + 1
+            a, c = self.padded[lo:hi + 8], self.c[lo:hi]
+            cb = self.buf[lo:hi]
+            outside = self.buf.count(_SL, 0, lo) + self.buf.count(_SL, hi)
+        else:
+            mask = np.repeat(kinds == kind, self.ends - self.starts + 1)
+            a, c = np.concatenate([self.a[mask], self.padded[-8:]]), self.c[mask]
+            cb = bytes(c)
+            outside = self.buf.count(_SL) - cb.count(_SL)
+        if any(cb.find(k) >= 0 for k in (_P, _S, _E, _SL) if k not in allowed):
+            raise _Unsure                     # other classes are refused by check()
+        return _Runs(a, c, outside)
+
+
+class _Runs:
+    """The runs of digits in some whole lines of a scan: ``first`` (offsets), ``size``,
+    ``lead`` (their first bytes), ``prev`` (the classes one, two and three bytes before
+    each), ``outside`` (the number of '/' in the chunk's other lines); at most 7
+    digits each, or :class:`_Unsure`."""
+
+    def __init__(self, a, c, outside):
+        self.a, self.c, self.outside = a, c, outside     # a: bytes, 8 readable past the end
+        digit = c == _D
+        edge = np.flatnonzero(np.diff(digit))          # the last byte before each change
+        if len(c) and digit[0]:
+            edge = np.concatenate([[-1], edge])
+        self.first = edge[0::2] + 1
+        self.size = edge[1::2] - edge[0::2]
+        if len(self.size) and self.size.max() > 7:
+            raise _Unsure
+        self.lead = a[self.first]
+
+    @property
+    def prev(self):
+        """The classes one, two and three bytes before each run (``c[-1]`` is a newline)."""
+        return tuple(self.c.take(self.first - k, mode="wrap") for k in (1, 2, 3))
+
+    def values(self, which):
+        """Keys of the runs ``which`` (indices) that order them as their values do (no
+        leading zeros): the digit count in the top byte, the digits below."""
+        words = np.ndarray((len(self.a) - 7,), "<u8", self.a, 0, (1,))     # 8 bytes from each offset
+        size = self.size[which].astype(np.uint64)
+        digits = words[self.first[which]].byteswap() >> (np.uint64(64) - np.uint64(8) * size)
+        return (size << np.uint64(56)) | digits
+
+    def largest(self, part, bounds, present):
+        """Per part ``j`` (``part`` gives each run's, ``present`` the parts there are):
+        ``bounds[j]`` if no run of that part is larger, else the largest value (no
+        leading zeros allowed)."""
+        least = str(min(bounds[j] for j in present))     # only runs that may pass it are read
+        maybe = np.flatnonzero((self.size > len(least))
+                               | ((self.size == len(least)) & (self.lead >= ord(least[0]))))
+        out = list(bounds)
+        if len(maybe):
+            key, part = self.values(maybe), part[maybe]
+            for j in range(len(out)):
+                if (part == j).any():
+                    out[j] = max(out[j], _value(key[part == j].max()))
+        return out
+
+
+def _value(key):
+    """The integer a key of :meth:`_Runs.values` stands for."""
+    key = int(key)
+    return int((key & ((1 << 56) - 1)).to_bytes(key >> 56, "big")) if key else 0
+
+
 # ----------------------------------------------------------------------------- OBJ
-_OBJ_IGNORED = {b"o", b"g", b"s", b"usemtl", b"mtllib"}
+# o, g, s, usemtl (groups and materials), and the legal keywords of elements that are
+# not triangles (points, lines, free-form curves and surfaces, their parameters and
+# display attributes): MeshLab skips all of them, whatever they hold.
+_OBJ_IGNORED = {b"o", b"g", b"s", b"usemtl", b"l", b"p", b"vp", b"cstype", b"deg", b"curv", b"curv2",
+                b"surf", b"parm", b"trim", b"hole", b"scrv", b"sp", b"end", b"con", b"bmat", b"step",
+                b"mg", b"lod", b"maplib", b"usemap", b"bevel", b"c_interp", b"d_interp", b"shadow_obj",
+                b"trace_obj", b"ctech", b"stech"}
+_OBJ_SIZES = {b"v": (3, 4, 6, 7), b"vn": (3,), b"vt": (1, 2, 3)}
+_OBJ_KINDS = (b"v", b"vt", b"vn")
+_OBJ_NAMES = {b"v": "vertices", b"vt": "texture coordinates", b"vn": "normals"}
 
 
 def check_obj(path):
-    """Check a Wavefront OBJ file line by line before it is read.
+    """Check a Wavefront OBJ file before it is read.
 
     ``v x y z [w]`` or ``v x y z r g b``, ``vn x y z``, ``vt u [v [w]]`` and ``f``
-    with ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` corners are checked; ``o``, ``g``,
-    ``s``, ``usemtl``, ``mtllib``, comments and blank lines are skipped.
+    with ``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn`` corners are checked.  Skipped
+    unread, as MeshLab skips them: ``o``, ``g``, ``s``, ``usemtl``, comments, blank
+    lines and the elements that are not triangles (``l``, ``p``, ``vp``, ``cstype``,
+    ``deg``, ``curv``, ``curv2``, ``surf``, ``parm``, ``trim``, ``hole``, ``scrv``,
+    ``sp``, ``end``, ``con``, ``bmat``, ``step``, ``mg``, ``lod``, ``maplib``,
+    ``usemap``, ``bevel``, ``c_interp``, ``d_interp``, ``shadow_obj``, ``trace_obj``,
+    ``ctech``, ``stech``): those are not part of the mesh read, and their indices
+    are never followed (a line indexing a missing vertex is harmless).  ``mtllib``
+    must name plain files of sane size.  ``call`` and ``csh`` (which run other files
+    and commands) and unknown keywords are refused.
 
     Parameters
     ----------
@@ -359,33 +587,187 @@ def check_obj(path):
     Raises
     ------
     MeshFileError
-        A line has another keyword (named), a number is not numeric or not finite, a
-        face has fewer than 3 corners or indexes a vertex, texture coordinate or
-        normal the file does not hold (negative indices count back from the last one
-        defined so far).  The message names the file and the line.
+        A line has an unsupported keyword (named), a number is not numeric or not
+        finite, a face has fewer than 3 corners or indexes a vertex, texture
+        coordinate or normal the file does not hold (negative indices count back from
+        the last one defined so far).  The message names the file and the line.
+
+    Notes
+    -----
+    The file is first scanned with numpy, a megabyte at a time (0.35 s of CPU for the
+    64 MB of a 300k-vertex OBJ); only a file that scan cannot vouch for is checked
+    line by line (2.7 s at that size), which gives the message.
     """
     path = Path(path)
-    counts = {b"v": 0, b"vt": 0, b"vn": 0}
-    sizes = {b"v": (3, 4, 6, 7), b"vn": (3,), b"vt": (1, 2, 3)}
-    late = {}                       # kind -> (largest positive index, its line): checked at the end
+    try:
+        counts, top = _obj_scan(path)
+        if all(top[k] <= counts[k] for k in _OBJ_KINDS):
+            return
+    except _Unsure:
+        pass
+    counts, late = {b"v": 0, b"vt": 0, b"vn": 0}, {}
     for no, toks in _lines(path):
-        key = toks[0]
-        if key in sizes:
-            if len(toks) - 1 not in sizes[key]:
-                _fail(path, f"line {no}", f"{key.decode()} takes {' or '.join(map(str, sizes[key]))} "
-                                          f"numbers, got {len(toks) - 1}")
-            _numbers(path, f"line {no}", toks[1:])
-            counts[key] += 1
-        elif key == b"f":
-            _obj_face(path, no, toks[1:], counts, late)
-        elif key == b"mtllib":
-            _obj_mtllib(path, no, toks[1:])
-        elif key not in _OBJ_IGNORED:
-            _fail(path, f"line {no}", f"unsupported OBJ keyword {_show(key)}")
+        _obj_line(path, no, toks, counts, late)
     for kind, (i, no) in late.items():
         if i > counts[kind]:
             _fail(path, f"line {no}", f"face index {i} out of range (the file has {counts[kind]} "
-                                      f"{ {b'v': 'vertices', b'vt': 'texture coordinates', b'vn': 'normals'}[kind]})")
+                                      f"{_OBJ_NAMES[kind]})")
+
+
+def _obj_line(path, no, toks, counts, late):
+    """Check one OBJ line's tokens; count its vertex data in ``counts``, its largest
+    positive face indices in ``late`` (kind -> (index, line))."""
+    key = toks[0]
+    if key in _OBJ_SIZES:
+        if len(toks) - 1 not in _OBJ_SIZES[key]:
+            _fail(path, f"line {no}", f"{key.decode()} takes {' or '.join(map(str, _OBJ_SIZES[key]))} "
+                                      f"numbers, got {len(toks) - 1}")
+        _numbers(path, f"line {no}", toks[1:])
+        counts[key] += 1
+    elif key == b"f":
+        _obj_face(path, no, toks[1:], counts, late)
+    elif key == b"mtllib":
+        _obj_mtllib(path, no, toks[1:])
+    elif key not in _OBJ_IGNORED:
+        _fail(path, f"line {no}", f"unsupported OBJ keyword {_show(key)}")
+
+
+def _obj_scan(path):
+    """The vectorised check of an OBJ: ``(counts, largest face index)`` per kind
+    (``v``, ``vt``, ``vn``), or :class:`_Unsure`.  Lines other than plain ``v``,
+    ``vn``, ``vt`` and ``f`` lines go through :func:`_obj_line` one by one."""
+    counts, top = {k: 0 for k in _OBJ_KINDS}, {k: 0 for k in _OBJ_KINDS}
+    line0 = 0
+    for chunk in _chunks(path):
+        scan = _Scan(chunk)
+        key, kinds = _obj_kinds(scan)
+        ntok = scan.tokens()
+        others = np.flatnonzero((kinds == _NEUTRAL) & (ntok > 0))
+        scan.blank(others)
+        scan.check(kinds)
+        _obj_sizes(key, ntok)
+        before = {k: counts[k] for k in _OBJ_KINDS}
+        for k, code in zip(_OBJ_KINDS, (1, 2, 3)):
+            counts[k] += int(np.count_nonzero(key == code))
+        for k, m in _obj_corners(scan, kinds, ntok[kinds == _CORNERS], counts).items():
+            top[k] = max(top[k], m)
+        if len(others):
+            _obj_others(path, scan, key, others, line0, before, counts, top)
+        line0 += len(scan.ends)
+    return counts, top
+
+
+def _obj_kinds(scan):
+    """Per line: the keyword code (1 ``v``, 2 ``vt``, 3 ``vn``, 4 ``f`` with no '-',
+    0 other) and the scan kind; the keywords of those lines are blanked."""
+    s, a, c = scan.starts, scan.a, scan.c
+    s1, s2 = np.minimum(s + 1, len(a) - 1), np.minimum(s + 2, len(a) - 1)   # the last byte: '\n'
+    k0, k1, sep1, sep2 = a[s], a[s1], c[s1] == _W, c[s2] == _W
+    key = np.zeros(len(s), np.uint8)
+    key[(k0 == ord("v")) & sep1] = 1
+    key[(k0 == ord("v")) & (k1 == ord("t")) & sep2] = 2
+    key[(k0 == ord("v")) & (k1 == ord("n")) & sep2] = 3
+    key[(k0 == ord("f")) & sep1] = 4
+    c[s[key > 0]] = _W
+    c[s[(key == 2) | (key == 3)] + 1] = _W
+    if (key == 4).any() and scan.buf.find(_S) >= 0:      # faces with negative indices: one by one
+        line = np.unique(np.searchsorted(scan.ends, np.flatnonzero(c == _S)))
+        key[line[key[line] == 4]] = 0
+    kinds = np.where(key == 4, _CORNERS, np.where(key > 0, _NUMBERS, _NEUTRAL))
+    return key, kinds
+
+
+def _obj_sizes(key, ntok):
+    """Numbers per line (``ntok``, keywords not counted): 3, 4, 6 or 7 for ``v``, 3
+    for ``vn``, 1 to 3 for ``vt``; at least 3 corners per face; else _Unsure."""
+    n = ntok
+    bad = (((key == 1) & ~np.isin(n, (3, 4, 6, 7))) | ((key == 2) & ((n < 1) | (n > 3)))
+           | ((key == 3) & (n != 3)) | ((key == 4) & (n < 3)))
+    if bad.any():
+        raise _Unsure
+
+
+def _obj_corners(scan, kinds, ntok, bounds):
+    """Largest face index per kind (``v``, ``vt``, ``vn``) over the ``f`` lines
+    (``ntok`` corners each), or its count so far in ``bounds`` when none is larger;
+    corners of one form per face (``v``, ``v/vt``, ``v//vn`` or ``v/vt/vn``), indices
+    >= 1 without leading zeros, no '/' in other lines; else :class:`_Unsure`."""
+    runs = scan.runs(kinds, _CORNERS, (*_B, _D, _SL))
+    if runs.outside:
+        raise _Unsure
+    if not len(runs.first):
+        return {}
+    if (runs.lead == ord("0")).any():
+        raise _Unsure
+    slash, slash2, slash3 = (p == _SL for p in runs.prev)
+    double = slash & slash2                            # after '//': the normal of v//vn
+    if (double & slash3).any():
+        raise _Unsure
+    part, present = _obj_uniform_parts(slash.view(np.int8) + double, ntok)
+    if part is None:
+        part = _obj_parts(slash, double, ntok)
+        present = [j for j in range(3) if (part == j).any()]
+    return dict(zip(_OBJ_KINDS, runs.largest(part, [bounds[k] for k in _OBJ_KINDS], present)))
+
+
+_OBJ_FORMS = {(0,): (0,), (0, 1): (0, 1), (0, 1, 1): (0, 1, 2), (0, 2): (0, 2)}   # v, v/vt, ...
+
+
+def _obj_uniform_parts(after, ntok):
+    """The parts (0 v, 1 vt, 2 vn) of the runs when every face has the first one's
+    corners (``after``: 0 a run after a blank, 1 after '/', 2 after '//'), and the
+    parts there are; else ``(None, None)``."""
+    lines, runs = len(ntok), len(after)
+    if runs % lines:
+        return None, None
+    rows = after.reshape(lines, runs // lines)
+    first = tuple(int(x) for x in rows[0])
+    starts = [i for i, x in enumerate(first) if x == 0] + [len(first)]
+    forms = {first[i:j] for i, j in zip(starts, starts[1:])}
+    if len(forms) != 1 or next(iter(forms)) not in _OBJ_FORMS or first[0] != 0 \
+            or (ntok != len(starts) - 1).any() or (rows != rows[0]).any():
+        return None, None
+    form = _OBJ_FORMS[next(iter(forms))]
+    return np.tile(np.array(form * (len(starts) - 1), np.int8), lines), form
+
+
+def _obj_parts(slash, double, ntok):
+    """The parts (0 v, 1 vt, 2 vn) of the runs of any faces: corners of one form per
+    face, ``ntok`` corners each, else :class:`_Unsure`."""
+    n = len(slash)
+    new = ~slash                                       # a run after a blank starts a corner
+    at = np.arange(n)
+    place = at - np.maximum.accumulate(np.where(new, at, 0))     # runs since the corner began
+    after = np.concatenate([[False], double[:-1]])
+    if not new[0] or (place > 2).any() or (double & (place != 1)).any() or ((place == 2) & after).any():
+        raise _Unsure
+    corners = np.flatnonzero(new)
+    if len(corners) != int(ntok.sum()):
+        raise _Unsure
+    size = np.diff(corners, append=n)                  # the form: runs per corner, '//' or not
+    form = size * 2 + np.concatenate([double, [False]])[corners + 1]
+    face_start = np.zeros(len(corners), bool)
+    face_start[np.cumsum(ntok) - ntok] = True
+    if ((form[1:] != form[:-1]) & ~face_start[1:]).any():
+        raise _Unsure
+    return place + double
+
+
+def _obj_others(path, scan, key, others, line0, before, counts, top):
+    """Check the lines the scan left (other keywords, negative indices, odd spacing)
+    one by one with :func:`_obj_line`, with the counts defined before each."""
+    sofar = {k: np.cumsum(key == code) for k, code in zip(_OBJ_KINDS, (1, 2, 3))}
+    extra, late = {k: 0 for k in _OBJ_KINDS}, {}
+    for i in others:
+        toks = scan.a[scan.starts[i]:scan.ends[i]].tobytes().split(b"#", 1)[0].split()
+        here = {k: before[k] + int(sofar[k][i]) + extra[k] for k in _OBJ_KINDS}
+        was = dict(here)
+        _obj_line(path, line0 + i + 1, toks, here, late)
+        for k in _OBJ_KINDS:
+            extra[k] += here[k] - was[k]
+            counts[k] += here[k] - was[k]
+    for k, (i, _) in late.items():
+        top[k] = max(top[k], i)
 
 
 MAX_MTL_BYTES = 16 * 1024 ** 2   # the largest material library MeshLab is let read
@@ -414,7 +796,7 @@ def _obj_face(path, no, corners, counts, late):
         if len(parts) > 3 or not parts[0] or (form is not None and shape != form):
             _fail(path, f"line {no}", f"bad face corner {_show(c)}")
         form = shape
-        for kind, p in zip((b"v", b"vt", b"vn"), parts):
+        for kind, p in zip(_OBJ_KINDS, parts):
             if not p:
                 continue
             i = _integer(path, f"line {no}", p)
@@ -434,7 +816,7 @@ def _obj_face_fast(corners, late, no):
     if (width > 3 or not first[0] or len(flat) != width * len(corners)
             or any(c.count(b"/") != width - 1 for c in corners)):
         return False
-    for kind, j in zip((b"v", b"vt", b"vn"), range(width)):
+    for kind, j in zip(_OBJ_KINDS, range(width)):
         col = flat[j::width]
         if not first[j]:
             if any(col):
@@ -451,8 +833,18 @@ def _obj_face_fast(corners, late, no):
 
 
 # ----------------------------------------------------------------------------- OFF
+_OFF_KEY = re.compile(r"^(ST)?C?N?C?OFF$")
+_OFF_UNSUPPORTED = re.compile(r"^(ST)?C?N?C?4?n?OFF$")     # 4OFF, nOFF, ...: MeshLab cannot read them
+
+
 def check_off(path):
-    """Check an OFF file (``OFF``, ``COFF``, ``NOFF``, ``NCOFF``, ``STOFF``) before it is read.
+    """Check an OFF file before it is read.
+
+    Accepted: the ascii variants MeshLab reads, ``[ST][C][N]OFF`` (``OFF``,
+    ``COFF``, ``NOFF``, ``CNOFF``, ``NCOFF``, ``STOFF``, ``STCNOFF``, ...), the
+    counts on the keyword's line or the next.  Refused as not supported, since MeshLab
+    cannot read them: homogeneous (``4OFF``), n-dimensional (``nOFF``) and binary
+    (``OFF BINARY``) files.
 
     Parameters
     ----------
@@ -462,27 +854,26 @@ def check_off(path):
     Raises
     ------
     MeshFileError
-        The first word is not an OFF keyword, the counts are missing, negative or more
-        than the file can hold, a vertex has fewer than 3 numbers or a non-finite or
-        non-numeric one, a face has fewer than 3 corners or indexes a vertex that is
-        not there, or data are missing or left over.  The message names the file and
-        the line.
+        The first word is not an OFF keyword or names an unsupported variant, the
+        counts are missing, negative or more than the file can hold, a vertex has
+        fewer than 3 numbers or a non-finite or non-numeric one, a face has fewer than
+        3 corners or indexes a vertex that is not there, or data are missing or left
+        over.  The message names the file and the line.
+
+    Notes
+    -----
+    The records are first scanned with numpy (0.22 s of CPU for a 300k-vertex OFF,
+    1.1 s line by line); only a file that scan cannot vouch for (fractional face
+    colours, say) is checked line by line, which gives the message.
     """
     path = Path(path)
     lines = _lines(path)
-    no, toks = next(lines, (1, [b""]))
-    if not _OFF_KEY.match(toks[0].decode("latin-1")):
-        _fail(path, f"line {no}", f"not an OFF file (first word {_show(toks[0])})")
-    toks = toks[1:]
-    if not toks:
-        no, toks = next(lines, (no, []))
-    if len(toks) not in (2, 3):
-        _fail(path, f"line {no}", "expected the counts 'vertices faces [edges]'")
-    nv, nf = (_integer(path, f"line {no}", t) for t in toks[:2])
-    size = path.stat().st_size
-    if nv < 0 or nf < 0 or 6 * nv + 8 * nf > size + 8:
-        _fail(path, f"line {no}", f"counts {nv} vertices, {nf} faces: negative or more than the "
-                                  f"{size} bytes of the file can hold")
+    nv, nf, no = _off_header(path, lines)
+    try:
+        if _off_scan(path, nv, nf, no):
+            return
+    except _Unsure:
+        pass
     for k in range(nv + nf):
         no, toks = next(lines, (None, None))
         if toks is None:
@@ -497,6 +888,82 @@ def check_off(path):
     extra = next(lines, None)
     if extra is not None:
         _fail(path, f"line {extra[0]}", "data after the last face (bad counts)")
+
+
+def _off_header(path, lines):
+    """The keyword and the counts from ``lines`` (of :func:`_lines`): ``(vertices,
+    faces, line of the counts)``."""
+    no, toks = next(lines, (1, [b""]))
+    key = toks[0].decode("latin-1")
+    if not _OFF_KEY.match(key):
+        if _OFF_UNSUPPORTED.match(key):
+            _fail(path, f"line {no}", f"the OFF variant {_show(key)} is not supported (MeshLab reads "
+                                      f"[ST][C][N]OFF only)")
+        _fail(path, f"line {no}", f"not an OFF file (first word {_show(toks[0])})")
+    toks = toks[1:]
+    if toks[:1] == [b"BINARY"]:
+        _fail(path, f"line {no}", "binary OFF is not supported (MeshLab reads ascii OFF only)")
+    if not toks:
+        no, toks = next(lines, (no, []))
+    if len(toks) not in (2, 3):
+        _fail(path, f"line {no}", "expected the counts 'vertices faces [edges]'")
+    nv, nf = (_integer(path, f"line {no}", t) for t in toks[:2])
+    size = path.stat().st_size
+    if nv < 0 or nf < 0 or 6 * nv + 8 * nf > size + 8:
+        _fail(path, f"line {no}", f"counts {nv} vertices, {nf} faces: negative or more than the "
+                                  f"{size} bytes of the file can hold")
+    return nv, nf, no
+
+
+def _off_scan(path, nv, nf, no):
+    """The vectorised check of an OFF's records after the counts on line ``no``:
+    True when all are good, False or :class:`_Unsure` when not sure."""
+    with open(path, "rb") as fh:
+        head = fh.read(HEADER_LIMIT)
+    at = -1
+    for _ in range(no):
+        at = head.find(b"\n", at + 1)
+        if at < 0:
+            return False
+    done = 0                                       # records seen so far
+    for chunk in _chunks(path, at + 1):
+        scan = _Scan(chunk)
+        ntok = scan.tokens()
+        record = np.cumsum(ntok > 0) - 1 + done    # record index of each non-blank line
+        kinds = np.where(ntok == 0, _NEUTRAL, np.where(record < nv, _NUMBERS, _INTEGERS))
+        if (record[ntok > 0] >= nv + nf).any() or ((kinds == _NUMBERS) & (ntok < 3)).any():
+            return False
+        scan.check(kinds)
+        _off_faces(scan, kinds, ntok[kinds == _INTEGERS], nv)
+        done += int(np.count_nonzero(ntok))
+    return done == nv + nf
+
+
+def _off_faces(scan, kinds, ntok, nv):
+    """Face records ``n i1 .. in [colour]`` of whole numbers (``ntok`` tokens each):
+    3 <= n <= 9, at least n indices, all below ``nv``, no leading zeros; else
+    :class:`_Unsure`."""
+    runs = scan.runs(kinds, _INTEGERS, (*_B, _D))
+    if runs.outside:
+        raise _Unsure
+    lines, total = len(ntok), len(runs.first)
+    if not total:
+        return
+    if total != int(ntok.sum()) or ((runs.lead == ord("0")) & (runs.size > 1)).any():
+        raise _Unsure
+    first = np.cumsum(ntok) - ntok
+    n = runs.lead[first].astype(np.int64) - ord("0")
+    if (runs.size[first] > 1).any() or (n < 3).any() or (ntok < 1 + n).any():
+        raise _Unsure
+    width = int(ntok[0])
+    if total == width * lines and (ntok == width).all() and (n == n[0]).all():    # all alike
+        index = np.tile((np.arange(width) >= 1) & (np.arange(width) <= n[0]), lines)
+    else:
+        place = np.arange(total) - np.repeat(first, ntok)
+        index = (place >= 1) & (place <= np.repeat(n, ntok))
+    bound = max(nv - 1, 0)
+    if runs.largest(index.view(np.int8), [bound, bound], [1])[1] >= nv:
+        raise _Unsure
 
 
 def _off_face(path, where, toks, nv):

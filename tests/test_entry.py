@@ -1,0 +1,63 @@
+"""Ctrl-C while the ``volcsg`` command starts (``import volcsg`` itself): exit 130 and
+one line, no traceback (issue 13).
+
+The signal is sent once the process has loaded numpy, i.e. in the middle of
+``import volcsg``, before :func:`volcsg.cli.main` runs; with the console script
+pointing at ``volcsg.cli:main`` this printed Python's traceback.
+"""
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+SCRIPT = pathlib.Path(sys.executable).parent / "volcsg"
+WRAPPER = "import sys\nfrom volcsg_entry import main\nsys.exit(main())\n"
+
+
+def _command():
+    """The installed console script when it is the current one, else its equivalent."""
+    if SCRIPT.is_file() and "volcsg_entry" in SCRIPT.read_text(errors="replace"):
+        return [str(SCRIPT)]
+    return [sys.executable, "-c", WRAPPER]
+
+
+def _loaded(pid, name):
+    try:
+        return name in pathlib.Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc/self/maps").exists(), reason="needs /proc")
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.2])
+def test_ctrl_c_while_importing_exits_130_with_one_line(tmp_path, delay):
+    (tmp_path / "t.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    proc = subprocess.Popen([*_command(), "info", str(tmp_path / "t.obj")], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not _loaded(proc.pid, "_multiarray_umath") and proc.poll() is None:
+        assert time.monotonic() < deadline, "numpy never loaded"
+        time.sleep(0.002)
+    time.sleep(delay)
+    still_importing = not _loaded(proc.pid, "pymeshlab")
+    if proc.poll() is not None:
+        pytest.skip(f"the command ended within {delay} s of loading numpy")
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    where = f"delay {delay}: rc {proc.returncode}, stderr {err!r}"
+    assert proc.returncode == 130, where
+    assert "Traceback" not in err and err.strip().splitlines() == ["volcsg: interrupted"], where
+    assert still_importing or delay > 0, where       # the signal landed in `import volcsg`
+
+
+def test_entry_module_imports_nothing_heavy():
+    code = "import sys, volcsg_entry; print(sorted(m for m in sys.modules if m.startswith(('volcsg', 'numpy'))))"
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "['volcsg_entry']"

@@ -1,0 +1,56 @@
+"""The ``volcsg`` console script: Ctrl-C at any moment exits 130 with one line.
+
+``import volcsg`` takes a while (numpy, scipy, pymeshlab, ...), and a Ctrl-C during an
+import raises KeyboardInterrupt wherever the import happens to be, before
+:func:`volcsg.cli.main` can catch it: Python prints a traceback.  This module lives
+outside the package so that importing it imports nothing heavy: it installs a SIGINT
+handler first, then imports :mod:`volcsg.cli`, then hands Ctrl-C back to the
+command (which exits 130 with one line), and takes it again while the interpreter
+shuts down.
+"""
+import os
+import signal
+import sys
+
+EXIT_INTERRUPTED = 130
+MESSAGE = "volcsg: interrupted"
+
+
+def _exit_now(signum, frame):
+    """SIGINT outside the command: say so on one line and exit 130 at once."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:       # a write of the main thread was cut: its text is lost anyway
+            pass
+    os.write(2, (MESSAGE + "\n").encode())
+    os._exit(EXIT_INTERRUPTED)
+
+
+signal.signal(signal.SIGINT, _exit_now)
+
+
+def main(argv=None):
+    """Run ``volcsg`` (:func:`volcsg.cli.main`) with Ctrl-C handled at any moment.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The command's exit code; 130 when interrupted.
+    """
+    signal.signal(signal.SIGINT, _exit_now)
+    from volcsg.cli import main as command
+
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        return command(argv)
+    except KeyboardInterrupt:   # in the few steps before the command's own handler
+        print(MESSAGE, file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGINT, _exit_now)
