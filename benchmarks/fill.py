@@ -1,13 +1,20 @@
 """Hole filling against MeshLab's fillers on shapes whose intact surface is known.
 
-    .venv/bin/python benchmarks/fill.py [--quick] [--json OUT] [--config k=v ...]
+    .venv/bin/python benchmarks/fill.py [--quick] [--json OUT] [--png OUT.png] [--config k=v ...]
 
 Each case meshes an analytic solid (volcsg, voxel 0.02), cuts a hole into it and
-fills it with: volcsg's multi-level CSRBF (``volcsg fill``), volcsg's global RBF
-baseline, pymeshlab ``meshing_close_holes`` and pymeshlab
+fills it with: ``volcsg fill`` (the default ``mode="patch"``: the input kept, the hole
+patched on the multi-level CSRBF field), the same field remeshed whole
+(``mode="remesh"``, what ``volcsg fill`` did before issue 14), the patch on volcsg's
+global RBF baseline, pymeshlab ``meshing_close_holes`` and pymeshlab
 ``generate_surface_reconstruction_screened_poisson`` (depth 8).  Errors are measured on
 200k area-weighted samples of each output surface against the exact surface: inside
-the hole (max and RMS) and away from it (RMS); ``valid`` is manifold3d's verdict.
+the hole (max and RMS) and away from it (RMS); ``away_hd`` is the Hausdorff distance
+between the output and the input away from the hole (both ways, over the vertices
+more than 3 voxels from the rim), in voxels; ``genus`` is the output's and ``valid``
+manifold3d's verdict.  The ``figure`` case (:func:`figure`) stands for a character
+scan: several components, a thin open tube, a speck; it reports genus, components,
+specks and the shape of the tube's closed tip.
 """
 from __future__ import annotations
 
@@ -20,7 +27,9 @@ from pathlib import Path
 import numpy as np
 
 import volcsg
-from volcsg.restoration.fill import fill_mesh, surface_samples
+from volcsg.restoration.fill import distance_away_from_holes, distance_to, fill_mesh, surface_samples
+from volcsg.restoration.holes import compact
+from volcsg.restoration.rims import boundary_loops
 from volcsg.meshing.mesh import Mesh
 
 R_TORUS, r_TORUS = 1.0, 0.35
@@ -87,6 +96,32 @@ def torus_foot(p):
     return ring + r_TORUS * d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+BOX = np.array([1.6, 1.2, 1.0])
+
+
+def box_foot(p):
+    """Nearest point on the surface of the box of edges ``BOX`` about the origin.
+
+    Parameters
+    ----------
+    p : (N, 3) ndarray
+        Points, world units.
+
+    Returns
+    -------
+    (N, 3) ndarray
+        Their nearest points on the box's surface.
+    """
+    half = BOX / 2
+    q = np.clip(p, -half, half)
+    inside = np.all(np.abs(p) < half, axis=1)
+    k = np.argmin(half - np.abs(p[inside]), axis=1)
+    qi = q[inside]
+    qi[np.arange(len(k)), k] = np.sign(p[inside][np.arange(len(k)), k]) * half[k]
+    q[inside] = qi
+    return q
+
+
 # case -> (solid, hole predicate on points of the true surface, nearest point on the true surface)
 CASES = {
     "sphere_cap": (volcsg.sphere(1.0), lambda f: f[:, 2] > 0.6, sphere_foot),
@@ -94,6 +129,8 @@ CASES = {
                     lambda f: (np.abs(np.arctan2(f[:, 1], f[:, 0])) < np.radians(35))
                     & (np.hypot(f[:, 0], f[:, 1]) > R_TORUS), torus_foot),
     "ellipsoid_cusp": (volcsg.ellipsoid(RADII), lambda f: f[:, 2] > 0.3, ellipsoid_foot),
+    "box_face": (volcsg.box(BOX), lambda f: (np.abs(f[:, 0]) < 0.4) & (np.abs(f[:, 1]) < 0.3)
+                 & (f[:, 2] > BOX[2] / 2 - 1e-9), box_foot),
 }
 
 
@@ -110,14 +147,15 @@ def holed(case, h=0.02):
     Returns
     -------
     holey : Mesh
-        The mesh without the faces whose centres' feet lie in the hole.
+        The mesh without the faces whose centres' feet lie in the hole (and without
+        the vertices only they used).
     whole : Mesh
         The intact mesh.
     """
     shape, in_hole, foot = CASES[case]
     m = volcsg.mesh(volcsg.sample(shape, h))
     c = m.vertices[m.faces].mean(axis=1)
-    return Mesh(m.vertices, m.faces[~in_hole(foot(c))]), m
+    return compact(m.vertices, m.faces[~in_hole(foot(c))]), m
 
 
 def errors(case, mesh):
@@ -178,7 +216,56 @@ def meshlab(mesh, which):
     return Mesh(cm.vertex_matrix(), cm.face_matrix()), secs
 
 
-METHODS = ("volcsg csrbf", "volcsg global", "meshlab close_holes", "meshlab poisson")
+METHODS = ("volcsg patch", "volcsg remesh", "volcsg global", "meshlab close_holes", "meshlab poisson")
+H = 0.02          # the cases' voxel size, world units
+
+
+def away_hausdorff(out, holey):
+    """The Hausdorff distance between ``out`` and ``holey`` away from the hole, in voxels.
+
+    Parameters
+    ----------
+    out : Mesh
+        A filled mesh.
+    holey : Mesh
+        The input, with its hole.
+
+    Returns
+    -------
+    float
+        The larger of: the distance from ``out``'s vertices more than 3 voxels from the
+        rim to ``holey`` (:func:`volcsg.restoration.fill.distance_away_from_holes`), and
+        the distance from ``holey``'s vertices more than 3 voxels from the rim to
+        ``out`` (but those of specks, components under 32 faces, which a fill may
+        drop); in units of :data:`H`.
+    """
+    from scipy.spatial import cKDTree
+    from volcsg.restoration.holes import components
+    loops = boundary_loops(holey)
+    lab = components(holey)
+    small = np.bincount(lab)[lab] < 32
+    speck = np.zeros(len(holey.vertices), dtype=bool)
+    speck[holey.faces[small].reshape(-1)] = True
+    # which output vertices are the fill's: judged against the input without its specks
+    # (a patch's nearest input point may be a speck), their distance to the whole input
+    there = distance_away_from_holes(out, compact(holey.vertices, holey.faces[~small]), loops, H,
+                                     dist=distance_to(out, holey))["hausdorff"]
+    rim = holey.vertices[np.concatenate(loops)]
+    far = cKDTree(rim).query(holey.vertices)[0] > 3 * H
+    back = distance_to(holey, out)[far & ~speck].max()
+    return float(max(there, back) / H)
+
+
+def volcsg_fill(holey, method, config):
+    """``fill_mesh`` as the benchmark runs it: ``method`` is a name of :data:`METHODS`."""
+    kind = method.split()[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if kind == "remesh":
+            return fill_mesh(holey, voxel_size=H, mode="remesh", fit_options=config)
+        if kind == "global":
+            return fill_mesh(holey, voxel_size=H, method="global")
+        return fill_mesh(holey, voxel_size=H, fit_options=config)
 
 
 def run(cases, config, methods=METHODS):
@@ -189,35 +276,107 @@ def run(cases, config, methods=METHODS):
     cases : sequence of str
         Keys of ``CASES``.
     config : dict
-        More :func:`volcsg.fields.rbf.fit` options for ``volcsg csrbf``.
+        More :func:`volcsg.fields.rbf.fit` options for the CSRBF fields.
     methods : sequence of str
         Names from ``METHODS``.
 
     Returns
     -------
     list of dict
-        Per fill: ``case``, ``method``, ``seconds``, ``valid`` and the :func:`errors`.
+        Per fill: ``case``, ``method``, ``seconds``, ``valid``, ``genus``, ``away_hd``
+        (:func:`away_hausdorff`) and the :func:`errors`.
     """
     rows = []
     for case in cases:
         holey, _ = holed(case)
         for method in methods:
-            t = time.perf_counter()
             if method.startswith("volcsg"):
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    # the global baseline's field is dense to evaluate: a coarser grid for it
-                    h = 0.02 if method.endswith("csrbf") else 0.04
-                    out, _, rep = fill_mesh(holey, voxel_size=h, method=method.split()[1],
-                                            fit_options=config if method.endswith("csrbf") else None)
+                out, _, rep = volcsg_fill(holey, method, config)
                 secs = rep.seconds["total"]
             else:
                 out, secs = meshlab(holey, method.split()[1])
             e = errors(case, out)
-            valid = volcsg.validate(out).ok
-            rows.append({"case": case, "method": method, "seconds": secs, "valid": valid, **e})
+            val = volcsg.validate(out)
+            rows.append({"case": case, "method": method, "seconds": secs, "valid": val.ok, "genus": val.genus,
+                         "away_hd": away_hausdorff(out, holey), **e})
+            r = rows[-1]
             print(f"{case:15} {method:20} hole max {e['hole_max']:.4f} rms {e['hole_rms']:.4f} "
-                  f"away rms {e['away_rms']:.5f}  {secs:6.2f} s  valid={valid}", flush=True)
+                  f"away rms {e['away_rms']:.5f} away_hd {r['away_hd']:.3f} vox  genus {r['genus']}  "
+                  f"{secs:6.2f} s  valid={val.ok}", flush=True)
+    return rows
+
+
+TUBE_RADIUS, TUBE_END = 0.06, 2.0     # the figure's thin tube (3 voxels), cut open at x = TUBE_END
+
+
+def figure():
+    """A scan-like figure: a body with a hole, a thin open tube pushed into it, a speck.
+
+    The body is the unit sphere without its cap ``z > 0.75``; the tube (radius
+    :data:`TUBE_RADIUS`, its own component, as a scan's limb is) runs along x from
+    inside the body and is cut open at ``x = TUBE_END``; the speck is a ball of radius
+    0.015 (a few faces).  All meshed at voxel :data:`H`.
+
+    Returns
+    -------
+    Mesh
+    """
+    def cut(shape, keep):
+        m = volcsg.mesh(volcsg.sample(shape, H))
+        c = m.vertices[m.faces].mean(axis=1)
+        return compact(m.vertices, m.faces[keep(c)])
+    parts = [cut(volcsg.sphere(1.0), lambda c: c[:, 2] < 0.75),
+             cut(volcsg.cylinder(TUBE_RADIUS, 1.4, center=(1.5, 0, 0), axis=(1, 0, 0)), lambda c: c[:, 0] < TUBE_END),
+             volcsg.mesh(volcsg.sample(volcsg.sphere(0.015, (0, 0, 1.6)), H))]
+    at = np.cumsum([0] + [len(p.vertices) for p in parts])
+    return Mesh(np.vstack([p.vertices for p in parts]), np.vstack([p.faces + o for p, o in zip(parts, at)]))
+
+
+def run_figure(methods=METHODS, png=None):
+    """Fill :func:`figure` with every method, printing a line per fill.
+
+    Parameters
+    ----------
+    methods : sequence of str
+        Names from ``METHODS``.
+    png : Path, optional
+        Also render the input and the fills of ``volcsg remesh`` and ``volcsg patch``.
+
+    Returns
+    -------
+    list of dict
+        Per fill: ``case`` ("figure"), ``method``, ``seconds``, ``valid``, ``genus`` (the
+        surface genus summed over components; the input's is 0), ``components``,
+        ``specks`` (components under 32 faces), ``tip_length`` and ``tip_radius`` (how
+        far the closed tube reaches past its cut and from its axis near the tip, in tube
+        radii: a flat cap is 0 and 1, a hemisphere 1 and 1) and ``away_hd``.
+    """
+    from volcsg.restoration.holes import components, surface_genus
+    fig = figure()
+    rows, shown = [], [("input", fig)]
+    for method in methods:
+        if method.startswith("volcsg"):
+            out, _, rep = volcsg_fill(fig, method, {})
+            secs = rep.seconds["total"]
+        else:
+            out, secs = meshlab(fig, method.split()[1])
+        count = np.bincount(components(out))
+        tip = out.vertices[out.vertices[:, 0] > TUBE_END - 2 * H]
+        rows.append({"case": "figure", "method": method, "seconds": secs, "valid": volcsg.validate(out).ok,
+                     "genus": surface_genus(out), "components": int(len(count)), "specks": int((count < 32).sum()),
+                     "tip_length": float((tip[:, 0].max() - TUBE_END) / TUBE_RADIUS),
+                     "tip_radius": float(np.hypot(tip[:, 1], tip[:, 2]).max() / TUBE_RADIUS),
+                     "away_hd": away_hausdorff(out, fig)})
+        r = rows[-1]
+        print(f"figure          {method:20} genus {r['genus']} components {r['components']} specks {r['specks']} "
+              f"tip {r['tip_length']:.2f} x {r['tip_radius']:.2f} radii  away_hd {r['away_hd']:.3f} vox  "
+              f"{secs:6.2f} s  valid={r['valid']}", flush=True)
+        if method in ("volcsg remesh", "volcsg patch"):
+            label = "before: remesh" if method.endswith("remesh") else "now: patch"
+            shown.append((f"{label} (genus {r['genus']})", out))
+    if png is not None:
+        from volcsg.io.preview import render
+        render(sorted(shown, key=lambda p: ("input", "before", "now").index(p[0].split(":")[0])), png)
     return rows
 
 
@@ -226,18 +385,22 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="the sphere case only")
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--config", nargs="*", default=[], help="rbf.fit options, key=value")
+    ap.add_argument("--config", nargs="*", default=[], help="rbf.fit options (csrbf fields), key=value")
     ap.add_argument("--methods", nargs="*", default=list(METHODS))
-    ap.add_argument("--cases", nargs="*", default=None)
+    ap.add_argument("--cases", nargs="*", default=None, help=f"of {', '.join(CASES)}, figure")
+    ap.add_argument("--png", type=Path, default=None, help="render the figure case's fills to this PNG")
     a = ap.parse_args()
     config = {}
     for kv in a.config:
         k, v = kv.split("=")
         config[k] = float(v) if v.replace(".", "", 1).isdigit() else v
-    rows = run(a.cases or (["sphere_cap"] if a.quick else list(CASES)), config, a.methods)
-    print("\nratios (MeshLab error / volcsg csrbf error inside the hole, > 1 means volcsg is better):")
-    for case in dict.fromkeys(r["case"] for r in rows):
-        mine = next((r for r in rows if r["case"] == case and r["method"] == "volcsg csrbf"), None)
+    cases = a.cases or (["sphere_cap"] if a.quick else list(CASES) + ["figure"])
+    rows = run([c for c in cases if c != "figure"], config, a.methods)
+    if "figure" in cases:
+        rows += run_figure(a.methods, a.png)
+    print("\nratios (MeshLab error / volcsg patch error inside the hole, > 1 means volcsg is better):")
+    for case in dict.fromkeys(r["case"] for r in rows if r["case"] != "figure"):
+        mine = next((r for r in rows if r["case"] == case and r["method"] == "volcsg patch"), None)
         if mine is None:
             continue
         for r in rows:

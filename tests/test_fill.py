@@ -5,9 +5,13 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import volcsg
+from volcsg.errors import ParameterError
 from volcsg.restoration.fill import FillError, FillReport, fill_elevation, fill_mesh, hole_stats
+from volcsg.restoration.holes import compact
+from volcsg.restoration.rims import boundary_loops
 from volcsg.meshing.mesh import Mesh
 
 
@@ -24,30 +28,150 @@ def test_holes_are_found_with_perimeters(holey_ball):
     assert holes[0]["perimeter"] == pytest.approx(2 * np.pi * np.sqrt(1 - 0.7 ** 2), rel=0.05)
 
 
-def test_fill_closes_the_hole_and_keeps_the_rest(holey_ball):
+MESH_KEYS = ["ok", "mode", "method", "voxel_size", "max_hole", "repairs", "components", "holes_before",
+             "holes_after", "genus", "holes", "distance_away_from_holes", "validation", "fit", "gap_warnings",
+             "samples", "seconds"]
+
+
+def triangles(mesh):
+    """The set of a mesh's triangles as sorted tuples of vertex coordinates."""
+    t = np.round(mesh.vertices[mesh.faces], 9)
+    return {tuple(sorted(map(tuple, tri))) for tri in t}
+
+
+def cut(shape, h, keep):
+    """``shape`` meshed at voxel ``h`` without the faces whose centres fail ``keep``."""
+    m = volcsg.mesh(volcsg.sample(shape, h))
+    c = m.vertices[m.faces].mean(axis=1)
+    return compact(m.vertices, m.faces[keep(c)])
+
+
+def test_fill_patches_the_hole_and_keeps_the_input(holey_ball):
     out, field, rep = fill_mesh(holey_ball, voxel_size=0.05, samples=4000)
     assert isinstance(rep, FillReport) and rep.kind == "mesh"
-    assert rep.ok and rep.method == "csrbf" and rep.voxel_size == 0.05 and rep.samples == 4000
-    assert rep.holes_before["count"] == 1 and len(rep.holes_before["holes"]) == 1
-    assert rep.holes_before["holes"][0]["perimeter"] == pytest.approx(2 * np.pi * np.sqrt(1 - 0.7 ** 2), rel=0.05)
+    assert rep.ok and rep.mode == "patch" and rep.method == "csrbf" and rep.voxel_size == 0.05
+    assert rep.samples == 4000 and rep.max_hole is None
+    assert rep.holes_before == {"count": 1, "boundary_edges": len(boundary_loops(holey_ball)[0])}
     assert rep.holes_after == {"count": 0, "boundary_edges": 0}
     assert rep.repairs["vertices_in"] == len(holey_ball.vertices) and rep.repairs["faces_in"] == len(holey_ball.faces)
+    # every input triangle is in the output, untouched (but the ears sticking into the
+    # hole); away from the hole nothing moved
+    assert len(triangles(holey_ball) - triangles(out)) == rep.repairs["rim_ears_removed"] < 10
+    assert len(out.faces) > len(holey_ball.faces)
     d = rep.distance_away_from_holes
-    assert d["hausdorff"] < 0.01 and 0 < d["mean"] <= d["rms"] <= d["hausdorff"]
-    assert 0 < d["vertices"] < len(out.vertices)
+    assert d["hausdorff"] < 1e-12 and 0 < d["vertices"] < len(out.vertices)
     assert rep.validation["boundary_edges"] == 0 and rep.validation["genus"] == 0
+    assert rep.genus == {"before": 0, "after": 0}
+    (hole,) = rep.holes
+    assert hole["perimeter"] == pytest.approx(2 * np.pi * np.sqrt(1 - 0.7 ** 2), rel=0.05)
+    assert hole["before"] == "open" and hole["after"] == "filled" and hole["left_open"] is None
+    assert hole["patch"] == "rbf" and hole["refused"] is None
+    assert hole["patch_area"] == pytest.approx(2 * np.pi * (1 - 0.7), rel=0.05)    # the spherical cap
+    assert hole["rim_distance_max"] == 0.0 and hole["rim_angle_max_deg"] < 15
+    assert hole["patch_faces"] == len(out.faces) - len(holey_ball.faces)
     assert rep.fit is field.report and rep.fit["method"] == "csrbf" and rep.gap_warnings == []
-    parts = ("repair", "fit", "sample_and_mesh", "validate_and_measure")
+    parts = ("repair", "fit", "patch", "validate_and_measure")
     assert rep.seconds["total"] == pytest.approx(sum(rep.seconds[k] for k in parts))
     r = np.linalg.norm(out.vertices, axis=1)
-    assert np.abs(r - 1).max() < 0.06
+    assert np.abs(r - 1).max() < 0.02                     # the patch lies on the sphere
     # report.json's keys, in order; the command line's files only once it sets them
     d = rep.to_dict()
-    assert list(d) == ["ok", "method", "voxel_size", "repairs", "holes_before", "holes_after",
-                       "distance_away_from_holes", "validation", "fit", "gap_warnings", "samples", "seconds"]
-    assert d["holes_before"] is rep.holes_before and d["samples"] == 4000
+    assert list(d) == MESH_KEYS
+    assert d["holes"] is rep.holes and d["samples"] == 4000
     rep.input, rep.output = "in.stl", "out.ply"
     assert list(rep.to_dict())[-2:] == ["input", "output"] and rep.to_dict()["output"] == "out.ply"
+
+
+def test_remesh_mode_remakes_the_whole_surface(holey_ball):
+    out, field, rep = fill_mesh(holey_ball, voxel_size=0.05, samples=4000, mode="remesh")
+    assert rep.ok and rep.mode == "remesh" and rep.holes_after == {"count": 0, "boundary_edges": 0}
+    assert not triangles(holey_ball) & triangles(out)            # nothing of the input is kept
+    d = rep.distance_away_from_holes
+    assert 0 < d["hausdorff"] < 0.01 and 0 < d["mean"] <= d["rms"] <= d["hausdorff"]
+    (hole,) = rep.holes
+    assert hole["patch"] == "remesh" and hole["after"] == "filled" and 0 < hole["rim_distance_max"] < 0.01
+    assert hole["patch_area"] == pytest.approx(2 * np.pi * (1 - 0.7), rel=0.25)
+    assert rep.components["output"]["dropped_count"] == 0 and "sample_and_mesh" in rep.seconds
+    with pytest.raises(ParameterError, match="max_hole applies to mode='patch' only"):
+        fill_mesh(holey_ball, mode="remesh", max_hole=100)
+
+
+def test_a_figure_keeps_its_genus_loses_its_specks_and_caps_its_tube():
+    # a body with a hole, a thin open tube pushed into it (a limb of a scan: its own
+    # component) and a speck; the whole-surface remesh made handles, a ball on the
+    # tube's tip and kept the speck
+    h, rad, end = 0.05, 0.12, 2.0
+    body = cut(volcsg.sphere(1.0), h, lambda c: c[:, 2] < 0.75)
+    tube = cut(volcsg.cylinder(rad, 1.4, center=(1.5, 0, 0), axis=(1, 0, 0)), h, lambda c: c[:, 0] < end)
+    speck = volcsg.mesh(volcsg.sample(volcsg.sphere(0.04, (0, 0, 1.6)), h))
+    parts = [body, tube, speck]
+    offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
+    fig = Mesh(np.vstack([p.vertices for p in parts]), np.vstack([p.faces + o for p, o in zip(parts, offsets)]))
+    out, field, rep = fill_mesh(fig, voxel_size=h)
+    assert rep.ok and rep.validation["components"] == 2 and rep.holes_after["count"] == 0
+    assert rep.components["input"] == 3 and rep.components["kept"] == 2 and rep.components["dropped_count"] == 1
+    assert rep.components["dropped_faces"] == len(speck.faces) < 32
+    assert rep.components["dropped"][0]["centre"] == pytest.approx([0, 0, 1.6], abs=0.01)
+    assert rep.genus == {"before": 0, "after": 0}
+    assert len((triangles(body) | triangles(tube)) - triangles(out)) == rep.repairs["rim_ears_removed"]
+    assert rep.distance_away_from_holes["hausdorff"] < 1e-12
+    assert [x["after"] for x in rep.holes] == ["filled", "filled"] and rep.fit["count"] == 2
+    tip = out.vertices[out.vertices[:, 0] > end - 0.1]
+    assert tip[:, 0].max() < end + 1.1 * rad                       # a cap, no ball
+    assert np.hypot(tip[:, 1], tip[:, 2]).max() < 1.02 * rad
+
+
+def test_a_staircase_rim_is_patched_without_folds():
+    # the benchmark's torus: faces cut by their centres leave a jagged rim, where new
+    # vertices can land beyond a step and fold a sliver over the input (178 degrees
+    # before the rim's edges were flipped)
+    h = 0.02
+    torus = cut(volcsg.torus(1.0, 0.35), h, lambda c: ~((np.abs(np.arctan2(c[:, 1], c[:, 0])) < np.radians(35))
+                                                       & (np.hypot(c[:, 0], c[:, 1]) > 1.0)))
+    out, _, rep = fill_mesh(torus, voxel_size=h)
+    (hole,) = rep.holes
+    assert rep.ok and rep.genus == {"before": 1, "after": 1} and hole["patch"] == "rbf"
+    assert hole["rim_angle_max_deg"] < 100 and hole["rim_angle_mean_deg"] < 10
+    new = out.vertices[cKDTree(torus.vertices).query(out.vertices)[0] > 1e-12]        # the patch's own
+    assert len(new) > 1000
+    r = np.hypot(np.hypot(new[:, 0], new[:, 1]) - 1.0, new[:, 2])
+    assert np.abs(r - 0.35).max() < 0.06                  # the benchmark's hole max: 0.051
+
+
+def test_a_hole_in_a_flat_face_is_filled_flat():
+    h = 0.05
+    box = cut(volcsg.box([1.6, 1.2, 1.0]), h, lambda c: ~((np.abs(c[:, 0]) < 0.4) & (np.abs(c[:, 1]) < 0.3)
+                                                           & (c[:, 2] > 0.45)))
+    out, _, rep = fill_mesh(box, voxel_size=h)
+    (hole,) = rep.holes
+    assert rep.ok and hole["patch"] == "faired" and "flat" in hole["refused"]
+    new = out.vertices[len(box.vertices):]
+    # on the face's own plane (which marching cubes nudges by up to 1e-3 voxel)
+    assert len(new) > 50 and np.abs(new[:, 2] - 0.5).max() < 1e-3 * h and hole["rim_angle_max_deg"] < 1
+    assert hole["patch_area"] == pytest.approx(0.8 * 0.6, rel=0.1)
+
+
+def test_max_hole_leaves_large_openings_and_the_torus_keeps_its_genus():
+    h = 0.05
+    ang = lambda c: np.arctan2(c[:, 1], c[:, 0])
+    torus = cut(volcsg.torus(1.0, 0.35), h, lambda c: ~((np.abs(ang(c)) < 0.5) & (c[:, 2] > 0.1))
+                & ~((np.abs(ang(c) - 2.5) < 0.15) & (c[:, 2] > 0.2)))
+    assert sorted(map(len, boundary_loops(torus))) == [52, 103]
+    out, _, rep = fill_mesh(torus, voxel_size=h, max_hole=75)      # (ears trimmed: 49 and 96 edges)
+    assert not rep.ok and rep.max_hole == 75
+    big, small = rep.holes
+    assert big["edges"] > 75 >= small["edges"] and big["edges"] + small["edges"] == rep.holes_before["boundary_edges"]
+    assert rep.holes_before["count"] == 2 and rep.holes_after == {"count": 1, "boundary_edges": big["edges"]}
+    assert big["after"] == "open" and big["patch"] is None
+    assert big["left_open"] == f"larger than max_hole ({big['edges']} edges > 75)"
+    assert small["after"] == "filled" and small["patch"] == "rbf"
+    assert any("boundary edges" in p for p in rep.validation["problems"])
+    out, _, rep = fill_mesh(torus, voxel_size=h)
+    assert rep.ok and rep.validation["genus"] == 1 and rep.genus == {"before": 1, "after": 1}
+    assert len(triangles(torus) - triangles(out)) == rep.repairs["rim_ears_removed"] > 0
+    assert rep.holes_after["count"] == 0 and max(x["rim_angle_max_deg"] for x in rep.holes) < 30
+    r = np.hypot(np.hypot(out.vertices[:, 0], out.vertices[:, 1]) - 1.0, out.vertices[:, 2])
+    assert np.abs(r - 0.35).max() < 0.03                  # the patches lie on the torus (0.6 voxel)
 
 
 def test_messy_mesh_is_repaired_then_filled(holey_ball):
@@ -62,8 +186,10 @@ def test_messy_mesh_is_repaired_then_filled(holey_ball):
     used = len(np.unique(holey_ball.faces))                  # the ball's vertices that faces use
     assert rep.repairs["vertices_out"] == used + len(small.vertices)   # duplicates merged, nothing lost
     assert rep.repairs["faces_out"] == len(messy.faces)
-    assert rep.holes_before["count"] == 1 and rep.samples == 5000
+    assert rep.holes_before["count"] == 1 and rep.samples == 5000    # only the ball has a hole: fitted alone
     assert rep.ok and rep.validation["components"] == 2 and rep.holes_after == {"count": 0, "boundary_edges": 0}
+    assert rep.components["dropped_count"] == 0 and rep.genus == {"before": 0, "after": 0}
+    assert triangles(small) <= triangles(out)
 
 
 def test_fill_errors():
@@ -75,6 +201,15 @@ def test_fill_errors():
     flat = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
     with pytest.raises(FillError, match="flat"):
         fill_mesh(Mesh(flat, [[0, 1, 2], [1, 3, 2]]))
+    tet = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    with pytest.raises(ParameterError, match="mode must be 'patch' or 'remesh', got 'smooth'"):
+        fill_mesh(tet, mode="smooth")
+    with pytest.raises(ParameterError, match="max_hole must be a whole number of boundary edges, at least 3, got 2"):
+        fill_mesh(tet, max_hole=2)
+    with pytest.raises(ParameterError, match="max_hole .* got 10.5"):
+        fill_mesh(tet, max_hole=10.5)
+    with pytest.raises(ParameterError, match="min_faces must be a whole number of faces, at least 1, got 0"):
+        fill_mesh(tet, min_faces=0)
 
 
 def test_elevation_nan_region_is_filled_smoothly():
@@ -104,13 +239,12 @@ def test_cli_fill_mesh_and_height_map(tmp_path, holey_ball):
             "--samples", "4000", "-q")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out" / "ball.ply"
-    assert r.stdout.splitlines()[0] == f"{out}: valid; holes before 1, after 0"
+    assert r.stdout.splitlines()[:2] == [f"{out}: valid; holes before 1, after 0", "  genus before 0, after 0"]
     assert r.stdout.splitlines()[-1] == f"report: {tmp_path / 'out' / 'report.json'}"
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
-    assert list(rep) == ["ok", "method", "voxel_size", "repairs", "holes_before", "holes_after",
-                         "distance_away_from_holes", "validation", "fit", "gap_warnings", "samples", "seconds",
-                         "input", "output"]
-    assert rep["ok"] and rep["method"] == "csrbf" and rep["voxel_size"] == 0.05 and rep["samples"] == 4000
+    assert list(rep) == MESH_KEYS + ["input", "output"]
+    assert rep["ok"] and rep["mode"] == "patch" and rep["method"] == "csrbf" and rep["voxel_size"] == 0.05
+    assert rep["samples"] == 4000 and rep["holes"][0]["after"] == "filled" and rep["holes"][0]["patch_area"] > 1.5
     assert rep["holes_before"]["count"] == 1 and rep["holes_after"] == {"count": 0, "boundary_edges": 0}
     assert rep["input"] == str(tmp_path / "holey.stl") and rep["output"] == str(out)
     assert volcsg.validate(volcsg.load_mesh(out)).ok
@@ -147,6 +281,37 @@ def test_cli_fill_bad_inputs_exit_two(tmp_path, name, content, match):
     import re
     assert re.search(match, r.stderr), r.stderr
     assert not (tmp_path / "o.ply").exists()
+
+
+def test_cli_fill_max_hole_specks_and_remesh(tmp_path, holey_ball):
+    speck = volcsg.mesh(volcsg.sample(volcsg.sphere(0.04, (0, 0, -1.5)), 0.05))
+    m = Mesh(np.vstack([holey_ball.vertices, speck.vertices]),
+             np.vstack([holey_ball.faces, speck.faces + len(holey_ball.vertices)]))
+    m.save(tmp_path / "in.ply")
+    edges = len(boundary_loops(holey_ball)[0])
+    r = cli("fill", tmp_path / "in.ply", "-o", tmp_path / "open.ply", "--voxel-size", "0.05", "--max-hole", 20, "-q")
+    assert r.returncode == 1, r.stderr                    # written, but not watertight: the hole is left
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith(f"{tmp_path / 'open.ply'}: INVALID ({edges} boundary edges (holes)")
+    assert lines[0].endswith("holes before 1, after 1")
+    assert lines[1] == f"  left open: 1 hole(s), the largest {edges} edges: larger than max_hole ({edges} edges > 20)"
+    assert lines[2] == f"  dropped 1 speck(s) of the input ({len(speck.faces)} faces, under 32 faces each)"
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert not rep["ok"] and rep["max_hole"] == 20 and rep["holes"][0]["left_open"].startswith("larger than")
+    assert rep["fit"] is None and rep["samples"] is None and rep["components"]["dropped_count"] == 1
+    assert volcsg.load_mesh(tmp_path / "open.ply").faces.shape[0] == len(holey_ball.faces)
+    r = cli("fill", tmp_path / "in.ply", "-o", tmp_path / "r" / "ball.ply", "--voxel-size", "0.05", "--mode", "remesh",
+            "--min-faces", 1, "--samples", 3000, "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert rep["mode"] == "remesh" and rep["components"]["dropped_count"] == 0 and rep["validation"]["components"] == 2
+    for args, msg in [(("--max-hole", 2), "argument --max-hole: must be a whole number from 3 to"),
+                      (("--min-faces", "x"), "argument --min-faces: must be a whole number from 1 to"),
+                      (("--mode", "smooth"), "argument --mode: invalid choice: 'smooth'"),
+                      (("--mode", "remesh", "--max-hole", 50), "--max-hole applies to --mode patch only")]:
+        r = cli("fill", tmp_path / "in.ply", "-o", tmp_path / "bad.ply", *args, "-q")
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.splitlines()) == 1, r.stderr
+        assert not (tmp_path / "bad.ply").exists()
 
 
 def test_cli_fill_height_map_needs_spacing(tmp_path):

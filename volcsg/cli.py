@@ -5,7 +5,8 @@
                    [--workers N | --scheduler ADDR] [-q]
     volcsg extract SCENE -o OUT.ply [--object NAME] [--vdb OUT.vdb] [--voxel-size H]
                    [--workers N | --scheduler ADDR] [-q]
-    volcsg fill INPUT -o OUTPUT [--voxel-size H] [--method csrbf|global] [--seed S]
+    volcsg fill INPUT -o OUTPUT [--voxel-size H] [--mode patch|remesh] [--max-hole EDGES]
+                [--min-faces N] [--method csrbf|global] [--seed S] [--samples N]
                 [--spacing S [S]] [--origin X Y Z] [--base B] [--scale K]
     volcsg validate MESH [--json]
     volcsg info FILE
@@ -42,6 +43,7 @@ MAX_SAMPLES = 10 ** 7           # fill --samples: surface points of the fit
 MIN_VOXELS_PER_EXTENT = 4       # fill --voxel-size <= largest extent / 4
 MAX_VOXELS_PER_EXTENT = 8192    # fill --voxel-size >= largest extent / 8192
 MIN_SPACING = 1e-9              # fill --spacing: world units
+MAX_FILL_COUNT = 10 ** 9        # fill --max-hole (edges) and --min-faces (faces)
 MAX_WORKERS = 4 * (os.cpu_count() or 1)   # --workers: local processes
 MAX_MESSAGE = 2000              # characters of an error line; longer ones are cut in the middle
 
@@ -100,6 +102,20 @@ def _samples(text):
     if not 1 <= n <= MAX_SAMPLES:
         raise argparse.ArgumentTypeError(f"must be a whole number from 1 to {MAX_SAMPLES}, got {text!r}")
     return n
+
+
+def _count(least):
+    """A parser of a whole number from ``least`` to :data:`MAX_FILL_COUNT` (fill's
+    ``--max-hole``, ``--min-faces``)."""
+    def parse(text):
+        try:
+            n = int(text)
+        except ValueError:
+            n = least - 1
+        if not least <= n <= MAX_FILL_COUNT:
+            raise argparse.ArgumentTypeError(f"must be a whole number from {least} to {MAX_FILL_COUNT}, got {text!r}")
+        return n
+    return parse
 
 
 def _finite(text):
@@ -203,10 +219,17 @@ def _add_file_commands(sub):
     f.add_argument("--voxel-size", type=_positive, default=None,
                    help=f"default: 1/128 of the largest extent (from 1/{MAX_VOXELS_PER_EXTENT} "
                         f"to 1/{MIN_VOXELS_PER_EXTENT} of it)")
+    f.add_argument("--mode", choices=("patch", "remesh"), default="patch",
+                   help="patch (default): keep the input's triangles and patch the holes; "
+                        "remesh: re-make the whole surface from the field")
+    f.add_argument("--max-hole", type=_count(3), default=None, metavar="EDGES",
+                   help="patch mode: leave open the holes whose boundary loop has more edges (default: fill all)")
+    f.add_argument("--min-faces", type=_count(1), default=32, metavar="N",
+                   help="drop components (specks) of fewer faces, never the largest (default 32)")
     f.add_argument("--method", choices=("csrbf", "global"), default="csrbf")
     f.add_argument("--seed", type=_seed, default=0, help="seed of the surface sampling")
     f.add_argument("--samples", type=_samples, default=None,
-                   help=f"surface samples for the fit (1 to {MAX_SAMPLES})")
+                   help=f"surface samples for the fit, in all (1 to {MAX_SAMPLES})")
     f.add_argument("--report", type=Path, default=None, help="default: report.json beside the output")
     f.add_argument("--spacing", type=_positive, nargs="+", default=None,
                    help=f"height maps: sample spacing, one or two (x y) numbers above {MIN_SPACING:g}")
@@ -309,13 +332,17 @@ def _fill(args):
         out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
                                                voxel_size=args.voxel_size, progress=not args.quiet)
     else:
+        if args.max_hole is not None and args.mode != "patch":
+            raise VolcsgError("--max-hole applies to --mode patch only (--mode remesh closes everything)")
         mesh = load_mesh(args.input)
         lo, hi = mesh.bounds
         _check_fill_voxel_size(args, float((hi - lo).max()) if len(mesh.vertices) else None)
         if not args.quiet:
-            print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
+            steps = "fit, patch, validate" if args.mode == "patch" else "fit, sample, mesh, validate"
+            print(f"filling {args.input} ({steps})", file=sys.stderr)
         out, _, report = fill_mesh(mesh, voxel_size=args.voxel_size, method=args.method,
-                                   samples=args.samples, seed=args.seed, progress=not args.quiet)
+                                   samples=args.samples, seed=args.seed, progress=not args.quiet,
+                                   mode=args.mode, max_hole=args.max_hole, min_faces=args.min_faces)
     report.input, report.output = str(args.input), str(args.output)
     hp = args.output.with_suffix(".heights.npy") if heights is not None else None
     report.heights_file = str(hp) if hp is not None else report.heights_file
@@ -334,10 +361,10 @@ def _fill(args):
 
 def _fill_report_path(args):
     """``fill``'s report path, once its output, input and voxel size are checked."""
-    from .io.formats import FORMATS
+    from .io.formats import FORMATS, TRIMESH
 
-    if args.output.suffix.lower() not in FORMATS:
-        raise VolcsgError(f"{args.output}: output must be a mesh file ({', '.join(FORMATS)})")
+    if args.output.suffix.lower() not in (*FORMATS, *TRIMESH):
+        raise VolcsgError(f"{args.output}: output must be a mesh file ({', '.join([*FORMATS, *TRIMESH])})")
     report_path = args.report or args.output.parent / "report.json"
     ins = args.input.resolve()
     derived = args.output.with_suffix(".heights.npy")           # a height map's filled heights
@@ -398,6 +425,14 @@ def _print_fill(output, report, report_path):
     if report.kind == "mesh":
         print(f"{output}: {state}; holes before {report.holes_before['count']}, "
               f"after {report.holes_after['count']}")
+        left = [h for h in report.holes if h["left_open"]]
+        if left:
+            print(f"  left open: {len(left)} hole(s), the largest {left[0]['edges']} edges: {left[0]['left_open']}")
+        for key, comps in (("input", report.components), ("output", report.components.get("output"))):
+            if comps and comps["dropped_count"]:
+                print(f"  dropped {comps['dropped_count']} speck(s) of the {key} ({comps['dropped_faces']} faces, "
+                      f"under {comps['min_faces']} faces each)")
+        print(f"  genus before {report.genus['before']}, after {report.genus['after']}")
     else:
         print(f"{output}: {state}; {report.filled_cells} NaN cells filled, "
               f"holes after {report.holes_after['count']}")
