@@ -350,3 +350,20 @@ def test_a_genuine_uniform_colour_survives_and_no_colour_stays_none(tmp_path, ex
     assert np.array_equal(volcsg.load_mesh(tmp_path / f"u.{ext}").colors, c)
     m.save(tmp_path / f"n.{ext}")
     assert volcsg.load_mesh(tmp_path / f"n.{ext}").colors is None
+
+
+@pytest.mark.parametrize("h", [0.05, 0.1, 0.25])
+def test_a_solid_that_fills_its_data_meshes_closed_at_any_voxel(tmp_path, h):
+    # constant leaves of a clamped field used to become active tiles that the flood fill
+    # overwrote: a cube of data that is all inside came out open at voxel >= its spacing
+    np.save(tmp_path / "full.npy", np.full((20, 20, 20), 200, np.uint8))
+    cube = volcsg.load_volume(tmp_path / "full.npy", iso=100.0, spacing=0.1)
+    rep = volcsg.validate(volcsg.mesh(volcsg.sample(cube, h)))
+    assert rep.ok and rep.genus == 0
+    assert rep.volume == pytest.approx(2.0 ** 3, rel=0.03 + h)     # samples 0 .. 1.9, the edge halfway out
+
+
+def test_inside_low_gives_the_air_around_a_ct_tooth_as_a_closed_solid():
+    air = volcsg.load_volume("scenes/data/molar_ct.nrrd", iso=110.0, inside="low")
+    rep = volcsg.validate(volcsg.mesh(volcsg.sample(air, 0.25)))
+    assert rep.ok and rep.components == 2          # the data's box, and the tooth-shaped cavity

@@ -48,8 +48,10 @@ def write_block(grid, ijk, values):
     """Copy F-rep ``values (nx, ny, nz)`` into ``grid`` starting at voxel ``ijk``.
 
     NaN entries mean "no sample" and are left inactive (background).  Values are
-    negated to OpenVDB's sign and stored as float32; a value equal to the background
-    also stays inactive (OpenVDB's ``copyFromArray`` with tolerance 0).
+    negated to OpenVDB's sign and stored as float32; a sample equal to the background
+    is moved a float32 step inside the band so that it stays active (OpenVDB's
+    ``copyFromArray`` leaves background values inactive, and a clamped field's outside
+    samples next to the surface would be lost to the flood fill).
 
     Parameters
     ----------
@@ -60,7 +62,35 @@ def write_block(grid, ijk, values):
         F-rep values (``> 0`` inside), NaN where there is no sample.
     """
     v = np.where(np.isnan(values), grid.background, -values).astype(np.float32)
+    bg = np.float32(grid.background)
+    # a sample that happens to equal the background (a clamped field: a Volume's band,
+    # the sampler's band the same width) must stay active, or the flood fill loses the
+    # outside next to the surface: nudge it a hair inside the band
+    hit = (v == bg) & ~np.isnan(values)
+    if hit.any():
+        v[hit] = np.nextafter(bg, np.float32(0))
+    _break_uniform_leaves(v, ijk)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
+
+
+def _break_uniform_leaves(v, ijk):
+    """Move one sample of every whole 8^3 leaf of ``v`` that holds a single value a
+    float32 step towards zero (same sign), in place.
+
+    ``copyFromArray`` stores such a leaf as an active tile, and ``signedFloodFill``
+    then overwrites active tiles with +-background from their neighbours' signs: a
+    clamped field (a Volume's band) lost its inside and outside next to the surface.
+    """
+    start = [(-int(i)) % 8 for i in ijk]
+    n = [(v.shape[k] - start[k]) // 8 for k in range(3)]
+    if min(n) <= 0:
+        return
+    sub = v[start[0]:start[0] + 8 * n[0], start[1]:start[1] + 8 * n[1], start[2]:start[2] + 8 * n[2]]
+    leaves = sub.reshape(n[0], 8, n[1], 8, n[2], 8)
+    uniform = np.argwhere(leaves.min(axis=(1, 3, 5)) == leaves.max(axis=(1, 3, 5)))
+    for a, b, c in uniform:
+        x, y, z = start[0] + 8 * a, start[1] + 8 * b, start[2] + 8 * c
+        v[x, y, z] = np.nextafter(v[x, y, z], np.float32(0))
 
 
 def finish(grid):
