@@ -273,15 +273,21 @@ def test_ctrl_c_exits_130_one_line_nothing_written(tmp_path):
     # import, before main() runs, is outside main's reach): "ready", then Ctrl-C 1 s into
     # main, while it imports or samples (a fine voxel size: sampling takes seconds, so the
     # interrupt does not land in run.py's final moves, see the report of issue 13)
-    out = tmp_path / "out"
-    code = ("import sys, volcsg.cli; print('ready', file=sys.stderr, flush=True);"
-            f"sys.exit(volcsg.cli.main(['run', {str(ROOT / 'scenes' / 'csg_classic.toml')!r}, '-o', {str(out)!r}, "
-            "'--voxel-size', '0.008', '-q']))")
-    p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert p.stderr.readline() == "ready\n"
-    time.sleep(1.0)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
+    # Once in a full fresh-clone run (a loaded machine) the signal was lost and the run
+    # finished with 0; not reproduced in 20 tries since: a second try at another moment
+    # tells a lost signal from a command that does not exit 130.
+    for attempt, delay in enumerate((1.0, 2.0)):
+        out = tmp_path / f"out{attempt}"
+        code = ("import sys, volcsg.cli; print('ready', file=sys.stderr, flush=True);"
+                f"sys.exit(volcsg.cli.main(['run', {str(ROOT / 'scenes' / 'csg_classic.toml')!r}, '-o', "
+                f"{str(out)!r}, '--voxel-size', '0.008', '-q']))")
+        p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert p.stderr.readline() == "ready\n"
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+        if p.returncode != 0:
+            break
     assert p.returncode == 130, err
     assert err.splitlines() == ["volcsg: interrupted"]
     assert not out.exists() or not os.listdir(out)

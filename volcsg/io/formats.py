@@ -28,7 +28,10 @@ FORMATS = {
 # extension -> trimesh file type; vertex colours are kept by GLB only
 TRIMESH = {".3mf": "3mf", ".glb": "glb"}
 MAX_UNZIPPED = 4 << 30   # a 3MF's parts may unpack to at most 4 GiB (zip bombs)
-MAX_RATIO = 1000         # ... and to at most 1000x their compressed size
+MAX_RATIO = 200          # ... and to at most 200x their compressed size (XML meshes: 5-20x)
+# 3MF's unit attribute -> millimetres (volcsg's meshes are in the 3MF's own unit scaled to mm)
+UNITS_MM = {"micron": 1e-3, "millimeter": 1.0, "centimeter": 10.0, "inch": 25.4, "foot": 304.8,
+            "meter": 1000.0}
 
 
 def _format(path):
@@ -239,6 +242,7 @@ def _check_container(path, ext):
         if version != 2 or length != size:
             raise MeshFileError(f"{path}: glTF header says version {version}, {length} bytes; "
                                 f"the file has {size} (version 2 and the file's size expected)")
+        _check_glb_buffers(path)
         return
     try:
         infos = zipfile.ZipFile(path).infolist()
@@ -250,6 +254,33 @@ def _check_container(path, ext):
                             f"({MAX_UNZIPPED} bytes, {MAX_RATIO}x)")
 
 
+def _check_glb_buffers(path):
+    """Refuse a GLB whose buffers or images name a URI: a binary glTF embeds its data,
+    and a URI would read another file (trimesh resolves names beside the file)."""
+    import json
+    import struct
+
+    with open(path, "rb") as fh:
+        fh.seek(12)
+        head = fh.read(8)
+        if len(head) < 8:
+            raise MeshFileError(f"{path}: truncated glTF (no JSON chunk)")
+        length, kind = struct.unpack("<I4s", head)
+        if kind != b"JSON" or length > (64 << 20):
+            raise MeshFileError(f"{path}: the first glTF chunk is not JSON of at most 64 MiB")
+        try:
+            doc = json.loads(fh.read(length))
+        except (ValueError, UnicodeDecodeError) as e:
+            raise MeshFileError(f"{path}: the glTF JSON chunk is not JSON ({e})") from None
+    if not isinstance(doc, dict):
+        raise MeshFileError(f"{path}: the glTF JSON chunk is not an object")
+    for key in ("buffers", "images"):
+        for item in doc.get(key) or []:
+            if isinstance(item, dict) and "uri" in item:
+                raise MeshFileError(f"{path}: {key} name an external or data URI "
+                                    f"({str(item['uri'])[:40]!r}); only embedded GLB data is read")
+
+
 def _read_trimesh(path, ext):
     import trimesh
 
@@ -257,13 +288,21 @@ def _read_trimesh(path, ext):
     try:
         m = trimesh.load(str(path), file_type=TRIMESH[ext], force="mesh", process=False)
     except Exception as e:      # trimesh raises many types on a bad file
-        raise MeshFileError(f"{path}: cannot read mesh: {' '.join(str(e).split()) or type(e).__name__}") from None
+        what = ' '.join(str(e).split())
+        raise MeshFileError(f"{path}: cannot read mesh ({type(e).__name__}{': ' + what if what else ''})") from None
+    if ext == ".3mf":
+        unit = str(getattr(m, "units", None) or "millimeter")
+        if unit not in UNITS_MM:
+            raise MeshFileError(f"{path}: unknown 3MF unit {unit!r} (known: {', '.join(UNITS_MM)})")
+        if UNITS_MM[unit] != 1.0 and hasattr(m, "vertices"):
+            m.vertices = np.asarray(m.vertices, dtype=np.float64) * UNITS_MM[unit]
     v = np.asarray(getattr(m, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
     f = np.asarray(getattr(m, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     if len(f) == 0:
         raise MeshFileError(f"{path}: holds no triangles")
     if f.min() < 0 or f.max() >= len(v):
-        raise MeshFileError(f"{path}: a face indexes vertex {int(f.max())} of {len(v)}")
+        bad = int(f.min()) if f.min() < 0 else int(f.max())
+        raise MeshFileError(f"{path}: a face indexes vertex {bad} of {len(v)}")
     if not np.all(np.isfinite(v)):
         raise MeshFileError(f"{path}: has non-finite vertex coordinates")
     colors = None

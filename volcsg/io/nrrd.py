@@ -4,12 +4,14 @@ Only what a 3-D scalar volume needs: attached data (no ``data file``), encodings
 ``raw`` and ``gzip``, the fixed-size numeric types, ``sizes``, ``spacings`` or a
 diagonal ``space directions``, ``space origin`` and ``endian``.  Raw data is
 memory-mapped; gzip data is streamed into an anonymous temporary file (at most the
-size the header announces, so a gzip bomb cannot fill the disk) and memory-mapped
+size the header announces, and at most 500x the compressed size, so a gzip bomb
+cannot fill the disk) and memory-mapped
 from there.  The array is returned indexed ``[x, y, z]`` (NRRD stores x fastest).
 """
 from __future__ import annotations
 
 import gzip
+import math
 import re
 import tempfile
 import zlib
@@ -20,6 +22,7 @@ import numpy as np
 from ..errors import MeshFileError
 
 MAX_HEADER = 1 << 16      # bytes of header text
+MAX_RATIO = 500           # gzip data may inflate to at most 500x its size (CT data: 2-20x, label masks more)
 TYPES = {
     "u1": ("uchar", "unsigned char", "uint8", "uint8_t"),
     "i1": ("signed char", "int8", "int8_t"),
@@ -168,8 +171,9 @@ def read_nrrd(path, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), max_samples
     path = Path(path)
     fields, offset = _header(path)
     dtype, sizes = _layout(path, fields)
-    if np.prod(sizes, dtype=np.float64) > max_samples:
-        raise MeshFileError(f"{path}: {sizes} samples exceed the ceiling ({max_samples:.3g})")
+    if math.prod(sizes) > max_samples:
+        shown = [s if s < 10 ** 12 else f"{str(s)[:4]}...({len(str(s))} digits)" for s in sizes]
+        raise MeshFileError(f"{path}: {shown} samples exceed the ceiling ({max_samples:.3g})")
     spacing, origin = _geometry(path, fields, spacing, origin)
     nbytes = int(np.prod(sizes)) * dtype.itemsize
     encoding = _field(path, fields, "encoding").lower()
@@ -180,6 +184,10 @@ def read_nrrd(path, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), max_samples
                                 f"the header announces {nbytes}")
         data = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape)
     elif encoding in ("gzip", "gz"):
+        packed = path.stat().st_size - offset
+        if nbytes > MAX_RATIO * max(packed, 1):
+            raise MeshFileError(f"{path}: {packed} gzip bytes announce {nbytes} bytes of data, "
+                                f"over {MAX_RATIO}x (a gzip bomb?)")
         fh = _inflate(path, offset, nbytes)
         data = np.memmap(fh, dtype=dtype, mode="r", shape=shape)
     else:

@@ -37,6 +37,7 @@ from ..io.plystream import PlyStream
 from ..meshing.bricks import MC_BRICK, ZERO_NUDGE, brick_triangles, join, place
 from ..meshing.mesh import Mesh
 from ..sampling import vdb
+from ..sampling.grid import check_finite
 from ..sampling.grid import Grid
 from ..sampling.octree import BLOCK, LEAF, check_args, domain, refine
 from ..util import progress_bar
@@ -178,6 +179,7 @@ def _tile(shape, plan, o):
     from ..shapes.tape import compile_shape     # loads numba: only in a tile's task
 
     vals = compile_shape(shape)((rel + o) * h).astype(np.float32)     # the tape, as sample() uses
+    check_finite(vals, (rel + o) * h)
     a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals
     mine = vals[:len(inner)].reshape(-1, BLOCK, BLOCK, BLOCK)
     fmin = float(mine.min()) if len(mine) else np.inf

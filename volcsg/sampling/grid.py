@@ -19,7 +19,7 @@ import numpy as np
 
 from . import vdb
 from ..io.atomic import atomic_path
-from ..errors import EmptyResultError, MemoryBudgetError
+from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
 from ..util import default_budget, gib, progress_bar
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args
 
@@ -235,6 +235,16 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     return Grid(grid, h, band, stats)
 
 
+def check_finite(vals, pts):
+    """Raise a ParameterError when the shape evaluated to NaN or infinity (an overflow in
+    its parameters: a twist of 1e308 radians per unit, ...), naming the first point."""
+    bad = ~np.isfinite(vals.reshape(-1))
+    if bad.any():
+        p = pts[int(np.argmax(bad))]
+        raise ParameterError(f"the shape evaluates to {vals.reshape(-1)[bad][0]} at {np.round(p, 6).tolist()}: "
+                             "a parameter overflows (check huge factors, distances or counts)")
+
+
 def _write_blocks(grid, shape, blocks, i0, h, progress):
     """Evaluate ``shape`` on every voxel of ``blocks`` (origins ``(B, 3)``), brick by brick,
     and write the values into ``grid``; returns the blocks in the order written.
@@ -255,6 +265,7 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
         origin = i0 + brick_of[s] * BRICK
         pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
         vals = shape(pts).astype(np.float32).reshape(len(group), BLOCK, BLOCK, BLOCK)
+        check_finite(vals, pts)
         fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
         block.fill(np.nan)
         a, b, c = ((group - origin) // BLOCK).T

@@ -69,13 +69,13 @@ def write_block(grid, ijk, values):
     hit = (v == bg) & ~np.isnan(values)
     if hit.any():
         v[hit] = np.nextafter(bg, np.float32(0))
-    _break_uniform_leaves(v, ijk)
+    _break_uniform_leaves(v, np.isnan(values), ijk)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
 
 
-def _break_uniform_leaves(v, ijk):
-    """Move one sample of every whole 8^3 leaf of ``v`` that holds a single value a
-    float32 step towards zero (same sign), in place.
+def _break_uniform_leaves(v, missing, ijk):
+    """Move one sample of every whole 8^3 leaf of ``v`` that holds a single sampled
+    value (no ``missing`` sample) a float32 step towards zero (same sign), in place.
 
     ``copyFromArray`` stores such a leaf as an active tile, and ``signedFloodFill``
     then overwrites active tiles with +-background from their neighbours' signs: a
@@ -85,9 +85,11 @@ def _break_uniform_leaves(v, ijk):
     n = [(v.shape[k] - start[k]) // 8 for k in range(3)]
     if min(n) <= 0:
         return
-    sub = v[start[0]:start[0] + 8 * n[0], start[1]:start[1] + 8 * n[1], start[2]:start[2] + 8 * n[2]]
-    leaves = sub.reshape(n[0], 8, n[1], 8, n[2], 8)
-    uniform = np.argwhere(leaves.min(axis=(1, 3, 5)) == leaves.max(axis=(1, 3, 5)))
+    box = (slice(start[0], start[0] + 8 * n[0]), slice(start[1], start[1] + 8 * n[1]),
+           slice(start[2], start[2] + 8 * n[2]))
+    leaves = v[box].reshape(n[0], 8, n[1], 8, n[2], 8)
+    gaps = missing[box].reshape(n[0], 8, n[1], 8, n[2], 8).any(axis=(1, 3, 5))
+    uniform = np.argwhere((leaves.min(axis=(1, 3, 5)) == leaves.max(axis=(1, 3, 5))) & ~gaps)
     for a, b, c in uniform:
         x, y, z = start[0] + 8 * a, start[1] + 8 * b, start[2] + 8 * c
         v[x, y, z] = np.nextafter(v[x, y, z], np.float32(0))

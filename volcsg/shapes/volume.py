@@ -13,14 +13,14 @@ field is continuous out to infinity, where it takes the outside value.
 Intervals are proven two ways and the tighter wins:
 
 * a trilinear cell lies between its 8 corner samples (it is a convex combination of
-  them), so over a box ``f`` lies between the smallest leaf minimum and the largest
-  leaf maximum of the leaves the box meets; a min/max pyramid over the leaf lattice
-  (2x coarser per level) answers any box with 8 look-ups;
-* the interpolant's Lipschitz constant, computed from the data per leaf: inside a
-  cell each partial derivative is a convex combination of the cell's edge differences
-  along that axis, so ``|grad f| <= sqrt(sum_k (max |diff_k| / spacing_k)^2)`` over
-  the leaf; a box takes the largest constant of the leaves it meets (a max pyramid
-  beside the min/max one) and ``f(centre) +- L r``.
+  them), so over a box ``f`` lies between the smallest minimum and the largest
+  maximum of the half-leaves (4^3 cells) the box meets; a min/max pyramid over the
+  half-leaf lattice (2x coarser per level) answers any box with 8 look-ups;
+* the interpolant's Lipschitz constant, computed from the data per half-leaf: inside
+  a cell each partial derivative is a convex combination of the cell's edge
+  differences along that axis, so ``|grad f| <= sqrt(sum_k (max |diff_k| /
+  spacing_k)^2)`` there; a box takes the largest constant of the half-leaves it meets
+  (a max pyramid beside the min/max one) and ``f(centre) +- L r``.
 
 Builders: :func:`from_mesh` (OpenVDB's mesh-to-level-set converter) and
 :func:`load_volume` (a ``.vdb`` level set or fog volume, a ``.npy`` array or an
@@ -36,8 +36,11 @@ from ..errors import MeshFileError, ParameterError
 from .base import Shape, positive, vec3
 
 LEAF = 8                 # cells per leaf edge, as OpenVDB's leaf nodes
+HALF = LEAF // 2         # cells per half-leaf edge: the intervals' finest granularity
 MAX_SAMPLES = 1 << 34    # lattice samples a volume may span (16 G, ~64 GiB dense): a ceiling
 MAX_AXIS = 1 << 16       # samples along one axis
+MAX_BAND = 64            # from_mesh's band, voxels (the [grid] band's ceiling)
+SLAB_BYTES = 3 << 30     # a slab read at once holds at most this many bytes (3 GiB: 4k x 4k layers)
 
 
 class Volume(Shape):
@@ -74,9 +77,8 @@ class Volume(Shape):
         self.origin = np.asarray(origin, dtype=np.float64)
         self.outside = float(outside)
         self.source = source
-        slopes = _leaf_lipschitz(blocks, self.spacing)
-        self.lipschitz = float(slopes.max()) if len(slopes) else 0.0
-        self._levels = _pyramid(index, const, blocks, slopes)
+        self._levels = _pyramid(index, const, blocks, self.spacing)
+        self.lipschitz = float(self._levels[-1][2].max())
         super().__init__(self._inside_box())
 
     def __repr__(self):
@@ -96,8 +98,8 @@ class Volume(Shape):
         hot = np.argwhere(self._levels[0][1] > 0)
         if not len(hot):
             raise ParameterError(f"{self.source}: the volume has no inside (no value above the iso level)")
-        lo = self.origin + hot.min(axis=0) * LEAF * self.spacing
-        hi = self.origin + (hot.max(axis=0) + 1) * LEAF * self.spacing
+        lo = self.origin + hot.min(axis=0) * HALF * self.spacing
+        hi = self.origin + (hot.max(axis=0) + 1) * HALF * self.spacing
         return lo, hi
 
     def _eval(self, p):
@@ -133,11 +135,11 @@ class Volume(Shape):
         return np.maximum(a, v - r), np.minimum(b, v + r)
 
     def _leaf_bounds(self, lo, hi):
-        """Min/max of the leaf bounds, and the largest leaf Lipschitz constant, over the
-        leaves each box meets (pyramid look-up)."""
-        nb = np.array(self.index.shape)
-        b0 = np.floor((lo - self.origin) / self.spacing / LEAF).astype(np.int64)
-        b1 = np.floor((hi - self.origin) / self.spacing / LEAF).astype(np.int64)
+        """Min/max of the half-leaf bounds, and the largest half-leaf Lipschitz constant,
+        over the half-leaves (4^3 cells) each box meets (pyramid look-up)."""
+        nb = np.array(self._levels[0][0].shape)
+        b0 = np.floor((lo - self.origin) / self.spacing / HALF).astype(np.int64)
+        b1 = np.floor((hi - self.origin) / self.spacing / HALF).astype(np.int64)
         beyond = np.any((b0 < 0) | (b1 >= nb), axis=1)
         b0, b1 = np.clip(b0, 0, nb - 1), np.clip(b1, 0, nb - 1)
         fmin = np.full(len(lo), np.inf)
@@ -172,30 +174,45 @@ def _trilinear(blocks, row, c, t):
     return out
 
 
-def _leaf_lipschitz(blocks, spacing):
-    """Per stored leaf, ``sqrt(sum_k (max |diff_k| / spacing_k)^2)``: a bound on the
-    interpolant's gradient inside it (constant leaves: 0)."""
-    out = np.empty(len(blocks))
-    for s in range(0, len(blocks), 4096):
+def _half_leaves(blocks, spacing):
+    """Per stored leaf and each of its 2^3 half-leaves (4^3 cells, 5^3 samples): the
+    samples' min and max, and ``sqrt(sum_k (max |diff_k| / spacing_k)^2)``, a bound on
+    the interpolant's gradient there (each partial derivative of a trilinear cell is a
+    convex combination of its edge differences along that axis)."""
+    k = len(blocks)
+    mn, mx, sl = (np.empty((k, 2, 2, 2), dtype=np.float32) for _ in range(3))
+    for s in range(0, k, 4096):
         chunk = blocks[s:s + 4096]
-        worst = [np.abs(np.diff(chunk, axis=k + 1)).reshape(len(chunk), -1).max(axis=1) / spacing[k]
-                 for k in range(3)]
-        out[s:s + 4096] = np.sqrt(worst[0] ** 2 + worst[1] ** 2 + worst[2] ** 2)
-    return out
+        for a in range(2):
+            for b in range(2):
+                for c in range(2):
+                    part = chunk[:, HALF * a:HALF * a + HALF + 1, HALF * b:HALF * b + HALF + 1,
+                                 HALF * c:HALF * c + HALF + 1]
+                    flat = part.reshape(len(chunk), -1)
+                    mn[s:s + 4096, a, b, c] = flat.min(axis=1)
+                    mx[s:s + 4096, a, b, c] = flat.max(axis=1)
+                    worst = [np.abs(np.diff(part, axis=i + 1)).reshape(len(chunk), -1).max(axis=1) / spacing[i]
+                             for i in range(3)]
+                    g = np.sqrt(worst[0] ** 2 + worst[1] ** 2 + worst[2] ** 2).astype(np.float32)
+                    sl[s:s + 4096, a, b, c] = np.nextafter(g, np.float32(np.inf))     # rounded up
+    return mn, mx, sl
 
 
-def _pyramid(index, const, blocks, slopes):
-    """Per-leaf (min, max, Lipschitz), then 2x coarser levels until one cell remains."""
-    mn = const.astype(np.float32).copy()
-    mx = mn.copy()
-    sl = np.zeros(index.shape, dtype=np.float32)
-    rows = tuple(np.argwhere(index >= 0).T)
-    k = index[index >= 0]
-    if len(k):
-        flat = blocks.reshape(len(blocks), -1)
-        mn[rows] = flat.min(axis=1)[k]
-        mx[rows] = flat.max(axis=1)[k]
-        sl[rows] = np.nextafter(slopes[k].astype(np.float32), np.float32(np.inf))   # rounded up
+def _pyramid(index, const, blocks, spacing):
+    """Per half-leaf (min, max, Lipschitz), then 2x coarser levels until one cell remains."""
+    shape = tuple(2 * n for n in index.shape)
+    rep = const.astype(np.float32).repeat(2, 0).repeat(2, 1).repeat(2, 2)
+    mn, mx = rep.copy(), rep
+    sl = np.zeros(shape, dtype=np.float32)
+    rows = np.argwhere(index >= 0)
+    if len(rows):
+        hmn, hmx, hsl = _half_leaves(blocks, spacing)
+        k = index[tuple(rows.T)]
+        for a in range(2):
+            for b in range(2):
+                for c in range(2):
+                    at = (2 * rows[:, 0] + a, 2 * rows[:, 1] + b, 2 * rows[:, 2] + c)
+                    mn[at], mx[at], sl[at] = hmn[k, a, b, c], hmx[k, a, b, c], hsl[k, a, b, c]
     levels = [(mn, mx, sl)]
     while max(mn.shape) > 1:
         pad = [(0, n % 2) for n in mn.shape]
@@ -255,12 +272,18 @@ def _leaves(layer, nbx, nby):
 
 
 def _check_dims(dims, source):
+    """The lattice's sample counts, or a ParameterError: at least 2 per axis, at most
+    :data:`MAX_AXIS` per axis and :data:`MAX_SAMPLES` in all, and a slab of 9 layers
+    (what the builder holds at once) within :data:`SLAB_BYTES`."""
     dims = tuple(int(d) for d in dims)
     if len(dims) != 3 or min(dims) < 2:
         raise ParameterError(f"{source}: a volume needs at least 2 samples along each of 3 axes, got {dims}")
     if max(dims) > MAX_AXIS or np.prod(dims, dtype=np.float64) > MAX_SAMPLES:
         raise ParameterError(f"{source}: {dims} samples exceed the ceiling ({MAX_AXIS} per axis, "
                              f"{MAX_SAMPLES:.3g} in all)")
+    if (dims[0] + 16.0) * (dims[1] + 16.0) * 9 * 4 * 4 > SLAB_BYTES:
+        raise ParameterError(f"{source}: {dims[0]} x {dims[1]} samples a layer exceed the ceiling "
+                             f"({SLAB_BYTES >> 30} GiB a 9-layer slab); crop the volume")
     return dims
 
 
@@ -305,8 +328,16 @@ def _mesh_arrays(mesh):
         v, f, _ = read_mesh(mesh)
         return np.asarray(v, np.float64), np.asarray(f, np.int64), str(mesh)
     if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
-        return (np.asarray(mesh.vertices, np.float64).reshape(-1, 3),
-                np.asarray(mesh.faces, np.int64).reshape(-1, 3), "mesh")
+        try:
+            v = np.asarray(mesh.vertices, np.float64)
+            f = np.asarray(mesh.faces, np.int64)
+        except (TypeError, ValueError) as e:
+            raise ParameterError(f"mesh vertices and faces must be numeric arrays ({e})") from None
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise ParameterError(f"mesh needs (V, 3) vertices and (F, 3) triangles, got {v.shape} and {f.shape}")
+        if len(f) and (f.min() < 0 or f.max() >= len(v)) or not np.all(np.isfinite(v)):
+            raise ParameterError("mesh faces must index its vertices and its vertices be finite")
+        return v, f, "mesh"
     raise ParameterError(f"from_mesh needs a Mesh or a mesh file path, got {type(mesh).__name__}")
 
 
@@ -364,12 +395,33 @@ def from_mesh(mesh, voxel_size=None, band=3):
         voxel_size = default_voxel_size(lo, hi)
     h = positive(voxel_size, "voxel_size")
     band = positive(band, "band")
-    if band < 2:
-        raise ParameterError(f"band must be at least 2 voxels, got {band!r}")
+    if not 2 <= band <= MAX_BAND:
+        raise ParameterError(f"band must be between 2 and {MAX_BAND} voxels, got {band!r}")
+    if not h >= 1e-9 * max(float((hi - lo).max()), 1e-300):
+        raise ParameterError(f"voxel_size {h:.3g} is below 1e-9 of the mesh's extent")
     _check_dims(np.ceil((hi - lo) / h) + 2 * band + 2, name)
+    _check_band_memory(v, f, h, band, name)
     from ..sampling import vdb
-    grid = vdb.level_set_from_mesh(v, f, h, band)
+    try:
+        grid = vdb.level_set_from_mesh(v, f, h, band)
+    except (ArithmeticError, RuntimeError, ValueError) as e:
+        raise ParameterError(f"{name}: OpenVDB cannot make a level set at voxel_size {h:.3g} "
+                             f"({' '.join(str(e).split())})") from None
     return volume_from_grid(grid, iso=None, source=name)
+
+
+def _check_band_memory(v, f, h, band, name):
+    """Refuse a level set whose narrow band would not fit the memory budget (OpenVDB's
+    converter needs ~40 bytes per band voxel at its peak; the band holds about
+    ``area / h^2 * 2 band`` voxels)."""
+    from ..errors import MemoryBudgetError
+    from ..util import default_budget, gib
+    e1, e2 = v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]
+    area = 0.5 * float(np.linalg.norm(np.cross(e1, e2), axis=1).sum())
+    need = 40.0 * area / (h * h) * 2 * band
+    if need > default_budget():
+        raise MemoryBudgetError(f"{name}: a level set at voxel_size {h:.3g} needs about {gib(need)} "
+                                f"(over the budget of {gib(default_budget())}); use a larger voxel_size")
 
 
 # -- volumes ------------------------------------------------------------------------------
@@ -388,10 +440,14 @@ def volume_from_grid(grid, iso=None, source="grid", inside="high"):
         An empty grid, a transform that is not axis-aligned, or no inside.
     """
     from ..sampling import vdb
-    info = vdb.lattice(grid)
+    try:
+        info = vdb.lattice(grid)
+    except ParameterError as e:
+        raise ParameterError(f"{source}: {e}") from None
     if info is None:
         raise ParameterError(f"{source}: the grid has no active voxels")
     lo, dims, spacing, origin = info
+    dims = _check_dims(dims, source)
     level_set = vdb.is_level_set(grid)
     bg = float(grid.background)
     if level_set:
@@ -452,7 +508,7 @@ def _crossing_gradient(dims, reader, spacing, iso):
     """Median ``|grad value|`` (forward differences) at the cells an iso crossing
     passes, slab by slab (at most 2^20 samples a slab), or None where nothing crosses."""
     found = []
-    step = 32
+    step = int(max(1, min(32, SLAB_BYTES // (8 * 8 * dims[0] * dims[1]))))   # ~8 float64 arrays a slab
     for k0 in range(0, dims[2] - 1, step):
         a = reader(k0, min(k0 + step + 1, dims[2])).astype(np.float64)
         gx = np.diff(a, axis=0)[:, :-1, :-1] / spacing[0]
@@ -472,8 +528,10 @@ def _crossing_gradient(dims, reader, spacing, iso):
 def _npy_reader(path):
     try:
         a = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (ValueError, OSError, EOFError) as e:
+    except (ValueError, OSError, EOFError, OverflowError) as e:
         raise MeshFileError(f"{path}: not a readable .npy array ({' '.join(str(e).split())})") from None
+    if not isinstance(a, np.ndarray):           # a zip (.npz) under a .npy name
+        raise MeshFileError(f"{path}: not a .npy array (an .npz archive?)")
     if a.ndim != 3 or a.dtype.kind not in "fiub":
         raise MeshFileError(f"{path}: a volume must be a 3-D numeric array, got shape {a.shape} {a.dtype}")
     return a
@@ -490,8 +548,9 @@ def _dense_reader(a, path):
 
 def _range(reader, dims):
     mn, mx = np.inf, -np.inf
-    for k0 in range(0, dims[2], 32):
-        a = reader(k0, min(k0 + 32, dims[2]))
+    step = int(max(1, min(32, SLAB_BYTES // (4 * dims[0] * dims[1]))))
+    for k0 in range(0, dims[2], step):
+        a = reader(k0, min(k0 + step, dims[2]))
         mn, mx = min(mn, float(a.min())), max(mx, float(a.max()))
     return mn, mx
 
@@ -535,7 +594,11 @@ def load_volume(path, iso=None, spacing=1.0, origin=(0.0, 0.0, 0.0), inside="hig
         Bad ``iso``, ``spacing``, ``origin`` or ``inside``; a volume over the ceiling;
         nothing inside at ``iso``.
     """
+    if not isinstance(path, (str, Path)):
+        raise ParameterError(f"load_volume needs a file path, got {type(path).__name__}")
     path = Path(path)
+    if path.is_dir():
+        raise MeshFileError(f"{path}: is a directory, not a volume file")
     if not path.is_file():
         raise MeshFileError(f"{path}: no such file")
     ext = path.suffix.lower()
