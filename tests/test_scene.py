@@ -200,3 +200,12 @@ def test_precedence_follows_python():
 def test_parser_errors(text, match):
     with pytest.raises(ExprError, match=match):
         parse(text, _names(a=volcsg.sphere(1.0)))
+
+
+def test_a_tree_that_expands_exponentially_is_refused_before_sampling(tmp_path):
+    # 40 objects, each the union of the previous one and a moved copy of it: 2^40 operations
+    lines = ['[objects.x0]\ntype = "sphere"\nradius = 0.5\n']
+    lines += [f'[objects.x{i}]\nexpr = "x{i - 1} | translate(x{i - 1}, [0.001, 0, 0])"\n' for i in range(1, 41)]
+    path = write(tmp_path, "".join(lines) + '[output]\nresults = ["x40"]\n')
+    with pytest.raises(SceneError, match=r"objects\.x16: its CSG tree expands to .* over the ceiling of 100000"):
+        load_scene(path)

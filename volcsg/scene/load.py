@@ -29,7 +29,7 @@ from ..shapes.base import Shape
 from .expr import ExprError, parse
 from .reconstruct import reconstruct_section, sections_section
 from .schema import (COMMON, FILE_ARGUMENT, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET_GIB, MAX_OBJECT_DEPTH, MAX_RESOLUTION,
-                     MAX_SCENE_BYTES, MAX_SHAPE_DEPTH, MAX_VOXELS_PER_AXIS, OBJECT_NAME, REQUIRED, RESERVED_PREFIXES,
+                     MAX_SCENE_BYTES, MAX_SHAPE_DEPTH, MAX_SHAPE_NODES, MAX_VOXELS_PER_AXIS, OBJECT_NAME, REQUIRED, RESERVED_PREFIXES,
                      SCENE_NAME, SECTIONS, TYPES, Scene, convert, isfinite, isnum, table)
 
 
@@ -188,6 +188,10 @@ class _ObjectBuilder:
         if shape_depth(shape) > MAX_SHAPE_DEPTH:
             raise SceneError(self.path, where, f"its CSG tree is nested deeper than {MAX_SHAPE_DEPTH} operations "
                              "(split it, or use union(a, b, c, ...) for long chains)")
+        size = shape_size(shape)
+        if size > MAX_SHAPE_NODES:
+            raise SceneError(self.path, where, f"its CSG tree expands to {size:.3g} operations per point (a shared "
+                             f"part counts each time it is used), over the ceiling of {MAX_SHAPE_NODES}")
         self.built[obj] = shape
         return shape
 
@@ -415,6 +419,21 @@ def check_voxel_count(scene, h, where):
         raise SceneError(scene.path, where, f"{h!r} gives {ext / h:.4g} voxels along the largest extent "
                          f"({ext:.4g}); at most {MAX_VOXELS_PER_AXIS} (use a voxel size >= "
                          f"{ext / MAX_VOXELS_PER_AXIS:.4g})")
+
+
+def shape_size(shape):
+    """The number of operations evaluating ``shape`` at a point walks: 1 per node, a
+    shared subtree counted once for every reference to it (found without recursion)."""
+    size, stack = {}, [shape]
+    while stack:
+        s = stack[-1]
+        todo = [c for c in getattr(s, "children", ()) if id(c) not in size]
+        if todo:
+            stack.extend(todo)
+            continue
+        stack.pop()
+        size[id(s)] = 1 + sum(size[id(c)] for c in getattr(s, "children", ()))
+    return size[id(shape)]
 
 
 def shape_depth(shape):

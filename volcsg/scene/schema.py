@@ -70,6 +70,9 @@ MAX_MEMORY_BUDGET_GIB = 1 << 20  # [grid] memory_budget_gib (1 PiB: beyond any m
 MAX_OBJECT_DEPTH = 64          # objects naming objects naming objects ... (a = "b", b = "c", ...)
 MAX_SHAPE_DEPTH = 128          # nodes deep in one object's CSG tree (evaluating and pickling it recurse;
                                # pickle fails near 300 nodes deep)
+MAX_SHAPE_NODES = 100_000      # operations one object's tree expands to, a shared part counted each time
+                               # it is used (evaluation, like the tape, walks the tree: a = b | b.translate(..)
+                               # nested 40 times is 2^40 operations per point)
 # objects may not be named like the restorations' outputs (restored_<method>, sections_<method>)
 RESERVED_PREFIXES = ("restored_", "sections_")
 
