@@ -18,6 +18,7 @@ bench: setup
 	$(PY) benchmarks/rbf.py
 	$(PY) benchmarks/fill.py
 	$(PY) benchmarks/restore.py
+	$(PY) benchmarks/volume.py --json docs/volume_benchmark.json
 	$(PY) benchmarks/scale.py --ceiling 1024 2048 --json docs/scale_benchmark.json --plot docs/scale.png
 
 clean:
