@@ -268,20 +268,31 @@ def test_argparse_errors_are_one_line(capsys):
 
 # -- Ctrl-C -----------------------------------------------------------------------------
 
+START_ENV = dict(os.environ)          # as this process began (tests may write into os.environ)
+
+
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_ctrl_c_exits_130_one_line_nothing_written(tmp_path):
     # `volcsg run` once `import volcsg` is done (an interrupt inside the package's own
     # import, before main() runs, is outside main's reach): "ready", then Ctrl-C 1 s into
     # main, while it imports or samples (a fine voxel size: sampling takes seconds, so the
     # interrupt does not land in run.py's final moves, see the report of issue 13)
-    # Once in a full fresh-clone run (a loaded machine) the signal was lost and the run
-    # finished with 0; not reproduced in 20 tries since: a second try at another moment
-    # tells a lost signal from a command that does not exit 130.
+    # In a full fresh-clone run the signal was lost twice (the run finished with 0) but
+    # never alone or in the files before it: the child starts as a shell would start it
+    # (SIGINT at its default and unblocked, its own session, the environment this
+    # process began with, before Dask's nanny wrote into it), and a second try at
+    # another moment tells a lost signal from a command that does not exit 130.
     for attempt, delay in enumerate((1.0, 2.0)):
         out = tmp_path / f"out{attempt}"
         code = ("import sys, volcsg.cli; print('ready', file=sys.stderr, flush=True);"
                 f"sys.exit(volcsg.cli.main(['run', {str(ROOT / 'scenes' / 'csg_classic.toml')!r}, '-o', "
                 f"{str(out)!r}, '--voxel-size', '0.008', '-q']))")
-        p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             env=START_ENV, start_new_session=True, preexec_fn=_default_sigint)
         assert p.stderr.readline() == "ready\n"
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
