@@ -61,15 +61,16 @@ def write_block(grid, ijk, values):
     values : (nx, ny, nz) ndarray of float
         F-rep values (``> 0`` inside), NaN where there is no sample.
     """
-    v = np.where(np.isnan(values), grid.background, -values).astype(np.float32)
+    missing = np.isnan(values)
+    v = np.where(missing, grid.background, -values).astype(np.float32)
     bg = np.float32(grid.background)
     # a sample that happens to equal the background (a clamped field: a Volume's band,
     # the sampler's band the same width) must stay active, or the flood fill loses the
     # outside next to the surface: nudge it a hair inside the band
-    hit = (v == bg) & ~np.isnan(values)
+    hit = (v == bg) & ~missing
     if hit.any():
         v[hit] = np.nextafter(bg, np.float32(0))
-    _break_uniform_leaves(v, np.isnan(values), ijk)
+    _break_uniform_leaves(v, missing, ijk)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MeshFileError, ParameterError
-from .base import Shape, positive, vec3
+from .base import Shape, number, positive, vec3
 
 LEAF = 8                 # cells per leaf edge, as OpenVDB's leaf nodes
 HALF = LEAF // 2         # cells per half-leaf edge: the intervals' finest granularity
@@ -451,35 +451,25 @@ def volume_from_grid(grid, iso=None, source="grid", inside="high"):
     level_set = vdb.is_level_set(grid)
     bg = float(grid.background)
     if level_set:
-        iso = 0.0 if iso is None else _iso(iso)
+        iso = 0.0 if iso is None else number(iso, "iso")
         clamp = bg - abs(iso)
         if clamp <= 0:
             raise ParameterError(f"{source}: iso {iso:g} lies outside the level set's band (+-{bg:g})")
-        slab = _level_set_slab(grid, lo, dims, iso, clamp)
+        raw = _grid_reader(grid, lo, dims)
+        def slab(k0, k1):                              # a level set is negative inside
+            return np.clip(np.float32(iso) - raw(k0, k1), -clamp, clamp)
         return volume_from_slabs(dims, slab, spacing, origin, -clamp, source)
     mn, mx = grid.evalMinMax()
-    iso = 0.5 * (mn + mx) if iso is None else _iso(iso)
+    iso = 0.5 * (mn + mx) if iso is None else number(iso, "iso")
     reader = _grid_reader(grid, lo, dims)
     return _density_volume(dims, reader, spacing, origin, iso, inside, source, beyond=bg)
 
 
-def _iso(iso):
-    from .base import number
-    return number(iso, "iso")
-
-
-def _level_set_slab(grid, lo, dims, iso, clamp):
-    from ..sampling import vdb
-    def slab(k0, k1):
-        a = vdb.read_block(grid, (lo[0], lo[1], lo[2] + k0), (dims[0], dims[1], k1 - k0))
-        return np.clip(a - np.float32(iso), -clamp, clamp)   # read_block is F-rep: -value
-    return slab
-
-
 def _grid_reader(grid, lo, dims):
+    """Slabs of ``grid``'s raw values (OpenVDB's sign) over its active box."""
     from ..sampling import vdb
     def reader(k0, k1):
-        # read_block negates to F-rep; a density keeps OpenVDB's sign
+        # read_block negates to F-rep; undo it: the caller chooses the sign
         return -vdb.read_block(grid, (lo[0], lo[1], lo[2] + k0), (dims[0], dims[1], k1 - k0))
     return reader
 
@@ -619,7 +609,7 @@ def load_volume(path, iso=None, spacing=1.0, origin=(0.0, 0.0, 0.0), inside="hig
     if iso is None:
         mn, mx = _range(reader, dims)
         iso = 0.5 * (mn + mx)
-    return _density_volume(dims, reader, sp, org, _iso(iso), inside, str(path))
+    return _density_volume(dims, reader, sp, org, number(iso, "iso"), inside, str(path))
 
 
 def _spacing3(spacing):
