@@ -215,3 +215,36 @@ def test_from_sections_returns_a_named_rebuild():
     assert rep.max_error_relative == pytest.approx(rep.max_error)   # the unit ball's half-extent is 1
     assert list(rep.to_dict()) == ["method", "levels", "pole", "points", "max_error", "rms_error",
                                    "max_error_relative", "valid", "seconds"]
+
+
+def test_grafted_seam_joins_continuously_and_keeps_the_far_surface(drilled):
+    ball, drill = drilled
+    fld = volcsg.sphere(1.03)
+    zone = drill.offset(0.3)
+    g = Grafted(ball - drill, fld, zone, drill, seam=0.3)
+    p = np.random.default_rng(2).uniform(-1.2, 1.2, (20000, 3))
+    s = drill(p)
+    far, inside = s < -0.3, s > 0
+    assert np.array_equal(g(p[far]), (ball - drill)(p[far]))          # beyond the seam: the damaged solid
+    assert np.allclose(g(p[inside]), np.minimum(fld(p[inside]), zone(p[inside])))
+    # the surface moves monotonically from the ball's (r = 1) to the field's (r = 1.03):
+    # rays from the centre at angles that cross the seam, their root found by bisection
+    u = np.linspace(-0.5, 0.3, 161)             # along the line through the drill's axis
+    phi = np.arctan2(0.2, 0.3)
+    dirs = np.c_[u * np.cos(phi), u * np.sin(phi), np.sqrt(1 - u * u)]
+    lo_r, hi_r = np.full(len(u), 0.9), np.full(len(u), 1.1)
+    for _ in range(40):
+        mid = 0.5 * (lo_r + hi_r)
+        inside_mid = g(dirs * mid[:, None]) > 0
+        lo_r, hi_r = np.where(inside_mid, mid, lo_r), np.where(inside_mid, hi_r, mid)
+    sv = drill(dirs * lo_r[:, None])
+    order = np.argsort(sv)
+    r = lo_r[order]
+    assert abs(r[0] - 1.0) < 1e-9 and abs(r[-1] - 1.03) < 1e-9
+    assert np.all(np.diff(r) >= -1e-9) and np.max(np.diff(r)) < 0.01
+    lo, hi = p[:400] - 0.05, p[:400] + 0.05
+    a, b = g.interval(lo, hi)
+    c = np.random.default_rng(3).uniform(lo, hi)
+    assert np.all((a <= g(c)) & (g(c) <= b))
+    with pytest.raises(ValueError, match="seam needs a region"):
+        Grafted(ball - drill, fld, zone, None, seam=0.3)

@@ -509,6 +509,7 @@ class _Options:
     coarse_separation: float
     coarse_levels: int
     guide_support: object
+    guide_spacing: object = None
 
     def check(self):
         """Raise ParameterError for the first option out of its range (the same order as ever)."""
@@ -516,8 +517,10 @@ class _Options:
             raise ParameterError(f"kernel must be one of {sorted(KERNELS)}, got {self.kernel!r}")
         if not (isinstance(self.level_ratio, (int, float)) and self.level_ratio > 1):
             raise ParameterError(f"level_ratio must be a number > 1, got {self.level_ratio!r}")
-        for name in ("tol", "offset_ratio", "separation", "coarsest", "coarse_separation"):
-            val = getattr(self, name)
+        named = {n: getattr(self, n) for n in ("tol", "offset_ratio", "separation", "coarsest", "coarse_separation")}
+        if self.guide_spacing is not None:
+            named["guide_separation"] = self.guide_spacing
+        for name, val in named.items():
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not 0 < val < float("inf"):
                 raise ParameterError(f"{name} must be a positive number, got {val!r}")
         ridge = self.ridge
@@ -527,13 +530,17 @@ class _Options:
     @property
     def guide_separation(self):
         """The guides' Poisson-disk separation at every level they reach, in units of the
-        level's support: the coarsest level's separation."""
+        level's support: ``guide_separation`` when given, else the coarsest level's
+        separation."""
+        if self.guide_spacing is not None:
+            return self.guide_spacing
         return self.coarse_separation if 0 < self.coarse_levels else self.separation
 
 
 def fit(points, *, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
         levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3,
-        coarsest=4.0, coarse_separation=0.15, coarse_levels=2, guides=None, guide_support=None):
+        coarsest=4.0, coarse_separation=0.15, coarse_levels=2, guides=None, guide_support=None,
+        guide_separation=None):
     """Fit an implicit RBF field through surface ``points``.
 
     Every option after ``points`` is keyword-only.
@@ -583,6 +590,11 @@ def fit(points, *, normals=None, values=None, kernel="wendland_c2", support=None
     guide_support : float, optional
         The smallest support, world units, of the levels that fit the guides; needed
         with ``guides``.
+    guide_separation : float, optional
+        The guides' Poisson-disk separation on those levels, in units of the level's
+        support (default: the coarsest level's separation).  A level interpolates its
+        constraints exactly, so noise ``e`` in guides ``s`` apart tilts it by about
+        ``e / s``: sparser guides, a smoother field.
 
     Returns
     -------
@@ -613,7 +625,7 @@ def fit(points, *, normals=None, values=None, kernel="wendland_c2", support=None
     if method == "global":
         return _fit_global(p, n, v, kernel, t0)
     opt = _Options(kernel, support, levels, level_ratio, ridge, tol, offset_ratio, separation, coarsest,
-                   coarse_separation, coarse_levels, guide_support)
+                   coarse_separation, coarse_levels, guide_support, guide_separation)
     opt.check()
     if n is None and v is None:
         n = estimate_normals(p)

@@ -22,9 +22,12 @@ Methods:
 * ``"blend_ga"``: the same with the destinations tuned by the genetic optimiser
   (Figure 4d).
 
-The restored solid is ``damaged | ((field | core) & grown region)`` (a :class:`Grafted` shape
-that evaluates the field only where it can matter): the surviving surface is kept
-exactly, and the field supplies material only where the region removed it.
+The restored solid is the damaged one joined to ``(field | core) & grown region`` across a
+seam (a :class:`Grafted` shape that evaluates the field only where it can matter): the
+surviving surface is kept exactly further than ``SEAM`` voxels from the region, moves
+smoothly onto the fill's surface across the seam (a min/max graft left a crease there:
+the molar's rim faces at 7-9 deg mean roughness, 2-3 with the seam), and the field
+supplies material only within the grown region.
 """
 from __future__ import annotations
 
@@ -54,6 +57,11 @@ from .template import Recorder, TemplateFit, align, quality, surface_points
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
 GUIDE_SUPPORT = 0.6
+# the guides' spacing on those levels, in units of the level's support: a level interpolates
+# them exactly, so their residual noise tilts it by noise / spacing (0.15: blend 1.76 deg on
+# the molar; 0.4: 0.9, against 0.78 for the intact crown)
+GUIDE_SEPARATION = 0.4
+SEAM = 6.0                 # voxels: the width of the seam between the surviving surface and the fill
 
 __all__ = ["METHODS", "Restoration", "restore", "surface_points"]
 
@@ -211,7 +219,7 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times):
     t_blend = time.perf_counter()
     fld, gaps = _fit_field(pts, nrm, guides, rims, opts.method)
     times["seconds_blend"], times["seconds_fit"] = t_blend - t0, time.perf_counter() - t_blend
-    shape = Grafted(damaged, fld if core is None else (fld | core), fill_zone(region, rims, pts, h, g))
+    shape = _graft(damaged, fld if core is None else (fld | core), region, rims, pts, h, g)
     return {"shape": shape, "field": fld, "blend": bl, "figures": {**_blend_figures(bl), "gap_warnings": gaps}}
 
 
@@ -232,7 +240,7 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     sm = fit.spacemap(best)
     model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ al.matrix[:3, :3].T))   # aligned samples
     tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
-    zone = region.offset(g) if region.distance_outside else region
+    zone = region.offset(max(g, SEAM * h)) if region.distance_outside else region
     lo = np.maximum(zone.bounds[0], damaged.bounds[0] - g)
     hi = np.minimum(zone.bounds[1], damaged.bounds[1] + g)
     warped = aligned.mapped(sm, bounds=(lo, hi))
@@ -244,7 +252,8 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                "folds_map": 0, "folds_normal": 0, "gap_warnings": [],
                "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
                "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked}}
-    return {"shape": Grafted(damaged, warped, zone), "field": warped, "blend": fit, "figures": figures,
+    seam = SEAM * h if region.distance_outside else 0.0
+    return {"shape": Grafted(damaged, warped, zone, region, seam), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
 
 
@@ -317,6 +326,14 @@ def _surviving_surface(damaged, region, h, g, cluster):
     return dm.vertices[surv], vn[surv], rv[surv], dm.vertices[~surv]
 
 
+def _graft(damaged, fill, region, rims, pts, h, g):
+    """The restored solid: ``fill`` joined to ``damaged`` across a seam of ``SEAM``
+    voxels outside the region (without a seam where the region's field is no distance)."""
+    seam = SEAM * h if region.distance_outside else 0.0
+    zone = fill_zone(region, rims, pts, h, max(g, seam))
+    return Grafted(damaged, fill, zone, region, seam)
+
+
 def _local_patch(P, N, rv, rims, h, patch):
     """The surviving points within ``patch`` of the region (default 1.5 rim radii + 4
     voxels), thinned to one per voxel (marching-cubes vertices lie ~0.6 voxels apart)."""
@@ -375,7 +392,8 @@ def _fit_field(pts, nrm, guides, rims, method):
             fld = rbf.fit(pts, normals=nrm, method="global")
         else:
             fld = rbf.fit(pts, normals=nrm, guides=guides,
-                          guide_support=GUIDE_SUPPORT * max(r.radius for r in rims))
+                          guide_support=GUIDE_SUPPORT * max(r.radius for r in rims),
+                          guide_separation=GUIDE_SEPARATION)
     return fld, [str(w.message) for w in caught]
 
 

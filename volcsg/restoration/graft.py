@@ -17,12 +17,21 @@ from .rims import hole_axis
 
 
 class Grafted(Shape):
-    """The restored solid ``damaged | (field & zone)``, with min and max.
+    """The restored solid ``damaged | (field & zone)``, with min and max, or with a seam.
 
     ``field`` is evaluated only at the points where ``zone > damaged`` (elsewhere the
     result is ``damaged`` whatever the field), so the surviving surface is kept exactly
     and the field costs nothing away from the hole.  Values and intervals equal those
     of the CSG expression.
+
+    With a ``seam`` width ``T`` (and the ``region``), the two surfaces are joined
+    smoothly instead: ``damaged + w (min(field, zone) - damaged)``, ``w`` the quintic
+    smooth step of ``region``'s value from 0 at ``-T`` (``T`` outside the region) to
+    1 at its wall.  The surviving surface is kept exactly further than ``T`` from the
+    region; across the seam the surface moves from it to the field's continuously and
+    with a continuous tangent (the CSG expression's min and max leave a crease where
+    the two surfaces cross, measured at 7-9 deg mean roughness on the molar's rim).
+    Both fields are near distances there, so the mix of values is a mix of surfaces.
 
     Parameters
     ----------
@@ -31,16 +40,36 @@ class Grafted(Shape):
     field : Shape
         The fill: the fitted field (with the cavity core, ``field | core``).
     zone : Shape
-        Where the fill may add material (see :func:`fill_zone`).
+        Where the fill may add material (see :func:`fill_zone`); with a seam it must
+        reach ``T`` beyond the region.
+    region : Shape, optional
+        The region that removed material; its field must be a distance outside it.
+    seam : float
+        The seam's width ``T``, world units (0: the CSG expression).
     """
 
-    def __init__(self, damaged, field, zone):
+    def __init__(self, damaged, field, zone, region=None, seam=0.0):
         self.damaged, self.field, self.zone = damaged, field, zone
-        self.children = (damaged, field, zone)
+        self.region, self.seam = region, float(seam)
+        if self.seam > 0 and (region is None or not region.distance_outside):
+            raise ValueError("a seam needs a region whose field is a distance outside it")
+        self.children = (damaged, field, zone) + ((region,) if self.seam > 0 else ())
         super().__init__(hull([damaged.bounds, meet([field.bounds, zone.bounds])]))
+
+    def _weight(self, s):
+        t = np.clip((np.asarray(s, dtype=np.float64) + self.seam) / self.seam, 0.0, 1.0)
+        return t * t * t * (10.0 + t * (6.0 * t - 15.0))
 
     def _eval(self, p):
         d = np.array(self.damaged._eval(p), dtype=np.float64)
+        if self.seam > 0:
+            w = self._weight(self.region._eval(p))
+            need = w > 0
+            if need.any():
+                q = p[need]
+                g = np.minimum(self.field._eval(q), self.zone._eval(q))
+                d[need] += w[need] * (g - d[need])
+            return d
         z = self.zone._eval(p)
         need = z > d
         if need.any():
@@ -50,14 +79,36 @@ class Grafted(Shape):
 
     def _interval(self, lo, hi):
         dl, dh = self.damaged._interval(lo, hi)
-        zl, zh = self.zone._interval(lo, hi)
         dl, dh = np.array(dl, dtype=np.float64), np.array(dh, dtype=np.float64)
+        if self.seam > 0:
+            sl, sh = self.region._interval(lo, hi)
+            wl, wh = self._weight(sl), self._weight(sh)
+            need = wh > 0
+            if need.any():
+                fl, fh = self.field._interval(lo[need], hi[need])
+                zl, zh = self.zone._interval(lo[need], hi[need])
+                gl, gh = np.minimum(fl, zl), np.minimum(fh, zh)
+                a, b, x, y = dl[need], dh[need], wl[need], wh[need]
+                # (1 - w) d + w g rises with d and g, and is linear in w: its ends bound it
+                dl[need] = np.minimum(_mix(a, gl, x, -np.inf), _mix(a, gl, y, -np.inf))
+                dh[need] = np.maximum(_mix(b, gh, x, np.inf), _mix(b, gh, y, np.inf))
+            return dl, dh
+        zl, zh = self.zone._interval(lo, hi)
         need = zh > dl
         if need.any():
             fl, fh = self.field._interval(lo[need], hi[need])
             dl[need] = np.maximum(dl[need], np.minimum(fl, zl[need]))
             dh[need] = np.maximum(dh[need], np.minimum(fh, zh[need]))
         return dl, dh
+
+
+def _mix(a, g, w, undecided):
+    """``(1 - w) a + w g`` for interval ends that may be infinite: ``a`` where ``w`` is 0,
+    ``g`` where it is 1, ``undecided`` (the safe side) where infinities of both signs meet."""
+    with np.errstate(invalid="ignore"):
+        out = (1.0 - w) * a + w * g
+    out = np.where(w <= 0, a, np.where(w >= 1, g, out))
+    return np.where(np.isnan(out), undecided, out)
 
 
 def cavity_core(region, rims, h, margin=2.0):
