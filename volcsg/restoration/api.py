@@ -46,7 +46,7 @@ from ..shapes.base import Shape
 from ..util import default_voxel_size, unit
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import (hole_errors, mesh_folds, rim_angles, roughness, roughness_summary, surface_error,
+from .measures import (folds, hole_errors, rim_angles, roughness, roughness_summary, surface_error,
                        top_error)
 from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
@@ -417,11 +417,12 @@ def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, space
         v = out.vertices[region(out.vertices) > 0]
         figures["folds_map"] = int(np.count_nonzero(spacemap.jacobian_det(v) <= 0)) if len(v) else 0
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
-    fm = mesh_folds(out, region, h)
+    rough = roughness(out, region, h)
+    fm = folds(rough)
     fig = {"valid": rep.ok, "genus": rep.genus, "problems": rep.problems,
            "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
            "folds_mesh": fm, "folds": int(fm + figures["folds_map"] + figures["folds_normal"]),
-           "roughness_deg": roughness_summary(roughness(out, region, h))}
+           "roughness_deg": roughness_summary(rough)}
     if reference is not None:
         fig["hole_max"], fig["hole_rms"] = hole_errors(out, region, reference)
         ref_angles = np.concatenate([rim_angles(reference, r, h) for r in rims])

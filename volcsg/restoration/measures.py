@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..fields.points import sample_triangles, vertex_normals
+from ..fields.points import sample_triangles
 from ..util import unit
 
 
@@ -71,13 +71,12 @@ def mesh_folds(m, region, h, radius=3.0):
     folds : int
         Number of folded faces inside the region.
     """
-    _, fn = vertex_normals(m)
-    c = m.vertices[m.faces].mean(axis=1)
-    inside = np.flatnonzero(region(c) > 0)
-    if not len(inside):
-        return 0
-    mean = neighbour_sums(c, fn, inside, radius * h)
-    return int(np.count_nonzero(np.sum(mean * fn[inside], axis=1) < 0))
+    return folds(roughness(m, region, h, radius))
+
+
+def folds(angles):
+    """How many of :func:`roughness`'s angles exceed 90 degrees: the folded faces."""
+    return int(np.count_nonzero(angles > 90.0))
 
 
 def hole_errors(m, region, reference):
@@ -108,7 +107,7 @@ def hole_errors(m, region, reference):
 def neighbour_sums(c, fn, rows, radius):
     """Sum of the vectors ``fn`` of the points ``c`` within ``radius`` of each ``c[rows]``
     (for face centres and face normals: their area-weighted mean normal, unnormalised),
-    in batches of 4096 (bounded memory).
+    in batches of 65 536 rows (bounded memory).
 
     Parameters
     ----------
@@ -123,12 +122,12 @@ def neighbour_sums(c, fn, rows, radius):
     """
     tree = cKDTree(c)
     out = np.empty((len(rows), 3))
-    for s in range(0, len(rows), 4096):
-        nb = tree.query_ball_point(c[rows[s:s + 4096]], radius)
-        counts = np.array([len(x) for x in nb])
-        flat = np.fromiter((j for x in nb for j in x), dtype=np.int64, count=int(counts.sum()))
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        out[s:s + 4096] = np.add.reduceat(fn[flat], starts, axis=0)
+    for s in range(0, len(rows), 65536):
+        part = cKDTree(c[rows[s:s + 65536]])
+        pairs = part.sparse_distance_matrix(tree, radius, output_type="ndarray")
+        i, j = pairs["i"], pairs["j"]
+        for k in range(3):
+            out[s:s + 65536, k] = np.bincount(i, weights=fn[j, k], minlength=part.n)
     return out
 
 
@@ -175,7 +174,7 @@ def roughness_summary(angles):
     return {"mean": float(angles.mean()), "p99": float(np.percentile(angles, 99)), "max": float(angles.max())}
 
 
-def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
+def surface_error(m, region, reference_mesh, samples=250_000, seed=0):
     """Area-weighted RMS distance from the faces of ``m`` inside ``region`` to the
     surface of ``reference_mesh`` (the intact solid), sampled densely near the region.
 
@@ -188,7 +187,8 @@ def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
     reference_mesh : Mesh
         The intact solid's mesh (at the same voxel size or finer).
     samples : int
-        Area-weighted random points on the reference's faces near the region.
+        Area-weighted random points on the reference's faces near the region; a face's
+        distance is that to the tangent plane of its nearest sample.
     seed : int
 
     Returns
@@ -204,8 +204,15 @@ def surface_error(m, region, reference_mesh, samples=1_000_000, seed=0):
     area = 0.5 * np.linalg.norm(np.cross(tri[inside, 1] - tri[inside, 0], tri[inside, 2] - tri[inside, 0]), axis=1)
     rt = reference_mesh.vertices[reference_mesh.faces]
     rt = rt[region(rt.mean(axis=1)) > -0.25 * float(np.ptp(c[inside], axis=0).max())]
-    pts, _ = sample_triangles(rt, samples, seed)
-    d, _ = cKDTree(pts).query(c[inside])
+    pts, nrm = sample_triangles(rt, samples, seed)
+    dist, j = cKDTree(pts).query(c[inside])
+    # the distance to the nearest sample's tangent plane: as exact with 250k samples as the
+    # distance to the nearest of 4M (molar 0.10686 against 0.10687 mm), ten times sooner;
+    # the plain distance where the nearest sample lies off to the side (beyond the patch)
+    plane = np.abs(np.sum((c[inside] - pts[j]) * nrm[j], axis=1))
+    rt_area = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1).sum()
+    side = np.sqrt(np.maximum(dist * dist - plane * plane, 0.0))
+    d = np.where(side <= 2.0 * np.sqrt(rt_area / samples), plane, dist)
     return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())
 
 
