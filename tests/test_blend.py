@@ -92,3 +92,14 @@ def test_blend_takes_its_options_as_keywords():
     assert r.steps == 1 and len(r.control) == 1 and len(r.control[0][0][0]) == 8
     assert r.fitness_final == r.fitness_initial == r.fitness[0]["initial"]
     assert len(r.rim_radii) == len(r.rim_perimeters) == 1 and 0.4 < r.rim_radii[0] < 0.6
+
+
+def test_steps_across_a_narrow_hole_do_not_fold_the_map():
+    # the torus's contour contracts to a few voxels: full fifth steps folded it (4 sheet
+    # points at voxel 0.02); such steps are shortened, or dropped when every shortening folds
+    tor = volcsg.torus(1.0, 0.35)
+    d = volcsg.drill((1.0, 0.0, 1.0), (0, 0, -1), 0.4, 1.1)
+    rep = volcsg.restore(tor - d, d, method="blend_ga", voxel_size=0.03, control_points=16,
+                         population=8, generations=4).report
+    assert rep.folds_map == 0 and rep.folds == 0 and 3 <= rep.steps <= 5
+    assert all(step["folding_refused"] in (False, True) for step in rep.fitness)

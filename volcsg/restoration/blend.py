@@ -43,6 +43,12 @@ region that removed material:
    tangent to the surface) to its nearest point of ``s2``'s outward surface (arriving
    along the chord), a ``1/steps`` share of it per step, so the last step puts the
    contour on ``s2``; the path replaces the bisector.
+6. **No folds.**  A step whose initial destinations fold the sheet (the map's Jacobian
+   determinant <= 0 at a sheet point, or a mapped normal turned against the sheet's: a
+   contour contracted to a few voxels does) is
+   shortened, to 0.7, 0.49, 0.343 of itself, and dropped with the steps after it when
+   each folds (the field bridges the rest of the opening); an optimised creature that
+   folds the map is refused for the initial one.
 
 Direction convention: the paper writes the map deformed-to-original, ``q = U(d) + d``;
 for moving points we need original-to-deformed, which is the same volume spline with
@@ -84,8 +90,9 @@ class BlendResult:
         d of the step, (M, 3) arrays.
     fitness : list of dict
         Per rim and stretching step, in the order they ran: ``{"rim", "step",
-        "initial", "best"}``, the initial creature's fitness and the best fitness per
-        generation.
+        "initial", "best", "folding_refused"}``, the initial creature's fitness, the best
+        fitness per generation, and whether the optimiser's creature folded the map
+        (then the step keeps the initial creature).
     fitness_final : float
         Sum over rims and steps of the chosen creatures' fitness.
     fitness_initial : float
@@ -261,7 +268,11 @@ def _stretch_rim(ri, rim, surf_p, surf_n, cfg, tally):
     tally.control.append([])
     for k in range(cfg.steps):
         path = None if curve is None else hermite(*curve, (k + 1) / cfg.steps)
-        st = StretchStep(q, n, inward, fr, step, w, cfg.h, cfg.lam, cfg.m, (sp, sn), path)
+        st = _fold_free_step(q, n, inward, fr, step, w, cfg, (sp, sn), path)
+        if st is None:
+            cfg.say(f"blend rim {ri} step {k + 1}/{cfg.steps}: every shortening folds the map; "
+                    "the field bridges the rest of the opening")
+            break
         d, new_p, new_n = _one_step(st, ri, k, cfg, tally)
         # the new state: the contour at its destinations, normals carried by the map
         n = st.normals_at(d)
@@ -271,15 +282,40 @@ def _stretch_rim(ri, rim, surf_p, surf_n, cfg, tally):
         sn = np.vstack([sn, new_n])
 
 
+def _fold_free_step(q, n, inward, fr, step, w, cfg, sheet, path, shorten=(1.0, 0.7, 0.49, 0.343)):
+    """The step from ``q`` whose initial destinations do not fold the sheet (the map's
+    Jacobian determinant positive and no normal turned at every sheet point): the full step, or the first of
+    ``shorten`` times it that does not fold; None when each folds.  A contour contracted
+    to a few voxels (the last steps across a narrow hole) folds a full step: the torus's
+    fifth step did at 4 sheet points."""
+    for a in shorten:
+        st = StretchStep(q, n, inward, fr, a * step, w, cfg.h, cfg.lam, cfg.m, sheet,
+                         None if path is None else q + a * (path - q))
+        if _folds(st, st.apply(st.d0)) == 0:
+            return st
+    return None
+
+
+def _folds(st, applied):
+    """Sheet points where the mapped sheet folds: the Jacobian determinant <= 0, or the
+    mapped normal turned against the sheet's."""
+    _, _, nn, det = applied
+    return int(np.count_nonzero((det <= 0) | (np.sum(nn * st.sheet_n, axis=1) < 0)))
+
+
 def _one_step(st, ri, k, cfg, tally):
     """Step ``k`` of rim ``ri``: choose the destinations, map the sheet, keep what landed
     past the old contour; returns the destinations and the new synthetic points."""
     q, h = st.q, cfg.h
     d, f0, fbest, hist = _choose_destinations(st, ri, k, cfg)
-    tally.fitness.append({"rim": ri, "step": k, "initial": f0, "best": hist})
+    fwd, x, nn, det = st.apply(d)
+    refused = d is not st.d0 and _folds(st, (fwd, x, nn, det)) > 0
+    if refused:                          # the optimiser's creature folds the map: the initial one
+        d, fbest = st.d0, f0
+        fwd, x, nn, det = st.apply(d)
+    tally.fitness.append({"rim": ri, "step": k, "initial": f0, "best": hist, "folding_refused": refused})
     tally.f_final += fbest
     tally.f_init += f0
-    fwd, x, nn, det = st.apply(d)
     tally.energy += fwd.bending_energy()
     tally.folds_map += int(np.count_nonzero(det <= 0))
     # keep mapped points that landed past the old contour

@@ -35,8 +35,8 @@ class RestorationReport:
         Stretching steps run, over all rims; None without the blend.
     fitness : list of dict or None
         Per rim and stretching step: ``{"rim", "step", "initial", "best"}``, the
-        fitness of the initial creature and the best fitness per generation; None
-        without the blend.
+        fitness of the initial creature and the best fitness per generation (the point
+        blend adds ``folding_refused``); None without the blend.
     fitness_final, fitness_initial : float or None
         Sum over rims and steps of the chosen creatures' fitness, and of the initial
         creatures' fitness; None without the blend.
