@@ -234,7 +234,7 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     al = align(tp, tn, surviving[0], surviving[1], h)
     say(f"template aligned: scale {al.scale:.4f}, turned {al.angle_deg:.2f} deg, RMS {al.rms:.4g}")
     aligned = template.transform(al.matrix)
-    fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m)
+    fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m, far_points=surviving[0])
     rec = Recorder(fit.fitness)
     best, hist = _tune_template(fit, rec, opts)
     sm = fit.spacemap(best)

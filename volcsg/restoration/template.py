@@ -11,7 +11,9 @@ tooth".  Three steps:
    whose normals disagree or that lie far apart are left out.  A model that cannot be
    aligned (too far, too small, no overlap) is a ParameterError.
 2. **The space map** (:class:`TemplateFit`): nodes ``d_i`` on the patient side (the
-   rim's control points and two rings of surviving surface behind them) and their
+   rim's control points, two rings of surviving surface behind them, and fixed nodes
+   spread over the surviving surface around the hole, so that the model adapts to the
+   patient's other cusps as well as to the rim) and their
    counterparts ``q_i`` on the aligned model (each node projected onto the model's
    surface); the volume spline ``U`` with ``U(d_i) = q_i - d_i`` warps the model,
    ``f'(x) = f(x + U(x))``, so that its surface passes through the nodes: the model
@@ -50,6 +52,13 @@ ALIGN_MIN_OVERLAP = 0.5    # share of surviving points that must find a model po
 ALIGN_MAX_START = 0.1      # of the extent: the median distance to the model before ICP ("roughly in place")
 ALIGN_MAX_ANGLE = 30.0     # degrees, and a scale within 1/1.5 .. 1.5: a larger similarity is no alignment
 ALIGN_MAX_SCALE = 1.5
+# fixed nodes of the warp over the surviving surface around the hole (its other cusps):
+# within FAR_REACH rim radii of the rim's centre, FAR_SPACING rim radii apart.  The model
+# then adapts to the patient's remaining anatomy, not only to the rim (a library cusp
+# 0.35 mm higher than the patient's: tip +0.19 mm with the rim's nodes alone, +0.12 with
+# these; surface RMS 0.068 -> 0.040 mm)
+FAR_REACH = 4.0
+FAR_SPACING = 0.75
 
 
 
@@ -255,18 +264,21 @@ class TemplateFit:
         Weight of the (scaled) bending energy.
     m : int
         Order of the volume spline.
+    far_points : (F, 3) ndarray of float64, optional
+        The whole surviving surface: the far nodes are picked from it (none without).
     """
 
     RINGS = (0.5, 1.0)      # ring nodes, in sheet widths behind the rim
 
-    def __init__(self, model, rim, control, surface, points, h, lam, m):
+    def __init__(self, model, rim, control, surface, points, h, lam, m, far_points=None):
         self.model, self.h, self.lam, self.m = model, h, lam, m
         q, n, inward = rim_control_points(rim, control, h)
         self.M = len(q)
         self.width = max(0.25 * rim.radius, 4 * h)
         self.frame = frame(q, n, inward, cKDTree(points), points, self.width)
         rings = [project(surface, q - f * self.width * inward, n, h) for f in self.RINGS]
-        self.nodes = np.vstack([q] + rings)                     # d_i: patient side
+        far = [] if far_points is None else [self._far_nodes(far_points, rim)]
+        self.nodes = np.vstack([q] + rings + far)               # d_i: patient side
         outward = unit(-surface.gradient(self.nodes, eps=0.25 * h))   # f > 0 inside
         self.counter0 = project(model, self.nodes, outward, h)  # q_i: on the model
         self.base = SpaceMap(self.nodes, self.nodes, m=m)       # identity on these nodes
@@ -274,6 +286,14 @@ class TemplateFit:
         self._spots()
         r0, e0 = self.terms(self.x0[None])
         self.escale = max(float(r0[0]), 0.01 * h * len(self.spot)) / max(float(e0[0]), 1e-300)
+
+    def _far_nodes(self, pts, rim):
+        """Fixed nodes over the rest of the surviving surface: the points further than
+        two sheet widths from the rim and within ``FAR_REACH`` rim radii of its centre,
+        one per ``FAR_SPACING`` rim radii."""
+        near_rim = cKDTree(rim.points).query(pts)[0] <= 2.0 * self.width
+        far = pts[~near_rim & (np.linalg.norm(pts - rim.points.mean(axis=0), axis=1) < FAR_REACH * rim.radius)]
+        return far[poisson_subsample(far, FAR_SPACING * rim.radius)] if len(far) else np.zeros((0, 3))
 
     @property
     def x0(self):
