@@ -13,10 +13,10 @@ BLEND_KEYS = ["method", "voxel_size", "points", "rims", "seconds_data", "synthet
               "control_points", "gap_warnings", "valid", "genus", "problems", "rim_angle_max_deg",
               "rim_angle_mean_deg", "folds_mesh", "folds", "hole_max", "hole_rms",
               "rim_angle_max_reference_deg", "roughness_deg", "roughness_reference_deg", "hole_surface_rms",
-              "hole_surface_max", "top_error", "seconds_blend", "seconds_fit", "seconds_mesh",
+              "hole_surface_max", "top_error", "rank_correlation", "seconds_blend", "seconds_fit", "seconds_mesh",
               "seconds_measure", "seconds"]
 FIELD_KEYS = [k for k in BLEND_KEYS if k not in ("synthetic_points", "steps", "fitness_final",
-                                                  "fitness_initial", "control_points")]
+                                                  "fitness_initial", "control_points", "rank_correlation")]
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +80,11 @@ def test_blend_restores_a_drilled_ball(drilled, blends, method):
 
 def test_optimised_blend_has_lower_fitness(blends):
     b, g = blends["blend"].report, blends["blend_ga"].report
+    # with a reference, blend_ga says how its fitness ranks against the quality of the points
+    assert b.rank_correlation is None and set(g.rank_correlation) == {"first", "last"}
+    for step in g.fitness:
+        corr = step["rank_correlation"]["last"]
+        assert corr["creatures"] == 12 and all(-1 <= corr[k] <= 1 for k in ("roughness_deg", "hole_rms"))
     assert g.fitness[0]["best"][-1] < b.fitness[0]["initial"]
     assert g.fitness[0]["initial"] == pytest.approx(b.fitness[0]["initial"])
     assert g.fitness_final < g.fitness_initial

@@ -116,3 +116,14 @@ def test_moved_equals_a_fresh_spline_on_the_same_destinations():
     assert np.allclose(base.displacement(x), 0.0)                 # the base is left as it was
     with pytest.raises(ParameterError, match="must match"):
         base.moved(q[:5])
+
+
+def test_influence_gradient_gives_the_jacobian_of_any_displacements():
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(25, 3))
+    sm = SpaceMap(d + 0.05 * rng.normal(size=(25, 3)), d)
+    x = rng.normal(size=(40, 3))
+    g = sm.influence_gradient(x)
+    for h in (sm.h, 0.1 * rng.normal(size=(25, 3))):
+        jac = np.stack([g[k] @ h for k in range(3)], axis=-1) + np.eye(3)
+        assert np.allclose(jac, sm.moved(d + h).jacobian(x), atol=1e-12)

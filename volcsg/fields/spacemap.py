@@ -286,6 +286,41 @@ class SpaceMap:
         M = len(self.d)
         return np.hstack([self._phi(r), self._poly(x)]) @ self._linv[:, :M]
 
+    def influence_gradient(self, x):
+        """The matrices ``G_k`` with ``d U'(x) / d x_k = G_k @ h'`` for any node
+        displacements ``h'``: the gradient of :meth:`influence`, analytically.
+
+        Parameters
+        ----------
+        x : (N, n) or (n,) array_like of float
+            Points in the deformed space.
+
+        Returns
+        -------
+        (n, N, M) ndarray of float64
+            ``I + sum_k`` of these times ``h'`` along ``k`` is the Jacobian the spline
+            with displacements ``h'`` has at ``x`` (:meth:`jacobian` for ``self.h``).
+
+        Raises
+        ------
+        ParameterError
+            If ``x`` does not have ``n`` columns.
+        """
+        x = self._check_x(x)
+        diff = x[:, None] - self.d[None]                            # (N, M, n)
+        g = self._dphi_over_r(np.linalg.norm(diff, axis=2))          # (N, M)
+        M = len(self.d)
+        out = np.empty((self.n, len(x), M))
+        for k in range(self.n):
+            dpoly = np.zeros((len(x), len(self.powers)))
+            for t, e in enumerate(self.powers):
+                if e[k]:
+                    ee = e.copy()
+                    ee[k] -= 1
+                    dpoly[:, t] = e[k] * np.prod(x ** ee, axis=1)
+            out[k] = np.hstack([g * diff[:, :, k], dpoly]) @ self._linv[:, :M]
+        return out
+
     def inverse(self, x):
         """The inverse mapping ``q = U(x) + x``: deformed-space points to original ones.
 

@@ -36,6 +36,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, TemplateError
 from ..fields import rbf
@@ -52,7 +53,7 @@ from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
-from .template import Recorder, TemplateFit, align, quality, surface_points
+from .template import Recorder, TemplateFit, align, point_roughness, quality, surface_points
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
@@ -184,7 +185,7 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
         fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times,
                               ref_mesh)
     else:
-        fill = _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times)
+        fill = _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mesh)
         if template is not None:
             fill["figures"]["template"] = {"ignored": True, "reason": f"{opts.method} fills from the "
                                            "surviving surface alone; only blend and blend_ga fit a template"}
@@ -201,7 +202,7 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
     return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"])
 
 
-def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times):
+def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mesh=None):
     """The fill by a fitted field: the blend's synthetic points (blend methods) and the
     surface (and ``s2``'s) through the CSRBF field or the global spline, grafted with
     the cavity core inside the fill zone."""
@@ -213,7 +214,8 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times):
         bl = blend(P, N, region, h, control=opts.control_points, steps=opts.steps, s2=s2_pts,
                    optimize=opts.method == "blend_ga", population=opts.population,
                    generations=opts.generations, lam=opts.lam, m=opts.m, seed=opts.seed,
-                   optimizer=opts.optimizer, log=say)
+                   optimizer=opts.optimizer, log=say,
+                   quality=None if ref_mesh is None or opts.method != "blend_ga" else _point_quality(ref_mesh, h))
         guides = _guides(bl, s2, h)
     pts, nrm = _fit_data(P, N, s2_pts, opts)
     t_blend = time.perf_counter()
@@ -251,7 +253,8 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                "fitness_final": fb, "fitness_initial": f0, "bending_energy": sm.bending_energy(),
                "folds_map": 0, "folds_normal": 0, "gap_warnings": [],
                "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
-               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked}}
+               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked},
+               "rank_correlation": tracked.get("rank_correlation")}
     seam = SEAM * h if region.distance_outside else 0.0
     return {"shape": Grafted(damaged, warped, zone, region, seam), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
@@ -359,6 +362,23 @@ def _s2_data(s2, damaged, region, rims, h):
     return s2p[use], s2n[use]
 
 
+def _point_quality(ref_mesh, h):
+    """``quality(points, normals)`` of synthetic points against the intact surface: their
+    mean point roughness within 3 voxels and their RMS distance to the reference mesh
+    (to the tangent plane at its nearest vertex)."""
+    vn, _ = vertex_normals(ref_mesh)
+    tree = cKDTree(ref_mesh.vertices)
+
+    def quality(p, n):
+        if len(p) < 4:
+            return {"roughness_deg": None, "hole_rms": None}
+        _, j = tree.query(p)
+        dist = np.sum((p - ref_mesh.vertices[j]) * vn[j], axis=1)
+        return {"roughness_deg": float(point_roughness(p, n, 3 * h).mean()),
+                "hole_rms": float(np.sqrt(np.mean(dist * dist)))}
+    return quality
+
+
 def _guides(bl, s2, h):
     """The blend's synthetic points as guides of the fit, without those the last step
     pushed into ``s2`` (they are not surface)."""
@@ -404,7 +424,23 @@ def _blend_figures(bl):
     return {"synthetic_points": int(len(bl.points)), "steps": bl.steps, "fitness": bl.fitness,
             "fitness_final": bl.fitness_final, "fitness_initial": bl.fitness_initial,
             "bending_energy": bl.bending_energy, "folds_map": bl.folds_map, "folds_normal": bl.folds_normal,
-            "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1]}
+            "control_points": [[q.tolist(), d.tolist()] for q, d in bl.control[0]][:1],
+            "rank_correlation": _mean_correlation([f["rank_correlation"] for f in bl.fitness
+                                                   if "rank_correlation" in f])}
+
+
+def _mean_correlation(per_step):
+    """The mean over steps of each population's rank correlations (None without any)."""
+    if not per_step:
+        return None
+    out = {}
+    for which in ("first", "last"):
+        out[which] = {"steps": len(per_step)}
+        for key in ("roughness_deg", "hole_rms"):
+            vals = [c[which][key] for c in per_step if key in c[which]]
+            if vals:
+                out[which][key] = float(np.mean(vals))
+    return out
 
 
 def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, spacemap=None):

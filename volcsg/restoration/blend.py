@@ -69,6 +69,7 @@ from .optimizers import OPTIMIZERS
 from .options import LAMBDA
 from .rims import control_points, find_rims, tangent
 from .stretch import StretchStep, frame, hermite, paths
+from .template import Recorder
 
 SMOOTH_RADIUS = 4.0            # voxels: the synthetic sheet is smoothed at this scale
 
@@ -140,6 +141,7 @@ class _Settings:
     opt: object
     width: float | None
     say: object
+    quality: object = None
 
 
 @dataclass
@@ -184,7 +186,8 @@ def _consistent(p, nrm, hint, cos=0.5):
 
 
 def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=True, population=30,
-          generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None):
+          generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None,
+          quality=None):
     """Synthetic surface points in the hole: the paper's blend (see the module docstring).
 
     The options are taken as they are: :class:`volcsg.restoration.options.RestoreOptions`
@@ -227,6 +230,13 @@ def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=T
         ``max(1.5 step, 4 h)``.
     log : callable, optional
         Called with a progress line per step.
+    quality : callable, optional
+        ``quality(points, normals) -> {"roughness_deg", "hole_rms"}`` of a step's new
+        synthetic points (measured against the intact surface: a benchmark's or a
+        scene's reference).  With it and ``optimize``, every creature of each step's
+        first and last population is mapped and measured, and the step's fitness entry
+        gains ``rank_correlation`` (Spearman between fitness and each measure): does a
+        lower fitness mean a better patch?
 
     Returns
     -------
@@ -247,7 +257,7 @@ def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=T
     if not isinstance(control, (int, np.integer)) and len(rims) > 1:
         raise ParameterError(f"the hole has {len(rims)} rims: give a control point count, not points")
     cfg = _Settings(region, h, control, steps, s2, optimize, population, generations, lam, m, seed, opt,
-                    width, log or (lambda msg: None))
+                    width, log or (lambda msg: None), quality)
     tally = _Tally()
     for ri, rim in enumerate(rims):
         _stretch_rim(ri, rim, surf_p, surf_n, cfg, tally)
@@ -306,47 +316,77 @@ def _folds(st, applied):
 def _one_step(st, ri, k, cfg, tally):
     """Step ``k`` of rim ``ri``: choose the destinations, map the sheet, keep what landed
     past the old contour; returns the destinations and the new synthetic points."""
-    q, h = st.q, cfg.h
-    d, f0, fbest, hist = _choose_destinations(st, ri, k, cfg)
+    d, f0, fbest, hist, corr = _choose_destinations(st, ri, k, cfg)
     fwd, x, nn, det = st.apply(d)
     refused = d is not st.d0 and _folds(st, (fwd, x, nn, det)) > 0
     if refused:                          # the optimiser's creature folds the map: the initial one
         d, fbest = st.d0, f0
         fwd, x, nn, det = st.apply(d)
-    tally.fitness.append({"rim": ri, "step": k, "initial": f0, "best": hist, "folding_refused": refused})
+    entry = {"rim": ri, "step": k, "initial": f0, "best": hist, "folding_refused": refused}
+    tally.fitness.append(entry if corr is None else {**entry, "rank_correlation": corr})
     tally.f_final += fbest
     tally.f_init += f0
     tally.energy += fwd.bending_energy()
     tally.folds_map += int(np.count_nonzero(det <= 0))
-    # keep mapped points that landed past the old contour
+    past, flipped = _new_points(st, d, x, nn, det, cfg)
+    tally.folds_normal += int(np.count_nonzero(flipped))
+    tally.points.append(x[past])
+    tally.normals.append(nn[past])
+    tally.control[-1].append((st.q.copy(), d.copy()))
+    cfg.say(f"blend rim {ri} step {k + 1}/{cfg.steps}: fitness {f0:.4g} -> {fbest:.4g}, "
+            f"{int(past.sum())} synthetic points")
+    return d, x[past], nn[past]
+
+
+def _new_points(st, d, x, nn, det, cfg):
+    """Which mapped sheet points are new surface: past the old contour (by a quarter
+    voxel), not beyond the new one, near the region, unfolded and not turned; and which
+    of those turned (their normal against the sheet's)."""
+    q, h = st.q, cfg.h
     _, j = cKDTree(q).query(x)
     past = np.sum((x - q[j]) * st.b[j], axis=1) > 0.25 * h
     past &= cfg.region(x) > -2 * h
     _, jd = cKDTree(d).query(x)         # ... and not beyond the new contour
     past &= np.sum((x - d[jd]) * st.b[jd], axis=1) < h
     flipped = past & (np.sum(nn * st.sheet_n, axis=1) < 0)
-    tally.folds_normal += int(np.count_nonzero(flipped))
     past &= ~flipped & (det > 0)          # a folded piece of the sheet is no data
-    tally.points.append(x[past])
-    tally.normals.append(nn[past])
-    tally.control[-1].append((q.copy(), d.copy()))
-    cfg.say(f"blend rim {ri} step {k + 1}/{cfg.steps}: fitness {f0:.4g} -> {fbest:.4g}, "
-            f"{int(past.sum())} synthetic points")
-    return d, x[past], nn[past]
+    return past, flipped
 
 
 def _choose_destinations(st, ri, k, cfg):
     """The step's destinations: the optimiser's best creature, or the initial ones;
-    with the initial and the chosen fitness and the best fitness per generation."""
+    with the initial and the chosen fitness, the best fitness per generation, and the
+    rank correlation of fitness and quality (None without ``cfg.quality``)."""
     f0 = float(st.fitness(st.d0)[0])
     if not cfg.optimize:
-        return st.d0, f0, f0, [f0]
+        return st.d0, f0, f0, [f0], None
     init = st.population(cfg.population, cfg.seed + 7919 * k + 104729 * ri)
-    best, fbest, hist = cfg.opt(st.fitness, init, st.bounds(), cfg.generations, cfg.seed + k + 1000 * ri)
+    rec = Recorder(st.fitness)
+    best, fbest, hist = cfg.opt(rec, init, st.bounds(), cfg.generations, cfg.seed + k + 1000 * ri)
     d = np.asarray(best).reshape(-1, 3)
     fbest = float(st.fitness(d.reshape(-1))[0])
     hist = [min(f0, x) for x in hist] if hist else [fbest]
-    return d, f0, fbest, hist
+    corr = None if cfg.quality is None else _rank_correlation(st, rec, cfg)
+    return d, f0, fbest, hist, corr
+
+
+def _rank_correlation(st, rec, cfg):
+    """Spearman's rank correlation between the fitness and the quality of the new points
+    each creature makes, over the optimiser's first and last populations."""
+    from scipy.stats import spearmanr
+
+    out = {}
+    for which, (pop, fpop) in (("first", rec.first), ("last", rec.last)):
+        qs = []
+        for c, (x, nn, det) in zip(pop, st.apply_many(pop)):
+            past, _ = _new_points(st, c.reshape(-1, 3), x, nn, det, cfg)
+            qs.append(cfg.quality(x[past], nn[past]))
+        out[which] = {"creatures": int(len(pop))}
+        for key in ("roughness_deg", "hole_rms"):
+            vals = [q[key] for q in qs]
+            if all(v is not None for v in vals) and np.ptp(vals) > 0:
+                out[which][key] = float(spearmanr(fpop, vals)[0])
+    return out
 
 
 def _clean_synthetic(syn_p, syn_n, surf_p, surf_n, s2, h):

@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 # present only when the method ran the blend / only when the undamaged solid was given
-_BLEND_ONLY = ("synthetic_points", "steps", "fitness_final", "fitness_initial", "control_points")
+_BLEND_ONLY = ("synthetic_points", "steps", "fitness_final", "fitness_initial", "control_points",
+               "rank_correlation")
 _REFERENCE_ONLY = ("hole_max", "hole_rms", "rim_angle_max_reference_deg", "roughness_reference_deg",
                    "hole_surface_rms", "hole_surface_max", "top_error")
 
@@ -87,6 +88,13 @@ class RestorationReport:
         With a template: ``{"ignored": False, "alignment": {scale, angle_deg,
         translation, rms, overlap, iterations}, "nodes"}``, or ``{"ignored": True,
         "reason"}`` for a method that does not use it; None without one.
+    rank_correlation : dict or None
+        ``blend_ga`` with a reference: Spearman's rank correlation between the fitness
+        and the quality of the patch each creature makes (``roughness_deg``,
+        ``hole_rms``) over the optimiser's ``"first"`` and ``"last"`` populations
+        (positive: a lower fitness, a better patch).  For the point blend the mean over
+        its steps (each step's own in its ``fitness`` entry; the quality of a step's new
+        synthetic points), with a template that of the warped model's points.
     seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
         Wall-clock time of the stages and in all.
     """
@@ -122,6 +130,7 @@ class RestorationReport:
     hole_surface_max: float | None = None
     top_error: float | None = None
     template: dict | None = None
+    rank_correlation: dict | None = None
     seconds_blend: float = 0.0
     seconds_fit: float = 0.0
     seconds_mesh: float = 0.0
@@ -136,7 +145,7 @@ class RestorationReport:
         dict
             Every attribute, in declaration order, except the blend's figures
             (``synthetic_points``, ``steps``, ``fitness_final``, ``fitness_initial``,
-            ``control_points``) for a method without the blend and the reference's
+            ``control_points``, ``rank_correlation``) for a method without the blend and the reference's
             (``hole_max``, ``hole_rms``, ``rim_angle_max_reference_deg``) when none was
             given.  Values are not copied.
         """

@@ -453,6 +453,30 @@ class StretchStep:
         r, e = self.terms(creatures)
         return r + self.lam * self.escale * e
 
+    def apply_many(self, creatures):
+        """:meth:`apply`'s mapped sheet for a whole population at once (the spline is
+        linear in the creature: one influence matrix and its gradient serve them all).
+
+        Parameters
+        ----------
+        creatures : (S, 3M) array_like of float
+            Destination coordinates, world units.
+
+        Yields
+        ------
+        x, normals, det : ndarray
+            Per creature, as :meth:`apply` returns them.
+        """
+        if not hasattr(self, "_sheet_g"):
+            self._sheet_g = self.base.influence(self.sheet_p)                # (P, Nn)
+            self._sheet_dg = self.base.influence_gradient(self.sheet_p)      # (3, P, Nn)
+        for hh in self.heights(np.atleast_2d(creatures)):
+            x = self.sheet_p + self._sheet_g @ hh
+            jac = np.einsum("kpn,nc->pck", self._sheet_dg, hh) + np.eye(3)[None]
+            det = np.linalg.det(jac)
+            nn = unit(np.einsum("nij,ni->nj", np.linalg.inv(jac), self.sheet_n))
+            yield x, nn, det
+
     def apply(self, d):
         """Map the sheet with the destinations ``d``.
 
