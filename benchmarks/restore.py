@@ -20,7 +20,10 @@ inside the hole (mean angle between a face's normal and its 3-voxel neighbourhoo
 degrees, measured on the mesh alone; the intact surface's at the same faces beside it),
 the area-weighted RMS distance to the intact mesh (``surface``), manifold3d's verdict,
 and seconds.  For blend_ga with a template: the rank correlation (Spearman) between
-fitness and the patch's quality over the optimiser's first and last populations.  One process, same holes, this machine.
+fitness and the patch's quality over the optimiser's first and last populations; for the
+point blend (blend_ga without a template) the same per stretching step, on the quality of
+the new synthetic points each creature makes, averaged over the steps.  One process, same
+holes, this machine.
 """
 from __future__ import annotations
 
@@ -115,7 +118,7 @@ def run(names):
                    "rim_angle_max_reference_deg": rep.rim_angle_max_reference_deg,
                    "folds": rep.folds, "valid": rep.valid, "genus": rep.genus,
                    "seconds": rep.seconds, "fitness_initial": rep.fitness_initial,
-                   "fitness_final": rep.fitness_final, "rank_correlation": tm.get("rank_correlation")}
+                   "fitness_final": rep.fitness_final, "rank_correlation": rep.rank_correlation}
             rows.append(row)
             _say(row)
         for which in ("close_holes", "poisson"):
