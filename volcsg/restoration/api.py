@@ -56,8 +56,10 @@ from .rims import find_rims, hole_axis
 from .template import Recorder, TemplateFit, align, point_roughness, quality, surface_points
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
-# radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg)
-GUIDE_SUPPORT = 0.6
+# radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg;
+# with the seam and sparser guides, 0.6 gave blend 0.90 deg / 0.110 mm on the molar and
+# 0.55 deg on the sphere, 1.0 gives 0.80 / 0.104 and 0.50)
+GUIDE_SUPPORT = 1.0
 # the guides' spacing on those levels, in units of the level's support: a level interpolates
 # them exactly, so their residual noise tilts it by noise / spacing (0.15: blend 1.76 deg on
 # the molar; 0.4: 0.9, against 0.78 for the intact crown)
