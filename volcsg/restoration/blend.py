@@ -235,8 +235,9 @@ def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=T
         synthetic points (measured against the intact surface: a benchmark's or a
         scene's reference).  With it and ``optimize``, every creature of each step's
         first and last population is mapped and measured, and the step's fitness entry
-        gains ``rank_correlation`` (Spearman between fitness and each measure): does a
-        lower fitness mean a better patch?
+        gains ``rank_correlation`` (Spearman between fitness and each measure: does a
+        lower fitness mean a better patch?) and ``generations`` (the best creature's
+        fitness and quality at ten generations).
 
     Returns
     -------
@@ -316,14 +317,14 @@ def _folds(st, applied):
 def _one_step(st, ri, k, cfg, tally):
     """Step ``k`` of rim ``ri``: choose the destinations, map the sheet, keep what landed
     past the old contour; returns the destinations and the new synthetic points."""
-    d, f0, fbest, hist, corr = _choose_destinations(st, ri, k, cfg)
+    d, f0, fbest, hist, extra = _choose_destinations(st, ri, k, cfg)
     fwd, x, nn, det = st.apply(d)
     refused = d is not st.d0 and _folds(st, (fwd, x, nn, det)) > 0
     if refused:                          # the optimiser's creature folds the map: the initial one
         d, fbest = st.d0, f0
         fwd, x, nn, det = st.apply(d)
     entry = {"rim": ri, "step": k, "initial": f0, "best": hist, "folding_refused": refused}
-    tally.fitness.append(entry if corr is None else {**entry, "rank_correlation": corr})
+    tally.fitness.append({**entry, **extra})
     tally.f_final += fbest
     tally.f_init += f0
     tally.energy += fwd.bending_energy()
@@ -355,19 +356,42 @@ def _new_points(st, d, x, nn, det, cfg):
 
 def _choose_destinations(st, ri, k, cfg):
     """The step's destinations: the optimiser's best creature, or the initial ones;
-    with the initial and the chosen fitness, the best fitness per generation, and the
-    rank correlation of fitness and quality (None without ``cfg.quality``)."""
+    with the initial and the chosen fitness, the best fitness per generation, and (with
+    ``cfg.quality``) ``{"rank_correlation", "generations"}``: the rank correlation of
+    fitness and quality, and the quality of the best creature at ten generations."""
     f0 = float(st.fitness(st.d0)[0])
     if not cfg.optimize:
-        return st.d0, f0, f0, [f0], None
+        return st.d0, f0, f0, [f0], {}
     init = st.population(cfg.population, cfg.seed + 7919 * k + 104729 * ri)
     rec = Recorder(st.fitness)
     best, fbest, hist = cfg.opt(rec, init, st.bounds(), cfg.generations, cfg.seed + k + 1000 * ri)
     d = np.asarray(best).reshape(-1, 3)
     fbest = float(st.fitness(d.reshape(-1))[0])
     hist = [min(f0, x) for x in hist] if hist else [fbest]
-    corr = None if cfg.quality is None else _rank_correlation(st, rec, cfg)
-    return d, f0, fbest, hist, corr
+    extra = {} if cfg.quality is None else {"rank_correlation": _rank_correlation(st, rec, cfg),
+                                            "generations": _tracked(st, rec, cfg)}
+    return d, f0, fbest, hist, extra
+
+
+def _quality_of(st, creatures, cfg):
+    """``cfg.quality`` of the new points each of ``creatures`` makes."""
+    out = []
+    for c, (x, nn, det) in zip(creatures, st.apply_many(creatures)):
+        past, _ = _new_points(st, c.reshape(-1, 3), x, nn, det, cfg)
+        out.append(cfg.quality(x[past], nn[past]))
+    return out
+
+
+def _tracked(st, rec, cfg, checkpoints=10):
+    """The best creature so far and the quality of its new points at up to
+    ``checkpoints`` generations: ``[{"generation", "fitness", "roughness_deg", "hole_rms"}]``."""
+    running, best = [], (np.inf, None)
+    for f, c in rec.best:
+        best = min(best, (f, c), key=lambda t: t[0])
+        running.append(best)
+    picks = sorted(set(np.linspace(0, len(running) - 1, min(checkpoints, len(running))).round().astype(int)))
+    qs = _quality_of(st, np.array([running[i][1] for i in picks]), cfg)
+    return [{"generation": int(i), "fitness": running[i][0], **q} for i, q in zip(picks, qs)]
 
 
 def _rank_correlation(st, rec, cfg):
@@ -377,10 +401,7 @@ def _rank_correlation(st, rec, cfg):
 
     out = {}
     for which, (pop, fpop) in (("first", rec.first), ("last", rec.last)):
-        qs = []
-        for c, (x, nn, det) in zip(pop, st.apply_many(pop)):
-            past, _ = _new_points(st, c.reshape(-1, 3), x, nn, det, cfg)
-            qs.append(cfg.quality(x[past], nn[past]))
+        qs = _quality_of(st, pop, cfg)
         out[which] = {"creatures": int(len(pop))}
         for key in ("roughness_deg", "hole_rms"):
             vals = [q[key] for q in qs]

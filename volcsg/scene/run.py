@@ -281,8 +281,8 @@ def _template_panel(run, staging):
 
 def _optimiser_plots(run, staging):
     """``optimiser_<method>.png`` for every restoration the optimiser tuned: the best
-    fitness per generation, and with a template the patch's roughness and hole error
-    at the same generations."""
+    fitness per generation, and with a reference the patch's roughness and hole error
+    at the same generations (the point blend: of each step's new points, step after step)."""
     from ..io.preview import plot_optimiser
 
     files = []
@@ -292,10 +292,13 @@ def _optimiser_plots(run, staging):
         tracked = (r.report.template or {}).get("generations")
         if tracked:
             gens = tracked
-        else:                                   # the point blend: fitness per step, end to end
+        else:                       # the point blend: per step, end to end (quality with a reference)
             gens, start = [], 0
             for step in r.report.fitness:
-                gens += [{"generation": start + i, "fitness": f} for i, f in enumerate(step["best"])]
+                if "generations" in step:
+                    gens += [{**g, "generation": start + g["generation"]} for g in step["generations"]]
+                else:
+                    gens += [{"generation": start + i, "fitness": f} for i, f in enumerate(step["best"])]
                 start += len(step["best"])
         plot_optimiser(gens, staging / f"optimiser_{meth}.png", title=f"{run.scene.name}: {meth}")
         files.append(f"optimiser_{meth}.png")
