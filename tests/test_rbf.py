@@ -1,4 +1,5 @@
 """RBF fields: kernels equal their references, fits close holes, inside/outside signs."""
+import pickle
 import warnings
 
 import numpy as np
@@ -10,6 +11,7 @@ from volcsg.fields import rbf
 from volcsg.fields import kernels as csrbf
 from volcsg.fields.kernels import KERNELS, CellTable
 from volcsg.restoration.fill import surface_samples
+from volcsg.shapes.base import box_corners
 
 
 @pytest.fixture(scope="module")
@@ -186,6 +188,116 @@ def test_global_baseline_works_small_and_refuses_large():
     big = _capped_sphere(n=20000)
     with pytest.raises(rbf.FitError, match="refused above 12000 constraints: use method='csrbf'"):
         rbf.fit(big, normals=big, method="global")
+
+
+def _global_constraints(n=400, seed=3):
+    """A global spline's constraints: points on a capped sphere and off-surface points along
+    their normals (+-0.05, values -+0.05), as ``fit(method="global")`` makes them."""
+    p = _capped_sphere(n=n, seed=seed)
+    return np.vstack([p, 0.95 * p, 1.05 * p]), np.concatenate([np.zeros(len(p)), np.full(len(p), 0.05),
+                                                                np.full(len(p), -0.05)])
+
+
+@pytest.mark.parametrize("cubic", [False, True])
+def test_global_projected_solver_equals_lu(cubic):
+    pts, vals = _global_constraints()
+    info = {}
+    w, poly, shift, scale = rbf._solve_global(pts, vals, cubic, info)
+    assert info["solver"].startswith("projected cholesky (" + ("float64" if cubic else "float32"))
+    w0, poly0, shift0, scale0 = rbf._solve_global_lu(pts, vals, cubic)
+    assert np.array_equal(shift, shift0) and np.array_equal(scale, scale0)
+    q = np.random.default_rng(4).uniform(-1.2, 1.2, (3000, 3))
+    f = csrbf.global_sum(q, pts, w, cubic, shift, scale, poly)
+    f0 = csrbf.global_sum(q, pts, w0, cubic, shift0, scale0, poly0)
+    assert np.abs(f - f0).max() <= 1e-9 * np.abs(f0).max()
+    # the weights agree to the system's condition (2e5 for r, 2e9 for r^3) times eps
+    assert np.abs(w - w0).max() <= (1e-7 if cubic else 1e-9) * np.abs(w0).max()
+    # the side conditions P^T w = 0 and interpolation hold
+    assert np.abs(w.sum()) < 1e-9 * np.abs(w).sum() and np.abs(w @ pts).max() < 1e-9 * np.abs(w).sum()
+    assert np.abs(csrbf.global_sum(pts, pts, w, cubic, shift, scale, poly) - vals).max() < 1e-9
+
+
+def test_global_solver_in_double_and_lu_fallbacks(monkeypatch):
+    pts, vals = _global_constraints(n=200)
+    w0, poly0, _, _ = rbf._solve_global_lu(pts, vals, False)
+    real = rbf._solve_projected
+    monkeypatch.setattr(rbf, "_solve_projected", lambda *a: None if a[-1] == np.float32 else real(*a))
+    info = {}
+    w, poly, _, _ = rbf._solve_global(pts, vals, False, info)      # single precision "fails": double
+    assert info["solver"] == "projected cholesky (float64) + pcg"
+    assert np.abs(w - w0).max() <= 1e-9 * np.abs(w0).max() and np.abs(poly - poly0).max() < 1e-9
+    monkeypatch.setattr(rbf, "_solve_projected", lambda *a: None)
+    info = {}
+    w, poly, _, _ = rbf._solve_global(pts, vals, False, info)      # both fail: the LU
+    assert info["solver"] == "lu (dgesv)" and np.array_equal(w, w0)
+    plane = np.column_stack([np.random.default_rng(5).uniform(-1, 1, (60, 2)), np.zeros(60)])
+    with pytest.raises(rbf.FitError, match="singular"):               # P rank deficient: the LU says so
+        rbf._solve_global(plane, np.ones(60), False)
+
+
+@pytest.mark.parametrize("cubic", [False, True])
+def test_global_kernels_equal_numpy(cubic):
+    pts, _ = _global_constraints(n=150)
+    n = len(pts)
+    r = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    a = r ** 3 if cubic else -r
+    x = np.random.default_rng(6).normal(size=(n, 5))
+    assert np.abs(csrbf.global_matvec(pts, cubic, x) - a @ x).max() < 1e-10 * np.abs(a).max()
+    assert np.abs(csrbf.global_matvec(pts, cubic, x[:, 0]) - a @ x[:, 0]).max() < 1e-10 * np.abs(a).max()
+    m = np.zeros((n + 4, n + 4), order="F")
+    csrbf.global_matrix(pts, cubic, m)
+    assert np.abs(m[:n, :n] - a).max() < 1e-12 * np.abs(a).max()
+    shift, scale = rbf._global_scaling(pts)
+    p = np.column_stack([np.ones(n), (pts - shift) / scale])
+    v, t, rr = rbf._householder(p)
+    q = np.eye(n) - v @ t @ v.T
+    assert np.abs(q.T @ q - np.eye(n)).max() < 1e-12
+    assert np.abs((q.T @ p)[4:]).max() < 1e-12 and np.abs((q.T @ p)[:4] - rr).max() < 1e-12
+    av = a @ v
+    y = av @ t - 0.5 * v @ (t.T @ (v.T @ av) @ t)
+    for dtype, tol in ((np.float64, 1e-12), (np.float32, 1e-6)):
+        b = np.full((n - 4, n - 4), np.nan, dtype=dtype, order="F")
+        csrbf.global_projected(pts, cubic, v, y, b)
+        ref = (q.T @ a @ q)[4:, 4:]
+        low = np.tril(np.ones_like(ref, dtype=bool))
+        assert np.abs(b[low] - ref[low]).max() < tol * np.abs(ref).max()
+        assert np.isnan(b[~low]).all()                                   # only the lower triangle
+    w = np.random.default_rng(7).normal(size=n)
+    poly = np.array([0.3, -0.2, 0.5, 0.1])
+    g = np.random.default_rng(8).uniform(-1.5, 1.5, (700, 3))
+    rg = np.linalg.norm(g[:, None] - pts[None], axis=2)
+    ref = (rg ** 3 if cubic else -rg) @ w + poly[0] + ((g - shift) / scale) @ poly[1:]
+    assert np.abs(csrbf.global_sum(g, pts, w, cubic, shift, scale, poly) - ref).max() < 1e-10 * np.abs(ref).max()
+
+
+def test_global_field_intervals_contain_values():
+    p = _capped_sphere(n=800)
+    g = rbf.fit(p, normals=p, method="global")
+    assert g.report["solver"].startswith("projected cholesky")
+    rng = np.random.default_rng(9)
+    lo = rng.uniform(-1.3, 1.1, (200, 3))
+    lo[:40] = g.centers[:40] - rng.uniform(0.0, 0.1, (40, 3))             # boxes holding centres,
+    lo[40:50] = g.centers[40:50] - 0.05                                   # centred on them,
+    hi = lo + rng.uniform(0.0, 0.4, (200, 3))
+    hi[40:50] = g.centers[40:50] + 0.05
+    hi[50:60] = lo[50:60]                                                 # and points
+    flo, fhi = g.interval(lo, hi)
+    # the curvature bound alone (not met with the Lipschitz bound), on the spline itself
+    slo, shi = csrbf.global_interval(lo, hi, g.centers, g.weights, g.shift, g.scale, g.poly)
+    for i in range(200):
+        q = np.vstack([rng.uniform(lo[i], hi[i], (200, 3)), box_corners(lo[i:i + 1], hi[i:i + 1])[0]])
+        v = g(q)
+        assert flo[i] <= v.min() and v.max() <= fhi[i]
+        s = csrbf.global_sum(q, g.centers, g.weights, False, g.shift, g.scale, g.poly)
+        assert slo[i] <= s.min() and s.max() <= shi[i]
+    # never wider than the Lipschitz bound f(c) -+ L r, and far narrower on small boxes
+    llo, lhi = volcsg.Shape._interval(g, lo, hi)
+    assert np.all(flo >= llo - 1e-9) and np.all(fhi <= lhi + 1e-9)
+    assert np.median((fhi - flo)[60:] / (lhi - llo)[60:]) < 0.2
+    assert g.lipschitz >= np.abs(g.weights).sum()                        # the proof's constant
+    g([(0.0, 0.0, 0.0)])
+    again = pickle.loads(pickle.dumps(g))
+    assert "_columns" not in again.__dict__ and np.array_equal(again(p[:50]), g(p[:50]))
 
 
 @pytest.mark.parametrize("points, normals, match", [

@@ -25,7 +25,8 @@ sampler) uses as a proof.
 
 ``method="global"`` is the paper's "naive RBF": one polyharmonic spline through
 all constraints with its linear polynomial (the system scipy's ``RBFInterpolator``
-solves, solved by LU and evaluated by a numba kernel); it
+solves, solved on the null space of the polynomial's side conditions by Cholesky and
+conjugate gradients, and evaluated by a numba kernel); it
 needs O(N^2) memory and O(N^3) time and is refused above ``GLOBAL_MAX``.
 
 Linear systems: the sparse SPD matrix is assembled straight from the cell table
@@ -45,8 +46,9 @@ from scipy.spatial import cKDTree
 
 from ..errors import ParameterError, VolcsgError
 from ..shapes.base import Shape, as_points, inside_box
-from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, global_matrix, global_sum,
-                      kernel_matrix, phi, poisson_subsample)
+from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, coordinate_columns, global_interval,
+                      global_matrix, global_matvec, global_projected, global_sum, kernel_matrix, phi,
+                      poisson_subsample)
 from .points import estimate_normals, spacing
 
 DENSE_MAX = 1200            # levels up to this many constraints by dense Cholesky; CG (1e-8) beyond it
@@ -413,9 +415,11 @@ class RBFField(Shape):
 class GlobalRBFField(Shape):
     """The naive global polyharmonic spline ``sum_j w_j phi(|x - c_j|) + p(x)``
     (``phi(r) = -r`` or ``r^3``, ``p`` linear), intersected with the constraints' box
-    grown by 10 % so that it is bounded.  For ``phi = -r`` its Lipschitz constant
-    ``sum |w| + |grad p|`` makes the sparse sampler's skipping a proof.  Evaluated by a
-    numba kernel (every point against every centre).
+    grown by 10 % so that it is bounded.  For ``phi = -r`` its intervals (the value and
+    gradient at a box's centre and a curvature bound, within the Lipschitz bound of the
+    constant ``sum |w| + |grad p|``) make the sparse sampler's skipping a proof.
+    Evaluated by a numba kernel (every point against every centre, read as coordinate
+    columns).
 
     Parameters
     ----------
@@ -439,21 +443,58 @@ class GlobalRBFField(Shape):
         self.lipschitz = None if cubic else float(np.abs(weights).sum() + np.linalg.norm(poly[1:] / scale))
         super().__init__(box)
 
+    def _cols(self):
+        cols = self.__dict__.get("_columns")
+        if cols is None:                  # the centres' coordinate columns, for the vectorised sums
+            cols = self._columns = coordinate_columns(self.centers)
+        return cols
+
     def _eval(self, p):
-        f = global_sum(p, self.centers, self.weights, self.cubic, self.shift, self.scale, self.poly)
+        f = global_sum(p, self.centers, self.weights, self.cubic, self.shift, self.scale, self.poly, self._cols())
         return np.minimum(f, inside_box(p, *self._bounds))
 
+    def _interval(self, lo, hi):
+        """Proven bounds over boxes: for ``phi = -r`` the value and gradient at the box
+        centre and a per-centre bound on the curvature (:func:`volcsg.fields.kernels.global_interval`),
+        never wider than the Lipschitz bound ``f(c) -+ L r``; met with the box's own field.
+        On the molar's sampling boxes (9 voxels with the band) it is 1/28 as wide as the
+        Lipschitz bound (median 3.9 against 108) and still decides none of them; on
+        5-voxel boxes a quarter (the Lipschitz bound none).  For ``r^3`` (no Lipschitz
+        constant) unbounded."""
+        if self.cubic:
+            return super()._interval(lo, hi)
+        flo, fhi = global_interval(lo, hi, self.centers, self.weights, self.shift, self.scale, self.poly,
+                                   self._cols(), self.lipschitz)
+        # the box field min_k min(p_k - lo_k, hi_k - p_k): its least value is at a corner, and
+        # per axis the most is at the middle of the bounds clamped to the box
+        blo, bhi = self._bounds
+        low = np.min(np.minimum(lo - blo, bhi - hi), axis=1)
+        mid = np.clip(0.5 * (blo + bhi), lo, hi)
+        high = np.min(np.minimum(mid - blo, bhi - mid), axis=1)
+        return np.minimum(flo, low), np.minimum(fhi, high)
 
-def _solve_global(pts, vals, cubic):
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_columns", None)       # rebuilt where it is used
+        return state
+
+
+def _global_scaling(pts):
+    """The polynomial's centring and scaling: ``p(x)`` is linear in ``(x - shift) / scale``."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-300)
+
+
+def _solve_global_lu(pts, vals, cubic):
     """Weights and the linear polynomial of the polyharmonic spline through ``pts``:
     the saddle-point system ``[[A, P], [P^T, 0]]`` (``A_ij = phi(|x_i - x_j|)``, ``P``
     the scaled linear monomials), symmetric indefinite, filled by a numba kernel and
-    solved by LU (LAPACK ``gesv``; OpenBLAS's ``sysv`` took 4x longer here).  The same system as scipy's ``RBFInterpolator(kernel="linear" or "cubic",
-    degree=1)``."""
+    solved by LU (LAPACK ``gesv``; OpenBLAS's ``sysv`` took 4x longer here).  The same
+    system as scipy's ``RBFInterpolator(kernel="linear" or "cubic", degree=1)``.  What
+    :func:`_solve_global` falls back on (and the tests' reference)."""
     from scipy.linalg.lapack import dgesv
 
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    shift, scale = 0.5 * (lo + hi), np.maximum(0.5 * (hi - lo), 1e-300)
+    shift, scale = _global_scaling(pts)
     n = len(pts)
     m = np.zeros((n + 4, n + 4), order="F")     # symmetric: the Fortran order LAPACK wants, no copy
     global_matrix(pts, cubic, m)
@@ -465,6 +506,151 @@ def _solve_global(pts, vals, cubic):
     if info != 0:
         raise FitError(f"the global spline's system is singular (LAPACK info {info}); are points duplicated?")
     return x[:n], x[n:], shift, scale
+
+
+def _householder(p):
+    """``Q = I - V T V^T`` with ``Q^T p = [R; 0]`` for ``p (N, K)``: the compact WY form of
+    LAPACK ``geqrf``'s reflectors (``V`` unit lower trapezoidal, ``T`` upper triangular)."""
+    from scipy.linalg import qr
+
+    (h, tau), _ = qr(p, mode="raw")
+    k = p.shape[1]
+    v = np.tril(h, -1)
+    v[np.arange(k), np.arange(k)] = 1.0
+    t = np.zeros((k, k))
+    for i in range(k):                      # LAPACK larft, forward and columnwise
+        t[i, i] = tau[i]
+        t[:i, i] = -tau[i] * (t[:i, :i] @ (v[:, :i].T @ v[:, i]))
+    return v, t, np.triu(h[:k])
+
+
+PCG_TOL = 1e-12       # relative residual of the projected system at which PCG stops (4 iterations on the molar)
+PCG_ACCEPT = 1e-10    # above this (after stalling) the next solver is tried
+
+
+def _solve_global(pts, vals, cubic, info=None):
+    """Weights and the linear polynomial of the polyharmonic spline through ``pts``: the
+    solution of the saddle-point system ``[[A, P], [P^T, 0]] [w; a] = [f; 0]`` of
+    :func:`_solve_global_lu` (and of scipy's ``RBFInterpolator``), found on the null space
+    of ``P^T``.
+
+    ``phi = -r`` and ``r^3`` are conditionally positive definite (of order 1 and 2) with
+    the linear polynomial: ``w^T A w > 0`` for every ``w != 0`` with ``P^T w = 0``.  With
+    ``Q = [Q1 Q2]`` the Householder reflectors of ``P`` (``Q^T P = [R; 0]``), ``w = Q2 y``
+    for the SPD system ``(Q2^T A Q2) y = Q2^T f`` (order ``N - 4``), and ``R a = Q1^T (f - A
+    w)``.  The projected matrix is filled straight from the points (numba: its lower
+    triangle, two-sided rank-8 update included, no ``N x N`` copy of ``A``) and factored
+    by Cholesky (LAPACK ``potrf``, half the flops of ``gesv``'s LU and no pivoting): for
+    ``phi = -r`` in single precision (half the memory, twice the speed) as the
+    preconditioner of conjugate gradients run in double precision with ``A`` applied
+    on the fly: 4 iterations reach a relative residual of ``PCG_TOL`` on the molar
+    (9000 constraints: 1.9 s against the LU's 7.9 s, the field equal to 1.2e-12).  Where single precision does not hold (``potrf`` fails, or CG stalls
+    above ``PCG_ACCEPT``) and for ``r^3`` the factor is in double; where that fails too,
+    the LU of :func:`_solve_global_lu` (which reports singular systems).
+
+    ``info``, when given, receives ``solver``, ``pcg_iterations`` and
+    ``relative_residual``."""
+    info = {} if info is None else info
+    shift, scale = _global_scaling(pts)
+    n = len(pts)
+    p = np.empty((n, 4))
+    p[:, 0] = 1.0
+    p[:, 1:] = (pts - shift) / scale
+    if n > 8:
+        v, t, r = _householder(p)
+        d = np.abs(np.diag(r))
+        if d.min() > 1e-10 * d.max():         # P of full rank (else: the LU says singular)
+            for dtype in ((np.float64,) if cubic else (np.float32, np.float64)):
+                got = _solve_projected(pts, vals, cubic, v, t, r, dtype)
+                if got is not None and got[3] <= PCG_ACCEPT:
+                    w, poly, its, res = got
+                    info.update(solver=f"projected cholesky ({np.dtype(dtype).name}) + pcg",
+                                pcg_iterations=its, relative_residual=res)
+                    return w, poly, shift, scale
+    info.update(solver="lu (dgesv)", pcg_iterations=0, relative_residual=None)
+    return _solve_global_lu(pts, vals, cubic)
+
+
+def _solve_projected(pts, vals, cubic, v, t, r, dtype):
+    """The spline by the projected Cholesky and PCG (see :func:`_solve_global`) with the
+    factor in ``dtype``: ``(w, poly, iterations, relative residual)``, or None when
+    ``potrf`` finds the matrix not positive definite in that precision."""
+    from scipy.linalg import lapack, solve_triangular
+
+    n = len(pts)
+    mv = lambda x: x - v @ (t @ (v.T @ x))          # Q x
+    mtv = lambda x: x - v @ (t.T @ (v.T @ x))       # Q^T x
+    av = global_matvec(pts, cubic, v)               # A V
+    y = av @ t - 0.5 * v @ (t.T @ (v.T @ av) @ t)   # A' = Q^T A Q = A - V Y^T - Y V^T
+    b = _fresh((n - 4, n - 4), dtype)
+    global_projected(pts, cubic, v, y, b)
+    single = np.dtype(dtype) == np.float32
+    potrf, potrs = (lapack.spotrf, lapack.spotrs) if single else (lapack.dpotrf, lapack.dpotrs)
+    fac, bad = potrf(b, lower=1, overwrite_a=1, clean=0)
+    if bad != 0:
+        return None
+
+    def lift(yv):                                   # w = Q2 y
+        return mv(np.concatenate([np.zeros(4), yv]))
+
+    def apply(yv):                                  # (Q2^T A Q2) y, A on the fly
+        return mtv(global_matvec(pts, cubic, lift(yv)))[4:]
+
+    def precondition(res):
+        x, _ = potrs(fac, res.astype(dtype), lower=1)
+        return x.astype(np.float64)
+
+    rhs = mtv(vals)[4:]
+    yv, its, res = _pcg(apply, precondition, rhs)
+    w = lift(yv)
+    poly = solve_triangular(r, mtv(vals - global_matvec(pts, cubic, w))[:4])
+    return w, poly, its, res
+
+
+def _pcg(apply, precondition, rhs, maxiter=40):
+    """Conjugate gradients on ``apply(x) = rhs`` from 0 with ``precondition``: stops at a
+    relative residual of ``PCG_TOL``, or after 3 iterations without halving it; returns
+    the best iterate, its iteration count and relative residual."""
+    x = np.zeros_like(rhs)
+    norm = float(np.linalg.norm(rhs))
+    if norm == 0.0:
+        return x, 0, 0.0
+    r = rhs.copy()
+    z = precondition(r)
+    d = z.copy()
+    rz = float(r @ z)
+    best, best_x, stall, its = np.inf, x.copy(), 0, 0
+    for its in range(1, maxiter + 1):
+        q = apply(d)
+        dq = float(d @ q)
+        if not dq > 0:                              # not positive definite in practice
+            break
+        alpha = rz / dq
+        x += alpha * d
+        r -= alpha * q
+        res = float(np.linalg.norm(r)) / norm
+        stall = 0 if res < 0.5 * best else stall + 1
+        if res < best:
+            best, best_x = res, x.copy()
+        if res <= PCG_TOL or stall >= 3:
+            break
+        z = precondition(r)
+        rz, rz_old = float(r @ z), rz
+        d = z + (rz / rz_old) * d
+    return best_x, its, best
+
+
+def _fresh(shape, dtype):
+    """An uninitialised Fortran-order array on a fresh anonymous mapping (4 KiB pages),
+    unmapped when the array goes.  numpy asks the kernel for transparent huge pages on
+    large arrays, and where free memory is fragmented the kernel compacts it first: the
+    molar's 324 MB matrix took 2.6 s to fill on a fresh process here against 0.12 s on
+    small pages, for the same ``potrf`` time (1.0 s, within 5 %)."""
+    import mmap
+
+    count = int(np.prod(shape))
+    buf = mmap.mmap(-1, max(count * np.dtype(dtype).itemsize, 1))
+    return np.frombuffer(buf, dtype=dtype, count=count).reshape(shape, order="F")
 
 
 def _fit_global(p, n, v, kernel, seconds0):
@@ -486,10 +672,11 @@ def _fit_global(p, n, v, kernel, seconds0):
                        f"above {GLOBAL_MAX} constraints: use method='csrbf', or fewer points")
     t = time.perf_counter()
     cubic = POLYHARMONIC[kernel] == "cubic"
-    w, poly, shift, scale = _solve_global(pts, vals, cubic)
+    info = {}
+    w, poly, shift, scale = _solve_global(pts, vals, cubic, info)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     grow = 0.1 * (hi - lo).max()
-    report = {"method": "global", "kernel": kernel, "constraints": int(len(pts)),
+    report = {"method": "global", "kernel": kernel, "constraints": int(len(pts)), **info,
               "seconds": time.perf_counter() - seconds0, "seconds_solve": time.perf_counter() - t}
     return GlobalRBFField(np.ascontiguousarray(pts), w, poly, shift, scale, cubic, (lo - grow, hi + grow), report)
 
