@@ -103,3 +103,22 @@ def test_steps_across_a_narrow_hole_do_not_fold_the_map():
                          population=8, generations=4).report
     assert rep.folds_map == 0 and rep.folds == 0 and 3 <= rep.steps <= 5
     assert all(step["folding_refused"] in (False, True) for step in rep.fitness)
+
+
+def test_a_population_mapped_at_once_equals_one_by_one(monkeypatch):
+    import volcsg.restoration.blend as B
+    seen = []
+    orig = B._rank_correlation
+
+    def check(st, rec, cfg):
+        pop = rec.last[0]
+        for c, (x, nn, det) in zip(pop, st.apply_many(pop)):
+            _, x1, nn1, det1 = st.apply(c.reshape(-1, 3))
+            seen.append(max(np.abs(x - x1).max(), np.abs(nn - nn1).max(), np.abs(det - det1).max()))
+        return orig(st, rec, cfg)
+
+    monkeypatch.setattr(B, "_rank_correlation", check)
+    ball, d = volcsg.sphere(1.0), volcsg.drill((0.3, 0.2, 2.0), (0, 0, -1), 0.8, 1.5)
+    volcsg.restore(ball - d, d, method="blend_ga", voxel_size=0.05, reference=ball, control_points=12,
+                   population=6, generations=2, steps=1)
+    assert len(seen) == 6 and max(seen) < 1e-12

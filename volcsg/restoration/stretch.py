@@ -470,11 +470,15 @@ class StretchStep:
         if not hasattr(self, "_sheet_g"):
             self._sheet_g = self.base.influence(self.sheet_p)                # (P, Nn)
             self._sheet_dg = self.base.influence_gradient(self.sheet_p)      # (3, P, Nn)
+        n = self.sheet_n
         for hh in self.heights(np.atleast_2d(creatures)):
             x = self.sheet_p + self._sheet_g @ hh
-            jac = np.einsum("kpn,nc->pck", self._sheet_dg, hh) + np.eye(3)[None]
-            det = np.linalg.det(jac)
-            nn = unit(np.einsum("nij,ni->nj", np.linalg.inv(jac), self.sheet_n))
+            # the columns of J = I + grad U: d(x + U)/dx_k
+            a, b, c = (self._sheet_dg[k] @ hh + np.eye(3)[k] for k in range(3))
+            bc, ca, ab = np.cross(b, c), np.cross(c, a), np.cross(a, b)
+            det = np.sum(a * bc, axis=1)
+            # J^-T n = (n_0 b x c + n_1 c x a + n_2 a x b) / det: its direction, unit
+            nn = unit(np.sign(det)[:, None] * (n[:, :1] * bc + n[:, 1:2] * ca + n[:, 2:] * ab))
             yield x, nn, det
 
     def apply(self, d):
