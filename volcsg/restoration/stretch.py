@@ -422,7 +422,7 @@ class StretchStep:
         """
         c = np.atleast_2d(creatures).reshape(-1, self.M, 3)
         dev = c - self.d0[None]                                 # (S, M, 3)
-        mapped = self.spot0[None] + np.einsum("km,smc->skc", self.g_dev, dev)
+        mapped = self.spot0[None] + np.matmul(self.g_dev, dev)
         q0, tau0, v0, n0, c0 = self.frame
         o = self.spot_owner
         rel = mapped - q0[o][None]
@@ -434,7 +434,7 @@ class StretchStep:
             r = r * (y < 0)                 # only the glue onto the real surface counts
         resid = r.sum(axis=1)
         hh = self.heights(c)
-        energy = np.einsum("snc,nk,skc->s", hh, self.energy, hh)
+        energy = np.einsum("snc,snc->s", hh, np.matmul(self.energy, hh))      # sum_c h_c^T A^-1 h_c
         return resid, energy
 
     def fitness(self, creatures):

@@ -332,10 +332,10 @@ class TemplateFit:
     def terms(self, creatures):
         """Gluing residuals ``sum r_ij`` (world units) and bending energies, ``(S,)`` each."""
         hh = self.heights(creatures)
-        mapped = self.spot_fixed[None] + np.einsum("km,smc->skc", self.g_rim, hh[:, :self.M])
+        mapped = self.spot_fixed[None] + np.matmul(self.g_rim, hh[:, :self.M])
         vals = self.model(mapped.reshape(-1, 3)).reshape(len(hh), -1)
         resid = np.abs(vals / self.glen[None]).sum(axis=1)
-        energy = np.einsum("snc,nk,skc->s", hh, self.energy, hh)
+        energy = np.einsum("snc,snc->s", hh, np.matmul(self.energy, hh))      # sum_c h_c^T A^-1 h_c
         return resid, energy
 
     def fitness(self, creatures):
