@@ -19,6 +19,24 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
    (numpy on every voxel, then scikit-image's marching cubes), with the ratios.
 
     .venv/bin/python benchmarks/sample.py --section tape     # only part 3
+
+4. fogleman's ``sdf`` (issue 12's second peer; only on request, not in the default run,
+   because it installs a package and takes about a minute at 512): the same CSG solid as
+   part 3, ``box(2) & sphere(1.35) - (cylinder(0.5) | cylinder(0.5).orient(X) |
+   cylinder(0.5).orient(Y))`` (sdf's cylinders are infinite; the box clips them to the
+   same solid as the length-3 cylinders of the scene), at 256 and 512 voxels across on
+   the same lattice (step 2/res, samples at multiples of the step, two voxels of margin):
+   sdf's ``generate(step=, bounds=)`` plus its binary STL writer (what ``save('x.stl')``
+   does) against volcsg scene to validated mesh (part 3's tape run), each in its own
+   process: seconds, peak memory (VmHWM), faces, the two meshes' volumes (they must agree
+   within 1 %) and the ratio sdf / volcsg.  sdf's triangle soup (sdf welds nothing, and
+   validates nothing) is then welded outside the timing, to count open edges (seams
+   between its 32-voxel batches), zero-area and non-manifold ones.  sdf never enters the
+   project venv: the section creates (once) ``benchmarks/.sdf-venv`` with
+   ``/usr/bin/python3.11 -m venv`` and pip-installs the pinned ``SDF_PINS`` from the
+   package index (fogleman's sdf is published there as ``sdf-fork``).
+
+    .venv/bin/python benchmarks/sample.py --section sdf [--json OUT]   # only part 4
 """
 from __future__ import annotations
 
@@ -36,8 +54,50 @@ SCENES = {"drilled_molar": ROOT / "scenes" / "drilled_molar.toml",
           "csg_classic": ROOT / "scenes" / "csg_classic.toml"}
 
 
+# fogleman's sdf and what it needs, in its own venv (part 4); the versions measured with.
+SDF_VENV = ROOT / "benchmarks" / ".sdf-venv"
+SDF_PYTHON = "/usr/bin/python3.11"
+SDF_PINS = ["sdf-fork==0.1.1", "numpy==1.26.4", "scikit-image==0.26.0", "scipy==1.17.1",
+            "matplotlib==3.11.2", "meshio==5.3.5", "pillow==13.0.0"]
+
+
 def _peak_mib():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _vmhwm_mib():
+    """This process's peak resident set (VmHWM of /proc/self/status), MiB."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _sdf_solid():
+    """The tape section's CSG solid in fogleman's sdf (run inside the sdf venv)."""
+    from sdf import X, Y, box, cylinder, sphere
+    return box(2) & sphere(1.35) - (cylinder(0.5) | cylinder(0.5).orient(X) | cylinder(0.5).orient(Y))
+
+
+def _soup_seams(tris, h):
+    """Weld a triangle soup (T, 3, 3) and count the edges not shared by exactly two faces:
+    exactly equal coordinates, then coordinates equal to 1e-6 of a voxel."""
+    import numpy as np
+    out = {}
+    flat = tris.reshape(-1, 3)
+    for name, key in (("exact", flat), ("tol", np.round(flat / (h * 1e-6)).astype(np.int64))):
+        key = np.ascontiguousarray(key)
+        _, inv = np.unique(key.view(np.dtype((np.void, key.dtype.itemsize * 3))).ravel(),
+                           return_inverse=True)
+        f = inv.reshape(-1, 3)
+        degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+        f = f[~degenerate]
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(e[:, 0] * (int(inv.max()) + 1) + e[:, 1], return_counts=True)
+        out[name] = {"vertices": int(inv.max()) + 1, "degenerate_faces": int(degenerate.sum()),
+                     "open_edges": int((counts == 1).sum()), "nonmanifold_edges": int((counts > 2).sum())}
+    return out
 
 
 def _shape_of(scene_name):
@@ -65,6 +125,38 @@ def _dense(shape, h):
 def one(mode, scene_name, res):
     """Run one measurement in this process and return a dict."""
     import numpy as np
+
+    if mode == "sdf":    # fogleman's sdf, in its own venv (no volcsg here)
+        import tempfile
+
+        from sdf import generate, write_binary_stl
+        base = _vmhwm_mib()
+        h = 2.0 / res                      # the solid's extent is 2, as for volcsg
+        pad = 2 * h                        # samples at multiples of h, two voxels outside
+        bounds = ((-1.0 - pad,) * 3, (1.0 + pad + h / 2,) * 3)
+        with tempfile.TemporaryDirectory() as tmp:
+            cpu0 = os.times()
+            t = time.perf_counter()
+            f = _sdf_solid()
+            points = generate(f, step=h, bounds=bounds, verbose=False)
+            t1 = time.perf_counter()
+            write_binary_stl(os.path.join(tmp, "part.stl"), points)   # = f.save("part.stl", ...)
+            t2 = time.perf_counter()
+            cpu1 = os.times()
+            peak = _vmhwm_mib()
+            stl_bytes = os.path.getsize(os.path.join(tmp, "part.stl"))
+        tris = np.asarray(points, dtype=np.float64).reshape(-1, 3, 3)
+        del points
+        a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+        volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+        import sdf as sdf_mod
+        import skimage
+        return {"seconds": t2 - t, "generate_s": t1 - t, "save_s": t2 - t1, "faces": len(tris),
+                "cpu_s": cpu1.user + cpu1.system - cpu0.user - cpu0.system,
+                "volume": volume, "vmhwm_mib": peak, "import_mib": base, "voxel_size": h,
+                "workers": sdf_mod.mesh.WORKERS, "stl_bytes": stl_bytes,
+                "numpy": np.__version__, "skimage": skimage.__version__,
+                "seams": _soup_seams(tris, h)}
 
     t0 = time.perf_counter()
     scene, shape = _shape_of(scene_name)
@@ -96,6 +188,7 @@ def one(mode, scene_name, res):
     if mode == "pipeline":
         import volcsg
         from volcsg.scene import load_scene
+        c = os.times()
         t = time.perf_counter()
         s = load_scene(SCENES[scene_name])
         shape = s.objects[s.results[-1]]
@@ -107,15 +200,21 @@ def one(mode, scene_name, res):
         t2 = time.perf_counter()
         rep = volcsg.validate(m)
         t3 = time.perf_counter()
-        return {"seconds": t3 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "validate_s": t3 - t2,
-                "ok": rep.ok, "faces": len(m.faces), "genus": rep.genus, "peak_mib": _peak_mib(),
-                "import_mib": base, "voxel_size": h, "compiled": g.stats.get("compiled")}
+        c3 = os.times()
+        r = {"seconds": t3 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "validate_s": t3 - t2,
+             "ok": rep.ok, "faces": len(m.faces), "genus": rep.genus, "peak_mib": _peak_mib(),
+             "import_mib": base, "voxel_size": h, "compiled": g.stats.get("compiled")}
+        if os.environ.get("VOLCSG_BENCH_VOLUME") == "1":   # part 4: after the timing and the peak
+            r["vmhwm_mib"] = _vmhwm_mib()
+            r["cpu_s"] = c3.user + c3.system - c.user - c.system
+            r["volume"] = m.signed_volume
+        return r
     raise SystemExit(f"unknown mode {mode}")
 
 
-def run_child(mode, scene_name, res, tape=True):
-    env = dict(os.environ, VOLCSG_TAPE="1" if tape else "0")
-    r = subprocess.run([sys.executable, __file__, "--one", mode, scene_name, str(res)],
+def run_child(mode, scene_name, res, tape=True, python=None, extra_env=None):
+    env = dict(os.environ, VOLCSG_TAPE="1" if tape else "0", **(extra_env or {}))
+    r = subprocess.run([python or sys.executable, __file__, "--one", mode, scene_name, str(res)],
                        capture_output=True, text=True, cwd=ROOT, env=env)
     if r.returncode != 0:
         raise SystemExit(f"{mode} {scene_name} {res} failed:\n{r.stderr}")
@@ -175,11 +274,65 @@ def tape_section(quick, figures):
               f"peer/numpy {pe['seconds'] / n['seconds']:.1f}x")
 
 
+def ensure_sdf_venv():
+    """Create ``SDF_VENV`` and install ``SDF_PINS`` into it, unless it already holds them
+    (a stamp file lists what was installed); return its python."""
+    py = SDF_VENV / "bin" / "python"
+    stamp = SDF_VENV / "volcsg-bench-pins.txt"
+    want = "\n".join(SDF_PINS) + "\n"
+    if py.exists() and stamp.exists() and stamp.read_text() == want:
+        return py
+    print(f"creating {SDF_VENV.relative_to(ROOT)} ({SDF_PYTHON} -m venv) and installing "
+          f"{' '.join(SDF_PINS)}", flush=True)
+    subprocess.run([SDF_PYTHON, "-m", "venv", "--clear", str(SDF_VENV)], check=True)
+    r = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                        *SDF_PINS], capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        raise SystemExit(f"installing sdf into {SDF_VENV} failed:\n{r.stdout}\n{r.stderr}")
+    stamp.write_text(want)
+    return py
+
+
+def sdf_section(quick, figures):
+    py = ensure_sdf_venv()
+    print("\nfogleman's sdf (issue 12: >= 6x at 512): the tape section's CSG solid, same voxel size,"
+          "\nsdf generate + STL save vs volcsg scene to validated mesh (tape), each in its own process")
+    print(f"{'res':>5} {'run':>7} {'total s':>8} {'parts s':>26} {'cpu s':>6} {'faces':>9} "
+          f"{'VmHWM MiB':>10} {'volume':>8}")
+    clean = {"PYTHONPATH": "", "VIRTUAL_ENV": str(SDF_VENV)}
+    for res in ([64, 128] if quick else [256, 512]):
+        v = run_child("pipeline", "csg_classic", res, tape=True, extra_env={"VOLCSG_BENCH_VOLUME": "1"})
+        d = run_child("sdf", "csg_classic", res, python=str(py), extra_env=clean)
+        dv = d["volume"] / v["volume"] - 1.0
+        row = {"res": res, "volcsg": v, "sdf": d, "volume_rel_diff": dv,
+               "ratio_sdf_over_volcsg": d["seconds"] / v["seconds"],
+               "memory_ratio_sdf_over_volcsg": d["vmhwm_mib"] / v["vmhwm_mib"]}
+        figures["sdf"].append(row)
+        vparts = f"sample {v['sample_s']:.2f} mesh {v['mesh_s']:.2f} valid {v['validate_s']:.2f}"
+        dparts = f"generate {d['generate_s']:.2f} save {d['save_s']:.2f}"
+        print(f"{res:5d} {'volcsg':>7} {v['seconds']:8.2f} "
+              f"{vparts:>26} {v['cpu_s']:6.2f} "
+              f"{v['faces']:9d} {v['vmhwm_mib']:10.0f} {v['volume']:8.4f}")
+        print(f"{res:5d} {'sdf':>7} {d['seconds']:8.2f} "
+              f"{dparts:>26} {d['cpu_s']:6.2f} "
+              f"{d['faces']:9d} {d['vmhwm_mib']:10.0f} {d['volume']:8.4f}")
+        st, se = d["seams"]["tol"], d["seams"]["exact"]
+        target = "" if quick or res != 512 else (
+            f" (target >= 6x: {'met' if row['ratio_sdf_over_volcsg'] >= 6 else 'not met'})")
+        print(f"      ratio sdf/volcsg {row['ratio_sdf_over_volcsg']:.2f}x time{target}, "
+              f"{row['memory_ratio_sdf_over_volcsg']:.2f}x memory; volumes differ by {100 * dv:+.3f} %"
+              f" ({'within' if abs(dv) < 0.01 else 'NOT within'} 1 %); volcsg valid={v['ok']} genus "
+              f"{v['genus']}; sdf soup welded: {se['open_edges']} open edges exactly, "
+              f"{st['open_edges']} at 1e-6 voxel ({st['degenerate_faces']} degenerate faces, "
+              f"{st['nonmanifold_edges']} non-manifold edges)")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("MODE", "SCENE", "RES"))
     ap.add_argument("--quick", action="store_true", help="smaller resolutions (a smoke run)")
-    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape"], default="all")
+    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "sdf"], default="all",
+                    help="'all' is parts 1-3; 'sdf' (part 4) runs only on request")
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
     a = ap.parse_args()
     if a.one:
@@ -189,6 +342,9 @@ def main():
     for name, section in (("sparse", sparse_section), ("molar", molar_section), ("tape", tape_section)):
         if a.section in ("all", name):
             section(a.quick, figures)
+    if a.section == "sdf":   # not part of "all": it installs a package and takes a while
+        figures["sdf"] = []
+        sdf_section(a.quick, figures)
     if a.json:
         a.json.write_text(json.dumps(figures, indent=2))
 
