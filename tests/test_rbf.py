@@ -355,6 +355,12 @@ def test_guides_reach_only_the_coarse_levels():
     assert used(top)[0] > plain(top)[0]                 # the guides lift the cap
     with pytest.raises(rbf.FitError, match="guide_support"):
         rbf.fit(data, normals=data, guides=(guides, guides))
+    # sparser guides on the same levels: fewer constraints, still lifting the cap
+    sparse = rbf.fit(data, normals=data, guides=(guides, guides), guide_support=0.2, guide_separation=0.4)
+    assert sparse.report["constraints"] < used.report["constraints"] and sparse(top)[0] > plain(top)[0]
+    for bad in (0.0, -1.0, float("nan"), True):
+        with pytest.raises(volcsg.ParameterError, match="guide_separation"):
+            rbf.fit(data, normals=data, guides=(guides, guides), guide_support=0.2, guide_separation=bad)
 
 
 @pytest.mark.parametrize("kernel", sorted(KERNELS))
