@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 import warnings
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,7 +183,7 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
     P, N = _local_patch(P_all, N_all, rv, rims, h, opts.patch)
     say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
     times = {"seconds_data": time.perf_counter() - t0}
-    ref_mesh = None if reference is None else sample_mesh(reference, h, cluster=cluster)[1]
+    ref_mesh = None if reference is None else _reference_mesh(reference, h, cluster)
     if template is not None and opts.blends:
         fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times,
                               ref_mesh)
@@ -329,6 +330,23 @@ def _surviving_surface(damaged, region, h, g, cluster):
     if np.count_nonzero(surv) < 10:
         raise ParameterError("the region removes (nearly) all of the damaged surface: nothing to fill from")
     return dm.vertices[surv], vn[surv], rv[surv], dm.vertices[~surv]
+
+
+_REFERENCE_MESHES = {}      # (id, voxel size) -> (weak reference, Mesh): the last reference meshed
+
+
+def _reference_mesh(reference, h, cluster):
+    """The intact solid's mesh at ``h``, meshed once for the restorations that measure
+    against the same reference one after the other (a scene's methods, a benchmark's
+    rows): the last one is kept while its Shape lives, and never changed by a caller."""
+    key = (id(reference), float(h))
+    hit = _REFERENCE_MESHES.get(key)
+    if hit is not None and hit[0]() is reference:
+        return hit[1]
+    mesh = sample_mesh(reference, h, cluster=cluster)[1]
+    _REFERENCE_MESHES.clear()
+    _REFERENCE_MESHES[key] = (weakref.ref(reference), mesh)
+    return mesh
 
 
 def _graft(damaged, fill, region, rims, pts, h, g):
