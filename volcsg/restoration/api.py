@@ -245,7 +245,8 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     sm = fit.spacemap(best)
     model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ al.matrix[:3, :3].T))   # aligned samples
     tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
-    zone = region.offset(max(g, SEAM * h)) if region.distance_outside else region
+    seam = _seam(region, h)
+    zone = region.offset(max(g, seam)) if region.distance_outside else region
     lo = np.maximum(zone.bounds[0], damaged.bounds[0] - g)
     hi = np.minimum(zone.bounds[1], damaged.bounds[1] + g)
     warped = aligned.mapped(sm, bounds=(lo, hi))
@@ -258,7 +259,6 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
                "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked},
                "rank_correlation": tracked.get("rank_correlation")}
-    seam = SEAM * h if region.distance_outside else 0.0
     return {"shape": Grafted(damaged, warped, zone, region, seam), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
 
@@ -268,27 +268,15 @@ def _track_quality(fit, rec, model, region, ref_mesh, h, checkpoints=10):
     against the reference's mesh when given) of the best creature so far at up to
     ``checkpoints`` generations, and the rank correlation between fitness and quality
     over the first and the last population the optimiser evaluated."""
-    from scipy.stats import spearmanr
-
     near = region(model[0]) > -4 * h
     keep = poisson_subsample(model[0][near], 1.5 * h)
     mp, mn = model[0][near][keep], model[1][near][keep]
     ref_pts = None if ref_mesh is None else ref_mesh.vertices
-    running, best = [], (np.inf, None)
-    for f, c in rec.best:
-        best = min(best, (f, c), key=lambda t: t[0])
-        running.append(best)
-    picks = sorted(set(np.linspace(0, len(running) - 1, min(checkpoints, len(running))).round().astype(int)))
-    q = quality(fit, np.array([running[i][1] for i in picks]), mp, mn, region, ref_pts, h)
-    per_gen = [{"generation": int(i), "fitness": running[i][0], **qi} for i, qi in zip(picks, q)]
-    corr = {}
-    for which, (pop, fpop) in (("first", rec.first), ("last", rec.last)):
-        qp = quality(fit, pop, mp, mn, region, ref_pts, h)
-        corr[which] = {"creatures": int(len(pop))}
-        for key in ("roughness_deg", "hole_rms"):
-            vals = [x[key] for x in qp]
-            if all(v is not None for v in vals) and np.ptp(vals) > 0:
-                corr[which][key] = float(spearmanr(fpop, vals)[0])
+
+    def measure(creatures):
+        return quality(fit, creatures, mp, mn, region, ref_pts, h)
+    per_gen = rec.checkpoints(measure, checkpoints)
+    corr = rec.rank_correlation(measure)
     return {"generations": per_gen, "rank_correlation": corr}
 
 
@@ -352,9 +340,15 @@ def _reference_mesh(reference, h, cluster):
 def _graft(damaged, fill, region, rims, pts, h, g):
     """The restored solid: ``fill`` joined to ``damaged`` across a seam of ``SEAM``
     voxels outside the region (without a seam where the region's field is no distance)."""
-    seam = SEAM * h if region.distance_outside else 0.0
+    seam = _seam(region, h)
     zone = fill_zone(region, rims, pts, h, max(g, seam))
     return Grafted(damaged, fill, zone, region, seam)
+
+
+def _seam(region, h):
+    """The seam's width, world units: ``SEAM`` voxels, or 0 (the min/max graft) where the
+    region's field is no distance outside it."""
+    return SEAM * h if region.distance_outside else 0.0
 
 
 def _local_patch(P, N, rv, rims, h, patch):

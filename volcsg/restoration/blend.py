@@ -369,7 +369,7 @@ def _choose_destinations(st, ri, k, cfg):
     fbest = float(st.fitness(d.reshape(-1))[0])
     hist = [min(f0, x) for x in hist] if hist else [fbest]
     extra = {} if cfg.quality is None else {"rank_correlation": _rank_correlation(st, rec, cfg),
-                                            "generations": _tracked(st, rec, cfg)}
+                                            "generations": rec.checkpoints(lambda c: _quality_of(st, c, cfg))}
     return d, f0, fbest, hist, extra
 
 
@@ -382,32 +382,10 @@ def _quality_of(st, creatures, cfg):
     return out
 
 
-def _tracked(st, rec, cfg, checkpoints=10):
-    """The best creature so far and the quality of its new points at up to
-    ``checkpoints`` generations: ``[{"generation", "fitness", "roughness_deg", "hole_rms"}]``."""
-    running, best = [], (np.inf, None)
-    for f, c in rec.best:
-        best = min(best, (f, c), key=lambda t: t[0])
-        running.append(best)
-    picks = sorted(set(np.linspace(0, len(running) - 1, min(checkpoints, len(running))).round().astype(int)))
-    qs = _quality_of(st, np.array([running[i][1] for i in picks]), cfg)
-    return [{"generation": int(i), "fitness": running[i][0], **q} for i, q in zip(picks, qs)]
-
-
 def _rank_correlation(st, rec, cfg):
     """Spearman's rank correlation between the fitness and the quality of the new points
     each creature makes, over the optimiser's first and last populations."""
-    from scipy.stats import spearmanr
-
-    out = {}
-    for which, (pop, fpop) in (("first", rec.first), ("last", rec.last)):
-        qs = _quality_of(st, pop, cfg)
-        out[which] = {"creatures": int(len(pop))}
-        for key in ("roughness_deg", "hole_rms"):
-            vals = [q[key] for q in qs]
-            if all(v is not None for v in vals) and np.ptp(vals) > 0:
-                out[which][key] = float(spearmanr(fpop, vals)[0])
-    return out
+    return rec.rank_correlation(lambda creatures: _quality_of(st, creatures, cfg))
 
 
 def _clean_synthetic(syn_p, syn_n, surf_p, surf_n, s2, h):

@@ -439,6 +439,34 @@ class Recorder:
             self.first = self.last
         return f
 
+    def checkpoints(self, measure, count=10):
+        """The best creature so far at up to ``count`` generations, measured:
+        ``[{"generation", "fitness", **measure}]``; ``measure(creatures)`` gives a dict
+        per creature."""
+        running, best = [], (np.inf, None)
+        for f, c in self.best:
+            best = min(best, (f, c), key=lambda t: t[0])
+            running.append(best)
+        picks = sorted(set(np.linspace(0, len(running) - 1, min(count, len(running))).round().astype(int)))
+        q = measure(np.array([running[i][1] for i in picks]))
+        return [{"generation": int(i), "fitness": running[i][0], **qi} for i, qi in zip(picks, q)]
+
+    def rank_correlation(self, measure, keys=("roughness_deg", "hole_rms")):
+        """Spearman's rank correlation between fitness and each of ``measure``'s
+        ``keys`` over the first and the last population evaluated (a key is left out
+        where a value is missing or all are equal)."""
+        from scipy.stats import spearmanr
+
+        out = {}
+        for which, (pop, fpop) in (("first", self.first), ("last", self.last)):
+            qp = measure(pop)
+            out[which] = {"creatures": int(len(pop))}
+            for key in keys:
+                vals = [x[key] for x in qp]
+                if all(v is not None for v in vals) and np.ptp(vals) > 0:
+                    out[which][key] = float(spearmanr(fpop, vals)[0])
+        return out
+
 
 def quality(fit, creatures, model_pts, model_nrm, region, reference_pts, h):
     """What a user would see of the patch each creature makes, without meshing it.
