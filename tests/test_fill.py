@@ -73,7 +73,13 @@ def test_fill_patches_the_hole_and_keeps_the_input(holey_ball):
     parts = ("repair", "fit", "patch", "validate_and_measure")
     assert rep.seconds["total"] == pytest.approx(sum(rep.seconds[k] for k in parts))
     r = np.linalg.norm(out.vertices, axis=1)
-    assert np.abs(r - 1).max() < 0.02                     # the patch lies on the sphere
+    # the patch lies on the sphere, within a voxel everywhere and a fifth of one on
+    # average: the field's reach across the 0.7-radius hole from 4 000 random samples
+    # varies with them (seeds 0-9: patch max 0.009-0.051, mean 0.002-0.014, with this
+    # mesher or scikit-image's; 0.02 held at seed 0 for scikit-image's triangles only)
+    kept = {tuple(p) for p in holey_ball.vertices}
+    patch = np.array([tuple(p) not in kept for p in out.vertices])
+    assert np.abs(r - 1).max() < 0.05 and np.abs(r[patch] - 1).mean() < 0.01
     # report.json's keys, in order; the command line's files only once it sets them
     d = rep.to_dict()
     assert list(d) == MESH_KEYS
@@ -156,7 +162,7 @@ def test_max_hole_leaves_large_openings_and_the_torus_keeps_its_genus():
     ang = lambda c: np.arctan2(c[:, 1], c[:, 0])
     torus = cut(volcsg.torus(1.0, 0.35), h, lambda c: ~((np.abs(ang(c)) < 0.5) & (c[:, 2] > 0.1))
                 & ~((np.abs(ang(c) - 2.5) < 0.15) & (c[:, 2] > 0.2)))
-    assert sorted(map(len, boundary_loops(torus))) == [52, 103]
+    assert sorted(map(len, boundary_loops(torus))) == [58, 114]
     out, _, rep = fill_mesh(torus, voxel_size=h, max_hole=75)      # (ears trimmed: 49 and 96 edges)
     assert not rep.ok and rep.max_hole == 75
     big, small = rep.holes

@@ -38,14 +38,8 @@ def weld(vertices, faces):
     return uniq, f[good]
 
 
-def _nudge(a, eps):
-    small = np.abs(a) < eps
-    a[small] = np.where(a[small] < 0, -eps, eps)
-    return a
-
-
 def brick_triangles(a, eps):
-    """Marching cubes (scikit-image, Lewiner) of one brick of F-rep samples.
+    """Marching cubes (:mod:`volcsg.meshing.cubes`) of one brick of F-rep samples.
 
     ``a`` is nudged in place (``|a| < eps`` moves to ``+-eps``, keeping the sign; 0
     becomes ``+eps``) so that no vertex sits on a sample.  Add the brick's origin in
@@ -56,25 +50,26 @@ def brick_triangles(a, eps):
     a : (nx, ny, nz) ndarray of float32
         Samples, ``> 0`` inside.
     eps : float
-        Nudge, in the units of ``a`` (world units: ``ZERO_NUDGE * voxel_size``).
+        Nudge, in the units of ``a`` (world units: ``ZERO_NUDGE * voxel_size``),
+        rounded to float32.
 
     Returns
     -------
     (vertices, faces) or None
         ``vertices (V, 3) float32`` in voxels from ``a``'s first sample and
-        ``faces (F, 3) int32`` as skimage winds them (inward for ``f > 0`` inside);
-        None when an axis of ``a`` has fewer than 2 samples or ``a`` has no sign
-        change.
+        ``faces (F, 3) int32`` wound towards the positive side (inward for ``f > 0``
+        inside, as scikit-image winds them); None when an axis of ``a`` has fewer than
+        2 samples or ``a`` has no sign change.
     """
-    from skimage.measure import marching_cubes
+    from . import cubes     # loads numba: only when meshing
 
-    if np.any(np.asarray(a.shape) < 2) or a.min() > 0 or a.max() < 0:
+    if np.any(np.asarray(a.shape) < 2):
         return None
-    _nudge(a, eps)
-    if a.min() > 0 or a.max() < 0:
+    if a.dtype != np.float32 or not a.flags.c_contiguous:
+        raise TypeError("brick_triangles takes a C-contiguous float32 array")
+    if not cubes.nudge(a, np.float32(eps)):
         return None
-    v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
-    return v.astype(np.float32, copy=False), f.astype(np.int32, copy=False)
+    return cubes.triangles(a)
 
 
 def place(vertices, origin):
@@ -155,7 +150,7 @@ def join(pieces, voxel_size):
     vertices : (V, 3) ndarray of float64
         World units.
     faces : (F, 3) ndarray of int64
-        Wound outward (skimage's winding reversed); faces that collapse are dropped.
+        Wound outward (the bricks' inward winding reversed); faces that collapse are dropped.
 
     Raises
     ------
@@ -184,4 +179,4 @@ def join(pieces, voxel_size):
     order = np.lexsort(v.T[::-1])                 # canonical: sorted by x, then y, then z
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return v[order] * voxel_size, rank[f][:, ::-1]   # skimage winds inward for f > 0 inside
+    return v[order] * voxel_size, rank[f][:, ::-1]   # bricks wind inward for f > 0 inside

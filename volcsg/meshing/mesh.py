@@ -6,8 +6,9 @@ arrays are read-only so derived figures can be cached.
 
 ``mesh(grid, method="marching_cubes" | "vdb", adaptivity=0)``:
 
-* ``marching_cubes`` (scikit-image, Lewiner) runs brick by brick over the grid's
-  active box, each brick read from the VDB tree with a one-voxel overlap; a brick
+* ``marching_cubes`` (our numba kernel, :mod:`volcsg.meshing.cubes`, on both cores;
+  scikit-image's vertices, faces closed by construction) runs brick by brick over the
+  grid's active box, each brick read from the VDB tree with a one-voxel overlap; a brick
   whose values never change sign is skipped.  Vertices on brick faces come out
   bit-identical from both sides (same samples, same local coordinates along the
   face), so welding by exact position closes every seam.  Bricks lie on the lattice
@@ -190,8 +191,8 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
     ----------
     grid : Grid
     method : {"marching_cubes", "vdb"}
-        ``"marching_cubes"``: scikit-image's Lewiner marching cubes brick by brick
-        (128^3 cells, one voxel of overlap), welded by exact position, with samples
+        ``"marching_cubes"``: marching cubes (:mod:`volcsg.meshing.cubes`) brick by
+        brick (128^3 cells, one voxel of overlap), welded by exact position, with samples
         closer to zero than 1e-3 voxel nudged off it.  ``"vdb"``: OpenVDB's
         ``convertToPolygons``, quads split and vertices welded.
     adaptivity : float in [0, 1]

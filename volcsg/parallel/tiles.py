@@ -81,8 +81,8 @@ class TileResult:
     origin: tuple
     blocks: np.ndarray       # (B, 3) int64 origins of the tile's own active blocks
     values: np.ndarray       # (B, 4, 4, 4) float32 F-rep samples of those blocks
-    vertices: np.ndarray     # (V, 3) float32, voxels from the tile's origin (skimage's own)
-    faces: np.ndarray        # (F, 3) int32, skimage's winding
+    vertices: np.ndarray     # (V, 3) float32, voxels from the tile's origin (brick_triangles')
+    faces: np.ndarray        # (F, 3) int32, brick_triangles' winding (inward)
     fmin: float
     fmax: float
     seconds: float

@@ -1,0 +1,387 @@
+"""Our marching cubes: a numba kernel over one brick of samples, both cores.
+
+The surface of a cell is built from its faces, not from a case table.  On each of the
+cell's six faces the edge crossings are joined into segments (one segment when the
+face's corners change sign twice; two when they alternate, joined by the asymptotic
+decider: the positive corners are connected when the product of the positive diagonal
+exceeds that of the negative one, ``f0 f2 > f1 f3``, exact in float64 for float32
+samples).  The decision depends only on the face's four samples, so the two cells that
+share a face draw the same segments on it: the surface is closed and 2-manifold by
+construction, with no welding inside a brick (each lattice edge owns one vertex).
+Segments are directed with the positive side on their left seen from outside the cell,
+so the loops they chain into are consistently oriented, and neighbouring cells
+traverse a shared segment in opposite directions.  A loop of ``n`` vertices becomes
+``n - 2`` triangles, each step clipping the flattest ear (the one whose normal is
+closest to the normal of the polygon it leaves), never drawing an edge between two
+vertices of one cell face (the neighbouring cell could draw the same one, and the edge
+would have four faces); a loop with no such ear left is fanned around its centre, a
+vertex inside the cell.  (The flattest ear was chosen over the shortest new edge and
+over the new edge whose midpoint is nearest the trilinear surface: on the fill tests'
+cut meshes those two left jagged rims that folded a patch, and on a sphere at 20
+voxels across all three are within 5 % of scikit-image's roughness.)
+
+Vertices lie on lattice edges at ``t = f0 / (f0 - f1)`` from the lower sample, the
+interpolation of scikit-image's marching cubes (the same vertex set, to float32
+rounding); vertices on a brick's faces are computed from the same two samples in the
+same order from both sides, hence bit-identical, and :func:`volcsg.meshing.bricks.join`
+welds them by position.
+
+Work is split by x-slabs of cells under ``numba.prange``: a first pass counts each
+slab's crossings and triangles, a prefix sum places them, a second pass writes them,
+so the output order does not depend on the number of threads.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+def _tables():
+    """Corners, edges and the six faces of the unit cell, as small int arrays.
+
+    Corner ``c = dx + 2 dy + 4 dz``.  Edges 0-3 run along x from corners with
+    ``(dy, dz) = (0,0), (1,0), (0,1), (1,1)``; 4-7 along y, ``(dx, dz)`` likewise;
+    8-11 along z, ``(dx, dy)``.  Each face lists its four corners counter-clockwise
+    seen from outside the cell and the edge from each corner to the next.
+    """
+    corner = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])
+    edge_corners = np.zeros((12, 2), np.int64)
+    for axis in range(3):
+        others = [a for a in range(3) if a != axis]
+        for m in range(4):
+            p = np.zeros(3, np.int64)
+            p[others[0]], p[others[1]] = m & 1, (m >> 1) & 1
+            q = p.copy()
+            q[axis] = 1
+            edge_corners[4 * axis + m] = [p @ [1, 2, 4], q @ [1, 2, 4]]
+    lookup = {}
+    for e, (p, q) in enumerate(edge_corners):
+        lookup[(p, q)] = lookup[(q, p)] = e
+    face_corners = np.zeros((6, 4), np.int64)
+    face_edges = np.zeros((6, 4), np.int64)
+    for f in range(6):
+        axis, side = f // 2, f % 2
+        n = np.zeros(3)
+        n[axis] = 1.0 if side else -1.0
+        cs = [c for c in range(8) if corner[c][axis] == side]
+        u = np.zeros(3)
+        u[(axis + 1) % 3] = 1.0
+        v = np.cross(n, u)                       # (u, v, n) right-handed: CCW seen from outside
+        centre = corner[cs].mean(axis=0)
+        ang = [np.arctan2((corner[c] - centre) @ v, (corner[c] - centre) @ u) for c in cs]
+        cs = [cs[i] for i in np.argsort(ang)]
+        face_corners[f] = cs
+        face_edges[f] = [lookup[(cs[k], cs[(k + 1) % 4])] for k in range(4)]
+    share = np.zeros((12, 12), np.bool_)           # two edges bound a common face
+    for f in range(6):
+        for p in face_edges[f]:
+            for q in face_edges[f]:
+                share[p, q] = True
+    return corner, edge_corners, face_corners, face_edges, share
+
+
+CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE = _tables()
+
+
+@numba.njit(parallel=True, cache=True)
+def nudge(a, eps):
+    """Move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place.
+
+    Returns True when ``a`` then holds both signs (a surface can cross it)."""
+    nx = a.shape[0]
+    pos = np.zeros(nx, np.bool_)
+    neg = np.zeros(nx, np.bool_)
+    for i in numba.prange(nx):
+        p = False
+        n = False
+        for j in range(a.shape[1]):
+            for k in range(a.shape[2]):
+                x = a[i, j, k]
+                if abs(x) < eps:
+                    x = -eps if x < 0 else eps
+                    a[i, j, k] = x
+                if x > 0:
+                    p = True
+                else:
+                    n = True
+        pos[i] = p
+        neg[i] = n
+    return pos.any() and neg.any()
+
+
+@numba.njit(cache=True, inline="always")
+def _edge_vertex(a, i, j, k, axis, out, row):
+    """Write the crossing of the lattice edge from (i, j, k) along ``axis`` to ``out[row]``."""
+    f0 = np.float64(a[i, j, k])
+    if axis == 0:
+        f1 = np.float64(a[i + 1, j, k])
+    elif axis == 1:
+        f1 = np.float64(a[i, j + 1, k])
+    else:
+        f1 = np.float64(a[i, j, k + 1])
+    t = f0 / (f0 - f1)
+    out[row, 0] = np.float32(i + t) if axis == 0 else np.float32(i)
+    out[row, 1] = np.float32(j + t) if axis == 1 else np.float32(j)
+    out[row, 2] = np.float32(k + t) if axis == 2 else np.float32(k)
+
+
+@numba.njit(parallel=True, cache=True)
+def _count_vertices(a):
+    nx, ny, nz = a.shape
+    count = np.zeros(nx, np.int64)
+    for i in numba.prange(nx):
+        c = 0
+        for j in range(ny):
+            for k in range(nz):
+                s = a[i, j, k] > 0
+                if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
+                    c += 1
+                if j + 1 < ny and (a[i, j + 1, k] > 0) != s:
+                    c += 1
+                if k + 1 < nz and (a[i, j, k + 1] > 0) != s:
+                    c += 1
+        count[i] = c
+    return count
+
+
+@numba.njit(parallel=True, cache=True)
+def _place_vertices(a, start, ids, verts):
+    """Number the crossing edges slab by slab (j, k, axis order) and place their vertices."""
+    nx, ny, nz = a.shape
+    for i in numba.prange(nx):
+        row = start[i]
+        for j in range(ny):
+            for k in range(nz):
+                s = a[i, j, k] > 0
+                if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
+                    ids[0, i, j, k] = row
+                    _edge_vertex(a, i, j, k, 0, verts, row)
+                    row += 1
+                if j + 1 < ny and (a[i, j + 1, k] > 0) != s:
+                    ids[1, i, j, k] = row
+                    _edge_vertex(a, i, j, k, 1, verts, row)
+                    row += 1
+                if k + 1 < nz and (a[i, j, k + 1] > 0) != s:
+                    ids[2, i, j, k] = row
+                    _edge_vertex(a, i, j, k, 2, verts, row)
+                    row += 1
+
+
+@numba.njit(cache=True, inline="always")
+def _ear_flatness(verts, loop, n, m):
+    """Cosine between the normal of the ear at ``loop[m]`` and the (Newell) normal of
+    the polygon that clipping it leaves: 1 when the two are coplanar."""
+    a = loop[(m + n - 1) % n]
+    b = loop[m]
+    c = loop[(m + 1) % n]
+    ux = np.float64(verts[b, 0]) - verts[a, 0]
+    uy = np.float64(verts[b, 1]) - verts[a, 1]
+    uz = np.float64(verts[b, 2]) - verts[a, 2]
+    vx = np.float64(verts[c, 0]) - verts[a, 0]
+    vy = np.float64(verts[c, 1]) - verts[a, 1]
+    vz = np.float64(verts[c, 2]) - verts[a, 2]
+    e0 = uy * vz - uz * vy
+    e1 = uz * vx - ux * vz
+    e2 = ux * vy - uy * vx
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    for s in range(n):
+        if s == m:
+            continue
+        t = (s + 1) % n
+        if t == m:
+            t = (t + 1) % n
+        p = loop[s]
+        q = loop[t]
+        px, py, pz = np.float64(verts[p, 0]), np.float64(verts[p, 1]), np.float64(verts[p, 2])
+        qx, qy, qz = np.float64(verts[q, 0]), np.float64(verts[q, 1]), np.float64(verts[q, 2])
+        r0 += (py - qy) * (pz + qz)
+        r1 += (pz - qz) * (px + qx)
+        r2 += (px - qx) * (py + qy)
+    ne = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    nr = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if ne == 0.0 or nr == 0.0:
+        return -1.0
+    return (e0 * r0 + e1 * r1 + e2 * r2) / (ne * nr)
+
+
+@numba.njit(cache=True)
+def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges, share,
+          val, nxt, loop, loop_edge, out, row, extra, extra_row, write):
+    """Triangulate cell (i, j, k), whose corners differ in sign.
+
+    When ``write``, its triangles go to ``out[row:]`` and its extra (centre) vertices to
+    ``verts[extra_row:]``.  Returns ``(triangles, extra vertices)``."""
+    for c in range(8):
+        val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
+    for e in range(12):
+        nxt[e] = -1
+    for f in range(6):
+        p0 = val[face_corners[f, 0]] > 0
+        p1 = val[face_corners[f, 1]] > 0
+        p2 = val[face_corners[f, 2]] > 0
+        p3 = val[face_corners[f, 3]] > 0
+        changes = int(p0 != p1) + int(p1 != p2) + int(p2 != p3) + int(p3 != p0)
+        if changes == 0:
+            continue
+        ps = (p0, p1, p2, p3)
+        if changes == 2:
+            start = -1
+            end = -1
+            for m in range(4):
+                if ps[m] and not ps[(m + 1) % 4]:
+                    start = face_edges[f, m]
+                if not ps[m] and ps[(m + 1) % 4]:
+                    end = face_edges[f, m]
+            nxt[start] = end
+            continue
+        # alternating: the asymptotic decider, symmetric in the face's two cells
+        f0 = np.float64(val[face_corners[f, 0]])
+        f1 = np.float64(val[face_corners[f, 1]])
+        f2 = np.float64(val[face_corners[f, 2]])
+        f3 = np.float64(val[face_corners[f, 3]])
+        if p0:
+            joined = f0 * f2 > f1 * f3          # positive corners connected
+        else:
+            joined = f1 * f3 > f0 * f2
+        for m in range(4):
+            before = face_edges[f, (m + 3) % 4]  # edge from corner m-1 to m
+            after = face_edges[f, m]             # edge from corner m to m+1
+            if ps[m] and not joined:             # cut a positive corner off
+                nxt[after] = before
+            elif not ps[m] and joined:           # cut a negative corner off
+                nxt[before] = after
+    count = 0
+    extras = 0
+    for e0 in range(12):
+        if nxt[e0] < 0:
+            continue
+        n = 0
+        e = e0
+        while e >= 0:
+            c0 = edge_corners[e, 0]
+            loop[n] = ids[e // 4, i + corner[c0, 0], j + corner[c0, 1], k + corner[c0, 2]]
+            loop_edge[n] = e
+            n += 1
+            e2 = nxt[e]
+            nxt[e] = -1
+            e = e2
+            if e == e0:
+                break
+        # ear clipping, flattest ear first (ties: the first); never a new edge
+        # between two vertices of one cell face (the neighbour could draw it too)
+        while n > 3:
+            best = -1
+            best_d = np.inf
+            for m in range(n):
+                mp = (m + n - 1) % n
+                mq = (m + 1) % n
+                if share[loop_edge[mp], loop_edge[mq]]:
+                    continue
+                p = loop[mp]
+                q = loop[mq]
+                d = -_ear_flatness(verts, loop, n, m)
+                if d < best_d:
+                    best_d = d
+                    best = m
+            if best < 0:
+                break
+            if write:
+                out[row + count, 0] = loop[(best + n - 1) % n]
+                out[row + count, 1] = loop[best]
+                out[row + count, 2] = loop[(best + 1) % n]
+            count += 1
+            for m in range(best, n - 1):
+                loop[m] = loop[m + 1]
+                loop_edge[m] = loop_edge[m + 1]
+            n -= 1
+        if n == 3:
+            if write:
+                out[row + count, 0] = loop[0]
+                out[row + count, 1] = loop[1]
+                out[row + count, 2] = loop[2]
+            count += 1
+            continue
+        # no ear left: a fan around the polygon's centre, a vertex inside the cell
+        if write:
+            centre = extra_row + extras
+            for x in range(3):
+                s = 0.0
+                for m in range(n):
+                    s += np.float64(verts[loop[m], x])
+                verts[centre, x] = np.float32(s / n)
+            for m in range(n):
+                out[row + count + m, 0] = loop[m]
+                out[row + count + m, 1] = loop[(m + 1) % n]
+                out[row + count + m, 2] = centre
+        count += n
+        extras += 1
+    return count, extras
+
+
+@numba.njit(parallel=True, cache=True)
+def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
+               face_edges, share, out, write):
+    nx, ny, nz = a.shape
+    count = np.zeros(nx - 1, np.int64)
+    extra = np.zeros(nx - 1, np.int64)
+    for i in numba.prange(nx - 1):
+        val = np.empty(8, np.float32)
+        nxt = np.empty(12, np.int64)
+        loop = np.empty(12, np.int64)
+        loop_edge = np.empty(12, np.int64)
+        row = start[i] if write else 0
+        erow = extra_start[i] if write else 0
+        c = 0
+        x = 0
+        for j in range(ny - 1):
+            for k in range(nz - 1):
+                inside = (int(a[i, j, k] > 0) + int(a[i + 1, j, k] > 0) + int(a[i, j + 1, k] > 0)
+                          + int(a[i + 1, j + 1, k] > 0) + int(a[i, j, k + 1] > 0)
+                          + int(a[i + 1, j, k + 1] > 0) + int(a[i, j + 1, k + 1] > 0)
+                          + int(a[i + 1, j + 1, k + 1] > 0))
+                if inside == 0 or inside == 8:
+                    continue
+                dc, dx = _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners,
+                               face_edges, share, val, nxt, loop, loop_edge, out, row + c,
+                               0, erow + x, write)
+                c += dc
+                x += dx
+        count[i] = c
+        extra[i] = x
+    return count, extra
+
+
+def triangles(a):
+    """Marching cubes of one brick of (nudged) samples, ``> 0`` inside.
+
+    Parameters
+    ----------
+    a : (nx, ny, nz) ndarray of float32
+        Samples with no zeros (see :func:`nudge`), each axis at least 2 long.
+
+    Returns
+    -------
+    vertices : (V, 3) ndarray of float32
+        In voxels from ``a``'s first sample, one per lattice edge whose ends differ in
+        sign, numbered slab by slab.
+    faces : (F, 3) ndarray of int32
+        Wound with their normals towards the positive side (inward for ``> 0``
+        inside), as scikit-image winds them.
+    """
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    nv = _count_vertices(a)
+    vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
+    verts = np.empty((int(nv.sum()), 3), np.float32)
+    ids = np.empty((3,) + a.shape, np.int32)      # read only where written (crossings)
+    _place_vertices(a, vstart, ids, verts)
+    tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE)
+    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, np.empty((0, 3), np.int32), False)
+    tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
+    estart = len(verts) + np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64)
+    if ne.sum():
+        verts = np.vstack([verts, np.zeros((int(ne.sum()), 3), np.float32)])
+    faces = np.empty((int(nt.sum()), 3), np.int32)
+    _triangles(a, ids, verts, tstart, estart, *tables, faces, True)
+    return verts, faces
