@@ -933,9 +933,10 @@ def _residual(target, beta, built, c):
     """What a new level at ``c`` must add: the target less the base and the levels so far."""
     resid = target.copy()
     resid -= -beta
+    groups = {}                  # the constraints' groupings by cell edge, shared by the levels
     for lv in built:
         acc = np.zeros(len(c))
-        lv.add(c, acc)
+        lv.add(c, acc, groups)
         resid -= acc
     return resid
 

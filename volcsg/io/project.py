@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 from ..errors import MeshFileError
 from .atomic import atomic_path
@@ -35,6 +34,8 @@ def save_project(path, layers):
         If ``path`` does not end in ``.mlp`` (checked before anything is written), or
         a layer's ``save`` fails.
     """
+    from xml.sax.saxutils import quoteattr    # imports urllib: only when a project is written
+
     path = Path(path)
     if path.suffix.lower() != ".mlp":
         raise MeshFileError(f"{path}: a MeshLab project must end in .mlp")
