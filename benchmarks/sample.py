@@ -20,6 +20,12 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
 
     .venv/bin/python benchmarks/sample.py --section tape     # only part 3
 
+5. Marching cubes: volcsg's kernel (:mod:`volcsg.meshing.cubes`) against scikit-image's
+   on the same bricks of the same sampled grid, in one process: seconds, faces, validity,
+   genus, roughness and volume of each mesh.
+
+    .venv/bin/python benchmarks/sample.py --section mesher   # only part 5
+
 4. fogleman's ``sdf`` (issue 12's second peer; only on request, not in the default run,
    because it installs a package and takes about a minute at 512): the same CSG solid as
    part 3, ``box(2) & sphere(1.35) - (cylinder(0.5) | cylinder(0.5).orient(X) |
@@ -209,7 +215,48 @@ def one(mode, scene_name, res):
             r["cpu_s"] = c3.user + c3.system - c.user - c.system
             r["volume"] = m.signed_volume
         return r
+    if mode == "mesher":   # part 5: our marching cubes against scikit-image's on the same grid
+        import volcsg
+        from volcsg.meshing import bricks
+        from volcsg.meshing.mesh import Mesh
+        from volcsg.restoration.measures import roughness
+        g = volcsg.sample(shape, h)
+        volcsg.mesh(g)                                   # warm: the numba kernels load once
+        r = {"voxel_size": h}
+        for name in ("volcsg", "skimage"):
+            t = time.perf_counter()
+            m = volcsg.mesh(g) if name == "volcsg" else Mesh(*_skimage_mesh(g, bricks))
+            secs = time.perf_counter() - t
+            rep = volcsg.validate(m)
+            rough = roughness(m, volcsg.sphere(1e3), h)
+            r[name] = {"seconds": secs, "faces": len(m.faces), "vertices": len(m.vertices),
+                       "ok": rep.ok, "genus": rep.genus, "volume": m.signed_volume,
+                       "roughness_mean_deg": float(rough.mean())}
+        return r
     raise SystemExit(f"unknown mode {mode}")
+
+
+def _skimage_mesh(grid, bricks):
+    """The serial mesher as it was before issue 12's kernel: the same bricks, nudge and
+    weld, scikit-image's (Lewiner) marching cubes per brick."""
+    import numpy as np
+    from skimage.measure import marching_cubes
+    box = grid.index_bbox()
+    lo, hi = box[0] - 1, box[1] + 1
+    eps = np.float32(bricks.ZERO_NUDGE * grid.voxel_size)
+    pieces = []
+    for o in bricks.brick_origins(lo, hi):
+        shape = np.minimum(bricks.MC_BRICK + 1, hi - o + 1)
+        if np.any(shape < 2):
+            continue
+        a = grid.values(o, shape)
+        small = np.abs(a) < eps
+        a[small] = np.where(a[small] < 0, -eps, eps)
+        if a.min() > 0 or a.max() < 0:
+            continue
+        v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
+        pieces.append((o, bricks.place(v.astype(np.float32), o), f.astype(np.int32)))
+    return bricks.join(pieces, grid.voxel_size)
 
 
 def run_child(mode, scene_name, res, tape=True, python=None, extra_env=None):
@@ -327,19 +374,37 @@ def sdf_section(quick, figures):
               f"{st['nonmanifold_edges']} non-manifold edges)")
 
 
+def mesher_section(quick, figures):
+    print("\nmarching cubes (issue 12): volcsg's kernel (numba, both cores) against scikit-image's"
+          "\nLewiner marching cubes on the same bricks of the same grid, in one process, then each"
+          "\nmesh validated (manifold3d) and its roughness measured (restoration.measures.roughness)")
+    print(f"{'scene':14} {'res':>5} {'volcsg s':>9} {'skimage s':>10} {'ratio':>6} {'faces':>17} "
+          f"{'valid':>11} {'genus':>7} {'roughness deg':>14} {'volume diff':>12}")
+    for name, res in ([("csg_classic", 128)] if quick else
+                      [("csg_classic", 256), ("csg_classic", 512), ("drilled_molar", 512)]):
+        r = run_child("mesher", name, res)
+        figures["mesher"].append({"scene": name, "res": res, **r})
+        v, k = r["volcsg"], r["skimage"]
+        print(f"{name:14} {res:5d} {v['seconds']:9.2f} {k['seconds']:10.2f} {k['seconds'] / v['seconds']:5.1f}x "
+              f"{v['faces']:8d}/{k['faces']:<8d} {str(v['ok']):>5}/{str(k['ok']):<5} {v['genus']:>3}/{k['genus']:<3} "
+              f"{v['roughness_mean_deg']:6.3f}/{k['roughness_mean_deg']:<6.3f} "
+              f"{100 * (v['volume'] / k['volume'] - 1):+11.4f}%")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("MODE", "SCENE", "RES"))
     ap.add_argument("--quick", action="store_true", help="smaller resolutions (a smoke run)")
-    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "sdf"], default="all",
+    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "sdf"], default="all",
                     help="'all' is parts 1-3; 'sdf' (part 4) runs only on request")
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
     a = ap.parse_args()
     if a.one:
         print(json.dumps(one(a.one[0], a.one[1], int(a.one[2]))))
         return
-    figures = {"sparse_vs_dense": [], "pipeline": [], "tape": []}
-    for name, section in (("sparse", sparse_section), ("molar", molar_section), ("tape", tape_section)):
+    figures = {"sparse_vs_dense": [], "pipeline": [], "tape": [], "mesher": []}
+    for name, section in (("sparse", sparse_section), ("molar", molar_section), ("tape", tape_section),
+                          ("mesher", mesher_section)):
         if a.section in ("all", name):
             section(a.quick, figures)
     if a.section == "sdf":   # not part of "all": it installs a package and takes a while
