@@ -32,6 +32,8 @@ so the output order does not depend on the number of threads.
 """
 from __future__ import annotations
 
+import threading
+
 import numba
 import numpy as np
 
@@ -126,12 +128,40 @@ def _edge_vertex(a, i, j, k, axis, out, row):
 
 
 @numba.njit(parallel=True, cache=True)
-def _count_vertices(a):
+def _row_signs(a, sign):
+    """``sign[i, j]``: bit 1 when row ``a[i, j, :]`` holds a positive sample, bit 2 a
+    negative one (the later passes skip the rows a surface cannot cross)."""
+    nx, ny, nz = a.shape
+    for i in numba.prange(nx):
+        for j in range(ny):
+            bits = 0
+            for k in range(nz):
+                bits |= 1 if a[i, j, k] > 0 else 2
+                if bits == 3:
+                    break
+            sign[i, j] = bits
+
+
+@numba.njit(cache=True, inline="always")
+def _edge_rows(sign, i, j, nx, ny):
+    """Whether some lattice edge from row (i, j) (along x, y or z) can change sign."""
+    bits = sign[i, j]
+    if i + 1 < nx:
+        bits |= sign[i + 1, j]
+    if j + 1 < ny:
+        bits |= sign[i, j + 1]
+    return bits == 3
+
+
+@numba.njit(parallel=True, cache=True)
+def _count_vertices(a, sign):
     nx, ny, nz = a.shape
     count = np.zeros(nx, np.int64)
     for i in numba.prange(nx):
         c = 0
         for j in range(ny):
+            if not _edge_rows(sign, i, j, nx, ny):
+                continue
             for k in range(nz):
                 s = a[i, j, k] > 0
                 if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
@@ -145,12 +175,14 @@ def _count_vertices(a):
 
 
 @numba.njit(parallel=True, cache=True)
-def _place_vertices(a, start, ids, verts):
+def _place_vertices(a, sign, start, ids, verts):
     """Number the crossing edges slab by slab (j, k, axis order) and place their vertices."""
     nx, ny, nz = a.shape
     for i in numba.prange(nx):
         row = start[i]
         for j in range(ny):
+            if not _edge_rows(sign, i, j, nx, ny):
+                continue
             for k in range(nz):
                 s = a[i, j, k] > 0
                 if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
@@ -322,7 +354,9 @@ def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges
 
 @numba.njit(parallel=True, cache=True)
 def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
-               face_edges, share, out, write):
+               face_edges, share, sign, out, write):
+    """Count (``write`` False) or write the triangles of every cell, slab by slab; a row
+    of cells whose four rows of samples hold one sign is skipped."""
     nx, ny, nz = a.shape
     count = np.zeros(nx - 1, np.int64)
     extra = np.zeros(nx - 1, np.int64)
@@ -336,6 +370,8 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
         c = 0
         x = 0
         for j in range(ny - 1):
+            if (sign[i, j] | sign[i + 1, j] | sign[i, j + 1] | sign[i + 1, j + 1]) != 3:
+                continue
             for k in range(nz - 1):
                 inside = (int(a[i, j, k] > 0) + int(a[i + 1, j, k] > 0) + int(a[i, j + 1, k] > 0)
                           + int(a[i + 1, j + 1, k] > 0) + int(a[i, j, k + 1] > 0)
@@ -371,17 +407,34 @@ def triangles(a):
         inside), as scikit-image winds them.
     """
     a = np.ascontiguousarray(a, dtype=np.float32)
-    nv = _count_vertices(a)
+    ids, sign = _workspace(a.shape)
+    _row_signs(a, sign)
+    nv = _count_vertices(a, sign)
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
     verts = np.empty((int(nv.sum()), 3), np.float32)
-    ids = np.empty((3,) + a.shape, np.int32)      # read only where written (crossings)
-    _place_vertices(a, vstart, ids, verts)
+    _place_vertices(a, sign, vstart, ids, verts)
     tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE)
-    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, np.empty((0, 3), np.int32), False)
+    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, sign, np.empty((0, 3), np.int32), False)
     tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
     estart = len(verts) + np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64)
     if ne.sum():
         verts = np.vstack([verts, np.zeros((int(ne.sum()), 3), np.float32)])
     faces = np.empty((int(nt.sum()), 3), np.int32)
-    _triangles(a, ids, verts, tstart, estart, *tables, faces, True)
+    _triangles(a, ids, verts, tstart, estart, *tables, sign, faces, True)
     return verts, faces
+
+
+_LOCAL = threading.local()
+
+
+def _workspace(shape):
+    """The edge-to-vertex table (read only where written: at crossings) and the row
+    signs, for bricks of up to ``shape`` samples, kept per thread between bricks (fresh
+    memory costs more than the kernel on a VM that backs its pages on first touch).
+    Bricks index them from 0, so one table serves every smaller brick."""
+    ids = getattr(_LOCAL, "ids", None)
+    if ids is None or any(n > m for n, m in zip(shape, ids.shape[1:])):
+        big = tuple(max(n, m) for n, m in zip(shape, ids.shape[1:] if ids is not None else shape))
+        _LOCAL.ids = np.empty((3,) + big, np.int32)
+        _LOCAL.sign = np.zeros(big[:2], np.uint8)
+    return _LOCAL.ids, _LOCAL.sign
