@@ -43,3 +43,19 @@ def test_two_components(ball):
                 np.vstack([ball.faces, ball.faces + len(ball.vertices)]))
     rep = volcsg.validate(both)
     assert rep.ok and rep.components == 2
+
+
+def test_repeated_directed_edges_match_a_sort_of_the_keys():
+    from volcsg.meshing.validation import repeats_directed_edge
+    rng = np.random.default_rng(4)
+    m = volcsg.mesh(volcsg.sample(volcsg.torus(1.0, 0.4), 0.1))
+    assert not repeats_directed_edge(m.faces)
+    f = m.faces.copy()
+    for _ in range(20):
+        g = f.copy()
+        a, b = rng.integers(len(f), size=2)
+        g[b] = np.roll(g[a], rng.integers(3))          # a face repeated (rotated): its edges repeat
+        n = len(m.vertices)
+        key = np.sort(np.concatenate([g[:, 0] * n + g[:, 1], g[:, 1] * n + g[:, 2], g[:, 2] * n + g[:, 0]]))
+        assert repeats_directed_edge(g) == bool(np.any(key[1:] == key[:-1])) == (a != b)
+    assert not repeats_directed_edge(np.zeros((0, 3), np.int64))

@@ -132,10 +132,14 @@ def on_brick_faces(origin, vertices):
 def join(pieces, voxel_size):
     """Weld bricks' triangles into outward-wound world arrays.
 
-    A brick's vertices are its own except those on its faces, so only those are merged
-    (by exact position) across bricks.  Vertices come out sorted (x, then y, then z),
-    faces in brick order: the same arrays however the bricks were computed
-    (downstream steps such as Poisson-disk thinning depend on the order).
+    A vertex on a brick face comes out bit-identical from the bricks that share it, and
+    two vertices of one brick never coincide (one per lattice edge, or a cell's centre),
+    so welding every exactly equal position merges just the shared ones.  Vertices come
+    out sorted (x, then y, then z), faces in brick order: the same arrays however the
+    bricks were computed (downstream steps such as Poisson-disk thinning depend on the
+    order).  One sort of all the vertices finds both the order and the duplicates, and
+    the faces are written piece by piece into one array (big temporaries cost more than
+    arithmetic here: this VM backs fresh pages at about 4 ms per MiB).
 
     Parameters
     ----------
@@ -150,7 +154,8 @@ def join(pieces, voxel_size):
     vertices : (V, 3) ndarray of float64
         World units.
     faces : (F, 3) ndarray of int64
-        Wound outward (the bricks' inward winding reversed); faces that collapse are dropped.
+        Wound outward (the bricks' inward winding reversed); faces that collapse are
+        dropped.
 
     Raises
     ------
@@ -159,24 +164,23 @@ def join(pieces, voxel_size):
     """
     if not pieces:
         raise EmptyResultError("the grid holds no surface")
-    on = [on_brick_faces(o, v) for o, v, _ in pieces]
-    inner = [v[~m] for (_, v, _), m in zip(pieces, on)]
-    uniq, inverse = np.unique(np.vstack([v[m] for (_, v, _), m in zip(pieces, on)]), axis=0,
-                              return_inverse=True)
-    inverse = inverse.reshape(-1) + sum(len(vi) for vi in inner)
-    faces, start_inner, start_shared = [], 0, 0
-    for (_, v, f), m, vi in zip(pieces, on, inner):
-        ids = np.empty(len(v), dtype=np.int64)
-        ids[~m] = start_inner + np.arange(len(vi))
-        n_shared = len(v) - len(vi)
-        ids[m] = inverse[start_shared:start_shared + n_shared]
-        start_inner += len(vi)
-        start_shared += n_shared
-        faces.append(ids[f])
-    f = np.vstack(faces)
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-    v = np.vstack(inner + [uniq])
-    order = np.lexsort(v.T[::-1])                 # canonical: sorted by x, then y, then z
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return v[order] * voxel_size, rank[f][:, ::-1]   # bricks wind inward for f > 0 inside
+    v = np.concatenate([p[1] for p in pieces])
+    order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))      # canonical: by x, then y, then z
+    v = v[order]
+    new = np.empty(len(v), dtype=bool)
+    new[0] = True
+    np.any(v[1:] != v[:-1], axis=1, out=new[1:])
+    rank = np.empty(len(v), dtype=np.int64)
+    rank[order] = np.cumsum(new) - 1
+    del order
+    v = v[new]
+    v *= voxel_size
+    faces = np.empty((sum(len(p[2]) for p in pieces), 3), dtype=np.int64)
+    n = start = 0
+    for _, pv, pf in pieces:
+        f = rank[start + pf[:, ::-1]]              # bricks wind inward for f > 0 inside
+        good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+        faces[n:n + int(good.sum())] = f[good]
+        n += int(good.sum())
+        start += len(pv)
+    return v, faces[:n]

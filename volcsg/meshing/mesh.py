@@ -80,6 +80,25 @@ class Mesh:
         f.flags.writeable = False
         self.vertices, self.faces, self.colors = v, f, colors
 
+    @classmethod
+    def adopt(cls, vertices, faces):
+        """A Mesh that takes over freshly made ``vertices (V, 3) float64`` and ``faces
+        (F, 3) int64`` without copying them (the meshers' output: at 512^3 a copy is
+        150 MB of fresh memory); they are made read-only, and checked as in ``Mesh()``.
+        The caller must not keep writable references to them."""
+        if not (isinstance(vertices, np.ndarray) and vertices.dtype == np.float64 and vertices.ndim == 2
+                and isinstance(faces, np.ndarray) and faces.dtype == np.int64 and faces.ndim == 2):
+            return cls(vertices, faces)
+        m = cls.__new__(cls)
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+            raise ParameterError(f"faces index vertices 0..{len(vertices) - 1}, found {faces.min()}..{faces.max()}")
+        if not np.all(np.isfinite(vertices)):
+            raise ParameterError("vertices must be finite")
+        vertices.flags.writeable = False
+        faces.flags.writeable = False
+        m.vertices, m.faces, m.colors = vertices, faces, None
+        return m
+
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
 
@@ -239,4 +258,4 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
         if len(f) == 0:
             raise EmptyResultError("the grid holds no surface")
         v, f = weld(v, f[:, ::-1])
-    return Mesh(v, f)
+    return Mesh.adopt(np.ascontiguousarray(v, dtype=np.float64), np.ascontiguousarray(f, dtype=np.int64))

@@ -135,11 +135,17 @@ def edge_counts(faces):
 
 
 def repeats_directed_edge(faces):
-    """Whether two faces of ``faces (F, 3)`` traverse the same edge in the same direction."""
-    f = np.asarray(faces, dtype=np.int64)
-    n = int(f.max()) + 1
-    key = np.sort(np.concatenate([f[:, 0] * n + f[:, 1], f[:, 1] * n + f[:, 2], f[:, 2] * n + f[:, 0]]))
-    return bool(np.any(key[1:] == key[:-1]))
+    """Whether two faces of ``faces (F, 3)`` traverse the same edge in the same direction.
+
+    The directed edges are bucketed by their first vertex (a counting sort, in numba)
+    and each vertex's few successors compared: linear, with one int32 per directed edge
+    (the sort of 3F int64 keys it replaces took 1.1 s at 4.3M faces)."""
+    from ._edges import repeats_directed     # loads numba: only when validating
+
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return False
+    return bool(repeats_directed(f, int(f.max()) + 1))
 
 
 def validate(mesh):
