@@ -122,3 +122,29 @@ def test_leaf_blocks_align_with_openvdb_leaves():
     g = volcsg.sample(volcsg.sphere(0.5, (0.33, 0.1, -0.2)), 0.02)
     assert g.vdb_grid.activeVoxelCount() <= g.stats["active_blocks"] * BLOCK ** 3
     assert g.vdb_grid.leafCount() == g.stats["active_leaves"]
+
+
+def test_the_block_kernel_equals_the_numpy_path_bit_for_bit():
+    # write_block's numba pass (float32 bricks) against its numpy path (any other dtype)
+    from volcsg.sampling import vdb
+    from volcsg.sampling._leaves import to_vdb
+    rng = np.random.default_rng(0)
+    for trial in range(30):
+        shape = tuple(int(n) for n in rng.integers(5, 40, 3))
+        vals = rng.choice([0.1, -0.1, 0.3, -0.3], size=shape).astype(np.float32)
+        if trial % 3 == 0:
+            vals[:] = np.float32(-0.3)                   # uniform leaves, equal to -background
+        if trial % 3 == 1:
+            vals[rng.random(shape) < 0.01] = np.nan      # missing samples
+        if trial % 5 == 0:
+            vals += (rng.standard_normal(shape) * 0.01).astype(np.float32)
+        ijk = tuple(int(i) for i in rng.integers(-20, 20, 3))
+        bg = np.float32(0.3)
+        missing = np.isnan(vals)
+        ref = np.where(missing, 0.3, -vals).astype(np.float32)
+        hit = (ref == bg) & ~missing
+        ref[hit] = np.nextafter(bg, np.float32(0))
+        vdb._break_uniform_leaves(ref, missing, ijk)
+        out = np.empty(shape, np.float32)
+        to_vdb(vals, bg, np.nextafter(bg, np.float32(0)), np.array([(-i) % 8 for i in ijk]), out)
+        assert np.array_equal(ref.view(np.int32), out.view(np.int32))

@@ -61,16 +61,24 @@ def write_block(grid, ijk, values):
     values : (nx, ny, nz) ndarray of float
         F-rep values (``> 0`` inside), NaN where there is no sample.
     """
-    missing = np.isnan(values)
-    v = np.where(missing, grid.background, -values).astype(np.float32)
-    bg = np.float32(grid.background)
     # a sample that happens to equal the background (a clamped field: a Volume's band,
     # the sampler's band the same width) must stay active, or the flood fill loses the
     # outside next to the surface: nudge it a hair inside the band
-    hit = (v == bg) & ~missing
-    if hit.any():
-        v[hit] = np.nextafter(bg, np.float32(0))
-    _break_uniform_leaves(v, missing, ijk)
+    bg = np.float32(grid.background)
+    values = np.asarray(values)
+    if values.dtype == np.float32 and values.ndim == 3:     # the sampler's bricks: one numba pass
+        from ._leaves import to_vdb
+
+        v = np.empty(values.shape, np.float32)
+        to_vdb(np.ascontiguousarray(values), bg, np.nextafter(bg, np.float32(0)),
+               np.array([(-int(i)) % 8 for i in ijk], np.int64), v)
+    else:
+        missing = np.isnan(values)
+        v = np.where(missing, grid.background, -values).astype(np.float32)
+        hit = (v == bg) & ~missing
+        if hit.any():
+            v[hit] = np.nextafter(bg, np.float32(0))
+        _break_uniform_leaves(v, missing, ijk)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
 
 
