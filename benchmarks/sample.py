@@ -15,8 +15,9 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
 3. The tape (issue 12): the classic CSG solid (box 2 & sphere 1.35 minus three
    cylinders of radius 0.5 and length 3 along x, y, z) at 256 and 512 voxels across,
    scene to validated mesh with the tape (``volcsg.shapes.tape``) and without it
-   (``VOLCSG_TAPE=0``: numpy per node), against the dense peer in the same run
-   (numpy on every voxel, then scikit-image's marching cubes), with the ratios.
+   (``VOLCSG_TAPE=0``: numpy per node), against two dense peers in the same run
+   (volcsg's Shapes on every voxel, and the solid written by hand in plain float32
+   numpy, each then scikit-image's marching cubes), with the ratios.
 
     .venv/bin/python benchmarks/sample.py --section tape     # only part 3
 
@@ -112,6 +113,25 @@ def _shape_of(scene_name):
     return s, s.objects[s.results[-1]]
 
 
+def _hand_dense(i0, i1, h):
+    """csg_classic written by hand in dense numpy, one float32 x-slab at a time: box 2 &
+    sphere 1.35 minus three cylinders r 0.5, length 3, along x, y, z (> 0 inside)."""
+    import numpy as np
+    x, y, z = (np.arange(i0[k], i1[k], dtype=np.float32) * np.float32(h) for k in range(3))
+    Y, Z = np.meshgrid(y, z, indexing="ij")
+    out = np.empty((len(x), len(y), len(z)), dtype=np.float32)
+    r_yz = np.sqrt(Y * Y + Z * Z)
+    box_yz = np.maximum(np.abs(Y), np.abs(Z))
+    for i, xi in enumerate(x):
+        box = 1.0 - np.maximum(box_yz, abs(xi))
+        ball = 1.35 - np.sqrt(r_yz * r_yz + xi * xi)
+        cx = np.minimum(0.5 - r_yz, 1.5 - abs(xi))
+        cy = np.minimum(0.5 - np.sqrt(xi * xi + Z * Z), 1.5 - np.abs(Y))
+        cz = np.minimum(0.5 - np.sqrt(xi * xi + Y * Y), 1.5 - np.abs(Z))
+        out[i] = np.minimum(np.minimum(box, ball), -np.maximum(np.maximum(cx, cy), cz))
+    return out
+
+
 def _dense(shape, h):
     """``shape`` on every voxel of the sparse run's padded domain, one x-slab at a time
     (the dense peer's fairest form), into one float32 array."""
@@ -186,6 +206,17 @@ def one(mode, scene_name, res):
         from skimage.measure import marching_cubes
         t = time.perf_counter()
         out = _dense(shape, h)
+        t1 = time.perf_counter()
+        verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
+        t2 = time.perf_counter()
+        return {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces)),
+                "points": int(out.size), "peak_mib": _peak_mib(), "import_mib": base, "voxel_size": h}
+    if mode == "handpeer":   # the issue's peer: the CSG solid in plain dense numpy, float32 slabs
+        from skimage.measure import marching_cubes
+        from volcsg.sampling.octree import active_blocks  # the same padded lattice as ours
+        t = time.perf_counter()
+        _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
+        out = _hand_dense(i0, i1, h)
         t1 = time.perf_counter()
         verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
         t2 = time.perf_counter()
@@ -310,15 +341,17 @@ def tape_section(quick, figures):
     for res in ([64, 128] if quick else [256, 512]):
         runs = {"tape": run_child("pipeline", "csg_classic", res, tape=True),
                 "numpy": run_child("pipeline", "csg_classic", res, tape=False),
-                "peer": run_child("peer", "csg_classic", res)}
+                "peer": run_child("peer", "csg_classic", res),
+                "hand": run_child("handpeer", "csg_classic", res)}
         figures["tape"].append({"res": res, **runs})
         for k, r in runs.items():
             print(f"{res:5d} {k:>9} {r['seconds']:8.2f} {r['sample_s']:9.2f} {r['mesh_s']:7.2f} "
                   f"{r.get('validate_s', 0.0):8.2f} {r['faces']:8d} {r['peak_mib']:6.0f}")
-        t, n, pe = runs["tape"], runs["numpy"], runs["peer"]
+        t, n, pe, hd = runs["tape"], runs["numpy"], runs["peer"], runs["hand"]
         print(f"      ratios: sample numpy/tape {n['sample_s'] / t['sample_s']:.1f}x, total numpy/tape "
               f"{n['seconds'] / t['seconds']:.1f}x, peer/tape {pe['seconds'] / t['seconds']:.1f}x, "
-              f"peer/numpy {pe['seconds'] / n['seconds']:.1f}x")
+              f"peer/numpy {pe['seconds'] / n['seconds']:.1f}x; hand-written dense numpy + skimage / "
+              f"tape {hd['seconds'] / t['seconds']:.2f}x (target >= 4x at 256; the peer does not validate)")
 
 
 def ensure_sdf_venv():
