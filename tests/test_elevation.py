@@ -116,3 +116,18 @@ def test_molar_is_deterministic_and_meshes_watertight():
     assert peaks.sum() == 4
     _, rep = solid_volume(tooth, 0.1)
     assert rep.genus == 0 and rep.components == 1
+
+
+def test_heights_are_scipy_map_coordinates_bit_for_bit():
+    # the numba kernel against the scipy call it replaced, inside and outside the map
+    from scipy import ndimage
+    rng = np.random.default_rng(3)
+    e = volcsg.elevation(rng.random((37, 53)), spacing=(0.1, 0.07), origin=(-1.0, 0.5, 0.0))
+    x = rng.uniform(-1.5, 5.0, 20000)
+    y = rng.uniform(0.0, 3.5, 20000)
+    x0, y0, _ = e.origin
+    u = (np.clip(x, x0, e.x1) - x0) / e.spacing[0] + 3
+    v = (np.clip(y, y0, e.y1) - y0) / e.spacing[1] + 3
+    ref = ndimage.map_coordinates(e.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
+    np.testing.assert_array_equal(e.height(x, y), ref)
+    assert e.height(np.array([[0.0, 0.1]]), np.array([[1.0, 1.1]])).shape == (1, 2)

@@ -82,9 +82,14 @@ class Elevation(Shape):
             Heights above ``origin[2]`` in world units, of the broadcast shape of ``x``
             and ``y``.
         """
+        from .spline_kernel import heights     # loads numba: only when evaluated
+
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-        u, v = self._uv(x.reshape(-1), y.reshape(-1))
-        out = ndimage.map_coordinates(self.coeffs, [v, u], order=3, prefilter=False, mode="nearest")
+        out = np.empty(x.size)
+        x0, y0, _ = self.origin
+        heights(np.ascontiguousarray(self.coeffs, dtype=np.float64), np.ascontiguousarray(x.reshape(-1)),
+                np.ascontiguousarray(y.reshape(-1)), float(x0), float(y0), float(self.x1), float(self.y1),
+                float(self.spacing[0]), float(self.spacing[1]), float(_PAD), out)
         return out.reshape(x.shape)
 
     def _sides(self, x, y):
