@@ -154,49 +154,33 @@ def _edge_rows(sign, i, j, nx, ny):
 
 
 @numba.njit(parallel=True, cache=True)
-def _count_vertices(a, sign):
+def _vertices(a, sign, start, ids, verts, write):
+    """Count each slab's crossing edges (``write`` False), or number them slab by slab
+    (j, k, axis order) from ``start`` and place their vertices."""
     nx, ny, nz = a.shape
     count = np.zeros(nx, np.int64)
     for i in numba.prange(nx):
+        row = start[i] if write else 0
         c = 0
         for j in range(ny):
             if not _edge_rows(sign, i, j, nx, ny):
                 continue
             for k in range(nz):
                 s = a[i, j, k] > 0
-                if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
-                    c += 1
-                if j + 1 < ny and (a[i, j + 1, k] > 0) != s:
-                    c += 1
-                if k + 1 < nz and (a[i, j, k + 1] > 0) != s:
-                    c += 1
+                for axis in range(3):
+                    if axis == 0:
+                        crosses = i + 1 < nx and (a[i + 1, j, k] > 0) != s
+                    elif axis == 1:
+                        crosses = j + 1 < ny and (a[i, j + 1, k] > 0) != s
+                    else:
+                        crosses = k + 1 < nz and (a[i, j, k + 1] > 0) != s
+                    if crosses:
+                        if write:
+                            ids[axis, i, j, k] = row + c
+                            _edge_vertex(a, i, j, k, axis, verts, row + c)
+                        c += 1
         count[i] = c
     return count
-
-
-@numba.njit(parallel=True, cache=True)
-def _place_vertices(a, sign, start, ids, verts):
-    """Number the crossing edges slab by slab (j, k, axis order) and place their vertices."""
-    nx, ny, nz = a.shape
-    for i in numba.prange(nx):
-        row = start[i]
-        for j in range(ny):
-            if not _edge_rows(sign, i, j, nx, ny):
-                continue
-            for k in range(nz):
-                s = a[i, j, k] > 0
-                if i + 1 < nx and (a[i + 1, j, k] > 0) != s:
-                    ids[0, i, j, k] = row
-                    _edge_vertex(a, i, j, k, 0, verts, row)
-                    row += 1
-                if j + 1 < ny and (a[i, j + 1, k] > 0) != s:
-                    ids[1, i, j, k] = row
-                    _edge_vertex(a, i, j, k, 1, verts, row)
-                    row += 1
-                if k + 1 < nz and (a[i, j, k + 1] > 0) != s:
-                    ids[2, i, j, k] = row
-                    _edge_vertex(a, i, j, k, 2, verts, row)
-                    row += 1
 
 
 @numba.njit(cache=True, inline="always")
@@ -409,10 +393,11 @@ def triangles(a):
     a = np.ascontiguousarray(a, dtype=np.float32)
     ids, sign = _workspace(a.shape)
     _row_signs(a, sign)
-    nv = _count_vertices(a, sign)
+    none = np.empty((0, 3), np.float32)
+    nv = _vertices(a, sign, np.zeros(len(a), np.int64), ids, none, False)
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
     verts = np.empty((int(nv.sum()), 3), np.float32)
-    _place_vertices(a, sign, vstart, ids, verts)
+    _vertices(a, sign, vstart, ids, verts, True)
     tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE)
     nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, sign, np.empty((0, 3), np.int32), False)
     tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
