@@ -85,6 +85,31 @@ def _tables():
 CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE = _tables()
 
 
+def _case_tables():
+    """Per corner-sign case (bit ``c`` set: corner ``c`` positive): the segments of its
+    faces whose corners change sign twice (``SEGMENTS[case, e]``: the edge the segment
+    from crossing ``e`` runs to, or -1) and which faces alternate (``AMBIGUOUS[case]``,
+    bit ``f``), left to the decider at run time.  A segment runs from the edge where,
+    counter-clockwise from outside, a positive corner is left to the edge where one is
+    entered: the positive side is on its left."""
+    segments = np.full((256, 12), -1, np.int64)
+    ambiguous = np.zeros(256, np.int64)
+    for case in range(256):
+        for f in range(6):
+            ps = [bool(case >> int(c) & 1) for c in FACE_CORNERS[f]]
+            changes = sum(ps[m] != ps[(m + 1) % 4] for m in range(4))
+            if changes == 4:
+                ambiguous[case] |= 1 << f
+            elif changes == 2:
+                start = [FACE_EDGES[f, m] for m in range(4) if ps[m] and not ps[(m + 1) % 4]][0]
+                end = [FACE_EDGES[f, m] for m in range(4) if not ps[m] and ps[(m + 1) % 4]][0]
+                segments[case, start] = end
+    return segments, ambiguous
+
+
+SEGMENTS, AMBIGUOUS = _case_tables()
+
+
 @numba.njit(parallel=True, cache=True)
 def nudge(a, eps):
     """Move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place.
@@ -224,49 +249,39 @@ def _ear_flatness(verts, loop, n, m):
 
 @numba.njit(cache=True)
 def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges, share,
-          val, nxt, loop, loop_edge, out, row, extra, extra_row, write):
+          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra, extra_row, write):
     """Triangulate cell (i, j, k), whose corners differ in sign.
 
     When ``write``, its triangles go to ``out[row:]`` and its extra (centre) vertices to
     ``verts[extra_row:]``.  Returns ``(triangles, extra vertices)``."""
+    case = 0
     for c in range(8):
-        val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
+        v = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
+        val[c] = v
+        if v > 0:
+            case |= 1 << c
     for e in range(12):
-        nxt[e] = -1
+        nxt[e] = segments[case, e]
+    amb = ambiguous[case]
     for f in range(6):
-        p0 = val[face_corners[f, 0]] > 0
-        p1 = val[face_corners[f, 1]] > 0
-        p2 = val[face_corners[f, 2]] > 0
-        p3 = val[face_corners[f, 3]] > 0
-        changes = int(p0 != p1) + int(p1 != p2) + int(p2 != p3) + int(p3 != p0)
-        if changes == 0:
-            continue
-        ps = (p0, p1, p2, p3)
-        if changes == 2:
-            start = -1
-            end = -1
-            for m in range(4):
-                if ps[m] and not ps[(m + 1) % 4]:
-                    start = face_edges[f, m]
-                if not ps[m] and ps[(m + 1) % 4]:
-                    end = face_edges[f, m]
-            nxt[start] = end
+        if not (amb >> f) & 1:
             continue
         # alternating: the asymptotic decider, symmetric in the face's two cells
         f0 = np.float64(val[face_corners[f, 0]])
         f1 = np.float64(val[face_corners[f, 1]])
         f2 = np.float64(val[face_corners[f, 2]])
         f3 = np.float64(val[face_corners[f, 3]])
-        if p0:
+        if f0 > 0:
             joined = f0 * f2 > f1 * f3          # positive corners connected
         else:
             joined = f1 * f3 > f0 * f2
         for m in range(4):
             before = face_edges[f, (m + 3) % 4]  # edge from corner m-1 to m
             after = face_edges[f, m]             # edge from corner m to m+1
-            if ps[m] and not joined:             # cut a positive corner off
+            positive = val[face_corners[f, m]] > 0
+            if positive and not joined:          # cut a positive corner off
                 nxt[after] = before
-            elif not ps[m] and joined:           # cut a negative corner off
+            elif not positive and joined:        # cut a negative corner off
                 nxt[before] = after
     count = 0
     extras = 0
@@ -338,7 +353,7 @@ def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges
 
 @numba.njit(parallel=True, cache=True)
 def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
-               face_edges, share, sign, out, write):
+               face_edges, share, segments, ambiguous, sign, out, write):
     """Count (``write`` False) or write the triangles of every cell, slab by slab; a row
     of cells whose four rows of samples hold one sign is skipped."""
     nx, ny, nz = a.shape
@@ -364,8 +379,8 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
                 if inside == 0 or inside == 8:
                     continue
                 dc, dx = _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners,
-                               face_edges, share, val, nxt, loop, loop_edge, out, row + c,
-                               0, erow + x, write)
+                               face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
+                               out, row + c, 0, erow + x, write)
                 c += dc
                 x += dx
         count[i] = c
@@ -398,7 +413,7 @@ def triangles(a):
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
     verts = np.empty((int(nv.sum()), 3), np.float32)
     _vertices(a, sign, vstart, ids, verts, True)
-    tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE)
+    tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE, SEGMENTS, AMBIGUOUS)
     nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, sign, np.empty((0, 3), np.int32), False)
     tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
     estart = len(verts) + np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64)
