@@ -153,33 +153,55 @@ def _edge_vertex(a, i, j, k, axis, out, row):
 
 
 @numba.njit(parallel=True, cache=True)
-def _row_signs(a, sign):
-    """``sign[i, j]``: bit 1 when row ``a[i, j, :]`` holds a positive sample, bit 2 a
-    negative one (the later passes skip the rows a surface cannot cross)."""
+def _row_signs(a, rows):
+    """For each row ``a[i, j, :]``: ``rows[i, j] = (first, last, ends)``, the first ``k``
+    whose sign differs from the row's first sample (``nz`` if none), the last ``k`` whose
+    sign differs from its last sample (-1 if none), and the signs of the two ends (bit
+    0: the first sample positive, bit 1: the last).  Before ``first`` and after ``last``
+    a row holds its end's sign, so the later passes visit only the ``k`` between, where
+    a surface can cross (each scan stops at the first change from either end)."""
     nx, ny, nz = a.shape
     for i in numba.prange(nx):
         for j in range(ny):
-            bits = 0
-            for k in range(nz):
-                bits |= 1 if a[i, j, k] > 0 else 2
-                if bits == 3:
+            s0 = a[i, j, 0] > 0
+            first = nz
+            for k in range(1, nz):
+                if (a[i, j, k] > 0) != s0:
+                    first = k
                     break
-            sign[i, j] = bits
+            s1 = a[i, j, nz - 1] > 0
+            last = -1
+            for k in range(nz - 2, -1, -1):
+                if (a[i, j, k] > 0) != s1:
+                    last = k
+                    break
+            rows[i, j, 0] = first
+            rows[i, j, 1] = last
+            rows[i, j, 2] = int(s0) | (int(s1) << 1)
 
 
 @numba.njit(cache=True, inline="always")
-def _edge_rows(sign, i, j, nx, ny):
-    """Whether some lattice edge from row (i, j) (along x, y or z) can change sign."""
-    bits = sign[i, j]
-    if i + 1 < nx:
-        bits |= sign[i + 1, j]
-    if j + 1 < ny:
-        bits |= sign[i, j + 1]
-    return bits == 3
+def _span(rows, i, j, f, l, s, e):
+    """Fold row (i, j) into a running ``(first, last, start signs, end signs)`` (``s``,
+    ``e``: bit 0 a positive end seen, bit 1 a negative one)."""
+    r0 = rows[i, j, 0]
+    r1 = rows[i, j, 1]
+    r2 = rows[i, j, 2]
+    return (min(f, r0), max(l, r1), s | (1 if r2 & 1 else 2), e | (1 if r2 & 2 else 2))
+
+
+@numba.njit(cache=True, inline="always")
+def _k_range(f, l, s, e, top):
+    """The ``k`` range (inclusive) where rows folded by :func:`_span` can differ: from
+    ``first - 1`` when their first samples agree, to ``last`` when their last ones do
+    (``top`` the largest ``k``)."""
+    lo = max(0, f - 1) if s != 3 else 0
+    hi = min(top, l) if e != 3 else top
+    return lo, hi
 
 
 @numba.njit(parallel=True, cache=True)
-def _vertices(a, sign, start, ids, verts, write):
+def _vertices(a, rows, start, ids, verts, write):
     """Count each slab's crossing edges (``write`` False), or number them slab by slab
     (j, k, axis order) from ``start`` and place their vertices."""
     nx, ny, nz = a.shape
@@ -188,9 +210,13 @@ def _vertices(a, sign, start, ids, verts, write):
         row = start[i] if write else 0
         c = 0
         for j in range(ny):
-            if not _edge_rows(sign, i, j, nx, ny):
-                continue
-            for k in range(nz):
+            f, l, s, e = _span(rows, i, j, nz, -1, 0, 0)
+            if i + 1 < nx:
+                f, l, s, e = _span(rows, i + 1, j, f, l, s, e)
+            if j + 1 < ny:
+                f, l, s, e = _span(rows, i, j + 1, f, l, s, e)
+            lo, hi = _k_range(f, l, s, e, nz - 1)
+            for k in range(lo, hi + 1):
                 s = a[i, j, k] > 0
                 for axis in range(3):
                     if axis == 0:
@@ -353,9 +379,9 @@ def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges
 
 @numba.njit(parallel=True, cache=True)
 def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
-               face_edges, share, segments, ambiguous, sign, out, write):
+               face_edges, share, segments, ambiguous, rows, out, write):
     """Count (``write`` False) or write the triangles of every cell, slab by slab; a row
-    of cells whose four rows of samples hold one sign is skipped."""
+    of cells is visited only where its four rows of samples can differ (:func:`_k_range`)."""
     nx, ny, nz = a.shape
     count = np.zeros(nx - 1, np.int64)
     extra = np.zeros(nx - 1, np.int64)
@@ -369,9 +395,12 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
         c = 0
         x = 0
         for j in range(ny - 1):
-            if (sign[i, j] | sign[i + 1, j] | sign[i, j + 1] | sign[i + 1, j + 1]) != 3:
-                continue
-            for k in range(nz - 1):
+            f, l, s, e = _span(rows, i, j, nz, -1, 0, 0)
+            f, l, s, e = _span(rows, i + 1, j, f, l, s, e)
+            f, l, s, e = _span(rows, i, j + 1, f, l, s, e)
+            f, l, s, e = _span(rows, i + 1, j + 1, f, l, s, e)
+            lo, hi = _k_range(f, l, s, e, nz - 2)
+            for k in range(lo, hi + 1):
                 inside = (int(a[i, j, k] > 0) + int(a[i + 1, j, k] > 0) + int(a[i, j + 1, k] > 0)
                           + int(a[i + 1, j + 1, k] > 0) + int(a[i, j, k + 1] > 0)
                           + int(a[i + 1, j, k + 1] > 0) + int(a[i, j + 1, k + 1] > 0)
@@ -406,21 +435,21 @@ def triangles(a):
         inside), as scikit-image winds them.
     """
     a = np.ascontiguousarray(a, dtype=np.float32)
-    ids, sign = _workspace(a.shape)
-    _row_signs(a, sign)
+    ids, rows = _workspace(a.shape)
+    _row_signs(a, rows)
     none = np.empty((0, 3), np.float32)
-    nv = _vertices(a, sign, np.zeros(len(a), np.int64), ids, none, False)
+    nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
     verts = np.empty((int(nv.sum()), 3), np.float32)
-    _vertices(a, sign, vstart, ids, verts, True)
+    _vertices(a, rows, vstart, ids, verts, True)
     tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE, SEGMENTS, AMBIGUOUS)
-    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, sign, np.empty((0, 3), np.int32), False)
+    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, rows, np.empty((0, 3), np.int32), False)
     tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
     estart = len(verts) + np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64)
     if ne.sum():
         verts = np.vstack([verts, np.zeros((int(ne.sum()), 3), np.float32)])
     faces = np.empty((int(nt.sum()), 3), np.int32)
-    _triangles(a, ids, verts, tstart, estart, *tables, sign, faces, True)
+    _triangles(a, ids, verts, tstart, estart, *tables, rows, faces, True)
     return verts, faces
 
 
@@ -429,12 +458,12 @@ _LOCAL = threading.local()
 
 def _workspace(shape):
     """The edge-to-vertex table (read only where written: at crossings) and the row
-    signs, for bricks of up to ``shape`` samples, kept per thread between bricks (fresh
+    spans, for bricks of up to ``shape`` samples, kept per thread between bricks (fresh
     memory costs more than the kernel on a VM that backs its pages on first touch).
     Bricks index them from 0, so one table serves every smaller brick."""
     ids = getattr(_LOCAL, "ids", None)
     if ids is None or any(n > m for n, m in zip(shape, ids.shape[1:])):
         big = tuple(max(n, m) for n, m in zip(shape, ids.shape[1:] if ids is not None else shape))
         _LOCAL.ids = np.empty((3,) + big, np.int32)
-        _LOCAL.sign = np.zeros(big[:2], np.uint8)
-    return _LOCAL.ids, _LOCAL.sign
+        _LOCAL.rows = np.zeros(big[:2] + (3,), np.int32)
+    return _LOCAL.ids, _LOCAL.rows
