@@ -1,11 +1,12 @@
 """Our marching cubes: a numba kernel over one brick of samples, both cores.
 
-The surface of a cell is built from its faces, not from a case table.  On each of the
-cell's six faces the edge crossings are joined into segments (one segment when the
+The surface of a cell is built from its faces, not from a table of triangles.  On each
+of the cell's six faces the edge crossings are joined into segments (one segment when the
 face's corners change sign twice; two when they alternate, joined by the asymptotic
 decider: the positive corners are connected when the product of the positive diagonal
 exceeds that of the negative one, ``f0 f2 > f1 f3``, exact in float64 for float32
-samples).  The decision depends only on the face's four samples, so the two cells that
+samples; the first kind are tabulated for the 256 sign cases, ``SEGMENTS``).  The
+decision depends only on the face's four samples, so the two cells that
 share a face draw the same segments on it: the surface is closed and 2-manifold by
 construction, with no welding inside a brick (each lattice edge owns one vertex).
 Segments are directed with the positive side on their left seen from outside the cell,
@@ -21,14 +22,16 @@ cut meshes those two left jagged rims that folded a patch, and on a sphere at 20
 voxels across all three are within 5 % of scikit-image's roughness.)
 
 Vertices lie on lattice edges at ``t = f0 / (f0 - f1)`` from the lower sample, the
-interpolation of scikit-image's marching cubes (the same vertex set, to float32
-rounding); vertices on a brick's faces are computed from the same two samples in the
+interpolation of scikit-image's marching cubes (the same vertices, bit for bit, in
+``tests/test_cubes.py``); vertices on a brick's faces are computed from the same two samples in the
 same order from both sides, hence bit-identical, and :func:`volcsg.meshing.bricks.join`
 welds them by position.
 
 Work is split by x-slabs of cells under ``numba.prange``: a first pass counts each
 slab's crossings and triangles, a prefix sum places them, a second pass writes them,
-so the output order does not depend on the number of threads.
+so the output order does not depend on the number of threads.  Every pass visits a row
+of cells only between the first and the last sign change of its rows of samples
+(:func:`_row_signs`), which in a narrow band is a few cells of the 128.
 """
 from __future__ import annotations
 
