@@ -75,8 +75,9 @@ def test_fill_patches_the_hole_and_keeps_the_input(holey_ball):
     r = np.linalg.norm(out.vertices, axis=1)
     # the patch lies on the sphere, within a voxel everywhere and a fifth of one on
     # average: the field's reach across the 0.7-radius hole from 4 000 random samples
-    # varies with them (seeds 0-9: patch max 0.009-0.051, mean 0.002-0.014, with this
-    # mesher or scikit-image's; 0.02 held at seed 0 for scikit-image's triangles only)
+    # varies with them (seeds 0-9: patch max 0.009-0.045, mean 0.002-0.014 on
+    # scikit-image's triangles; 0.013-0.049 and 0.003-0.014 on ours, the maxima 0.032
+    # on average against 0.026; 0.02 held at seed 0 on scikit-image's triangles only)
     kept = {tuple(p) for p in holey_ball.vertices}
     patch = np.array([tuple(p) not in kept for p in out.vertices])
     assert np.abs(r - 1).max() < 0.05 and np.abs(r[patch] - 1).mean() < 0.01
