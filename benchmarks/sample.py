@@ -248,15 +248,14 @@ def one(mode, scene_name, res):
         return r
     if mode == "mesher":   # part 5: our marching cubes against scikit-image's on the same grid
         import volcsg
-        from volcsg.meshing import bricks
-        from volcsg.meshing.mesh import Mesh
+        from volcsg.meshing.mesh import Mesh, _marching_cubes
         from volcsg.restoration.measures import roughness
         g = volcsg.sample(shape, h)
         volcsg.mesh(g)                                   # warm: the numba kernels load once
         r = {"voxel_size": h}
         for name in ("volcsg", "skimage"):
             t = time.perf_counter()
-            m = volcsg.mesh(g) if name == "volcsg" else Mesh(*_skimage_mesh(g, bricks))
+            m = volcsg.mesh(g) if name == "volcsg" else Mesh(*_marching_cubes(g, False, _skimage_brick))
             secs = time.perf_counter() - t
             rep = volcsg.validate(m)
             rough = roughness(m, volcsg.sphere(1e3), h)
@@ -267,27 +266,18 @@ def one(mode, scene_name, res):
     raise SystemExit(f"unknown mode {mode}")
 
 
-def _skimage_mesh(grid, bricks):
-    """The serial mesher as it was before issue 12's kernel: the same bricks, nudge and
-    weld, scikit-image's (Lewiner) marching cubes per brick."""
+def _skimage_brick(a, eps):
+    """A brick as the serial mesher made it before issue 12's kernel: the same nudge,
+    scikit-image's (Lewiner) marching cubes; the signature of ``brick_triangles``."""
     import numpy as np
     from skimage.measure import marching_cubes
-    box = grid.index_bbox()
-    lo, hi = box[0] - 1, box[1] + 1
-    eps = np.float32(bricks.ZERO_NUDGE * grid.voxel_size)
-    pieces = []
-    for o in bricks.brick_origins(lo, hi):
-        shape = np.minimum(bricks.MC_BRICK + 1, hi - o + 1)
-        if np.any(shape < 2):
-            continue
-        a = grid.values(o, shape)
-        small = np.abs(a) < eps
-        a[small] = np.where(a[small] < 0, -eps, eps)
-        if a.min() > 0 or a.max() < 0:
-            continue
-        v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
-        pieces.append((o, bricks.place(v.astype(np.float32), o), f.astype(np.int32)))
-    return bricks.join(pieces, grid.voxel_size)
+    eps = np.float32(eps)
+    small = np.abs(a) < eps
+    a[small] = np.where(a[small] < 0, -eps, eps)
+    if a.min() > 0 or a.max() < 0:
+        return None
+    v, f, _, _ = marching_cubes(a, level=0.0, allow_degenerate=False)
+    return v.astype(np.float32), f.astype(np.int32)
 
 
 def run_child(mode, scene_name, res, tape=True, python=None, extra_env=None):

@@ -124,9 +124,25 @@ def test_leaf_blocks_align_with_openvdb_leaves():
     assert g.vdb_grid.leafCount() == g.stats["active_leaves"]
 
 
+def _break_uniform_leaves(v, missing, ijk):
+    """The numpy form write_block had: one sample of every whole 8^3 leaf of ``v`` that
+    holds a single sampled value moved a float32 step towards zero, in place."""
+    start = [(-int(i)) % 8 for i in ijk]
+    n = [(v.shape[k] - start[k]) // 8 for k in range(3)]
+    if min(n) <= 0:
+        return
+    box = (slice(start[0], start[0] + 8 * n[0]), slice(start[1], start[1] + 8 * n[1]),
+           slice(start[2], start[2] + 8 * n[2]))
+    leaves = v[box].reshape(n[0], 8, n[1], 8, n[2], 8)
+    gaps = missing[box].reshape(n[0], 8, n[1], 8, n[2], 8).any(axis=(1, 3, 5))
+    uniform = np.argwhere((leaves.min(axis=(1, 3, 5)) == leaves.max(axis=(1, 3, 5))) & ~gaps)
+    for a, b, c in uniform:
+        x, y, z = start[0] + 8 * a, start[1] + 8 * b, start[2] + 8 * c
+        v[x, y, z] = np.nextafter(v[x, y, z], np.float32(0))
+
+
 def test_the_block_kernel_equals_the_numpy_path_bit_for_bit():
-    # write_block's numba pass (float32 bricks) against its numpy path (any other dtype)
-    from volcsg.sampling import vdb
+    # write_block's numba pass against the numpy form it replaced
     from volcsg.sampling._leaves import to_vdb
     rng = np.random.default_rng(0)
     for trial in range(30):
@@ -144,7 +160,7 @@ def test_the_block_kernel_equals_the_numpy_path_bit_for_bit():
         ref = np.where(missing, 0.3, -vals).astype(np.float32)
         hit = (ref == bg) & ~missing
         ref[hit] = np.nextafter(bg, np.float32(0))
-        vdb._break_uniform_leaves(ref, missing, ijk)
+        _break_uniform_leaves(ref, missing, ijk)
         out = np.empty(shape, np.float32)
         to_vdb(vals, bg, np.nextafter(bg, np.float32(0)), np.array([(-i) % 8 for i in ijk]), out)
         assert np.array_equal(ref.view(np.int32), out.view(np.int32))

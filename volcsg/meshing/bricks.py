@@ -179,8 +179,8 @@ def join(pieces, voxel_size):
     n = start = 0
     for _, pv, pf in pieces:
         f = rank[start + pf[:, ::-1]]              # bricks wind inward for f > 0 inside
-        good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
-        faces[n:n + int(good.sum())] = f[good]
-        n += int(good.sum())
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+        faces[n:n + len(f)] = f
+        n += len(f)
         start += len(pv)
     return v, faces[:n]

@@ -220,14 +220,14 @@ def _vertices(a, rows, start, ids, verts, write):
                 f, l, s, e = _span(rows, i, j + 1, f, l, s, e)
             lo, hi = _k_range(f, l, s, e, nz - 1)
             for k in range(lo, hi + 1):
-                s = a[i, j, k] > 0
+                here = a[i, j, k] > 0
                 for axis in range(3):
                     if axis == 0:
-                        crosses = i + 1 < nx and (a[i + 1, j, k] > 0) != s
+                        crosses = i + 1 < nx and (a[i + 1, j, k] > 0) != here
                     elif axis == 1:
-                        crosses = j + 1 < ny and (a[i, j + 1, k] > 0) != s
+                        crosses = j + 1 < ny and (a[i, j + 1, k] > 0) != here
                     else:
-                        crosses = k + 1 < nz and (a[i, j, k + 1] > 0) != s
+                        crosses = k + 1 < nz and (a[i, j, k + 1] > 0) != here
                     if crosses:
                         if write:
                             ids[axis, i, j, k] = row + c
@@ -277,18 +277,15 @@ def _ear_flatness(verts, loop, n, m):
 
 
 @numba.njit(cache=True)
-def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges, share,
-          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra, extra_row, write):
-    """Triangulate cell (i, j, k), whose corners differ in sign.
+def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face_edges, share,
+          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra_row, write):
+    """Triangulate cell (i, j, k), whose corner signs are ``case`` (bit ``c``: corner
+    ``c`` positive; neither 0 nor 255).
 
     When ``write``, its triangles go to ``out[row:]`` and its extra (centre) vertices to
     ``verts[extra_row:]``.  Returns ``(triangles, extra vertices)``."""
-    case = 0
     for c in range(8):
-        v = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
-        val[c] = v
-        if v > 0:
-            case |= 1 << c
+        val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
     for e in range(12):
         nxt[e] = segments[case, e]
     amb = ambiguous[case]
@@ -339,8 +336,6 @@ def _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners, face_edges
                 mq = (m + 1) % n
                 if share[loop_edge[mp], loop_edge[mq]]:
                     continue
-                p = loop[mp]
-                q = loop[mq]
                 d = -_ear_flatness(verts, loop, n, m)
                 if d < best_d:
                     best_d = d
@@ -404,15 +399,15 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
             f, l, s, e = _span(rows, i + 1, j + 1, f, l, s, e)
             lo, hi = _k_range(f, l, s, e, nz - 2)
             for k in range(lo, hi + 1):
-                inside = (int(a[i, j, k] > 0) + int(a[i + 1, j, k] > 0) + int(a[i, j + 1, k] > 0)
-                          + int(a[i + 1, j + 1, k] > 0) + int(a[i, j, k + 1] > 0)
-                          + int(a[i + 1, j, k + 1] > 0) + int(a[i, j + 1, k + 1] > 0)
-                          + int(a[i + 1, j + 1, k + 1] > 0))
-                if inside == 0 or inside == 8:
+                case = (int(a[i, j, k] > 0) | int(a[i + 1, j, k] > 0) << 1
+                        | int(a[i, j + 1, k] > 0) << 2 | int(a[i + 1, j + 1, k] > 0) << 3
+                        | int(a[i, j, k + 1] > 0) << 4 | int(a[i + 1, j, k + 1] > 0) << 5
+                        | int(a[i, j + 1, k + 1] > 0) << 6 | int(a[i + 1, j + 1, k + 1] > 0) << 7)
+                if case == 0 or case == 255:
                     continue
-                dc, dx = _cell(a, i, j, k, ids, verts, corner, edge_corners, face_corners,
+                dc, dx = _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners,
                                face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
-                               out, row + c, 0, erow + x, write)
+                               out, row + c, erow + x, write)
                 c += dc
                 x += dx
         count[i] = c

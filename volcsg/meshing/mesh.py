@@ -49,6 +49,10 @@ class Mesh:
         reshaped to ``(-1, 3)``.
     colors : (V, 3) or (V, 4) array_like of uint8, optional
         Per-vertex RGB or RGBA colours.
+    copy : bool
+        False: take over ``vertices`` and ``faces`` when they are already float64 and
+        int64 arrays (the meshers' fresh output; at 512^3 a copy is 150 MB of new
+        memory) and make them read-only; the caller must keep no writable reference.
 
     Attributes
     ----------
@@ -63,9 +67,9 @@ class Mesh:
         or ``colors`` is not ``(V, 3)`` or ``(V, 4)``.
     """
 
-    def __init__(self, vertices, faces, colors=None):
-        v = np.array(vertices, dtype=np.float64, copy=True).reshape(-1, 3)
-        f = np.array(faces, dtype=np.int64, copy=True).reshape(-1, 3)
+    def __init__(self, vertices, faces, colors=None, copy=True):
+        v = np.array(vertices, dtype=np.float64, copy=copy).reshape(-1, 3)
+        f = np.array(faces, dtype=np.int64, copy=copy).reshape(-1, 3)
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
             raise ParameterError(f"faces index vertices 0..{len(v) - 1}, found {f.min()}..{f.max()}")
         if not np.all(np.isfinite(v)):
@@ -79,25 +83,6 @@ class Mesh:
         v.flags.writeable = False
         f.flags.writeable = False
         self.vertices, self.faces, self.colors = v, f, colors
-
-    @classmethod
-    def adopt(cls, vertices, faces):
-        """A Mesh that takes over freshly made ``vertices (V, 3) float64`` and ``faces
-        (F, 3) int64`` without copying them (the meshers' output: at 512^3 a copy is
-        150 MB of fresh memory); they are made read-only, and checked as in ``Mesh()``.
-        The caller must not keep writable references to them."""
-        if not (isinstance(vertices, np.ndarray) and vertices.dtype == np.float64 and vertices.ndim == 2
-                and isinstance(faces, np.ndarray) and faces.dtype == np.int64 and faces.ndim == 2):
-            return cls(vertices, faces)
-        m = cls.__new__(cls)
-        if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-            raise ParameterError(f"faces index vertices 0..{len(vertices) - 1}, found {faces.min()}..{faces.max()}")
-        if not np.all(np.isfinite(vertices)):
-            raise ParameterError("vertices must be finite")
-        vertices.flags.writeable = False
-        faces.flags.writeable = False
-        m.vertices, m.faces, m.colors = vertices, faces, None
-        return m
 
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
@@ -186,7 +171,9 @@ def load_mesh(path):
     return Mesh(*read_mesh(path))
 
 
-def _marching_cubes(grid, progress):
+def _marching_cubes(grid, progress, brick=brick_triangles):
+    """The bricks' triangles (``brick``: :func:`brick_triangles`, or a peer of it with
+    its signature in ``benchmarks/sample.py``), joined."""
     box = grid.index_bbox()
     if box is None:
         raise EmptyResultError("the grid has no active voxels")
@@ -197,7 +184,7 @@ def _marching_cubes(grid, progress):
         shape = np.minimum(MC_BRICK + 1, hi - o + 1)
         if np.any(shape < 2):
             continue
-        piece = brick_triangles(grid.values(o, shape), eps)
+        piece = brick(grid.values(o, shape), eps)
         if piece is not None:
             pieces.append((o, place(piece[0], o), piece[1]))
     return join(pieces, grid.voxel_size)
@@ -258,4 +245,4 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
         if len(f) == 0:
             raise EmptyResultError("the grid holds no surface")
         v, f = weld(v, f[:, ::-1])
-    return Mesh.adopt(np.ascontiguousarray(v, dtype=np.float64), np.ascontiguousarray(f, dtype=np.int64))
+    return Mesh(v, f, copy=False)

@@ -350,7 +350,7 @@ class _Assembler:
             return None
         if self.plan.want_mesh:
             pieces = self.pieces
-            return Mesh.adopt(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h))   # the serial order
+            return Mesh(*join([(o, *pieces.pop(o)) for o in sorted(pieces)], h), copy=False)   # the serial order
         return None
 
     def abort(self):

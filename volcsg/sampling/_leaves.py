@@ -11,7 +11,7 @@ def to_vdb(values, bg, inside_bg, start, out):
     """``out = -values`` as float32, NaN -> ``bg`` (no sample), a sample equal to ``bg``
     -> ``inside_bg`` (a float32 step inside the band); then the first voxel of every
     whole 8^3 leaf from ``start`` that holds one sampled value everywhere is moved a
-    float32 step towards zero (see ``vdb._break_uniform_leaves``)."""
+    float32 step towards zero (see :func:`volcsg.sampling.vdb.write_block`)."""
     nx, ny, nz = values.shape
     for i in numba.prange(nx):
         for j in range(ny):

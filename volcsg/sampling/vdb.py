@@ -64,44 +64,17 @@ def write_block(grid, ijk, values):
     # a sample that happens to equal the background (a clamped field: a Volume's band,
     # the sampler's band the same width) must stay active, or the flood fill loses the
     # outside next to the surface: nudge it a hair inside the band
+    # (and every whole 8^3 leaf of one sampled value gets one sample a float32 step
+    # towards zero: copyFromArray would store it as an active tile, which signedFloodFill
+    # then overwrites with +-background from its neighbours' signs — a clamped field, a
+    # Volume's band, lost its inside and outside next to the surface)
+    from ._leaves import to_vdb     # loads numba: only when sampling
+
     bg = np.float32(grid.background)
-    values = np.asarray(values)
-    if values.dtype == np.float32 and values.ndim == 3:     # the sampler's bricks: one numba pass
-        from ._leaves import to_vdb
-
-        v = np.empty(values.shape, np.float32)
-        to_vdb(np.ascontiguousarray(values), bg, np.nextafter(bg, np.float32(0)),
-               np.array([(-int(i)) % 8 for i in ijk], np.int64), v)
-    else:
-        missing = np.isnan(values)
-        v = np.where(missing, grid.background, -values).astype(np.float32)
-        hit = (v == bg) & ~missing
-        if hit.any():
-            v[hit] = np.nextafter(bg, np.float32(0))
-        _break_uniform_leaves(v, missing, ijk)
+    values = np.ascontiguousarray(values, dtype=np.float32)
+    v = np.empty(values.shape, np.float32)
+    to_vdb(values, bg, np.nextafter(bg, np.float32(0)), np.array([(-int(i)) % 8 for i in ijk], np.int64), v)
     grid.copyFromArray(v, ijk=tuple(int(i) for i in ijk), tolerance=0.0)
-
-
-def _break_uniform_leaves(v, missing, ijk):
-    """Move one sample of every whole 8^3 leaf of ``v`` that holds a single sampled
-    value (no ``missing`` sample) a float32 step towards zero (same sign), in place.
-
-    ``copyFromArray`` stores such a leaf as an active tile, and ``signedFloodFill``
-    then overwrites active tiles with +-background from their neighbours' signs: a
-    clamped field (a Volume's band) lost its inside and outside next to the surface.
-    """
-    start = [(-int(i)) % 8 for i in ijk]
-    n = [(v.shape[k] - start[k]) // 8 for k in range(3)]
-    if min(n) <= 0:
-        return
-    box = (slice(start[0], start[0] + 8 * n[0]), slice(start[1], start[1] + 8 * n[1]),
-           slice(start[2], start[2] + 8 * n[2]))
-    leaves = v[box].reshape(n[0], 8, n[1], 8, n[2], 8)
-    gaps = missing[box].reshape(n[0], 8, n[1], 8, n[2], 8).any(axis=(1, 3, 5))
-    uniform = np.argwhere((leaves.min(axis=(1, 3, 5)) == leaves.max(axis=(1, 3, 5))) & ~gaps)
-    for a, b, c in uniform:
-        x, y, z = start[0] + 8 * a, start[1] + 8 * b, start[2] + 8 * c
-        v[x, y, z] = np.nextafter(v[x, y, z], np.float32(0))
 
 
 def finish(grid):
