@@ -35,14 +35,17 @@ def test_numba_sum_equals_numpy_reference(cloud, kernel):
 def test_block_gathered_sum_equals_numpy_reference(cloud, kernel, n_points):
     c, w = cloud
     rho = 0.2
-    fine = CellTable(c, w, rho / 2)
+    table = CellTable(c, w, rho)
     p = np.random.default_rng(1).uniform(-1.3, 1.3, (n_points, 3))
     out = np.zeros(len(p))
     groups = {}
-    csrbf.add_block_sum(fine, rho, p, out, KERNELS[kernel], groups)
+    csrbf.add_block_sum(table, p, out, KERNELS[kernel], groups)
     assert np.allclose(out, csrbf.sum_reference(p, c, w, rho, kernel), atol=1e-12)
-    if n_points == 300:
-        assert max(groups) > rho / 2                     # groups grew past rho / 2 for sparse points
+    order, keys, q = groups["morton"]
+    assert np.array_equal(np.sort(order), np.arange(n_points))
+    assert np.all(np.diff(keys) >= 0)
+    if n_points == 300:                                  # sparse points: groups grew past rho / 2
+        assert q * 2.0 ** max(k for k in groups if k != "morton") > rho / 2
 
 
 def test_numba_interval_equals_reference_and_bounds_values(cloud):
@@ -60,6 +63,25 @@ def test_numba_interval_equals_reference_and_bounds_values(cloud):
         v = np.zeros(500)
         t.add_sum(p, v, 0)
         assert flo[i] <= v.min() + 1e-12 and v.max() <= fhi[i] + 1e-12
+
+
+def test_interval_of_boxes_many_supports_wide_contains_the_per_term_bound(cloud):
+    """Boxes over AGGREGATE_CELLS supports wide are bounded by coarse cells' weight
+    sums: never tighter than the per-term bound (looser by the coarse cells that
+    straddle the border), and exact where the box holds every centre whole."""
+    c, w = cloud
+    t = CellTable(c, w, 0.05)
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(-1.5, 0.5, (40, 3))
+    hi = lo + rng.uniform(0.5, 1.0, (40, 3))
+    assert (hi - lo).max() + 0.1 > csrbf.AGGREGATE_CELLS * 0.05
+    flo, fhi = np.zeros(40), np.zeros(40)
+    t.add_interval(lo, hi, flo, fhi, 0)
+    rlo, rhi = csrbf.interval_reference(lo, hi, c, w, 0.05, "wendland_c2")
+    assert np.all(flo <= rlo + 1e-9) and np.all(fhi >= rhi - 1e-9)
+    whole = np.zeros(1), np.zeros(1)
+    t.add_interval(np.full((1, 3), -2.0), np.full((1, 3), 2.0), *whole, 0)
+    assert np.isclose(whole[0][0], w[w < 0].sum()) and np.isclose(whole[1][0], w[w > 0].sum())
 
 
 def test_numba_assembly_and_poisson_equal_references(cloud):
@@ -370,6 +392,7 @@ def test_taylor_hessian_matches_finite_differences_and_bounds_hold(cloud, kernel
     t = CellTable(c, w, rho)
     k = KERNELS[kernel]
     x = np.random.default_rng(4).uniform(-0.8, 0.8, (50, 3))
+    x[:3] = c[:3]                                        # at a centre: distance 0
     val, grad, hess = np.zeros(50), np.zeros((50, 3)), np.zeros((50, 6))
     h2, h3 = csrbf.add_taylor(t, k, x, np.full(50, 0.05), val, grad, hess)
 
@@ -377,6 +400,9 @@ def test_taylor_hessian_matches_finite_differences_and_bounds_hold(cloud, kernel
         return csrbf.sum_reference(p, c, w, rho, kernel)
     eps = 1e-4
     e = np.eye(3) * eps
+    assert np.allclose(val, f(x), rtol=1e-12, atol=1e-12)
+    fd = np.stack([(f(x + e[i]) - f(x - e[i])) / (2 * eps) for i in range(3)], axis=1)
+    assert np.allclose(grad, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
     num = np.empty((50, 3, 3))
     for i in range(3):
         for j in range(3):

@@ -182,13 +182,17 @@ class CellTable:
         _sum(np.ascontiguousarray(points, dtype=np.float64), self.centers, self.weights, self.rho,
              self.tkeys, self.tslot, self.mask, self.start, self.count, kind, out)
 
-    def add_interval(self, lo, hi, flo, fhi, kind):
+    def add_interval(self, lo, hi, flo, fhi, kind, groups=None):
         """Add proven bounds of the sum over each of ``B`` boxes to ``flo``, ``fhi``.
 
         Each term lies between the kernel's values at the box's farthest and nearest
         points from its centre (Wendland functions decrease with distance); negative
-        weights swap the two.  A box spanning more cells than there are centres visits
-        every centre instead.
+        weights swap the two.  Boxes within ``AGGREGATE_CELLS`` supports are grouped
+        along a Morton curve and each group's centres gathered once (as in
+        :func:`add_block_sum`); a box wider than that is bounded by the sums of the
+        positive and of the negative weights of coarse cells (about ``AGGREGATE_CELLS``
+        across it) that it meets grown by ``rho``, since every term lies between
+        ``min(w, 0)`` and ``max(w, 0)``.
 
         Parameters
         ----------
@@ -198,10 +202,49 @@ class CellTable:
             Accumulators of the lower and upper bounds, updated in place.
         kind : int
             Kernel code, ``KERNELS[name]``.
+        groups : dict, optional
+            The box centres' Morton order and groups, shared with other levels (see
+            :func:`add_block_sum`).
         """
-        _interval(np.ascontiguousarray(lo, dtype=np.float64), np.ascontiguousarray(hi, dtype=np.float64),
-                  self.centers, self.weights, self.rho, self.tkeys, self.tslot, self.mask,
-                  self.start, self.count, kind, flo, fhi)
+        lo = np.ascontiguousarray(lo, dtype=np.float64)
+        hi = np.ascontiguousarray(hi, dtype=np.float64)
+        if len(lo) == 0:
+            return
+        span = float((hi - lo).max()) + 2 * self.rho
+        if span <= AGGREGATE_CELLS * self.rho:
+            # boxes within a few supports: grouped, each group's centres gathered once
+            c = 0.5 * (lo + hi)
+            order, starts = _group_runs(c, groups, self.rho, GROUP_BOXES)
+            _interval_block(lo, hi, order, starts, self.centers, self.weights, self.rho, self.tkeys, self.tslot,
+                            self.mask, self.start, self.count, kind, flo, fhi)
+            return
+        # boxes that span many cells sum the weights of coarse cells instead (below)
+        k = max(0, int(np.ceil(np.log2(span / (AGGREGATE_CELLS * self.rho)))))
+        akeys, aslot, amask, wpos, wneg = self._aggregate(self.rho * 2.0 ** k)
+        _interval(lo, hi, self.centers, self.weights, self.rho, self.tkeys, self.tslot, self.mask,
+                  self.start, self.count, kind, flo, fhi,
+                  self.rho * 2.0 ** k, akeys, aslot, amask, wpos, wneg, AGGREGATE_CELLS ** 3)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_aggregates", None)       # rebuilt where they are used
+        return state
+
+    def _aggregate(self, edge):
+        """The sums of the positive and of the negative weights per cell of ``edge``
+        (a power of two times ``rho``), behind their own hash table; made once per
+        edge and weights."""
+        cache = self.__dict__.setdefault("_aggregates", {})
+        got = cache.get(edge)
+        if got is None or got[0] is not self.weights:
+            cells = np.floor(self.centers / edge).astype(np.int64)
+            ukeys, inv = np.unique(_keys(cells), return_inverse=True)
+            wpos = np.bincount(inv, np.maximum(self.weights, 0.0), len(ukeys))
+            wneg = np.bincount(inv, np.minimum(self.weights, 0.0), len(ukeys))
+            size = 1 << int(np.ceil(np.log2(max(2 * len(ukeys), 2))))
+            akeys, aslot = _build_table(ukeys.astype(np.int64), size)
+            got = cache[edge] = (self.weights, akeys, aslot, size - 1, wpos, wneg)
+        return got[1:]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -231,9 +274,14 @@ def _sum(points, centers, w, rho, tkeys, tslot, mask, start, count, kind, out):
         out[i] += s
 
 
+AGGREGATE_CELLS = 8   # a box spanning more cells than this cubed is bounded by coarse cells' sums
+
+
 @numba.njit(cache=True, parallel=True)
-def _interval(lo, hi, centers, w, rho, tkeys, tslot, mask, start, count, kind, flo, fhi):
+def _interval(lo, hi, centers, w, rho, tkeys, tslot, mask, start, count, kind, flo, fhi,
+              edge, akeys, aslot, amask, wpos, wneg, max_cells):
     inv = 1.0 / rho
+    einv = 1.0 / edge
     n_centers = centers.shape[0]
     for i in numba.prange(lo.shape[0]):
         a0 = np.int64(np.floor((lo[i, 0] - rho) * inv)) + _OFF
@@ -245,7 +293,23 @@ def _interval(lo, hi, centers, w, rho, tkeys, tslot, mask, start, count, kind, f
         slo = 0.0
         shi = 0.0
         ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
-        if ncells > n_centers:          # a big box: visiting every centre is cheaper
+        if ncells > max_cells:
+            # a box many supports wide: every term is between min(w, 0) and max(w, 0)
+            # (phi is in [0, 1]), so the sums of the coarse cells that meet the box
+            # grown by rho bound it: looser than per term by the cells that straddle
+            # its border (such boxes hold the surface whichever bound is used)
+            for a in range(np.int64(np.floor((lo[i, 0] - rho) * einv)) + _OFF,
+                           np.int64(np.floor((hi[i, 0] + rho) * einv)) + _OFF + 1):
+                for b in range(np.int64(np.floor((lo[i, 1] - rho) * einv)) + _OFF,
+                               np.int64(np.floor((hi[i, 1] + rho) * einv)) + _OFF + 1):
+                    base = (a * _MUL + b) * _MUL
+                    for c in range(np.int64(np.floor((lo[i, 2] - rho) * einv)) + _OFF,
+                                   np.int64(np.floor((hi[i, 2] + rho) * einv)) + _OFF + 1):
+                        slot = _lookup(base + c, akeys, aslot, amask)
+                        if slot >= 0:
+                            slo += wneg[slot]
+                            shi += wpos[slot]
+        elif ncells > n_centers:          # a big box: visiting every centre is cheaper
             for m in range(n_centers):
                 t0, t1 = _term(lo, hi, i, centers, m, inv, kind)
                 if w[m] >= 0:
@@ -513,18 +577,23 @@ HESSIAN = np.array([20.0, 56.0 / 3.0, 22.0]) * 1.05
 
 
 @numba.njit(cache=True, inline="always")
-def _dphi_over_s(kind, s):
-    """``phi'(s) / s`` (finite at 0)."""
-    if s >= 1.0:
-        return 0.0
+def _taylor_masked(kind, s, sd):
+    """``phi(s)``, ``a = phi'(s) / s`` and ``a'(s) / s`` for ``s`` in [0, 1] (all zero at
+    1), without branches: with them the gradient of ``x -> phi(|x| / rho)`` at offset
+    ``d`` is ``a d / rho^2`` and its Hessian ``(a I + (a'/s) d d^T / rho^2) / rho^2``.
+    ``sd`` is ``s`` or, where the distance is 0, 1 (C2's ``a'/s = 60 t^2 / s`` is then
+    multiplied by zeros)."""
     t = 1.0 - s
-    if kind == 0:
-        return -20.0 * t * t * t
-    if kind == 1:
-        t2 = t * t
-        return -(56.0 / 3.0) * (5.0 * s + 1.0) * t2 * t2 * t
     t2 = t * t
-    return -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t2 * t2 * t2 * t
+    if kind == 0:
+        return t2 * t2 * (4.0 * s + 1.0), -20.0 * t2 * t, 60.0 * t2 / sd
+    t4 = t2 * t2
+    if kind == 1:
+        return (t4 * t2 * (35.0 * s * s + 18.0 * s + 3.0) / 3.0, -(56.0 / 3.0) * (5.0 * s + 1.0) * t4 * t,
+                560.0 * t4)
+    t6 = t4 * t2
+    return (t4 * t4 * (((32.0 * s + 25.0) * s + 8.0) * s + 1.0), -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t6 * t,
+            528.0 * (1.0 + 6.0 * s) * t6)
 
 
 #: ``sup over s of |a'(s)| + |b'(s)| + |b(s)| / s`` where the Hessian of
@@ -535,93 +604,7 @@ def _dphi_over_s(kind, s):
 HESSIAN_LIPSCHITZ = np.array([180.0, 144.55, 194.7]) * 1.05
 
 
-@numba.njit(cache=True, inline="always")
-def _da_over_s(kind, s):
-    """``a'(s) / s`` with ``a = phi'(s) / s``: the ``u u^T`` part of the Hessian is
-    ``s^2 (a'/s) u u^T`` (finite at 0 except for C2, whose term vanishes there)."""
-    t = 1.0 - s
-    if kind == 0:
-        return 60.0 * t * t / s
-    if kind == 1:
-        t2 = t * t
-        return 560.0 * t2 * t2
-    t2 = t * t
-    return 528.0 * (1.0 + 6.0 * s) * t2 * t2 * t2
-
-
-@numba.njit(cache=True, inline="always")
-def _taylor_term(kind, wm, dx, dy, dz, d2, rho, inv, acc):
-    """Add one centre's value, gradient and Hessian at distance ``(dx, dy, dz)`` to
-    ``acc`` (value, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz)."""
-    s = np.sqrt(d2) * inv
-    acc[0] += wm * _phi(kind, s)
-    a = wm * _dphi_over_s(kind, s) * inv * inv
-    acc[1] += a * dx
-    acc[2] += a * dy
-    acc[3] += a * dz
-    acc[4] += a
-    acc[5] += a
-    acc[6] += a
-    if d2 > 0.0:
-        b = wm * _da_over_s(kind, s) * inv ** 4          # times dx_i dx_j: the u u^T part
-        acc[4] += b * dx * dx
-        acc[5] += b * dy * dy
-        acc[6] += b * dz * dz
-        acc[7] += b * dx * dy
-        acc[8] += b * dx * dz
-        acc[9] += b * dy * dz
-
-
-@numba.njit(cache=True, parallel=True)
-def _taylor(c, r, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, grad, hess, absw):
-    inv = 1.0 / rho
-    rho2 = rho * rho
-    n_centers = centers.shape[0]
-    for i in numba.prange(c.shape[0]):
-        x, y, z = c[i, 0], c[i, 1], c[i, 2]
-        reach = rho + r[i]
-        reach2 = reach * reach
-        a0 = np.int64(np.floor((x - reach) * inv)) + _OFF
-        a1 = np.int64(np.floor((x + reach) * inv)) + _OFF
-        b0 = np.int64(np.floor((y - reach) * inv)) + _OFF
-        b1 = np.int64(np.floor((y + reach) * inv)) + _OFF
-        c0 = np.int64(np.floor((z - reach) * inv)) + _OFF
-        c1 = np.int64(np.floor((z + reach) * inv)) + _OFF
-        acc = np.zeros(10)
-        aw = 0.0
-        ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
-        if ncells > n_centers:             # a huge box: visit every centre
-            for m in range(n_centers):
-                dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < reach2:
-                    aw += abs(w[m])
-                    if d2 < rho2:
-                        _taylor_term(kind, w[m], dx, dy, dz, d2, rho, inv, acc)
-        else:
-            for a in range(a0, a1 + 1):
-                for b in range(b0, b1 + 1):
-                    base = (a * _MUL + b) * _MUL
-                    for cc in range(c0, c1 + 1):
-                        slot = _lookup(base + cc, tkeys, tslot, mask)
-                        if slot < 0:
-                            continue
-                        for m in range(start[slot], start[slot] + count[slot]):
-                            dx, dy, dz = x - centers[m, 0], y - centers[m, 1], z - centers[m, 2]
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 < reach2:
-                                aw += abs(w[m])
-                                if d2 < rho2:
-                                    _taylor_term(kind, w[m], dx, dy, dz, d2, rho, inv, acc)
-        val[i] += acc[0]
-        for k in range(3):
-            grad[i, k] += acc[1 + k]
-        for k in range(6):
-            hess[i, k] += acc[4 + k]
-        absw[i] = aw
-
-
-def add_taylor(table, kind, centres, radii, val, grad, hess=None):
+def add_taylor(table, kind, centres, radii, val, grad, hess=None, groups=None):
     """Add one level's value, gradient and Hessian at ``centres``; bound what is left.
 
     Parameters
@@ -639,6 +622,10 @@ def add_taylor(table, kind, centres, radii, val, grad, hess=None):
         Updated in place: ``+=`` the gradient of that sum.
     hess : (B, 6) ndarray of float64, optional
         Updated in place: ``+=`` its Hessian ``(xx, yy, zz, xy, xz, yz)``.
+    groups : dict, optional
+        The centres' Morton order and groups, shared with other levels (as in
+        :func:`add_block_sum`): the boxes are grouped and each group's centres within
+        ``rho + radii`` gathered once, then summed without branches.
 
     Returns
     -------
@@ -653,9 +640,13 @@ def add_taylor(table, kind, centres, radii, val, grad, hess=None):
     absw = np.zeros(len(centres))
     if hess is None:
         hess = np.zeros((len(centres), 6))
-    _taylor(np.ascontiguousarray(centres, dtype=np.float64), np.ascontiguousarray(radii, dtype=np.float64),
-            table.centers, table.weights, table.rho, table.tkeys, table.tslot, table.mask, table.start,
-            table.count, kind, val, grad, hess, absw)
+    if len(centres) == 0:
+        return absw, absw.copy()
+    c = np.ascontiguousarray(centres, dtype=np.float64)
+    order, starts = _group_runs(c, groups, table.rho, GROUP_BOXES)
+    _taylor_block(c, np.ascontiguousarray(radii, dtype=np.float64), order, starts, table.centers, table.weights,
+                  table.rho, table.tkeys, table.tslot, table.mask, table.start, table.count, kind, val, grad,
+                  hess, absw)
     return absw * HESSIAN[kind] / table.rho ** 2, absw * HESSIAN_LIPSCHITZ[kind] / table.rho ** 3
 
 
@@ -677,36 +668,6 @@ def _phi_masked(kind, r):
     return t4 * t4 * (((32.0 * r + 25.0) * r + 8.0) * r + 1.0)
 
 
-@numba.njit(cache=True)
-def _group(points, g):
-    """Points sorted by their cell of edge ``g``: ``(order, run starts, run cells)``."""
-    n = points.shape[0]
-    keys = np.empty(n, dtype=np.int64)
-    inv = 1.0 / g
-    for i in range(n):
-        a = np.int64(np.floor(points[i, 0] * inv)) + _OFF
-        b = np.int64(np.floor(points[i, 1] * inv)) + _OFF
-        c = np.int64(np.floor(points[i, 2] * inv)) + _OFF
-        keys[i] = (a * _MUL + b) * _MUL + c
-    order = np.argsort(keys)
-    runs = 1
-    for i in range(1, n):
-        runs += keys[order[i]] != keys[order[i - 1]]
-    starts = np.empty(runs + 1, dtype=np.int64)
-    cells = np.empty((runs, 3), dtype=np.int64)
-    r = 0
-    for i in range(n):
-        k = keys[order[i]]
-        if i == 0 or k != keys[order[i - 1]]:
-            starts[r] = i
-            cells[r, 2] = k % _MUL
-            cells[r, 1] = (k // _MUL) % _MUL
-            cells[r, 0] = k // (_MUL * _MUL)
-            r += 1
-    starts[runs] = n
-    return order, starts, cells
-
-
 @numba.njit(cache=True, fastmath=True)
 def _gathered(kind, x, y, z, gx, gy, gz, gw, inv):
     """One point against a gathered list: a branch-free loop per kernel, vectorised
@@ -726,22 +687,83 @@ def _gathered(kind, x, y, z, gx, gy, gz, gw, inv):
     return s
 
 
+@numba.njit(cache=True, inline="always")
+def _spread(v):
+    """The 21 low bits of ``v`` spread to every third bit (for Morton keys)."""
+    v &= 0x1FFFFF
+    v = (v | (v << 32)) & 0x1F00000000FFFF
+    v = (v | (v << 16)) & 0x1F0000FF0000FF
+    v = (v | (v << 8)) & 0x100F00F00F00F00F
+    v = (v | (v << 4)) & 0x10C30C30C30C30C3
+    v = (v | (v << 2)) & 0x1249249249249249
+    return v
+
+
 @numba.njit(cache=True, parallel=True)
-def _block_sum(points, order, starts, cells, big, centers, w, rho, tkeys, tslot, mask, start, count, g, kind,
-               out):
+def _morton(points):
+    """Morton keys of the points on a power-of-two lattice from their low corner, fine
+    enough that 21 bits per axis cover them; and the lattice edge."""
+    n = points.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for k in range(3):
+        lo[k], hi[k] = points[0, k], points[0, k]
+    for i in range(n):
+        for k in range(3):
+            lo[k] = min(lo[k], points[i, k])
+            hi[k] = max(hi[k], points[i, k])
+    extent = max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2])
+    q = 2.0 ** np.ceil(np.log2(extent / 2.0 ** 20)) if extent > 0 else 1.0
+    inv_q = 1.0 / q
+    keys = np.empty(n, dtype=np.int64)
+    for i in numba.prange(n):
+        a = np.int64((points[i, 0] - lo[0]) * inv_q)
+        b = np.int64((points[i, 1] - lo[1]) * inv_q)
+        c = np.int64((points[i, 2] - lo[2]) * inv_q)
+        keys[i] = (_spread(a) << 2) | (_spread(b) << 1) | _spread(c)
+    return keys, q
+
+
+@numba.njit(cache=True)
+def _runs(keys, shift, chunk):
+    """Starts of the runs of equal ``keys >> shift`` in sorted ``keys`` (runs longer than
+    ``chunk`` cut into pieces, so that big groups still spread over the threads), and
+    the run count before cutting."""
+    n = keys.shape[0]
+    starts = np.empty(n + 1, dtype=np.int64)
+    r = 0
+    groups = 0
+    first = 0
+    for i in range(n):
+        if i == 0 or (keys[i] >> shift) != (keys[i - 1] >> shift):
+            starts[r] = i
+            r += 1
+            groups += 1
+            first = i
+        elif i - first == chunk:
+            starts[r] = i
+            r += 1
+            first = i
+    starts[r] = n
+    return starts[:r + 1].copy(), groups
+
+
+@numba.njit(cache=True, inline="always")
+def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, start, count):
+    """The centres (coordinate columns) and weights within ``reach`` of the box
+    ``[x0, x1] x [y0, y1] x [z0, z1]``, from the table's cells (edge ``rho``) that the
+    box grown by ``reach`` meets, or from every centre where those cells outnumber them."""
     inv = 1.0 / rho
-    ginv = 1.0 / g
-    for q in numba.prange(cells.shape[0]):
-        # the fine cells (edge g) that hold every centre within rho of the group's cell (edge big)
-        lo0 = (cells[q, 0] - _OFF) * big - rho
-        lo1 = (cells[q, 1] - _OFF) * big - rho
-        lo2 = (cells[q, 2] - _OFF) * big - rho
-        a0 = np.int64(np.floor(lo0 * ginv)) + _OFF
-        b0 = np.int64(np.floor(lo1 * ginv)) + _OFF
-        c0 = np.int64(np.floor(lo2 * ginv)) + _OFF
-        a1 = np.int64(np.floor((lo0 + big + 2 * rho) * ginv)) + _OFF
-        b1 = np.int64(np.floor((lo1 + big + 2 * rho) * ginv)) + _OFF
-        c1 = np.int64(np.floor((lo2 + big + 2 * rho) * ginv)) + _OFF
+    reach2 = reach * reach
+    a0 = np.int64(np.floor((x0 - reach) * inv)) + _OFF
+    b0 = np.int64(np.floor((y0 - reach) * inv)) + _OFF
+    c0 = np.int64(np.floor((z0 - reach) * inv)) + _OFF
+    a1 = np.int64(np.floor((x1 + reach) * inv)) + _OFF
+    b1 = np.int64(np.floor((y1 + reach) * inv)) + _OFF
+    c1 = np.int64(np.floor((z1 + reach) * inv)) + _OFF
+    scan = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1) > centers.shape[0]
+    total = centers.shape[0]
+    if not scan:
         total = 0
         for a in range(a0, a1 + 1):
             for b in range(b0, b1 + 1):
@@ -750,90 +772,211 @@ def _block_sum(points, order, starts, cells, big, centers, w, rho, tkeys, tslot,
                     slot = _lookup(base + c, tkeys, tslot, mask)
                     if slot >= 0:
                         total += count[slot]
-        if total == 0:
-            continue
-        gx = np.empty(total)
-        gy = np.empty(total)
-        gz = np.empty(total)
-        gw = np.empty(total)
-        n = 0
-        for a in range(a0, a1 + 1):
-            for b in range(b0, b1 + 1):
-                base = (a * _MUL + b) * _MUL
-                for c in range(c0, c1 + 1):
+    gx = np.empty(total)
+    gy = np.empty(total)
+    gz = np.empty(total)
+    gw = np.empty(total)
+    n = 0
+    if scan:
+        a0, a1, b0, b1, c0, c1 = 0, 0, 0, 0, 0, 0      # one pass over every centre below
+    for a in range(a0, a1 + 1):
+        for b in range(b0, b1 + 1):
+            base = (a * _MUL + b) * _MUL
+            for c in range(c0, c1 + 1):
+                m0, m1 = 0, centers.shape[0]
+                if not scan:
                     slot = _lookup(base + c, tkeys, tslot, mask)
                     if slot < 0:
                         continue
-                    for m in range(start[slot], start[slot] + count[slot]):
-                        gx[n] = centers[m, 0]
-                        gy[n] = centers[m, 1]
-                        gz[n] = centers[m, 2]
+                    m0, m1 = start[slot], start[slot] + count[slot]
+                for m in range(m0, m1):
+                    cx, cy, cz = centers[m, 0], centers[m, 1], centers[m, 2]
+                    dx = max(x0 - cx, 0.0, cx - x1)     # the centre's distance from the box
+                    dy = max(y0 - cy, 0.0, cy - y1)
+                    dz = max(z0 - cz, 0.0, cz - z1)
+                    if dx * dx + dy * dy + dz * dz < reach2:
+                        gx[n] = cx
+                        gy[n] = cy
+                        gz[n] = cz
                         gw[n] = w[m]
                         n += 1
-        for k in range(starts[q], starts[q + 1]):
+    return gx[:n], gy[:n], gz[:n], gw[:n]
+
+
+@numba.njit(cache=True, parallel=True)
+def _block_sum(points, order, starts, centers, w, rho, tkeys, tslot, mask, start, count, kind, out):
+    inv = 1.0 / rho
+    for q in numba.prange(starts.shape[0] - 1):
+        k0, k1 = starts[q], starts[q + 1]
+        x0, y0, z0 = np.inf, np.inf, np.inf
+        x1, y1, z1 = -np.inf, -np.inf, -np.inf
+        for k in range(k0, k1):                     # the group's own box
+            i = order[k]
+            x0, x1 = min(x0, points[i, 0]), max(x1, points[i, 0])
+            y0, y1 = min(y0, points[i, 1]), max(y1, points[i, 1])
+            z0, z1 = min(z0, points[i, 2]), max(z1, points[i, 2])
+        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
+        if gx.shape[0] == 0:
+            continue
+        for k in range(k0, k1):
             i = order[k]
             out[i] += _gathered(kind, points[i, 0], points[i, 1], points[i, 2], gx, gy, gz, gw, inv)
 
 
-GROUP_POINTS = 16    # points a group should hold on average before its list is gathered
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _taylor_block(c, r, order, starts, centers, w, rho, tkeys, tslot, mask, start, count, kind, val, grad, hess,
+                  absw):
+    inv = 1.0 / rho
+    inv2 = inv * inv
+    inv4 = inv2 * inv2
+    for q in numba.prange(starts.shape[0] - 1):
+        k0, k1 = starts[q], starts[q + 1]
+        x0, y0, z0 = np.inf, np.inf, np.inf
+        x1, y1, z1 = -np.inf, -np.inf, -np.inf
+        rmax = 0.0
+        for k in range(k0, k1):
+            i = order[k]
+            x0, x1 = min(x0, c[i, 0]), max(x1, c[i, 0])
+            y0, y1 = min(y0, c[i, 1]), max(y1, c[i, 1])
+            z0, z1 = min(z0, c[i, 2]), max(z1, c[i, 2])
+            rmax = max(rmax, r[i])
+        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho + rmax, centers, w, rho, tkeys, tslot, mask, start,
+                                 count)
+        for k in range(k0, k1):
+            i = order[k]
+            x, y, z = c[i, 0], c[i, 1], c[i, 2]
+            reach = rho + r[i]
+            reach2 = reach * reach
+            f = gxx = gyy = gzz = hxx = hyy = hzz = hxy = hxz = hyz = aw = 0.0
+            for m in range(gx.shape[0]):
+                dx, dy, dz = x - gx[m], y - gy[m], z - gz[m]
+                d2 = dx * dx + dy * dy + dz * dz
+                wm = gw[m]
+                aw += abs(wm) if d2 < reach2 else 0.0
+                s = min(np.sqrt(d2) * inv, 1.0)
+                p, a, b = _taylor_masked(kind, s, s if d2 > 0.0 else 1.0)
+                f += wm * p
+                a *= wm * inv2
+                b *= wm * inv4
+                gxx += a * dx
+                gyy += a * dy
+                gzz += a * dz
+                hxx += a + b * dx * dx
+                hyy += a + b * dy * dy
+                hzz += a + b * dz * dz
+                hxy += b * dx * dy
+                hxz += b * dx * dz
+                hyz += b * dy * dz
+            val[i] += f
+            grad[i, 0] += gxx
+            grad[i, 1] += gyy
+            grad[i, 2] += gzz
+            hess[i, 0] += hxx
+            hess[i, 1] += hyy
+            hess[i, 2] += hzz
+            hess[i, 3] += hxy
+            hess[i, 4] += hxz
+            hess[i, 5] += hyz
+            absw[i] = aw
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _interval_block(lo, hi, order, starts, centers, w, rho, tkeys, tslot, mask, start, count, kind, flo, fhi):
+    inv = 1.0 / rho
+    for q in numba.prange(starts.shape[0] - 1):
+        k0, k1 = starts[q], starts[q + 1]
+        x0, y0, z0 = np.inf, np.inf, np.inf
+        x1, y1, z1 = -np.inf, -np.inf, -np.inf
+        for k in range(k0, k1):
+            i = order[k]
+            x0, x1 = min(x0, lo[i, 0]), max(x1, hi[i, 0])
+            y0, y1 = min(y0, lo[i, 1]), max(y1, hi[i, 1])
+            z0, z1 = min(z0, lo[i, 2]), max(z1, hi[i, 2])
+        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
+        for k in range(k0, k1):
+            i = order[k]
+            lx, ly, lz, hx, hy, hz = lo[i, 0], lo[i, 1], lo[i, 2], hi[i, 0], hi[i, 1], hi[i, 2]
+            slo = shi = 0.0
+            for m in range(gx.shape[0]):
+                cx, cy, cz = gx[m], gy[m], gz[m]
+                nx, ny, nz = max(lx - cx, 0.0, cx - hx), max(ly - cy, 0.0, cy - hy), max(lz - cz, 0.0, cz - hz)
+                fx, fy, fz = max(cx - lx, hx - cx), max(cy - ly, hy - cy), max(cz - lz, hz - cz)
+                t0 = _phi_masked(kind, np.sqrt(fx * fx + fy * fy + fz * fz) * inv)     # at the farthest point
+                t1 = _phi_masked(kind, np.sqrt(nx * nx + ny * ny + nz * nz) * inv)     # at the nearest
+                wp, wn = max(gw[m], 0.0), min(gw[m], 0.0)
+                slo += wp * t0 + wn * t1
+                shi += wp * t1 + wn * t0
+            flo[i] += slo
+            fhi[i] += shi
+
+
+GROUP_POINTS = 64    # points a group should hold on average before its list is gathered
+GROUP_BOXES = 8      # the same for boxes (intervals)
 GROUP_CHUNK = 1024   # points a thread takes of one group at a time
+GROUP_EDGE = 0.5     # a group's cube edge, at most, against the support radius
 
 
-def add_block_sum(fine, rho, points, out, kind, groups=None):
+def _grouping(p, groups):
+    """The points' Morton order (:func:`_morton`), made once per evaluation:
+    ``(order, sorted keys, lattice edge)``."""
+    got = groups.get("morton")
+    if got is None:
+        keys, q = _morton(p)
+        order = np.argsort(keys)
+        got = groups["morton"] = (order, keys[order], q)
+    return got
+
+
+def add_block_sum(table, points, out, kind, groups=None):
     """Add ``sum_j w_j phi(|x_i - c_j| / rho)`` to ``out`` (in place), block-gathered.
 
-    The points are grouped by cells whose edge is the power of two at or below
-    ``rho / 2`` (doubled while the groups hold fewer than :data:`GROUP_POINTS` points
-    on average, up to ``2 rho``); for each group
-    the centres of the cells of edge ``rho / 2`` within ``rho`` of the group's cell are
-    gathered once into contiguous arrays, and every point of the group is summed
-    against that list without a branch (terms beyond the support are exact zeros), a
-    loop the compiler vectorises.  Parallel over groups.  Same terms as
+    The points are sorted once along a Morton curve (shared by the levels of one
+    evaluation through ``groups``) and grouped by its aligned cubes: of edge the power
+    of two at or below ``GROUP_EDGE rho``, doubled while the groups hold fewer than
+    :data:`GROUP_POINTS` points on average, up to ``2 rho``.  For each group, the centres
+    within ``rho`` of the box of its points are gathered once into contiguous arrays
+    (from the table's cells that the box grown by ``rho`` meets), and every point of the group is
+    summed against that list without a branch (terms beyond the support are exact
+    zeros), a loop the compiler vectorises.  Parallel over groups.  Same terms as
     :meth:`CellTable.add_sum`, summed in another order (equal to rounding).
 
     Parameters
     ----------
-    fine : CellTable
-        The level's centres and weights bucketed by cells of edge ``rho / 2``.
-    rho : float
-        The support radius.
+    table : CellTable
+        The level's centres and weights, bucketed by cells of edge ``rho`` (the support).
     points : (N, 3) array_like of float
     out : (N,) ndarray of float64
         Accumulator, updated in place.
     kind : int
         Kernel code, ``KERNELS[name]``.
     groups : dict, optional
-        Groupings of these points by cell edge, filled and reused across the levels of
-        one evaluation (the levels' supports halve, so their cell edges repeat).
+        The points' Morton order and runs, filled and reused across the levels of one
+        evaluation (the same points).
     """
     p = np.ascontiguousarray(points, dtype=np.float64)
     if len(p) == 0:
         return
+    order, starts = _group_runs(p, groups, table.rho, GROUP_POINTS)
+    _block_sum(p, order, starts, table.centers, table.weights, table.rho, table.tkeys, table.tslot,
+               table.mask, table.start, table.count, kind, out)
+
+
+def _group_runs(p, groups, rho, min_count):
+    """``(order, run starts)`` of the points ``p`` grouped by aligned cubes of their
+    Morton order: of edge the power of two at or below ``GROUP_EDGE rho``, doubled while
+    the groups hold fewer than ``min_count`` points on average, up to ``2 rho``; runs
+    over :data:`GROUP_CHUNK` cut into pieces.  ``groups`` (a dict, or None) keeps the
+    order and the runs for other levels with the same points."""
     groups = {} if groups is None else groups
-    big = 2.0 ** np.floor(np.log2(fine.rho))          # a power of two: levels share groupings
+    order, keys, q = _grouping(p, groups)
+    s = int(np.clip(np.floor(np.log2(GROUP_EDGE * rho / q)), 0, 21))
     while True:
-        if big not in groups:
-            groups[big] = _group(p, big)
-        order, starts, cells = groups[big]
-        if len(p) >= GROUP_POINTS * len(cells) or big >= 2 * rho:
-            break
-        big *= 2                                        # groups too small: coarser groups
-    starts, cells = _split_runs(starts, cells, GROUP_CHUNK)
-    _block_sum(p, order, starts, cells, big, fine.centers, fine.weights, float(rho), fine.tkeys, fine.tslot,
-               fine.mask, fine.start, fine.count, fine.rho, kind, out)
-
-
-def _split_runs(starts, cells, chunk):
-    """Cut runs longer than ``chunk`` points into pieces that share their cell (each
-    piece gathers the list again), so that a few big groups still spread over threads."""
-    lengths = np.diff(starts)
-    pieces = -(-lengths // chunk)
-    if np.all(pieces == 1):
-        return starts, cells
-    group = np.repeat(np.arange(len(lengths)), pieces)
-    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
-    new_starts = starts[group] + (np.arange(len(group)) - first) * chunk
-    return np.append(new_starts, starts[-1]), cells[group]
+        if s not in groups:
+            groups[s] = _runs(keys, 3 * s, GROUP_CHUNK)
+        starts, n_groups = groups[s]
+        if len(p) >= min_count * n_groups or q * 2.0 ** s >= 2 * rho or s >= 21:
+            return order, starts
+        s += 1                                          # groups too small: coarser groups
 
 
 # -- the naive global polyharmonic spline (the paper's baseline) ---------------------------

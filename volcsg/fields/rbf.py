@@ -330,21 +330,7 @@ class Level:
             The points' groupings, shared with the other levels of one evaluation (see
             :func:`volcsg.fields.kernels.add_block_sum`).
         """
-        add_block_sum(self._gather_table(), self.rho, points, out, self.kind, groups)
-
-    def _gather_table(self):
-        """The centres bucketed by cells of edge ``rho / 2`` for the block-gathered sum,
-        built on first use and again whenever the weights were replaced."""
-        cached = self.__dict__.get("_fine")
-        if cached is None or cached[0] is not self.table.weights:
-            cached = (self.table.weights, CellTable(self.table.centers, self.table.weights, self.rho / 2))
-            self._fine = cached
-        return cached[1]
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        state.pop("_fine", None)          # rebuilt where it is used
-        return state
+        add_block_sum(self.table, points, out, self.kind, groups)
 
 
 class RBFField(Shape):
@@ -396,13 +382,14 @@ class RBFField(Shape):
         hess = np.zeros((len(lo), 6))
         rem2 = np.zeros(len(lo))
         rem3 = np.zeros(len(lo))
+        groups = {}                  # the box centres' groupings, shared by the levels
         for lv in self.levels:
             if np.median(r) < 0.5 * lv.rho:
-                h2, h3 = add_taylor(lv.table, lv.kind, c, r, val, grad, hess)
+                h2, h3 = add_taylor(lv.table, lv.kind, c, r, val, grad, hess, groups)
                 rem2 += 0.5 * h2 * r * r
                 rem3 += h3 * r ** 3 / 6.0
             else:
-                lv.table.add_interval(lo, hi, flo, fhi, lv.kind)
+                lv.table.add_interval(lo, hi, flo, fhi, lv.kind, groups)
         lin = np.einsum("ij,ij->i", np.abs(grad), half)   # max of grad . (p - c) over the box
         a = np.abs(hess)
         quad = 0.5 * (a[:, 0] * half[:, 0] ** 2 + a[:, 1] * half[:, 1] ** 2 + a[:, 2] * half[:, 2] ** 2
