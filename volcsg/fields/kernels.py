@@ -502,36 +502,41 @@ def poisson_reference(points, r):
 # -- sparse assembly: the kernel matrix of a centre set, in CSR, straight from the cells ---
 
 @numba.njit(cache=True, parallel=True)
-def _rows(centers, rho, tkeys, tslot, mask, start, count, kind, ridge, fill, indptr, indices, data, counts):
-    """One pass over every centre's neighbours: count them (``fill`` False, into
-    ``counts``) or write row ``i`` of the matrix from ``indptr[i]`` (``fill`` True)."""
+def _rows(centers, order, starts, rho, tkeys, tslot, mask, start, count, kind, ridge, fill, indptr, indices, data,
+          counts):
+    """One pass over every centre's neighbours, by groups of rows that gather their
+    candidates once (:func:`_gather`): count them (``fill`` False, into ``counts``) or
+    write row ``i`` of the matrix from ``indptr[i]`` (``fill`` True).  A row's
+    neighbours come in the table's order, as a scan of its 27 cells would give them."""
     inv = 1.0 / rho
     rho2 = rho * rho
-    for i in numba.prange(centers.shape[0]):
-        x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
-        ci = np.int64(np.floor(x * inv)) + _OFF
-        cj = np.int64(np.floor(y * inv)) + _OFF
-        ck = np.int64(np.floor(z * inv)) + _OFF
-        k = indptr[i] if fill else 0
-        for a in range(ci - 1, ci + 2):
-            for b in range(cj - 1, cj + 2):
-                base = (a * _MUL + b) * _MUL
-                for c in range(ck - 1, ck + 2):
-                    slot = _lookup(base + c, tkeys, tslot, mask)
-                    if slot < 0:
-                        continue
-                    for m in range(start[slot], start[slot] + count[slot]):
-                        dx = x - centers[m, 0]
-                        dy = y - centers[m, 1]
-                        dz = z - centers[m, 2]
-                        d2 = dx * dx + dy * dy + dz * dz
-                        if d2 < rho2:
-                            if fill:
-                                indices[k] = m
-                                data[k] = _phi(kind, np.sqrt(d2) * inv) + (ridge if m == i else 0.0)
-                            k += 1
-        if not fill:
-            counts[i] = k
+    for q in numba.prange(starts.shape[0] - 1):
+        k0, k1 = starts[q], starts[q + 1]
+        x0, y0, z0 = np.inf, np.inf, np.inf
+        x1, y1, z1 = -np.inf, -np.inf, -np.inf
+        for k in range(k0, k1):
+            i = order[k]
+            x0, x1 = min(x0, centers[i, 0]), max(x1, centers[i, 0])
+            y0, y1 = min(y0, centers[i, 1]), max(y1, centers[i, 1])
+            z0, z1 = min(z0, centers[i, 2]), max(z1, centers[i, 2])
+        gx, gy, gz, _, gi = _gather(x0, y0, z0, x1, y1, z1, rho, centers, centers[:, 0], rho, tkeys, tslot, mask,
+                                    start, count)
+        for k in range(k0, k1):
+            i = order[k]
+            x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
+            j = indptr[i] if fill else 0
+            for m in range(gx.shape[0]):
+                dx = x - gx[m]
+                dy = y - gy[m]
+                dz = z - gz[m]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < rho2:
+                    if fill:
+                        indices[j] = gi[m]
+                        data[j] = _phi(kind, np.sqrt(d2) * inv) + (ridge if gi[m] == i else 0.0)
+                    j += 1
+            if not fill:
+                counts[i] = j
 
 
 def kernel_matrix(table, kind, ridge=0.0):
@@ -559,7 +564,8 @@ def kernel_matrix(table, kind, ridge=0.0):
     n = len(t.centers)
     counts = np.zeros(n, dtype=np.int64)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    args = (t.centers, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge))
+    order, starts = _group_runs(t.centers, None, t.rho, GROUP_POINTS)
+    args = (t.centers, order, starts, t.rho, t.tkeys, t.tslot, t.mask, t.start, t.count, kind, float(ridge))
     _rows(*args, False, indptr, np.empty(0, np.int64), np.empty(0), counts)
     np.cumsum(counts, out=indptr[1:])
     indices = np.empty(indptr[-1], dtype=np.int64)
@@ -750,9 +756,10 @@ def _runs(keys, shift, chunk):
 
 @numba.njit(cache=True, inline="always")
 def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, start, count):
-    """The centres (coordinate columns) and weights within ``reach`` of the box
+    """The centres (coordinate columns), weights and indices within ``reach`` of the box
     ``[x0, x1] x [y0, y1] x [z0, z1]``, from the table's cells (edge ``rho``) that the
-    box grown by ``reach`` meets, or from every centre where those cells outnumber them."""
+    box grown by ``reach`` meets, or from every centre where those cells outnumber them;
+    in the table's order (cells in key order, then their runs)."""
     inv = 1.0 / rho
     reach2 = reach * reach
     a0 = np.int64(np.floor((x0 - reach) * inv)) + _OFF
@@ -776,6 +783,7 @@ def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, 
     gy = np.empty(total)
     gz = np.empty(total)
     gw = np.empty(total)
+    gi = np.empty(total, dtype=np.int64)
     n = 0
     if scan:
         a0, a1, b0, b1, c0, c1 = 0, 0, 0, 0, 0, 0      # one pass over every centre below
@@ -799,8 +807,9 @@ def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, 
                         gy[n] = cy
                         gz[n] = cz
                         gw[n] = w[m]
+                        gi[n] = m
                         n += 1
-    return gx[:n], gy[:n], gz[:n], gw[:n]
+    return gx[:n], gy[:n], gz[:n], gw[:n], gi[:n]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -815,7 +824,7 @@ def _block_sum(points, order, starts, centers, w, rho, tkeys, tslot, mask, start
             x0, x1 = min(x0, points[i, 0]), max(x1, points[i, 0])
             y0, y1 = min(y0, points[i, 1]), max(y1, points[i, 1])
             z0, z1 = min(z0, points[i, 2]), max(z1, points[i, 2])
-        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
+        gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
         if gx.shape[0] == 0:
             continue
         for k in range(k0, k1):
@@ -840,7 +849,7 @@ def _taylor_block(c, r, order, starts, centers, w, rho, tkeys, tslot, mask, star
             y0, y1 = min(y0, c[i, 1]), max(y1, c[i, 1])
             z0, z1 = min(z0, c[i, 2]), max(z1, c[i, 2])
             rmax = max(rmax, r[i])
-        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho + rmax, centers, w, rho, tkeys, tslot, mask, start,
+        gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho + rmax, centers, w, rho, tkeys, tslot, mask, start,
                                  count)
         for k in range(k0, k1):
             i = order[k]
@@ -892,7 +901,7 @@ def _interval_block(lo, hi, order, starts, centers, w, rho, tkeys, tslot, mask, 
             x0, x1 = min(x0, lo[i, 0]), max(x1, hi[i, 0])
             y0, y1 = min(y0, lo[i, 1]), max(y1, hi[i, 1])
             z0, z1 = min(z0, lo[i, 2]), max(z1, hi[i, 2])
-        gx, gy, gz, gw = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
+        gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
         for k in range(k0, k1):
             i = order[k]
             lx, ly, lz, hx, hy, hz = lo[i, 0], lo[i, 1], lo[i, 2], hi[i, 0], hi[i, 1], hi[i, 2]
