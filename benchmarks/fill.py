@@ -1,6 +1,7 @@
 """Hole filling against MeshLab's fillers on shapes whose intact surface is known.
 
     .venv/bin/python benchmarks/fill.py [--quick] [--json OUT] [--png OUT.png] [--config k=v ...]
+    .venv/bin/python benchmarks/fill.py --small [--json OUT]    # volcsg fill vs Poisson, a process each
 
 Each case meshes an analytic solid (volcsg, voxel 0.02), cuts a hole into it and
 fills it with: ``volcsg fill`` (the default ``mode="patch"``: the input kept, the hole
@@ -380,6 +381,79 @@ def run_figure(methods=METHODS, png=None):
     return rows
 
 
+POISSON_PROCESS = """
+import sys, time
+import pymeshlab
+ms = pymeshlab.MeshSet()
+ms.load_new_mesh(sys.argv[1])
+t = time.perf_counter()
+ms.generate_surface_reconstruction_screened_poisson(depth=8, preclean=True)
+print(time.perf_counter() - t)
+ms.save_current_mesh(sys.argv[2])
+"""
+
+
+def small_section(segments=(24, 100, 140), repeats=2):
+    """``volcsg fill`` of small meshes (issue 12: <= 2x MeshLab's screened Poisson time,
+    under 3 s) as a user runs it, a process per fill at the default voxel, against
+    screened Poisson (depth 8) in a process of its own on the same file; the hole errors
+    of both against the unit sphere.  The meshes are manifold3d's spheres of
+    ``segments`` segments with the cap z > 0.6 cut off (their vertices lie on the
+    sphere, their faces up to the polygon's sagitta inside it).
+
+    Returns
+    -------
+    list of dict
+        Per mesh and method: ``faces``, ``method``, ``seconds`` (the fastest of
+        ``repeats`` process runs, wall clock), ``call_s`` (Poisson's own call), errors.
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    import manifold3d as m3d
+
+    rows = []
+    print("\nsmall meshes, a process per fill (volcsg fill at its default voxel; MeshLab's "
+          "screened Poisson, depth 8):")
+    with tempfile.TemporaryDirectory() as tmp:
+        for seg in segments:
+            s = m3d.Manifold.sphere(1.0, seg).to_mesh()
+            v = np.asarray(s.vert_properties)[:, :3].astype(np.float64)
+            f = np.asarray(s.tri_verts).astype(np.int64)
+            holey = compact(v, f[v[f].mean(axis=1)[:, 2] < 0.6])
+            src = Path(tmp) / f"sphere{seg}.ply"
+            holey.save(src)
+            runs = {"volcsg fill": [sys.executable, "-m", "volcsg.cli", "fill", str(src), "-o",
+                                    str(Path(tmp) / "volcsg.ply"), "-q", "--report", str(Path(tmp) / "r.json")],
+                    "meshlab poisson": [sys.executable, "-c", POISSON_PROCESS, str(src),
+                                        str(Path(tmp) / "poisson.ply")]}
+            got = {}
+            for method, cmd in runs.items():
+                best, call = np.inf, None
+                for _ in range(repeats):
+                    t = time.perf_counter()
+                    r = subprocess.run(cmd, capture_output=True, text=True)
+                    secs = time.perf_counter() - t
+                    if r.returncode != 0:
+                        raise SystemExit(f"{method} failed: {r.stderr[-800:]}")
+                    if secs < best:
+                        best = secs
+                        call = float(r.stdout.split()[0]) if method.startswith("meshlab") else None
+                out = volcsg.load_mesh(Path(tmp) / ("volcsg.ply" if method.startswith("volcsg") else "poisson.ply"))
+                e = errors("sphere_cap", out)
+                got[method] = best
+                rows.append({"case": f"sphere{seg}", "faces": int(len(holey.faces)), "method": method,
+                             "seconds": best, "call_s": call, "valid": volcsg.validate(out).ok, **e})
+                print(f"  {len(holey.faces):6d} faces  {method:16} {best:5.2f} s"
+                      + (f" (the call {call:.2f} s)" if call is not None else "              ")
+                      + f"  hole max {e['hole_max']:.4f} rms {e['hole_rms']:.4f}  valid={rows[-1]['valid']}",
+                      flush=True)
+            print(f"  {len(holey.faces):6d} faces  volcsg / Poisson: x{got['volcsg fill'] / got['meshlab poisson']:.1f}"
+                  "   (target <= x2, under 3 s)")
+    return rows
+
+
 def main():
     """The benchmark's command line (see the module's text)."""
     ap = argparse.ArgumentParser()
@@ -389,7 +463,14 @@ def main():
     ap.add_argument("--methods", nargs="*", default=list(METHODS))
     ap.add_argument("--cases", nargs="*", default=None, help=f"of {', '.join(CASES)}, figure")
     ap.add_argument("--png", type=Path, default=None, help="render the figure case's fills to this PNG")
+    ap.add_argument("--small", action="store_true",
+                    help="only the small meshes' volcsg fill against screened Poisson, a process each")
     a = ap.parse_args()
+    if a.small:
+        rows = small_section()
+        if a.json:
+            a.json.write_text(json.dumps(rows, indent=2))
+        return
     config = {}
     for kv in a.config:
         k, v = kv.split("=")
