@@ -9,6 +9,7 @@ computed.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..errors import EmptyResultError
@@ -137,9 +138,11 @@ def join(pieces, voxel_size):
     so welding every exactly equal position merges just the shared ones.  Vertices come
     out sorted (x, then y, then z), faces in brick order: the same arrays however the
     bricks were computed (downstream steps such as Poisson-disk thinning depend on the
-    order).  One sort of all the vertices finds both the order and the duplicates, and
-    the faces are written piece by piece into one array (big temporaries cost more than
-    arithmetic here: this VM backs fresh pages at about 4 ms per MiB).
+    order).  One sort of all the vertices finds both the order and the duplicates; one
+    pass over that order writes the distinct vertices and every vertex's rank (no
+    sorted copy), and the faces are written piece by piece into one array by a second
+    kernel (big temporaries cost more than arithmetic here: this VM backs fresh pages
+    at 4-10 ms per MiB).
 
     Parameters
     ----------
@@ -166,21 +169,47 @@ def join(pieces, voxel_size):
         raise EmptyResultError("the grid holds no surface")
     v = np.concatenate([p[1] for p in pieces])
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))      # canonical: by x, then y, then z
-    v = v[order]
-    new = np.empty(len(v), dtype=bool)
-    new[0] = True
-    np.any(v[1:] != v[:-1], axis=1, out=new[1:])
     rank = np.empty(len(v), dtype=np.int64)
-    rank[order] = np.cumsum(new) - 1
+    v = _weld_sorted(v, order, float(voxel_size), rank)
     del order
-    v = v[new]
-    v *= voxel_size
     faces = np.empty((sum(len(p[2]) for p in pieces), 3), dtype=np.int64)
     n = start = 0
     for _, pv, pf in pieces:
-        f = rank[start + pf[:, ::-1]]              # bricks wind inward for f > 0 inside
-        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-        faces[n:n + len(f)] = f
-        n += len(f)
+        n = _place_faces(pf, rank, start, faces, n)
         start += len(pv)
     return v, faces[:n]
+
+
+@numba.njit(cache=True)
+def _weld_sorted(v, order, voxel_size, rank):
+    """The distinct rows of ``v`` in the sorted ``order``, times ``voxel_size``; each
+    row's index among them into ``rank`` (no sorted copy of ``v`` is made)."""
+    n = order.shape[0]
+    distinct = 0
+    for i in range(n):
+        a, b = order[i], order[i - 1]
+        if i == 0 or v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]:
+            distinct += 1
+    out = np.empty((distinct, 3))
+    r = -1
+    for i in range(n):
+        a, b = order[i], order[i - 1]
+        if i == 0 or v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]:
+            r += 1
+            out[r, 0] = v[a, 0] * voxel_size
+            out[r, 1] = v[a, 1] * voxel_size
+            out[r, 2] = v[a, 2] * voxel_size
+        rank[a] = r
+    return out
+
+
+@numba.njit(cache=True)
+def _place_faces(pf, rank, start, faces, n):
+    """Write a brick's faces, reversed (bricks wind inward for f > 0 inside) and through
+    ``rank``, into ``faces`` from row ``n``, but those that collapse; the next row."""
+    for i in range(pf.shape[0]):
+        a, b, c = rank[start + pf[i, 2]], rank[start + pf[i, 1]], rank[start + pf[i, 0]]
+        if a != b and b != c and a != c:
+            faces[n, 0], faces[n, 1], faces[n, 2] = a, b, c
+            n += 1
+    return n
