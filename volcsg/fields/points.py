@@ -49,7 +49,7 @@ def pca_normals(p, hint, cloud, k=16):
     """
     if len(p) == 0:
         return hint
-    _, j = cKDTree(cloud).query(p, k=min(k, len(cloud)))
+    _, j = cKDTree(cloud).query(p, k=min(k, len(cloud)), workers=-1)
     n = _pca(cloud, j)
     n[np.sum(n * hint, axis=1) < 0] *= -1.0
     return n
@@ -86,7 +86,7 @@ def estimate_normals(points, k=12):
     p = as_points(points)
     k = min(k, len(p) - 1)
     tree = cKDTree(p)
-    _, idx = tree.query(p, k=k + 1)
+    _, idx = tree.query(p, k=k + 1, workers=-1)
     n = _pca(p, idx)
     rows = np.repeat(np.arange(len(p)), k)
     cols = idx[:, 1:].reshape(-1)
@@ -146,7 +146,7 @@ def spacing(points):
     float
         World units.
     """
-    d, _ = cKDTree(points).query(points, k=2)
+    d, _ = cKDTree(points).query(points, k=2, workers=-1)
     return float(np.median(d[:, 1]))
 
 
@@ -182,7 +182,7 @@ def smooth_points(p, hint, radius, k=24, iters=2):
     x, n = p.copy(), hint.copy()
     kk = min(k, len(p))
     for _ in range(iters):
-        d, j = cKDTree(x).query(x, k=kk)
+        d, j = cKDTree(x).query(x, k=kk, workers=-1)
         w = (d <= radius).astype(np.float64)                      # (N, k); the point itself always counts
         cnt = w.sum(axis=1, keepdims=True)
         centre = np.einsum("nk,nkc->nc", w, x[j]) / cnt

@@ -137,7 +137,8 @@ def inner_radius(points, normals, n=300, steps=12, seed=0):
     hi = np.full(len(p), ext)
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        d, _ = tree.query(p - mid[:, None] * nrm)
+        # no point beyond the largest mid can decide `ok`: the search stops there (inf)
+        d, _ = tree.query(p - mid[:, None] * nrm, distance_upper_bound=1.0001 * float(mid.max()), workers=-1)
         ok = d >= 0.999 * mid              # the ball of radius mid holds no other point
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     return float(np.median(lo))
@@ -171,7 +172,7 @@ def gaps(points, normals, h=None, k=16):
 
     h = spacing(points) if h is None else h
     k = min(k, len(points) - 1)
-    _, idx = cKDTree(points).query(points, k=k + 1)
+    _, idx = cKDTree(points).query(points, k=k + 1, workers=-1)
     d = points[idx[:, 1:]] - points[:, None, :]
     n = normals
     a = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
@@ -204,7 +205,7 @@ def _offsets(points, normals, eps, tree):
         keep = np.zeros(len(points), dtype=bool)
         q = points + sign * e[:, None] * normals
         for _ in range(5):
-            d, _ = tree.query(q, distance_upper_bound=float(e.max()))
+            d, _ = tree.query(q, distance_upper_bound=float(e.max()), workers=-1)
             ok = d >= 0.99 * e
             keep |= ok
             if ok.all():

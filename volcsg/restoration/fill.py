@@ -300,8 +300,8 @@ def near_holes(points, surface, loops, radius):
     rim = surface.vertices[np.concatenate(loops)]
     samples, _ = surface_samples(surface, min(200000, 20 * len(surface.faces)), seed=1)
     samples = np.vstack([samples, surface.vertices])
-    _, nearest = cKDTree(samples).query(points)
-    d_rim, _ = cKDTree(rim).query(samples[nearest])
+    _, nearest = cKDTree(samples).query(points, workers=-1)
+    d_rim, _ = cKDTree(rim).query(samples[nearest], workers=-1)
     return d_rim < radius
 
 

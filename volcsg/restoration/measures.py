@@ -205,7 +205,7 @@ def surface_error(m, region, reference_mesh, samples=250_000, seed=0):
     rt = reference_mesh.vertices[reference_mesh.faces]
     rt = rt[region(rt.mean(axis=1)) > -0.25 * float(np.ptp(c[inside], axis=0).max())]
     pts, nrm = sample_triangles(rt, samples, seed)
-    dist, j = cKDTree(pts).query(c[inside])
+    dist, j = cKDTree(pts).query(c[inside], workers=-1)
     # the distance to the nearest sample's tangent plane: as exact with 250k samples as the
     # distance to the nearest of 4M (molar 0.10686 against 0.10687 mm), ten times sooner;
     # the plain distance where the nearest sample lies off to the side (beyond the patch)
