@@ -26,7 +26,24 @@ def assert_same(shape, p=None):
     want, got = shape(p), c(p)
     assert (want > 0).any() and (want < 0).any()          # the points span inside and outside
     assert np.allclose(got, want, rtol=RTOL, atol=ATOL), np.abs(got - want).max()
+    assert_same_intervals(shape, c)
     return c
+
+
+def assert_same_intervals(shape, c, n=3000, seed=8):
+    """The compiled intervals equal the numpy ones (where the tape has interval rules
+    for every node; else they are the numpy ones) and contain the values."""
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-2.5, 2.5, (n, 3))
+    hi = lo + rng.uniform(0.0, 1.0, (n, 3)) ** 2
+    (wlo, whi), (glo, ghi) = shape.interval(lo, hi), c.interval(lo, hi)
+    for w, g in ((wlo, glo), (whi, ghi)):
+        assert np.array_equal(np.isinf(w), np.isinf(g))
+        fin = np.isfinite(w)
+        assert np.allclose(g[fin], w[fin], rtol=RTOL, atol=ATOL), np.abs(g[fin] - w[fin]).max()
+    p = lo[:200, None, :] + rng.uniform(0, 1, (200, 16, 3)) * (hi - lo)[:200, None, :]
+    v = shape(p.reshape(-1, 3)).reshape(200, 16)
+    assert np.all(glo[:200, None] <= v + 1e-9) and np.all(v <= ghi[:200, None] + 1e-9)
 
 
 PRIMITIVES = {
@@ -101,6 +118,7 @@ def test_offsets_complements_and_a_deep_tree():
     deep = intersection(deep, halfspace((0, 0, 0.8), (0, 0, 1)), kind="rfunc").scale(1.1)
     c = assert_same(deep)
     assert c.depths[1] == 3                       # world, scaled, rotated coordinates
+    assert c.lip is not None                      # every node of it has an interval rule
 
 
 def _elevation():
@@ -112,7 +130,7 @@ def _elevation():
 
 class Plain(Shape):
     """A user subclass: not in the tape's table, evaluated with numpy."""
-    lipschitz = 1.0
+    lipschitz = float(np.sqrt(3.0))          # |grad| of the 1-norm
 
     def __init__(self):
         super().__init__(((-1, -1, -1), (1, 1, 1)))
@@ -149,8 +167,8 @@ def test_compiled_keeps_bounds_intervals_and_pickles():
     assert compile_shape(c) is c
     for a, b in zip(c.bounds, s.bounds):
         assert np.array_equal(a, b)
-    lo, hi = points(50), points(50) + 0.3
-    assert all(np.array_equal(a, b) for a, b in zip(c.interval(lo, hi), s.interval(lo, hi)))
+    assert c.lip is not None                      # its intervals come from the interval kernel
+    assert_same_intervals(s, c)
     assert c.lipschitz == s.lipschitz and c.distance_outside == s.distance_outside
     p = points(100)
     for back in (pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c))):

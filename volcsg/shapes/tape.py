@@ -37,8 +37,18 @@ the same order, and so on): values equal ``shape._eval`` bit for bit for axis-al
 primitives and within a few units in the last place elsewhere (numpy's matrix products
 go through BLAS, which may fuse or reorder the three products of a dot product).
 
-Interval bounds are not compiled: a :class:`Compiled` shape delegates ``_interval``,
-``lipschitz`` and ``distance_outside`` to the original, which it keeps.  Setting the
+Interval bounds run on the same tape (issue 12): a second kernel executes the
+instructions over boxes, each value register holding a ``(lo, hi)`` pair and each
+coordinate register a box, with the rule of the numpy node each instruction stands for
+(a sphere's exact range, the other primitives' value at the box centre plus or minus
+their Lipschitz constant times half the diagonal, a transform on the box of its mapped
+corners, the folds on operands clipped to ``+-BIG``, the R-functions at the interval
+ends, Pasko's blend by the range of its displacement, complements and offsets), so the
+bounds equal the numpy ones to rounding and the sampler keeps exactly the same blocks.
+External leaves get their numpy interval over their local boxes.  Trees with a node
+that has no interval rule here (the joins, shells, extrusions, revolves, repeats and
+2-D profiles) keep the numpy intervals of the original, which a :class:`Compiled`
+shape keeps, with its ``lipschitz`` and ``distance_outside``.  Setting the
 environment variable ``VOLCSG_TAPE=0`` turns compilation off (``compile_shape``
 returns its argument), for benchmarks and debugging.
 """
@@ -51,7 +61,7 @@ import os
 import numba
 import numpy as np
 
-from .base import Shape, Transformed
+from .base import BIG, Shape, Transformed, box_corners
 from .csg import Blend, Complement, Intersection, Join, Offset, Union, reach
 from .modelling import Extrude, Repeat, Revolve, Shell
 from .primitives import Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus
@@ -387,6 +397,150 @@ def _run(points, code, q, ext, nv, nc, out):
             out[i0 + i] = vs[0, i]
 
 
+# -- interval kernel ------------------------------------------------------------------------
+# The same instructions over boxes: a value register holds (lo, hi) per box, a coordinate
+# register the box's (lo, hi) corners.  Each instruction bounds as its numpy node does
+# (Shape._interval and its overrides), in the same floating-point operations up to the
+# order of the three products of a dot product: Sphere exactly, the other leaves by their
+# value at the box centre -+ L times half the diagonal (NaN in ``lip``: no constant, an
+# unbounded interval), a Transformed node on the box of its mapped corners, the folds on
+# operands clipped to +-BIG, Pasko's blend by the range of its displacement.
+
+@numba.njit(cache=True, inline="always")
+def _clip_big(x):
+    return min(max(x, -BIG), BIG)
+
+
+@numba.njit(cache=True)
+def _ileaves(op, blo, bhi, q, k, lipschitz, vlo, vhi, cx, cy, cz, m):
+    if op == SPHERE:
+        for i in range(m):
+            nx = min(max(q[k], blo[0, i]), bhi[0, i]) - q[k]
+            ny = min(max(q[k + 1], blo[1, i]), bhi[1, i]) - q[k + 1]
+            nz = min(max(q[k + 2], blo[2, i]), bhi[2, i]) - q[k + 2]
+            fx = max(abs(blo[0, i] - q[k]), abs(bhi[0, i] - q[k]))
+            fy = max(abs(blo[1, i] - q[k + 1]), abs(bhi[1, i] - q[k + 1]))
+            fz = max(abs(blo[2, i] - q[k + 2]), abs(bhi[2, i] - q[k + 2]))
+            vlo[i] = q[k + 3] - _norm3(fx, fy, fz)
+            vhi[i] = q[k + 3] - _norm3(nx, ny, nz)
+        return
+    for i in range(m):
+        cx[i] = 0.5 * (blo[0, i] + bhi[0, i])
+        cy[i] = 0.5 * (blo[1, i] + bhi[1, i])
+        cz[i] = 0.5 * (blo[2, i] + bhi[2, i])
+    _leaves(op, cx, cy, cz, q, k, vlo, m)
+    for i in range(m):
+        if np.isnan(lipschitz):
+            vlo[i], vhi[i] = -np.inf, np.inf
+        else:
+            r = 0.5 * _norm3(bhi[0, i] - blo[0, i], bhi[1, i] - blo[1, i], bhi[2, i] - blo[2, i])
+            v = vlo[i]
+            vlo[i], vhi[i] = v - lipschitz * r, v + lipschitz * r
+
+
+@numba.njit(cache=True)
+def _ibinaries(op, alo, ahi, blo, bhi, q, k, m):
+    # (alo, ahi) = op of the two intervals, i < m: the left operand is overwritten
+    for i in range(m):
+        l1, h1, l2, h2 = _clip_big(alo[i]), _clip_big(ahi[i]), _clip_big(blo[i]), _clip_big(bhi[i])
+        if op == MAX:
+            alo[i], ahi[i] = max(l1, l2), max(h1, h2)
+        elif op == MIN:
+            alo[i], ahi[i] = min(l1, l2), min(h1, h2)
+        elif op == RUNION:
+            alo[i], ahi[i] = l1 + l2 + math.hypot(l1, l2), h1 + h2 + math.hypot(h1, h2)
+        elif op == RINTER:
+            alo[i], ahi[i] = l1 + l2 - math.hypot(l1, l2), h1 + h2 - math.hypot(h1, h2)
+        else:                                       # csg.Blend._interval
+            s1, t1 = _sq_range(l1, h1)
+            s2, t2 = _sq_range(l2, h2)
+            a12, a22 = q[k + 1] ** 2, q[k + 2] ** 2
+            d_small = q[k] / ((1.0 + t1 / a12) + t2 / a22)
+            d_big = q[k] / ((1.0 + s1 / a12) + s2 / a22)
+            dlo, dhi = min(d_small, d_big), max(d_small, d_big)
+            if q[k + 3] == 1.0:
+                alo[i] = l1 + l2 + math.hypot(l1, l2) + dlo
+                ahi[i] = h1 + h2 + math.hypot(h1, h2) + dhi
+            else:
+                alo[i] = l1 + l2 - math.hypot(l1, l2) + dlo
+                ahi[i] = h1 + h2 - math.hypot(h1, h2) + dhi
+
+
+@numba.njit(cache=True, inline="always")
+def _sq_range(lo, hi):
+    lo2, hi2 = lo * lo, hi * hi
+    return (0.0 if lo <= 0 and hi >= 0 else min(lo2, hi2)), max(lo2, hi2)
+
+
+@numba.njit(cache=True)
+def _ipush_x(alo, ahi, dlo, dhi, q, k, m):
+    # the box of the 8 corners of each box, each mapped by A^-1 (c - t)
+    for i in range(m):
+        for j in range(3):
+            dlo[j, i], dhi[j, i] = np.inf, -np.inf
+        for corner in range(8):
+            x = ahi[0, i] if corner & 4 else alo[0, i]
+            y = ahi[1, i] if corner & 2 else alo[1, i]
+            z = ahi[2, i] if corner & 1 else alo[2, i]
+            dx, dy, dz = x - q[k], y - q[k + 1], z - q[k + 2]
+            for j in range(3):
+                r = k + 3 + 3 * j
+                v = (dx * q[r] + dy * q[r + 1]) + dz * q[r + 2]
+                dlo[j, i] = min(dlo[j, i], v)
+                dhi[j, i] = max(dhi[j, i], v)
+
+
+@numba.njit(cache=True)
+def _ichunk(i0, m, code, q, lip, elo, ehi, vlo, vhi, clo, chi, tmp):
+    sp, lv = 0, 0
+    for j in range(code.shape[0]):
+        op, k = code[j, 0], code[j, 1]
+        if op < MAX:
+            _ileaves(op, clo[lv], chi[lv], q, k, lip[j], vlo[sp], vhi[sp], tmp[0], tmp[1], tmp[2], m)
+            sp += 1
+        elif op <= BLEND and op != NEG and op != ADDC:
+            sp -= 1
+            _ibinaries(op, vlo[sp - 1], vhi[sp - 1], vlo[sp], vhi[sp], q, k, m)
+        elif op == NEG:
+            for i in range(m):
+                vlo[sp - 1, i], vhi[sp - 1, i] = -vhi[sp - 1, i], -vlo[sp - 1, i]
+        elif op == ADDC:
+            for i in range(m):
+                vlo[sp - 1, i] += q[k]
+                vhi[sp - 1, i] += q[k]
+        elif op == PUSHX:
+            _ipush_x(clo[lv], chi[lv], clo[lv + 1], chi[lv + 1], q, k, m)
+            lv += 1
+        elif op == POPX:
+            lv -= 1
+            for i in range(m):
+                vlo[sp - 1, i] = q[k] * vlo[sp - 1, i]
+                vhi[sp - 1, i] = q[k] * vhi[sp - 1, i]
+        else:                                       # EXT (the builder allows nothing else)
+            for i in range(m):
+                vlo[sp, i], vhi[sp, i] = elo[k, i0 + i], ehi[k, i0 + i]
+            sp += 1
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_interval(lo, hi, code, q, lip, elo, ehi, nv, nc, flo, fhi):
+    n = lo.shape[0]
+    for c in numba.prange((n + CHUNK - 1) // CHUNK):
+        i0 = c * CHUNK
+        m = min(n, i0 + CHUNK) - i0
+        vlo = np.empty((nv, CHUNK))
+        vhi = np.empty((nv, CHUNK))
+        clo = np.empty((nc, 3, CHUNK))
+        chi = np.empty((nc, 3, CHUNK))
+        tmp = np.empty((3, CHUNK))
+        for i in range(m):
+            for j in range(3):
+                clo[0, j, i], chi[0, j, i] = lo[i0 + i, j], hi[i0 + i, j]
+        _ichunk(i0, m, code, q, lip, elo, ehi, vlo, vhi, clo, chi, tmp)
+        for i in range(m):
+            flo[i0 + i], fhi[i0 + i] = vlo[0, i], vhi[0, i]
+
+
 # -- compiler -------------------------------------------------------------------------------
 
 def _frame_params(s):
@@ -422,10 +576,13 @@ class _Builder:
     def __init__(self):
         self.code, self.params, self.externals, self.fallback = [], [], [], set()
         self.sp, self.nv, self.lv, self.nc, self.leaves = 0, 1, 0, 1, 0
+        self.lip = []             # per instruction: a leaf's Lipschitz constant (NaN: none)
+        self.intervals = True     # False once an instruction has no interval rule
 
-    def emit(self, op, params=(), push=0):
+    def emit(self, op, params=(), push=0, lipschitz=None):
         self.code.append((op, len(self.params)))
         self.params.extend(float(v) for v in params)
+        self.lip.append(np.nan if lipschitz is None else float(lipschitz))
         self.sp += push
         self.nv = max(self.nv, self.sp)
 
@@ -433,8 +590,13 @@ class _Builder:
         t = type(s)
         if t in LEAVES:
             op, make = LEAVES[t]
-            self.emit(op, make(s), push=1)
+            self.emit(op, make(s), push=1, lipschitz=s.lipschitz)
             self.leaves += 1
+            # the interval kernel bounds a Sphere exactly and other leaves as the base
+            # class does (their value at the centre -+ L r); a leaf with its own rule
+            # (the profiles) keeps the numpy intervals for the whole tree
+            if t is not Sphere and t._interval is not Shape._interval:
+                self.intervals = False
         elif t is Transformed:
             self.emit(PUSHX, [*s.t, *s.a_inv.reshape(-1)])
             self.lv += 1
@@ -462,13 +624,17 @@ class _Builder:
     def external(self, s, chain):
         """An external leaf: ``s`` evaluated with numpy through the Transformed ``chain``."""
         self.code.append((EXT, len(self.externals)))
+        self.lip.append(np.nan)
         self.externals.append((s, chain))
         self.fallback.add(type(s).__name__)
         self.sp += 1
         self.nv = max(self.nv, self.sp)
 
     def modelling(self, s, t, chain):
-        """Emit the nodes of :mod:`.modelling` and csg joins; False for any other type."""
+        """Emit the nodes of :mod:`.modelling` and csg joins; False for any other type.
+        Their intervals stay on numpy (the interval kernel has no rule for them)."""
+        if t in (Join, Shell, Extrude, Revolve, Repeat):
+            self.intervals = False
         if t is Join:
             op = JOIN_CODES[s.join, s.union]
             self.node(s.children[0], chain)
@@ -523,9 +689,10 @@ class _Builder:
 class Compiled(Shape):
     """A Shape evaluated by its tape (see the module docstring); made by :func:`compile_shape`.
 
-    Values come from the numba kernel (external leaves from numpy); bounds, intervals,
-    ``lipschitz`` and ``distance_outside`` are the original's.  It pickles (plain numpy
-    arrays and the original shape).
+    Values come from the numba kernel (external leaves from numpy), and so do interval
+    bounds where every node has an interval rule (``lip`` not None; else the original's
+    intervals); bounds, ``lipschitz`` and ``distance_outside`` are the original's.  It
+    pickles (plain numpy arrays and the original shape).
 
     Parameters
     ----------
@@ -539,6 +706,9 @@ class Compiled(Shape):
         The external leaves and the Transformed nodes above each, outermost first.
     depths : (int, int)
         Depths of the value stack and of the coordinate stack.
+    lip : (M,) ndarray of float64, optional
+        Per instruction, a leaf's Lipschitz constant (NaN: none, or not a leaf), for
+        the interval kernel; None: the tree has a node without an interval rule.
 
     Attributes
     ----------
@@ -548,13 +718,15 @@ class Compiled(Shape):
         Type names of the nodes evaluated with numpy (external leaves).
     """
 
-    def __init__(self, original, code, params, externals, depths):
+    def __init__(self, original, code, params, externals, depths, lip=None):
         self.original = original
         self.children = (original,)
         self.code = np.ascontiguousarray(code, dtype=np.int64).reshape(-1, 2)
         self.params = np.ascontiguousarray(params, dtype=np.float64)
         self.externals = list(externals)
         self.depths = (int(depths[0]), int(depths[1]))
+        # the leaves' Lipschitz constants for the interval kernel; None: intervals by numpy
+        self.lip = None if lip is None else np.ascontiguousarray(lip, dtype=np.float64)
         self.lipschitz = original.lipschitz
         self.distance_outside = original.distance_outside
         self.fallback = tuple(sorted({type(s).__name__ for s, _ in self.externals}))
@@ -589,8 +761,42 @@ class Compiled(Shape):
             _run(p, self.code, self.params, self.external_values(p), self.depths[0], self.depths[1], out)
         return out
 
+    def external_intervals(self, lo, hi):
+        """Intervals of the external leaves over boxes, each over its own local boxes.
+
+        Parameters
+        ----------
+        lo, hi : (B, 3) ndarray of float64
+            Boxes in world units.
+
+        Returns
+        -------
+        lo, hi : (E, B) ndarray of float64
+            Row ``e``: external leaf ``e``'s numpy interval over the boxes mapped
+            through the Transformed nodes above it (the box of the mapped corners, as
+            their ``_interval`` maps them), before those nodes' scale factors.
+        """
+        elo = np.zeros((len(self.externals), len(lo)))
+        ehi = np.zeros((len(self.externals), len(lo)))
+        for e, (s, chain) in enumerate(self.externals):
+            a, b = lo, hi
+            for t in chain:
+                c = t._local(box_corners(a, b).reshape(-1, 3)).reshape(-1, 8, 3)
+                a, b = c.min(axis=1), c.max(axis=1)
+            elo[e], ehi[e] = s._interval(a, b)
+        return elo, ehi
+
     def _interval(self, lo, hi):
-        return self.original._interval(lo, hi)
+        if self.lip is None:
+            return self.original._interval(lo, hi)
+        lo = np.ascontiguousarray(lo, dtype=np.float64)
+        hi = np.ascontiguousarray(hi, dtype=np.float64)
+        flo, fhi = np.empty(len(lo)), np.empty(len(lo))
+        if len(lo):
+            elo, ehi = self.external_intervals(lo, hi)
+            _run_interval(lo, hi, self.code, self.params, self.lip, elo, ehi, self.depths[0], self.depths[1],
+                          flo, fhi)
+        return flo, fhi
 
     def reach_bound(self):
         """The original's reach (see :func:`volcsg.shapes.csg.reach`)."""
@@ -608,8 +814,8 @@ def compile_shape(shape):
     Returns
     -------
     Shape
-        A :class:`Compiled` shape with the same bounds, intervals and (to rounding)
-        values; or ``shape`` itself when it has no node the tape computes (every leaf
+        A :class:`Compiled` shape with the same bounds and (to rounding) the same
+        values and intervals; or ``shape`` itself when it has no node the tape computes (every leaf
         external), when it already is a Compiled shape, or when the environment
         variable ``VOLCSG_TAPE`` is ``0``.
 
@@ -625,4 +831,4 @@ def compile_shape(shape):
         return shape
     if b.fallback:
         log.info("tape: %s evaluated with numpy (not compiled)", ", ".join(sorted(b.fallback)))
-    return Compiled(shape, b.code, b.params, b.externals, (b.nv, b.nc))
+    return Compiled(shape, b.code, b.params, b.externals, (b.nv, b.nc), b.lip if b.intervals else None)
