@@ -118,8 +118,10 @@ def plan(shape, voxel_size, bounds=None, band=3, grid=True, mesh=True):
         Bad arguments (as for :func:`volcsg.sample`).
     """
     h, band, lo, hi = check_args("extract", shape, voxel_size, bounds, band)
+    from ..shapes.tape import compile_shape     # the tape's intervals, as sample() uses
+
     i0, i1, root, roots = domain(lo, hi, h, band)
-    leaves, _ = refine(shape, h, band, roots, root, i1, stop=LEAF)   # leaves never straddle tiles
+    leaves, _ = refine(compile_shape(shape), h, band, roots, root, i1, stop=LEAF)   # never straddle tiles
     tiles = np.unique(leaves // TILE, axis=0) * TILE if len(leaves) else np.zeros((0, 3), np.int64)
     p = Plan(h, band, tuple(int(x) for x in i0), tuple(int(x) for x in i1), int(root), bool(grid), bool(mesh))
     return p, tiles
@@ -168,6 +170,9 @@ def _tile(shape, plan, o):
         return _empty(plan, o, t0)
     axes = [i0[k] + root * np.arange(k0[k], k1[k] + 1) for k in range(3)]
     roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    from ..shapes.tape import compile_shape     # loads numba: only in a tile's task
+
+    shape = compile_shape(shape)                # the tape, for intervals and values, as sample() uses
     blocks, pruned = refine(shape, h, band, roots, root, i1, region=(rlo, rhi))
     a = _proven_signs(pruned, o, np.float32(band * h))
     # active voxels: the tile's own blocks whole, the overlap's blocks only their first layer
@@ -176,9 +181,7 @@ def _tile(shape, plan, o):
     inner = (rel_b[own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
     edge = (rel_b[~own][:, None, :] + _LOCAL[None, :, :]).reshape(-1, 3)
     rel = np.vstack([inner, edge[np.all(edge <= TILE, axis=1)]])
-    from ..shapes.tape import compile_shape     # loads numba: only in a tile's task
-
-    vals = compile_shape(shape)((rel + o) * h).astype(np.float32)     # the tape, as sample() uses
+    vals = shape((rel + o) * h).astype(np.float32)
     check_finite(vals, (rel + o) * h)
     a[rel[:, 0], rel[:, 1], rel[:, 2]] = vals
     mine = vals[:len(inner)].reshape(-1, BLOCK, BLOCK, BLOCK)

@@ -201,6 +201,9 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
     budget = default_budget() if memory_budget is None else int(memory_budget)
     t0 = time.perf_counter()
+    from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
+
+    shape = compile_shape(shape)        # the tape, for the intervals and the values
     blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
     need = len(blocks) * BYTES_PER_BLOCK
     if need > budget:
@@ -212,10 +215,7 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
-    from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
-
-    values = compile_shape(shape)       # the tape for values; intervals stayed on the original
-    blocks = _write_blocks(grid, values, blocks, i0, h, progress)
+    blocks = _write_blocks(grid, shape, blocks, i0, h, progress)
     vdb.finish(grid)
     t2 = time.perf_counter()
     stats = {
@@ -230,7 +230,7 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
         "dense_points": int(np.prod(i1 - i0)),
         "seconds_blocks": t1 - t0,
         "seconds_sampling": t2 - t1,
-        "compiled": isinstance(values, Compiled),
+        "compiled": isinstance(shape, Compiled),
     }
     return Grid(grid, h, band, stats)
 
