@@ -22,7 +22,7 @@ class Grafted(Shape):
     ``field`` is evaluated only at the points where ``zone > damaged`` (elsewhere the
     result is ``damaged`` whatever the field), so the surviving surface is kept exactly
     and the field costs nothing away from the hole.  Values and intervals equal those
-    of the CSG expression.
+    of the CSG expression (its parts run on the tape, :mod:`volcsg.shapes.tape`).
 
     With a ``seam`` width ``T`` (and the ``region``), the two surfaces are joined
     smoothly instead: ``damaged + w (min(field, zone) - damaged)``, ``w`` the quintic
@@ -56,47 +56,64 @@ class Grafted(Shape):
         self.children = (damaged, field, zone) + ((region,) if self.seam > 0 else ())
         super().__init__(hull([damaged.bounds, meet([field.bounds, zone.bounds])]))
 
+    def _parts(self):
+        """``(damaged, field, zone, region)`` compiled by the tape (values and intervals;
+        the same to rounding), made on first use."""
+        got = self.__dict__.get("_compiled")
+        if got is None:
+            from ..shapes.tape import compile_shape      # loads numba: only when evaluated
+            got = self._compiled = tuple(None if s is None else compile_shape(s)
+                                         for s in (self.damaged, self.field, self.zone, self.region))
+        return got
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_compiled", None)         # compiled again where it is used
+        return state
+
     def _weight(self, s):
         t = np.clip((np.asarray(s, dtype=np.float64) + self.seam) / self.seam, 0.0, 1.0)
         return t * t * t * (10.0 + t * (6.0 * t - 15.0))
 
     def _eval(self, p):
-        d = np.array(self.damaged._eval(p), dtype=np.float64)
+        damaged, field, zone, region = self._parts()
+        d = np.array(damaged._eval(p), dtype=np.float64)
         if self.seam > 0:
-            w = self._weight(self.region._eval(p))
+            w = self._weight(region._eval(p))
             need = w > 0
             if need.any():
                 q = p[need]
-                g = np.minimum(self.field._eval(q), self.zone._eval(q))
+                g = np.minimum(field._eval(q), zone._eval(q))
                 d[need] += w[need] * (g - d[need])
             return d
-        z = self.zone._eval(p)
+        z = zone._eval(p)
         need = z > d
         if need.any():
-            f = self.field._eval(p[need])
+            f = field._eval(p[need])
             d[need] = np.maximum(d[need], np.minimum(f, z[need]))
         return d
 
     def _interval(self, lo, hi):
-        dl, dh = self.damaged._interval(lo, hi)
+        damaged, field, zone, region = self._parts()
+        dl, dh = damaged._interval(lo, hi)
         dl, dh = np.array(dl, dtype=np.float64), np.array(dh, dtype=np.float64)
         if self.seam > 0:
-            sl, sh = self.region._interval(lo, hi)
+            sl, sh = region._interval(lo, hi)
             wl, wh = self._weight(sl), self._weight(sh)
             need = wh > 0
             if need.any():
-                fl, fh = self.field._interval(lo[need], hi[need])
-                zl, zh = self.zone._interval(lo[need], hi[need])
+                fl, fh = field._interval(lo[need], hi[need])
+                zl, zh = zone._interval(lo[need], hi[need])
                 gl, gh = np.minimum(fl, zl), np.minimum(fh, zh)
                 a, b, x, y = dl[need], dh[need], wl[need], wh[need]
                 # (1 - w) d + w g rises with d and g, and is linear in w: its ends bound it
                 dl[need] = np.minimum(_mix(a, gl, x, -np.inf), _mix(a, gl, y, -np.inf))
                 dh[need] = np.maximum(_mix(b, gh, x, np.inf), _mix(b, gh, y, np.inf))
             return dl, dh
-        zl, zh = self.zone._interval(lo, hi)
+        zl, zh = zone._interval(lo, hi)
         need = zh > dl
         if need.any():
-            fl, fh = self.field._interval(lo[need], hi[need])
+            fl, fh = field._interval(lo[need], hi[need])
             dl[need] = np.maximum(dl[need], np.minimum(fl, zl[need]))
             dh[need] = np.maximum(dh[need], np.minimum(fh, zh[need]))
         return dl, dh
