@@ -110,3 +110,22 @@ def test_nudge_and_trivial_bricks():
     assert brick_triangles(np.ones((1, 5, 5), np.float32), 1e-3) is None
     with pytest.raises(TypeError):
         brick_triangles(np.ones((5, 5, 5)), 1e-3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(17, 13, 40)).astype(np.float32)
+    a[rng.random(a.shape) < 0.2] = 0.0                     # zeros and near-zeros to nudge
+    a[rng.random(a.shape) < 0.2] *= np.float32(1e-4)
+    a[3] = 1.0                                             # rows of one sign, and an end change
+    a[4, :, -1] = -1.0
+    eps = np.float32(1e-3)
+    b = a.copy()
+    rows = np.empty(a.shape[:2] + (3,), np.int32)
+    both = cubes._nudge_rows(a, eps, rows)
+    want = np.empty_like(rows)
+    assert both == cubes.nudge(b, eps)
+    cubes._row_signs(b, want)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(rows, want)

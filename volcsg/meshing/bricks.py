@@ -68,9 +68,7 @@ def brick_triangles(a, eps):
         return None
     if a.dtype != np.float32 or not a.flags.c_contiguous:
         raise TypeError("brick_triangles takes a C-contiguous float32 array")
-    if not cubes.nudge(a, np.float32(eps)):
-        return None
-    return cubes.triangles(a)
+    return cubes.triangles(a, np.float32(eps))
 
 
 def place(vertices, origin):

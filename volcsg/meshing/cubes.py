@@ -183,6 +183,48 @@ def _row_signs(a, rows):
             rows[i, j, 2] = int(s0) | (int(s1) << 1)
 
 
+@numba.njit(parallel=True, cache=True)
+def _nudge_rows(a, eps, rows):
+    """:func:`nudge` and :func:`_row_signs` in one pass over each row (the same results:
+    after the nudge a sample is positive exactly where it was >= 0); True when ``a``
+    then holds both signs."""
+    nx, ny, nz = a.shape
+    pos = np.zeros(nx, np.bool_)
+    neg = np.zeros(nx, np.bool_)
+    for i in numba.prange(nx):
+        p = False
+        n = False
+        for j in range(ny):
+            first = nz
+            last = -1
+            s0 = False
+            prev = False
+            for k in range(nz):
+                x = a[i, j, k]
+                if abs(x) < eps:
+                    x = -eps if x < 0 else eps
+                    a[i, j, k] = x
+                s = x > 0
+                if k == 0:
+                    s0 = s
+                else:
+                    if s != prev:
+                        last = k - 1            # the samples after it all hold the last sign
+                    if first == nz and s != s0:
+                        first = k
+                prev = s
+                if s:
+                    p = True
+                else:
+                    n = True
+            rows[i, j, 0] = first
+            rows[i, j, 1] = last
+            rows[i, j, 2] = int(s0) | (int(prev) << 1)
+        pos[i] = p
+        neg[i] = n
+    return pos.any() and neg.any()
+
+
 @numba.njit(cache=True, inline="always")
 def _span(rows, i, j, f, l, s, e):
     """Fold row (i, j) into a running ``(first, last, start signs, end signs)`` (``s``,
@@ -415,13 +457,16 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
     return count, extra
 
 
-def triangles(a):
+def triangles(a, eps=None):
     """Marching cubes of one brick of (nudged) samples, ``> 0`` inside.
 
     Parameters
     ----------
     a : (nx, ny, nz) ndarray of float32
         Samples with no zeros (see :func:`nudge`), each axis at least 2 long.
+    eps : float32, optional
+        Nudge ``a`` first, in place (:func:`nudge`, in the same pass as the rows' sign
+        spans) and return None when it then holds one sign only.
 
     Returns
     -------
@@ -432,9 +477,13 @@ def triangles(a):
         Wound with their normals towards the positive side (inward for ``> 0``
         inside), as scikit-image winds them.
     """
-    a = np.ascontiguousarray(a, dtype=np.float32)
+    if eps is None:
+        a = np.ascontiguousarray(a, dtype=np.float32)
     ids, rows = _workspace(a.shape)
-    _row_signs(a, rows)
+    if eps is None:
+        _row_signs(a, rows)
+    elif not _nudge_rows(a, eps, rows):
+        return None
     none = np.empty((0, 3), np.float32)
     nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
