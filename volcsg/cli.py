@@ -505,6 +505,12 @@ def main(argv=None):
             return handler(args)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
+    except SystemError as e:
+        # a Ctrl-C inside a call from C (numba loading a cached kernel) comes out as a
+        # SystemError whose cause is the KeyboardInterrupt
+        if not _interrupted(e):
+            raise
+        return _fail("interrupted", EXIT_INTERRUPTED)
     except VolcsgError as e:
         return _fail(f"error: {one_line(e)}")
     except OSError as e:  # the environment refused a file operation (permissions, disk full)
@@ -513,6 +519,17 @@ def main(argv=None):
         return _fail("error: input nested too deeply")
     except MemoryError:     # an allocation the budgets did not foresee
         return _fail("error: out of memory (try a coarser voxel size or resolution)")
+
+
+def _interrupted(error):
+    """Whether ``error``'s chain of causes holds a KeyboardInterrupt."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
 
 
 @contextlib.contextmanager

@@ -9,7 +9,6 @@ computed.
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ..errors import EmptyResultError
@@ -165,49 +164,17 @@ def join(pieces, voxel_size):
     """
     if not pieces:
         raise EmptyResultError("the grid holds no surface")
+    from ._weld import place_faces, weld_sorted     # loads numba: only when meshing
+
     v = np.concatenate([p[1] for p in pieces])
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))      # canonical: by x, then y, then z
     rank = np.empty(len(v), dtype=np.int64)
-    v = _weld_sorted(v, order, float(voxel_size), rank)
+    v = weld_sorted(v, order, float(voxel_size), rank)
     del order
     faces = np.empty((sum(len(p[2]) for p in pieces), 3), dtype=np.int64)
     n = start = 0
     for _, pv, pf in pieces:
-        n = _place_faces(pf, rank, start, faces, n)
+        n = place_faces(pf, rank, start, faces, n)
         start += len(pv)
     return v, faces[:n]
 
-
-@numba.njit(cache=True)
-def _weld_sorted(v, order, voxel_size, rank):
-    """The distinct rows of ``v`` in the sorted ``order``, times ``voxel_size``; each
-    row's index among them into ``rank`` (no sorted copy of ``v`` is made)."""
-    n = order.shape[0]
-    distinct = 0
-    for i in range(n):
-        a, b = order[i], order[i - 1]
-        if i == 0 or v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]:
-            distinct += 1
-    out = np.empty((distinct, 3))
-    r = -1
-    for i in range(n):
-        a, b = order[i], order[i - 1]
-        if i == 0 or v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]:
-            r += 1
-            out[r, 0] = v[a, 0] * voxel_size
-            out[r, 1] = v[a, 1] * voxel_size
-            out[r, 2] = v[a, 2] * voxel_size
-        rank[a] = r
-    return out
-
-
-@numba.njit(cache=True)
-def _place_faces(pf, rank, start, faces, n):
-    """Write a brick's faces, reversed (bricks wind inward for f > 0 inside) and through
-    ``rank``, into ``faces`` from row ``n``, but those that collapse; the next row."""
-    for i in range(pf.shape[0]):
-        a, b, c = rank[start + pf[i, 2]], rank[start + pf[i, 1]], rank[start + pf[i, 0]]
-        if a != b and b != c and a != c:
-            faces[n, 0], faces[n, 1], faces[n, 2] = a, b, c
-            n += 1
-    return n
