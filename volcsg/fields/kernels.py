@@ -512,13 +512,7 @@ def _rows(centers, order, starts, rho, tkeys, tslot, mask, start, count, kind, r
     rho2 = rho * rho
     for q in numba.prange(starts.shape[0] - 1):
         k0, k1 = starts[q], starts[q + 1]
-        x0, y0, z0 = np.inf, np.inf, np.inf
-        x1, y1, z1 = -np.inf, -np.inf, -np.inf
-        for k in range(k0, k1):
-            i = order[k]
-            x0, x1 = min(x0, centers[i, 0]), max(x1, centers[i, 0])
-            y0, y1 = min(y0, centers[i, 1]), max(y1, centers[i, 1])
-            z0, z1 = min(z0, centers[i, 2]), max(z1, centers[i, 2])
+        x0, y0, z0, x1, y1, z1 = _group_box(centers, centers, order, k0, k1)
         gx, gy, gz, _, gi = _gather(x0, y0, z0, x1, y1, z1, rho, centers, centers[:, 0], rho, tkeys, tslot, mask,
                                     start, count)
         for k in range(k0, k1):
@@ -755,6 +749,20 @@ def _runs(keys, shift, chunk):
 
 
 @numba.njit(cache=True, inline="always")
+def _group_box(lo, hi, order, k0, k1):
+    """The box ``(x0, y0, z0, x1, y1, z1)`` of the rows ``order[k0:k1]``: ``lo``'s low
+    corners to ``hi``'s high ones (for points, pass them as both)."""
+    x0, y0, z0 = np.inf, np.inf, np.inf
+    x1, y1, z1 = -np.inf, -np.inf, -np.inf
+    for k in range(k0, k1):
+        i = order[k]
+        x0, x1 = min(x0, lo[i, 0]), max(x1, hi[i, 0])
+        y0, y1 = min(y0, lo[i, 1]), max(y1, hi[i, 1])
+        z0, z1 = min(z0, lo[i, 2]), max(z1, hi[i, 2])
+    return x0, y0, z0, x1, y1, z1
+
+
+@numba.njit(cache=True, inline="always")
 def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, start, count):
     """The centres (coordinate columns), weights and indices within ``reach`` of the box
     ``[x0, x1] x [y0, y1] x [z0, z1]``, from the table's cells (edge ``rho``) that the
@@ -817,13 +825,7 @@ def _block_sum(points, order, starts, centers, w, rho, tkeys, tslot, mask, start
     inv = 1.0 / rho
     for q in numba.prange(starts.shape[0] - 1):
         k0, k1 = starts[q], starts[q + 1]
-        x0, y0, z0 = np.inf, np.inf, np.inf
-        x1, y1, z1 = -np.inf, -np.inf, -np.inf
-        for k in range(k0, k1):                     # the group's own box
-            i = order[k]
-            x0, x1 = min(x0, points[i, 0]), max(x1, points[i, 0])
-            y0, y1 = min(y0, points[i, 1]), max(y1, points[i, 1])
-            z0, z1 = min(z0, points[i, 2]), max(z1, points[i, 2])
+        x0, y0, z0, x1, y1, z1 = _group_box(points, points, order, k0, k1)     # the group's own box
         gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
         if gx.shape[0] == 0:
             continue
@@ -840,15 +842,10 @@ def _taylor_block(c, r, order, starts, centers, w, rho, tkeys, tslot, mask, star
     inv4 = inv2 * inv2
     for q in numba.prange(starts.shape[0] - 1):
         k0, k1 = starts[q], starts[q + 1]
-        x0, y0, z0 = np.inf, np.inf, np.inf
-        x1, y1, z1 = -np.inf, -np.inf, -np.inf
+        x0, y0, z0, x1, y1, z1 = _group_box(c, c, order, k0, k1)
         rmax = 0.0
         for k in range(k0, k1):
-            i = order[k]
-            x0, x1 = min(x0, c[i, 0]), max(x1, c[i, 0])
-            y0, y1 = min(y0, c[i, 1]), max(y1, c[i, 1])
-            z0, z1 = min(z0, c[i, 2]), max(z1, c[i, 2])
-            rmax = max(rmax, r[i])
+            rmax = max(rmax, r[order[k]])
         gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho + rmax, centers, w, rho, tkeys, tslot, mask, start,
                                  count)
         for k in range(k0, k1):
@@ -894,13 +891,7 @@ def _interval_block(lo, hi, order, starts, centers, w, rho, tkeys, tslot, mask, 
     inv = 1.0 / rho
     for q in numba.prange(starts.shape[0] - 1):
         k0, k1 = starts[q], starts[q + 1]
-        x0, y0, z0 = np.inf, np.inf, np.inf
-        x1, y1, z1 = -np.inf, -np.inf, -np.inf
-        for k in range(k0, k1):
-            i = order[k]
-            x0, x1 = min(x0, lo[i, 0]), max(x1, hi[i, 0])
-            y0, y1 = min(y0, lo[i, 1]), max(y1, hi[i, 1])
-            z0, z1 = min(z0, lo[i, 2]), max(z1, hi[i, 2])
+        x0, y0, z0, x1, y1, z1 = _group_box(lo, hi, order, k0, k1)
         gx, gy, gz, gw, _ = _gather(x0, y0, z0, x1, y1, z1, rho, centers, w, rho, tkeys, tslot, mask, start, count)
         for k in range(k0, k1):
             i = order[k]
