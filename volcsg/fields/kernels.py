@@ -514,7 +514,7 @@ def _rows(centers, order, starts, rho, tkeys, tslot, mask, start, count, kind, r
         k0, k1 = starts[q], starts[q + 1]
         x0, y0, z0, x1, y1, z1 = _group_box(centers, centers, order, k0, k1)
         gx, gy, gz, _, gi = _gather(x0, y0, z0, x1, y1, z1, rho, centers, centers[:, 0], rho, tkeys, tslot, mask,
-                                    start, count)
+                                    start, count, True)
         for k in range(k0, k1):
             i = order[k]
             x, y, z = centers[i, 0], centers[i, 1], centers[i, 2]
@@ -763,11 +763,12 @@ def _group_box(lo, hi, order, k0, k1):
 
 
 @numba.njit(cache=True, inline="always")
-def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, start, count):
+def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, start, count, index=False):
     """The centres (coordinate columns), weights and indices within ``reach`` of the box
     ``[x0, x1] x [y0, y1] x [z0, z1]``, from the table's cells (edge ``rho``) that the
     box grown by ``reach`` meets, or from every centre where those cells outnumber them;
-    in the table's order (cells in key order, then their runs)."""
+    in the table's order (cells in key order, then their runs); the indices only when
+    ``index`` (else an empty array)."""
     inv = 1.0 / rho
     reach2 = reach * reach
     a0 = np.int64(np.floor((x0 - reach) * inv)) + _OFF
@@ -791,7 +792,7 @@ def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, 
     gy = np.empty(total)
     gz = np.empty(total)
     gw = np.empty(total)
-    gi = np.empty(total, dtype=np.int64)
+    gi = np.empty(total if index else 0, dtype=np.int64)
     n = 0
     if scan:
         a0, a1, b0, b1, c0, c1 = 0, 0, 0, 0, 0, 0      # one pass over every centre below
@@ -815,9 +816,10 @@ def _gather(x0, y0, z0, x1, y1, z1, reach, centers, w, rho, tkeys, tslot, mask, 
                         gy[n] = cy
                         gz[n] = cz
                         gw[n] = w[m]
-                        gi[n] = m
+                        if index:
+                            gi[n] = m
                         n += 1
-    return gx[:n], gy[:n], gz[:n], gw[:n], gi[:n]
+    return gx[:n], gy[:n], gz[:n], gw[:n], gi[:n] if index else gi
 
 
 @numba.njit(cache=True, parallel=True)
