@@ -164,3 +164,18 @@ def test_the_block_kernel_equals_the_numpy_path_bit_for_bit():
         out = np.empty(shape, np.float32)
         to_vdb(vals, bg, np.nextafter(bg, np.float32(0)), np.array([(-i) % 8 for i in ijk]), out)
         assert np.array_equal(ref.view(np.int32), out.view(np.int32))
+
+
+def test_a_value_that_overflows_float32_names_its_first_point():
+    class Huge(volcsg.Shape):
+        lipschitz = 1.0
+
+        def __init__(self):
+            super().__init__(((-1, -1, -1), (1, 1, 1)))
+
+        def _eval(self, p):
+            v = 0.5 - np.linalg.norm(p, axis=1)
+            v[p[:, 0] > 0.3] = 1e300                     # finite in float64, inf in float32
+            return v
+    with pytest.raises(ParameterError, match=r"evaluates to inf at \[0\.3, -0\.6, -0\.6\]"):
+        volcsg.sample(Huge(), 0.05)

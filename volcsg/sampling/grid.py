@@ -250,26 +250,26 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
     and write the values into ``grid``; returns the blocks in the order written.
 
     Raises EmptyResultError when no sample changes sign."""
-    local = np.stack(np.meshgrid(*(np.arange(BLOCK),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    from ._leaves import block_points, place_blocks     # loads numba: only when sampling
+
     brick_of = (blocks - i0) // BRICK
     order = np.lexsort(brick_of.T[::-1])
     blocks, brick_of = blocks[order], brick_of[order]
     starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
     ends = np.r_[starts[1:], len(blocks)]
     block = np.empty((BRICK,) * 3, dtype=np.float32)
-    nb = BRICK // BLOCK
-    by_block = block.reshape(nb, BLOCK, nb, BLOCK, nb, BLOCK).transpose(0, 2, 4, 1, 3, 5)   # a view
     fmin, fmax = np.inf, -np.inf
     for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
-        group = blocks[s:e]
+        group = np.ascontiguousarray(blocks[s:e])
         origin = i0 + brick_of[s] * BRICK
-        pts = ((group[:, None, :] + local[None, :, :]).reshape(-1, 3)) * h
-        vals = shape(pts).astype(np.float32).reshape(len(group), BLOCK, BLOCK, BLOCK)
-        check_finite(vals, pts)
-        fmin, fmax = min(fmin, float(vals.min())), max(fmax, float(vals.max()))
-        block.fill(np.nan)
-        a, b, c = ((group - origin) // BLOCK).T
-        by_block[a, b, c] = vals
+        pts = np.empty((len(group) * BLOCK ** 3, 3))
+        block_points(group, BLOCK, float(h), pts)            # (block origin + voxel) * h
+        vals = shape(pts)
+        bad, lo, hi = place_blocks(vals, group, origin, BLOCK, block)   # as float32, NaN elsewhere
+        if bad >= 0:
+            with np.errstate(over="ignore"):
+                check_finite(np.float32(vals[bad:bad + 1]), pts[bad:bad + 1])
+        fmin, fmax = min(fmin, float(lo)), max(fmax, float(hi))
         vdb.write_block(grid, origin, block)
     if not (fmin < 0 < fmax):
         raise EmptyResultError("the shape has no surface inside its bounds at voxel size "
