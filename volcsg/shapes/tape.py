@@ -404,7 +404,9 @@ def _run(points, code, q, ext, nv, nc, out):
 # order of the three products of a dot product: Sphere exactly, the other leaves by their
 # value at the box centre -+ L times half the diagonal (NaN in ``lip``: no constant, an
 # unbounded interval), a Transformed node on the box of its mapped corners, the folds on
-# operands clipped to +-BIG, Pasko's blend by the range of its displacement.
+# operands clipped to +-BIG, Pasko's blend by the range of its displacement.  (One
+# difference: an R-function fold's running bound beyond +-BIG is clipped again before
+# the next operand, where numpy's fold keeps it; both are unbounded there.)
 
 @numba.njit(cache=True, inline="always")
 def _clip_big(x):
