@@ -14,7 +14,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from ..errors import MeshFileError, ParameterError
 from .base import Shape, positive, vec3
@@ -49,6 +48,8 @@ class Elevation(Shape):
         self.origin = origin
         self.base = base
         self.shape2d = (ny, nx)
+        from scipy import ndimage        # 0.1 s to import: only where an elevation map is made
+
         padded = np.pad(heights, _PAD, mode="edge")
         self.coeffs = ndimage.spline_filter(padded, order=3, mode="mirror")
         self._windows = {}
@@ -109,6 +110,8 @@ class Elevation(Shape):
     def _window(self, wv, wu):
         key = (wv, wu)
         if key not in self._windows:
+            from scipy import ndimage
+
             o = (-(wv // 2), -(wu // 2))  # window [k, k + w) along each axis
             self._windows[key] = (
                 ndimage.minimum_filter(self.coeffs, size=(wv, wu), mode="nearest", origin=o),
