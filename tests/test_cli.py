@@ -111,3 +111,26 @@ def test_failed_run_keeps_earlier_outputs(tmp_path):
     r = volcsg_cmd("run", ROOT / "scenes" / "csg_classic.toml", "-o", out, "--voxel-size", "1e-5", "-q")
     assert r.returncode == 2 and "--voxel-size" in r.stderr and "at most 8192" in r.stderr
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.parametrize("kind", [ImportError, SystemError])
+def test_an_interrupt_inside_a_call_from_c_exits_130(monkeypatch, capsys, kind):
+    """A Ctrl-C in an extension module's import or numba's cache load surfaces as an
+    ImportError / SystemError caused by the KeyboardInterrupt: one line, exit 130; the
+    same error with another cause still raises."""
+    from volcsg import cli
+
+    def interrupted(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as e:
+            raise kind("initialization failed") from e
+
+    def broken(args):
+        raise kind("initialization failed")
+    monkeypatch.setattr(cli, "_info", interrupted)
+    assert cli.main(["info", "x.obj"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["volcsg: interrupted"]
+    monkeypatch.setattr(cli, "_info", broken)
+    with pytest.raises(kind):
+        cli.main(["info", "x.obj"])

@@ -505,12 +505,6 @@ def main(argv=None):
             return handler(args)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
-    except SystemError as e:
-        # a Ctrl-C inside a call from C (numba loading a cached kernel) comes out as a
-        # SystemError whose cause is the KeyboardInterrupt
-        if not _interrupted(e):
-            raise
-        return _fail("interrupted", EXIT_INTERRUPTED)
     except VolcsgError as e:
         return _fail(f"error: {one_line(e)}")
     except OSError as e:  # the environment refused a file operation (permissions, disk full)
@@ -519,6 +513,12 @@ def main(argv=None):
         return _fail("error: input nested too deeply")
     except MemoryError:     # an allocation the budgets did not foresee
         return _fail("error: out of memory (try a coarser voxel size or resolution)")
+    except (SystemError, ImportError) as e:
+        # a Ctrl-C inside a call from C (numba loading a cached kernel: SystemError; an
+        # extension module's import: ImportError) comes out caused by the KeyboardInterrupt
+        if not _interrupted(e):
+            raise
+        return _fail("interrupted", EXIT_INTERRUPTED)
 
 
 def _interrupted(error):
