@@ -114,6 +114,8 @@ def test_nudge_and_trivial_bricks():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed):
+    """The mesher's one pass (nudge and the rows' sign spans) equals the two passes it
+    replaced (their numpy references below)."""
     rng = np.random.default_rng(seed)
     a = rng.normal(size=(17, 13, 40)).astype(np.float32)
     a[rng.random(a.shape) < 0.2] = 0.0                     # zeros and near-zeros to nudge
@@ -124,8 +126,26 @@ def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed):
     b = a.copy()
     rows = np.empty(a.shape[:2] + (3,), np.int32)
     both = cubes._nudge_rows(a, eps, rows)
-    want = np.empty_like(rows)
-    assert both == cubes.nudge(b, eps)
-    cubes._row_signs(b, want)
+    assert both == _nudge(b, eps)
     np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(rows, want)
+    np.testing.assert_array_equal(rows, _row_signs(b))
+
+
+def _nudge(a, eps):
+    """The two passes' reference, numpy: |a| < eps to +-eps (0 to +eps), in place; True
+    when both signs are left."""
+    small = np.abs(a) < eps
+    a[small] = np.where(a[small] < 0, -eps, eps)
+    return bool((a > 0).any() and (a <= 0).any())
+
+
+def _row_signs(a):
+    """Per row: the first k whose sign differs from the first sample's (nz if none), the
+    last k whose sign differs from the last sample's (-1 if none), the ends' signs."""
+    s = a > 0
+    nz = a.shape[2]
+    d0 = s != s[..., :1]
+    d1 = s != s[..., -1:]
+    first = np.where(d0.any(-1), d0.argmax(-1), nz)
+    last = np.where(d1.any(-1), nz - 1 - d1[..., ::-1].argmax(-1), -1)
+    return np.stack([first, last, s[..., 0] | (s[..., -1].astype(np.int64) << 1)], axis=-1)

@@ -211,19 +211,31 @@ class CellTable:
         if len(lo) == 0:
             return
         span = float((hi - lo).max()) + 2 * self.rho
-        if span <= AGGREGATE_CELLS * self.rho:
-            # boxes within a few supports: grouped, each group's centres gathered once
-            c = 0.5 * (lo + hi)
-            order, starts = _group_runs(c, groups, self.rho, GROUP_BOXES)
-            _interval_block(lo, hi, order, starts, self.centers, self.weights, self.rho, self.tkeys, self.tslot,
-                            self.mask, self.start, self.count, kind, flo, fhi)
+        if span <= AGGREGATE_CELLS * self.rho:       # boxes within a few supports
+            self._per_term(lo, hi, flo, fhi, kind, groups)
             return
-        # boxes that span many cells sum the weights of coarse cells instead (below)
-        k = max(0, int(np.ceil(np.log2(span / (AGGREGATE_CELLS * self.rho)))))
-        akeys, aslot, amask, wpos, wneg = self._aggregate(self.rho * 2.0 ** k)
-        _interval(lo, hi, self.centers, self.weights, self.rho, self.tkeys, self.tslot, self.mask,
-                  self.start, self.count, kind, flo, fhi,
-                  self.rho * 2.0 ** k, akeys, aslot, amask, wpos, wneg, AGGREGATE_CELLS ** 3)
+        # boxes that span many cells sum the weights of coarse cells instead
+        inv = 1.0 / self.rho
+        cells = np.prod(np.floor((hi + self.rho) * inv) - np.floor((lo - self.rho) * inv) + 1, axis=1)
+        wide = cells > AGGREGATE_CELLS ** 3
+        for part, per_term in ((np.flatnonzero(~wide), True), (np.flatnonzero(wide), False)):
+            if len(part) == 0:
+                continue
+            a, b = np.zeros(len(part)), np.zeros(len(part))
+            if per_term:
+                self._per_term(lo[part], hi[part], a, b, kind, None)
+            else:
+                edge = self.rho * 2.0 ** max(0, int(np.ceil(np.log2(span / (AGGREGATE_CELLS * self.rho)))))
+                _coarse_interval(lo[part], hi[part], self.rho, edge, *self._aggregate(edge), a, b)
+            flo[part] += a
+            fhi[part] += b
+
+    def _per_term(self, lo, hi, flo, fhi, kind, groups):
+        """Per-term bounds, the boxes grouped by their centres and each group's centres
+        gathered once (:func:`_interval_block`)."""
+        order, starts = _group_runs(0.5 * (lo + hi), groups, self.rho, GROUP_BOXES)
+        _interval_block(lo, hi, order, starts, self.centers, self.weights, self.rho, self.tkeys, self.tslot,
+                        self.mask, self.start, self.count, kind, flo, fhi)
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -278,82 +290,28 @@ AGGREGATE_CELLS = 8   # a box spanning more cells than this cubed is bounded by 
 
 
 @numba.njit(cache=True, parallel=True)
-def _interval(lo, hi, centers, w, rho, tkeys, tslot, mask, start, count, kind, flo, fhi,
-              edge, akeys, aslot, amask, wpos, wneg, max_cells):
-    inv = 1.0 / rho
+def _coarse_interval(lo, hi, rho, edge, akeys, aslot, amask, wpos, wneg, flo, fhi):
+    # a box many supports wide: every term is between min(w, 0) and max(w, 0) (phi is
+    # in [0, 1]), so the sums of the coarse cells (of ``edge``) that meet the box grown
+    # by rho bound it: looser than per term by the cells that straddle its border (such
+    # boxes hold the surface whichever bound is used)
     einv = 1.0 / edge
-    n_centers = centers.shape[0]
     for i in numba.prange(lo.shape[0]):
-        a0 = np.int64(np.floor((lo[i, 0] - rho) * inv)) + _OFF
-        a1 = np.int64(np.floor((hi[i, 0] + rho) * inv)) + _OFF
-        b0 = np.int64(np.floor((lo[i, 1] - rho) * inv)) + _OFF
-        b1 = np.int64(np.floor((hi[i, 1] + rho) * inv)) + _OFF
-        c0 = np.int64(np.floor((lo[i, 2] - rho) * inv)) + _OFF
-        c1 = np.int64(np.floor((hi[i, 2] + rho) * inv)) + _OFF
         slo = 0.0
         shi = 0.0
-        ncells = (a1 - a0 + 1) * (b1 - b0 + 1) * (c1 - c0 + 1)
-        if ncells > max_cells:
-            # a box many supports wide: every term is between min(w, 0) and max(w, 0)
-            # (phi is in [0, 1]), so the sums of the coarse cells that meet the box
-            # grown by rho bound it: looser than per term by the cells that straddle
-            # its border (such boxes hold the surface whichever bound is used)
-            for a in range(np.int64(np.floor((lo[i, 0] - rho) * einv)) + _OFF,
-                           np.int64(np.floor((hi[i, 0] + rho) * einv)) + _OFF + 1):
-                for b in range(np.int64(np.floor((lo[i, 1] - rho) * einv)) + _OFF,
-                               np.int64(np.floor((hi[i, 1] + rho) * einv)) + _OFF + 1):
-                    base = (a * _MUL + b) * _MUL
-                    for c in range(np.int64(np.floor((lo[i, 2] - rho) * einv)) + _OFF,
-                                   np.int64(np.floor((hi[i, 2] + rho) * einv)) + _OFF + 1):
-                        slot = _lookup(base + c, akeys, aslot, amask)
-                        if slot >= 0:
-                            slo += wneg[slot]
-                            shi += wpos[slot]
-        elif ncells > n_centers:          # a big box: visiting every centre is cheaper
-            for m in range(n_centers):
-                t0, t1 = _term(lo, hi, i, centers, m, inv, kind)
-                if w[m] >= 0:
-                    slo += w[m] * t0
-                    shi += w[m] * t1
-                else:
-                    slo += w[m] * t1
-                    shi += w[m] * t0
-        else:
-            for a in range(a0, a1 + 1):
-                for b in range(b0, b1 + 1):
-                    base = (a * _MUL + b) * _MUL
-                    for c in range(c0, c1 + 1):
-                        slot = _lookup(base + c, tkeys, tslot, mask)
-                        if slot < 0:
-                            continue
-                        for m in range(start[slot], start[slot] + count[slot]):
-                            t0, t1 = _term(lo, hi, i, centers, m, inv, kind)
-                            if w[m] >= 0:
-                                slo += w[m] * t0
-                                shi += w[m] * t1
-                            else:
-                                slo += w[m] * t1
-                                shi += w[m] * t0
+        for a in range(np.int64(np.floor((lo[i, 0] - rho) * einv)) + _OFF,
+                       np.int64(np.floor((hi[i, 0] + rho) * einv)) + _OFF + 1):
+            for b in range(np.int64(np.floor((lo[i, 1] - rho) * einv)) + _OFF,
+                           np.int64(np.floor((hi[i, 1] + rho) * einv)) + _OFF + 1):
+                base = (a * _MUL + b) * _MUL
+                for c in range(np.int64(np.floor((lo[i, 2] - rho) * einv)) + _OFF,
+                               np.int64(np.floor((hi[i, 2] + rho) * einv)) + _OFF + 1):
+                    slot = _lookup(base + c, akeys, aslot, amask)
+                    if slot >= 0:
+                        slo += wneg[slot]
+                        shi += wpos[slot]
         flo[i] += slo
         fhi[i] += shi
-
-
-@numba.njit(cache=True, inline="always")
-def _term(lo, hi, i, centers, m, inv, kind):
-    """(min, max) of phi over box i for centre m."""
-    near2 = 0.0
-    far2 = 0.0
-    for k in range(3):
-        c = centers[m, k]
-        l = lo[i, k]
-        h = hi[i, k]
-        if c < l:
-            near2 += (l - c) * (l - c)
-        elif c > h:
-            near2 += (c - h) * (c - h)
-        f = max(abs(c - l), abs(h - c))
-        far2 += f * f
-    return _phi(kind, np.sqrt(far2) * inv), _phi(kind, np.sqrt(near2) * inv)
 
 
 # -- references (numpy + scipy), for the tests ----------------------------------------------
@@ -585,15 +543,14 @@ def _taylor_masked(kind, s, sd):
     multiplied by zeros)."""
     t = 1.0 - s
     t2 = t * t
+    p = _phi_masked(kind, s)
     if kind == 0:
-        return t2 * t2 * (4.0 * s + 1.0), -20.0 * t2 * t, 60.0 * t2 / sd
+        return p, -20.0 * t2 * t, 60.0 * t2 / sd
     t4 = t2 * t2
     if kind == 1:
-        return (t4 * t2 * (35.0 * s * s + 18.0 * s + 3.0) / 3.0, -(56.0 / 3.0) * (5.0 * s + 1.0) * t4 * t,
-                560.0 * t4)
+        return p, -(56.0 / 3.0) * (5.0 * s + 1.0) * t4 * t, 560.0 * t4
     t6 = t4 * t2
-    return (t4 * t4 * (((32.0 * s + 25.0) * s + 8.0) * s + 1.0), -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t6 * t,
-            528.0 * (1.0 + 6.0 * s) * t6)
+    return p, -22.0 * (16.0 * s * s + 7.0 * s + 1.0) * t6 * t, 528.0 * (1.0 + 6.0 * s) * t6
 
 
 #: ``sup over s of |a'(s)| + |b'(s)| + |b(s)| / s`` where the Hessian of

@@ -31,7 +31,7 @@ Work is split by x-slabs of cells under ``numba.prange``: a first pass counts ea
 slab's crossings and triangles, a prefix sum places them, a second pass writes them,
 so the output order does not depend on the number of threads.  Every pass visits a row
 of cells only between the first and the last sign change of its rows of samples
-(:func:`_row_signs`), which in a narrow band is a few cells of the 128.
+(:func:`_nudge_rows`), which in a narrow band is a few cells of the 128.
 """
 from __future__ import annotations
 
@@ -113,32 +113,6 @@ def _case_tables():
 SEGMENTS, AMBIGUOUS = _case_tables()
 
 
-@numba.njit(parallel=True, cache=True)
-def nudge(a, eps):
-    """Move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place.
-
-    Returns True when ``a`` then holds both signs (a surface can cross it)."""
-    nx = a.shape[0]
-    pos = np.zeros(nx, np.bool_)
-    neg = np.zeros(nx, np.bool_)
-    for i in numba.prange(nx):
-        p = False
-        n = False
-        for j in range(a.shape[1]):
-            for k in range(a.shape[2]):
-                x = a[i, j, k]
-                if abs(x) < eps:
-                    x = -eps if x < 0 else eps
-                    a[i, j, k] = x
-                if x > 0:
-                    p = True
-                else:
-                    n = True
-        pos[i] = p
-        neg[i] = n
-    return pos.any() and neg.any()
-
-
 @numba.njit(cache=True, inline="always")
 def _edge_vertex(a, i, j, k, axis, out, row):
     """Write the crossing of the lattice edge from (i, j, k) along ``axis`` to ``out[row]``."""
@@ -156,38 +130,15 @@ def _edge_vertex(a, i, j, k, axis, out, row):
 
 
 @numba.njit(parallel=True, cache=True)
-def _row_signs(a, rows):
-    """For each row ``a[i, j, :]``: ``rows[i, j] = (first, last, ends)``, the first ``k``
-    whose sign differs from the row's first sample (``nz`` if none), the last ``k`` whose
-    sign differs from its last sample (-1 if none), and the signs of the two ends (bit
-    0: the first sample positive, bit 1: the last).  Before ``first`` and after ``last``
-    a row holds its end's sign, so the later passes visit only the ``k`` between, where
-    a surface can cross (each scan stops at the first change from either end)."""
-    nx, ny, nz = a.shape
-    for i in numba.prange(nx):
-        for j in range(ny):
-            s0 = a[i, j, 0] > 0
-            first = nz
-            for k in range(1, nz):
-                if (a[i, j, k] > 0) != s0:
-                    first = k
-                    break
-            s1 = a[i, j, nz - 1] > 0
-            last = -1
-            for k in range(nz - 2, -1, -1):
-                if (a[i, j, k] > 0) != s1:
-                    last = k
-                    break
-            rows[i, j, 0] = first
-            rows[i, j, 1] = last
-            rows[i, j, 2] = int(s0) | (int(s1) << 1)
-
-
-@numba.njit(parallel=True, cache=True)
 def _nudge_rows(a, eps, rows):
-    """:func:`nudge` and :func:`_row_signs` in one pass over each row (the same results:
-    after the nudge a sample is positive exactly where it was >= 0); True when ``a``
-    then holds both signs."""
+    """Move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place,
+    and, in the same pass, for each row ``a[i, j, :]``: ``rows[i, j] = (first, last,
+    ends)``, the first ``k`` whose sign differs from the row's first sample (``nz`` if
+    none), the last ``k`` whose sign differs from its last sample (-1 if none), and the
+    signs of the two ends (bit 0: the first sample positive, bit 1: the last).  Before
+    ``first`` and after ``last`` a row holds its end's sign, so the later passes visit
+    only the ``k`` between, where a surface can cross.  Returns True when ``a`` then
+    holds both signs (a surface can cross it)."""
     nx, ny, nz = a.shape
     pos = np.zeros(nx, np.bool_)
     neg = np.zeros(nx, np.bool_)
@@ -457,32 +408,27 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
     return count, extra
 
 
-def triangles(a, eps=None):
-    """Marching cubes of one brick of (nudged) samples, ``> 0`` inside.
+def triangles(a, eps):
+    """Marching cubes of one brick of samples, ``> 0`` inside, nudged off zero first.
 
     Parameters
     ----------
     a : (nx, ny, nz) ndarray of float32
-        Samples with no zeros (see :func:`nudge`), each axis at least 2 long.
-    eps : float32, optional
-        Nudge ``a`` first, in place (:func:`nudge`, in the same pass as the rows' sign
-        spans) and return None when it then holds one sign only.
+        Samples, C-contiguous, each axis at least 2 long; nudged in place (``|a| < eps``
+        to ``+-eps``, :func:`_nudge_rows`).
+    eps : float32
+        The nudge.
 
     Returns
     -------
-    vertices : (V, 3) ndarray of float32
-        In voxels from ``a``'s first sample, one per lattice edge whose ends differ in
-        sign, numbered slab by slab.
-    faces : (F, 3) ndarray of int32
-        Wound with their normals towards the positive side (inward for ``> 0``
-        inside), as scikit-image winds them.
+    (vertices, faces) or None
+        ``vertices (V, 3) float32`` in voxels from ``a``'s first sample, one per lattice
+        edge whose ends differ in sign, numbered slab by slab; ``faces (F, 3) int32``
+        wound with their normals towards the positive side (inward for ``> 0``
+        inside), as scikit-image winds them.  None when ``a`` holds one sign only.
     """
-    if eps is None:
-        a = np.ascontiguousarray(a, dtype=np.float32)
     ids, rows = _workspace(a.shape)
-    if eps is None:
-        _row_signs(a, rows)
-    elif not _nudge_rows(a, eps, rows):
+    if not _nudge_rows(a, eps, rows):
         return None
     none = np.empty((0, 3), np.float32)
     nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)

@@ -621,7 +621,12 @@ class Transformed(Shape):
     def _eval(self, p):
         return self.s * self.child._eval(self._local(p))
 
-    def _interval(self, lo, hi):
+    def local_box(self, lo, hi):
+        """The box ``(lo, hi)`` in the child's coordinates holding each world box
+        ``[lo, hi]`` (``(B, 3)`` arrays): the box of its eight mapped corners."""
         c = self._local(box_corners(lo, hi).reshape(-1, 3)).reshape(-1, 8, 3)
-        flo, fhi = self.child._interval(c.min(axis=1), c.max(axis=1))
+        return c.min(axis=1), c.max(axis=1)
+
+    def _interval(self, lo, hi):
+        flo, fhi = self.child._interval(*self.local_box(lo, hi))
         return self.s * flo, self.s * fhi

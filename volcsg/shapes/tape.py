@@ -61,7 +61,7 @@ import os
 import numba
 import numpy as np
 
-from .base import BIG, Shape, Transformed, box_corners
+from .base import BIG, Shape, Transformed
 from .csg import Blend, Complement, Intersection, Join, Offset, Union, reach
 from .modelling import Extrude, Repeat, Revolve, Shell
 from .primitives import Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus
@@ -783,8 +783,7 @@ class Compiled(Shape):
         for e, (s, chain) in enumerate(self.externals):
             a, b = lo, hi
             for t in chain:
-                c = t._local(box_corners(a, b).reshape(-1, 3)).reshape(-1, 8, 3)
-                a, b = c.min(axis=1), c.max(axis=1)
+                a, b = t.local_box(a, b)
             elo[e], ehi[e] = s._interval(a, b)
         return elo, ehi
 
