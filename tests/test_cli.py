@@ -1,5 +1,6 @@
 """The volcsg command, as a user runs it: exit codes, messages, no tracebacks."""
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -133,4 +134,31 @@ def test_an_interrupt_inside_a_call_from_c_exits_130(monkeypatch, capsys, kind):
     assert capsys.readouterr().err.strip().splitlines() == ["volcsg: interrupted"]
     monkeypatch.setattr(cli, "_info", broken)
     with pytest.raises(kind):
+        cli.main(["info", "x.obj"])
+
+
+@pytest.mark.parametrize("then", ["raise", "finish"])
+def test_an_interrupt_swallowed_by_c_code_still_exits_130(monkeypatch, capsys, then):
+    """pymeshlab's plugin load turns a Ctrl-C into ``RuntimeError("Irreversible error:
+    ...")`` with no cause (seen in CI); other code may swallow it and go on: the SIGINT the
+    command received makes either an interruption.  With no SIGINT the same error raises."""
+    from volcsg import cli
+
+    def swallowing(args):
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            pass
+        if then == "raise":
+            raise RuntimeError("Irreversible error: impossible to know the position of the module.")
+        return 0
+
+    def broken(args):
+        raise RuntimeError("Irreversible error: impossible to know the position of the module.")
+    monkeypatch.setattr(cli, "_info", swallowing)
+    assert cli.main(["info", "x.obj"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["volcsg: interrupted"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # handed back
+    monkeypatch.setattr(cli, "_info", broken)
+    with pytest.raises(RuntimeError, match="Irreversible"):
         cli.main(["info", "x.obj"])

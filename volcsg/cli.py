@@ -496,29 +496,58 @@ def main(argv=None):
     SystemExit
         From argument parsing: ``--help`` (code 0) or bad arguments (code 2, one line).
     """
+    signalled = len(_SIGINTS)
     try:
-        with warnings.catch_warnings(), _interrupts_not_swallowed():
+        with warnings.catch_warnings(), _sigints_counted(), _interrupts_not_swallowed():
             warnings.showwarning = _show_warning
             args = _parser().parse_args(argv)
             handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill,
                        "validate": _validate, "info": _info}[args.command]
-            return handler(args)
+            code = handler(args)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
-    except VolcsgError as e:
-        return _fail(f"error: {one_line(e)}")
-    except OSError as e:  # the environment refused a file operation (permissions, disk full)
-        return _fail(f"error: {one_line(e)}")
-    except RecursionError:  # a nesting no explicit limit caught: still bad input, not a crash
-        return _fail("error: input nested too deeply")
-    except MemoryError:     # an allocation the budgets did not foresee
-        return _fail("error: out of memory (try a coarser voxel size or resolution)")
-    except (SystemError, ImportError) as e:
-        # a Ctrl-C inside a call from C (numba loading a cached kernel: SystemError; an
-        # extension module's import: ImportError) comes out caused by the KeyboardInterrupt
-        if not _interrupted(e):
-            raise
+    except Exception as e:
+        # a Ctrl-C inside a call from C comes out as whatever that code makes of it
+        # (numba's cache load: SystemError; an extension's import: ImportError, or
+        # pymeshlab's plugin load: RuntimeError with no cause): a SIGINT the command
+        # received, or a KeyboardInterrupt among the causes, makes it an interruption
+        if len(_SIGINTS) > signalled or _interrupted(e):
+            return _fail("interrupted", EXIT_INTERRUPTED)
+        if isinstance(e, (VolcsgError, OSError)):   # bad input; or the environment refused
+            return _fail(f"error: {one_line(e)}")        # a file operation (permissions, disk full)
+        if isinstance(e, RecursionError):  # a nesting no explicit limit caught: still bad input
+            return _fail("error: input nested too deeply")
+        if isinstance(e, MemoryError):     # an allocation the budgets did not foresee
+            return _fail("error: out of memory (try a coarser voxel size or resolution)")
+        raise
+    if len(_SIGINTS) > signalled:   # swallowed by C code, and the command went on to the end
         return _fail("interrupted", EXIT_INTERRUPTED)
+    return code
+
+
+_SIGINTS = []       # one entry per SIGINT received while a command ran (see _sigints_counted)
+
+
+def _on_sigint(signum, frame):
+    """The command's SIGINT handler: Python's own (raise KeyboardInterrupt), counted."""
+    _SIGINTS.append(signum)
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigints_counted():
+    """Within: SIGINT handled by :func:`_on_sigint` when Python's default handler is the
+    current one (in the main thread), so that a Ctrl-C some extension swallows or turns
+    into another error is still known to have happened."""
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    signal.signal(signal.SIGINT, _on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _interrupted(error):
@@ -546,7 +575,7 @@ def _interrupts_not_swallowed():
 
     def hook(unraisable):
         if isinstance(unraisable.exc_value, KeyboardInterrupt) \
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                and signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _on_sigint):
             threading.Thread(target=resignal, daemon=True).start()
         else:
             previous(unraisable)
