@@ -28,8 +28,10 @@ same order from both sides, hence bit-identical, and :func:`volcsg.meshing.brick
 welds them by position.
 
 Work is split by x-slabs of cells under ``numba.prange``: a first pass counts each
-slab's crossings and triangles, a prefix sum places them, a second pass writes them,
-so the output order does not depend on the number of threads.  Every pass visits a row
+slab's crossings, a prefix sum places them, a second pass writes them; each slab's
+triangles are written in one pass from a start its bound leaves room for (a cell makes
+at most as many triangles as it has vertices) and packed after, so the output order
+does not depend on the number of threads.  Every pass visits a row
 of cells only between the first and the last sign change of its rows of samples
 (:func:`_nudge_rows`), which in a narrow band is a few cells of the 128.
 """
@@ -271,11 +273,11 @@ def _ear_flatness(verts, loop, n, m):
 
 @numba.njit(cache=True)
 def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face_edges, share,
-          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra_row, write):
+          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra_row):
     """Triangulate cell (i, j, k), whose corner signs are ``case`` (bit ``c``: corner
     ``c`` positive; neither 0 nor 255).
 
-    When ``write``, its triangles go to ``out[row:]`` and its extra (centre) vertices to
+    Its triangles go to ``out[row:]`` and its extra (centre) vertices to
     ``verts[extra_row:]``.  Returns ``(triangles, extra vertices)``."""
     for c in range(8):
         val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
@@ -335,34 +337,31 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
                     best = m
             if best < 0:
                 break
-            if write:
-                out[row + count, 0] = loop[(best + n - 1) % n]
-                out[row + count, 1] = loop[best]
-                out[row + count, 2] = loop[(best + 1) % n]
+            out[row + count, 0] = loop[(best + n - 1) % n]
+            out[row + count, 1] = loop[best]
+            out[row + count, 2] = loop[(best + 1) % n]
             count += 1
             for m in range(best, n - 1):
                 loop[m] = loop[m + 1]
                 loop_edge[m] = loop_edge[m + 1]
             n -= 1
         if n == 3:
-            if write:
-                out[row + count, 0] = loop[0]
-                out[row + count, 1] = loop[1]
-                out[row + count, 2] = loop[2]
+            out[row + count, 0] = loop[0]
+            out[row + count, 1] = loop[1]
+            out[row + count, 2] = loop[2]
             count += 1
             continue
         # no ear left: a fan around the polygon's centre, a vertex inside the cell
-        if write:
-            centre = extra_row + extras
-            for x in range(3):
-                s = 0.0
-                for m in range(n):
-                    s += np.float64(verts[loop[m], x])
-                verts[centre, x] = np.float32(s / n)
+        centre = extra_row + extras
+        for x in range(3):
+            s = 0.0
             for m in range(n):
-                out[row + count + m, 0] = loop[m]
-                out[row + count + m, 1] = loop[(m + 1) % n]
-                out[row + count + m, 2] = centre
+                s += np.float64(verts[loop[m], x])
+            verts[centre, x] = np.float32(s / n)
+        for m in range(n):
+            out[row + count + m, 0] = loop[m]
+            out[row + count + m, 1] = loop[(m + 1) % n]
+            out[row + count + m, 2] = centre
         count += n
         extras += 1
     return count, extras
@@ -370,9 +369,10 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
 
 @numba.njit(parallel=True, cache=True)
 def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
-               face_edges, share, segments, ambiguous, rows, out, write):
-    """Count (``write`` False) or write the triangles of every cell, slab by slab; a row
-    of cells is visited only where its four rows of samples can differ (:func:`_k_range`)."""
+               face_edges, share, segments, ambiguous, rows, out):
+    """Write the triangles of every cell, slab by slab from ``start[i]`` (centre vertices
+    from ``extra_start[i]``), and return each slab's counts; a row of cells is visited
+    only where its four rows of samples can differ (:func:`_k_range`)."""
     nx, ny, nz = a.shape
     count = np.zeros(nx - 1, np.int64)
     extra = np.zeros(nx - 1, np.int64)
@@ -381,8 +381,8 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
         nxt = np.empty(12, np.int64)
         loop = np.empty(12, np.int64)
         loop_edge = np.empty(12, np.int64)
-        row = start[i] if write else 0
-        erow = extra_start[i] if write else 0
+        row = start[i]
+        erow = extra_start[i]
         c = 0
         x = 0
         for j in range(ny - 1):
@@ -400,7 +400,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
                     continue
                 dc, dx = _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners,
                                face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
-                               out, row + c, erow + x, write)
+                               out, row + c, erow + x)
                 c += dc
                 x += dx
         count[i] = c
@@ -433,20 +433,60 @@ def triangles(a, eps):
     none = np.empty((0, 3), np.float32)
     nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)
     vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
-    verts = np.empty((int(nv.sum()), 3), np.float32)
+    # One pass writes the triangles, each slab from a start that its bound leaves room
+    # for (no counting pass): a cell makes at most as many triangles as it has
+    # vertices (n - 2 per loop of n cut by ears, n when fanned), and the cells of slab
+    # i hold its vertices' edges at most 4 times (the x edges) and plane i+1's at most
+    # twice; a fanned loop (>= 3 triangles) adds one centre vertex.
+    bound = 4 * nv[:-1] + 2 * nv[1:]
+    tstart = np.concatenate([[0], np.cumsum(bound)[:-1]]).astype(np.int64)
+    xbound = bound // 3
+    estart = int(nv.sum()) + np.concatenate([[0], np.cumsum(xbound)[:-1]]).astype(np.int64)
+    verts = np.empty((int(nv.sum() + xbound.sum()), 3), np.float32)   # pages touched where written
     _vertices(a, rows, vstart, ids, verts, True)
     tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE, SEGMENTS, AMBIGUOUS)
-    nt, ne = _triangles(a, ids, verts, vstart, vstart, *tables, rows, np.empty((0, 3), np.int32), False)
-    tstart = np.concatenate([[0], np.cumsum(nt)[:-1]]).astype(np.int64)
-    estart = len(verts) + np.concatenate([[0], np.cumsum(ne)[:-1]]).astype(np.int64)
-    if ne.sum():
-        verts = np.vstack([verts, np.zeros((int(ne.sum()), 3), np.float32)])
+    buf = _faces_workspace(int(bound.sum()))
+    nt, ne = _triangles(a, ids, verts, tstart, estart, *tables, rows, buf)
+    if np.any(nt > bound) or np.any(ne > xbound):     # cannot happen (see above)
+        raise RuntimeError("marching cubes: a slab's triangles overran their bound")
     faces = np.empty((int(nt.sum()), 3), np.int32)
-    _triangles(a, ids, verts, tstart, estart, *tables, rows, faces, True)
-    return verts, faces
+    nverts = _compact(buf, tstart, nt, verts, int(nv.sum()), estart, ne, faces)
+    return verts[:nverts], faces
+
+
+@numba.njit(cache=True)
+def _compact(buf, tstart, nt, verts, nv, estart, ne, out):
+    """The slabs' triangles (``buf[tstart[i]:][:nt[i]]``) into ``out`` one after the
+    other, and their centre vertices (``verts[estart[i]:][:ne[i]]``) moved down to follow
+    the ``nv`` lattice vertices, the triangles' indices to them renumbered.  Returns the
+    vertex count."""
+    r = 0
+    e = nv
+    for i in range(len(nt)):
+        for t in range(nt[i]):
+            for c in range(3):
+                v = buf[tstart[i] + t, c]
+                if v >= nv:
+                    v = v - estart[i] + e
+                out[r, c] = v
+            r += 1
+        for x in range(ne[i]):          # to a lower or the same row: in order is safe
+            for c in range(3):
+                verts[e + x, c] = verts[estart[i] + x, c]
+        e += ne[i]
+    return e
 
 
 _LOCAL = threading.local()
+
+
+def _faces_workspace(n):
+    """A triangle buffer of at least ``n`` rows, kept per thread between bricks (the
+    slabs write at their bounded starts; only the rows written are ever touched)."""
+    buf = getattr(_LOCAL, "faces", None)
+    if buf is None or len(buf) < n:
+        buf = _LOCAL.faces = np.empty((max(n, 2 * len(buf) if buf is not None else n), 3), np.int32)
+    return buf
 
 
 def _workspace(shape):
