@@ -144,8 +144,9 @@ def join(pieces, voxel_size):
     Parameters
     ----------
     pieces : list of (origin, vertices, faces)
-        Per brick: its origin, its vertices in index units (:func:`place`) and its
-        faces as :func:`brick_triangles` winds them.
+        Per brick: its origin, its vertices as :func:`brick_triangles` returns them
+        (float32, voxels from the origin; placed here, straight into the joined array)
+        and its faces as :func:`brick_triangles` winds them.
     voxel_size : float
         World units per voxel.
 
@@ -164,9 +165,13 @@ def join(pieces, voxel_size):
     """
     if not pieces:
         raise EmptyResultError("the grid holds no surface")
-    from ._weld import place_faces, weld_sorted     # loads numba: only when meshing
+    from ._weld import place_faces, place_rows, weld_sorted     # loads numba: only when meshing
 
-    v = np.concatenate([p[1] for p in pieces])
+    v = np.empty((sum(len(p[1]) for p in pieces), 3))
+    n = 0
+    for o, pv, _ in pieces:
+        place_rows(pv, np.asarray(o, dtype=np.int64), v, n)
+        n += len(pv)
     order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))      # canonical: by x, then y, then z
     rank = np.empty(len(v), dtype=np.int64)
     v = weld_sorted(v, order, float(voxel_size), rank)

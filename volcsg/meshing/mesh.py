@@ -28,7 +28,7 @@ from ..io.formats import read_mesh, write_mesh
 from ..sampling import vdb
 from ..sampling.grid import Grid
 from ..util import default_budget, gib, progress_bar
-from .bricks import MC_BRICK, ZERO_NUDGE, brick_origins, brick_triangles, join, place, weld
+from .bricks import MC_BRICK, ZERO_NUDGE, brick_origins, brick_triangles, join, weld
 
 BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
 
@@ -186,7 +186,7 @@ def _marching_cubes(grid, progress, brick=brick_triangles):
             continue
         piece = brick(grid.values(o, shape), eps)
         if piece is not None:
-            pieces.append((o, place(piece[0], o), piece[1]))
+            pieces.append((o, piece[0], piece[1]))
     return join(pieces, grid.voxel_size)
 
 

@@ -332,11 +332,10 @@ class _Assembler:
             vdb.write_block(self.grid, r.origin, self.brick)
             self.nblocks += len(r.blocks)
         if len(r.faces):
-            v = place(r.vertices, r.origin)
             if self.stream is not None:
-                self.stream.add(r.origin, v, r.faces)
+                self.stream.add(r.origin, place(r.vertices, r.origin), r.faces)
             else:
-                self.pieces[r.origin] = (v, r.faces)
+                self.pieces[r.origin] = (r.vertices, r.faces)       # placed by join
 
     def finish_mesh(self):
         """After the last tile: the Mesh (None when streamed or not meshed); closes the stream.
