@@ -316,6 +316,21 @@ def test_global_field_intervals_contain_values():
     llo, lhi = volcsg.Shape._interval(g, lo, hi)
     assert np.all(flo >= llo - 1e-9) and np.all(fhi <= lhi + 1e-9)
     assert np.median((fhi - flo)[60:] / (lhi - llo)[60:]) < 0.2
+    # the far centres to second order: never wider than the curvature bound tau alone
+    # (numpy, every centre), and narrower on small boxes away from the centres
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    rho = np.linalg.norm(h, axis=1)[:, None]
+    d = c[:, None, :] - g.centers[None]
+    r = np.linalg.norm(d, axis=2)
+    tau = np.minimum(2 * rho, rho ** 2 / (2 * np.maximum(r - rho, 1e-300)))
+    v = csrbf.global_sum(c, g.centers, g.weights, False, g.shift, g.scale, g.poly)
+    grad = -np.einsum("bjk,j->bk", d / np.maximum(r, 1e-300)[..., None], g.weights) + g.poly[1:] / g.scale
+    lin = np.abs(grad) * h
+    tlo = v - lin.sum(axis=1) - (np.maximum(g.weights, 0) * tau).sum(axis=1)
+    thi = v + lin.sum(axis=1) + (np.maximum(-g.weights, 0) * tau).sum(axis=1)
+    assert np.all(slo >= tlo - 1e-8) and np.all(shi <= thi + 1e-8)
+    small = (rho[:, 0] > 0) & (rho[:, 0] < 0.15) & (r.min(axis=1) > 3 * rho[:, 0])
+    assert small.sum() >= 10 and np.median((shi - slo)[small] / (thi - tlo)[small]) < 0.9
     assert g.lipschitz >= np.abs(g.weights).sum()                        # the proof's constant
     g([(0.0, 0.0, 0.0)])
     again = pickle.loads(pickle.dumps(g))

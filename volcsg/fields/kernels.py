@@ -940,6 +940,14 @@ def _group_runs(p, groups, rho, min_count):
 
 # -- the naive global polyharmonic spline (the paper's baseline) ---------------------------
 
+# The interval's far field: centres farther than FAR_RATIO half-diagonals from a box's
+# centre enter to second order (their summed Hessian keeps the cancellation of the
+# weights' signs), with the third-order remainder of |y| along a segment:
+# |d^3/ds^3 |y|| <= (2 / sqrt 3) / |y|^2, so |remainder| <= (1 / 6)(2 / sqrt 3) rho^3 /
+# (r - rho)^2 = 0.19245.. rho^3 / (r - rho)^2 (rounded up).
+FAR_RATIO = 2.0
+THIRD_ORDER = 0.1925
+
 @numba.njit(cache=True, parallel=True, fastmath=True)
 def _global_sum(points, cx, cy, cz, w, cubic, shift, scale, poly, out):
     n = cx.shape[0]
@@ -1006,6 +1014,10 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
         gz = 0.0
         up = 0.0           # sum over w > 0 of w tau: what the curvature can take away
         down = 0.0         # sum over w < 0 of |w| tau: what it can add
+        near_up = 0.0      # the same over the centres within FAR_RATIO rho only
+        near_down = 0.0
+        axx = ayy = azz = axy = axz = ayz = 0.0    # sum over the far centres of w H_j
+        rem = 0.0          # sum over the far centres of |w| (the third-order remainder's bound)
         mag = 0.0          # sum |w| (r + rho): the scale of the rounding errors
         for m in range(n):
             dx, dy, dz = x - cx[m], y - cy[m], z - cz[m]
@@ -1013,21 +1025,41 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
             wm = w[m]
             s -= wm * r
             inv = 1.0 / max(r, 1e-300)
-            gx -= wm * dx * inv
-            gy -= wm * dy * inv
-            gz -= wm * dz * inv
+            ux, uy, uz = dx * inv, dy * inv, dz * inv
+            gx -= wm * ux
+            gy -= wm * uy
+            gz -= wm * uz
             tau = min(2.0 * rho, rho2 / (2.0 * max(r - rho, 1e-300)))
-            up += max(wm, 0.0) * tau
-            down += max(-wm, 0.0) * tau
+            wp, wn = max(wm, 0.0), max(-wm, 0.0)
+            up += wp * tau
+            down += wn * tau
+            if r > FAR_RATIO * rho:
+                a = wm * inv
+                axx += a * (1.0 - ux * ux)
+                ayy += a * (1.0 - uy * uy)
+                azz += a * (1.0 - uz * uz)
+                axy -= a * ux * uy
+                axz -= a * ux * uz
+                ayz -= a * uy * uz
+                g = r - rho
+                rem += abs(wm) / (g * g)
+            else:
+                near_up += wp * tau
+                near_down += wn * tau
             mag += abs(wm) * (r + rho)
         ax, ay, az = poly[1] / scale[0], poly[2] / scale[1], poly[3] / scale[2]
         lin0 = poly[0] + ax * (x - shift[0]) + ay * (y - shift[1]) + az * (z - shift[2])
         v = s + lin0
         lin = abs(gx + ax) * hx + abs(gy + ay) * hy + abs(gz + az) * hz
+        # the far centres to second order: half |d^T A d| <= half sum_kl |A_kl| h_k h_l,
+        # plus the remainder
+        quad = 0.5 * (abs(axx) * hx * hx + abs(ayy) * hy * hy + abs(azz) * hz * hz
+                      + 2.0 * (abs(axy) * hx * hy + abs(axz) * hx * hz + abs(ayz) * hy * hz))
+        far = quad + THIRD_ORDER * rho2 * rho * rem
         err = 8.0 * (n + 8) * 1.2e-16 * (mag + abs(lin0) + (abs(ax) + abs(ay) + abs(az)) * (rho + abs(x - shift[0])
                                           + abs(y - shift[1]) + abs(z - shift[2]))) + 1e-300
-        flo[b] = max(v - lin - up, v - lip * rho) - err          # and never wider than the Lipschitz bound
-        fhi[b] = min(v + lin + down, v + lip * rho) + err
+        flo[b] = max(v - lin - min(up, near_up + far), v - lip * rho) - err   # never wider than Lipschitz
+        fhi[b] = min(v + lin + min(down, near_down + far), v + lip * rho) + err
 
 
 def global_interval(lo, hi, centers, weights, shift, scale, poly, columns=None, lipschitz=np.inf):
@@ -1041,8 +1073,13 @@ def global_interval(lo, hi, centers, weights, shift, scale, poly, columns=None, 
     lies within ``f(c) -+ sum_k |df/dx_k| half_k``, less ``sum_{w_j > 0} w_j tau_j`` below
     and plus ``sum_{w_j < 0} |w_j| tau_j`` above: the value and gradient keep the
     cancellation of the spline's large weights of both signs, which a Lipschitz bound
-    ``sum |w|`` loses.  Met with ``f(c) -+ lipschitz rho`` and widened by a bound on the
-    rounding of the sums.  One pass over the centres per box (numba, parallel over boxes).
+    ``sum |w|`` loses.  The centres farther than ``FAR_RATIO rho`` may instead enter to
+    second order, ``t_j = d.H_j d / 2 + R_j`` with ``H_j = (I - u_j u_j^T) / |c - c_j|``:
+    their sum ``A = sum w_j H_j`` keeps the cancellation in the curvature too, ``|d.A d|
+    <= sum_kl |A_kl| half_k half_l``, and ``|R_j| <= 0.1925 rho^3 / (|c - c_j| - rho)^2``
+    (``THIRD_ORDER``); each side takes the tighter of the two.  Met with ``f(c) -+
+    lipschitz rho`` and widened by a bound on the rounding of the sums.  One pass over
+    the centres per box (numba, parallel over boxes).
 
     Parameters
     ----------

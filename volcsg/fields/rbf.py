@@ -443,12 +443,12 @@ class GlobalRBFField(Shape):
 
     def _interval(self, lo, hi):
         """Proven bounds over boxes: for ``phi = -r`` the value and gradient at the box
-        centre and a per-centre bound on the curvature (:func:`volcsg.fields.kernels.global_interval`),
-        never wider than the Lipschitz bound ``f(c) -+ L r``; met with the box's own field.
-        On the molar's sampling boxes (9 voxels with the band) it is 1/28 as wide as the
-        Lipschitz bound (median 3.9 against 108) and still decides none of them; on
-        5-voxel boxes a quarter (the Lipschitz bound none).  For ``r^3`` (no Lipschitz
-        constant) unbounded."""
+        centre, a per-centre bound on the curvature for the near centres and the far ones'
+        summed Hessian (:func:`volcsg.fields.kernels.global_interval`), never wider than
+        the Lipschitz bound ``f(c) -+ L r``; met with the box's own field.  On the molar's
+        naive restoration the far centres' Hessian cut the points the sampler evaluates
+        on this field from 440k to 314k (the same mesh, bit for bit).  For ``r^3`` (no
+        Lipschitz constant) unbounded."""
         if self.cubic:
             return super()._interval(lo, hi)
         flo, fhi = global_interval(lo, hi, self.centers, self.weights, self.shift, self.scale, self.poly,
