@@ -24,6 +24,15 @@ fitness and the patch's quality over the optimiser's first and last populations;
 point blend (blend_ga without a template) the same per stretching step, on the quality of
 the new synthetic points each creature makes, averaged over the steps.  One process, same
 holes, this machine.
+
+    .venv/bin/python benchmarks/restore.py --noise [--json OUT]
+
+The figures' own noise, against which a change to them is judged: the hole RMS and
+surface RMS of each method on the analytic cases and the molar (1) over seeds 0-4 (the
+seeded methods: the naive RBF's point subset, the optimiser), (2) with the whole case
+(damaged solid, drill, cusp model and reference) translated by a fraction of a voxel
+(0; 0.25, 0, 0; 0.5, 0.5, 0; 0.33, 0.17, 0.41; 0.71, 0.29, 0.6 voxels): the same
+object, other samples and triangles.  Standard deviation and range of each.
 """
 from __future__ import annotations
 
@@ -149,12 +158,48 @@ def _say(r):
         print(f"{'':18} fitness vs quality, Spearman: {r['rank_correlation']}", flush=True)
 
 
+NOISE_SHIFTS = ((0, 0, 0), (0.25, 0, 0), (0.5, 0.5, 0), (0.33, 0.17, 0.41), (0.71, 0.29, 0.6))
+
+
+def noise(names=("molar", "torus", "sphere", "ellipsoid")):
+    """The hole and surface RMS of each method over seeds 0-4 (the seeded methods) and
+    over sub-voxel translations of the whole case (the deterministic ones too)."""
+    rows = []
+    all_cases = cases()
+    for name in names:
+        c = all_cases[name]
+        for method in METHODS:
+            for kind, runs in (("seed", [(s, (0, 0, 0)) for s in range(5)] if method in ("naive_rbf", "blend_ga") else []),
+                               ("shift", [(0, s) for s in NOISE_SHIFTS])):
+                if not runs:
+                    continue
+                got = []
+                for seed, shift in runs:
+                    t = tuple(float(x) * c["h"] for x in shift)
+                    moved = {k: (None if c[k] is None else c[k].translate(t)) for k in ("damaged", "region", "s2", "reference")}
+                    r = volcsg.restore(moved["damaged"], moved["region"], s2=moved["s2"], method=method,
+                                       voxel_size=c["h"], reference=moved["reference"],
+                                       control_points=c["control_points"], seed=seed)
+                    got.append((hole_errors(r.mesh, moved["region"], moved["reference"])[1], r.report.hole_surface_rms))
+                a = np.array(got)
+                row = {"case": name, "method": method, "over": kind, "hole_rms": a[:, 0].tolist(),
+                       "surface_rms": a[:, 1].tolist(), "hole_rms_std": float(a[:, 0].std(ddof=1)),
+                       "hole_rms_range": float(np.ptp(a[:, 0])), "surface_rms_std": float(a[:, 1].std(ddof=1))}
+                rows.append(row)
+                print(f"{name:10} {method:10} over {kind:5}: hole RMS {' '.join(f'{x:.4f}' for x in a[:, 0])}  "
+                      f"std {row['hole_rms_std']:.4f} range {row['hole_rms_range']:.4f}; surface RMS std "
+                      f"{row['surface_rms_std']:.4f}", flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--noise", action="store_true",
+                    help="the figures' noise over seeds and sub-voxel translations instead of the table")
     args = ap.parse_args()
-    rows = run(args.cases)
+    rows = noise() if args.noise else run(args.cases)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
 

@@ -148,31 +148,31 @@ def _nudge_rows(a, eps, rows):
         p = False
         n = False
         for j in range(ny):
-            first = nz
-            last = -1
-            s0 = False
-            prev = False
+            # the nudge and the count of positive samples: branch-free, vectorised
+            npos = 0
             for k in range(nz):
                 x = a[i, j, k]
-                if abs(x) < eps:
-                    x = -eps if x < 0 else eps
-                    a[i, j, k] = x
-                s = x > 0
-                if k == 0:
-                    s0 = s
-                else:
-                    if s != prev:
-                        last = k - 1            # the samples after it all hold the last sign
-                    if first == nz and s != s0:
+                x = x if abs(x) >= eps or x != x else (-eps if x < 0 else eps)
+                a[i, j, k] = x
+                npos += x > 0
+            s0 = a[i, j, 0] > 0
+            s1 = a[i, j, nz - 1] > 0
+            first = nz
+            last = -1
+            if 0 < npos < nz:       # a row of both signs (few, in a narrow band): its span
+                for k in range(1, nz):
+                    if (a[i, j, k] > 0) != s0:
                         first = k
-                prev = s
-                if s:
-                    p = True
-                else:
-                    n = True
+                        break
+                for k in range(nz - 2, -1, -1):
+                    if (a[i, j, k] > 0) != s1:
+                        last = k
+                        break
             rows[i, j, 0] = first
             rows[i, j, 1] = last
-            rows[i, j, 2] = int(s0) | (int(prev) << 1)
+            rows[i, j, 2] = int(s0) | (int(s1) << 1)
+            p = p or npos > 0
+            n = n or npos < nz
         pos[i] = p
         neg[i] = n
     return pos.any() and neg.any()
