@@ -413,6 +413,9 @@ def small_section(segments=(24, 100, 140), repeats=2):
 
     import manifold3d as m3d
 
+    # the console script a user runs (it leaves without the interpreter's finalization)
+    script = Path(sys.executable).parent / "volcsg"
+    command = [str(script)] if script.is_file() else [sys.executable, "-m", "volcsg.cli"]
     rows = []
     print("\nsmall meshes, a process per fill (volcsg fill at its default voxel; MeshLab's "
           "screened Poisson, depth 8):")
@@ -424,7 +427,7 @@ def small_section(segments=(24, 100, 140), repeats=2):
             holey = compact(v, f[v[f].mean(axis=1)[:, 2] < 0.6])
             src = Path(tmp) / f"sphere{seg}.ply"
             holey.save(src)
-            runs = {"volcsg fill": [sys.executable, "-m", "volcsg.cli", "fill", str(src), "-o",
+            runs = {"volcsg fill": [*command, "fill", str(src), "-o",
                                     str(Path(tmp) / "volcsg.ply"), "-q", "--report", str(Path(tmp) / "r.json")],
                     "meshlab poisson": [sys.executable, "-c", POISSON_PROCESS, str(src),
                                         str(Path(tmp) / "poisson.ply")]}

@@ -6,11 +6,15 @@ import raises KeyboardInterrupt wherever the import happens to be, before
 outside the package so that importing it imports nothing heavy: it installs a SIGINT
 handler first, then imports :mod:`volcsg.cli`, then hands Ctrl-C back to the
 command (which exits 130 with one line), and takes it again while the interpreter
-shuts down.
+shuts down.  The console script (:func:`script`) then leaves without the interpreter's
+finalization (0.15-0.25 s here: numba's, llvmlite's and scipy's teardown, during which
+Python has restored SIGINT's default and a Ctrl-C killed the process with no message).
 """
+import atexit
 import os
 import signal
 import sys
+import threading
 
 EXIT_INTERRUPTED = 130
 MESSAGE = "volcsg: interrupted"
@@ -54,3 +58,26 @@ def main(argv=None):
         return EXIT_INTERRUPTED
     finally:
         signal.signal(signal.SIGINT, _exit_now)
+
+
+def script():
+    """The ``volcsg`` console script: :func:`main` on ``sys.argv``, then :func:`leave`."""
+    leave(main())
+
+
+def leave(code):
+    """Exit with ``code`` the way the interpreter would, less its finalization: other
+    non-daemon threads joined, the ``atexit`` handlers run, the standard streams flushed
+    (a reader that went away loses nothing of ours: every output file is already
+    closed), then ``os._exit``.  A Ctrl-C meanwhile exits 130 with one line."""
+    signal.signal(signal.SIGINT, _exit_now)
+    for t in threading.enumerate():
+        if t is not threading.main_thread() and not t.daemon:
+            t.join()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:       # a closed pipe (``volcsg info x | head -1``): nothing to keep
+            pass
+    os._exit(code if isinstance(code, int) and 0 <= code <= 255 else 1)
