@@ -86,3 +86,24 @@ def test_leave_exits_with_the_code_after_threads_atexit_and_buffered_output(tmp_
     assert r.returncode == 3, r.stderr
     assert (tmp_path / "out.txt").read_text() == "x" * 100000 + "\natexit ran\n"
     assert (tmp_path / "thread.txt").read_text() == "done"
+
+
+def test_a_ctrl_c_inside_pymeshlabs_import_waits_for_its_end():
+    """A SIGINT raised while pymeshlab's extension is being imported (a finder signals it
+    on the way) comes out as KeyboardInterrupt after the import, pymeshlab whole."""
+    code = ("import importlib.abc, signal, sys\n"
+            "class Ctrl(importlib.abc.MetaPathFinder):\n"
+            "    def find_spec(self, name, path, target=None):\n"
+            "        if name == 'pymeshlab.pmeshlab':\n"
+            "            signal.raise_signal(signal.SIGINT)\n"
+            "        return None\n"
+            "sys.meta_path.insert(0, Ctrl())\n"
+            "from volcsg.io.formats import meshlab\n"
+            "try:\n"
+            "    meshlab()\n"
+            "except KeyboardInterrupt:\n"
+            "    import pymeshlab\n"
+            "    print('deferred', hasattr(pymeshlab, 'MeshSet'))\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0 and r.stdout.strip() == "deferred True", (r.stdout, r.stderr[-2000:])

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MeshFileError
-from .atomic import atomic_path
+from .atomic import atomic_path, interrupts_deferred
 from .readers import check_mesh_file
 
 # extension -> (save options, whether vertex colours are stored)
@@ -33,6 +33,15 @@ MAX_RATIO = 200          # ... and to at most 200x their compressed size (XML me
 UNITS_MM = {"micron": 1e-3, "millimeter": 1.0, "centimeter": 10.0, "inch": 25.4, "foot": 304.8,
             "meter": 1000.0}
 
+
+
+def meshlab():
+    """pymeshlab, imported on first use with a Ctrl-C held back until the import is done
+    (then raised as KeyboardInterrupt): its plugin loader turns an interrupt that lands
+    in it into ``RuntimeError("Irreversible error: ...")``, without a cause."""
+    with interrupts_deferred():
+        import pymeshlab
+    return pymeshlab
 
 def _format(path):
     ext = Path(path).suffix.lower()
@@ -65,7 +74,7 @@ def write_mesh(path, vertices, faces, colors=None):
     ext = _format(path)
     if ext in TRIMESH:
         return _write_trimesh(path, ext, vertices, faces, colors)
-    import pymeshlab
+    pymeshlab = meshlab()
 
     opts, colour_ok = FORMATS[ext]
     kw = {}
@@ -139,7 +148,7 @@ def read_mesh(path):
         raise MeshFileError(f"{path}: file is empty")
     if ext in TRIMESH:
         return _read_trimesh(path, ext)
-    import pymeshlab
+    pymeshlab = meshlab()
 
     check_mesh_file(path)                  # MeshLab's readers trust their input: check it first
     ms = pymeshlab.MeshSet()

@@ -20,7 +20,9 @@ def _decimate(mesh, max_faces):
     """``(vertices, faces)`` of ``mesh``, clustered down to about ``max_faces`` faces."""
     if len(mesh.faces) <= max_faces:
         return mesh.vertices, mesh.faces
-    import pymeshlab
+    from .formats import meshlab
+
+    pymeshlab = meshlab()
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))

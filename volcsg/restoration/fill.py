@@ -174,7 +174,9 @@ def repair(mesh):
     FillError
         No face is left after the cleaning.
     """
-    import pymeshlab
+    from ..io.formats import meshlab
+
+    pymeshlab = meshlab()
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
@@ -266,7 +268,9 @@ def distance_to(measure, reference):
     (V,) ndarray
         One distance per vertex of ``measure``, world units.
     """
-    import pymeshlab
+    from ..io.formats import meshlab
+
+    pymeshlab = meshlab()
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=measure.vertices, face_matrix=measure.faces.astype(np.int32)))
