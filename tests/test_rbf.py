@@ -432,3 +432,21 @@ def test_taylor_hessian_matches_finite_differences_and_bounds_hold(cloud, kernel
         rest = f(x + d) - (val + np.einsum("ni,ni->n", grad, d) + quad)
         assert np.all(np.abs(rest) <= h3 * np.linalg.norm(d, axis=1) ** 3 / 6 + 1e-12)
         assert np.all(np.abs(rest + quad) <= 0.5 * h2 * np.linalg.norm(d, axis=1) ** 2 + 1e-12)
+
+
+def test_global_interval_covers_tiny_boxes_far_from_the_origin():
+    """The global spline's kernel takes a box's half extents from its rounded centre and
+    budgets the rounding of x - c_j at the coordinates' scale (a hostile review found
+    boxes of 1e-6 radius at 1e6 from the origin losing their corners: 135 of 200)."""
+    p = _capped_sphere(n=400) + 1e6
+    g = rbf.fit(p, normals=p - 1e6, method="global")
+    rng = np.random.default_rng(2)
+    c = p[rng.integers(0, len(p), 300)] + rng.normal(0, 0.05, (300, 3))
+    w = rng.uniform(1, 40, (300, 1)) * np.spacing(1e6)
+    lo, hi = c - w * rng.uniform(0.1, 1, (300, 3)), c + w * rng.uniform(0.1, 1, (300, 3))
+    flo, fhi = csrbf.global_interval(lo, hi, g.centers, g.weights, g.shift, g.scale, g.poly)
+    corners = np.stack([np.where(np.array(b, bool), hi, lo) for b in np.ndindex(2, 2, 2)], axis=1)
+    v = csrbf.global_sum(corners.reshape(-1, 3), g.centers, g.weights, False, g.shift, g.scale, g.poly)
+    v = v.reshape(300, 8)
+    assert np.all(flo[:, None] <= v) and np.all(v <= fhi[:, None])
+    assert np.median(fhi - flo) < 1e-3 * np.ptp(v.ravel()) + 1e-6      # and still a useful bound

@@ -216,3 +216,21 @@ def test_sample_with_and_without_the_tape(name):
     assert np.array_equal(np.asarray(g1.index_bbox()), np.asarray((lo, hi)))
     a, b = g1.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3)
     assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("offset", [1e6, 5e7])
+def test_intervals_cover_small_boxes_far_from_the_origin(offset):
+    """A box's centre rounds at its coordinates' scale: the Lipschitz bound around it
+    must take the half extents from that centre, or a box of a few hundred ulps loses its
+    corners (found by a hostile review: the global spline's kernel, the same pattern)."""
+    rng = np.random.default_rng(4)
+    o = (offset, offset, offset)          # primitives placed there, not translated (that
+    s = volcsg.box(1.0, center=o) - volcsg.cylinder(0.3, 2.0, center=o) | volcsg.torus(0.5, 0.1, center=o)
+    c = offset + rng.uniform(-0.7, 0.7, (3000, 3))        # would bound them near the origin)
+    w = rng.uniform(1, 40, (3000, 1)) * np.spacing(offset)
+    lo, hi = c - w * rng.uniform(0.1, 1, (3000, 3)), c + w * rng.uniform(0.1, 1, (3000, 3))
+    corners = np.stack([np.where(np.array(b, bool), hi, lo) for b in np.ndindex(2, 2, 2)], axis=1)
+    for shape in (s, compile_shape(s)):
+        flo, fhi = shape.interval(lo, hi)
+        v = shape(corners.reshape(-1, 3)).reshape(3000, 8)
+        assert np.all(flo[:, None] <= v) and np.all(v <= fhi[:, None])      # 51-52 boxes failed before

@@ -1005,9 +1005,12 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
     n = cx.shape[0]
     for b in numba.prange(lo.shape[0]):
         x, y, z = 0.5 * (lo[b, 0] + hi[b, 0]), 0.5 * (lo[b, 1] + hi[b, 1]), 0.5 * (lo[b, 2] + hi[b, 2])
-        hx, hy, hz = 0.5 * (hi[b, 0] - lo[b, 0]), 0.5 * (hi[b, 1] - lo[b, 1]), 0.5 * (hi[b, 2] - lo[b, 2])
+        # half extents from the rounded centre (0.5 (hi - lo) around it need not cover the
+        # box far from the origin)
+        hx, hy, hz = max(hi[b, 0] - x, x - lo[b, 0]), max(hi[b, 1] - y, y - lo[b, 1]), max(hi[b, 2] - z, z - lo[b, 2])
         rho2 = hx * hx + hy * hy + hz * hz
         rho = np.sqrt(rho2)
+        cabs = abs(x) + abs(y) + abs(z)   # the differences x - c_j round at this scale
         s = 0.0
         gx = 0.0
         gy = 0.0
@@ -1019,6 +1022,7 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
         axx = ayy = azz = axy = axz = ayz = 0.0    # sum over the far centres of w H_j
         rem = 0.0          # sum over the far centres of |w| (the third-order remainder's bound)
         mag = 0.0          # sum |w| (r + rho): the scale of the rounding errors
+        sw = 0.0           # sum |w|
         for m in range(n):
             dx, dy, dz = x - cx[m], y - cy[m], z - cz[m]
             r = np.sqrt(dx * dx + dy * dy + dz * dz)
@@ -1047,6 +1051,7 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
                 near_up += wp * tau
                 near_down += wn * tau
             mag += abs(wm) * (r + rho)
+            sw += abs(wm)
         ax, ay, az = poly[1] / scale[0], poly[2] / scale[1], poly[3] / scale[2]
         lin0 = poly[0] + ax * (x - shift[0]) + ay * (y - shift[1]) + az * (z - shift[2])
         v = s + lin0
@@ -1057,7 +1062,8 @@ def _global_interval(lo, hi, cx, cy, cz, w, shift, scale, poly, lip, flo, fhi):
                       + 2.0 * (abs(axy) * hx * hy + abs(axz) * hx * hz + abs(ayz) * hy * hz))
         far = quad + THIRD_ORDER * rho2 * rho * rem
         err = 8.0 * (n + 8) * 1.2e-16 * (mag + abs(lin0) + (abs(ax) + abs(ay) + abs(az)) * (rho + abs(x - shift[0])
-                                          + abs(y - shift[1]) + abs(z - shift[2]))) + 1e-300
+                                          + abs(y - shift[1]) + abs(z - shift[2])))
+        err += 4.0 * 1.2e-16 * (sw + abs(ax) + abs(ay) + abs(az)) * cabs + 1e-300   # x - c_j at |x|'s scale
         flo[b] = max(v - lin - min(up, near_up + far), v - lip * rho) - err   # never wider than Lipschitz
         fhi[b] = min(v + lin + min(down, near_down + far), v + lip * rho) + err
 

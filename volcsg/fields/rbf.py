@@ -374,7 +374,7 @@ class RBFField(Shape):
         levels' large weights cancel in the value, gradient and Hessian but not in a
         per-term bound.  Narrow levels use per-term bounds."""
         c = 0.5 * (lo + hi)
-        half = 0.5 * (hi - lo)
+        half = np.maximum(hi - c, c - lo)      # from the rounded centre: the box stays covered
         r = np.linalg.norm(half, axis=1)
         flo = np.full(len(lo), -self.beta)
         fhi = np.full(len(lo), -self.beta)

@@ -320,7 +320,9 @@ class Shape:
             n = len(lo)
             return np.full(n, -np.inf), np.full(n, np.inf)
         c = 0.5 * (lo + hi)
-        r = 0.5 * np.linalg.norm(hi - lo, axis=1)
+        # the half extents from the rounded centre, so that the ball covers [lo, hi]
+        # (far from the origin 0.5 (hi - lo) around a rounded centre does not)
+        r = np.linalg.norm(np.maximum(hi - c, c - lo), axis=1)
         v = self._eval(c)
         return v - self.lipschitz * r, v + self.lipschitz * r
 

@@ -435,7 +435,8 @@ def _ileaves(op, blo, bhi, q, k, lipschitz, vlo, vhi, cx, cy, cz, m):
         if np.isnan(lipschitz):
             vlo[i], vhi[i] = -np.inf, np.inf
         else:
-            r = 0.5 * _norm3(bhi[0, i] - blo[0, i], bhi[1, i] - blo[1, i], bhi[2, i] - blo[2, i])
+            r = _norm3(max(bhi[0, i] - cx[i], cx[i] - blo[0, i]), max(bhi[1, i] - cy[i], cy[i] - blo[1, i]),
+                       max(bhi[2, i] - cz[i], cz[i] - blo[2, i]))      # as Shape._interval
             v = vlo[i]
             vlo[i], vhi[i] = v - lipschitz * r, v + lipschitz * r
 
