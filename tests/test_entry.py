@@ -107,3 +107,26 @@ def test_a_ctrl_c_inside_pymeshlabs_import_waits_for_its_end():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
                        env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0 and r.stdout.strip() == "deferred True", (r.stdout, r.stderr[-2000:])
+
+
+@pytest.mark.skipif(not pathlib.Path("/dev/full").exists(), reason="needs /dev/full")
+def test_output_lost_to_a_full_disk_is_said_and_exits_2(tmp_path):
+    """stdout to a full device: the buffered report cannot be written when the script
+    leaves: one line and exit 2, not a silent 0 (found by a hostile review)."""
+    (tmp_path / "t.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([*_command(), "info", str(tmp_path / "t.obj")], cwd=ROOT, stdout=full,
+                           stderr=subprocess.PIPE, text=True, timeout=120, env=env)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == ["volcsg: error: standard output: [Errno 28] No space left on device"]
+
+
+def test_closed_stdout_is_no_error(tmp_path):
+    """Started with stdout closed (``volcsg info x >&-``, Python's sys.stdout is None): the
+    command still exits 0, as the interpreter's own exit does."""
+    (tmp_path / "t.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    r = subprocess.run([*_command(), "info", str(tmp_path / "t.obj")], cwd=ROOT, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, timeout=120, pass_fds=(), close_fds=True,
+                       preexec_fn=lambda: os.close(1))
+    assert r.returncode == 0 and r.stderr == "", r.stderr

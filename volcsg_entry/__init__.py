@@ -17,6 +17,7 @@ import sys
 import threading
 
 EXIT_INTERRUPTED = 130
+EXIT_BAD_INPUT = 2            # volcsg.cli's code for bad input or a file it cannot write
 MESSAGE = "volcsg: interrupted"
 
 
@@ -25,7 +26,7 @@ def _exit_now(signum, frame):
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
-        except Exception:       # a write of the main thread was cut: its text is lost anyway
+        except Exception:       # a write of the main thread was cut, or no stream: its text is lost anyway
             pass
     os.write(2, (MESSAGE + "\n").encode())
     os._exit(EXIT_INTERRUPTED)
@@ -67,17 +68,28 @@ def script():
 
 def leave(code):
     """Exit with ``code`` the way the interpreter would, less its finalization: other
-    non-daemon threads joined, the ``atexit`` handlers run, the standard streams flushed
-    (a reader that went away loses nothing of ours: every output file is already
-    closed), then ``os._exit``.  A Ctrl-C meanwhile exits 130 with one line."""
+    non-daemon threads joined, the ``atexit`` handlers run, the standard streams flushed,
+    then ``os._exit``.  A reader that went away (``volcsg info x | head -1``) is not an
+    error; any other failure to write what is still buffered (a full disk, a quota) is
+    said on one line and exits 2 (as the command does for a file it cannot write).  A
+    Ctrl-C meanwhile exits 130 with one line."""
     signal.signal(signal.SIGINT, _exit_now)
     for t in threading.enumerate():
         if t is not threading.main_thread() and not t.daemon:
             t.join()
     atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
+    code = code if isinstance(code, int) and 0 <= code <= 255 else 1
+    for name, stream in (("standard output", sys.stdout), ("standard error", sys.stderr)):
+        if stream is None:           # started with the descriptor closed (``>&-``)
+            continue
         try:
             stream.flush()
-        except Exception:       # a closed pipe (``volcsg info x | head -1``): nothing to keep
+        except BrokenPipeError:
             pass
-    os._exit(code if isinstance(code, int) and 0 <= code <= 255 else 1)
+        except (OSError, ValueError) as e:      # ValueError: the stream was closed
+            try:
+                os.write(2, f"volcsg: error: {name}: {' '.join(str(e).split())}\n".encode())
+            except OSError:
+                pass
+            code = EXIT_BAD_INPUT if code == 0 else code
+    os._exit(code)
