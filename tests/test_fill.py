@@ -325,3 +325,14 @@ def test_cli_fill_height_map_needs_spacing(tmp_path):
     np.save(tmp_path / "m.npy", np.ones((8, 8)))
     r = cli("fill", tmp_path / "m.npy", "-o", tmp_path / "o.ply")
     assert r.returncode == 2 and "needs --spacing" in r.stderr
+
+
+
+def test_holes_whose_patch_needs_no_new_vertex_close():
+    """An icosphere less its first six faces (holes that touch; after the repair one of
+    them is closed by a triangle of its rim's vertices, nothing to project onto the field)
+    crashed the projection with a reduction over no points (found by a hostile review)."""
+    import trimesh
+    ico = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    out, _, rep = fill_mesh(Mesh(np.asarray(ico.vertices), np.asarray(ico.faces)[6:]))
+    assert rep.ok and len(boundary_loops(out)) == 0 and rep.genus["after"] == 0

@@ -492,6 +492,8 @@ def project(field, points, h, iters=20):
         surface), world units.
     """
     p = points.copy()
+    if len(p) == 0:
+        return p, 0.0
     res = np.inf
     eps = 1e-3 * h
     for _ in range(iters):
@@ -639,6 +641,8 @@ def _on_field(field, faired, pts, ring_pts, tris, h, rim_n):
     hole lies in a flat region, where the faired patch is exactly flat; the projection
     did not converge, left the hole's footprint, or folds the patch)."""
     k = len(pts)
+    if len(faired) == 0:            # a hole closed by its rim's own vertices (a triangle)
+        return faired, None
     if _flat(pts, ring_pts, h):
         return faired, "the rim and the surface around it are flat: the patch is kept flat"
     moved, res = project(field, faired, h)
