@@ -36,3 +36,7 @@ if [ ! -e "$site/$(basename "$SO")" ]; then
 fi
 "$VENV/bin/python" -c 'import pyopenvdb, numpy; assert numpy.__version__.startswith("1."), numpy.__version__' \
   || { echo "setup: pyopenvdb does not import in $VENV" >&2; exit 1; }
+# the package's bytecode, up to date (an editable install compiles nothing, and where
+# PYTHONDONTWRITEBYTECODE is set every command would compile its 68 modules again:
+# 0.06-0.13 s a process here); quick when nothing changed
+"$VENV/bin/python" -m compileall -q volcsg volcsg_entry
