@@ -26,7 +26,7 @@ def _exit_now(signum, frame):
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
-        except Exception:       # a write of the main thread was cut, or no stream: its text is lost anyway
+        except Exception:       # a write of the main thread was cut, or no stream: lost anyway
             pass
     os.write(2, (MESSAGE + "\n").encode())
     os._exit(EXIT_INTERRUPTED)
