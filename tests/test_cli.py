@@ -137,8 +137,22 @@ def test_an_interrupt_inside_a_call_from_c_exits_130(monkeypatch, capsys, kind):
         cli.main(["info", "x.obj"])
 
 
+@pytest.fixture
+def interactive_sigint():
+    """SIGINT as an interactive shell leaves it: Python's handler, unblocked (a test run
+    started in the background, as CI's may be, inherits SIGINT ignored: then a raised
+    SIGINT does nothing at all)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
 @pytest.mark.parametrize("then", ["raise", "finish"])
-def test_an_interrupt_swallowed_by_c_code_still_exits_130(monkeypatch, capsys, then):
+def test_an_interrupt_swallowed_by_c_code_still_exits_130(monkeypatch, capsys, interactive_sigint, then):
     """pymeshlab's plugin load turns a Ctrl-C into ``RuntimeError("Irreversible error:
     ...")`` with no cause (seen in CI); other code may swallow it and go on: the SIGINT the
     command received makes either an interruption.  With no SIGINT the same error raises."""

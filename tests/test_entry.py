@@ -26,6 +26,13 @@ def _command():
     return [sys.executable, "-c", WRAPPER]
 
 
+def _interactive_sigint():
+    """In the child: SIGINT at its default and unblocked, as a shell starts a command (a
+    test run started in the background inherits it ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _loaded(pid, name):
     try:
         return name in pathlib.Path(f"/proc/{pid}/maps").read_text()
@@ -38,7 +45,8 @@ def _loaded(pid, name):
 def test_ctrl_c_while_importing_exits_130_with_one_line(tmp_path, delay):
     (tmp_path / "t.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
     proc = subprocess.Popen([*_command(), "info", str(tmp_path / "t.obj")], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_interactive_sigint)
     deadline = time.monotonic() + 60
     while not _loaded(proc.pid, "_multiarray_umath") and proc.poll() is None:
         assert time.monotonic() < deadline, "numpy never loaded"
@@ -105,7 +113,7 @@ def test_a_ctrl_c_inside_pymeshlabs_import_waits_for_its_end():
             "    import pymeshlab\n"
             "    print('deferred', hasattr(pymeshlab, 'MeshSet'))\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)})
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, preexec_fn=_interactive_sigint)
     assert r.returncode == 0 and r.stdout.strip() == "deferred True", (r.stdout, r.stderr[-2000:])
 
 
