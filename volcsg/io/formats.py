@@ -34,7 +34,6 @@ UNITS_MM = {"micron": 1e-3, "millimeter": 1.0, "centimeter": 10.0, "inch": 25.4,
             "meter": 1000.0}
 
 
-
 def meshlab():
     """pymeshlab, imported on first use with a Ctrl-C held back until the import is done
     (then raised as KeyboardInterrupt): its plugin loader turns an interrupt that lands
@@ -42,6 +41,7 @@ def meshlab():
     with interrupts_deferred():
         import pymeshlab
     return pymeshlab
+
 
 def _format(path):
     ext = Path(path).suffix.lower()

@@ -9,7 +9,7 @@ import numpy as np
 @numba.njit(cache=True)
 def place_rows(pv, origin, v, n):
     """Brick-local float32 vertices ``pv`` plus the brick's integer ``origin`` into the
-    float64 rows of ``v`` from row ``n`` (exact, as :func:`volcsg.meshing.bricks.place`)."""
+    float64 rows of ``v`` from row ``n`` (exact: integer offsets)."""
     for i in range(pv.shape[0]):
         for c in range(3):
             v[n + i, c] = np.float64(pv[i, c]) + np.float64(origin[c])

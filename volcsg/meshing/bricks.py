@@ -85,7 +85,11 @@ def place(vertices, origin):
     (V, 3) ndarray of float64
         ``vertices + origin``.
     """
-    return vertices.astype(np.float64) + np.asarray(origin)
+    from ._weld import place_rows     # loads numba: only when meshing
+
+    out = np.empty(vertices.shape)
+    place_rows(vertices, np.asarray(origin, dtype=np.int64), out, 0)
+    return out
 
 
 def brick_origins(lo, hi):

@@ -432,16 +432,16 @@ def triangles(a, eps):
         return None
     none = np.empty((0, 3), np.float32)
     nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)
-    vstart = np.concatenate([[0], np.cumsum(nv)[:-1]]).astype(np.int64)
+    vstart = _starts(nv)
     # One pass writes the triangles, each slab from a start that its bound leaves room
     # for (no counting pass): a cell makes at most as many triangles as it has
     # vertices (n - 2 per loop of n cut by ears, n when fanned), and the cells of slab
     # i hold its vertices' edges at most 4 times (the x edges) and plane i+1's at most
     # twice; a fanned loop (>= 3 triangles) adds one centre vertex.
     bound = 4 * nv[:-1] + 2 * nv[1:]
-    tstart = np.concatenate([[0], np.cumsum(bound)[:-1]]).astype(np.int64)
+    tstart = _starts(bound)
     xbound = bound // 3
-    estart = int(nv.sum()) + np.concatenate([[0], np.cumsum(xbound)[:-1]]).astype(np.int64)
+    estart = int(nv.sum()) + _starts(xbound)
     verts = np.empty((int(nv.sum() + xbound.sum()), 3), np.float32)   # pages touched where written
     _vertices(a, rows, vstart, ids, verts, True)
     tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE, SEGMENTS, AMBIGUOUS)
@@ -452,6 +452,11 @@ def triangles(a, eps):
     faces = np.empty((int(nt.sum()), 3), np.int32)
     nverts = _compact(buf, tstart, nt, verts, int(nv.sum()), estart, ne, faces)
     return verts[:nverts], faces
+
+
+def _starts(counts):
+    """Where each slab's rows begin, ``counts`` rows each, one after the other."""
+    return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
 
 
 @numba.njit(cache=True)

@@ -186,7 +186,7 @@ def _marching_cubes(grid, progress, brick=brick_triangles):
             continue
         piece = brick(grid.values(o, shape), eps)
         if piece is not None:
-            pieces.append((o, piece[0], piece[1]))
+            pieces.append((o, *piece))
     return join(pieces, grid.voxel_size)
 
 

@@ -492,8 +492,6 @@ def project(field, points, h, iters=20):
         surface), world units.
     """
     p = points.copy()
-    if len(p) == 0:
-        return p, 0.0
     res = np.inf
     eps = 1e-3 * h
     for _ in range(iters):
