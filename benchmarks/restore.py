@@ -25,6 +25,17 @@ point blend (blend_ga without a template) the same per stretching step, on the q
 the new synthetic points each creature makes, averaged over the steps.  One process, same
 holes, this machine.
 
+    .venv/bin/python benchmarks/restore.py --family N [--json OUT]
+
+The defect families on the synthetic molar (scenes/drilled_molar.toml's drill, the tilted
+wall drill of molar_wall_defect.toml, the plane cut of molar_lost_cusp.toml, the
+occlusal-proximal box of molar_box_cavity.toml), each filled by CSRBF and the point blend
+(with and without the optimiser), and from models: the mirrored twin and N library molars
+drawn with proportions +-5 % per axis, cusp heights +-0.3 mm, turned up to 8 degrees and
+shifted up to 0.3 mm (``library_family``).  Per defect and method: median and worst hole
+RMS (area-weighted distance to the intact mesh inside the region), its ratio to the CSRBF
+fill's, the cusp tip's error, roughness over the intact surface's, folds and seconds.
+
     .venv/bin/python benchmarks/restore.py --noise [--json OUT]
 
 The figures' own noise, against which a change to them is judged: the hole RMS and
@@ -158,6 +169,106 @@ def _say(r):
         print(f"{'':18} fitness vs quality, Spearman: {r['rank_correlation']}", flush=True)
 
 
+DEFECT_SCENES = {"drill": ("drilled_molar", "drill"), "wall": ("molar_wall_defect", "drill"),
+                 "lost_cusp": ("molar_lost_cusp", "fracture"), "box": ("molar_box_cavity", "box")}
+
+
+def library_family(count, seed=0):
+    """``count`` library molars of the patient's kind (the default synthetic molar), each
+    with its own proportions (+-5 % per axis), cusp heights (+-0.3 mm, smooth bumps),
+    turn (up to 8 degrees about a random axis through the crown) and shift (up to
+    0.3 mm), and the parameters that made them."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        stretch = 1.0 + rng.uniform(-0.05, 0.05, 3)
+        offsets = rng.uniform(-0.3, 0.3, 4)
+        axis = rng.normal(size=3)
+        degrees = float(rng.uniform(-8.0, 8.0))
+        shift = rng.normal(size=3)
+        shift *= rng.uniform(0.0, 0.3) / np.linalg.norm(shift)
+        shape = (volcsg.models.molar(cusp_offsets=offsets).scale(stretch)
+                 .rotate(axis, degrees, about=(0.0, 0.0, 3.0)).translate(shift))
+        out.append((shape, {"stretch": stretch.tolist(), "cusp_offsets": offsets.tolist(),
+                            "axis": axis.tolist(), "degrees": degrees, "shift": shift.tolist()}))
+    return out
+
+
+def family(count=6, defects=tuple(DEFECT_SCENES), h=10.0 / 256):
+    """Every defect family on the synthetic molar x each method, the template methods
+    over a family of ``count`` library molars and the mirrored twin (the patient's own
+    shape, misplaced by 3 degrees and 0.15 mm: a contralateral tooth mirrored)."""
+    patient = volcsg.models.molar()
+    twin = patient.rotate((0.3, -0.2, 1.0), 3.0, about=(0.0, 0.0, 3.0)).translate((0.1, -0.1, 0.05))
+    libs = library_family(count)
+    rows = []
+    for name in defects:
+        scene, obj = DEFECT_SCENES[name]
+        region = load_scene(ROOT / "scenes" / f"{scene}.toml").objects[obj]
+        damaged = patient - region
+        runs = [(m, None, None) for m in ("csrbf", "blend", "blend_ga")]
+        runs += [("blend_ga", twin, "twin")]
+        runs += [(m, lib, f"library {i}") for i, (lib, _) in enumerate(libs) for m in ("blend", "blend_ga")]
+        for method, template, which in runs:
+            try:
+                r = volcsg.restore(damaged, region, method=method, voxel_size=h, reference=patient,
+                                   template=template, control_points=20, generations=40)
+            except volcsg.TemplateError as e:
+                rows.append({"defect": name, "method": method, "model": which, "refused": str(e)})
+                print(f"{name:10} {method:9} {which or '':11} refused: {e}", flush=True)
+                continue
+            rep = r.report
+            al = (rep.template or {}).get("alignment") or {}
+            row = {"defect": name, "method": method, "model": which,
+                   "hole_rms": rep.hole_surface_rms, "hole_max": rep.hole_surface_max,
+                   "top_error": rep.top_error, "roughness": rep.roughness_deg["mean"],
+                   "roughness_reference": rep.roughness_reference_deg["mean"], "folds": rep.folds,
+                   "valid": rep.valid, "seconds": rep.seconds, "stages": al.get("stages")}
+            rows.append(row)
+            st = row["stages"] or {}
+            reg = (f"  registration {st['similarity']['rms']:.3f} -> {st['affine']['rms']:.3f} -> "
+                   f"{st['nonrigid']['rms_after']:.4f}" if st else "")
+            print(f"{name:10} {method:9} {which or '':11} hole RMS {row['hole_rms']:.4f} max {row['hole_max']:.3f}  "
+                  f"tip {row['top_error']:+.3f}  rough {row['roughness']:.3f} (intact {row['roughness_reference']:.3f})"
+                  f"  folds {row['folds']}  {row['seconds']:.1f} s{reg}", flush=True)
+    return {"voxel_size": h, "libraries": [p for _, p in libs], "rows": rows, "summary": family_summary(rows)}
+
+
+def family_summary(rows):
+    """Per defect and method (template runs over the library family pooled): median and
+    worst hole RMS, its ratio to the CSRBF fill's on the same hole, |cusp tip error|,
+    roughness over the intact surface's, folds, seconds."""
+    out = []
+    for name in dict.fromkeys(r["defect"] for r in rows):
+        mine = [r for r in rows if r["defect"] == name and "refused" not in r]
+        base = next((r["hole_rms"] for r in mine if r["method"] == "csrbf"), None)
+        groups = {}
+        for r in mine:
+            kind = r["method"] + ("" if r["model"] is None else " +twin" if r["model"] == "twin" else " +library")
+            groups.setdefault(kind, []).append(r)
+        for kind, rs in groups.items():
+            rms = np.array([r["hole_rms"] for r in rs])
+            tip = np.abs([r["top_error"] for r in rs])
+            rough = np.array([r["roughness"] / r["roughness_reference"] for r in rs])
+            out.append({"defect": name, "method": kind, "runs": len(rs),
+                        "refused": sum(1 for r in rows if r["defect"] == name and "refused" in r
+                                       and kind.startswith(r["method"])),
+                        "hole_rms_median": float(np.median(rms)), "hole_rms_worst": float(rms.max()),
+                        "vs_csrbf_median": float(np.median(rms) / base), "vs_csrbf_worst": float(rms.max() / base),
+                        "tip_median": float(np.median(tip)), "tip_worst": float(tip.max()),
+                        "roughness_ratio_median": float(np.median(rough)), "roughness_ratio_worst": float(rough.max()),
+                        "folds_worst": int(max(r["folds"] for r in rs)),
+                        "seconds_worst": float(max(r["seconds"] for r in rs))})
+    print(f"\n{'defect':10} {'method':18} runs  hole RMS median / worst (x CSRBF)     tip median / worst  "
+          f"rough/intact median / worst  folds  worst s")
+    for r in out:
+        print(f"{r['defect']:10} {r['method']:18} {r['runs']:4}  {r['hole_rms_median']:.4f} / {r['hole_rms_worst']:.4f} "
+              f"({r['vs_csrbf_median']:.2f} / {r['vs_csrbf_worst']:.2f})   {r['tip_median']:.3f} / {r['tip_worst']:.3f}"
+              f"        {r['roughness_ratio_median']:.2f} / {r['roughness_ratio_worst']:.2f}           "
+              f"{r['folds_worst']:3}  {r['seconds_worst']:5.1f}")
+    return out
+
+
 NOISE_SHIFTS = ((0, 0, 0), (0.25, 0, 0), (0.5, 0.5, 0), (0.33, 0.17, 0.41), (0.71, 0.29, 0.6))
 
 
@@ -198,8 +309,10 @@ def main():
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--noise", action="store_true",
                     help="the figures' noise over seeds and sub-voxel translations instead of the table")
+    ap.add_argument("--family", type=int, default=None, metavar="N",
+                    help="the defect families x N library molars (and the mirrored twin) instead of the table")
     args = ap.parse_args()
-    rows = noise() if args.noise else run(args.cases)
+    rows = noise() if args.noise else family(args.family) if args.family else run(args.cases)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
 

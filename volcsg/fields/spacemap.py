@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from itertools import combinations_with_replacement
 
+import numba
 import numpy as np
 
 from ..errors import BoundsError, ParameterError
@@ -41,6 +42,40 @@ def _check(name, a, n=None):
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{name} must be finite")
     return a
+
+
+@numba.njit(cache=True, parallel=True)
+def _kernel_sum(x, d, w, sign, k):
+    """``sum_j w_j phi(|x_i - d_j|)`` for ``phi(r) = sign r^k`` (odd dimensions), each
+    distance from the difference (no cancellation near a node), ``(N, C)``."""
+    out = np.zeros((x.shape[0], w.shape[1]))
+    for i in numba.prange(x.shape[0]):
+        for j in range(d.shape[0]):
+            r = np.sqrt((x[i, 0] - d[j, 0]) ** 2 + (x[i, 1] - d[j, 1]) ** 2 + (x[i, 2] - d[j, 2]) ** 2)
+            v = sign * r ** k
+            for c in range(w.shape[1]):
+                out[i, c] += v * w[j, c]
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _kernel_jacobian(x, d, w, sign, k):
+    """``sum_j w_jc phi'(r)/r (x_i - d_j)_k`` for ``phi(r) = sign r^k``, ``(N, C, 3)``
+    (a term at ``r = 0`` has zero gradient)."""
+    out = np.zeros((x.shape[0], w.shape[1], 3))
+    for i in numba.prange(x.shape[0]):
+        for j in range(d.shape[0]):
+            e0, e1, e2 = x[i, 0] - d[j, 0], x[i, 1] - d[j, 1], x[i, 2] - d[j, 2]
+            r = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            if r == 0.0:
+                continue
+            g = sign * k * r ** (k - 2)
+            for c in range(w.shape[1]):
+                gw = g * w[j, c]
+                out[i, c, 0] += gw * e0
+                out[i, c, 1] += gw * e1
+                out[i, c, 2] += gw * e2
+    return out
 
 
 def monomials(n, degree):
@@ -140,7 +175,7 @@ class SpaceMap:
         if np.any(counts > 1):
             i = int(first[np.argmax(counts > 1)])
             raise ParameterError(f"duplicate destination control point {d[i].tolist()} (index {i})")
-        self.n, self.m, self.q, self.d = n, int(m), q, d
+        self.n, self.m, self.q, self.d = n, int(m), q, np.ascontiguousarray(d)
         self.h = q - d
         self.powers = monomials(n, self.m - 1)
         M, P = len(d), len(self.powers)
@@ -250,6 +285,9 @@ class SpaceMap:
             If ``x`` does not have ``n`` columns.
         """
         x = self._check_x(x)
+        if self.n == 3:                  # odd n: phi = sign r^k, summed by a compiled kernel
+            return _kernel_sum(np.ascontiguousarray(x), self.d, np.ascontiguousarray(self.w), self._sign,
+                               2 * self.m - self.n) + self._poly(x) @ self.a
         out = np.empty_like(x)
         for s in range(0, len(x), block):
             xs = x[s:s + block]
@@ -378,10 +416,14 @@ class SpaceMap:
         out = np.empty((len(x), self.n, self.n))
         for s in range(0, len(x), block):
             xs = x[s:s + block]
-            diff = xs[:, None] - self.d[None]                       # (B, M, n)
-            g = self._dphi_over_r(np.linalg.norm(diff, axis=2))      # (B, M)
-            # kernel part: sum_j w_jc phi'(r)/r (x - d_j)_k
-            jac = np.einsum("bm,bmk,mc->bck", g, diff, self.w)
+            if self.n == 3:
+                jac = _kernel_jacobian(np.ascontiguousarray(xs), self.d, np.ascontiguousarray(self.w),
+                                       self._sign, 2 * self.m - self.n)
+            else:
+                diff = xs[:, None] - self.d[None]                       # (B, M, n)
+                g = self._dphi_over_r(np.linalg.norm(diff, axis=2))      # (B, M)
+                # kernel part: sum_j w_jc phi'(r)/r (x - d_j)_k
+                jac = np.einsum("bm,bmk,mc->bck", g, diff, self.w)
             # polynomial part: d/dx_k of prod x^e
             for t, e in enumerate(self.powers):
                 for k in range(self.n):

@@ -54,7 +54,7 @@ from .options import LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
-from .template import Recorder, TemplateFit, align, point_roughness, quality, surface_points
+from .template import Recorder, TemplateFit, align, normal_matrix, point_roughness, quality, surface_points
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg;
@@ -237,13 +237,14 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                              "(a through hole): use csrbf or blend without a template")
     tp, tn = surface_points(template, h, cluster=cluster)
     al = align(tp, tn, surviving[0], surviving[1], h)
-    say(f"template aligned: scale {al.scale:.4f}, turned {al.angle_deg:.2f} deg, RMS {al.rms:.4g}")
+    say(f"template aligned: scale {al.scale:.4f}, proportions {'/'.join(f'{x:.3f}' for x in al.stretch)}, "
+        f"turned {al.angle_deg:.2f} deg, RMS {al.stages['similarity']['rms']:.4g} (similarity) -> {al.rms:.4g} (affine)")
     aligned = template.transform(al.matrix)
     fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m, far_points=surviving[0])
     rec = Recorder(fit.fitness)
     best, hist = _tune_template(fit, rec, opts)
     sm = fit.spacemap(best)
-    model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ al.matrix[:3, :3].T))   # aligned samples
+    model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ normal_matrix(al.matrix)))   # aligned samples
     tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
     seam = _seam(region, h)
     zone = region.offset(max(g, seam)) if region.distance_outside else region
@@ -253,14 +254,29 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     times["seconds_blend"], times["seconds_fit"] = time.perf_counter() - t0, 0.0
     f0, fb = float(fit.fitness(fit.x0[None])[0]), float(fit.fitness(best[None])[0])
     say(f"template fit: fitness {f0:.4g} -> {fb:.4g}")
+    stages = {**al.stages, "nonrigid": {**fit.residuals(sm, _held_out(surviving[0], fit, rims[0], h)),
+                                        "nodes": int(len(fit.nodes)), "dropped": fit.far_dropped}}
+    say(f"template registration: surviving surface RMS {stages['nonrigid']['rms_before']:.4g} (affine) -> "
+        f"{stages['nonrigid']['rms_after']:.4g} (non-rigid, {len(fit.nodes)} nodes)")
     figures = {"synthetic_points": 0, "steps": 1, "fitness": [{"rim": 0, "step": 0, "initial": f0, "best": hist}],
                "fitness_final": fb, "fitness_initial": f0, "bending_energy": sm.bending_energy(),
                "folds_map": 0, "folds_normal": 0, "gap_warnings": [],
                "control_points": [[sm.q[:fit.M].tolist(), fit.nodes[:fit.M].tolist()]],
-               "template": {"ignored": False, "alignment": al.to_dict(), "nodes": int(len(fit.nodes)), **tracked},
+               "template": {"ignored": False, "alignment": {**al.to_dict(), "stages": stages},
+                            "nodes": int(len(fit.nodes)), **tracked},
                "rank_correlation": tracked.get("rank_correlation")}
     return {"shape": Grafted(damaged, warped, zone, region, seam), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
+
+
+def _held_out(points, fit, rim, h):
+    """Surviving surface points to measure the registration on: one per 4 voxels within
+    the far nodes' reach, beyond two sheet widths of the rim (where the warp is pinned
+    by the nodes, not by the rim's gluing)."""
+    from .template import FAR_REACH
+    pts = points[poisson_subsample(points, 4 * h)]
+    near_rim = cKDTree(rim.points).query(pts)[0] <= 2.0 * fit.width
+    return pts[~near_rim & (np.linalg.norm(pts - rim.points.mean(axis=0), axis=1) < FAR_REACH * rim.radius)]
 
 
 def _track_quality(fit, rec, model, region, ref_mesh, h, checkpoints=10):

@@ -12,7 +12,10 @@ import numpy as np
 
 from ..shapes.base import Shape
 from ..shapes.csg import hull, meet
+from ..errors import ParameterError
+from ..shapes.modelling import extrude
 from ..shapes.primitives import box, halfspace
+from ..shapes.profiles import polygon
 from .rims import hole_axis
 
 
@@ -156,7 +159,26 @@ def cavity_core(region, rims, h, margin=2.0):
     if not one_way:
         return None
     low = min(float((r.points @ axis).min()) for r in rims)
-    return region & halfspace(axis * (low - margin * h), axis)
+    # only under the rims: a region that reaches past the object's side below the rim (a
+    # fracture plane through a cusp) would otherwise fill the air beside the object
+    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    frame = np.column_stack([e1, np.cross(axis, e1), axis])      # local (x, y, z) -> world
+    under = None
+    for r in rims:
+        flat = (r.points - r.centre) @ frame[:, :2]               # the rim seen along the axis
+        length = 4.0 * (float(np.ptp(r.points @ axis)) + r.radius) + 2 * margin * h
+        try:
+            prism = extrude(polygon(flat), length)
+        except ParameterError:                                    # a rim seen edge-on: no area
+            continue
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = frame, r.centre
+        prism = prism.transform(m)
+        under = prism if under is None else under | prism
+    if under is None:
+        return None
+    return region & halfspace(axis * (low - margin * h), axis) & under
 
 
 def fill_zone(region, rims, pts, h, g):
@@ -164,7 +186,7 @@ def fill_zone(region, rims, pts, h, g):
 
     The zone is ``region`` grown by ``g`` (when the region's field is a distance
     outside it), cut to the data's box widened by half the largest rim radius and, for
-    a hole that faces one way, along the hole's axis to at most a tenth of that radius
+    a hole that faces one way, along the hole's axis to at most 0.35 of that radius
     (+ 2 voxels) above the highest data point: an RBF field through an open patch can
     turn positive again far from its data (a phantom sheet), and proving it negative
     block by block would cost most of the sampling anyway.
@@ -192,6 +214,6 @@ def fill_zone(region, rims, pts, h, g):
     zone = zone & box(dhi - dlo, center=(dlo + dhi) / 2)
     axis, one_way = hole_axis(rims)
     if one_way:
-        top = float((pts @ axis).max()) + 0.1 * rmax + 2 * h
+        top = float((pts @ axis).max()) + 0.35 * rmax + 2 * h
         zone = zone & halfspace(axis * top, axis)
     return zone

@@ -47,41 +47,64 @@ from .rims import control_points as rim_control_points
 from .stretch import SPOT, frame, quadric_height
 
 ICP_ITERATIONS = 40
-ALIGN_MAX_RMS = 0.02       # of the surviving surface's extent: worse is "cannot be aligned"
+AFFINE_ITERATIONS = 20     # point-to-plane steps of the affine stage after the similarity
+AFFINE_MAX_TURN = 3.0      # degrees: the affine stage may not turn the model further than this from the similarity
+AFFINE_GAIN = 0.9          # the affine stage is kept where it lowers the similarity's RMS by 10 % or more
+# Every tolerance of the alignment is a share of the surviving surface's extent (the
+# object's units), never voxels: the same model is accepted or refused at every voxel size.
+ALIGN_TOLERANCE = 0.02     # a surviving point is matched when a model point lies this close (0.2 mm on a 10 mm crown)
+ALIGN_PAIR_FLOOR = 0.005   # ICP pairs closer than this always count
+ALIGN_MAX_RMS = 0.02       # of the extent: worse is "cannot be aligned"
 ALIGN_MIN_OVERLAP = 0.5    # share of surviving points that must find a model point nearby
 ALIGN_MAX_START = 0.1      # of the extent: the median distance to the model before ICP ("roughly in place")
 ALIGN_MAX_ANGLE = 30.0     # degrees, and a scale within 1/1.5 .. 1.5: a larger similarity is no alignment
 ALIGN_MAX_SCALE = 1.5
-# fixed nodes of the warp over the surviving surface around the hole (its other cusps):
-# within FAR_REACH rim radii of the rim's centre, FAR_SPACING rim radii apart.  The model
-# then adapts to the patient's remaining anatomy, not only to the rim (a library cusp
+ALIGN_MAX_STRETCH = 1.25   # the affine stage's proportions: each axis within 1/1.25 .. 1.25 of the mean scale
+# fixed nodes of the warp over the surviving surface around the hole (its other cusps,
+# ridges and walls): within FAR_REACH rim radii of the rim's centre, FAR_SPACING rim
+# radii apart but at most NONRIGID_SPACING of the object's extent (the non-rigid stage:
+# the model follows the patient's surviving surface at every node; a library cusp
 # 0.35 mm higher than the patient's: tip +0.19 mm with the rim's nodes alone, +0.12 with
-# these; surface RMS 0.068 -> 0.040 mm)
+# sparse far nodes)
 FAR_REACH = 4.0
 FAR_SPACING = 0.75
-
+NONRIGID_SPACING = 0.06
+# a far node whose projection onto the model moved further than this share of the extent,
+# or did not reach the model's surface, is left out (a part the model does not have)
+NONRIGID_MAX_MOVE = 0.04
 
 
 @dataclass(frozen=True)
 class Alignment:
-    """A similarity ``x -> scale * rotation @ x + translation`` (model to patient).
+    """An affine map ``x -> matrix @ x`` (model to patient), found in two stages: a
+    similarity (rotation, uniform scale, translation), then a general affine map (a
+    library tooth differs from the patient's in proportions, not only in size).
 
     Attributes
     ----------
     matrix : (4, 4) ndarray of float64
         The affine matrix (world = matrix @ model).
     scale : float
-        Uniform scale factor.
+        Mean scale factor, ``cbrt(det)`` of the linear part.
     angle_deg : float
-        Rotation angle, degrees.
+        Rotation angle of the linear part's rotation (polar decomposition), degrees.
     translation : (3,) ndarray of float64
         World units.
     rms : float
-        RMS distance of the paired points after alignment, world units.
+        RMS distance of the matched points after alignment, world units.
     overlap : float
-        Share of the surviving points paired with a model point (0..1).
+        Share of the surviving points matched by a model point within
+        ``ALIGN_TOLERANCE`` of the extent (0..1).
     iterations : int
-        ICP iterations run.
+        ICP iterations run (both stages).
+    stretch : (3,) ndarray of float64
+        The linear part's singular values over ``scale``: the proportions the affine
+        stage changed (all 1 for a similarity).
+    stages : dict
+        ``{"similarity": {"rms", "overlap"}, "affine": {"rms", "overlap"}}``: the
+        residual after each stage (the report adds the non-rigid stage's).
+    tolerance : float
+        The matching distance, world units (``ALIGN_TOLERANCE`` of the extent).
     """
 
     matrix: np.ndarray
@@ -91,11 +114,16 @@ class Alignment:
     rms: float
     overlap: float
     iterations: int
+    stretch: np.ndarray = None
+    stages: dict = None
+    tolerance: float = None
 
     def to_dict(self):
         """The alignment as plain lists and numbers (for ``report.json``)."""
         return {"scale": self.scale, "angle_deg": self.angle_deg, "translation": self.translation.tolist(),
-                "rms": self.rms, "overlap": self.overlap, "iterations": self.iterations}
+                "rms": self.rms, "overlap": self.overlap, "iterations": self.iterations,
+                "stretch": None if self.stretch is None else self.stretch.tolist(),
+                "tolerance": self.tolerance, "stages": self.stages}
 
 
 def _similarity(x, y):
@@ -135,18 +163,57 @@ def _plane_step(x, y, n):
     return m
 
 
-def _pairs(model_points, model_normals, m4, ps, ns, h, cut):
+def _affine_step(x, y, n):
+    """One linearised point-to-plane step of a general affine map: the ``B (3, 3)`` and
+    ``t`` that minimise ``sum(((x + B (x - c) + t - y) . n)^2)`` (``c`` the centroid of
+    ``x``); returns the 4x4 update."""
+    c = x.mean(axis=0)
+    xc = x - c
+    a = np.hstack([(n[:, :, None] * xc[:, None, :]).reshape(-1, 9), n])            # (K, 12)
+    r = -np.sum((x - y) * n, axis=1)
+    sol = np.linalg.lstsq(a, r, rcond=None)[0]
+    lin = np.eye(3) + sol[:9].reshape(3, 3)
+    m = np.eye(4)
+    m[:3, :3] = lin
+    m[:3, 3] = c + sol[9:] - lin @ c
+    return m
+
+
+def normal_matrix(m4):
+    """The matrix that carries row normals under ``m4``'s linear part (``n @ inv(A)``,
+    the inverse transpose), up to length."""
+    return np.linalg.inv(m4[:3, :3])
+
+
+def _pairs(model, m4, ps, ns, floor, cut):
     """Closest model point (under ``m4``) of each patient point, and which pairs count:
-    normals within 45 degrees and distance under ``cut(distances)`` (at least 2 voxels)."""
-    moved = model_points @ m4[:3, :3].T + m4[:3, 3]
-    rot = m4[:3, :3] / np.cbrt(np.linalg.det(m4[:3, :3]))
-    dist, j = cKDTree(moved).query(ps)
-    agree = np.sum((model_normals[j] @ rot.T) * ns, axis=1) > 0.7
-    return moved, dist, j, agree & (dist < max(cut(dist), 2 * h))
+    normals within 45 degrees and distance under ``cut(distances)`` (at least ``floor``).
+
+    ``model`` is ``(points, normals, tree)``, the tree built once on the model's own
+    points: the patient points are carried into the model's frame and looked up there
+    (the closest point under a similarity; under the affine stage's small stretch, the
+    closest in the model's frame)."""
+    model_points, model_normals, tree = model
+    lin, t = m4[:3, :3], m4[:3, 3]
+    _, j = tree.query((ps - t) @ np.linalg.inv(lin).T)
+    moved = model_points[j] @ lin.T + t
+    dist = np.linalg.norm(moved - ps, axis=1)
+    agree = np.sum(unit(model_normals[j] @ normal_matrix(m4)) * ns, axis=1) > 0.7
+    return moved, dist, j, agree & (dist < max(cut(dist), floor))
 
 
-def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITERATIONS):
-    """Align a model's surface onto the surviving surface by ICP with a similarity.
+def _polar(lin):
+    """Mean scale, rotation angle (degrees) and proportions of a linear map."""
+    u, sv, vt = np.linalg.svd(lin)
+    s = float(np.cbrt(np.prod(sv)))
+    rot = u @ vt
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(rot) - 1) / 2, -1.0, 1.0))))
+    return s, angle, sv / s
+
+
+def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITERATIONS, affine=True):
+    """Align a model's surface onto the surviving surface by ICP: a similarity, then
+    (``affine``) a general affine map.
 
     Parameters
     ----------
@@ -155,9 +222,12 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
     points, normals : (P, 3) ndarray of float64
         The surviving surface of the damaged solid (outside the hole).
     h : float
-        Voxel size, world units: pairs closer than 2 voxels are always used.
+        Voxel size, world units: the surviving points are thinned to one per 4 voxels
+        (every tolerance is a share of the extent, see ``ALIGN_TOLERANCE``).
     iterations : int
-        ICP iterations.
+        ICP iterations of the similarity stage.
+    affine : bool
+        Whether to run the affine stage (proportions) after the similarity.
 
     Returns
     -------
@@ -168,26 +238,35 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
     TemplateError
         (a ParameterError) When the model cannot be aligned: it is not roughly in place
         (the surviving surface lies over 10 % of its extent from it on the median before
-        ICP), the similarity found turns it over 30 degrees or scales it beyond
-        1/1.5..1.5, or fewer than half of the surviving points find
-        a model point with an agreeing normal, or the RMS distance stays above 2 % of
-        the surviving surface's extent (the model is too far, too small or another
-        shape).
+        ICP), the map found turns it over 30 degrees, scales it beyond 1/1.5..1.5 or
+        changes its proportions beyond 1/1.25..1.25, or fewer than half of the
+        surviving points find a model point with an agreeing normal within 2 % of the
+        extent, or the RMS distance stays above 2 % of the extent (the model is too
+        far, too small or another shape).  The message gives the residual that decided.
     """
     sub = poisson_subsample(points, 4 * h)
     ps, ns = points[sub], normals[sub]
     extent = float(np.ptp(points, axis=0).max())
+    tol, floor = ALIGN_TOLERANCE * extent, ALIGN_PAIR_FLOOR * extent
     m4 = np.eye(4)
-    start = float(np.median(cKDTree(model_points).query(ps)[0]))
+    model = (model_points, model_normals, cKDTree(model_points))
+    start = float(np.median(model[2].query(ps)[0]))
     if start > ALIGN_MAX_START * extent:
         raise TemplateError(
             f"the template cannot be aligned to the surviving surface: it is not roughly in place (the "
             f"surviving surface lies {start:.3g} from it on the median, over {100 * ALIGN_MAX_START:.0f}% of "
             f"the object's extent {extent:.3g}); move it near the damaged object first")
+
+    def residual(m):
+        _, dist, _, ok = _pairs(model, m, ps, ns, tol, lambda d: tol)
+        return (float(np.sqrt(np.mean(dist[ok] ** 2))) if ok.any() else float("inf")), float(np.mean(ok))
+
+    runs = 0
     for it in range(iterations):
         # a few point-to-point (Umeyama) steps find the basin; point-to-plane steps then
         # converge without sliding along the surface (rotations about a near-symmetry)
-        moved, dist, j, ok = _pairs(model_points, model_normals, m4, ps, ns, h, lambda d: 3 * np.median(d))
+        moved, dist, j, ok = _pairs(model, m4, ps, ns, floor, lambda d: 3 * np.median(d))
+        runs += 1
         if np.count_nonzero(ok) < 10:
             break
         if it < 5:
@@ -195,27 +274,55 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
             m4 = np.eye(4)
             m4[:3, :3], m4[:3, 3] = s * rot, t
         else:
-            step = _plane_step(moved[j[ok]], ps[ok], ns[ok])
+            step = _plane_step(moved[ok], ps[ok], ns[ok])
             m4 = step @ m4
             if np.abs(step - np.eye(4)).max() < 1e-7:
                 break
-    moved, dist, j, ok = _pairs(model_points, model_normals, m4, ps, ns, h, lambda d: 4 * h)
-    overlap = float(np.mean(ok))
-    rms = float(np.sqrt(np.mean(dist[ok] ** 2))) if ok.any() else float("inf")
+    sim_rms, sim_overlap = residual(m4)
+    stages = {"similarity": {"rms": sim_rms, "overlap": sim_overlap}}
+    if affine:
+        best = m4
+        for _ in range(AFFINE_ITERATIONS):
+            moved, dist, j, ok = _pairs(model, m4, ps, ns, floor,
+                                        lambda d: 3 * np.median(d))
+            runs += 1
+            if np.count_nonzero(ok) < 20:
+                break
+            step = _affine_step(moved[ok], ps[ok], ns[ok])
+            m4 = step @ m4
+            if np.abs(step - np.eye(4)).max() < 1e-7:
+                break
+        aff_rms, aff_overlap = residual(m4)
+        # proportions are changed only where that fits clearly better: on a nearly
+        # symmetric part a shear can stand in for a rotation and fit no better
+        # nor where it turns the model away from the similarity's pose (on a nearly round
+        # part the turn is not seen by the surface, and the affine steps drift in it)
+        u, _, vt = np.linalg.svd(m4[:3, :3] @ np.linalg.inv(best[:3, :3]))
+        turn = float(np.degrees(np.arccos(np.clip((np.trace(u @ vt) - 1) / 2, -1.0, 1.0))))
+        if not (aff_rms < AFFINE_GAIN * sim_rms and aff_overlap >= sim_overlap - 0.02
+                and turn <= AFFINE_MAX_TURN):
+            m4, aff_rms, aff_overlap = best, sim_rms, sim_overlap
+        stages["affine"] = {"rms": aff_rms, "overlap": aff_overlap}
+    rms, overlap = residual(m4)
+    last = "affine" if affine else "similarity"
     if overlap < ALIGN_MIN_OVERLAP or rms > ALIGN_MAX_RMS * extent:
         raise TemplateError(
-            f"the template cannot be aligned to the surviving surface: after ICP only {100 * overlap:.0f}% of "
-            f"it lies within 4 voxels of the template (need {100 * ALIGN_MIN_OVERLAP:.0f}%), RMS "
-            f"{rms:.3g} (limit {ALIGN_MAX_RMS * extent:.3g}); is the template too far, too small or another shape?")
-    s = float(np.cbrt(np.linalg.det(m4[:3, :3])))
-    rot = m4[:3, :3] / s
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(rot) - 1) / 2, -1.0, 1.0))))
+            f"the template cannot be aligned to the surviving surface: after the {last} stage only "
+            f"{100 * overlap:.0f}% of it lies within {tol:.3g} ({100 * ALIGN_TOLERANCE:g}% of the object's "
+            f"extent {extent:.3g}) of the template (need {100 * ALIGN_MIN_OVERLAP:.0f}%), RMS {rms:.3g} "
+            f"(limit {ALIGN_MAX_RMS * extent:.3g}); is the template too far, too small or another shape?")
+    s, angle, stretch = _polar(m4[:3, :3])
     if angle > ALIGN_MAX_ANGLE or not 1 / ALIGN_MAX_SCALE <= s <= ALIGN_MAX_SCALE:
         raise TemplateError(
             f"the template cannot be aligned to the surviving surface: it would have to be turned "
             f"{angle:.1f} degrees and scaled by {s:.3g} (limits {ALIGN_MAX_ANGLE:.0f} degrees, "
             f"{1 / ALIGN_MAX_SCALE:.2f}..{ALIGN_MAX_SCALE:.2f}); is it the right model, of the right size?")
-    return Alignment(m4, s, angle, m4[:3, 3].copy(), rms, overlap, it + 1)
+    if stretch.max() > ALIGN_MAX_STRETCH or stretch.min() < 1 / ALIGN_MAX_STRETCH:
+        raise TemplateError(
+            f"the template cannot be aligned to the surviving surface: its proportions would have to change "
+            f"by {stretch.min():.3g}..{stretch.max():.3g} (limit {1 / ALIGN_MAX_STRETCH:.2f}..{ALIGN_MAX_STRETCH:.2f}); "
+            f"is it a model of the same kind of object?")
+    return Alignment(m4, s, angle, m4[:3, 3].copy(), rms, overlap, runs, stretch, stages, tol)
 
 
 def project(shape, p, normals, h, iters=6):
@@ -277,23 +384,55 @@ class TemplateFit:
         self.width = max(0.25 * rim.radius, 4 * h)
         self.frame = frame(q, n, inward, cKDTree(points), points, self.width)
         rings = [project(surface, q - f * self.width * inward, n, h) for f in self.RINGS]
-        far = [] if far_points is None else [self._far_nodes(far_points, rim)]
-        self.nodes = np.vstack([q] + rings + far)               # d_i: patient side
-        outward = unit(-surface.gradient(self.nodes, eps=0.25 * h))   # f > 0 inside
-        self.counter0 = project(model, self.nodes, outward, h)  # q_i: on the model
+        nodes = np.vstack([q] + rings)
+        outward = unit(-surface.gradient(nodes, eps=0.25 * h))       # f > 0 inside
+        counter = project(model, nodes, outward, h)
+        self.far_dropped = 0
+        if far_points is not None:
+            far, far_out, far_counter = self._far_nodes(far_points, rim, surface, model)
+            nodes, counter = np.vstack([nodes, far]), np.vstack([counter, far_counter])
+            outward = np.vstack([outward, far_out])
+        self.nodes, self.counter0 = nodes, counter              # d_i: patient side, q_i: on the model
         self.base = SpaceMap(self.nodes, self.nodes, m=m)       # identity on these nodes
         self.energy = self.base.energy_matrix
         self._spots()
         r0, e0 = self.terms(self.x0[None])
         self.escale = max(float(r0[0]), 0.01 * h * len(self.spot)) / max(float(e0[0]), 1e-300)
 
-    def _far_nodes(self, pts, rim):
-        """Fixed nodes over the rest of the surviving surface: the points further than
-        two sheet widths from the rim and within ``FAR_REACH`` rim radii of its centre,
-        one per ``FAR_SPACING`` rim radii."""
+    def _far_nodes(self, pts, rim, surface, model):
+        """The non-rigid stage's fixed nodes over the rest of the surviving surface: the
+        points further than two sheet widths from the rim and within ``FAR_REACH`` rim
+        radii of its centre, ``FAR_SPACING`` rim radii apart but at most
+        ``NONRIGID_SPACING`` of the extent, with their outward normals and their
+        projections onto the model.  A node whose projection does not reach the model's
+        surface or moves further than ``NONRIGID_MAX_MOVE`` of the extent is left out
+        (``far_dropped`` counts them): the model lacks that part."""
+        extent = float(np.ptp(pts, axis=0).max())
         near_rim = cKDTree(rim.points).query(pts)[0] <= 2.0 * self.width
         far = pts[~near_rim & (np.linalg.norm(pts - rim.points.mean(axis=0), axis=1) < FAR_REACH * rim.radius)]
-        return far[poisson_subsample(far, FAR_SPACING * rim.radius)] if len(far) else np.zeros((0, 3))
+        if not len(far):
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
+        far = far[poisson_subsample(far, min(FAR_SPACING * rim.radius, NONRIGID_SPACING * extent))]
+        out = unit(-surface.gradient(far, eps=0.25 * self.h))
+        counter = project(model, far, out, self.h)
+        g = model.gradient(counter, eps=0.25 * self.h)
+        off = np.abs(model(counter)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
+        ok = (off < 0.25 * self.h) & (np.linalg.norm(counter - far, axis=1) < NONRIGID_MAX_MOVE * extent)
+        self.far_dropped = int(np.count_nonzero(~ok))
+        return far[ok], out[ok], counter[ok]
+
+    def residuals(self, spacemap, points):
+        """How far ``points`` (surviving surface) lie from the model before and after the
+        warp ``spacemap``: the RMS of ``|f| / |grad f|`` of the aligned and of the warped
+        model there, world units (the non-rigid stage's residual)."""
+        warped = self.model.mapped(spacemap, bounds=self.model.bounds)
+        out = {}
+        for key, shp in (("rms_before", self.model), ("rms_after", warped)):
+            g = shp.gradient(points, eps=0.25 * self.h)
+            d = np.abs(shp(points)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
+            out[key] = float(np.sqrt(np.mean(d * d)))
+        out["points"] = int(len(points))
+        return out
 
     @property
     def x0(self):

@@ -12,7 +12,7 @@ from .. import shapes
 from ..errors import SceneError
 from ..shapes import models
 
-# parameter kinds: num, int, str, bool, vec3, num|vec3, num|vec2, path
+# parameter kinds: num, int, str, bool, vec3, vec4, num|vec3, num|vec2, path
 TYPES = {
     "sphere": (shapes.sphere, {"radius": "num", "center": "vec3"}),
     "box": (shapes.box, {"size": "num|vec3", "center": "vec3", "rounding": "num"}),
@@ -26,7 +26,7 @@ TYPES = {
                              "tip": "str", "tip_angle": "num"}),
     "molar": (models.molar, {"size": "num", "height": "num", "resolution": "int", "cusp_height": "num",
                              "fissure_depth": "num", "wall_exponent": "num", "base": "num",
-                             "center": "vec3"}),
+                             "center": "vec3", "cusp_offsets": "vec4"}),
     "elevation": (shapes.load_elevation, {"file": "path", "spacing": "num|vec2", "origin": "vec3",
                                           "base": "num", "scale": "num"}),
     "circle": (shapes.circle, {"radius": "num", "center": "num|vec2"}),
@@ -140,7 +140,7 @@ def convert(kind, value, err, base_dir):
             err(f"must be a file path (string), got {value!r}")
         p = Path(value)
         return p if p.is_absolute() else base_dir / p
-    if kind in ("vec3", "num|vec3", "num|vec2"):
+    if kind in ("vec3", "vec4", "num|vec3", "num|vec2"):
         if kind.startswith("num|") and isnum(value):
             if not math.isfinite(value):
                 err(f"must be a finite number, got {value!r}")

@@ -20,7 +20,7 @@ MAX_RESOLUTION = 4097
 
 
 def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
-                  wall_exponent=6.0):
+                  wall_exponent=6.0, cusp_offsets=None):
     """Height map of a synthetic molar crown and its sample spacing.
 
     The map is ``(resolution, resolution)`` over ``[-size/2, size/2]^2`` (rows are y,
@@ -41,6 +41,11 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
         Depth of the fissures and fossa (>= 0); default ``0.13 * height``.
     wall_exponent : float
         Steepness of the side walls (larger is steeper); not checked.
+    cusp_offsets : (4,) array_like of float, optional
+        Added to each cusp's height, world units, in the order mesio-buccal (+x, +y),
+        disto-buccal (-x, +y), mesio-lingual (+x, -y), disto-lingual (-x, -y): a
+        smooth bump (or dip) of the cusp's own width, for families of library teeth.
+        Each must be finite and leave the cusp's height ``>= 0``.
 
     Returns
     -------
@@ -54,8 +59,8 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
     ParameterError
         If ``size`` or ``height`` is not a finite positive number, ``cusp_height`` or
         ``fissure_depth`` is negative, ``resolution`` is not a whole number from 16 to
-        :data:`MAX_RESOLUTION`, or
-        ``cusp_height + fissure_depth >= height``.
+        :data:`MAX_RESOLUTION`, ``cusp_height + fissure_depth >= height``, or
+        ``cusp_offsets`` is not four finite numbers or lowers a cusp below 0.
     """
     size, height = positive(size, "size"), positive(height, "height")
     ch = 0.23 * height if cusp_height is None else positive(cusp_height, "cusp_height", allow_zero=True)
@@ -73,10 +78,17 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
     wall = np.sqrt(np.clip(1.0 - s ** wall_exponent, 0.0, None))   # rounded, steep walls
     body = height - ch
     cusps = [(0.42, 0.40, 1.00), (-0.40, 0.42, 0.90), (0.44, -0.42, 0.82), (-0.38, -0.40, 0.74)]
+    off = np.zeros(4) if cusp_offsets is None else np.asarray(cusp_offsets, dtype=np.float64)
+    if off.shape != (4,) or not np.all(np.isfinite(off)):
+        raise ParameterError(f"cusp_offsets must be four finite numbers, got {cusp_offsets!r}")
+    for k, (_, _, w) in enumerate(cusps):
+        if ch * w + off[k] < 0:
+            raise ParameterError(f"cusp_offsets[{k}] = {off[k]:g} lowers cusp {k} below 0 "
+                                 f"(its height is {ch * w:g})")
     occ = np.zeros_like(X)
     sig = 0.24 * b
-    for cx, cy, w in cusps:
-        occ += ch * w * np.exp(-((X - cx * a) ** 2 + (Y - cy * b) ** 2) / (2 * sig ** 2))
+    for (cx, cy, w), dk in zip(cusps, off):
+        occ += (ch * w + dk) * np.exp(-((X - cx * a) ** 2 + (Y - cy * b) ** 2) / (2 * sig ** 2))
     env = np.exp(-(s / 0.75) ** 6)          # fissures fade out before the walls
     fis = (np.exp(-(Y / (0.07 * size)) ** 2) + np.exp(-(X / (0.08 * size)) ** 2)).clip(0, 1.2)
     fossa = np.exp(-(X ** 2 + Y ** 2) / (2 * (0.12 * size) ** 2))
@@ -87,7 +99,7 @@ def molar_heights(size=10.0, height=7.0, resolution=161, cusp_height=None, fissu
 
 
 def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth=None,
-          wall_exponent=6.0, base=0.4, center=(0.0, 0.0, 0.0)):
+          wall_exponent=6.0, base=0.4, center=(0.0, 0.0, 0.0), cusp_offsets=None):
     """A synthetic molar crown as an elevation Shape.
 
     ``size`` wide (mm) and about ``height`` tall, its footprint centred on ``center``
@@ -96,7 +108,7 @@ def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth
 
     Parameters
     ----------
-    size, height, resolution, cusp_height, fissure_depth, wall_exponent
+    size, height, resolution, cusp_height, fissure_depth, wall_exponent, cusp_offsets
         As for :func:`molar_heights`.
     base : float
         Height of the flat bottom above ``center[2]``, world units (>= 0).
@@ -114,6 +126,6 @@ def molar(size=10.0, height=7.0, resolution=161, cusp_height=None, fissure_depth
         As for :func:`molar_heights`, and if ``center`` is not three finite numbers,
         ``base`` is negative or the crown never rises above ``base``.
     """
-    h, dx = molar_heights(size, height, resolution, cusp_height, fissure_depth, wall_exponent)
+    h, dx = molar_heights(size, height, resolution, cusp_height, fissure_depth, wall_exponent, cusp_offsets)
     c = vec3(center, "center")
     return elevation(h, dx, origin=(c[0] - size / 2, c[1] - size / 2, c[2]), base=base)
