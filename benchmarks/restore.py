@@ -269,6 +269,36 @@ def family_summary(rows):
     return out
 
 
+def family_plot(result, path):
+    """``path`` (PNG): each defect's hole RMS per method, one dot per run (the template
+    methods one per library molar), log scale."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in result["rows"] if "refused" not in r]
+    defects = list(dict.fromkeys(r["defect"] for r in rows))
+    kinds = ["csrbf", "blend", "blend_ga", "blend +library", "blend_ga +library", "blend_ga +twin"]
+    fig, axes = plt.subplots(1, len(defects), figsize=(3.2 * len(defects), 3.6), dpi=110, sharey=True,
+                             squeeze=False)
+    for ax, name in zip(axes[0], defects):
+        for i, kind in enumerate(kinds):
+            ys = [r["hole_rms"] for r in rows if r["defect"] == name and
+                  r["method"] + ("" if r["model"] is None else " +twin" if r["model"] == "twin" else " +library") == kind]
+            ax.plot(np.full(len(ys), i) + np.linspace(-0.15, 0.15, len(ys)) if len(ys) > 1 else [i] * len(ys),
+                    ys, "o", ms=4, color=f"C{i}")
+        ax.set_yscale("log")
+        ax.set_xticks(range(len(kinds)), kinds, rotation=60, ha="right", fontsize=7)
+        ax.set_title(name.replace("_", " "), fontsize=10)
+        ax.grid(alpha=0.3, which="both", axis="y")
+    axes[0, 0].set_ylabel("hole RMS (mm)")
+    fig.suptitle(f"Restoring the synthetic molar: {len(result['libraries'])} library molars per defect "
+                 f"(voxel {result['voxel_size']:.4g} mm)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 NOISE_SHIFTS = ((0, 0, 0), (0.25, 0, 0), (0.5, 0.5, 0), (0.33, 0.17, 0.41), (0.71, 0.29, 0.6))
 
 
@@ -311,10 +341,13 @@ def main():
                     help="the figures' noise over seeds and sub-voxel translations instead of the table")
     ap.add_argument("--family", type=int, default=None, metavar="N",
                     help="the defect families x N library molars (and the mirrored twin) instead of the table")
+    ap.add_argument("--plot", type=Path, default=None, help="with --family: a PNG of the hole RMS per method")
     args = ap.parse_args()
     rows = noise() if args.noise else family(args.family) if args.family else run(args.cases)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
+    if args.plot and args.family:
+        family_plot(rows, args.plot)
 
 
 if __name__ == "__main__":

@@ -130,3 +130,58 @@ def test_wall_defect_scene_runs_end_to_end(tmp_path):
     ga = rep["methods"]["blend_ga"]
     assert ga["valid"] and ga["folds"] == 0 and ga["template"]["ignored"] is False
     assert ga["hole_surface_rms"] < 0.5 * rep["methods"]["csrbf"]["hole_surface_rms"]
+
+
+def test_restored_mesh_carries_its_distance_to_the_intact_surface(tmp_path):
+    """The error shown where people look: the restored mesh's vertex quality is its
+    signed distance to the reference, 0 where the surviving surface is kept, and a PLY
+    carries it for MeshLab."""
+    import pymeshlab
+    ball = volcsg.sphere(1.0)
+    drill = volcsg.drill((0.3, 0.2, 2.0), (0, 0, -1), 0.8, 1.5)
+    r = volcsg.restore(ball - drill, drill, method="csrbf", voxel_size=0.05, reference=ball)
+    q = r.mesh.quality
+    v = r.mesh.vertices
+    assert q.shape == (len(v),)
+    exact = np.linalg.norm(v, axis=1) - 1.0              # the sphere's own signed distance
+    hole = drill(v) > 0
+    assert np.abs(q[hole] - exact[hole]).max() < 0.01
+    assert np.abs(q[hole]).max() > 0.005                 # the CSRBF fill is not exact
+    assert np.all(q[drill(v) < -0.5] == 0.0)
+    r.mesh.save(tmp_path / "r.ply")
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(tmp_path / "r.ply"))
+    assert np.allclose(ms.current_mesh().vertex_scalar_array(), q)
+    with pytest.raises(volcsg.ParameterError, match="quality must be"):
+        r.mesh.with_quality(q[:-1])
+
+
+def test_an_open_mesh_is_closed_on_load(tmp_path):
+    """A crown open at its margin (as library crowns and scans come): from_mesh(close=True)
+    patches the hole and makes a level set; without it the open mesh is refused."""
+    ball = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.05))
+    c = ball.vertices[ball.faces].mean(axis=1)
+    open_mesh = volcsg.Mesh(ball.vertices, ball.faces[c[:, 2] > -0.7])
+    path = tmp_path / "open.ply"
+    open_mesh.save(path)
+    with pytest.raises(volcsg.ParameterError, match="fill"):
+        volcsg.from_mesh(path, voxel_size=0.05)
+    shape = volcsg.from_mesh(path, voxel_size=0.05, close=True)
+    assert shape(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.9]])).min() > 0     # inside, also where it was open
+    vol = volcsg.validate(volcsg.mesh(volcsg.sample(shape, 0.05))).volume
+    assert vol == pytest.approx(4 / 3 * np.pi, rel=0.03)
+
+
+def test_the_optimiser_is_kept_only_where_it_is_no_rougher():
+    ball = volcsg.sphere(1.0)
+    drill = volcsg.drill((0.3, 0.2, 2.0), (0, 0, -1), 0.8, 1.5)
+    rep = volcsg.restore(ball - drill, drill, method="blend_ga", voxel_size=0.05, generations=5).report
+    g = rep.optimiser_guard
+    assert set(g) == {"optimised", "initial", "kept"}
+    assert g["kept"] == ("optimised" if g["optimised"] <= g["initial"] else "initial")
+    # the guard measured what the report measures: the kept fill's roughness, on a mesh
+    # made around the region only
+    assert rep.roughness_deg["mean"] == pytest.approx(g[g["kept"]], rel=1e-9)
+    assert rep.roughness_deg["mean"] <= max(g["optimised"], g["initial"])
+    assert "optimiser_guard" in rep.to_dict()
+    assert "optimiser_guard" not in volcsg.restore(ball - drill, drill, method="csrbf", voxel_size=0.08).report.to_dict()

@@ -50,7 +50,7 @@ def _format(path):
     return ext
 
 
-def write_mesh(path, vertices, faces, colors=None):
+def write_mesh(path, vertices, faces, colors=None, quality=None):
     """Write a triangle mesh to ``path`` (format by extension), atomically.
 
     Parameters
@@ -64,6 +64,8 @@ def write_mesh(path, vertices, faces, colors=None):
     colors : (V, 3) or (V, 4) ndarray of uint8, optional
         Written where the format stores vertex colours (not STL); RGB gets an opaque
         alpha.
+    quality : (V,) ndarray of float, optional
+        Per-vertex quality (a scalar MeshLab maps to colour), written by PLY.
 
     Raises
     ------
@@ -83,11 +85,15 @@ def write_mesh(path, vertices, faces, colors=None):
         if c.shape[1] == 3:
             c = np.hstack([c, np.ones((len(c), 1))])
         kw["v_color_matrix"] = c
+    if quality is not None and ext == ".ply":
+        kw["v_scalar_array"] = np.asarray(quality, dtype=np.float64)
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=vertices, face_matrix=faces.astype(np.int32), **kw))
     save_kw = dict(opts)
     if ext != ".stl":
         save_kw["save_vertex_color"] = "v_color_matrix" in kw
+    if ext == ".ply":
+        save_kw["save_vertex_quality"] = "v_scalar_array" in kw
     with atomic_path(path) as tmp:
         try:
             ms.save_current_mesh(tmp, **save_kw)

@@ -17,28 +17,39 @@ LIGHT = np.array([-0.35, -0.5, 0.8])
 
 
 def _decimate(mesh, max_faces):
-    """``(vertices, faces)`` of ``mesh``, clustered down to about ``max_faces`` faces."""
+    """``(vertices, faces, quality)`` of ``mesh``, clustered down to about ``max_faces``
+    faces (the vertex quality, where the mesh has one, averaged by the clustering)."""
+    q = getattr(mesh, "quality", None)
     if len(mesh.faces) <= max_faces:
-        return mesh.vertices, mesh.faces
+        return mesh.vertices, mesh.faces, q
     from .formats import meshlab
 
     pymeshlab = meshlab()
 
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32)))
+    kw = {} if q is None else {"v_scalar_array": np.asarray(q, dtype=np.float64)}
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32), **kw))
     cell = np.sqrt(2.0 * mesh.area / max_faces)          # a closed surface has ~2 area/cell^2 faces
     diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / diag))
     cm = ms.current_mesh()
-    return cm.vertex_matrix(), cm.face_matrix()
+    v = cm.vertex_matrix()
+    if q is None:
+        return v, cm.face_matrix(), None
+    from scipy.spatial import cKDTree
+    return v, cm.face_matrix(), np.asarray(q)[cKDTree(mesh.vertices).query(v)[1]]   # the nearest vertex's
 
 
-def render(panels, path, max_faces=20000, size=4.0):
+def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, scale=None, unit=""):
     """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side.
 
     Every panel is seen from the same camera (elevation 50 degrees, azimuth -60
-    degrees) at the same scale: a cube around all the meshes' vertices.  Faces are
-    Lambert-shaded, two-sided.  Written atomically, with matplotlib's Agg backend.
+    degrees) at the same scale: a cube around all the meshes' vertices (or around
+    ``focus``).  Faces are Lambert-shaded, two-sided; a mesh with a vertex ``quality``
+    (a restoration's signed distance to the intact surface) is coloured by it, blue
+    short of the surface, red beyond it, with one colour bar for the picture; outlines
+    are drawn over the surfaces (the rim shows through where it is hidden).  Written
+    atomically, with matplotlib's Agg backend.
 
     Parameters
     ----------
@@ -51,35 +62,71 @@ def render(panels, path, max_faces=20000, size=4.0):
         with pymeshlab) to about this many.
     size : float
         Height of the picture and width of each panel, in inches (110 dpi).
+    outlines : list of list of (K, 3) ndarray, optional
+        Per panel, closed polylines drawn over the mesh (the defect's rim).
+    focus : pair of (3,) array_like, optional
+        A box to close up on: the camera frames it, and faces outside it are left out.
+    scale : float, optional
+        The quality that takes the colour map's ends (default: the largest magnitude).
+    unit : str
+        The quality's unit, for the colour bar's label.
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from matplotlib import cm, colors
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    meshes = [(t, _decimate(m, max_faces)) for t, m in panels]
-    lo = np.min([v.min(axis=0) for _, (v, f) in meshes], axis=0)
-    hi = np.max([v.max(axis=0) for _, (v, f) in meshes], axis=0)
+    meshes = [(t, _decimate(m, max_faces if focus is None else 4 * max_faces)) for t, m in panels]
+    if focus is None:
+        lo = np.min([v.min(axis=0) for _, (v, f, q) in meshes], axis=0)
+        hi = np.max([v.max(axis=0) for _, (v, f, q) in meshes], axis=0)
+    else:
+        lo, hi = (np.asarray(b, dtype=np.float64) for b in focus)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2
     light = LIGHT / np.linalg.norm(LIGHT)
-    fig = plt.figure(figsize=(size * len(meshes), size), dpi=110)
-    for i, (title, (v, f)) in enumerate(meshes):
+    qs = [np.abs(q) for _, (v, f, q) in meshes if q is not None and len(q)]
+    coloured = bool(qs)
+    if coloured:
+        top = scale if scale is not None else max(float(np.max(a)) for a in qs)
+        norm = colors.Normalize(vmin=-max(top, 1e-12), vmax=max(top, 1e-12))
+        cmap = matplotlib.colormaps["RdBu_r"]
+    fig = plt.figure(figsize=(size * len(meshes) + (0.9 if coloured else 0.0), size), dpi=110)
+    for i, (title, (v, f, q)) in enumerate(meshes):
         ax = fig.add_subplot(1, len(meshes), i + 1, projection="3d")
+        ax.computed_zorder = False           # the outlines are drawn over the surface
         tri = v[f]
+        keep = slice(None)
+        if focus is not None:
+            c = tri.mean(axis=1)
+            keep = np.all((c >= lo) & (c <= hi), axis=1)
+            tri = tri[keep]
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         shade = 0.25 + 0.75 * np.abs(n @ light)   # two-sided: clustering flips a few faces
-        base = np.array([0.93, 0.89, 0.80])
-        coll = Poly3DCollection(tri, facecolors=shade[:, None] * base, edgecolors="none",
-                                linewidths=0, antialiaseds=False)
+        if q is not None:
+            base = cmap(norm(q[f][keep].mean(axis=1)))[:, :3]
+        else:
+            base = np.array([0.93, 0.89, 0.80])[None]
+        coll = Poly3DCollection(tri, facecolors=np.clip(shade[:, None] * (0.35 + 0.65 * base), 0, 1),
+                                edgecolors="none", linewidths=0, antialiaseds=False)
         ax.add_collection3d(coll)
+        for line in (outlines[i] if outlines and i < len(outlines) and outlines[i] else []):
+            loop = np.vstack([line, line[:1]])
+            ax.add_collection3d(Line3DCollection([loop], colors="k", linewidths=1.0, zorder=5))
         for setlim, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
             setlim(centre[k] - half, centre[k] + half)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=ELEV, azim=AZIM)
         ax.set_axis_off()
         ax.set_title(title, fontsize=11)
-    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.92, wspace=0)
+    right = 1 - (0.9 / (size * len(meshes) + 0.9) if coloured else 0.0)
+    fig.subplots_adjust(left=0, right=right, bottom=0, top=0.92, wspace=0)
+    if coloured:
+        bar = fig.add_axes([right + 0.15 * (1 - right), 0.12, 0.18 * (1 - right), 0.72])
+        fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=bar)
+        bar.set_ylabel(f"distance to the intact surface{f' ({unit})' if unit else ''}", fontsize=8)
+        bar.tick_params(labelsize=7)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)

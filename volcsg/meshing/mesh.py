@@ -49,6 +49,9 @@ class Mesh:
         reshaped to ``(-1, 3)``.
     colors : (V, 3) or (V, 4) array_like of uint8, optional
         Per-vertex RGB or RGBA colours.
+    quality : (V,) array_like of float, optional
+        A per-vertex scalar (MeshLab's vertex quality: a restoration's distance to the
+        intact surface), written by PLY.
     copy : bool
         False: take over ``vertices`` and ``faces`` when they are already float64 and
         int64 arrays (the meshers' fresh output; at 512^3 a copy is 150 MB of new
@@ -59,15 +62,17 @@ class Mesh:
     vertices : (V, 3) ndarray of float64, read-only
     faces : (F, 3) ndarray of int64, read-only
     colors : (V, 3) or (V, 4) ndarray of uint8, read-only, or None
+    quality : (V,) ndarray of float64, read-only, or None
 
     Raises
     ------
     ParameterError
         If a face index is outside ``0 .. V - 1``, a vertex coordinate is not finite,
-        or ``colors`` is not ``(V, 3)`` or ``(V, 4)``.
+        ``colors`` is not ``(V, 3)`` or ``(V, 4)``, or ``quality`` is not ``(V,)``
+        finite numbers.
     """
 
-    def __init__(self, vertices, faces, colors=None, copy=True):
+    def __init__(self, vertices, faces, colors=None, copy=True, quality=None):
         v = np.array(vertices, dtype=np.float64, copy=copy).reshape(-1, 3)
         f = np.array(faces, dtype=np.int64, copy=copy).reshape(-1, 3)
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
@@ -80,9 +85,15 @@ class Mesh:
                 raise ParameterError(f"colors must be (V, 3) or (V, 4) with V = {len(v)}, got {c.shape}")
             c.flags.writeable = False
             colors = c
+        if quality is not None:
+            q = np.array(quality, dtype=np.float64, copy=True)
+            if q.shape != (len(v),) or not np.all(np.isfinite(q)):
+                raise ParameterError(f"quality must be {len(v)} finite numbers (one per vertex), got shape {q.shape}")
+            q.flags.writeable = False
+            quality = q
         v.flags.writeable = False
         f.flags.writeable = False
-        self.vertices, self.faces, self.colors = v, f, colors
+        self.vertices, self.faces, self.colors, self.quality = v, f, colors, quality
 
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
@@ -131,7 +142,22 @@ class Mesh:
         ParameterError
             If ``colors`` does not have shape ``(V, 3)`` or ``(V, 4)``.
         """
-        return Mesh(self.vertices, self.faces, colors)
+        return Mesh(self.vertices, self.faces, colors, quality=self.quality)
+
+    def with_quality(self, quality):
+        """The same mesh with a per-vertex scalar ``quality (V,)`` (or None).
+
+        Returns
+        -------
+        Mesh
+            A new Mesh (the arrays are copied).
+
+        Raises
+        ------
+        ParameterError
+            If ``quality`` is not ``(V,)`` finite numbers.
+        """
+        return Mesh(self.vertices, self.faces, self.colors, quality=quality)
 
     def save(self, path):
         """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``.
@@ -148,7 +174,7 @@ class Mesh:
             If the extension is unknown or the writer fails (see
             :func:`volcsg.io.formats.write_mesh`).
         """
-        write_mesh(path, self.vertices, self.faces, self.colors)
+        write_mesh(path, self.vertices, self.faces, self.colors, self.quality)
 
 
 def load_mesh(path):

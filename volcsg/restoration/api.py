@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import ParameterError, TemplateError
+from ..errors import EmptyResultError, ParameterError, TemplateError
 from ..fields import rbf
 from ..fields.points import poisson_subsample, vertex_normals
 from ..meshing.validation import validate
@@ -48,9 +48,9 @@ from ..shapes.base import Shape
 from ..util import default_voxel_size, unit
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import (folds, hole_errors, rim_angles, roughness, roughness_summary, surface_error,
-                       top_error)
-from .options import LAMBDA, METHODS, RestoreOptions
+from .measures import (folds, hole_errors, rim_angles, roughness, roughness_summary, signed_distance,
+                       surface_error, top_error)
+from .options import GUARD_TOLERANCE, LAMBDA, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
@@ -89,6 +89,14 @@ class Restoration:
         Its mesh.
     blend : BlendResult or None
         The blend's synthetic surface and figures (the blend methods only).
+    rims : list of Rim
+        The hole's rims (ordered loops of surviving surface points around it).
+
+    Notes
+    -----
+    With a reference, ``mesh.quality`` is each vertex's signed distance to the intact
+    surface (positive: material in excess; 0 where the surviving surface is kept), which
+    a PLY carries as vertex quality for MeshLab's colour map.
     """
 
     shape: Shape
@@ -97,6 +105,7 @@ class Restoration:
     grid: object = None
     mesh: object = None
     blend: object = None
+    rims: list = None
 
 
 def restore(damaged, region, *, s2=None, template=None, method="blend_ga", control_points=20, seed=0,
@@ -197,12 +206,25 @@ def restore(damaged, region, *, s2=None, template=None, method="blend_ga", contr
     t_mesh = time.perf_counter()
     measured = _measure(out, fill["shape"], region, reference, ref_mesh, rims, h, fill["figures"],
                         fill.get("spacemap"))
+    if ref_mesh is not None:
+        out = out.with_quality(_distance_map(out, region, ref_mesh, h, g))
     t_end = time.perf_counter()
     report = RestorationReport(
         method=opts.method, voxel_size=h, points=int(len(P)), rims=len(rims), **fill["figures"], **measured,
         **times, seconds_mesh=t_mesh - t_mesh0, seconds_measure=t_end - t_mesh, seconds=t_end - t0)
     say(f"{opts.method}: {'valid' if report.valid else 'INVALID'}, {report.seconds:.2f} s")
-    return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"])
+    return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"], rims)
+
+
+def _distance_map(out, region, ref_mesh, h, g):
+    """Each vertex's signed distance to the intact surface where the fill may have
+    moved it (within the seam and the growth of the region, and 4 voxels more); 0
+    elsewhere, where the surviving surface is kept exactly."""
+    reach = max(_seam(region, h), g) + 4 * h
+    q = np.zeros(len(out.vertices))
+    near = region(out.vertices) > -reach
+    q[near] = signed_distance(out.vertices[near], ref_mesh, region, 2 * reach)
+    return q
 
 
 def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mesh=None):
@@ -213,19 +235,64 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mes
     core = cavity_core(region, rims, h)
     s2_pts = None if s2 is None else _s2_data(s2, damaged, region, rims, h)
     bl = guides = None
-    if opts.blends:                       # blend() finds its own rims on P (see there why)
-        bl = blend(P, N, region, h, control=opts.control_points, steps=opts.steps, s2=s2_pts,
-                   optimize=opts.method == "blend_ga", population=opts.population,
-                   generations=opts.generations, lam=opts.lam, m=opts.m, seed=opts.seed,
-                   optimizer=opts.optimizer, log=say,
-                   quality=None if ref_mesh is None or opts.method != "blend_ga" else _point_quality(ref_mesh, h))
-        guides = _guides(bl, s2, h)
     pts, nrm = _fit_data(P, N, s2_pts, opts)
+
+    def run_blend(optimize):
+        return blend(P, N, region, h, control=opts.control_points, steps=opts.steps, s2=s2_pts,
+                     optimize=optimize, population=opts.population,
+                     generations=opts.generations, lam=opts.lam, m=opts.m, seed=opts.seed,
+                     optimizer=opts.optimizer, log=say,
+                     quality=None if ref_mesh is None or not optimize else _point_quality(ref_mesh, h))
+
+    def fill(bl):
+        fld, gaps = _fit_field(pts, nrm, None if bl is None else _guides(bl, s2, h), rims, opts.method)
+        return fld, gaps, _graft(damaged, fld if core is None else (fld | core), region, rims, pts, h, g)
+
+    t_fit = 0.0
+    if opts.blends:                       # blend() finds its own rims on P (see there why)
+        bl = run_blend(opts.method == "blend_ga")
     t_blend = time.perf_counter()
-    fld, gaps = _fit_field(pts, nrm, guides, rims, opts.method)
-    times["seconds_blend"], times["seconds_fit"] = t_blend - t0, time.perf_counter() - t_blend
-    shape = _graft(damaged, fld if core is None else (fld | core), region, rims, pts, h, g)
-    return {"shape": shape, "field": fld, "blend": bl, "figures": {**_blend_figures(bl), "gap_warnings": gaps}}
+    fld, gaps, shape = fill(bl)
+    t_fit += time.perf_counter() - t_blend
+    guard = None
+    if opts.method == "blend_ga":
+        # what a user sees decides, not the fitness: the optimiser's fill is kept only
+        # where its mesh is no rougher in the region than the fill from the initial
+        # destinations (the gluing spots' fitness does not rank that: on the wall
+        # defect and the lost cusp it chose fills 9-12 % rougher)
+        t1 = time.perf_counter()
+        bl0 = run_blend(False)
+        t2 = time.perf_counter()
+        fld0, gaps0, shape0 = fill(bl0)
+        r_opt, r_init = (_fill_roughness(s, region, damaged, h) for s in (shape, shape0))
+        keep = r_opt is None or r_init is None or r_opt <= r_init      # the report's own measure: no tolerance
+        guard = {"optimised": r_opt, "initial": r_init, "kept": "optimised" if keep else "initial"}
+        say(f"blend_ga: fill roughness {r_opt} (optimised) against {r_init} (initial destinations): "
+            f"the {guard['kept']} kept")
+        if not keep:
+            bl, fld, gaps, shape = bl0, fld0, gaps0, shape0
+        t_blend += t2 - t1
+        t_fit += time.perf_counter() - t2
+    times["seconds_blend"], times["seconds_fit"] = t_blend - t0, t_fit
+    figures = {**_blend_figures(bl), "gap_warnings": gaps}
+    if guard is not None:
+        figures["optimiser_guard"] = guard
+    return {"shape": shape, "field": fld, "blend": bl, "figures": figures}
+
+
+def _fill_roughness(shape, region, damaged, h):
+    """The mean roughness (degrees) of the grafted solid ``shape``'s mesh inside
+    ``region``, as the report measures it (:func:`~volcsg.restoration.measures.roughness`),
+    from the solid sampled and meshed only around the part of the region where the fill
+    may act (its zone); None where no face lies inside it."""
+    lo = np.maximum.reduce([region.bounds[0], damaged.bounds[0], shape.zone.bounds[0]]) - 8 * h
+    hi = np.minimum.reduce([region.bounds[1], damaged.bounds[1], shape.zone.bounds[1]]) + 8 * h
+    try:
+        _, m = sample_mesh(shape, h, bounds=(lo, hi))
+    except EmptyResultError:
+        return None
+    rough = roughness(m, region, h)
+    return float(rough.mean()) if len(rough) else None
 
 
 def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, say, cluster, times, ref_mesh):
@@ -243,8 +310,18 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m, far_points=surviving[0])
     rec = Recorder(fit.fitness)
     best, hist = _tune_template(fit, rec, opts)
-    sm = fit.spacemap(best)
     model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ normal_matrix(al.matrix)))   # aligned samples
+    guard = None
+    if opts.method == "blend_ga":
+        # as for the point blend: the optimiser's warp is kept only where the warped
+        # model's patch is no rougher than with the initial creature
+        mp, mn = _model_samples(model, region, h)
+        q_opt, q_init = (x["roughness_deg"] for x in quality(fit, np.array([best, fit.x0]), mp, mn, region, None, h))
+        keep = q_opt is None or q_init is None or q_opt <= (1 + GUARD_TOLERANCE) * q_init
+        guard = {"optimised": q_opt, "initial": q_init, "kept": "optimised" if keep else "initial"}
+        if not keep:
+            best = fit.x0
+    sm = fit.spacemap(best)
     tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
     seam = _seam(region, h)
     zone = region.offset(max(g, seam)) if region.distance_outside else region
@@ -265,8 +342,17 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
                "template": {"ignored": False, "alignment": {**al.to_dict(), "stages": stages},
                             "nodes": int(len(fit.nodes)), **tracked},
                "rank_correlation": tracked.get("rank_correlation")}
+    if guard is not None:
+        figures["optimiser_guard"] = guard
     return {"shape": Grafted(damaged, warped, zone, region, seam), "field": warped, "blend": fit, "figures": figures,
             "spacemap": sm}
+
+
+def _model_samples(model, region, h):
+    """The aligned model's surface samples near the region, 1.5 voxels apart."""
+    near = region(model[0]) > -4 * h
+    keep = poisson_subsample(model[0][near], 1.5 * h)
+    return model[0][near][keep], model[1][near][keep]
 
 
 def _held_out(points, fit, rim, h):
@@ -284,9 +370,7 @@ def _track_quality(fit, rec, model, region, ref_mesh, h, checkpoints=10):
     against the reference's mesh when given) of the best creature so far at up to
     ``checkpoints`` generations, and the rank correlation between fitness and quality
     over the first and the last population the optimiser evaluated."""
-    near = region(model[0]) > -4 * h
-    keep = poisson_subsample(model[0][near], 1.5 * h)
-    mp, mn = model[0][near][keep], model[1][near][keep]
+    mp, mn = _model_samples(model, region, h)
     ref_pts = None if ref_mesh is None else ref_mesh.vertices
 
     def measure(creatures):

@@ -216,6 +216,44 @@ def surface_error(m, region, reference_mesh, samples=250_000, seed=0):
     return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())
 
 
+def signed_distance(points, reference_mesh, region, reach, samples=250_000, seed=0):
+    """The signed distance of ``points`` near ``region`` to the intact surface:
+    positive outside it (material in excess), negative inside (material short).
+
+    As in :func:`surface_error`: the distance to the tangent plane of the nearest of
+    ``samples`` area-weighted samples of the reference's faces within ``reach`` of the
+    region (the plain distance, signed by that plane, where the nearest sample lies off
+    to the side).
+
+    Parameters
+    ----------
+    points : (N, 3) ndarray of float64
+    reference_mesh : Mesh
+        The intact solid's mesh.
+    region : Shape
+        The defect's region: the reference's faces within ``reach`` of it are sampled.
+    reach : float
+        World units.
+    samples : int
+    seed : int
+
+    Returns
+    -------
+    (N,) ndarray of float64
+        World units.
+    """
+    rt = reference_mesh.vertices[reference_mesh.faces]
+    rt = rt[region(rt.mean(axis=1)) > -reach]
+    if not len(rt) or not len(points):
+        return np.zeros(len(points))
+    pts, nrm = sample_triangles(rt, samples, seed)
+    dist, j = cKDTree(pts).query(points, workers=-1)
+    plane = np.sum((points - pts[j]) * nrm[j], axis=1)
+    rt_area = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1).sum()
+    side = np.sqrt(np.maximum(dist * dist - plane * plane, 0.0))
+    return np.where(side <= 2.0 * np.sqrt(rt_area / samples), plane, np.copysign(dist, plane))
+
+
 def top_error(m, reference_mesh, region, axis):
     """How far the restored surface's highest point inside ``region`` lies from the
     reference's, along ``axis`` (the hole's outward axis): for a drilled cusp, the

@@ -17,6 +17,14 @@ from .optimizers import OPTIMIZERS
 
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")   # every restoration method, in the paper's order
 LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
+# blend_ga with a template keeps the optimiser's warp only where the warped model's
+# patch is no rougher than with the initial creature by more than this share (that
+# roughness is measured on the warped model's samples, without meshing, and resolves
+# about 1 %: the fills' mesh roughness moved by -0.5..+0.7 % between blend and blend_ga
+# over the molar's library family while the hole error fell by 4-35 %).  The point
+# blend's guard meshes both fills around the region and compares the report's own
+# roughness, with no tolerance.
+GUARD_TOLERANCE = 0.01
 
 # Ceilings of the options (issue 13: no input may run until killed or eat the machine).
 # The defaults are far below them; a run at the ceilings is slow but finishes.

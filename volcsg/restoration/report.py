@@ -86,8 +86,10 @@ class RestorationReport:
         None without a reference.
     template : dict or None
         With a template: ``{"ignored": False, "alignment": {scale, angle_deg,
-        translation, rms, overlap, iterations}, "nodes"}``, or ``{"ignored": True,
-        "reason"}`` for a method that does not use it; None without one.
+        translation, rms, overlap, iterations, stretch, tolerance, stages}, "nodes"}``
+        (``stages``: the registration's residual after the similarity, the affine and
+        the non-rigid stage), or ``{"ignored": True, "reason"}`` for a method that does
+        not use it; None without one.
     rank_correlation : dict or None
         ``blend_ga`` with a reference: Spearman's rank correlation between the fitness
         and the quality of the patch each creature makes (``roughness_deg``,
@@ -95,6 +97,11 @@ class RestorationReport:
         (positive: a lower fitness, a better patch).  For the point blend the mean over
         its steps (each step's own in its ``fitness`` entry; the quality of a step's new
         synthetic points), with a template that of the warped model's points.
+    optimiser_guard : dict or None
+        ``blend_ga``: the reference-free roughness (degrees) of the fill the optimiser's
+        creatures make and of the fill from the initial ones, and which was kept
+        (``{"optimised", "initial", "kept"}``): the optimiser's result is kept only where
+        it is no rougher.  None for the other methods.
     seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
         Wall-clock time of the stages and in all.
     """
@@ -131,6 +138,7 @@ class RestorationReport:
     top_error: float | None = None
     template: dict | None = None
     rank_correlation: dict | None = None
+    optimiser_guard: dict | None = None
     seconds_blend: float = 0.0
     seconds_fit: float = 0.0
     seconds_mesh: float = 0.0
@@ -156,6 +164,8 @@ class RestorationReport:
             skip.update(_REFERENCE_ONLY)
         if self.template is None:
             skip.add("template")
+        if self.optimiser_guard is None:
+            skip.add("optimiser_guard")
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
 
 

@@ -110,6 +110,7 @@ def _planned_files(scene, names):
     extra += [f"sections_{m}" for m in scene.sections["methods"]] if scene.sections else []
     planned = [f"{n}.{fmt}" for n in names + extra for fmt in scene.formats]
     planned += ["restoration.png"] if extra else []
+    planned += ["restoration_closeup.png"] if scene.reconstruct and scene.reconstruct.get("reference") else []
     rec = scene.reconstruct or {}
     planned += ["template.png"] if rec.get("template") else []
     planned += ["optimiser_blend_ga.png"] if "blend_ga" in rec.get("methods", []) else []
@@ -254,11 +255,30 @@ def _write_previews(run, staging):
         dam = scene.reconstruct["damaged"]
         fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
         fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in run.restorations.items()]
-        render(fig, staging / "restoration.png")
+        rims = [[r.points for r in rest.rims or []] for _, rest in run.restorations.values()]
+        outlines = [rims[0] if rims else []] * (len(fig) - len(rims)) + rims
+        render(fig, staging / "restoration.png", outlines=outlines)
         files.append("restoration.png")
+        files += _closeup(run, staging, fig, outlines)
         files += _template_panel(run, staging)
     files += _optimiser_plots(run, staging)
     return files
+
+
+def _closeup(run, staging, fig, outlines):
+    """``restoration_closeup.png``: the same panels framed on the defect (the rims' box,
+    grown by half its size), the restorations coloured by their distance to the intact
+    surface; written when the scene names a reference."""
+    from ..io.preview import render
+
+    rest = [r for _, r in run.restorations.values() if r.rims]
+    if not run.scene.reconstruct.get("reference") or not rest:
+        return []
+    pts = np.vstack([rim.points for rim in rest[0].rims])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.5 * float((hi - lo).max()) + 4 * run.voxel_size
+    render(fig, staging / "restoration_closeup.png", outlines=outlines, focus=(lo - pad, hi + pad))
+    return ["restoration_closeup.png"]
 
 
 def _template_panel(run, staging):

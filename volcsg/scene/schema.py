@@ -32,7 +32,7 @@ TYPES = {
     "circle": (shapes.circle, {"radius": "num", "center": "num|vec2"}),
     "rectangle": (shapes.rectangle, {"size": "num|vec2", "center": "num|vec2", "rounding": "num"}),
     "regular_polygon": (shapes.regular_polygon, {"n": "int", "radius": "num", "center": "num|vec2"}),
-    "mesh": (shapes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num"}),
+    "mesh": (shapes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num", "close": "bool"}),
     "volume": (shapes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
                                     "inside": "str"}),
 }

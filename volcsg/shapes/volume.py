@@ -355,7 +355,7 @@ def check_closed(faces, name):
                              "close it first with `volcsg fill`")
 
 
-def from_mesh(mesh, voxel_size=None, band=3):
+def from_mesh(mesh, voxel_size=None, band=3, close=False):
     """A closed triangle mesh as a Shape (``f > 0`` inside), through OpenVDB's converter.
 
     The mesh becomes a narrow-band signed distance level set (OpenVDB's
@@ -373,6 +373,11 @@ def from_mesh(mesh, voxel_size=None, band=3):
         extent / 128.  Sample the Shape no finer than this: detail below it is gone.
     band : float
         Half-width of the stored band in voxels (>= 2; 3 as OpenVDB's default).
+    close : bool
+        Close an open mesh first (a library crown or an intra-oral scan, open at its
+        margin): its holes are patched on a CSRBF field fitted to its surface, as
+        ``volcsg fill`` does (:func:`volcsg.restoration.fill.fill_mesh`, at
+        ``voxel_size``); a closed mesh is taken as it is.
 
     Returns
     -------
@@ -388,12 +393,14 @@ def from_mesh(mesh, voxel_size=None, band=3):
         An unreadable mesh file.
     """
     v, f, name = _mesh_arrays(mesh)
-    check_closed(f, name)
     lo, hi = v.min(axis=0), v.max(axis=0)
     if voxel_size is None:
         from ..util import default_voxel_size
         voxel_size = default_voxel_size(lo, hi)
     h = positive(voxel_size, "voxel_size")
+    if close:
+        v, f = _closed(v, f, h, name)
+    check_closed(f, name)
     band = positive(band, "band")
     if not 2 <= band <= MAX_BAND:
         raise ParameterError(f"band must be between 2 and {MAX_BAND} voxels, got {band!r}")
@@ -408,6 +415,22 @@ def from_mesh(mesh, voxel_size=None, band=3):
         raise ParameterError(f"{name}: OpenVDB cannot make a level set at voxel_size {h:.3g} "
                              f"({' '.join(str(e).split())})") from None
     return volume_from_grid(grid, iso=None, source=name)
+
+
+def _closed(v, f, h, name):
+    """``(vertices, faces)`` of the mesh with its holes patched (``volcsg fill``'s
+    patches); the mesh as it is when it has no hole."""
+    from ..meshing.validation import edge_census
+    _, inv, cnt = edge_census(f)
+    if not np.any(cnt[inv] == 1):
+        return v, f
+    from ..meshing.mesh import Mesh
+    from ..restoration.fill import FillError, fill_mesh
+    try:
+        out, _, _ = fill_mesh(Mesh(v, f), voxel_size=h)
+    except FillError as e:
+        raise ParameterError(f"{name}: cannot close the open mesh: {e}") from None
+    return out.vertices, out.faces
 
 
 def _check_band_memory(v, f, h, band, name):
