@@ -75,7 +75,11 @@ def test_blend_restores_a_drilled_ball(drilled, blends, method):
     assert len(q) == len(d) == 12
     assert rep.seconds >= rep.seconds_fit > 0
     assert r.shape([(0.3, 0.2, 0.8)])[0] > 0 > (ball - drill)([(0.3, 0.2, 0.8)])[0]
-    assert list(rep.to_dict()) == BLEND_KEYS
+    # blend_ga says which fill its guard kept (the optimiser's or the initial destinations')
+    keys = list(BLEND_KEYS)
+    if method == "blend_ga":
+        keys.insert(keys.index("rank_correlation") + 1, "optimiser_guard")
+    assert list(rep.to_dict()) == keys
 
 
 def test_optimised_blend_has_lower_fitness(blends):

@@ -185,3 +185,19 @@ def test_the_optimiser_is_kept_only_where_it_is_no_rougher():
     assert rep.roughness_deg["mean"] <= max(g["optimised"], g["initial"])
     assert "optimiser_guard" in rep.to_dict()
     assert "optimiser_guard" not in volcsg.restore(ball - drill, drill, method="csrbf", voxel_size=0.08).report.to_dict()
+
+
+@pytest.mark.parametrize("h", [0.1, 0.2])
+def test_a_second_molar_is_accepted_at_every_voxel_size(h):
+    """Another kind of molar (other cusps, fissures and walls, 8 % / 7 % / 5 % other
+    proportions, turned): the similarity alone leaves much of it out of tolerance, the
+    affine stage brings nearly all of it in, at either voxel size."""
+    patient = volcsg.models.molar(resolution=81)
+    second = (volcsg.models.molar(resolution=81, cusp_height=1.2, fissure_depth=1.2, wall_exponent=4.5)
+              .scale((1.08, 0.93, 0.95)).rotate((0.1, 0.3, 1.0), 6.0, about=(0, 0, 3)))
+    pts, nrm = surface_points(patient, h)
+    mp, mn = surface_points(second, h)
+    al = align(mp, mn, pts, nrm, h)
+    assert al.stages["similarity"]["overlap"] < 0.9
+    # (the RMS is to the nearest model vertex: its floor grows with the voxel)
+    assert al.overlap > 0.97 and al.stages["affine"]["rms"] < 0.8 * al.stages["similarity"]["rms"]

@@ -88,7 +88,9 @@ class Restoration:
     mesh : Mesh
         Its mesh.
     blend : BlendResult or None
-        The blend's synthetic surface and figures (the blend methods only).
+        The blend's synthetic surface and figures (the blend methods only); for
+        ``blend_ga``, the optimiser's run, also where ``report.optimiser_guard`` says
+        that the fill from the initial destinations was kept.
     rims : list of Rim
         The hole's rims (ordered loops of surviving surface points around it).
 
@@ -269,8 +271,8 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mes
         guard = {"optimised": r_opt, "initial": r_init, "kept": "optimised" if keep else "initial"}
         say(f"blend_ga: fill roughness {r_opt} (optimised) against {r_init} (initial destinations): "
             f"the {guard['kept']} kept")
-        if not keep:
-            bl, fld, gaps, shape = bl0, fld0, gaps0, shape0
+        if not keep:                      # the report keeps the optimiser's figures (what it did)
+            fld, gaps, shape = fld0, gaps0, shape0
         t_blend += t2 - t1
         t_fit += time.perf_counter() - t2
     times["seconds_blend"], times["seconds_fit"] = t_blend - t0, t_fit

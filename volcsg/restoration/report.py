@@ -101,7 +101,9 @@ class RestorationReport:
         ``blend_ga``: the reference-free roughness (degrees) of the fill the optimiser's
         creatures make and of the fill from the initial ones, and which was kept
         (``{"optimised", "initial", "kept"}``): the optimiser's result is kept only where
-        it is no rougher.  None for the other methods.
+        it is no rougher.  The blend's figures (fitness, synthetic points, control points,
+        bending energy) stay those of the optimiser's run either way.  None for the other
+        methods.
     seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
         Wall-clock time of the stages and in all.
     """

@@ -248,7 +248,6 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
     ps, ns = points[sub], normals[sub]
     extent = float(np.ptp(points, axis=0).max())
     tol, floor = ALIGN_TOLERANCE * extent, ALIGN_PAIR_FLOOR * extent
-    m4 = np.eye(4)
     model = (model_points, model_normals, cKDTree(model_points))
     start = float(np.median(model[2].query(ps)[0]))
     if start > ALIGN_MAX_START * extent:
@@ -261,42 +260,18 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
         _, dist, _, ok = _pairs(model, m, ps, ns, tol, lambda d: tol)
         return (float(np.sqrt(np.mean(dist[ok] ** 2))) if ok.any() else float("inf")), float(np.mean(ok))
 
-    runs = 0
-    for it in range(iterations):
-        # a few point-to-point (Umeyama) steps find the basin; point-to-plane steps then
-        # converge without sliding along the surface (rotations about a near-symmetry)
-        moved, dist, j, ok = _pairs(model, m4, ps, ns, floor, lambda d: 3 * np.median(d))
-        runs += 1
-        if np.count_nonzero(ok) < 10:
-            break
-        if it < 5:
-            s, rot, t = _similarity(model_points[j[ok]], ps[ok])
-            m4 = np.eye(4)
-            m4[:3, :3], m4[:3, 3] = s * rot, t
-        else:
-            step = _plane_step(moved[ok], ps[ok], ns[ok])
-            m4 = step @ m4
-            if np.abs(step - np.eye(4)).max() < 1e-7:
-                break
+    m4, runs = _similarity_stage(model, ps, ns, floor, iterations)
     sim_rms, sim_overlap = residual(m4)
     stages = {"similarity": {"rms": sim_rms, "overlap": sim_overlap}}
     if affine:
         best = m4
-        for _ in range(AFFINE_ITERATIONS):
-            moved, dist, j, ok = _pairs(model, m4, ps, ns, floor,
-                                        lambda d: 3 * np.median(d))
-            runs += 1
-            if np.count_nonzero(ok) < 20:
-                break
-            step = _affine_step(moved[ok], ps[ok], ns[ok])
-            m4 = step @ m4
-            if np.abs(step - np.eye(4)).max() < 1e-7:
-                break
+        m4, more = _affine_stage(model, m4, ps, ns, floor)
+        runs += more
         aff_rms, aff_overlap = residual(m4)
-        # proportions are changed only where that fits clearly better: on a nearly
-        # symmetric part a shear can stand in for a rotation and fit no better
-        # nor where it turns the model away from the similarity's pose (on a nearly round
-        # part the turn is not seen by the surface, and the affine steps drift in it)
+        # proportions are changed only where that fits clearly better (on a nearly
+        # symmetric part a shear can stand in for a rotation and fit no better), and
+        # not where it turns the model away from the similarity's pose (on a nearly
+        # round part the turn is not seen by the surface, and the affine steps drift in it)
         u, _, vt = np.linalg.svd(m4[:3, :3] @ np.linalg.inv(best[:3, :3]))
         turn = float(np.degrees(np.arccos(np.clip((np.trace(u @ vt) - 1) / 2, -1.0, 1.0))))
         if not (aff_rms < AFFINE_GAIN * sim_rms and aff_overlap >= sim_overlap - 0.02
@@ -304,14 +279,58 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
             m4, aff_rms, aff_overlap = best, sim_rms, sim_overlap
         stages["affine"] = {"rms": aff_rms, "overlap": aff_overlap}
     rms, overlap = residual(m4)
-    last = "affine" if affine else "similarity"
+    s, angle, stretch = _polar(m4[:3, :3])
+    _refuse(rms, overlap, s, angle, stretch, extent, tol, "affine" if affine else "similarity")
+    return Alignment(m4, s, angle, m4[:3, 3].copy(), rms, overlap, runs, stretch, stages, tol)
+
+
+def _similarity_stage(model, ps, ns, floor, iterations):
+    """ICP with a similarity: a few point-to-point (Umeyama) steps find the basin,
+    point-to-plane steps then converge without sliding along the surface (rotations
+    about a near-symmetry).  Returns the 4x4 matrix and the iterations run."""
+    m4, runs = np.eye(4), 0
+    for it in range(iterations):
+        moved, dist, j, ok = _pairs(model, m4, ps, ns, floor, lambda d: 3 * np.median(d))
+        runs += 1
+        if np.count_nonzero(ok) < 10:
+            break
+        if it < 5:
+            s, rot, t = _similarity(model[0][j[ok]], ps[ok])
+            m4 = np.eye(4)
+            m4[:3, :3], m4[:3, 3] = s * rot, t
+        else:
+            step = _plane_step(moved[ok], ps[ok], ns[ok])
+            m4 = step @ m4
+            if np.abs(step - np.eye(4)).max() < 1e-7:
+                break
+    return m4, runs
+
+
+def _affine_stage(model, m4, ps, ns, floor):
+    """Point-to-plane ICP steps of a general affine map from ``m4``: the 4x4 matrix and
+    the iterations run."""
+    runs = 0
+    for _ in range(AFFINE_ITERATIONS):
+        moved, dist, j, ok = _pairs(model, m4, ps, ns, floor, lambda d: 3 * np.median(d))
+        runs += 1
+        if np.count_nonzero(ok) < 20:
+            break
+        step = _affine_step(moved[ok], ps[ok], ns[ok])
+        m4 = step @ m4
+        if np.abs(step - np.eye(4)).max() < 1e-7:
+            break
+    return m4, runs
+
+
+def _refuse(rms, overlap, s, angle, stretch, extent, tol, last):
+    """The TemplateError of an alignment that is none (see :func:`align`), naming the
+    figure that decided."""
     if overlap < ALIGN_MIN_OVERLAP or rms > ALIGN_MAX_RMS * extent:
         raise TemplateError(
             f"the template cannot be aligned to the surviving surface: after the {last} stage only "
             f"{100 * overlap:.0f}% of it lies within {tol:.3g} ({100 * ALIGN_TOLERANCE:g}% of the object's "
             f"extent {extent:.3g}) of the template (need {100 * ALIGN_MIN_OVERLAP:.0f}%), RMS {rms:.3g} "
             f"(limit {ALIGN_MAX_RMS * extent:.3g}); is the template too far, too small or another shape?")
-    s, angle, stretch = _polar(m4[:3, :3])
     if angle > ALIGN_MAX_ANGLE or not 1 / ALIGN_MAX_SCALE <= s <= ALIGN_MAX_SCALE:
         raise TemplateError(
             f"the template cannot be aligned to the surviving surface: it would have to be turned "
@@ -322,7 +341,6 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
             f"the template cannot be aligned to the surviving surface: its proportions would have to change "
             f"by {stretch.min():.3g}..{stretch.max():.3g} (limit {1 / ALIGN_MAX_STRETCH:.2f}..{ALIGN_MAX_STRETCH:.2f}); "
             f"is it a model of the same kind of object?")
-    return Alignment(m4, s, angle, m4[:3, 3].copy(), rms, overlap, runs, stretch, stages, tol)
 
 
 def project(shape, p, normals, h, iters=6):
