@@ -30,7 +30,7 @@ import numpy as np
 import volcsg
 from volcsg.restoration.fill import distance_away_from_holes, distance_to, fill_mesh, surface_samples
 from volcsg.restoration.holes import compact
-from volcsg.restoration.rims import boundary_loops
+from volcsg.meshing.topology import boundary_loops
 from volcsg.meshing.mesh import Mesh
 
 R_TORUS, r_TORUS = 1.0, 0.35
@@ -241,7 +241,7 @@ def away_hausdorff(out, holey):
         drop); in units of :data:`H`.
     """
     from scipy.spatial import cKDTree
-    from volcsg.restoration.holes import components
+    from volcsg.meshing.topology import components
     loops = boundary_loops(holey)
     lab = components(holey)
     small = np.bincount(lab)[lab] < 32
@@ -352,7 +352,7 @@ def run_figure(methods=METHODS, png=None):
         far the closed tube reaches past its cut and from its axis near the tip, in tube
         radii: a flat cap is 0 and 1, a hemisphere 1 and 1) and ``away_hd``.
     """
-    from volcsg.restoration.holes import components, surface_genus
+    from volcsg.meshing.topology import components, surface_genus
     fig = figure()
     rows, shown = [], [("input", fig)]
     for method in methods:

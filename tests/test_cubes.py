@@ -8,7 +8,7 @@ from skimage.measure import marching_cubes
 
 from volcsg.meshing import cubes
 from volcsg.meshing.bricks import brick_triangles
-from volcsg.meshing.validation import edge_counts
+from volcsg.meshing.topology import edge_counts
 
 
 def _ellipsoid(n=40):

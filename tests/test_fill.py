@@ -11,7 +11,7 @@ import volcsg
 from volcsg.errors import ParameterError
 from volcsg.restoration.fill import FillError, FillReport, fill_elevation, fill_mesh, hole_stats
 from volcsg.restoration.holes import compact
-from volcsg.restoration.rims import boundary_loops
+from volcsg.meshing.topology import boundary_loops
 from volcsg.meshing.mesh import Mesh
 
 

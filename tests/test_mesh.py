@@ -5,7 +5,7 @@ import pytest
 import volcsg
 from volcsg.errors import ParameterError
 from volcsg.meshing.mesh import MC_BRICK, Mesh
-from volcsg.meshing.validation import edge_counts
+from volcsg.meshing.topology import edge_counts
 
 
 def classic():

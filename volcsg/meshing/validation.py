@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .mesh import Mesh
+from .topology import edge_counts
 
 
 @dataclass
@@ -83,55 +84,6 @@ class Report:
         str
         """
         return json.dumps(self.to_dict(), indent=indent)
-
-
-def edge_census(faces):
-    """The edges of a triangle mesh, directed and undirected.
-
-    Parameters
-    ----------
-    faces : (F, 3) ndarray of int
-
-    Returns
-    -------
-    e : (3F, 2) ndarray of int64
-        Directed edges ``(0, 1)``, ``(1, 2)``, ``(2, 0)`` of every face (all first
-        edges, then all second, then all third).
-    inv : (3F,) ndarray of int64
-        Index of each directed edge's undirected edge.
-    cnt : (U,) ndarray of int64
-        Number of directed edges (faces) on each undirected edge.
-    """
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
-    lo, hi = e.min(axis=1), e.max(axis=1)
-    key = lo * (int(faces.max()) + 1) + hi          # one int64 per undirected edge
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    return e, inv.reshape(-1), cnt
-
-
-def edge_counts(faces):
-    """``(boundary, nonmanifold, misoriented)`` undirected edge counts of ``faces (F, 3)``.
-
-    Parameters
-    ----------
-    faces : (F, 3) ndarray of int
-
-    Returns
-    -------
-    boundary : int
-        Edges used by exactly one face.
-    nonmanifold : int
-        Edges used by more than two faces.
-    misoriented : int
-        Edges used by two faces that traverse it in the same direction.
-    """
-    e, inv, cnt = edge_census(faces)
-    boundary = int(np.count_nonzero(cnt == 1))
-    nonmanifold = int(np.count_nonzero(cnt > 2))
-    # on an edge used twice, the two directed copies must differ (opposite directions)
-    fsum = np.bincount(inv, weights=(e[:, 0] < e[:, 1]), minlength=len(cnt))
-    misoriented = int(np.count_nonzero((cnt == 2) & (fsum != 1)))
-    return boundary, nonmanifold, misoriented
 
 
 def repeats_directed_edge(faces):

@@ -236,7 +236,7 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mes
     t0 = time.perf_counter()
     core = cavity_core(region, rims, h)
     s2_pts = None if s2 is None else _s2_data(s2, damaged, region, rims, h)
-    bl = guides = None
+    bl = None
     pts, nrm = _fit_data(P, N, s2_pts, opts)
 
     def run_blend(optimize):

@@ -27,12 +27,12 @@ from ..errors import ParameterError, VolcsgError
 from ..fields import rbf
 from ..fields.points import sample_triangles
 from ..meshing.mesh import Mesh
-from ..meshing.validation import edge_census, validate
+from ..meshing.topology import boundary_loops, components, edge_census, surface_genus
+from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from ..shapes.csg import union
 from ..util import default_voxel_size
-from .holes import close_loops, compact, components, drop_specks, surface_genus, trim_ears
-from .rims import boundary_loops
+from .holes import close_loops, compact, drop_specks, trim_ears
 
 
 class FillError(VolcsgError, ValueError):

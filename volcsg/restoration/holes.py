@@ -13,10 +13,10 @@ triangles folded over a jagged rim are flipped away (``unfold_rim``).  The loop'
 input's rim edges exactly and the input's triangles are kept as they are;
 ``close_loops`` patches many loops of one mesh.
 
-``components`` / ``drop_specks`` find and drop tiny components, ``trim_ears`` the
-faces that stick into a hole; ``surface_genus`` is the genus of a (possibly open)
-surface summed over its components; ``rim_angles`` the kink between a patch and the
-input across the rim.
+``drop_specks`` drops tiny components, ``trim_ears`` the faces that stick into a
+hole; ``rim_angles`` is the kink between a patch and the input across the rim.  (The
+mesh's topology, its components, boundary loops and genus, is
+:mod:`volcsg.meshing.topology`'s.)
 """
 from __future__ import annotations
 
@@ -24,13 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import Delaunay
 
 from ..meshing.mesh import Mesh
-from ..meshing.validation import edge_census
-from .rims import boundary_loops
+from ..meshing.topology import adjacency, components, edge_census
+from .projection import project
 
 MAX_SIMPLE_CHECK = 3000      # loops longer than this skip the planar projection (O(n^2) test)
 FOOTPRINT_SLACK = 1.25       # a projected patch may reach this times the loop's radius (+2 voxels)
@@ -62,25 +61,6 @@ class Patch:
     faces: np.ndarray
     kind: str
     refused: str | None = None
-
-
-def components(mesh):
-    """The connected components of ``mesh``'s faces (sharing a vertex).
-
-    Parameters
-    ----------
-    mesh : Mesh
-
-    Returns
-    -------
-    (F,) ndarray of int64
-        A component label per face, ``0 .. C - 1``.
-    """
-    n = len(mesh.vertices)
-    f = mesh.faces
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
-    g = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    return connected_components(g, directed=False)[1][f[:, 0]].astype(np.int64)
 
 
 def drop_specks(mesh, min_faces):
@@ -156,37 +136,6 @@ def compact(vertices, faces):
     """
     used, inv = np.unique(faces.reshape(-1), return_inverse=True)
     return Mesh(vertices[used], inv.reshape(-1, 3))
-
-
-def surface_genus(mesh):
-    """The genus of ``mesh`` as a surface, summed over its components.
-
-    A component with ``V`` vertices, ``E`` edges, ``F`` faces and ``b`` boundary loops
-    has genus ``(2 - (V - E + F) - b) / 2``: capping each hole with a disc does not
-    change it.  (manifold3d's genus of a closed mesh is ``1 - chi / 2`` over all
-    components together.)
-
-    Parameters
-    ----------
-    mesh : Mesh
-
-    Returns
-    -------
-    int
-    """
-    if len(mesh.faces) == 0:
-        return 0
-    lab = components(mesh)
-    vlab = np.full(len(mesh.vertices), -1)
-    vlab[mesh.faces.reshape(-1)] = np.repeat(lab, 3)
-    e, inv, cnt = edge_census(mesh.faces)
-    first = np.zeros(len(cnt), dtype=np.int64)
-    first[inv] = np.arange(len(inv))
-    ncomp = lab.max() + 1
-    chi = (np.bincount(vlab[vlab >= 0], minlength=ncomp) - np.bincount(vlab[e[first, 0]], minlength=ncomp)
-           + np.bincount(lab, minlength=ncomp))
-    loops = np.bincount([vlab[lp[0]] for lp in boundary_loops(mesh)], minlength=ncomp)
-    return int(np.sum(2 - chi - loops) // 2)
 
 
 def loop_frame(points):
@@ -409,27 +358,6 @@ def folds(x, tris, k, rim_normals):
     return int(np.count_nonzero(a > FOLD_LIMIT)), float(a.max()), float(area[bad].sum() / max(area.sum(), 1e-300))
 
 
-def adjacency(mesh):
-    """The vertex adjacency of ``mesh`` as a symmetric CSR matrix.
-
-    Parameters
-    ----------
-    mesh : Mesh
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix
-        ``(V, V)``, non-zero where two vertices share an edge.
-    """
-    f = mesh.faces
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.vstack([e, e[:, ::-1]])
-    n = len(mesh.vertices)
-    a = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    a.data[:] = 1.0
-    return a
-
-
 def fair(loop_pts, ring, tris, start):
     """Positions of a patch's new vertices that minimise the discrete bending (the
     uniform bi-Laplacian) with the loop and the input's ring around it held fixed.
@@ -471,42 +399,6 @@ def fair(loop_pts, ring, tris, start):
     return x if np.all(np.isfinite(x)) else start
 
 
-def project(field, points, h, iters=20):
-    """Newton steps of ``points`` onto the zero surface of ``field`` along its gradient
-    (forward differences of 1e-3 voxel), each at most 2 voxels long.
-
-    Parameters
-    ----------
-    field : Shape
-    points : (M, 3) ndarray
-    h : float
-        Voxel size, world units.
-    iters : int
-
-    Returns
-    -------
-    points : (M, 3) ndarray
-        The moved points.
-    residual : float
-        The largest ``|f| / |grad f|`` left (an estimate of the distance to the zero
-        surface), world units.
-    """
-    p = points.copy()
-    res = np.inf
-    eps = 1e-3 * h
-    for _ in range(iters):
-        f = field(p)                                   # forward differences: one call of 3 M points
-        g = (field(np.concatenate([p + eps * e for e in np.eye(3)])).reshape(3, -1).T - f[:, None]) / eps
-        gg = np.maximum(np.sum(g * g, axis=1), 1e-300)
-        step = (f / gg)[:, None] * g
-        res = float(np.max(np.abs(f) / np.sqrt(gg)))
-        if res < 1e-4 * h:
-            break
-        ln = np.linalg.norm(step, axis=1, keepdims=True)
-        p -= step * np.minimum(1.0, 2 * h / np.maximum(ln, 1e-300))
-    return p, res
-
-
 def _normals(x, tris):
     t = x[tris]
     return np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
@@ -539,7 +431,7 @@ def _relax(x, tris, k, field, h, rounds=2):
     for _ in range(rounds):
         mean = avg[k:] @ x
         x = np.vstack([x[:k], 0.5 * x[k:] + 0.5 * mean])
-        x[k:], res = project(field, x[k:], h, iters=4)
+        x[k:], res = project(field, x[k:], h, iters=4, max_step=2 * h, gradient="forward", tol=1e-4 * h)
     return x[k:], res if m else 0.0
 
 
@@ -589,7 +481,7 @@ def patch_hole(mesh, loop, field, h, adj, rim_faces):
     ----------
     mesh : Mesh
     loop : (K,) ndarray of int
-        A boundary loop as :func:`volcsg.restoration.rims.boundary_loops` gives it
+        A boundary loop as :func:`volcsg.meshing.topology.boundary_loops` gives it
         (along the input's border edges; the patch runs the other way).
     field : Shape or None
         The fitted field whose zero surface the patch should follow (None: faired only).
@@ -643,7 +535,7 @@ def _on_field(field, faired, pts, ring_pts, tris, h, rim_n):
         return faired, None
     if _flat(pts, ring_pts, h):
         return faired, "the rim and the surface around it are flat: the patch is kept flat"
-    moved, res = project(field, faired, h)
+    moved, res = project(field, faired, h, iters=20, max_step=2 * h, gradient="forward", tol=1e-4 * h)
     why = _refusal(moved, pts, h, res)
     if why is not None:
         return faired, why

@@ -8,16 +8,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..fields.points import sample_triangles
+from .projection import project
 from ..util import unit
 
 
 def _project(shape, p, h, iters=4):
     """Newton steps onto the zero set of ``shape`` from ``p``; returns points and unit gradients."""
-    x = p.copy()
-    for _ in range(iters):
-        f = shape(x)
-        g = shape.gradient(x, eps=0.25 * h)
-        x = x - (f / np.maximum(np.sum(g * g, axis=1), 1e-300))[:, None] * g
+    x, _ = project(shape, p, h, iters=iters)
     return x, unit(shape.gradient(x, eps=0.25 * h))
 
 

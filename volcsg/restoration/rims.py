@@ -1,6 +1,6 @@
 """Rims of holes: where the surviving surface borders the region (``find_rims``), the
 rim's control points ``q_i`` (``control_points``), the hole's axis (``hole_axis``), and
-the open boundary loops of a mesh (``boundary_loops``, for ``volcsg fill``).
+(a mesh's open boundary loops are :func:`volcsg.meshing.topology.boundary_loops`).
 
 (The point-cloud gap detector that warns an RBF fit of holes its support cannot
 bridge, :func:`volcsg.fields.rbf.gaps`, works on unstructured points and stays with
@@ -16,7 +16,6 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import ParameterError
-from ..meshing.validation import edge_census
 from ..util import unit
 
 
@@ -147,30 +146,3 @@ def hole_axis(rims):
     return unit(axis + 1e-12), bool(np.linalg.norm(axis) >= 0.5 * len(rims))
 
 
-def boundary_loops(mesh):
-    """The holes of ``mesh``: a list of vertex-index arrays, one closed loop each."""
-    if len(mesh.faces) == 0:
-        return []
-    e, inv, cnt = edge_census(mesh.faces)
-    border = e[cnt[inv] == 1]
-    if len(border) == 0:
-        return []
-    nxt = {}
-    for a, b in border:
-        nxt.setdefault(int(a), []).append(int(b))
-    loops, seen = [], set()
-    for a, b in border:
-        a, b = int(a), int(b)
-        if (a, b) in seen:
-            continue
-        loop, cur, prev = [a], b, a
-        seen.add((a, b))
-        while cur != a and len(loop) <= len(border):
-            loop.append(cur)
-            cands = [x for x in nxt.get(cur, []) if (cur, x) not in seen]
-            if not cands:
-                break
-            prev, cur = cur, cands[0]
-            seen.add((prev, cur))
-        loops.append(np.array(loop, dtype=np.int64))
-    return loops

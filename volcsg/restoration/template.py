@@ -43,6 +43,7 @@ from ..fields.spacemap import SpaceMap
 from ..pipeline import sample_mesh
 from ..util import unit
 from .measures import neighbour_sums
+from .projection import project
 from .rims import control_points as rim_control_points
 from .stretch import SPOT, frame, quadric_height
 
@@ -343,29 +344,10 @@ def _refuse(rms, overlap, s, angle, stretch, extent, tol, last):
             f"is it a model of the same kind of object?")
 
 
-def project(shape, p, normals, h, iters=6):
-    """Points of ``shape``'s surface reached from ``p`` along ``normals`` by Newton steps.
-
-    Parameters
-    ----------
-    shape : Shape
-    p, normals : (N, 3) ndarray of float64
-        Start points and the unit directions to move along, world units.
-    h : float
-        Voxel size: the finite-difference step of the gradient is ``h / 4``.
-    iters : int
-
-    Returns
-    -------
-    (N, 3) ndarray of float64
-    """
-    x = p.copy()
-    for _ in range(iters):
-        f = shape(x)
-        g = np.sum(shape.gradient(x, eps=0.25 * h) * normals, axis=1)
-        step = f / np.where(np.abs(g) > 1e-3, g, np.copysign(1e-3, g + 1e-300))
-        x = x - np.clip(step, -4 * h, 4 * h)[:, None] * normals
-    return x
+def _onto(shape, p, normals, h):
+    """Points of ``shape``'s surface reached from ``p`` along ``normals``: six Newton
+    steps of at most 4 voxels (:func:`~volcsg.restoration.projection.project`)."""
+    return project(shape, p, h, along=normals, iters=6, max_step=4 * h)[0]
 
 
 class TemplateFit:
@@ -401,10 +383,10 @@ class TemplateFit:
         self.M = len(q)
         self.width = max(0.25 * rim.radius, 4 * h)
         self.frame = frame(q, n, inward, cKDTree(points), points, self.width)
-        rings = [project(surface, q - f * self.width * inward, n, h) for f in self.RINGS]
+        rings = [_onto(surface, q - f * self.width * inward, n, h) for f in self.RINGS]
         nodes = np.vstack([q] + rings)
         outward = unit(-surface.gradient(nodes, eps=0.25 * h))       # f > 0 inside
-        counter = project(model, nodes, outward, h)
+        counter = _onto(model, nodes, outward, h)
         self.far_dropped = 0
         if far_points is not None:
             far, far_out, far_counter = self._far_nodes(far_points, rim, surface, model)
@@ -432,7 +414,7 @@ class TemplateFit:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
         far = far[poisson_subsample(far, min(FAR_SPACING * rim.radius, NONRIGID_SPACING * extent))]
         out = unit(-surface.gradient(far, eps=0.25 * self.h))
-        counter = project(model, far, out, self.h)
+        counter = _onto(model, far, out, self.h)
         g = model.gradient(counter, eps=0.25 * self.h)
         off = np.abs(model(counter)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
         ok = (off < 0.25 * self.h) & (np.linalg.norm(counter - far, axis=1) < NONRIGID_MAX_MOVE * extent)

@@ -344,7 +344,7 @@ def _mesh_arrays(mesh):
 def check_closed(faces, name):
     """Raise a ParameterError unless ``faces`` form a closed, edge-manifold, consistently
     wound surface (what OpenVDB's converter needs to know inside from outside)."""
-    from ..meshing.validation import edge_counts
+    from ..meshing.topology import edge_counts
     if len(faces) < 4:
         raise ParameterError(f"{name}: {len(faces)} triangles cannot enclose a solid")
     boundary, nonmanifold, misoriented = edge_counts(faces)
@@ -420,7 +420,7 @@ def from_mesh(mesh, voxel_size=None, band=3, close=False):
 def _closed(v, f, h, name):
     """``(vertices, faces)`` of the mesh with its holes patched (``volcsg fill``'s
     patches); the mesh as it is when it has no hole."""
-    from ..meshing.validation import edge_census
+    from ..meshing.topology import edge_census
     _, inv, cnt = edge_census(f)
     if not np.any(cnt[inv] == 1):
         return v, f
