@@ -50,7 +50,7 @@ from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
 from .measures import (folds, hole_errors, rim_angles, roughness, roughness_summary, signed_distance,
                        surface_error, top_error)
-from .options import GUARD_TOLERANCE, LAMBDA, METHODS, RestoreOptions
+from .options import GUARD_TOLERANCE, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
@@ -110,10 +110,13 @@ class Restoration:
     rims: list = None
 
 
-def restore(damaged, region, *, s2=None, template=None, method="blend_ga", control_points=20, seed=0,
-            voxel_size=None, reference=None, steps=5, population=30, generations=40, lam=LAMBDA, m=2,
-            optimizer="differential_evolution", grow=None, patch=None, max_global=3000, log=None,
-            cluster=None):
+_D = RestoreOptions          # the defaults live there, once
+
+
+def restore(damaged, region, *, s2=None, template=None, method=_D.method, control_points=_D.control_points,
+            seed=_D.seed, voxel_size=_D.voxel_size, reference=None, steps=_D.steps, population=_D.population,
+            generations=_D.generations, lam=_D.lam, m=_D.m, optimizer=_D.optimizer, grow=_D.grow, patch=_D.patch,
+            max_global=_D.max_global, log=None, cluster=None):
     """Fill the part of ``damaged`` that ``region`` removed.
 
     Every argument is checked (:class:`~volcsg.restoration.options.RestoreOptions`)

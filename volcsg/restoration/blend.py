@@ -66,7 +66,7 @@ from ..errors import ParameterError
 from ..fields.points import pca_normals, poisson_subsample, smooth_points
 from ..util import unit
 from .optimizers import OPTIMIZERS
-from .options import LAMBDA
+from .options import LAMBDA, RestoreOptions
 from .rims import control_points, find_rims, tangent
 from .stretch import StretchStep, frame, hermite, paths
 from .template import Recorder
@@ -185,9 +185,12 @@ def _consistent(p, nrm, hint, cos=0.5):
     return p[ok], nrm[ok]
 
 
-def blend(surf_p, surf_n, region, h, *, control=20, steps=5, s2=None, optimize=True, population=30,
-          generations=40, lam=LAMBDA, m=2, seed=0, optimizer="differential_evolution", width=None, log=None,
-          quality=None):
+_D = RestoreOptions          # the defaults live there, once
+
+
+def blend(surf_p, surf_n, region, h, *, control=_D.control_points, steps=_D.steps, s2=None, optimize=True,
+          population=_D.population, generations=_D.generations, lam=_D.lam, m=_D.m, seed=_D.seed,
+          optimizer=_D.optimizer, width=None, log=None, quality=None):
     """Synthetic surface points in the hole: the paper's blend (see the module docstring).
 
     The options are taken as they are: :class:`volcsg.restoration.options.RestoreOptions`
