@@ -590,14 +590,19 @@ class Recorder:
         q = measure(np.array([running[i][1] for i in picks]))
         return [{"generation": int(i), "fitness": running[i][0], **qi} for i, qi in zip(picks, q)]
 
-    def rank_correlation(self, measure, keys=("roughness_deg", "hole_rms")):
+    def rank_correlation(self, measure, keys=("roughness_deg", "hole_rms"), most=16):
         """Spearman's rank correlation between fitness and each of ``measure``'s
         ``keys`` over the first and the last population evaluated (a key is left out
-        where a value is missing or all are equal)."""
+        where a value is missing or all are equal); of a larger population, ``most``
+        creatures evenly spread over its fitness ranks are measured (a diagnostic: each
+        measure maps the creature's whole patch)."""
         from scipy.stats import spearmanr
 
         out = {}
         for which, (pop, fpop) in (("first", self.first), ("last", self.last)):
+            if len(pop) > most:
+                pick = np.argsort(fpop, kind="stable")[np.linspace(0, len(pop) - 1, most).round().astype(int)]
+                pop, fpop = pop[pick], fpop[pick]
             qp = measure(pop)
             out[which] = {"creatures": int(len(pop))}
             for key in keys:
