@@ -295,7 +295,8 @@ def _template_panel(run, staging):
     ref = run.scene.reconstruct["reference"]
     if ref in run.computed:
         fig.append((PANEL_TITLES["intact"], run.computed[ref][1]))
-    render(fig, staging / "template.png")
+    rims = [rim.points for rim in r.rims or []]
+    render(fig, staging / "template.png", outlines=[rims] * len(fig))
     return ["template.png"]
 
 
