@@ -48,7 +48,7 @@ from ..shapes.base import Shape
 from ..util import default_voxel_size, unit
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import (folds, hole_errors, rim_angles, roughness, roughness_summary, signed_distance,
+from .measures import (folded_faces, hole_errors, rim_angles, roughness, roughness_summary, signed_distance,
                        surface_error, top_error)
 from .options import GUARD_TOLERANCE, METHODS, RestoreOptions
 from .report import RestorationReport
@@ -573,7 +573,7 @@ def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, space
         figures["folds_map"] = int(np.count_nonzero(spacemap.jacobian_det(v) <= 0)) if len(v) else 0
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
     rough = roughness(out, region, h)
-    fm = folds(rough)
+    fm = folded_faces(rough)
     fig = {"valid": rep.ok, "genus": rep.genus, "problems": rep.problems,
            "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
            "folds_mesh": fm, "folds": int(fm + figures["folds_map"] + figures["folds_normal"]),

@@ -305,12 +305,12 @@ def _fold_free_step(q, n, inward, fr, step, w, cfg, sheet, path, shorten=(1.0, 0
     for a in shorten:
         st = StretchStep(q, n, inward, fr, a * step, w, cfg.h, cfg.lam, cfg.m, sheet,
                          None if path is None else q + a * (path - q))
-        if _folds(st, st.apply(st.d0)) == 0:
+        if _map_folds(st, st.apply(st.d0)) == 0:
             return st
     return None
 
 
-def _folds(st, applied):
+def _map_folds(st, applied):
     """Sheet points where the mapped sheet folds: the Jacobian determinant <= 0, or the
     mapped normal turned against the sheet's."""
     _, _, nn, det = applied
@@ -322,7 +322,7 @@ def _one_step(st, ri, k, cfg, tally):
     past the old contour; returns the destinations and the new synthetic points."""
     d, f0, fbest, hist, extra = _choose_destinations(st, ri, k, cfg)
     fwd, x, nn, det = st.apply(d)
-    refused = d is not st.d0 and _folds(st, (fwd, x, nn, det)) > 0
+    refused = d is not st.d0 and _map_folds(st, (fwd, x, nn, det)) > 0
     if refused:                          # the optimiser's creature folds the map: the initial one
         d, fbest = st.d0, f0
         fwd, x, nn, det = st.apply(d)

@@ -14,7 +14,7 @@ input's rim edges exactly and the input's triangles are kept as they are;
 ``close_loops`` patches many loops of one mesh.
 
 ``drop_specks`` drops tiny components, ``trim_ears`` the faces that stick into a
-hole; ``rim_angles`` is the kink between a patch and the input across the rim.  (The
+hole; ``patch_rim_angles`` is the kink between a patch and the input across the rim.  (The
 mesh's topology, its components, boundary loops and genus, is
 :mod:`volcsg.meshing.topology`'s.)
 """
@@ -348,7 +348,7 @@ def kinks(x, tris, k, rim_normals):
     return np.degrees(np.arccos(np.clip(np.concatenate(cos), -1, 1))), faces
 
 
-def folds(x, tris, k, rim_normals):
+def patch_folds(x, tris, k, rim_normals):
     """``(count, worst, area)``: how many kinks of :func:`kinks` exceed
     :data:`FOLD_LIMIT`, the largest (degrees), and the share of the patch's area in the
     triangles on those kinks (a patch folds where a kink is over the limit)."""
@@ -512,7 +512,7 @@ def patch_hole(mesh, loop, field, h, adj, rim_faces):
         new, refused = faired, "no field"
         if field is not None:
             new, refused = _on_field(field, faired, pts, ring_pts, tris, h, rim_n)
-        fold = folds(np.vstack([pts, new]), tris, k, rim_n)
+        fold = patch_folds(np.vstack([pts, new]), tris, k, rim_n)
         if best is None or fold < best[0]:
             best = (fold, tris, kind, new, refused)
         if fold[0] == 0:
@@ -539,9 +539,9 @@ def _on_field(field, faired, pts, ring_pts, tris, h, rim_n):
     why = _refusal(moved, pts, h, res)
     if why is not None:
         return faired, why
-    count = folds(np.vstack([pts, moved]), tris, k, rim_n)[0]
+    count = patch_folds(np.vstack([pts, moved]), tris, k, rim_n)[0]
     relaxed, res = _relax(np.vstack([pts, moved]), tris, k, field, h)
-    if _refusal(relaxed, pts, h, res) is None and folds(np.vstack([pts, relaxed]), tris, k, rim_n)[0] <= count:
+    if _refusal(relaxed, pts, h, res) is None and patch_folds(np.vstack([pts, relaxed]), tris, k, rim_n)[0] <= count:
         moved = relaxed
     why = _folded(moved, pts, tris, rim_n)
     return (faired, why) if why is not None else (moved, None)
@@ -560,7 +560,7 @@ def _folded(x, pts, tris, rim_n):
     """Why the new vertices ``x`` fold the patch (over :data:`FOLDED_AREA` of its area in
     triangles on kinks over :data:`FOLD_LIMIT`: slivers on a jagged rim do not count),
     or None."""
-    count, worst, area = folds(np.vstack([pts, x]), tris, len(pts), rim_n)
+    count, worst, area = patch_folds(np.vstack([pts, x]), tris, len(pts), rim_n)
     if area > FOLDED_AREA:
         return (f"the projection folds the patch ({count} kinks over {FOLD_LIMIT:.0f} degrees, up to {worst:.0f}, "
                 f"on {100 * area:.0f} % of its area)")
@@ -592,7 +592,7 @@ def unfold_rim(x, tris, k, rim_normals, passes=3):
         The patch, re-cut.
     """
     tris = tris.copy()
-    best = folds(x, tris, k, rim_normals)
+    best = patch_folds(x, tris, k, rim_normals)
     for _ in range(passes):
         ang, _ = kinks(x, tris, k, rim_normals)
         j = np.arange(k)
@@ -609,7 +609,7 @@ def unfold_rim(x, tris, k, rim_normals, passes=3):
                     continue
                 trial = tris.copy()
                 trial[f], trial[g] = (r, p, s), (s, q, r)
-                score = folds(x, trial, k, rim_normals)
+                score = patch_folds(x, trial, k, rim_normals)
                 if score < best:
                     tris, best, changed = trial, score, True
                     break
@@ -662,7 +662,7 @@ def faces_on_edges(faces, p, q):
     return np.where(hit, order[pos] % len(f), -1)
 
 
-def rim_angles(vertices, inner, outer):
+def patch_rim_angles(vertices, inner, outer):
     """The kink across a rim: the angle between the normals of the input face and the
     patch face on each rim edge.
 
@@ -708,7 +708,7 @@ def close_loops(mesh, loops, fields, h):
     list of dict
         Per loop: ``patch`` (kind), ``refused``, ``patch_faces``, ``patch_area`` (square
         world units) and ``rim_angle_max_deg`` / ``rim_angle_mean_deg`` (the kink
-        between input and patch across the rim, :func:`rim_angles`).
+        between input and patch across the rim, :func:`patch_rim_angles`).
     """
     adj = adjacency(mesh)
     nv = len(mesh.vertices)
@@ -733,7 +733,7 @@ def close_loops(mesh, loops, fields, h):
         b = np.roll(loop, -1)
         inner = mesh.faces[on_rim[a:a + len(loop)]]
         outer = f[faces_on_edges(f, b, loop)]
-        ang = rim_angles(v, inner, outer)
+        ang = patch_rim_angles(v, inner, outer)
         info.append({"patch": pt.kind, "refused": pt.refused, "patch_faces": int(len(f)), "patch_area": area,
                      "rim_angle_max_deg": float(ang.max()), "rim_angle_mean_deg": float(ang.mean())})
     return out, info

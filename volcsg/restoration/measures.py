@@ -1,15 +1,23 @@
 """What a user sees of a restoration, measured independently of the optimiser's
-fitness: the angle across the rim (:func:`rim_angles`), folds of the restored surface
-(:func:`mesh_folds`), the error inside the hole against the intact solid
-(:func:`hole_errors`)."""
+fitness: the angle across the rim (:func:`rim_angles`), the roughness of the restored
+surface (:func:`roughness`) and its folded faces (:func:`folded_faces`,
+:func:`mesh_folds`), the error inside the hole against the intact solid
+(:func:`hole_errors`, :func:`surface_error`, :func:`top_error`) and each vertex's
+distance to it (:func:`signed_distance`).
+
+Three counts of folds, three names, one total in the report (``folds``): the restored
+mesh's faces turned against their neighbourhood (here), the space map's folds (the
+blend's ``_map_folds``: Jacobian determinant <= 0 or a mapped normal turned), and a
+hole patch's kinks over its limit (:func:`volcsg.restoration.holes.patch_folds`, for
+``volcsg fill``)."""
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ..fields.points import sample_triangles
-from .projection import project
 from ..util import unit
+from .projection import project
 
 
 def _project(shape, p, h, iters=4):
@@ -68,10 +76,10 @@ def mesh_folds(m, region, h, radius=3.0):
     folds : int
         Number of folded faces inside the region.
     """
-    return folds(roughness(m, region, h, radius))
+    return folded_faces(roughness(m, region, h, radius))
 
 
-def folds(angles):
+def folded_faces(angles):
     """How many of :func:`roughness`'s angles exceed 90 degrees: the folded faces."""
     return int(np.count_nonzero(angles > 90.0))
 
