@@ -257,6 +257,7 @@ def _run(args):
         if args.seed is not None:
             scene.reconstruct["seed"] = args.seed
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    _first_run_note(log)
     cluster = _cluster(args, log)
     try:
         report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
@@ -295,6 +296,7 @@ def _extract(args):
             raise SceneError(scene.path, "output", f"would overwrite the input file {out}")
     h = scene_voxel_size(scene, args.voxel_size)
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    _first_run_note(log)
     cluster = _cluster(args, log)
     try:
         if log is not None:
@@ -315,6 +317,16 @@ def _extract(args):
     return EXIT_OK
 
 
+def _first_run_note(log):
+    """Say, once per run, that the kernels must compile first where ``make setup``'s
+    warm-up (:mod:`volcsg.warmup`) has not run: 30-40 s, silent otherwise."""
+    from .warmup import kernels_warm
+
+    if log is not None and not kernels_warm():
+        log("first run: compiling volcsg's kernels once (30-40 s; later runs load them; "
+            "`make setup` or `python -m volcsg.warmup` does it ahead)")
+
+
 def _fill(args):
     from .io.atomic import atomic_path
     from .io.jsonsafe import dumps_strict
@@ -323,6 +335,7 @@ def _fill(args):
     from .shapes.data import HEIGHT_FORMATS
 
     report_path = _fill_report_path(args)
+    _first_run_note(None if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
     heights = None
     if args.input.suffix.lower() in HEIGHT_FORMATS:
         _check_spacing(args)
