@@ -21,7 +21,8 @@ from .shapes import models
 from .shapes import (Shape, blend_intersection, blend_union, box, complement, cone, cylinder,
                      difference, drill, elevation, ellipsoid, halfspace, intersection,
                      load_elevation, offset, sphere, torus, union)
-from .shapes import Volume, from_mesh, load_volume
+from .shapes import Volume
+from .sampling.volumes import from_mesh, load_volume
 from .shapes import (bend, circle, circular_array, extrude, mirror, orient, polar_array, polygon,
                      rectangle, regular_polygon, repeat, revolve, shell, taper, twist)
 

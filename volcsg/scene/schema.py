@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import shapes
+from ..sampling import volumes
 from ..errors import SceneError
 from ..shapes import models
 
@@ -32,8 +33,8 @@ TYPES = {
     "circle": (shapes.circle, {"radius": "num", "center": "num|vec2"}),
     "rectangle": (shapes.rectangle, {"size": "num|vec2", "center": "num|vec2", "rounding": "num"}),
     "regular_polygon": (shapes.regular_polygon, {"n": "int", "radius": "num", "center": "num|vec2"}),
-    "mesh": (shapes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num", "close": "bool"}),
-    "volume": (shapes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
+    "mesh": (volumes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num", "close": "bool"}),
+    "volume": (volumes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
                                     "inside": "str"}),
 }
 # types that read a file: the function's argument that takes the scene's ``file``

@@ -8,7 +8,7 @@ from .primitives import sphere, box, cylinder, cone, torus, ellipsoid, halfspace
 from .csg import (union, intersection, difference, complement, blend_union,
                   blend_intersection, offset)
 from .data import elevation, load_elevation
-from .volume import Volume, from_mesh, load_volume
+from .volume import Volume
 from .profiles import circle, rectangle, polygon, regular_polygon
 from .modelling import extrude, revolve, shell, repeat, mirror, polar_array, circular_array, orient
 from .warps import twist, bend, taper
@@ -22,6 +22,6 @@ del _f, _Shape
 __all__ = ["Shape", "as_points", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid",
            "halfspace", "drill", "union", "intersection", "difference", "complement",
            "blend_union", "blend_intersection", "offset", "elevation", "load_elevation",
-           "Volume", "from_mesh", "load_volume",
+           "Volume",
            "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
            "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper"]
