@@ -253,32 +253,29 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mes
         fld, gaps = _fit_field(pts, nrm, None if bl is None else _guides(bl, s2, h), rims, opts.method)
         return fld, gaps, _graft(damaged, fld if core is None else (fld | core), region, rims, pts, h, g)
 
-    t_fit = 0.0
     if opts.blends:                       # blend() finds its own rims on P (see there why)
         bl = run_blend(opts.method == "blend_ga")
     t_blend = time.perf_counter()
     fld, gaps, shape = fill(bl)
-    t_fit += time.perf_counter() - t_blend
+    t_fit = time.perf_counter()
+    times["seconds_blend"], times["seconds_fit"] = t_blend - t0, t_fit - t_blend
     guard = None
     if opts.method == "blend_ga":
         # what a user sees decides, not the fitness: the optimiser's fill is kept only
         # where its mesh is no rougher in the region than the fill from the initial
         # destinations (the gluing spots' fitness does not rank that: on the wall
         # defect and the lost cusp it chose fills 9-12 % rougher)
-        t1 = time.perf_counter()
         bl0 = run_blend(False)
-        t2 = time.perf_counter()
-        fld0, gaps0, shape0 = fill(bl0)
-        r_opt, r_init = (_fill_roughness(s, region, damaged, h) for s in (shape, shape0))
-        keep = r_opt is None or r_init is None or r_opt <= r_init      # the report's own measure: no tolerance
-        guard = {"optimised": r_opt, "initial": r_init, "kept": "optimised" if keep else "initial"}
-        say(f"blend_ga: fill roughness {r_opt} (optimised) against {r_init} (initial destinations): "
-            f"the {guard['kept']} kept")
-        if not keep:                      # the report keeps the optimiser's figures (what it did)
-            fld, gaps, shape = fld0, gaps0, shape0
-        t_blend += t2 - t1
-        t_fit += time.perf_counter() - t2
-    times["seconds_blend"], times["seconds_fit"] = t_blend - t0, t_fit
+        t_blend0 = time.perf_counter()
+        other = fill(bl0)
+        # the report's own measure, so no tolerance
+        guard = _guard(*(_fill_roughness(x, region, damaged, h) for x in (shape, other[2])))
+        say(f"blend_ga: fill roughness {guard['optimised']} (optimised) against {guard['initial']} "
+            f"(initial destinations): the {guard['kept']} kept")
+        if guard["kept"] == "initial":    # the report keeps the optimiser's figures (what it did)
+            fld, gaps, shape = other
+        times["seconds_blend"] += t_blend0 - t_fit
+        times["seconds_fit"] += time.perf_counter() - t_blend0
     figures = {**_blend_figures(bl), "gap_warnings": gaps}
     if guard is not None:
         figures["optimiser_guard"] = guard
@@ -315,19 +312,19 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     fit = TemplateFit(aligned, rims[0], opts.control_points, damaged, P, h, opts.lam, opts.m, far_points=surviving[0])
     rec = Recorder(fit.fitness)
     best, hist = _tune_template(fit, rec, opts)
-    model = (tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ normal_matrix(al.matrix)))   # aligned samples
-    guard = None
+    guard, tracked = None, {}
     if opts.method == "blend_ga":
+        # the aligned model's samples near the hole (for the guard and the tracking)
+        model = _model_samples(tp @ al.matrix[:3, :3].T + al.matrix[:3, 3], unit(tn @ normal_matrix(al.matrix)),
+                               region, h)
         # as for the point blend: the optimiser's warp is kept only where the warped
         # model's patch is no rougher than with the initial creature
-        mp, mn = _model_samples(model, region, h)
-        q_opt, q_init = (x["roughness_deg"] for x in quality(fit, np.array([best, fit.x0]), mp, mn, region, None, h))
-        keep = q_opt is None or q_init is None or q_opt <= (1 + GUARD_TOLERANCE) * q_init
-        guard = {"optimised": q_opt, "initial": q_init, "kept": "optimised" if keep else "initial"}
-        if not keep:
+        q_opt, q_init = (x["roughness_deg"] for x in quality(fit, np.array([best, fit.x0]), *model, region, None, h))
+        guard = _guard(q_opt, q_init, GUARD_TOLERANCE)
+        if guard["kept"] == "initial":
             best = fit.x0
+        tracked = _track_quality(fit, rec, model, region, ref_mesh, h)
     sm = fit.spacemap(best)
-    tracked = _track_quality(fit, rec, model, region, ref_mesh, h) if opts.method == "blend_ga" else {}
     seam = _seam(region, h)
     zone = region.offset(max(g, seam)) if region.distance_outside else region
     lo = np.maximum(zone.bounds[0], damaged.bounds[0] - g)
@@ -336,7 +333,7 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     times["seconds_blend"], times["seconds_fit"] = time.perf_counter() - t0, 0.0
     f0, fb = float(fit.fitness(fit.x0[None])[0]), float(fit.fitness(best[None])[0])
     say(f"template fit: fitness {f0:.4g} -> {fb:.4g}")
-    stages = {**al.stages, "nonrigid": {**fit.residuals(sm, _held_out(surviving[0], fit, rims[0], h)),
+    stages = {**al.stages, "nonrigid": {**fit.residuals(sm, surviving[0]),
                                         "nodes": int(len(fit.nodes)), "dropped": fit.far_dropped}}
     say(f"template registration: surviving surface RMS {stages['nonrigid']['rms_before']:.4g} (affine) -> "
         f"{stages['nonrigid']['rms_after']:.4g} (non-rigid, {len(fit.nodes)} nodes)")
@@ -353,29 +350,28 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
             "spacemap": sm}
 
 
-def _model_samples(model, region, h):
-    """The aligned model's surface samples near the region, 1.5 voxels apart."""
-    near = region(model[0]) > -4 * h
-    keep = poisson_subsample(model[0][near], 1.5 * h)
-    return model[0][near][keep], model[1][near][keep]
+def _model_samples(points, normals, region, h):
+    """The aligned model's surface samples (and normals) near the region, 1.5 voxels apart."""
+    near = region(points) > -4 * h
+    keep = poisson_subsample(points[near], 1.5 * h)
+    return points[near][keep], normals[near][keep]
 
 
-def _held_out(points, fit, rim, h):
-    """Surviving surface points to measure the registration on: one per 4 voxels within
-    the far nodes' reach, beyond two sheet widths of the rim (where the warp is pinned
-    by the nodes, not by the rim's gluing)."""
-    from .template import FAR_REACH
-    pts = points[poisson_subsample(points, 4 * h)]
-    near_rim = cKDTree(rim.points).query(pts)[0] <= 2.0 * fit.width
-    return pts[~near_rim & (np.linalg.norm(pts - rim.points.mean(axis=0), axis=1) < FAR_REACH * rim.radius)]
+def _guard(optimised, initial, tolerance=0.0):
+    """``report.optimiser_guard``: the roughness of the optimiser's fill and of the initial
+    creature's, and which is kept (the optimiser's unless it is rougher by more than
+    ``tolerance``, a share; where either is unknown, the optimiser's)."""
+    keep = optimised is None or initial is None or optimised <= (1 + tolerance) * initial
+    return {"optimised": optimised, "initial": initial, "kept": "optimised" if keep else "initial"}
 
 
 def _track_quality(fit, rec, model, region, ref_mesh, h, checkpoints=10):
     """Does a lower fitness give a better patch?  The quality (roughness, and the error
     against the reference's mesh when given) of the best creature so far at up to
     ``checkpoints`` generations, and the rank correlation between fitness and quality
-    over the first and the last population the optimiser evaluated."""
-    mp, mn = _model_samples(model, region, h)
+    over the first and the last population the optimiser evaluated; ``model`` is the
+    aligned model's samples near the hole (:func:`_model_samples`)."""
+    mp, mn = model
     ref_pts = None if ref_mesh is None else ref_mesh.vertices
 
     def measure(creatures):

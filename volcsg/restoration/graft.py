@@ -14,7 +14,7 @@ from ..shapes.base import Shape
 from ..shapes.csg import hull, meet
 from ..errors import ParameterError
 from ..shapes.modelling import extrude
-from ..shapes.primitives import box, halfspace
+from ..shapes.primitives import axis_frame, box, halfspace
 from ..shapes.profiles import polygon
 from .rims import hole_axis
 
@@ -161,9 +161,7 @@ def cavity_core(region, rims, h, margin=2.0):
     low = min(float((r.points @ axis).min()) for r in rims)
     # only under the rims: a region that reaches past the object's side below the rim (a
     # fracture plane through a cusp) would otherwise fill the air beside the object
-    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    frame = np.column_stack([e1, np.cross(axis, e1), axis])      # local (x, y, z) -> world
+    frame = axis_frame(axis).T                                    # local (x, y, z) -> world
     under = None
     for r in rims:
         flat = (r.points - r.centre) @ frame[:, :2]               # the rim seen along the axis

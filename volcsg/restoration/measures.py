@@ -207,17 +207,8 @@ def surface_error(m, region, reference_mesh, samples=250_000, seed=0):
     if not inside.any():
         return float("nan"), float("nan")
     area = 0.5 * np.linalg.norm(np.cross(tri[inside, 1] - tri[inside, 0], tri[inside, 2] - tri[inside, 0]), axis=1)
-    rt = reference_mesh.vertices[reference_mesh.faces]
-    rt = rt[region(rt.mean(axis=1)) > -0.25 * float(np.ptp(c[inside], axis=0).max())]
-    pts, nrm = sample_triangles(rt, samples, seed)
-    dist, j = cKDTree(pts).query(c[inside], workers=-1)
-    # the distance to the nearest sample's tangent plane: as exact with 250k samples as the
-    # distance to the nearest of 4M (molar 0.10686 against 0.10687 mm), ten times sooner;
-    # the plain distance where the nearest sample lies off to the side (beyond the patch)
-    plane = np.abs(np.sum((c[inside] - pts[j]) * nrm[j], axis=1))
-    rt_area = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1).sum()
-    side = np.sqrt(np.maximum(dist * dist - plane * plane, 0.0))
-    d = np.where(side <= 2.0 * np.sqrt(rt_area / samples), plane, dist)
+    reach = 0.25 * float(np.ptp(c[inside], axis=0).max())
+    d = np.abs(signed_distance(c[inside], reference_mesh, region, reach, samples, seed))
     return float(np.sqrt(np.sum(area * d * d) / area.sum())), float(d.max())
 
 
@@ -253,6 +244,9 @@ def signed_distance(points, reference_mesh, region, reach, samples=250_000, seed
         return np.zeros(len(points))
     pts, nrm = sample_triangles(rt, samples, seed)
     dist, j = cKDTree(pts).query(points, workers=-1)
+    # the distance to the nearest sample's tangent plane: as exact with 250k samples as the
+    # distance to the nearest of 4M (molar 0.10686 against 0.10687 mm), ten times sooner;
+    # the plain distance where the nearest sample lies off to the side (beyond the patch)
     plane = np.sum((points - pts[j]) * nrm[j], axis=1)
     rt_area = 0.5 * np.linalg.norm(np.cross(rt[:, 1] - rt[:, 0], rt[:, 2] - rt[:, 0]), axis=1).sum()
     side = np.sqrt(np.maximum(dist * dist - plane * plane, 0.0))

@@ -196,10 +196,11 @@ def _pairs(model, m4, ps, ns, floor, cut):
     closest in the model's frame)."""
     model_points, model_normals, tree = model
     lin, t = m4[:3, :3], m4[:3, 3]
-    _, j = tree.query((ps - t) @ np.linalg.inv(lin).T)
+    inv = normal_matrix(m4)                     # the inverse: into the model's frame, and its normals out
+    _, j = tree.query((ps - t) @ inv.T)
     moved = model_points[j] @ lin.T + t
     dist = np.linalg.norm(moved - ps, axis=1)
-    agree = np.sum(unit(model_normals[j] @ normal_matrix(m4)) * ns, axis=1) > 0.7
+    agree = np.sum(unit(model_normals[j] @ inv) * ns, axis=1) > 0.7
     return moved, dist, j, agree & (dist < max(cut(dist), floor))
 
 
@@ -273,8 +274,7 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
         # symmetric part a shear can stand in for a rotation and fit no better), and
         # not where it turns the model away from the similarity's pose (on a nearly
         # round part the turn is not seen by the surface, and the affine steps drift in it)
-        u, _, vt = np.linalg.svd(m4[:3, :3] @ np.linalg.inv(best[:3, :3]))
-        turn = float(np.degrees(np.arccos(np.clip((np.trace(u @ vt) - 1) / 2, -1.0, 1.0))))
+        turn = _polar(m4[:3, :3] @ np.linalg.inv(best[:3, :3]))[1]
         if not (aff_rms < AFFINE_GAIN * sim_rms and aff_overlap >= sim_overlap - 0.02
                 and turn <= AFFINE_MAX_TURN):
             m4, aff_rms, aff_overlap = best, sim_rms, sim_overlap
@@ -350,6 +350,12 @@ def _onto(shape, p, normals, h):
     return project(shape, p, h, along=normals, iters=6, max_step=4 * h)[0]
 
 
+def _off_surface(shape, x, h):
+    """``|f| / |grad f|`` at ``x``: about how far each point lies from ``shape``'s surface."""
+    g = shape.gradient(x, eps=0.25 * h)
+    return np.abs(shape(x)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
+
+
 class TemplateFit:
     """The warp of an aligned model onto the rim, and its fitness (see the module text).
 
@@ -378,7 +384,7 @@ class TemplateFit:
     RINGS = (0.5, 1.0)      # ring nodes, in sheet widths behind the rim
 
     def __init__(self, model, rim, control, surface, points, h, lam, m, far_points=None):
-        self.model, self.h, self.lam, self.m = model, h, lam, m
+        self.model, self.h, self.lam, self.m, self.rim = model, h, lam, m, rim
         q, n, inward = rim_control_points(rim, control, h)
         self.M = len(q)
         self.width = max(0.25 * rim.radius, 4 * h)
@@ -408,30 +414,35 @@ class TemplateFit:
         surface or moves further than ``NONRIGID_MAX_MOVE`` of the extent is left out
         (``far_dropped`` counts them): the model lacks that part."""
         extent = float(np.ptp(pts, axis=0).max())
-        near_rim = cKDTree(rim.points).query(pts)[0] <= 2.0 * self.width
-        far = pts[~near_rim & (np.linalg.norm(pts - rim.points.mean(axis=0), axis=1) < FAR_REACH * rim.radius)]
+        far = pts[self.beyond_rim(pts)]
         if not len(far):
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3))
         far = far[poisson_subsample(far, min(FAR_SPACING * rim.radius, NONRIGID_SPACING * extent))]
         out = unit(-surface.gradient(far, eps=0.25 * self.h))
         counter = _onto(model, far, out, self.h)
-        g = model.gradient(counter, eps=0.25 * self.h)
-        off = np.abs(model(counter)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
-        ok = (off < 0.25 * self.h) & (np.linalg.norm(counter - far, axis=1) < NONRIGID_MAX_MOVE * extent)
+        ok = (_off_surface(model, counter, self.h) < 0.25 * self.h) & (np.linalg.norm(counter - far, axis=1) < NONRIGID_MAX_MOVE * extent)
         self.far_dropped = int(np.count_nonzero(~ok))
         return far[ok], out[ok], counter[ok]
 
+    def beyond_rim(self, pts):
+        """Which of ``pts`` lie further than two sheet widths from the rim and within
+        ``FAR_REACH`` rim radii of its centre: where the far nodes pin the warp."""
+        near_rim = cKDTree(self.rim.points).query(pts)[0] <= 2.0 * self.width
+        return ~near_rim & (np.linalg.norm(pts - self.rim.points.mean(axis=0), axis=1) < FAR_REACH * self.rim.radius)
+
     def residuals(self, spacemap, points):
-        """How far ``points`` (surviving surface) lie from the model before and after the
-        warp ``spacemap``: the RMS of ``|f| / |grad f|`` of the aligned and of the warped
-        model there, world units (the non-rigid stage's residual)."""
+        """How far the surviving surface lies from the model before and after the warp
+        ``spacemap``: the RMS of ``|f| / |grad f|`` of the aligned and of the warped model
+        at ``points`` thinned to one per 4 voxels, beyond the rim (:meth:`beyond_rim`),
+        world units (the non-rigid stage's residual)."""
+        pts = points[poisson_subsample(points, 4 * self.h)]
+        pts = pts[self.beyond_rim(pts)]
         warped = self.model.mapped(spacemap, bounds=self.model.bounds)
         out = {}
         for key, shp in (("rms_before", self.model), ("rms_after", warped)):
-            g = shp.gradient(points, eps=0.25 * self.h)
-            d = np.abs(shp(points)) / np.maximum(np.linalg.norm(g, axis=1), 1e-6)
+            d = _off_surface(shp, pts, self.h)
             out[key] = float(np.sqrt(np.mean(d * d)))
-        out["points"] = int(len(points))
+        out["points"] = int(len(pts))
         return out
 
     @property

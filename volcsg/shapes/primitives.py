@@ -13,7 +13,7 @@ from ..errors import ParameterError
 from .base import Shape, number, positive, unit, vec3
 
 
-def _frame(axis):
+def axis_frame(axis):
     """An orthonormal frame ``(3, 3)`` whose third row is ``axis``."""
     w = unit(axis, "axis")
     helper = np.array([1.0, 0, 0]) if abs(w[0]) < 0.9 else np.array([0, 1.0, 0])
