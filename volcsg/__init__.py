@@ -12,7 +12,7 @@ Sign convention, everywhere: ``f(p) > 0`` inside, ``f(p) = 0`` on the surface,
     True
 """
 from .errors import (BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError,
-                     ParameterError, SceneError, TemplateError, VolcsgError)
+                     ParameterError, ProgramError, SceneError, TemplateError, VolcsgError)
 from .io.project import save_project
 from .meshing import Mesh, Report, load_mesh, mesh, validate
 from .pipeline import sample_mesh
@@ -23,6 +23,8 @@ from .shapes import (Shape, blend_intersection, blend_union, box, complement, co
                      load_elevation, offset, sphere, torus, union)
 from .shapes import Volume
 from .sampling.volumes import from_mesh, load_volume
+from .shapes import Program, formula, load_program
+from .sampling.section import slice
 from .shapes import (bend, circle, circular_array, extrude, mirror, orient, polar_array, polygon,
                      rectangle, regular_polygon, repeat, revolve, shell, taper, twist)
 
@@ -46,8 +48,8 @@ __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",
     "offset", "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
-    "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper", "elevation", "load_elevation", "Volume", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
+    "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper", "elevation", "load_elevation", "Volume", "formula", "load_program", "Program", "slice", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
     "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
     "from_sections", "fit", "VolcsgError", "ParameterError",
-    "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError",
+    "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError", "ProgramError",
 ]

@@ -29,6 +29,11 @@ class MeshFileError(VolcsgError, OSError):
     """A mesh or grid file cannot be read or written, or holds no usable data."""
 
 
+class ProgramError(VolcsgError, ValueError):
+    """A formula or a field program is malformed; the message names the column or the
+    file and line."""
+
+
 class SceneError(VolcsgError):
     """A scene file is malformed; the message names the file and the key or line."""
 

@@ -21,7 +21,7 @@ from . import vdb
 from ..io.atomic import atomic_path
 from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
 from ..util import default_budget, gib, progress_bar
-from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args
+from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
 
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
 
@@ -180,8 +180,11 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
         With ``stats`` holding ``voxel_size``, ``band``, ``block_size``,
         ``domain_index_box``, ``active_blocks``, ``domain_blocks``, ``active_leaves``,
         ``evaluated_points``, ``dense_points``, ``seconds_blocks``,
-        ``seconds_sampling`` and ``compiled`` (whether the values came from the tape of
-        :func:`volcsg.shapes.tape.compile_shape`).
+        ``seconds_sampling`` and ``compiled`` (whether the values came from a tape:
+        :func:`volcsg.shapes.program.lower`'s, else
+        :func:`volcsg.shapes.tape.compile_shape`'s); for a lowered shape also
+        ``tape_lengths``: per octree level, the node edge in voxels, the nodes whose
+        interval held 0 and the mean length of the tape they hand their children.
 
     Raises
     ------
@@ -203,8 +206,15 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     t0 = time.perf_counter()
     from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
 
-    shape = compile_shape(shape)        # the tape, for the intervals and the values
-    blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
+    from ..shapes.program import lower
+    program = lower(shape)              # an arithmetic form: the shortening octree walk
+    values, tapes = None, None
+    if program is not None:
+        shape = program
+        blocks, values, (i0, i1), tapes = program_blocks(program, h, lo, hi, band, budget)
+    else:
+        shape = compile_shape(shape)    # the tape, for the intervals and the values
+        blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
     need = len(blocks) * BYTES_PER_BLOCK
     if need > budget:
         raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {gib(need)} "
@@ -215,7 +225,7 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
-    blocks = _write_blocks(grid, shape, blocks, i0, h, progress)
+    blocks = _write_blocks(grid, shape, blocks, i0, h, progress, values)
     vdb.finish(grid)
     t2 = time.perf_counter()
     stats = {
@@ -230,8 +240,10 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
         "dense_points": int(np.prod(i1 - i0)),
         "seconds_blocks": t1 - t0,
         "seconds_sampling": t2 - t1,
-        "compiled": isinstance(shape, Compiled),
+        "compiled": isinstance(shape, Compiled) or program is not None,
     }
+    if tapes is not None:
+        stats["tape_lengths"] = tapes
     return Grid(grid, h, band, stats)
 
 
@@ -256,9 +268,48 @@ def check_finite(vals, pts):
                              "a parameter overflows (check huge factors, distances or counts)")
 
 
-def _write_blocks(grid, shape, blocks, i0, h, progress):
+def program_blocks(program, h, lo, hi, band, budget):
+    """The active blocks of a :class:`~volcsg.shapes.program.Program` and their values,
+    by one octree walk in which each node hands its children the tape its interval
+    shortened (:func:`volcsg.shapes.ops_kernel.count_blocks` then ``fill_blocks``).
+
+    The blocks are those :func:`~.octree.active_blocks` keeps with the program's
+    interval (the same proof, node by node); the values are the program's, each block
+    evaluated with its own shortened tape.  Returns ``blocks (B, 3)``, ``values (B, 64)``,
+    ``(i0, i1)`` and the tape lengths per level (see :func:`sample`).
+
+    Raises MemoryBudgetError, counted before the values are allocated."""
+    from ..shapes.ops_kernel import count_blocks, fill_blocks, workers
+    i0, i1, size, roots = domain(lo, hi, h, band)
+    tape = program.tape
+    found = np.zeros(len(roots), dtype=np.int64)
+    nw = workers(len(roots))
+    with np.errstate(all="ignore"):
+        count_blocks(tape.ssa, tape.imm, roots, size, BLOCK, i1, h, band * h, found, nw)
+    total = int(found.sum())
+    need = total * (BYTES_PER_BLOCK + BLOCK ** 3 * 8)
+    if need > budget:
+        raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {gib(need)} "
+                                f"({total} active blocks), over the budget of {gib(budget)}; "
+                                "use a larger voxel size")
+    start = np.concatenate([[0], np.cumsum(found)[:-1]]).astype(np.int64)
+    blocks = np.empty((total, 3), dtype=np.int64)
+    values = np.empty((total, BLOCK ** 3))
+    depth = int(np.log2(size // BLOCK)) + 1
+    counts = np.zeros((len(roots), 2 * depth), dtype=np.int64)
+    with np.errstate(all="ignore"):
+        fill_blocks(tape.ssa, tape.imm, roots, size, BLOCK, i1, h, band * h, start, blocks, values, counts, nw)
+    c = counts.sum(axis=0)
+    levels = [{"edge": int(size >> d), "nodes": int(c[depth + d]),
+               "mean_tape": round(float(c[d] / c[depth + d]), 1) if c[depth + d] else 0.0}
+              for d in range(depth)]
+    return blocks, values, (i0, i1), {"full": len(tape), "levels": levels}
+
+
+def _write_blocks(grid, shape, blocks, i0, h, progress, values=None):
     """Evaluate ``shape`` on every voxel of ``blocks`` (origins ``(B, 3)``), brick by brick,
     and write the values into ``grid``; returns the blocks in the order written.
+    ``values (B, BLOCK^3)``, where given, are the blocks' values already.
 
     Raises EmptyResultError when no sample changes sign."""
     from ._leaves import block_points, place_blocks     # loads numba: only when sampling
@@ -266,6 +317,8 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
     brick_of = (blocks - i0) // BRICK
     order = np.lexsort(brick_of.T[::-1])
     blocks, brick_of = blocks[order], brick_of[order]
+    if values is not None:
+        values = values[order]
     starts = np.flatnonzero(np.r_[True, np.any(np.diff(brick_of, axis=0) != 0, axis=1)])
     ends = np.r_[starts[1:], len(blocks)]
     block = np.empty((BRICK,) * 3, dtype=np.float32)
@@ -275,7 +328,7 @@ def _write_blocks(grid, shape, blocks, i0, h, progress):
         origin = i0 + brick_of[s] * BRICK
         pts = np.empty((len(group) * BLOCK ** 3, 3))
         block_points(group, BLOCK, float(h), pts)            # (block origin + voxel) * h
-        vals = shape(pts)
+        vals = shape(pts) if values is None else values[s:e].reshape(-1)
         bad, lo, hi = place_blocks(vals, group, origin, BLOCK, block)   # as float32, NaN elsewhere
         if bad >= 0:
             with np.errstate(over="ignore"):

@@ -26,11 +26,12 @@ import numpy as np
 
 from ..errors import MeshFileError, ParameterError, SceneError, VolcsgError
 from ..shapes.base import Shape
+from ..shapes.program import ProgramError
 from .expr import ExprError, parse
 from .reconstruct import reconstruct_section, sections_section
 from .schema import (COMMON, FILE_ARGUMENT, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET_GIB, MAX_OBJECT_DEPTH, MAX_RESOLUTION,
                      MAX_SCENE_BYTES, MAX_SHAPE_DEPTH, MAX_SHAPE_NODES, MAX_VOXELS_PER_AXIS, OBJECT_NAME, REQUIRED, RESERVED_PREFIXES,
-                     SCENE_NAME, SECTIONS, TYPES, Scene, convert, isfinite, isnum, table)
+                     SCENE_NAME, SECTIONS, SHAPE_BOUNDS, TYPES, Scene, convert, isfinite, isnum, table)
 
 
 def load_scene(path):
@@ -227,6 +228,8 @@ class _ObjectBuilder:
             raise SceneError(self.path, f"{where}.type", f"unknown type {kind!r} (known: {', '.join(sorted(TYPES))})")
         fn, params = TYPES[kind]
         kwargs = self._parameters(kind, params, spec, where)
+        if kind in SHAPE_BOUNDS and "bounds" in spec:
+            kwargs["bounds"] = self._bounds(spec["bounds"], where)
         if kind in FILE_ARGUMENT:
             self.inputs.append(kwargs["file"])
             kwargs[FILE_ARGUMENT[kind]] = kwargs.pop("file")
@@ -238,6 +241,10 @@ class _ObjectBuilder:
             msg = str(e)
             key = next((k for k in kwargs if msg.startswith(k + " ")), None)
             if key is None and isinstance(e, MeshFileError) and kind in FILE_ARGUMENT:
+                key = "file"
+            if key is None and kind == "formula":
+                key = "parameters" if msg.startswith("formula: parameter") else "formula"
+            elif key is None and isinstance(e, ProgramError):
                 key = "file"
             raise SceneError(self.path, f"{where}.{key}" if key else where, msg) from None
 

@@ -11,9 +11,9 @@ from pathlib import Path
 from .. import shapes
 from ..sampling import volumes
 from ..errors import SceneError
-from ..shapes import models
+from ..shapes import models, program
 
-# parameter kinds: num, int, str, bool, vec3, vec4, num|vec3, num|vec2, path
+# parameter kinds: num, int, str, bool, vec3, vec4, num|vec3, num|vec2, path, numtable
 TYPES = {
     "sphere": (shapes.sphere, {"radius": "num", "center": "vec3"}),
     "box": (shapes.box, {"size": "num|vec3", "center": "vec3", "rounding": "num"}),
@@ -36,15 +36,21 @@ TYPES = {
     "mesh": (volumes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num", "close": "bool"}),
     "volume": (volumes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
                                     "inside": "str"}),
+    "formula": (lambda formula, parameters=None, bounds=None: program.formula(formula, bounds, **(parameters or {})),
+                {"formula": "str", "parameters": "numtable"}),
+    "program": (program.load_program, {"file": "path"}),
 }
+# types whose object-level ``bounds`` is also the Shape's own box (a field has no other)
+SHAPE_BOUNDS = ("formula", "program")
 # types that read a file: the function's argument that takes the scene's ``file``
-FILE_ARGUMENT = {"elevation": "path", "mesh": "mesh", "volume": "path"}
+FILE_ARGUMENT = {"elevation": "path", "mesh": "mesh", "volume": "path", "program": "path"}
 REQUIRED = {
     "sphere": ("radius",), "box": ("size",), "cylinder": ("radius", "height"),
     "cone": ("radius", "height"), "torus": ("major", "minor"), "ellipsoid": ("radii",),
     "halfspace": ("point", "normal"), "drill": ("entry", "direction", "diameter", "depth"),
     "molar": (), "elevation": ("file", "spacing"), "mesh": ("file",), "volume": ("file",),
     "circle": ("radius",), "rectangle": ("size",), "regular_polygon": ("n", "radius"),
+    "formula": ("formula",), "program": ("file",),
 }
 COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
 SECTIONS = {
@@ -141,6 +147,15 @@ def convert(kind, value, err, base_dir):
             err(f"must be a file path (string), got {value!r}")
         p = Path(value)
         return p if p.is_absolute() else base_dir / p
+    if kind == "numtable":
+        if not isinstance(value, dict):
+            err(f"must be a table of names and numbers, got {value!r}")
+        for k, v in value.items():
+            if not OBJECT_NAME.match(k):
+                err(f"{k!r} is not a parameter name (letters, digits, _)")
+            if not isfinite(v):
+                err(f"{k} must be a finite number, got {v!r}")
+        return {k: float(v) for k, v in value.items()}
     if kind in ("vec3", "vec4", "num|vec3", "num|vec2"):
         if kind.startswith("num|") and isnum(value):
             if not math.isfinite(value):

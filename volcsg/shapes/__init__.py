@@ -12,6 +12,7 @@ from .volume import Volume
 from .profiles import circle, rectangle, polygon, regular_polygon
 from .modelling import extrude, revolve, shell, repeat, mirror, polar_array, circular_array, orient
 from .warps import twist, bend, taper
+from .program import Program, ProgramError, formula, load_program
 from .base import Shape as _Shape
 
 # one table: each modelling function is also a method (``part.shell(0.1)``), as in sdf
@@ -24,4 +25,5 @@ __all__ = ["Shape", "as_points", "sphere", "box", "cylinder", "cone", "torus", "
            "blend_union", "blend_intersection", "offset", "elevation", "load_elevation",
            "Volume",
            "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
-           "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper"]
+           "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper",
+           "Program", "ProgramError", "formula", "load_program"]

@@ -1,0 +1,307 @@
+"""Field programs (issue 23): the opcode registry's rules, formulas, the SSA text format,
+tape shortening, sections and the pruned sampler, against numpy references."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+import volcsg
+from volcsg.errors import BoundsError, ParameterError, ProgramError, SceneError
+from volcsg.scene.load import load_scene
+from volcsg.shapes.ops import OPS, VAR_X, VAR_Y, VAR_Z
+from volcsg.shapes.program import Builder, Program, lower, read_program
+
+RNG = np.random.default_rng(23)
+UNIT = ([-1, -1, -1], [1, 1, 1])
+
+
+def op_program(name, positive=False):
+    """A program applying opcode ``name`` to two affine functions of x, y, z (operands kept
+    away from 0 for the ops that need it)."""
+    b = Builder()
+    x, y, z = b.var(0), b.var(1), b.var(2)
+    u = b.emit(OPS["add"].code, b.emit(OPS["mul"].code, x, b.const(1.7)), b.emit(OPS["mul"].code, y, b.const(0.6)))
+    v = b.emit(OPS["sub"].code, b.emit(OPS["mul"].code, z, b.const(-1.3)), b.emit(OPS["mul"].code, x, b.const(0.4)))
+    if positive:
+        u = b.emit(OPS["add"].code, b.emit(OPS["square"].code, u), b.const(0.2))
+        v = b.emit(OPS["add"].code, b.emit(OPS["square"].code, v), b.const(0.3))
+    op = OPS[name]
+    if op.arity == 1:
+        r = b.emit(op.code, u, imm=3.0 if name == "powi" else 0.0)
+    else:
+        r = b.emit(op.code, u, v)
+    return Program(b.tape(r), UNIT, "test", name), op
+
+
+def reference(name, p, positive=False):
+    x, y, z = p.T
+    u = x * 1.7 + y * 0.6
+    v = z * -1.3 - x * 0.4
+    if positive:
+        u, v = u * u + 0.2, v * v + 0.3
+    op = OPS[name]
+    if name == "powi":
+        return u ** 3
+    return op.ref(u) if op.arity == 1 else op.ref(u, v)
+
+
+ARITH = [n for n in OPS if OPS[n].arity > 0]
+NEEDS_POSITIVE = {"sqrt", "ln", "div"}
+
+
+@pytest.mark.parametrize("name", ARITH)
+def test_each_opcode_value_interval_and_derivative(name):
+    pos = name in NEEDS_POSITIVE
+    shape, op = op_program(name, pos)
+    p = RNG.uniform(-1, 1, (500, 3))
+    # the value rule: the numpy reference, to rounding
+    np.testing.assert_allclose(shape(p), reference(name, p, pos), rtol=1e-13, atol=1e-13)
+    # the interval rule: every sample of a box lies in its bound
+    lo = RNG.uniform(-1, 0.8, (200, 3))
+    hi = lo + RNG.uniform(0.0, 0.2, (200, 3))
+    flo, fhi = shape.interval(lo, hi)
+    for k in range(200):
+        q = lo[k] + RNG.uniform(0, 1, (30, 3)) * (hi[k] - lo[k])
+        vals = reference(name, q, pos)
+        assert np.all(vals >= flo[k] - 1e-12 * (1 + abs(flo[k]))), (name, k)
+        assert np.all(vals <= fhi[k] + 1e-12 * (1 + abs(fhi[k]))), (name, k)
+    # the derivative rule: forward mode against central differences of the reference
+    q = RNG.uniform(-0.9, 0.9, (100, 3))
+    g = shape.gradient(q)
+    e = 1e-6
+    fd = np.stack([(reference(name, q + e * np.eye(3)[k], pos) - reference(name, q - e * np.eye(3)[k], pos)) / (2 * e)
+                   for k in range(3)], axis=1)
+    if name in ("min", "max", "abs"):       # kinks: compare away from them
+        u = q @ [1.7, 0.6, 0.0]
+        v = q @ [-0.4, 0.0, -1.3]
+        away = np.abs(u - v) > 1e-3 if name != "abs" else np.abs(u) > 1e-3
+        g, fd = g[away], fd[away]
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-5)
+
+
+def test_formula_ball_gradient_exact():
+    ball = volcsg.formula("1 - sqrt(x*x + y*y + z*z)")
+    p = RNG.uniform(-2, 2, (1000, 3))
+    analytic = -p / np.linalg.norm(p, axis=1)[:, None]
+    assert np.abs(ball.gradient(p) - analytic).max() < 1e-12
+    np.testing.assert_array_equal(ball(p), 1 - np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1] + p[:, 2] * p[:, 2]))
+
+
+def test_formula_grammar_parameters_and_constants():
+    f = volcsg.formula("r^2 - x**2 - (y - c)^2 - z^2 + 0*pi*e", r=2, c=0.5)
+    p = RNG.uniform(-3, 3, (200, 3))
+    np.testing.assert_allclose(f(p), 4 - p[:, 0] ** 2 - (p[:, 1] - 0.5) ** 2 - p[:, 2] ** 2, atol=1e-12)
+    g = volcsg.formula("min(x, y, z) + max(x, -y) - atan2(y, x) + tan(x) / exp(z) - ln(2 + cos(y)) + abs(-x)^3")
+    x, y, z = p.T
+    ref = (np.minimum(np.minimum(x, y), z) + np.maximum(x, -y) - np.arctan2(y, x) + np.tan(x) / np.exp(z)
+           - np.log(2 + np.cos(y)) + np.abs(x) ** 3)
+    np.testing.assert_allclose(g(p), ref, rtol=1e-12, atol=1e-12)
+    # -x^2 is -(x^2), 2^3^2 is 2^(3^2)
+    np.testing.assert_allclose(volcsg.formula("-x^2 + 2^3^2")(p), -x ** 2 + 512.0)
+    # a real power: exp(b log a)
+    np.testing.assert_allclose(volcsg.formula("(x*x + 1)^1.5")(p), (x * x + 1) ** 1.5, rtol=1e-12)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("1 - ", "expected a number, a name or '\\(' at column 5"),
+    ("x +* y", "column 4"),
+    ("sqrt(x, y)", "sqrt\\(\\) takes 1 argument, got 2"),
+    ("foo(x)", "unknown function 'foo'"),
+    ("w + 1", "unknown name 'w' at column 1"),
+    ("__import__('os')", "unexpected"),
+    ("x $ y", "unexpected '\\$' at column 3"),
+    ("(x", "expected '\\)'"),
+    ("x y", "expected an operator or the end at column 3"),
+    ("", "empty"),
+    ("(" * 150 + "x" + ")" * 150, "nested deeper than 100"),
+])
+def test_formula_errors_name_the_column(text, match):
+    with pytest.raises(ProgramError, match=match):
+        volcsg.formula(text)
+
+
+def test_formula_bad_arguments():
+    with pytest.raises(ParameterError, match="finite number"):
+        volcsg.formula("x - r", r=float("nan"))
+    with pytest.raises(ParameterError, match="shadows"):
+        volcsg.formula("x", x=1.0)
+    with pytest.raises(ParameterError, match="lo < hi"):
+        volcsg.formula("x", bounds=([0, 0, 0], [0, 1, 1]))
+    with pytest.raises(ParameterError, match="string"):
+        volcsg.formula(3.0)
+
+
+def write(tmp_path, text, name="p.vm"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_load_program_is_the_negation(tmp_path):
+    path = write(tmp_path, "# a disc of radius 0.5 (negative inside)\n_0 var-x\n_1 var-y\n_2 square _0\n"
+                           "_3 square _1\n_4 add _2 _3\n_5 sqrt _4\n_6 const 0.5\n_7 sub _5 _6\n")
+    s = volcsg.load_program(path, bounds=UNIT)
+    p = RNG.uniform(-1, 1, (300, 3))
+    np.testing.assert_array_equal(s(p), -(np.sqrt(p[:, 0] ** 2 + p[:, 1] ** 2) - 0.5))
+    assert s.kind == "program" and "p.vm" in repr(s)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("_0 var-x\n_1 frobnicate _0\n", "line 2: unknown opcode 'frobnicate'"),
+    ("_0 var-x\n_1 add _0\n", "line 2: add takes 2 operands, got 1"),
+    ("_0 var-x\n_1 add _0 _9\n", "line 2: operand '_9' is not defined"),
+    ("_0 const abc\n", "line 1: bad constant 'abc'"),
+    ("# only a comment\n\n", "no instructions"),
+    ("_0\n", "line 1: expected 'NAME OPCODE ARGS"),
+])
+def test_load_program_errors_name_the_line(tmp_path, text, match):
+    with pytest.raises(ProgramError, match=match):
+        volcsg.load_program(write(tmp_path, text))
+
+
+def test_load_program_unreadable(tmp_path):
+    with pytest.raises(ProgramError, match="cannot read"):
+        volcsg.load_program(tmp_path / "missing.vm")
+    (tmp_path / "bin.vm").write_bytes(b"_0 var-x\n\xff\xfe\n")
+    with pytest.raises(ProgramError, match="cannot read"):
+        volcsg.load_program(tmp_path / "bin.vm")
+
+
+def test_long_program_loads(tmp_path):
+    # 100 000 lines: a union (min) of 25 000 discs along a spiral
+    lines = ["x var-x", "y var-y"]
+    for i in range(25_000):
+        t = i * 0.01
+        lines += [f"a{i} const {0.9 * math.cos(t) * i / 25_000}", f"b{i} const {0.9 * math.sin(t) * i / 25_000}",
+                  f"u{i} sub x a{i}", f"v{i} sub y b{i}"]
+    # keep it at 100k lines: the min chain on a subsample
+    prog = "\n".join(lines[:99_000]) + "\n"
+    prog += "d0 square u0\ne0 square v0\nf0 add d0 e0\nr const 0.0001\ng0 sub f0 r\n"
+    s = volcsg.load_program(write(tmp_path, prog), bounds=UNIT)
+    assert len(s.tape) < 20          # only what the result needs
+    assert s([[0.0, 0.0, 0.0]])[0] == pytest.approx(0.0001)
+
+
+def two_discs():
+    # far apart: a tile near one decides the min against the other
+    return volcsg.formula("max(0.2 - sqrt((x - 0.5)^2 + y^2), 0.2 - sqrt((x + 0.5)^2 + y^2))",
+                          bounds=([-1, -1, -1], [1, 1, 1]))
+
+
+def brute_force(shape, n, z=0.0):
+    lo, hi = shape.bounds
+    xs = np.linspace(lo[0], hi[0], n)
+    ys = np.linspace(lo[1], hi[1], n)[::-1]
+    X, Y = np.meshgrid(xs, ys)
+    p = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
+    return (shape(p) > 0).reshape(n, n)
+
+
+def test_slice_shortens_tapes_and_matches_every_pixel():
+    s = two_discs()
+    stats = {}
+    img = volcsg.slice(s, 300, stats=stats)
+    assert img.shape == (300, 300) and img.dtype == bool
+    np.testing.assert_array_equal(img, brute_force(s, 300))
+    assert stats["pruned"]
+    assert stats["mean_tape"][-1] < 0.7 * stats["tape_length"]     # one disc's branch gone
+    # the first row is +y: a half-plane y > 0.5 fills the top quarter
+    top = volcsg.slice(volcsg.formula("y - 0.5", bounds=UNIT), 101)
+    assert top[:25].all() and not top[26:].any()
+
+
+def test_slice_of_a_tree_without_arithmetic_form():
+    part = volcsg.box(1.5) - volcsg.cylinder(0.4, 3.0)
+    stats = {}
+    img = volcsg.slice(part, 130, z=0.1, stats=stats)
+    assert not stats["pruned"]
+    np.testing.assert_array_equal(img, brute_force(part, 130, 0.1))
+
+
+def test_slice_arguments():
+    with pytest.raises(BoundsError, match="x-y bounds"):
+        volcsg.slice(volcsg.formula("1 - x*x"), 64)
+    with pytest.raises(ParameterError, match="resolution"):
+        volcsg.slice(two_discs(), 1)
+    with pytest.raises(ParameterError, match="slice\\(\\) takes a Shape"):
+        volcsg.slice("x", 64)
+
+
+def test_lowered_csg_matches_the_tree():
+    a = volcsg.formula("0.6 - sqrt(x*x + y*y + z*z)", bounds=UNIT)
+    b = volcsg.formula("0.3 - abs(x)", bounds=UNIT)
+    tree = ((a - b.rotate([1, 1, 0], 30).translate([0.1, 0, 0])) | ~b.offset(-0.05).scale(0.5)) & a
+    prog = lower(tree)
+    assert prog is not None and prog.kind == "lowered"
+    p = RNG.uniform(-1, 1, (2000, 3))
+    np.testing.assert_allclose(prog(p), tree(p), atol=1e-12)
+    assert lower(volcsg.sphere(1.0) | a) is None           # a primitive without arithmetic form (yet)
+
+
+def test_sampled_formula_ball_is_the_sphere():
+    ball = volcsg.formula("0.8 - sqrt(x*x + y*y + z*z)", bounds=([-0.8] * 3, [0.8] * 3))
+    g = volcsg.sample(ball, 0.05)
+    ref = volcsg.sample(volcsg.sphere(0.8), 0.05)
+    # the interval of sqrt of squares is the sphere's exact bound: the same blocks
+    assert g.stats["active_blocks"] == ref.stats["active_blocks"]
+    assert g.stats["tape_lengths"]["full"] == len(ball.tape)
+    lo, hi = ref.index_bbox()
+    shape = tuple(np.asarray(hi) - np.asarray(lo) + 1)
+    np.testing.assert_allclose(g.values(lo, shape), ref.values(lo, shape), atol=1e-6, equal_nan=True)
+    report = volcsg.validate(volcsg.mesh(g))
+    assert report.ok and report.genus == 0 and report.components == 1
+    assert report.volume == pytest.approx(4 / 3 * math.pi * 0.8 ** 3, rel=0.01)
+
+
+def test_sampled_program_tapes_shorten_with_depth():
+    s = volcsg.formula("max(" + ", ".join(f"0.08 - sqrt((x - {c})^2 + y^2 + z^2)" for c in np.linspace(-0.8, 0.8, 5))
+                       + ")", bounds=UNIT)
+    g = volcsg.sample(s, 0.02)
+    levels = g.stats["tape_lengths"]["levels"]
+    assert levels[-1]["mean_tape"] < 0.5 * g.stats["tape_lengths"]["full"]
+    report = volcsg.validate(volcsg.mesh(g))
+    assert report.ok and report.components == 5
+
+
+def scene(tmp_path, objects, extra=""):
+    path = tmp_path / "s.toml"
+    path.write_text(f'[scene]\nname = "t"\n[grid]\nvoxel_size = 0.1\n{objects}\n{extra}')
+    return path
+
+
+def test_scene_formula_and_program(tmp_path):
+    write(tmp_path, "_0 var-x\n_1 var-y\n_2 var-z\n_3 square _0\n_4 square _1\n_5 square _2\n_6 add _3 _4\n"
+                    "_7 add _6 _5\n_8 sqrt _7\n_9 const 0.7\n_a sub _8 _9\n", "ball.vm")
+    sc = load_scene(scene(tmp_path, '[objects.f]\ntype = "formula"\nformula = "r - sqrt(x^2 + y^2 + z^2)"\n'
+                                    'parameters = { r = 0.9 }\nbounds = [[-1, -1, -1], [1, 1, 1]]\n'
+                                    '[objects.p]\ntype = "program"\nfile = "ball.vm"\nbounds = [[-1, -1, -1], [1, 1, 1]]\n'
+                                    '[objects.both]\nexpr = "f - p"\n'))
+    f, p = sc.objects["f"], sc.objects["p"]
+    assert isinstance(f, Program) and isinstance(p, Program)
+    assert f([[0.0, 0.0, 0.0]])[0] == pytest.approx(0.9) and p([[0.0, 0.0, 0.0]])[0] == pytest.approx(0.7)
+    assert lower(sc.objects["both"]) is not None
+
+
+@pytest.mark.parametrize("obj, key, match", [
+    ('type = "formula"\nformula = "sqrt(x, y)"', "objects.a.formula", "sqrt\\(\\) takes 1"),
+    ('type = "formula"\nformula = "x - k"', "objects.a.formula", "unknown name 'k'"),
+    ('type = "formula"\nformula = "x - k"\nparameters = { k = "one" }', "objects.a.parameters", "finite number"),
+    ('type = "formula"\nformula = "x"\nparameters = { x = 1 }', "objects.a.parameters", "shadows"),
+    ('type = "formula"', "objects.a.formula", "missing"),
+    ('type = "program"\nfile = "bad.vm"', "objects.a.file", "line 2: unknown opcode"),
+    ('type = "program"\nfile = "none.vm"', "objects.a.file", "cannot read"),
+])
+def test_scene_errors_name_the_key(tmp_path, obj, key, match):
+    write(tmp_path, "_0 var-x\n_1 cube _0\n", "bad.vm")
+    with pytest.raises(SceneError, match=match) as e:
+        load_scene(scene(tmp_path, f"[objects.a]\n{obj}\n"))
+    assert key in str(e.value)
+
+
+def test_vars_are_registered_opcodes():
+    # the registry is the one table the parsers and kernels share
+    assert (OPS["var-x"].code, OPS["var-y"].code, OPS["var-z"].code) == (VAR_X, VAR_Y, VAR_Z)
+    b, r = read_program(["a var-x", "b var-z", "c min a b"])
+    assert len(b.tape(r)) == 3
+    assert os.path.basename(volcsg.shapes.program.__file__) == "program.py"

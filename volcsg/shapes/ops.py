@@ -1,0 +1,76 @@
+"""The arithmetic opcodes of a field program, each defined once: its name, arity and rules.
+
+A *field program* is a list of instructions in static single assignment over the
+coordinates ``x, y, z`` -- the form of libfive's and Fidget's tapes and of the Prospero
+challenge's ``.vm`` files.  This module is the registry: :data:`OPS` maps each opcode's
+name to an :class:`Op` (code, arity, the numpy rule that is its reference); the value,
+interval and derivative rules of each code are written once, in the numba kernels of
+:mod:`.ops_kernel`, which evaluate a :class:`~volcsg.shapes.program.Tape` over points,
+over boxes (with the choice each ``min``/``max`` made, for tape simplification) and in
+forward mode (exact gradients).  No numba here: importing the registry costs nothing.
+
+Interval rules (``[a] = [alo, ahi]``): ``add``/``sub``/``neg`` exact; ``mul`` the four
+products; ``div`` unbounded where the divisor's interval holds 0; ``square``, ``abs`` and
+even powers from 0 where the interval holds 0; ``sqrt``/``log`` of the part in their
+domain (NaN outside it, as the values); ``exp`` monotone; ``sin``/``cos`` by their
+extrema in the interval; ``atan2`` ``[-pi, pi]`` unless the point's half-plane is
+decided; ``min``/``max`` exact, and where one operand's interval lies wholly below (or
+above) the other's the instruction records which one wins: its *choice*, from which a
+box's children get a tape without the losing branch.  Bounds are computed in round to
+nearest (not outward-rounded); the samplers grow every box by at least half a sample
+step, far more than the few units in the last place that this can miss.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Op:
+    """One opcode.
+
+    Attributes
+    ----------
+    code : int
+        The number the kernels dispatch on.
+    name : str
+        Its name in programs (the Prospero/Fidget spelling) and formulas.
+    arity : int
+        Operands: 0 (a variable or a constant), 1 or 2.
+    ref : callable
+        The numpy rule, the reference the kernels are tested against.
+    """
+    code: int
+    name: str
+    arity: int
+    ref: object
+
+
+VAR_X, VAR_Y, VAR_Z, CONST, COPY = 0, 1, 2, 3, 4
+NEG, ABS, SQUARE, SQRT, EXP, LOG, SIN, COS, POWI = 5, 6, 7, 8, 9, 10, 11, 12, 13
+ADD, SUB, MUL, DIV, MIN, MAX, ATAN2 = 14, 15, 16, 17, 18, 19, 20
+
+
+def _powi(a, n):
+    return a ** int(n)
+
+
+_TABLE = [
+    (VAR_X, "var-x", 0, None), (VAR_Y, "var-y", 0, None), (VAR_Z, "var-z", 0, None),
+    (CONST, "const", 0, None), (COPY, "copy", 1, lambda a: a),
+    (NEG, "neg", 1, np.negative), (ABS, "abs", 1, np.abs), (SQUARE, "square", 1, lambda a: a * a),
+    (SQRT, "sqrt", 1, np.sqrt), (EXP, "exp", 1, np.exp), (LOG, "ln", 1, np.log),
+    (SIN, "sin", 1, np.sin), (COS, "cos", 1, np.cos), (POWI, "powi", 1, _powi),
+    (ADD, "add", 2, np.add), (SUB, "sub", 2, np.subtract), (MUL, "mul", 2, np.multiply),
+    (DIV, "div", 2, np.divide), (MIN, "min", 2, np.minimum), (MAX, "max", 2, np.maximum),
+    (ATAN2, "atan2", 2, np.arctan2),
+]
+
+#: name -> Op, every opcode a program or a formula may use
+OPS = {name: Op(code, name, arity, ref) for code, name, arity, ref in _TABLE}
+#: code -> Op
+BY_CODE = {op.code: op for op in OPS.values()}
+#: opcodes whose interval rule may decide a branch (tape simplification)
+CHOICE_OPS = (MIN, MAX)

@@ -1,0 +1,595 @@
+"""Field programs as Shapes: formulas, Prospero/Fidget ``.vm`` files and CSG lowered to one tape.
+
+:class:`Builder` writes a program in static single assignment over the opcodes of
+:mod:`.ops` (identical instructions shared, constants folded); :class:`Tape` is its
+runnable form (only the instructions the result needs, registers reused: the 7 866
+instructions of the Prospero challenge need 42 registers); :class:`Program` is a Shape
+evaluated by that tape: values, interval bounds, exact gradients (forward mode) and
+pruned samplers whose boxes hand their children a shortened tape (:func:`lower` turns
+CSG trees of programs, min/max unions and intersections, complements, offsets and
+affine transforms into one such program).
+
+:func:`formula` parses HyperFun-style infix text (never ``eval``); :func:`load_program`
+reads the SSA text format, which is negative inside, so the Shape is its negation.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+
+import numpy as np
+
+from ..errors import ParameterError, ProgramError
+from .base import BIG, Shape, Transformed
+from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, LOG, MAX, MIN, MUL, NEG,
+                  OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+
+MAX_INSTRUCTIONS = 1_000_000       # a program longer than this is refused (about 200 B of memory each)
+MAX_FORMULA = 100_000              # characters of a formula
+MAX_DEPTH = 100                    # nesting of a formula (about 6 Python frames a level)
+
+
+class Builder:
+    """A program under construction: SSA rows ``(opcode, a, b, imm)``.
+
+    Identical rows are written once; a row whose operands are all constants is folded
+    into a constant (the same float64 operation numpy would do); ``mul a a`` is written
+    ``square a`` (the same value; its interval knows both factors are one).
+    """
+
+    def __init__(self):
+        self.rows = []
+        self._index = {}
+
+    def emit(self, op, a=-1, b=-1, imm=0.0):
+        """The SSA id of ``op(a, b)`` (``imm``: a constant's value, a power's exponent)."""
+        if op == MUL and a == b:                  # the same value, a tighter interval
+            op, b = SQUARE, -1
+        if op == CONST and isinstance(imm, float) and math.isnan(imm):
+            key = (op, a, b, "nan")
+        else:
+            key = (op, a, b, imm)
+        if op != CONST and a >= 0 and self.rows[a][0] == CONST and (b < 0 or self.rows[b][0] == CONST):
+            x = np.float64(self.rows[a][3])
+            with np.errstate(all="ignore"):
+                if b < 0:
+                    v = BY_CODE[op].ref(x) if op != POWI else x ** int(imm)
+                else:
+                    v = BY_CODE[op].ref(x, np.float64(self.rows[b][3]))
+            return self.emit(CONST, imm=float(v))
+        i = self._index.get(key)
+        if i is None:
+            if len(self.rows) >= MAX_INSTRUCTIONS:
+                raise ProgramError(f"a program may have at most {MAX_INSTRUCTIONS} instructions")
+            i = self._index[key] = len(self.rows)
+            self.rows.append((op, a, b, float(imm)))
+        return i
+
+    def const(self, value):
+        return self.emit(CONST, imm=float(value))
+
+    def var(self, axis):
+        return self.emit((VAR_X, VAR_Y, VAR_Z)[axis])
+
+    def inline(self, tape, xyz):
+        """Copy a :class:`Tape` with its variables replaced by the ids ``xyz``; returns
+        the id of its result."""
+        ids = []
+        for (op, _, a, b), imm in zip(tape.ssa.tolist(), tape.imm.tolist()):
+            if op <= VAR_Z:
+                ids.append(xyz[op])
+            else:
+                k = BY_CODE[op].arity
+                ids.append(self.emit(op, ids[a] if k >= 1 else -1, ids[b] if k == 2 else -1, imm))
+        return ids[-1]
+
+    def tape(self, result):
+        """The runnable :class:`Tape` computing SSA id ``result``."""
+        return Tape.from_ssa(np.array(self.rows, dtype=np.float64).reshape(-1, 4), result)
+
+
+class Tape:
+    """A program ready to run: only the rows its result needs.
+
+    Attributes
+    ----------
+    ssa : (n, 4) ndarray of int64
+        SSA rows ``(opcode, j, a, b)``: row ``j``'s value, from the values of the earlier
+        rows ``a`` and ``b`` (0 where the opcode has fewer operands); the last row is the
+        result.  What intervals, tape shortening and inlining read.
+    imm : (n,) ndarray of float64
+        A constant's value, an integer power's exponent (0 elsewhere).
+    code : (n, 4) ndarray of int64
+        The same rows over reused registers ``(opcode, out, a, b)``, the result in
+        register 0: what the value and gradient kernels run.
+    registers : int
+    """
+
+    def __init__(self, ssa, imm, code, registers):
+        self.ssa, self.imm, self.code, self.registers = ssa, imm, code, int(registers)
+
+    def __len__(self):
+        return len(self.ssa)
+
+    @classmethod
+    def from_ssa(cls, rows, result):
+        """From Builder rows ``(opcode, a, b, imm)`` (-1: no operand), keeping what row
+        ``result`` needs."""
+        from .ops_kernel import allocate
+        rows = np.asarray(rows, dtype=np.float64)
+        ops = rows[:, 0].astype(np.int64)
+        a = rows[:, 1].astype(np.int64)
+        b = rows[:, 2].astype(np.int64)
+        need = np.zeros(len(rows), dtype=bool)
+        need[result] = True
+        for j in range(result, -1, -1):           # what the result depends on
+            if need[j]:
+                if a[j] >= 0:
+                    need[a[j]] = True
+                if b[j] >= 0:
+                    need[b[j]] = True
+        keep = np.flatnonzero(need)
+        renum = np.zeros(len(rows), dtype=np.int64)
+        renum[keep] = np.arange(len(keep))
+        n = len(keep)
+        ssa = np.empty((n, 4), dtype=np.int64)
+        ssa[:, 0] = ops[keep]
+        ssa[:, 1] = np.arange(n)
+        ssa[:, 2] = np.where(a[keep] >= 0, renum[np.maximum(a[keep], 0)], 0)
+        ssa[:, 3] = np.where(b[keep] >= 0, renum[np.maximum(b[keep], 0)], 0)
+        imm = np.ascontiguousarray(rows[keep, 3])
+        code = np.empty((n, 4), dtype=np.int64)
+        registers = allocate(ssa, n, np.empty(n, np.int64), np.empty(n, np.int64), code)
+        return cls(ssa, imm, code, registers)
+
+
+# -- the Shape ------------------------------------------------------------------------------
+
+class Program(Shape):
+    """A Shape evaluated by a field program (positive inside).
+
+    Made by :func:`formula`, :func:`load_program` or :func:`lower`.
+
+    Parameters
+    ----------
+    tape : Tape
+    bounds : pair of (3,) array_like of float
+        A box outside which the field is <= 0 (the user's word: a program has no
+        proven extent); entries may be infinite.
+    kind : str
+        What it came from, for its repr (``"formula"``, ``"program"``, ``"lowered"``).
+    source : str
+        The formula's text, the file's name, or the lowered tree's type.
+
+    Attributes
+    ----------
+    tape : Tape
+    """
+
+    def __init__(self, tape, bounds, kind="program", source=""):
+        super().__init__(bounds)
+        self.tape, self.kind, self.source = tape, kind, source
+
+    def __repr__(self):
+        lo, hi = self._bounds
+        src = self.source if len(self.source) <= 60 else self.source[:57] + "..."
+        return (f"<Program {self.kind} {src!r}: {len(self.tape)} instructions, "
+                f"{self.tape.registers} registers, bounds {lo.tolist()}..{hi.tolist()}>")
+
+    def __getstate__(self):
+        return self.__dict__
+
+    def _eval(self, p):
+        from .ops_kernel import run_values
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        out = np.empty(len(p))
+        if len(p):
+            with np.errstate(all="ignore"):
+                run_values(p, self.tape.code, self.tape.imm, self.tape.registers, out)
+        return out
+
+    def _interval(self, lo, hi):
+        from .ops_kernel import run_intervals
+        lo = np.ascontiguousarray(lo, dtype=np.float64)
+        hi = np.ascontiguousarray(hi, dtype=np.float64)
+        flo, fhi = np.empty(len(lo)), np.empty(len(lo))
+        if len(lo):
+            run_intervals(lo, hi, self.tape.code, self.tape.imm, self.tape.registers, flo, fhi)
+        # NaN bounds (a square root of a negative interval) prove nothing
+        bad = np.isnan(flo) | np.isnan(fhi)
+        flo[bad], fhi[bad] = -np.inf, np.inf
+        return flo, fhi
+
+    def gradient(self, points, eps=None):
+        """Exact gradient of the field (forward mode on the tape; ``eps`` is ignored).
+
+        At a ``min``/``max`` tie the first operand's derivative is taken; at a kink of
+        ``abs`` or the apex of ``sqrt`` the derivative is 0 there.
+        """
+        from .base import as_points
+        from .ops_kernel import run_gradients
+        p = np.ascontiguousarray(as_points(points), dtype=np.float64)
+        val, grad = np.empty(len(p)), np.empty((len(p), 3))
+        if len(p):
+            with np.errstate(all="ignore"):
+                run_gradients(p, self.tape.code, self.tape.imm, self.tape.registers, val, grad)
+        return grad
+
+
+def _box_bounds(bounds, name):
+    if bounds is None:
+        return (np.full(3, -np.inf), np.full(3, np.inf))
+    try:
+        lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: bounds must be a pair (lo, hi) of 3-vectors, got {bounds!r}") from None
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo >= hi):
+        raise ParameterError(f"{name}: bounds must have lo < hi on every axis, got {bounds!r}")
+    return lo, hi
+
+
+# -- formulas -------------------------------------------------------------------------------
+
+_TOKEN = re.compile(r"\s*(?:(?P<num>(?:\d+\.\d*|\.\d+|\d+)(?:[eE][+-]?\d+)?)|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
+                    r"|(?P<op>\*\*|[-+*/^(),]))")
+_UNARY = {"sqrt": SQRT, "abs": ABS, "exp": EXP, "log": LOG, "ln": LOG, "sin": SIN, "cos": COS,
+          "square": SQUARE, "neg": NEG}
+_NARY = {"min": MIN, "max": MAX}
+FUNCTIONS = sorted([*_UNARY, *_NARY, "atan2", "tan", "pow"])
+CONSTANTS = {"pi": math.pi, "e": math.e}
+
+
+class _Parser:
+    """Recursive descent over the grammar of :func:`formula`."""
+
+    def __init__(self, text, params, builder):
+        self.text, self.params, self.b = text, params, builder
+        self.toks = []
+        pos = 0
+        while True:
+            m = _TOKEN.match(text, pos)
+            if m is None or m.end() == pos:
+                rest = text[pos:].strip()
+                if not rest:
+                    break
+                col = len(text) - len(text[pos:].lstrip()) + 1
+                raise ProgramError(f"formula: unexpected {rest[0]!r} at column {col}")
+            kind = m.lastgroup
+            self.toks.append((kind, m.group(kind), m.start(kind)))
+            pos = m.end()
+        self.toks.append(("end", "", len(text)))
+        self.i = 0
+        self.depth = 0
+
+    def error(self, msg, tok=None):
+        tok = tok or self.toks[self.i]
+        what = "the end" if tok[0] == "end" else repr(tok[1])
+        raise ProgramError(f"formula: {msg} at column {tok[2] + 1} ({what})")
+
+    def peek(self):
+        return self.toks[self.i]
+
+    def take(self, value=None):
+        tok = self.toks[self.i]
+        if value is not None and tok[1] != value:
+            self.error(f"expected {value!r}")
+        self.i += 1
+        return tok
+
+    def nest(self):
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            self.error(f"nested deeper than {MAX_DEPTH} levels")
+
+    def expr(self):
+        v = self.term()
+        while self.peek()[1] in ("+", "-") and self.peek()[0] == "op":
+            op = ADD if self.take()[1] == "+" else SUB
+            v = self.b.emit(op, v, self.term())
+        return v
+
+    def term(self):
+        v = self.unary()
+        while self.peek()[1] in ("*", "/") and self.peek()[0] == "op":
+            op = MUL if self.take()[1] == "*" else DIV
+            v = self.b.emit(op, v, self.unary())
+        return v
+
+    def unary(self):
+        tok = self.peek()
+        if tok[0] == "op" and tok[1] in ("-", "+"):
+            self.take()
+            self.nest()
+            v = self.unary()
+            self.depth -= 1
+            return self.b.emit(NEG, v) if tok[1] == "-" else v
+        return self.power()
+
+    def power(self):
+        base = self.atom()
+        if self.peek()[1] in ("^", "**"):
+            tok = self.take()
+            self.nest()
+            exp = self.unary()                        # right-associative, binds tighter than unary minus on the left
+            self.depth -= 1
+            return self.pow(base, exp, tok)
+        return base
+
+    def pow(self, base, exp, tok):
+        row = self.b.rows[exp]
+        if row[0] == CONST and float(row[3]).is_integer() and abs(row[3]) <= 64:
+            n = int(row[3])
+            return self.b.emit(SQUARE, base) if n == 2 else self.b.emit(POWI, base, imm=float(n))
+        if row[0] == CONST and row[3] == 0.5:
+            return self.b.emit(SQRT, base)
+        # a real power: exp(b log a), defined where a > 0
+        return self.b.emit(EXP, self.b.emit(MUL, exp, self.b.emit(LOG, base)))
+
+    def atom(self):
+        tok = self.take()
+        kind, val = tok[0], tok[1]
+        if kind == "num":
+            return self.b.const(float(val))
+        if kind == "op" and val == "(":
+            self.nest()
+            v = self.expr()
+            self.depth -= 1
+            self.take(")")
+            return v
+        if kind == "name":
+            if self.peek()[1] == "(":
+                return self.call(tok)
+            if val in ("x", "y", "z"):
+                return self.b.var("xyz".index(val))
+            if val in self.params:
+                return self.b.const(self.params[val])
+            if val in CONSTANTS:
+                return self.b.const(CONSTANTS[val])
+            raise ProgramError(f"formula: unknown name {val!r} at column {tok[2] + 1} "
+                               f"(x, y, z, the parameters {sorted(self.params)}, pi or e)")
+        self.error("expected a number, a name or '('", tok)
+
+    def call(self, tok):
+        name = tok[1]
+        self.take("(")
+        self.nest()
+        args = [] if self.peek()[1] == ")" else [self.expr()]
+        while self.peek()[1] == ",":
+            self.take()
+            args.append(self.expr())
+        self.depth -= 1
+        self.take(")")
+        want = (1 if name in _UNARY or name == "tan" else 2 if name in ("atan2", "pow") else None)
+        if name not in FUNCTIONS:
+            raise ProgramError(f"formula: unknown function {name!r} at column {tok[2] + 1} "
+                               f"(one of {', '.join(FUNCTIONS)})")
+        if (want is not None and len(args) != want) or (want is None and len(args) < 1):
+            raise ProgramError(f"formula: {name}() takes {want or 'at least 1'} argument"
+                               f"{'s' if want != 1 else ''}, got {len(args)} at column {tok[2] + 1}")
+        if name in _UNARY:
+            return self.b.emit(_UNARY[name], args[0])
+        if name == "tan":
+            return self.b.emit(DIV, self.b.emit(SIN, args[0]), self.b.emit(COS, args[0]))
+        if name == "atan2":
+            return self.b.emit(ATAN2, args[0], args[1])
+        if name == "pow":
+            return self.pow(args[0], args[1], tok)
+        v = args[0]
+        for a in args[1:]:
+            v = self.b.emit(_NARY[name], v, a)
+        return v
+
+
+def formula(text, bounds=None, **params):
+    """A Shape from a HyperFun-style formula of ``x, y, z``, positive inside.
+
+    Grammar (usual precedence; ``^`` and ``**`` are powers, right-associative)::
+
+        expr  := term (('+' | '-') term)*
+        term  := unary (('*' | '/') unary)*
+        unary := ('-' | '+') unary | power
+        power := atom (('^' | '**') unary)?
+        atom  := NUMBER | x | y | z | PARAMETER | pi | e | FUNCTION '(' expr (',' expr)* ')'
+               | '(' expr ')'
+
+    Functions: ``sqrt abs exp log ln sin cos tan square atan2 pow`` and n-ary ``min max``.
+    The text is parsed, never evaluated by Python.
+
+    Parameters
+    ----------
+    text : str
+        The formula, e.g. ``"1 - sqrt(x*x + y*y + z*z)"`` (a unit ball).
+    bounds : pair of (3,) array_like of float, optional
+        A box outside which the formula is <= 0; default unbounded (sampling then
+        needs ``bounds=``).
+    **params : float
+        Named parameters the text may use (``formula("r - sqrt(x^2 + y^2)", r=2)``).
+
+    Returns
+    -------
+    Program
+
+    Raises
+    ------
+    ProgramError
+        With the column, for a malformed text, an unknown name or function, a wrong
+        argument count or nesting deeper than 100 levels.
+    ParameterError
+        For invalid bounds or a parameter that is not a finite number.
+    """
+    if not isinstance(text, str):
+        raise ParameterError(f"formula() takes a string, got {type(text).__name__}")
+    if len(text) > MAX_FORMULA:
+        raise ProgramError(f"formula: {len(text)} characters, over the limit of {MAX_FORMULA}")
+    values = {}
+    for k, v in params.items():
+        if k in ("x", "y", "z") or k in CONSTANTS or k in FUNCTIONS:
+            raise ParameterError(f"formula: parameter {k!r} shadows a built-in name")
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+            raise ParameterError(f"formula: parameter {k!r} must be a finite number, got {v!r}")
+        values[k] = float(v)
+    b = Builder()
+    p = _Parser(text, values, b)
+    if p.peek()[0] == "end":
+        raise ProgramError("formula: the text is empty")
+    result = p.expr()
+    if p.peek()[0] != "end":
+        p.error("expected an operator or the end")
+    return Program(b.tape(result), _box_bounds(bounds, "formula"), "formula", text.strip())
+
+
+# -- the SSA text format ----------------------------------------------------------------------
+
+_VM_OPS = {"var-x": VAR_X, "var-y": VAR_Y, "var-z": VAR_Z, "const": CONST, "copy": COPY,
+           "neg": NEG, "abs": ABS, "square": SQUARE, "sqrt": SQRT, "exp": EXP, "ln": LOG,
+           "log": LOG, "sin": SIN, "cos": COS, "recip": None, "add": ADD, "sub": SUB, "mul": MUL,
+           "div": DIV, "min": MIN, "max": MAX, "atan2": ATAN2}
+_VM_ARITY = {**{k: OPS[k].arity for k in OPS if k in _VM_OPS}, "log": 1, "recip": 1}
+MAX_LINE = 1000          # characters in one line of a program
+
+
+def read_program(lines, name="<program>"):
+    """Parse the lines of an SSA program into a :class:`Builder` and its result id.
+
+    Raises
+    ------
+    ProgramError
+        ``name: line N: ...`` for an unknown opcode, a wrong operand count, an operand
+        used before it is defined, a bad constant or a line over 1000 characters.
+    """
+    b = Builder()
+    ids = {}
+    result = None
+    for number, line in enumerate(lines, 1):
+        if len(line) > MAX_LINE:
+            raise ProgramError(f"{name}: line {number}: over {MAX_LINE} characters")
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.split()
+        if len(parts) < 2:
+            raise ProgramError(f"{name}: line {number}: expected 'NAME OPCODE ARGS...', got {line[:60]!r}")
+        out, op, args = parts[0], parts[1], parts[2:]
+        if op not in _VM_OPS:
+            raise ProgramError(f"{name}: line {number}: unknown opcode {op[:40]!r} "
+                               f"(one of {', '.join(sorted(_VM_OPS))})")
+        if op == "const":
+            if len(args) != 1:
+                raise ProgramError(f"{name}: line {number}: const takes one number, got {len(args)} operands")
+            try:
+                v = float(args[0])
+            except ValueError:
+                raise ProgramError(f"{name}: line {number}: bad constant {args[0][:40]!r}") from None
+            ids[out] = b.const(v)
+        else:
+            want = _VM_ARITY[op]
+            if len(args) != want:
+                raise ProgramError(f"{name}: line {number}: {op} takes {want} operand"
+                                   f"{'s' if want != 1 else ''}, got {len(args)}")
+            try:
+                refs = [ids[a] for a in args]
+            except KeyError as e:
+                raise ProgramError(f"{name}: line {number}: operand {e.args[0][:40]!r} is not defined "
+                                   "on an earlier line") from None
+            code = _VM_OPS[op]
+            if op == "recip":
+                ids[out] = b.emit(DIV, b.const(1.0), refs[0])
+            elif want == 0:
+                ids[out] = b.emit(code)
+            else:
+                ids[out] = b.emit(code, *refs)
+        result = ids[out]
+    if result is None:
+        raise ProgramError(f"{name}: the program has no instructions")
+    return b, result
+
+
+def load_program(path, bounds=None):
+    """A Shape from a field program in the SSA text format of libfive/Fidget's
+    Prospero challenge (``_0 const 2.95``, ``_1 var-x``, ``_3 mul _1 _2``, ...; lines
+    starting with ``#`` are comments; the last line is the result).
+
+    That format is negative inside; the Shape is its negation (positive inside).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    bounds : pair of (3,) array_like of float, optional
+        A box outside which the field is outside; default unbounded.
+
+    Returns
+    -------
+    Program
+
+    Raises
+    ------
+    ProgramError
+        For a malformed line (with its number) or a file that cannot be read.
+    """
+    path = os.fspath(path)
+    name = os.path.basename(path)
+    try:
+        with open(path, encoding="utf-8", errors="strict") as f:
+            b, result = read_program(f, name)
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProgramError(f"{path}: cannot read the program: {getattr(e, 'strerror', None) or e}") from None
+    neg = b.emit(NEG, result)
+    return Program(b.tape(neg), _box_bounds(bounds, "load_program"), "program", name)
+
+
+# -- lowering CSG to one program ----------------------------------------------------------------
+
+def lower(shape):
+    """``shape`` as one :class:`Program`, or None where it holds a node with no
+    arithmetic form.
+
+    Lowered: programs, min/max unions and intersections, complements, offsets and
+    affine transforms (their map on the variables, their scale on the value), nested
+    freely.  The program's bounds are the tree's.
+    """
+    if type(shape) is Program:
+        return shape
+    b = Builder()
+    try:
+        r = _lower(shape, b, (b.var(0), b.var(1), b.var(2)))
+    except _NotLowered:
+        return None
+    return Program(b.tape(r), shape._bounds, "lowered", type(shape).__name__)
+
+
+class _NotLowered(Exception):
+    pass
+
+
+def _lower(s, b, xyz):
+    from .csg import Complement, Intersection, Offset, Union
+    from .tape import Compiled
+    t = type(s)
+    if t is Program:
+        return b.inline(s.tape, xyz)
+    if t is Compiled:
+        return _lower(s.original, b, xyz)
+    if (t is Union or t is Intersection) and s.kind == "minmax":
+        op = MAX if t is Union else MIN
+        v = _lower(s.children[0], b, xyz)
+        for c in s.children[1:]:
+            v = b.emit(op, v, _lower(c, b, xyz))
+        return v
+    if t is Complement:
+        return b.emit(NEG, _lower(s.child, b, xyz))
+    if t is Offset:
+        return b.emit(ADD, _lower(s.child, b, xyz), b.const(s.distance))
+    if t is Transformed:
+        d = [b.emit(SUB, xyz[k], b.const(s.t[k])) for k in range(3)]
+        local = []
+        for j in range(3):
+            row = s.a_inv[j]
+            terms = [b.emit(MUL, d[k], b.const(row[k])) for k in range(3) if row[k] != 0.0]
+            v = terms[0] if terms else b.const(0.0)
+            for term in terms[1:]:
+                v = b.emit(ADD, v, term)
+            local.append(v)
+        v = _lower(s.child, b, tuple(local))
+        return v if s.s == 1.0 else b.emit(MUL, b.const(s.s), v)
+    raise _NotLowered(t.__name__)
