@@ -27,6 +27,14 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
 
     .venv/bin/python benchmarks/sample.py --section mesher   # only part 5
 
+6. Warm (issue 23): the classic CSG solid, sample + mesh in one warm process (best of 3),
+   by engine: the field-program walk whose octree nodes hand their children shortened
+   tapes (the default), the issue-12 tape (``VOLCSG_TAPE=tape``) and numpy per node
+   (``VOLCSG_TAPE=0``), against the solid written by hand in dense float32 numpy plus
+   scikit-image's marching cubes, at 256 and 512.
+
+    .venv/bin/python benchmarks/sample.py --section warm     # only part 6
+
 4. fogleman's ``sdf`` (issue 12's second peer; only on request, not in the default run,
    because it installs a package and takes about a minute at 512): the same CSG solid as
    part 3, ``box(2) & sphere(1.35) - (cylinder(0.5) | cylinder(0.5).orient(X) |
@@ -246,6 +254,43 @@ def one(mode, scene_name, res):
             r["cpu_s"] = c3.user + c3.system - c.user - c.system
             r["volume"] = m.signed_volume
         return r
+    if mode == "warm":     # part 6: sample + mesh in a warm process, each engine, and the hand peer
+        import volcsg
+        from skimage.measure import marching_cubes
+        from volcsg.sampling.octree import active_blocks
+        warm = volcsg.sample(shape, float((hi - lo).max()) / 64)
+        volcsg.mesh(warm)
+        r = {"voxel_size": h}
+        for engine in ("program", "tape", "numpy"):
+            os.environ["VOLCSG_TAPE"] = {"program": "1", "tape": "tape", "numpy": "0"}[engine]
+            best = None
+            for _ in range(3 if engine != "numpy" else 1):
+                t = time.perf_counter()
+                g = volcsg.sample(shape, h)
+                t1 = time.perf_counter()
+                m = volcsg.mesh(g)
+                t2 = time.perf_counter()
+                if best is None or t2 - t < best["seconds"]:
+                    best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": len(m.faces),
+                            "active_blocks": g.stats["active_blocks"], "volume": m.signed_volume}
+            r[engine] = best
+        os.environ["VOLCSG_TAPE"] = "1"
+        t = time.perf_counter()
+        rep = volcsg.validate(m)
+        r["validate_s"] = time.perf_counter() - t
+        r["ok"] = rep.ok
+        best = None
+        for _ in range(2):
+            t = time.perf_counter()
+            _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
+            out = _hand_dense(i0, i1, h)
+            t1 = time.perf_counter()
+            verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
+            t2 = time.perf_counter()
+            if best is None or t2 - t < best["seconds"]:
+                best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces))}
+        r["hand"] = best
+        return r
     if mode == "mesher":   # part 5: our marching cubes against scikit-image's on the same grid
         import volcsg
         from volcsg.meshing.mesh import Mesh, _marching_cubes
@@ -414,20 +459,37 @@ def mesher_section(quick, figures):
               f"{100 * (v['volume'] / k['volume'] - 1):+11.4f}%")
 
 
+def warm_section(quick, figures):
+    print("\nwarm (issue 23): csg_classic sample + mesh in a warm process (best of 3), by engine -- the"
+          "\nfield program walk with shortened tapes, the issue-12 tape, numpy per node -- and the solid"
+          "\nwritten by hand in dense float32 numpy + scikit-image's marching cubes (best of 2)")
+    print(f"{'res':>5} {'engine':>8} {'total s':>8} {'sample s':>9} {'mesh s':>7} {'blocks':>8} {'faces':>8}")
+    for res in ([64, 128] if quick else [256, 512]):
+        r = run_child("warm", "csg_classic", res)
+        figures["warm"].append({"res": res, **r})
+        for k in ("program", "tape", "numpy", "hand"):
+            e = r[k]
+            print(f"{res:5d} {k:>8} {e['seconds']:8.3f} {e['sample_s']:9.3f} {e['mesh_s']:7.3f} "
+                  f"{e.get('active_blocks', 0):8d} {e['faces']:8d}")
+        print(f"      hand dense numpy + skimage / program {r['hand']['seconds'] / r['program']['seconds']:.2f}x "
+              f"(target >= 4x at 256); tape / program {r['tape']['seconds'] / r['program']['seconds']:.2f}x; "
+              f"validate {r['validate_s']:.2f} s, ok {r['ok']}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("MODE", "SCENE", "RES"))
     ap.add_argument("--quick", action="store_true", help="smaller resolutions (a smoke run)")
-    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "sdf"], default="all",
+    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "warm", "sdf"], default="all",
                     help="'all' is parts 1-3; 'sdf' (part 4) runs only on request")
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
     a = ap.parse_args()
     if a.one:
         print(json.dumps(one(a.one[0], a.one[1], int(a.one[2]))))
         return
-    figures = {"sparse_vs_dense": [], "pipeline": [], "tape": [], "mesher": []}
+    figures = {"sparse_vs_dense": [], "pipeline": [], "tape": [], "mesher": [], "warm": []}
     for name, section in (("sparse", sparse_section), ("molar", molar_section), ("tape", tape_section),
-                          ("mesher", mesher_section)):
+                          ("mesher", mesher_section), ("warm", warm_section)):
         if a.section in ("all", name):
             section(a.quick, figures)
     if a.section == "sdf":   # not part of "all": it installs a package and takes a while

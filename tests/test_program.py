@@ -212,7 +212,8 @@ def test_slice_shortens_tapes_and_matches_every_pixel():
 
 
 def test_slice_of_a_tree_without_arithmetic_form():
-    part = volcsg.box(1.5) - volcsg.cylinder(0.4, 3.0)
+    part = volcsg.box(1.5) - volcsg.extrude(volcsg.regular_polygon(5, 0.5), 3.0)   # a polygon: no form
+    assert part.program() is None
     stats = {}
     img = volcsg.slice(part, 130, z=0.1, stats=stats)
     assert not stats["pruned"]
@@ -235,8 +236,8 @@ def test_lowered_csg_matches_the_tree():
     prog = lower(tree)
     assert prog is not None and prog.kind == "lowered"
     p = RNG.uniform(-1, 1, (2000, 3))
-    np.testing.assert_allclose(prog(p), tree(p), atol=1e-12)
-    assert lower(volcsg.sphere(1.0) | a) is None           # a primitive without arithmetic form (yet)
+    np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)     # numpy per node: the reference
+    assert lower(volcsg.regular_polygon(5, 1.0) | a) is None             # a polygon has no arithmetic form
 
 
 def test_sampled_formula_ball_is_the_sphere():
@@ -305,3 +306,100 @@ def test_vars_are_registered_opcodes():
     b, r = read_program(["a var-x", "b var-z", "c min a b"])
     assert len(b.tape(r)) == 3
     assert os.path.basename(volcsg.shapes.program.__file__) == "program.py"
+
+
+def node_shapes():
+    """One of every built-in node type with an arithmetic form."""
+    v = volcsg
+    return {
+        "sphere": v.sphere(0.7, [0.1, 0.2, 0.3]), "box": v.box([1, 0.8, 0.6], rounding=0.1),
+        "cylinder": v.cylinder(0.3, 1.2), "tilted_cylinder": v.cylinder(0.3, 1.2, axis=[1, 1, 0.3]),
+        "cone": v.cone(0.5, 1.0, top_radius=0.1, axis=[0.2, 0.1, 1]), "torus": v.torus(0.6, 0.2, axis=[0, 1, 1]),
+        "ellipsoid": v.ellipsoid([0.5, 0.7, 0.9]), "halfspace": v.halfspace([0, 0, 0.1], [0.3, 0.4, 1]),
+        "drill_ball": v.drill([0, 0, 1], [0, 0, -1], 0.4, 1.2, tip="ball"),
+        "drill_cone": v.drill([0, 0, 1], [0.1, 0, -1], 0.4, 1.2, tip="cone"),
+        "drill_flat": v.drill([0, 0, 1], [0, 0, -1], 0.4, 1.2, tip="flat"),
+        "blend": v.blend_union(v.sphere(0.5), v.box(0.8).translate([0.5, 0, 0])),
+        "blend_inter": v.blend_intersection(v.sphere(0.6), v.box(0.8)),
+        "rfunc": v.union(v.sphere(0.5), v.box(0.6).translate([0.3, 0, 0]), kind="rfunc"),
+        "rfunc_inter": v.intersection(v.sphere(0.7), v.box(1.0), kind="rfunc"),
+        "smooth": v.union(v.sphere(0.5), v.box(0.6).translate([0.4, 0, 0]), k=0.1),
+        "smooth_inter": v.intersection(v.sphere(0.7), v.box(1.0), k=0.1),
+        "round": v.union(v.sphere(0.5), v.box(0.6).translate([0.4, 0, 0]), round=0.1),
+        "chamfer_inter": v.intersection(v.sphere(0.7), v.box(1.0), chamfer=0.1),
+        "shell": v.sphere(0.8).shell(0.1), "offset": v.offset(v.box(0.8), 0.1),
+        "complement": v.sphere(0.5) - v.sphere(0.3),
+        "extrude": v.extrude(v.rectangle([0.8, 0.5], rounding=0.1), 0.6),
+        "revolve": v.revolve(v.circle(0.2, [0.5, 0])),
+        "transformed": v.box(1.0).rotate([1, 2, 3], 33).scale(1.3).translate([0.1, 0, 0]),
+    }
+
+
+@pytest.mark.parametrize("name", list(node_shapes()))
+def test_every_node_type_lowers_to_its_numpy_field(name):
+    s = node_shapes()[name]
+    prog = lower(s)
+    assert prog is not None, name
+    lo, hi = s.bounds
+    lo, hi = np.where(np.isfinite(lo), lo, -1.5) - 0.2, np.where(np.isfinite(hi), hi, 1.5) + 0.2
+    p = RNG.uniform(lo, hi, (3000, 3))
+    ref = s._eval(p)                                       # the numpy formulas: the reference
+    np.testing.assert_allclose(prog(p), ref, rtol=1e-12, atol=1e-12)
+    assert s.program() is not None
+    np.testing.assert_array_equal(s(p), prog(p))           # __call__ goes through the program
+    # intervals hold every sample of their box
+    blo = RNG.uniform(lo, hi - 0.1, (100, 3))
+    bhi = blo + RNG.uniform(0.0, 0.3, (100, 3))
+    flo, fhi = s.interval(blo, bhi)
+    for k in range(100):
+        q = blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k])
+        vals = s._eval(q)
+        assert np.all(vals >= flo[k] - 1e-12) and np.all(vals <= fhi[k] + 1e-12), (name, k)
+    # exact gradients against central differences of the numpy field, away from kinks
+    g = s.gradient(p[:300])
+    e = 1e-6
+    fd = np.stack([(s._eval(p[:300] + e * np.eye(3)[k]) - s._eval(p[:300] - e * np.eye(3)[k])) / (2 * e)
+                   for k in range(3)], axis=1)
+    close = np.all(np.abs(g - fd) < 1e-4, axis=1)
+    assert close.mean() > 0.97, (name, close.mean())
+
+
+def test_axis_aligned_primitives_are_bit_identical():
+    p = RNG.uniform(-1.5, 1.5, (5000, 3))
+    for s in (volcsg.sphere(0.7, [0.1, 0.2, 0.3]), volcsg.box([1, 0.8, 0.6], rounding=0.1),
+              volcsg.cylinder(0.3, 1.2, axis=[1, 0, 0]), volcsg.ellipsoid([0.5, 0.7, 0.9]),
+              (volcsg.box(1.5) & volcsg.sphere(1.0)) - volcsg.cylinder(0.4, 3)):
+        np.testing.assert_array_equal(lower(s)(p), s._eval(p))
+
+
+def test_a_user_node_is_one_registration():
+    from volcsg.shapes.base import Shape
+    from volcsg.shapes.program import register
+
+    class Slab(Shape):
+        def __init__(self, t):
+            self.t = t
+            super().__init__(([-1.0, -1.0, -t], [1.0, 1.0, t]))
+
+        def _eval(self, p):
+            return self.t - np.abs(p[:, 2])
+
+    part = Slab(0.2) & volcsg.sphere(0.8)
+    assert part.program() is None                          # not registered: numpy per node
+    register(Slab, lambda s, b, xyz: b.sub(b.c(s.t), b.abs(xyz[2])))
+    part = Slab(0.2) & volcsg.sphere(0.8)
+    assert part.program() is not None
+    g = volcsg.sample(part, 0.05)
+    assert "tape_lengths" in g.stats
+    rep = volcsg.validate(volcsg.mesh(g))
+    assert rep.ok and rep.genus == 0
+    with pytest.raises(ParameterError, match="Shape subclass"):
+        register(int, lambda s, b, xyz: 0)
+
+
+def test_numpy_reference_switch(monkeypatch):
+    s = volcsg.sphere(0.5) | volcsg.box(0.6)
+    monkeypatch.setenv("VOLCSG_TAPE", "0")
+    assert volcsg.sphere(0.5).program() is None
+    g = volcsg.sample(s, 0.05)
+    assert "tape_lengths" not in g.stats

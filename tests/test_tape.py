@@ -201,7 +201,8 @@ class Opaque(Shape):
 
 
 @pytest.mark.parametrize("name", ["classic", "molar"])
-def test_sample_with_and_without_the_tape(name):
+def test_sample_with_and_without_the_tape(name, monkeypatch):
+    monkeypatch.setenv("VOLCSG_TAPE", "tape")      # this tape, not the field program's walk
     if name == "classic":
         s = (box(2.0) & sphere(1.35)) - (cylinder(0.5, 3.0, axis=(1, 0, 0)) | cylinder(0.5, 3.0, axis=(0, 1, 0))
                                          | cylinder(0.5, 3.0))
@@ -216,6 +217,18 @@ def test_sample_with_and_without_the_tape(name):
     assert np.array_equal(np.asarray(g1.index_bbox()), np.asarray((lo, hi)))
     a, b = g1.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3)
     assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=0, atol=1e-6)
+    # the field program's walk (where the tree lowers): a tighter proof, a subset of the
+    # blocks, the same values where both sampled, and the same mesh
+    monkeypatch.setenv("VOLCSG_TAPE", "1")
+    g3 = volcsg.sample(s, h)
+    assert ("tape_lengths" in g3.stats) == (name == "classic")
+    assert g3.stats["active_blocks"] <= g2.stats["active_blocks"]
+    c = g3.values(lo - 1, hi - lo + 3)
+    near = (np.abs(b) < 2 * h) & (np.abs(c) < 2 * h)       # inside the band: exact in both
+    assert near.sum() > 1000 and np.allclose(c[near], b[near], rtol=0, atol=1e-6)
+    m2, m3 = volcsg.mesh(g2), volcsg.mesh(g3)
+    assert len(m2.faces) == len(m3.faces)
+    assert np.allclose(np.sort(m2.vertices, axis=0), np.sort(m3.vertices, axis=0), atol=1e-9)
 
 
 @pytest.mark.parametrize("offset", [1e6, 5e7])

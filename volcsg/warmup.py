@@ -5,7 +5,7 @@
 ``make setup`` runs it: on a fresh install the kernels (numba, cached on disk beside
 the modules) compile in 30-70 s (all of them: 70 s here) the first time they are used; after that, loading
 them takes a few seconds.  It runs a small piece of every path that has kernels (CSG
-sampling, marching cubes and the weld, validation, the elevation spline, the CSRBF fit
+sampling, marching cubes and the weld, validation, field programs and sections, the elevation spline, the CSRBF fit
 and its sums, the global spline, the space map, the blend, a template, a mesh as a
 level set, hole filling) at coarse voxel sizes, then leaves a marker, so that the
 ``volcsg`` command can say when a run will have to compile them first
@@ -47,6 +47,10 @@ def warm(say=None):
     csg = (volcsg.box(1.6) & volcsg.sphere(1.0)) - volcsg.cylinder(0.3, 3.0)
     ball_mesh = volcsg.mesh(volcsg.sample(csg, 0.1))
     volcsg.validate(ball_mesh)
+    say("warm-up: field programs (values, intervals, gradients, sections)")
+    csg.gradient([[0.1, 0.2, 0.3]])
+    csg.interval([[0.0, 0.0, 0.0]], [[0.1, 0.1, 0.1]])
+    volcsg.slice(csg, 80)
     say("warm-up: the molar, its restorations (CSRBF, global spline, blend, template)")
     tooth = volcsg.models.molar(resolution=33)
     drill = volcsg.drill((1.3, -1.4, 9.0), (0, 0, -1), 2.6, 5.2)

@@ -12,6 +12,7 @@ run over ``memory_budget`` (default: half of RAM) raises MemoryBudgetError.
 """
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -207,7 +208,9 @@ def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=
     from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
 
     from ..shapes.program import lower
-    program = lower(shape)              # an arithmetic form: the shortening octree walk
+    # an arithmetic form: the octree walk with shortened tapes (VOLCSG_TAPE=tape: the
+    # issue-12 tape only, =0: numpy per node; for benchmarks and debugging)
+    program = lower(shape) if os.environ.get("VOLCSG_TAPE", "1") not in ("0", "tape") else None
     values, tapes = None, None
     if program is not None:
         shape = program

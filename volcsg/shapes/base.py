@@ -10,7 +10,8 @@ outside.  Every Shape also knows
   boxes (interval arithmetic through the tree, or a declared Lipschitz constant at
   the leaves).  The sparse sampler skips a block only where this proves that the
   surface cannot pass;
-* ``gradient(points)``: central differences of ``f``.
+* ``gradient(points)``: exact (forward mode) where the tree has a field program
+  (:meth:`Shape.program`), else central differences of ``f``.
 
 Operators read like the paper: ``a | b`` union, ``a & b`` intersection, ``a - b``
 difference, ``~a`` complement (min/max by default; see :mod:`volcsg.shapes.csg`
@@ -25,6 +26,10 @@ from ..errors import ParameterError
 #: Points per evaluation block: a Shape is evaluated over fixed-size blocks, never
 #: point by point, so that temporaries stay small (2**16 points ~ 1.5 MiB per array).
 BLOCK_POINTS = 1 << 16
+
+#: ``lower(shape) -> Program or None``: set by :mod:`volcsg.shapes.program` when it is
+#: imported (with the package), so that this module needs no import of it.
+LOWER = None
 
 #: Interval values are clipped to this magnitude before R-function arithmetic, so that
 #: infinite bounds (a half-space, a complement) never produce ``inf - inf``.
@@ -281,6 +286,9 @@ class Shape:
             If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
         """
         p = as_points(points)
+        prog = self.program()
+        if prog is not None:                # the compiled tape, chunked in its kernel
+            return prog._eval(p)
         out = np.empty(len(p), dtype=np.float64)
         for s in range(0, len(p), BLOCK_POINTS):
             out[s:s + BLOCK_POINTS] = self._eval(p[s:s + BLOCK_POINTS])
@@ -288,6 +296,24 @@ class Shape:
 
     def _eval(self, p):
         raise NotImplementedError
+
+    def program(self):
+        """This shape's field program: the tree lowered to one
+        :class:`~volcsg.shapes.program.Program` (once, then cached), or None where a
+        node has no arithmetic form (see :mod:`volcsg.shapes.lowering`) or the
+        environment variable ``VOLCSG_TAPE`` is ``0`` (numpy per node, the reference)
+        or ``tape`` (the tape of :mod:`volcsg.shapes.tape` only, for comparisons).
+
+        ``__call__``, :meth:`interval` and :meth:`gradient` go through it where it exists.
+        """
+        import os
+        if os.environ.get("VOLCSG_TAPE", "1") in ("0", "tape"):
+            return None
+        prog = self.__dict__.get("_program", False)
+        if prog is False:
+            prog = LOWER(self) if LOWER is not None else None
+            self.__dict__["_program"] = prog
+        return prog
 
     def interval(self, lo, hi):
         """Proven bounds ``(fmin, fmax)`` of ``f`` over each of ``B`` boxes ``[lo, hi]``.
@@ -307,13 +333,15 @@ class Shape:
 
         Notes
         -----
-        With a Lipschitz constant ``L`` (and no specialised bound) the interval is
-        ``f(c) -+ L r`` with ``c`` the box centre and ``r`` half its diagonal; without
-        either, ``(-inf, inf)``.
+        A shape with a field program (:meth:`program`) is bounded by interval
+        arithmetic on it, node by node.  Otherwise, with a Lipschitz constant ``L``
+        (and no specialised bound) the interval is ``f(c) -+ L r`` with ``c`` the box
+        centre and ``r`` half its diagonal; without either, ``(-inf, inf)``.
         """
         lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
         hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
-        return self._interval(lo, hi)
+        prog = self.program()
+        return self._interval(lo, hi) if prog is None else prog._interval(lo, hi)
 
     def _interval(self, lo, hi):
         if self.lipschitz is None:
@@ -327,7 +355,9 @@ class Shape:
         return v - self.lipschitz * r, v + self.lipschitz * r
 
     def gradient(self, points, eps=None):
-        """Central-difference gradient of ``f`` at ``points``.
+        """Gradient of ``f`` at ``points``: exact (forward mode on the field program,
+        ``eps`` unused) where the shape has one (:meth:`program`), else central
+        differences.
 
         Parameters
         ----------
@@ -349,6 +379,9 @@ class Shape:
             If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
         """
         p = as_points(points)
+        prog = self.program()
+        if prog is not None and prog is not self:
+            return prog.gradient(p)
         if eps is None:
             ext = self._bounds[1] - self._bounds[0]
             ext = ext[np.isfinite(ext)]

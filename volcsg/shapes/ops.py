@@ -14,9 +14,12 @@ products; ``div`` unbounded where the divisor's interval holds 0; ``square``, ``
 even powers from 0 where the interval holds 0; ``sqrt``/``log`` of the part in their
 domain (NaN outside it, as the values); ``exp`` monotone; ``sin``/``cos`` by their
 extrema in the interval; ``atan2`` ``[-pi, pi]`` unless the point's half-plane is
-decided; ``min``/``max`` exact, and where one operand's interval lies wholly below (or
-above) the other's the instruction records which one wins: its *choice*, from which a
-box's children get a tape without the losing branch.  Bounds are computed in round to
+decided; ``hypot`` by the ranges of ``|a|`` and ``|b|``; ``min``/``max`` exact, and where
+one operand's interval lies wholly below (or above) the other's the instruction records
+which one wins: its *choice*, from which a box's children get a tape without the losing
+branch; ``ifge0 a b`` (``a`` where ``a >= 0``, else ``b``: the two sides of an exact
+distance) chooses ``a`` where ``a``'s interval is >= 0, ``b`` where it is < 0, else spans
+both.  Bounds are computed in round to
 nearest (not outward-rounded); the samplers grow every box by at least half a sample
 step, far more than the few units in the last place that this can miss.
 """
@@ -50,7 +53,7 @@ class Op:
 
 VAR_X, VAR_Y, VAR_Z, CONST, COPY = 0, 1, 2, 3, 4
 NEG, ABS, SQUARE, SQRT, EXP, LOG, SIN, COS, POWI = 5, 6, 7, 8, 9, 10, 11, 12, 13
-ADD, SUB, MUL, DIV, MIN, MAX, ATAN2 = 14, 15, 16, 17, 18, 19, 20
+ADD, SUB, MUL, DIV, MIN, MAX, ATAN2, HYPOT, IFGE0 = 14, 15, 16, 17, 18, 19, 20, 21, 22
 
 
 def _powi(a, n):
@@ -65,7 +68,8 @@ _TABLE = [
     (SIN, "sin", 1, np.sin), (COS, "cos", 1, np.cos), (POWI, "powi", 1, _powi),
     (ADD, "add", 2, np.add), (SUB, "sub", 2, np.subtract), (MUL, "mul", 2, np.multiply),
     (DIV, "div", 2, np.divide), (MIN, "min", 2, np.minimum), (MAX, "max", 2, np.maximum),
-    (ATAN2, "atan2", 2, np.arctan2),
+    (ATAN2, "atan2", 2, np.arctan2), (HYPOT, "hypot", 2, np.hypot),
+    (IFGE0, "ifge0", 2, lambda a, b: np.where(a >= 0, a, b)),
 ]
 
 #: name -> Op, every opcode a program or a formula may use
@@ -73,4 +77,4 @@ OPS = {name: Op(code, name, arity, ref) for code, name, arity, ref in _TABLE}
 #: code -> Op
 BY_CODE = {op.code: op for op in OPS.values()}
 #: opcodes whose interval rule may decide a branch (tape simplification)
-CHOICE_OPS = (MIN, MAX)
+CHOICE_OPS = (MIN, MAX, IFGE0)

@@ -15,8 +15,8 @@ import math
 import numba
 import numpy as np
 
-from .ops import (ABS, ADD, ATAN2, CONST, COPY, COS, DIV, EXP, LOG, MAX, MIN, MUL, NEG, POWI,
-                  SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+from .ops import (ABS, ADD, ATAN2, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN, MUL, NEG,
+                  POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
 CHUNK = 128          # points per work item of the value kernels
 
@@ -105,6 +105,12 @@ def exec_points(code, imm, n, xs, ys, zs, r, m):
         elif op == MAX:
             for i in range(m):
                 r[o, i] = max(r[a, i], r[b, i])
+        elif op == HYPOT:
+            for i in range(m):
+                r[o, i] = math.hypot(r[a, i], r[b, i])
+        elif op == IFGE0:
+            for i in range(m):
+                r[o, i] = r[a, i] if r[a, i] >= 0 else r[b, i]
         else:                                   # ATAN2
             for i in range(m):
                 r[o, i] = math.atan2(r[a, i], r[b, i])
@@ -204,6 +210,12 @@ def _exec_grad(code, imm, n, p, v, d):
         elif op == MAX:
             f = max(x, y)
             ga, gb = (1.0, 0.0) if x >= y else (0.0, 1.0)
+        elif op == HYPOT:
+            f = math.hypot(x, y)
+            ga, gb = (x / f, y / f) if f > 0 else (0.0, 0.0)
+        elif op == IFGE0:
+            f = x if x >= 0 else y
+            ga, gb = (1.0, 0.0) if x >= 0 else (0.0, 1.0)
         else:                                   # ATAN2(x, y) = atan(x / y) by quadrant
             q = x * x + y * y
             f = math.atan2(x, y)
@@ -235,6 +247,15 @@ def _sq(lo, hi):
     if lo <= 0.0 <= hi:
         return 0.0, max(a, b)
     return min(a, b), max(a, b)
+
+
+@numba.njit(cache=True, inline="always")
+def _abs_range(lo, hi):
+    if lo >= 0:
+        return lo, hi
+    if hi <= 0:
+        return -hi, -lo
+    return 0.0, max(-lo, hi)
 
 
 @numba.njit(cache=True)
@@ -346,6 +367,19 @@ def interval_box(code, imm, n, box, lo, hi, choice):
                 choice[j] = 1
             elif bl > ah:
                 choice[j] = 2
+        elif op == HYPOT:
+            ml, mh = _abs_range(al, ah)
+            nl, nh = _abs_range(bl, bh)
+            fl, fh = math.hypot(ml, nl), math.hypot(mh, nh)
+        elif op == IFGE0:
+            if al >= 0:
+                fl, fh = al, ah
+                choice[j] = 1
+            elif ah < 0:
+                fl, fh = bl, bh
+                choice[j] = 2
+            else:
+                fl, fh = min(0.0, bl), max(ah, bh)
         else:                                   # ATAN2(y, x): decided where x > 0
             if bl > 0:
                 c1, c2 = math.atan2(al, bl), math.atan2(al, bh)

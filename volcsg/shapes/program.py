@@ -21,9 +21,10 @@ import re
 import numpy as np
 
 from ..errors import ParameterError, ProgramError
+from . import base as _base
 from .base import BIG, Shape, Transformed
-from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, LOG, MAX, MIN, MUL, NEG,
-                  OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
+                  MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
 MAX_INSTRUCTIONS = 1_000_000       # a program longer than this is refused (about 200 B of memory each)
 MAX_FORMULA = 100_000              # characters of a formula
@@ -42,10 +43,34 @@ class Builder:
         self.rows = []
         self._index = {}
 
+    class NotLowered(Exception):
+        """Raised by a lowering for a node (or a case of one) with no arithmetic form."""
+
+    def _constant(self, i):
+        return self.rows[i][3] if i >= 0 and self.rows[i][0] == CONST else None
+
     def emit(self, op, a=-1, b=-1, imm=0.0):
-        """The SSA id of ``op(a, b)`` (``imm``: a constant's value, a power's exponent)."""
+        """The SSA id of ``op(a, b)`` (``imm``: a constant's value, a power's exponent).
+
+        Identities that keep the value (for finite operands) and tighten the interval
+        are applied: ``a * a`` is ``square a``, ``a - a`` is 0, ``a + 0``, ``a - 0``,
+        ``a * 1``, ``a / 1`` and ``--a`` are ``a``, ``a * -1`` is ``-a``, ``a * 0`` is 0.
+        """
         if op == MUL and a == b:                  # the same value, a tighter interval
             op, b = SQUARE, -1
+        ca, cb = self._constant(a), self._constant(b)
+        if op == SUB and a == b:
+            return self.const(0.0)
+        if (op == ADD and cb == 0.0) or (op == SUB and cb == 0.0) or (op in (MUL, DIV) and cb == 1.0):
+            return a
+        if (op == ADD or op == MUL) and ca == (0.0 if op == ADD else 1.0) and cb is None:
+            return b
+        if op == MUL and (cb == 0.0 or ca == 0.0) and not (ca is not None and cb is not None):
+            return self.const(0.0)
+        if op == MUL and (cb == -1.0 or ca == -1.0) and not (ca is not None and cb is not None):
+            return self.emit(NEG, a if cb == -1.0 else b)
+        if op == NEG and a >= 0 and self.rows[a][0] == NEG:
+            return self.rows[a][1]
         if op == CONST and isinstance(imm, float) and math.isnan(imm):
             key = (op, a, b, "nan")
         else:
@@ -68,6 +93,32 @@ class Builder:
 
     def const(self, value):
         return self.emit(CONST, imm=float(value))
+
+    c = const
+
+    # the opcodes by name, for lowerings: b.add(u, v), b.sqrt(u), ...
+    def add(self, a, b): return self.emit(ADD, a, b)
+    def sub(self, a, b): return self.emit(SUB, a, b)
+    def mul(self, a, b): return self.emit(MUL, a, b)
+    def div(self, a, b): return self.emit(DIV, a, b)
+    def min(self, a, b): return self.emit(MIN, a, b)
+    def max(self, a, b): return self.emit(MAX, a, b)
+    def hypot(self, a, b): return self.emit(HYPOT, a, b)
+    def ifge0(self, a, b): return self.emit(IFGE0, a, b)
+    def atan2(self, a, b): return self.emit(ATAN2, a, b)
+    def neg(self, a): return self.emit(NEG, a)
+    def abs(self, a): return self.emit(ABS, a)
+    def sqrt(self, a): return self.emit(SQRT, a)
+    def square(self, a): return self.emit(SQUARE, a)
+    def exp(self, a): return self.emit(EXP, a)
+    def log(self, a): return self.emit(LOG, a)
+    def sin(self, a): return self.emit(SIN, a)
+    def cos(self, a): return self.emit(COS, a)
+
+    def lower(self, shape, xyz):
+        """The id of ``shape``'s field at the coordinates ``xyz`` (three ids), by its
+        registered lowering; raises :class:`Builder.NotLowered` for a node without one."""
+        return _lower(shape, self, xyz)
 
     def var(self, axis):
         return self.emit((VAR_X, VAR_Y, VAR_Z)[axis])
@@ -177,8 +228,8 @@ class Program(Shape):
         return (f"<Program {self.kind} {src!r}: {len(self.tape)} instructions, "
                 f"{self.tape.registers} registers, bounds {lo.tolist()}..{hi.tolist()}>")
 
-    def __getstate__(self):
-        return self.__dict__
+    def program(self):
+        return self
 
     def _eval(self, p):
         from .ops_kernel import run_values
@@ -540,56 +591,83 @@ def load_program(path, bounds=None):
 
 # -- lowering CSG to one program ----------------------------------------------------------------
 
+#: exact node type -> lowering ``fn(node, builder, xyz) -> id`` (the built-ins of
+#: :mod:`.lowering`, loaded on first use, and the user's :func:`register`-ed types)
+LOWERINGS = {}
+
+
+def register(node_type, lowering):
+    """Give a Shape subclass its arithmetic form: one registration, and its trees are
+    sampled with tape shortening, sliced and differentiated exactly like the built-ins.
+
+    Parameters
+    ----------
+    node_type : type
+        A :class:`~volcsg.shapes.base.Shape` subclass (matched exactly, not its
+        subclasses).
+    lowering : callable
+        ``lowering(node, b, xyz) -> id``: writes the node's field into the
+        :class:`Builder` ``b`` at the coordinates ``xyz`` (three ids) with ``b.add``,
+        ``b.sqrt``, ``b.c(constant)``, ... and ``b.lower(child, xyz)`` for its operands;
+        returns the id of the value.  Raise ``b.NotLowered`` for a case it cannot write.
+
+    Examples
+    --------
+    >>> class Slab(Shape):
+    ...     def __init__(self, t):
+    ...         self.t = t
+    ...         super().__init__(([-1e9, -1e9, -t], [1e9, 1e9, t]))
+    ...     def _eval(self, p):
+    ...         return self.t - np.abs(p[:, 2])
+    >>> register(Slab, lambda s, b, xyz: b.sub(b.c(s.t), b.abs(xyz[2])))
+    >>> lower(Slab(0.5)) is not None
+    True
+    """
+    if not (isinstance(node_type, type) and issubclass(node_type, Shape)):
+        raise ParameterError(f"register() takes a Shape subclass, got {node_type!r}")
+    if not callable(lowering):
+        raise ParameterError(f"register(): the lowering must be callable, got {lowering!r}")
+    LOWERINGS[node_type] = lowering
+
+
+def _lowerings():
+    if not any(t is Transformed for t in LOWERINGS):
+        from .lowering import BUILTIN
+        for t, fn in BUILTIN.items():
+            LOWERINGS.setdefault(t, fn)
+    return LOWERINGS
+
+
 def lower(shape):
     """``shape`` as one :class:`Program`, or None where it holds a node with no
-    arithmetic form.
+    arithmetic form (see :mod:`.lowering` and :func:`register`).
 
-    Lowered: programs, min/max unions and intersections, complements, offsets and
-    affine transforms (their map on the variables, their scale on the value), nested
-    freely.  The program's bounds are the tree's.
+    The program's bounds, Lipschitz constant and ``distance_outside`` flag are the
+    tree's.
     """
     if type(shape) is Program:
         return shape
     b = Builder()
     try:
         r = _lower(shape, b, (b.var(0), b.var(1), b.var(2)))
-    except _NotLowered:
+    except Builder.NotLowered:
         return None
-    return Program(b.tape(r), shape._bounds, "lowered", type(shape).__name__)
-
-
-class _NotLowered(Exception):
-    pass
+    p = Program(b.tape(r), shape._bounds, "lowered", type(shape).__name__)
+    p.lipschitz, p.distance_outside = shape.lipschitz, shape.distance_outside
+    return p
 
 
 def _lower(s, b, xyz):
-    from .csg import Complement, Intersection, Offset, Union
     from .tape import Compiled
     t = type(s)
     if t is Program:
         return b.inline(s.tape, xyz)
     if t is Compiled:
         return _lower(s.original, b, xyz)
-    if (t is Union or t is Intersection) and s.kind == "minmax":
-        op = MAX if t is Union else MIN
-        v = _lower(s.children[0], b, xyz)
-        for c in s.children[1:]:
-            v = b.emit(op, v, _lower(c, b, xyz))
-        return v
-    if t is Complement:
-        return b.emit(NEG, _lower(s.child, b, xyz))
-    if t is Offset:
-        return b.emit(ADD, _lower(s.child, b, xyz), b.const(s.distance))
-    if t is Transformed:
-        d = [b.emit(SUB, xyz[k], b.const(s.t[k])) for k in range(3)]
-        local = []
-        for j in range(3):
-            row = s.a_inv[j]
-            terms = [b.emit(MUL, d[k], b.const(row[k])) for k in range(3) if row[k] != 0.0]
-            v = terms[0] if terms else b.const(0.0)
-            for term in terms[1:]:
-                v = b.emit(ADD, v, term)
-            local.append(v)
-        v = _lower(s.child, b, tuple(local))
-        return v if s.s == 1.0 else b.emit(MUL, b.const(s.s), v)
-    raise _NotLowered(t.__name__)
+    fn = _lowerings().get(t)
+    if fn is None:
+        raise Builder.NotLowered(t.__name__)
+    return fn(s, b, xyz)
+
+
+_base.LOWER = lower          # Shape.program() lowers through this module (see base.LOWER)

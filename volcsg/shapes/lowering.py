@@ -1,0 +1,251 @@
+"""The arithmetic form of each built-in node: one registration per node type.
+
+Each function ``lower_X(node, b, xyz)`` writes node ``X``'s field into the
+:class:`~volcsg.shapes.program.Builder` ``b`` as opcodes of :mod:`.ops`, at the
+coordinates ``xyz`` (three SSA ids), and returns the id of its value; its operands are
+lowered by ``b.lower(child, xyz)``.  The interval and derivative of every node follow
+from the opcodes' rules, so a node type needs nothing else to be sampled with tape
+shortening, sliced, and differentiated exactly.  :func:`~volcsg.shapes.program.register`
+adds a user's own node type the same way.
+
+The operations are those of the nodes' numpy ``_eval`` in the same order (a dot product
+as ``(x a0 + y a1) + z a2``, a fold from the left), so values agree with them to
+rounding, and bit for bit for axis-aligned ones (but a half-space's dot product,
+which numpy hands to BLAS).  Two differ on purpose: the radial
+coordinate of the solids of revolution is written in the axis' frame,
+``|(d . u, d . v)|``, whose interval is the box's own (``|d - (d . a) a|`` repeats
+``d``, which interval arithmetic cannot see; the values agree to rounding); and a
+frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
+
+Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
+repeats (a rounding map), twisted or tapered extrusions, the warps, data and RBF
+fields, grafts and space maps.
+"""
+from __future__ import annotations
+
+from .base import Transformed
+from .csg import SQRT_HALF, Blend, Complement, Intersection, Join, Offset, Union
+from .modelling import Extrude, Revolve, Shell
+from .primitives import (Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus,
+                         axis_frame)
+from .profiles import Circle, Rectangle
+
+
+def _dot(b, d, vec):
+    """``(d0 v0 + d1 v1) + d2 v2`` with constant ``vec`` (zero terms left out: for finite
+    coordinates the same value)."""
+    terms = [b.mul(d[k], b.c(vec[k])) for k in range(len(d)) if vec[k] != 0.0]
+    if not terms:
+        return b.c(0.0)
+    v = terms[0]
+    for t in terms[1:]:
+        v = b.add(v, t)
+    return v
+
+
+def _norm(b, comps):
+    v = b.square(comps[0])
+    for c in comps[1:]:
+        v = b.add(v, b.square(c))
+    return b.sqrt(v)
+
+
+def _minus(b, xyz, point):
+    return [b.sub(xyz[k], b.c(point[k])) for k in range(3)]
+
+
+def _rz(node, b, xyz):
+    """Radial and axial coordinates about ``node.center`` and ``node.axis``."""
+    d = _minus(b, xyz, node.center)
+    frame = axis_frame(node.axis)
+    rho = _norm(b, [_dot(b, d, frame[0]), _dot(b, d, frame[1])])
+    return rho, _dot(b, d, node.axis)
+
+
+def _capped(b, rho, z, radius, h2):
+    # -(min(max(d), 0) + |max(d, 0)|) with d = (rho - radius, |z| - h2)
+    d0, d1 = b.sub(rho, b.c(radius)), b.sub(b.abs(z), b.c(h2))
+    zero = b.c(0.0)
+    inner = b.min(b.max(d0, d1), zero)
+    outer = b.sqrt(b.add(b.square(b.max(d0, zero)), b.square(b.max(d1, zero))))
+    return b.neg(b.add(inner, outer))
+
+
+def _segment(b, rho, z, r0, z0, r1, z1):
+    er, ez = r1 - r0, z1 - z0
+    t = b.div(b.add(b.mul(b.sub(rho, b.c(r0)), b.c(er)), b.mul(b.sub(z, b.c(z0)), b.c(ez))),
+              b.c(er * er + ez * ez))
+    t = b.min(b.max(t, b.c(0.0)), b.c(1.0))
+    dr = b.sub(rho, b.add(b.c(r0), b.mul(t, b.c(er))))
+    dz = b.sub(z, b.add(b.c(z0), b.mul(t, b.c(ez))))
+    return b.sqrt(b.add(b.square(dr), b.square(dz)))
+
+
+def _frustum(b, rho, z, z0, a, z1, r1, length):
+    hz, dr = z1 - z0, r1 - a
+    side = b.div(b.add(b.mul(b.c(hz), b.sub(b.c(a), rho)), b.mul(b.c(dr), b.sub(z, b.c(z0)))), b.c(length))
+    inside = b.min(b.min(side, b.sub(z, b.c(z0))), b.sub(b.c(z1), z))
+    out = b.min(_segment(b, rho, z, 0.0, z0, a, z0), _segment(b, rho, z, a, z0, r1, z1))
+    if r1 > 0:
+        out = b.min(out, _segment(b, rho, z, 0.0, z1, r1, z1))
+    return b.ifge0(inside, b.neg(out))
+
+
+def lower_sphere(s, b, xyz):
+    return b.sub(b.c(s.radius), _norm(b, _minus(b, xyz, s.center)))
+
+
+def lower_box(s, b, xyz):
+    half = s.half - s.rounding
+    q = [b.sub(b.abs(b.sub(xyz[k], b.c(s.center[k]))), b.c(half[k])) for k in range(3)]
+    zero = b.c(0.0)
+    outside = _norm(b, [b.max(v, zero) for v in q])
+    inside = b.min(b.max(b.max(q[0], q[1]), q[2]), zero)
+    return b.sub(b.sub(b.c(s.rounding), outside), inside)
+
+
+def lower_cylinder(s, b, xyz):
+    rho, z = _rz(s, b, xyz)
+    return _capped(b, rho, z, s.radius, s.h2)
+
+
+def lower_cone(s, b, xyz):
+    rho, z = _rz(s, b, xyz)
+    return _frustum(b, rho, z, 0.0, s.r0, s.height, s.r1, s.length)
+
+
+def lower_torus(s, b, xyz):
+    rho, z = _rz(s, b, xyz)
+    return b.sub(b.c(s.minor), b.hypot(b.sub(rho, b.c(s.major)), z))
+
+
+def lower_ellipsoid(s, b, xyz):
+    d = [b.div(v, b.c(s.radii[k])) for k, v in enumerate(_minus(b, xyz, s.center))]
+    return b.mul(b.c(s.radii.min()), b.sub(b.c(1.0), _norm(b, d)))
+
+
+def lower_halfspace(s, b, xyz):
+    return _dot(b, [b.sub(b.c(s.point[k]), xyz[k]) for k in range(3)], s.normal)
+
+
+def lower_drill(s, b, xyz):
+    rho, z = _rz(s, b, xyz)
+    f = _capped(b, rho, b.sub(z, b.c(s.shank / 2)), s.radius, s.shank / 2)
+    if s.tip == "ball":
+        f = b.max(f, b.sub(b.c(s.radius), b.hypot(rho, b.sub(z, b.c(s.shank)))))
+    elif s.tip == "cone":
+        f = b.max(f, _frustum(b, rho, z, s.shank, s.radius, s.depth, 0.0, s.length))
+    return f
+
+
+def _r_fold(b, values, union):
+    acc = values[0]
+    for v in values[1:]:
+        h = b.hypot(acc, v)
+        acc = b.add(b.add(acc, v), h) if union else b.sub(b.add(acc, v), h)
+    return acc
+
+
+def lower_nary(s, b, xyz):
+    values = [b.lower(c, xyz) for c in s.children]
+    if s.kind != "minmax":
+        return _r_fold(b, values, type(s) is Union)
+    op = b.max if type(s) is Union else b.min
+    acc = values[0]
+    for v in values[1:]:
+        acc = op(acc, v)
+    return acc
+
+
+def lower_complement(s, b, xyz):
+    return b.neg(b.lower(s.child, xyz))
+
+
+def lower_offset(s, b, xyz):
+    return b.add(b.lower(s.child, xyz), b.c(s.distance))
+
+
+def lower_blend(s, b, xyz):
+    f1, f2 = (b.lower(c, xyz) for c in s.children)
+    r = _r_fold(b, [f1, f2], s.union)
+    disp = b.div(b.c(s.a0), b.add(b.add(b.c(1.0), b.square(b.div(f1, b.c(s.a1)))),
+                                  b.square(b.div(f2, b.c(s.a2)))))
+    return b.add(r, disp)
+
+
+def _join(b, kind, union, x, y, r):
+    zero, k = b.c(0.0), b.c(r)
+    if kind == "k":
+        if union:       # b + (a - b) w + k w (1 - w), w = clip(1/2 + (a - b) / 2k)
+            w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(x, y)), k))
+        else:
+            w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(y, x)), k))
+        w = b.min(b.max(w, zero), b.c(1.0))
+        bend = b.mul(b.mul(k, w), b.sub(b.c(1.0), w))
+        base = b.add(y, b.mul(b.sub(x, y), w))
+        return b.add(base, bend) if union else b.sub(base, bend)
+    if kind == "round":
+        if union:
+            return b.add(b.min(b.c(-r), b.max(x, y)),
+                         b.hypot(b.max(b.add(k, x), zero), b.max(b.add(k, y), zero)))
+        return b.sub(b.max(k, b.min(x, y)), b.hypot(b.max(b.sub(k, x), zero), b.max(b.sub(k, y), zero)))
+    if union:
+        return b.max(b.max(x, y), b.mul(b.add(b.add(x, y), k), b.c(SQRT_HALF)))
+    return b.min(b.min(x, y), b.mul(b.sub(b.add(x, y), k), b.c(SQRT_HALF)))
+
+
+def lower_join(s, b, xyz):
+    values = [b.lower(c, xyz) for c in s.children]
+    acc = values[0]
+    for v in values[1:]:
+        acc = _join(b, s.join, s.union, acc, v, s.radius)
+    return acc
+
+
+def lower_shell(s, b, xyz):
+    g = b.lower(s.child, xyz)
+    return b.min(b.sub(g, b.c(s.a)), b.sub(b.c(s.b), g))
+
+
+def lower_extrude(s, b, xyz):
+    if not s.plain:
+        raise b.NotLowered("a twisted or tapered extrusion")
+    g = b.lower(s.child, (xyz[0], xyz[1], b.c(0.0)))
+    h = b.sub(b.c(s.h2), b.abs(xyz[2]))
+    zero = b.c(0.0)
+    return b.sub(b.max(b.min(g, h), zero), b.hypot(b.max(b.neg(g), zero), b.max(b.neg(h), zero)))
+
+
+def lower_revolve(s, b, xyz):
+    rho = b.sub(b.hypot(xyz[0], xyz[1]), b.c(s.offset))
+    return b.lower(s.child, (rho, xyz[2], b.c(0.0)))
+
+
+def lower_circle(s, b, xyz):
+    return b.sub(b.c(s.radius), b.hypot(b.sub(xyz[0], b.c(s.center[0])), b.sub(xyz[1], b.c(s.center[1]))))
+
+
+def lower_rectangle(s, b, xyz):
+    half = s.half - s.rounding
+    q = [b.sub(b.abs(b.sub(xyz[k], b.c(s.center[k]))), b.c(half[k])) for k in range(2)]
+    zero = b.c(0.0)
+    outside = b.hypot(b.max(q[0], zero), b.max(q[1], zero))
+    return b.sub(b.sub(b.c(s.rounding), outside), b.min(b.max(q[0], q[1]), zero))
+
+
+def lower_transformed(s, b, xyz):
+    d = [b.sub(xyz[k], b.c(s.t[k])) for k in range(3)]
+    local = tuple(_dot(b, d, s.a_inv[j]) for j in range(3))
+    v = b.lower(s.child, local)
+    return v if s.s == 1.0 else b.mul(b.c(s.s), v)
+
+
+#: exact type -> lowering, for the built-in node types
+BUILTIN = {
+    Sphere: lower_sphere, Box: lower_box, Cylinder: lower_cylinder, Cone: lower_cone,
+    Torus: lower_torus, Ellipsoid: lower_ellipsoid, HalfSpace: lower_halfspace, Drill: lower_drill,
+    Union: lower_nary, Intersection: lower_nary, Complement: lower_complement, Offset: lower_offset,
+    Blend: lower_blend, Join: lower_join, Shell: lower_shell, Extrude: lower_extrude,
+    Revolve: lower_revolve, Circle: lower_circle, Rectangle: lower_rectangle,
+    Transformed: lower_transformed,
+}
