@@ -122,16 +122,19 @@ def main():
     fig["registers"] = prog.tape.registers
     tmp = ROOT / "benchmarks" / ".long_program.vm"
     n = long_program(tmp)
-    tracemalloc.start()
     t = time.perf_counter()
     long = volcsg.load_program(tmp, bounds=bounds)
-    fig["long_program"] = {"lines": n, "load_s": time.perf_counter() - t,
-                           "peak_mib": tracemalloc.get_traced_memory()[1] / 2 ** 20, "tape": len(long.tape)}
+    secs = time.perf_counter() - t
+    tracemalloc.start()                     # a second load for the memory (tracemalloc slows Python)
+    volcsg.load_program(tmp, bounds=bounds)
+    fig["long_program"] = {"lines": n, "load_s": secs, "tape": len(long.tape),
+                           "peak_mib": tracemalloc.get_traced_memory()[1] / 2 ** 20}
     tracemalloc.stop()
     tmp.unlink()
     print(f"load: {fig['instructions_file']} instructions in {fig['load_s'] * 1e3:.0f} ms -> tape of "
           f"{fig['instructions_tape']} rows, {fig['registers']} registers; a {n}-line program in "
-          f"{fig['long_program']['load_s']:.2f} s, peak {fig['long_program']['peak_mib']:.0f} MiB")
+          f"{fig['long_program']['load_s']:.2f} s (target < 1 s), peak {fig['long_program']['peak_mib']:.0f} MiB "
+          "of Python memory")
 
     # 2. the section
     res = args.resolution

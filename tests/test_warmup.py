@@ -39,5 +39,5 @@ def test_the_warm_up_leaves_its_marker(tmp_path, monkeypatch):
     monkeypatch.setattr(warmup, "MARKER", marker)
     lines = []
     seconds = warmup.warm(lines.append)
-    assert marker.is_file() and seconds > 0 and len(lines) == 3
+    assert marker.is_file() and seconds > 0 and len(lines) == 4
     assert warmup.kernels_warm()

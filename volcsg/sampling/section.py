@@ -2,8 +2,8 @@
 
 :func:`slice` covers the shape's x-y bounds with ``N x N`` pixel centres (``numpy.linspace``
 per axis, the first row at +y, as the Prospero challenge's renderer and an image viewer
-expect).  Tiles of 64, then 8 pixels are bounded by the shape's interval: a tile proven
-inside or outside is filled whole; only undecided 8 x 8 tiles are evaluated.  A shape with
+expect).  Tiles of 128, 32, then 8 pixels are bounded by the shape's interval: a tile proven
+inside or outside is filled whole; only undecided 8 x 8 tiles are evaluated, pixel by pixel.  A shape with
 an arithmetic form (:func:`volcsg.shapes.program.lower`) runs the whole walk in one numba
 kernel that hands each tile's children a tape shortened by the tile's interval; any other
 shape walks the same quadtree level by level with its own ``interval`` and values.
@@ -17,7 +17,8 @@ import numpy as np
 from ..errors import BoundsError, ParameterError
 from ..shapes.base import Shape, number
 
-LEVELS = (64, 8)            # tile edges in pixels: root tiles, then leaf tiles evaluated per pixel
+LEVELS = (128, 32, 8)       # tile edges in pixels: root tiles, ..., leaf tiles evaluated per pixel
+                            # (the fastest of 9 choices on the Prospero section at 1024^2)
 MAX_RESOLUTION = 32768
 
 
