@@ -36,6 +36,13 @@ if [ ! -e "$site/$(basename "$SO")" ]; then
 fi
 "$VENV/bin/python" -c 'import pyopenvdb, numpy; assert numpy.__version__.startswith("1."), numpy.__version__' \
   || { echo "setup: pyopenvdb does not import in $VENV" >&2; exit 1; }
+# Khronos' glTF validator (npm), which the tests run on our GLB files; skipped (and
+# those tests with it) where there is no npm
+if command -v npm >/dev/null 2>&1 && [ ! -f .tools/node_modules/gltf-validator/package.json ]; then
+  echo "setup: installing gltf-validator (npm) into .tools/"
+  npm install --silent --no-audit --no-fund --prefix .tools gltf-validator@2.0.0-dev.3.10 >/dev/null 2>&1 \
+    || echo "setup: could not install gltf-validator; the GLB validator tests will be skipped" >&2
+fi
 # the package's bytecode, up to date (an editable install compiles nothing, and where
 # PYTHONDONTWRITEBYTECODE is set every command would compile its 68 modules again:
 # 0.06-0.13 s a process here); quick when nothing changed

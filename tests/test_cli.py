@@ -176,3 +176,41 @@ def test_an_interrupt_swallowed_by_c_code_still_exits_130(monkeypatch, capsys, i
     monkeypatch.setattr(cli, "_info", broken)
     with pytest.raises(RuntimeError, match="Irreversible"):
         cli.main(["info", "x.obj"])
+
+
+def test_version_module_entry_and_help_examples():
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "volcsg", "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip().startswith("volcsg ")
+    r = subprocess.run([sys.executable, "-m", "volcsg", "fill", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "example:" in r.stdout and "volcsg fill" in r.stdout and "exit codes" in r.stdout
+
+
+def test_a_closed_pipe_is_not_an_error(tmp_path):
+    import os
+    import subprocess
+    import sys
+    import volcsg
+    path = tmp_path / "ball.ply"
+    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.25)).save(path)
+    r, w = os.pipe()
+    os.close(r)                                   # the reader is gone before the first write
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.run([sys.executable, "-m", "volcsg", "info", str(path)], stdout=w, stderr=subprocess.PIPE,
+                       text=True, env=env)
+    os.close(w)
+    assert p.returncode == 0 and p.stderr == ""
+
+
+def test_progress_bars_only_on_a_terminal(tmp_path):
+    import io
+    import sys
+    from volcsg.util import progress_bar
+    old = sys.stderr
+    sys.stderr = io.StringIO()                    # not a terminal
+    try:
+        bar = progress_bar(range(3), "x", enabled=True)
+        assert bar.disable
+    finally:
+        sys.stderr = old

@@ -174,11 +174,31 @@ class _Methods:
         return iter(self._names())
 
 
+EXIT_CODES = ("exit codes: 0 success; 1 a result fails validation (its files are still written); "
+              "2 bad input (one line naming the file, key or option; nothing written); 130 interrupted")
+# command -> an example, shown at the end of its --help
+EXAMPLES = {
+    "run": "volcsg run scenes/drilled_molar.toml -o out          # meshes, report.json, preview.png",
+    "restore": "volcsg restore scenes/drilled_molar.toml --method csrbf blend -o out",
+    "extract": "volcsg extract scenes/csg_classic.toml -o part.ply --workers 2",
+    "fill": "volcsg fill scan.ply -o scan_filled.ply --max-hole 200",
+    "validate": "volcsg validate part.stl --json",
+    "info": "volcsg info out/csg_classic.vdb",
+}
+
+
 def _parser():
-    p = _Parser(prog="volcsg", description="Implicit-volume CSG on OpenVDB voxels.")
+    from . import __version__
+    p = _Parser(prog="volcsg", description="Implicit-volume CSG on OpenVDB voxels.",
+                epilog=EXIT_CODES + ". Each command's --help shows an example.",
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"volcsg {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_scene_commands(sub)
     _add_file_commands(sub)
+    for name, parser in sub.choices.items():
+        parser.epilog = f"example:\n  {EXAMPLES[name]}\n\n{EXIT_CODES}"
+        parser.formatter_class = argparse.RawDescriptionHelpFormatter
     return p
 
 
@@ -519,6 +539,9 @@ def main(argv=None):
             code = handler(args)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
+    except BrokenPipeError:         # the reader went away (``volcsg info x | head -1``): not an error
+        _stdout_to_devnull()
+        return EXIT_OK
     except Exception as e:
         # a Ctrl-C inside a call from C comes out as whatever that code makes of it
         # (numba's cache load: SystemError; an extension's import: ImportError, or
@@ -536,6 +559,16 @@ def main(argv=None):
     if len(_SIGINTS) > signalled:   # swallowed by C code, and the command went on to the end
         return _fail("interrupted", EXIT_INTERRUPTED)
     return code
+
+
+def _stdout_to_devnull():
+    """After a closed pipe: point stdout at /dev/null so that the interpreter's final
+    flush does not fail again (Python's documented remedy)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 _SIGINTS = []       # one entry per SIGINT received while a command ran (see _sigints_counted)

@@ -12,7 +12,9 @@ DEFAULT_RESOLUTION = 128   # voxels along the largest extent when no voxel size 
 
 
 def progress_bar(items, desc, enabled=True, total=None):
-    """Wrap ``items`` in a tqdm bar on stderr that appears only after one second of work.
+    """Wrap ``items`` in a tqdm bar on stderr that appears only after one second of work,
+    and only when stderr is a terminal (in a log a bar's carriage returns are noise; the
+    command prints its steps as lines).
 
     Parameters
     ----------
@@ -29,7 +31,11 @@ def progress_bar(items, desc, enabled=True, total=None):
     tqdm.tqdm
         Iterate over it as over ``items``; the bar is removed when done.
     """
-    return tqdm(items, desc=desc, disable=not enabled, delay=1.0, file=sys.stderr, total=total,
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):      # replaced or closed
+        tty = False
+    return tqdm(items, desc=desc, disable=not (enabled and tty), delay=1.0, file=sys.stderr, total=total,
                 leave=False, dynamic_ncols=True)
 
 

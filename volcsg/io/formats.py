@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import MeshFileError
 from .atomic import atomic_path, interrupts_deferred
 from .readers import check_mesh_file
+from .units import DEFAULT as DEFAULT_UNITS, METRES, MM_PER_3MF, THREEMF, check_units
 
 # extension -> (save options, whether vertex colours are stored)
 FORMATS = {
@@ -29,9 +30,9 @@ FORMATS = {
 TRIMESH = {".3mf": "3mf", ".glb": "glb"}
 MAX_UNZIPPED = 4 << 30   # a 3MF's parts may unpack to at most 4 GiB (zip bombs)
 MAX_RATIO = 200          # ... and to at most 200x their compressed size (XML meshes: 5-20x)
-# 3MF's unit attribute -> millimetres (volcsg's meshes are in the 3MF's own unit scaled to mm)
-UNITS_MM = {"micron": 1e-3, "millimeter": 1.0, "centimeter": 10.0, "inch": 25.4, "foot": 304.8,
-            "meter": 1000.0}
+# 3MF's unit attribute -> millimetres (a 3MF is read in millimetres, whatever its unit)
+UNITS_MM = MM_PER_3MF
+CORE_3MF = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
 
 
 def meshlab():
@@ -50,7 +51,7 @@ def _format(path):
     return ext
 
 
-def write_mesh(path, vertices, faces, colors=None, quality=None):
+def write_mesh(path, vertices, faces, colors=None, quality=None, units=DEFAULT_UNITS):
     """Write a triangle mesh to ``path`` (format by extension), atomically.
 
     Parameters
@@ -66,6 +67,10 @@ def write_mesh(path, vertices, faces, colors=None, quality=None):
         alpha.
     quality : (V,) ndarray of float, optional
         Per-vertex quality (a scalar MeshLab maps to colour), written by PLY.
+    units : str
+        The coordinates' unit (``"mm"``, ``"cm"``, ``"m"``, ``"in"``, ...): a 3MF's
+        ``unit`` attribute; a GLB is written in metres, Y up, as glTF defines them.
+        The other formats have no unit and take the numbers as they are.
 
     Raises
     ------
@@ -74,8 +79,11 @@ def write_mesh(path, vertices, faces, colors=None, quality=None):
         earlier file there is kept).
     """
     ext = _format(path)
+    units = check_units(units)
+    if ext == ".3mf":
+        return _write_3mf(path, vertices, faces, units)
     if ext in TRIMESH:
-        return _write_trimesh(path, ext, vertices, faces, colors)
+        return _write_trimesh(path, ext, vertices, faces, colors, units)
     pymeshlab = meshlab()
 
     opts, colour_ok = FORMATS[ext]
@@ -202,43 +210,67 @@ def _declares_colours(path, ext):
     return False
 
 
-def _write_trimesh(path, ext, vertices, faces, colors):
-    """3MF or GLB through trimesh, atomically; a 3MF's random UUIDs are made
-    deterministic (derived from the file name) so that a run's bytes repeat."""
+def _to_gltf(vertices, units):
+    """Scene coordinates (Z up, ``units``) -> glTF's (Y up, metres): ``(x, z, -y) * s``."""
+    v = np.asarray(vertices, np.float64) * METRES[units]
+    return np.stack([v[:, 0], v[:, 2], -v[:, 1]], axis=1)
+
+
+def _from_gltf(vertices):
+    """glTF's coordinates (Y up, metres) -> volcsg's reading unit (Z up, millimetres)."""
+    v = np.asarray(vertices, np.float64) / METRES["mm"]
+    return np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+
+
+def _write_trimesh(path, ext, vertices, faces, colors, units):
+    """GLB through trimesh, atomically: Y up and metres as glTF defines them, with vertex
+    normals (the faces' area-weighted normals)."""
     import trimesh
 
-    m = trimesh.Trimesh(vertices=np.asarray(vertices, np.float64), faces=np.asarray(faces, np.int64),
-                        vertex_colors=colors if (colors is not None and ext == ".glb") else None,
-                        process=False)
+    m = trimesh.Trimesh(vertices=_to_gltf(vertices, units), faces=np.asarray(faces, np.int64),
+                        vertex_colors=colors if colors is not None else None, process=False)
     m.metadata["name"] = Path(path).stem
     try:
-        data = m.export(file_type=TRIMESH[ext])
+        data = m.export(file_type=TRIMESH[ext], include_normals=True)
     except Exception as e:      # trimesh raises many types; any of them means "cannot write"
         raise MeshFileError(f"{path}: cannot write mesh: {' '.join(str(e).split())}") from None
-    if ext == ".3mf":
-        data = _steady_3mf(data, Path(path).name)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(data)
 
 
-def _steady_3mf(data, name):
-    import io
-    import re
-    import uuid
+def _write_3mf(path, vertices, faces, units):
+    """A 3MF package of one mesh object in the core namespace only, with the scene's
+    unit, that lib3mf's strict reader accepts; its bytes depend only on the mesh and
+    the name (fixed zip timestamps, no UUIDs)."""
     import zipfile
+    from xml.sax.saxutils import quoteattr
 
-    src = zipfile.ZipFile(io.BytesIO(data))
-    out = io.BytesIO()
-    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as dst:
-        for info in src.infolist():
-            body = src.read(info)
-            if info.filename.endswith(".model"):
-                count = iter(range(1 << 30))
-                body = re.sub(rb'UUID="[0-9a-fA-F-]{36}"', lambda _: b'UUID="%s"' % str(
-                    uuid.uuid5(uuid.NAMESPACE_URL, f"volcsg:{name}:{next(count)}")).encode(), body)
-            dst.writestr(info, body)
-    return out.getvalue()
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    name = quoteattr(Path(path).stem)
+    head = (f'<?xml version="1.0" encoding="UTF-8"?>\n<model unit="{THREEMF[units]}" xml:lang="en-US" '
+            f'xmlns="{CORE_3MF}">\n <metadata name="Application">volcsg</metadata>\n'
+            f' <metadata name="Title">{name[1:-1]}</metadata>\n <resources>\n'
+            f'  <object id="1" type="model" name={name}>\n   <mesh>\n    <vertices>\n')
+    verts = "".join([f'     <vertex x="{x:.9g}" y="{y:.9g}" z="{z:.9g}"/>\n' for x, y, z in v.tolist()])
+    tris = "".join([f'     <triangle v1="{a}" v2="{b}" v3="{c}"/>\n' for a, b, c in f.tolist()])
+    model = (head + verts + "    </vertices>\n    <triangles>\n" + tris
+             + '    </triangles>\n   </mesh>\n  </object>\n </resources>\n <build>\n  <item objectid="1"/>\n'
+             ' </build>\n</model>\n')
+    types = ('<?xml version="1.0" encoding="UTF-8"?>\n<Types xmlns="http://schemas.openxmlformats.org/package/'
+             '2006/content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-package.'
+             'relationships+xml"/><Default Extension="model" ContentType="application/vnd.ms-package.'
+             '3dmanufacturing-3dmodel+xml"/></Types>\n')
+    rels = ('<?xml version="1.0" encoding="UTF-8"?>\n<Relationships xmlns="http://schemas.openxmlformats.org/'
+            'package/2006/relationships"><Relationship Target="/3D/3dmodel.model" Id="rel0" '
+            'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>\n')
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for part, body in (("[Content_Types].xml", types), ("_rels/.rels", rels), ("3D/3dmodel.model", model)):
+                info = zipfile.ZipInfo(part, date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                z.writestr(info, body.encode("utf-8"))
 
 
 def _check_container(path, ext):
@@ -306,6 +338,7 @@ def _read_trimesh(path, ext):
         what = ' '.join(str(e).split())
         raise MeshFileError(f"{path}: cannot read mesh ({type(e).__name__}{': ' + what if what else ''})") from None
     if ext == ".3mf":
+        # no unit attribute: the spec's default, millimetre (trimesh reports "millimeters")
         unit = str(getattr(m, "units", None) or "millimeter")
         if unit not in UNITS_MM:
             raise MeshFileError(f"{path}: unknown 3MF unit {unit!r} (known: {', '.join(UNITS_MM)})")
@@ -313,6 +346,8 @@ def _read_trimesh(path, ext):
             m.vertices = np.asarray(m.vertices, dtype=np.float64) * UNITS_MM[unit]
     v = np.asarray(getattr(m, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
     f = np.asarray(getattr(m, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    if ext == ".glb":
+        v = _from_gltf(v)              # Y up, metres -> Z up, millimetres
     if len(f) == 0:
         raise MeshFileError(f"{path}: holds no triangles")
     if f.min() < 0 or f.max() >= len(v):

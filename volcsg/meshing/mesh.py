@@ -159,14 +159,18 @@ class Mesh:
         """
         return Mesh(self.vertices, self.faces, self.colors, quality=quality)
 
-    def save(self, path):
-        """Write to PLY (binary), STL, OBJ or OFF, by the extension of ``path``.
+    def save(self, path, units="mm"):
+        """Write to PLY (binary), STL, OBJ, OFF, 3MF or GLB, by the extension of ``path``.
 
-        Written atomically; colours are kept by PLY, OBJ and OFF and dropped by STL.
+        Written atomically; colours are kept by PLY, OBJ, OFF and GLB and dropped by STL
+        and 3MF.
 
         Parameters
         ----------
         path : str or Path
+        units : str
+            The coordinates' unit (``"mm"`` default, ``"cm"``, ``"m"``, ``"in"``, ...): a
+            3MF records it; a GLB is converted to glTF's metres and Y up.
 
         Raises
         ------
@@ -174,7 +178,7 @@ class Mesh:
             If the extension is unknown or the writer fails (see
             :func:`volcsg.io.formats.write_mesh`).
         """
-        write_mesh(path, self.vertices, self.faces, self.colors, self.quality)
+        write_mesh(path, self.vertices, self.faces, self.colors, self.quality, units)
 
 
 def load_mesh(path):

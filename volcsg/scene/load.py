@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import MeshFileError, ParameterError, SceneError, VolcsgError
 from ..shapes.base import Shape
+from ..io.units import METRES
 from ..shapes.program import ProgramError
 from .expr import ExprError, parse
 from .reconstruct import reconstruct_section, sections_section
@@ -63,7 +64,7 @@ def load_scene(path):
     data = _read_toml(path)
     conv = _converter(path)
     sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
-    name, description, seed = _scene_options(sc, path, conv)
+    name, description, seed, units = _scene_options(sc, path, conv)
     voxel, resolution, band, budget = _grid_options(gr, path, conv)
     objects = _ObjectBuilder(path, _object_specs(data, path), conv, voxel)
     try:
@@ -79,7 +80,7 @@ def load_scene(path):
     secs = sections_section(data, path, conv, objects.objname)
     scene = Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
                   resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                  flags["preview"], objects.inputs, rec, secs)
+                  flags["preview"], objects.inputs, rec, secs, units)
     if voxel is not None:
         check_voxel_count(scene, voxel, "grid.voxel_size")
     return scene
@@ -124,7 +125,8 @@ def _converter(path):
 
 
 def _scene_options(sc, path, conv):
-    """``[scene]``: ``(name, description, seed)``; the name defaults to the file's stem."""
+    """``[scene]``: ``(name, description, seed, units)``; the name defaults to the file's
+    stem, the units (the world unit: 3MF and GLB files carry it) to ``"mm"``."""
     name = conv("scene.name", "str", sc.get("name", path.stem))
     if not SCENE_NAME.match(name):
         raise SceneError(path, "scene.name", f"must be letters, digits, '_', '-' or '.' (it names files), got {name!r}")
@@ -132,7 +134,10 @@ def _scene_options(sc, path, conv):
     seed = conv("scene.seed", "int", sc.get("seed", 0))
     if seed < 0:
         raise SceneError(path, "scene.seed", f"must be a whole number >= 0, got {seed!r}")
-    return name, description, seed
+    units = conv("scene.units", "str", sc.get("units", "mm"))
+    if units not in METRES:
+        raise SceneError(path, "scene.units", f"must be one of {', '.join(METRES)}, got {units!r}")
+    return name, description, seed, units
 
 
 def _object_specs(data, path):

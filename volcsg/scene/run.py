@@ -222,7 +222,7 @@ def _write_meshes(run, staging):
         grid, m, rep, secs = run.computed[name]
         own = []
         for fmt in scene.formats:
-            m.save(staging / f"{name}.{fmt}")
+            m.save(staging / f"{name}.{fmt}", units=scene.units)
             own.append(f"{name}.{fmt}")
         if scene.write_vdb:
             grid.save(staging / f"{name}.vdb")
@@ -346,6 +346,7 @@ def _report(run, objects, files):
         "scene": scene.name,
         "scene_file": str(scene.path),
         "description": scene.description,
+        "units": scene.units,
         "ok": ok,
         "voxel_size": run.voxel_size,
         "seed": run.seed,

@@ -54,7 +54,7 @@ REQUIRED = {
 }
 COMMON = {"type", "expr", "translate", "rotate", "scale", "bounds"}
 SECTIONS = {
-    "scene": {"name", "description", "seed"},
+    "scene": {"name", "description", "seed", "units"},
     "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
     "mesh": {"method", "adaptivity"},
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
@@ -110,6 +110,7 @@ class Scene:
     inputs: list = field(default_factory=list)
     reconstruct: dict | None = None
     sections: dict | None = None
+    units: str = "mm"
 
 
 def isnum(v):
