@@ -174,3 +174,29 @@ def test_readme_snippet_runs(k, tmp_path):
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
                        timeout=600)
     assert r.returncode == 0, f"README snippet {k} failed:\n{code}\n--- stderr:\n{r.stderr[-3000:]}"
+
+
+def test_public_functions_have_type_hints_and_objects_say_what_they_are():
+    import typing
+
+    import volcsg
+    for f in (volcsg.sample, volcsg.validate, volcsg.slice, volcsg.formula, volcsg.load_program, volcsg.sphere,
+              volcsg.box, volcsg.cylinder, volcsg.union, volcsg.difference, volcsg.load_mesh):
+        hints = typing.get_type_hints(f)
+        assert "return" in hints, f.__name__
+    assert (ROOT / "volcsg" / "py.typed").is_file()
+    assert repr(volcsg.sphere(1.0)) == "<Sphere, bounds [-1.0, -1.0, -1.0]..[1.0, 1.0, 1.0]>"
+    assert repr(volcsg.halfspace([0, 0, 0], [0, 0, 1])) == "<HalfSpace, unbounded>"
+    g = volcsg.sample(volcsg.sphere(1.0), 0.25)
+    assert repr(g).startswith("<Grid ") and "voxel size 0.25" in repr(g) and "active voxels" in repr(g)
+
+
+def test_mesh_to_and_from_trimesh():
+    import volcsg
+    m = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.25))
+    t = m.to_trimesh()
+    assert t.is_watertight and len(t.faces) == len(m.faces)
+    back = volcsg.Mesh.from_trimesh(t)
+    assert (back.vertices == m.vertices).all() and (back.faces == m.faces).all()
+    with pytest.raises(volcsg.ParameterError, match="trimesh"):
+        volcsg.Mesh.from_trimesh(3)

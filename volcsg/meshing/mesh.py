@@ -19,6 +19,10 @@ arrays are read-only so derived figures can be cached.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+import os
+
 from functools import cached_property
 
 import numpy as np
@@ -97,6 +101,46 @@ class Mesh:
 
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+    def to_trimesh(self):
+        """This mesh as a ``trimesh.Trimesh`` (no processing: the same vertices, faces
+        and order; vertex colours where it has them).
+
+        Returns
+        -------
+        trimesh.Trimesh
+        """
+        import trimesh
+        return trimesh.Trimesh(vertices=np.array(self.vertices), faces=np.array(self.faces),
+                               vertex_colors=None if self.colors is None else np.array(self.colors),
+                               process=False)
+
+    @classmethod
+    def from_trimesh(cls, mesh):
+        """A Mesh from a ``trimesh.Trimesh`` (its vertices, faces and, where it has
+        them, per-vertex colours).
+
+        Parameters
+        ----------
+        mesh : trimesh.Trimesh
+
+        Returns
+        -------
+        Mesh
+
+        Raises
+        ------
+        ParameterError
+            If ``mesh`` has no ``vertices`` and ``faces``.
+        """
+        from ..errors import ParameterError
+        if not (hasattr(mesh, "vertices") and hasattr(mesh, "faces")):
+            raise ParameterError(f"from_trimesh() takes a trimesh.Trimesh, got {type(mesh).__name__}")
+        colors = None
+        visual = getattr(mesh, "visual", None)
+        if getattr(visual, "kind", None) == "vertex":
+            colors = np.asarray(visual.vertex_colors, dtype=np.uint8)
+        return cls(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64), colors)
 
     @cached_property
     def signed_volume(self):
@@ -181,7 +225,7 @@ class Mesh:
         write_mesh(path, self.vertices, self.faces, self.colors, self.quality, units)
 
 
-def load_mesh(path):
+def load_mesh(path: str | os.PathLike) -> Mesh:
     """Read a Mesh from PLY, STL (ascii or binary), OBJ or OFF.
 
     Parameters
@@ -220,7 +264,8 @@ def _marching_cubes(grid, progress, brick=brick_triangles):
     return join(pieces, grid.voxel_size)
 
 
-def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_budget=None):
+def mesh(grid: Grid, method: str = "marching_cubes", adaptivity: float = 0.0, progress: bool = False,
+         memory_budget: int | None = None) -> Mesh:
     """Extract the zero surface of ``grid`` as a welded, outward-wound Mesh.
 
     Parameters
@@ -276,3 +321,7 @@ def mesh(grid, method="marching_cubes", adaptivity=0.0, progress=False, memory_b
             raise EmptyResultError("the grid holds no surface")
         v, f = weld(v, f[:, ::-1])
     return Mesh(v, f, copy=False)
+
+
+if TYPE_CHECKING:        # for the annotations only
+    from ..sampling.grid import Grid

@@ -100,7 +100,7 @@ def repeats_directed_edge(faces):
     return bool(repeats_directed(f, int(f.max()) + 1))
 
 
-def validate(mesh):
+def validate(mesh: Mesh) -> Report:
     """Prove ``mesh`` watertight with manifold3d (our edge census names the problems of a
     mesh it refuses); returns a Report.
 

@@ -22,6 +22,7 @@ from . import vdb
 from ..io.atomic import atomic_path
 from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
 from ..util import default_budget, gib, progress_bar
+from ..shapes.base import Shape
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
 
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
@@ -62,6 +63,12 @@ class Grid:
         self.voxel_size = float(voxel_size)
         self.band = int(band)
         self.stats = dict(stats or {})
+
+    def __repr__(self):
+        box = self.index_bbox()
+        span = "empty" if box is None else f"index box {np.asarray(box[0]).tolist()}..{np.asarray(box[1]).tolist()}"
+        return (f"<Grid {self.vdb_grid.name!r}: voxel size {self.voxel_size:g}, band {self.band}, "
+                f"{self.active_voxels} active voxels, {span}>")
 
     @property
     def active_voxels(self):
@@ -153,7 +160,8 @@ def load_grid(path):
     return Grid(g, vdb.voxel_size(g), band, {"source": str(Path(path))})
 
 
-def sample(shape, voxel_size, bounds=None, band=3, memory_budget=None, progress=False):
+def sample(shape: Shape, voxel_size: float, bounds=None, band: int = 3, memory_budget: int | None = None,
+           progress: bool = False) -> Grid:
     """Sample ``shape`` on a sparse narrow-band OpenVDB grid.
 
     Only the ``4^3`` blocks that the octree cannot prove to lie farther than ``band``

@@ -37,7 +37,7 @@ def _check(shape, resolution, z):
     return int(resolution), float(z), lo, hi
 
 
-def slice(shape, resolution, z=0.0, stats=None):
+def slice(shape: Shape, resolution: int, z: float = 0.0, stats: dict | None = None) -> np.ndarray:
     """The inside of ``shape``'s section at height ``z`` as an ``(N, N)`` boolean image.
 
     Parameters

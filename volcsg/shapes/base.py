@@ -428,6 +428,15 @@ class Shape:
     def __bool__(self):
         raise TypeError("a Shape has no truth value; evaluate it at points instead")
 
+    def __repr__(self):
+        lo, hi = self._bounds
+        box = (f"bounds {np.round(lo, 6).tolist()}..{np.round(hi, 6).tolist()}" if self.bounded
+               else "unbounded")
+        parts = [type(self).__name__]
+        if self.children:
+            parts.append(f"of {len(self.children)} operand{'s' if len(self.children) != 1 else ''}")
+        return f"<{' '.join(parts)}, {box}>"
+
     def mapped(self, spacemap, bounds):
         """This shape warped by a space map: ``f'(x) = f(x + U(x))``.
 

@@ -643,7 +643,8 @@ _JOIN_DOC = """k : float, optional
         Chamfer those edges at 45 degrees by this size."""
 
 
-def union(*shapes, kind="minmax", k=None, round=None, chamfer=None, bounds=None):
+def union(*shapes: Shape, kind: str = "minmax", k: float | None = None, round: float | None = None,
+          chamfer: float | None = None, bounds=None) -> Shape:
     """Union of two or more shapes (``a | b``), optionally smooth, rounded or chamfered.
 
     Parameters
@@ -692,7 +693,8 @@ def union(*shapes, kind="minmax", k=None, round=None, chamfer=None, bounds=None)
     return _joined(shapes, kind, _join_option(k, round, chamfer), True, "union", bounds)
 
 
-def intersection(*shapes, kind="minmax", k=None, round=None, chamfer=None):
+def intersection(*shapes: Shape, kind: str = "minmax", k: float | None = None, round: float | None = None,
+                 chamfer: float | None = None) -> Shape:
     """Intersection of two or more shapes (``a & b``), optionally smooth, rounded or chamfered.
 
     Parameters
@@ -721,7 +723,8 @@ def intersection(*shapes, kind="minmax", k=None, round=None, chamfer=None):
     return _joined(shapes, kind, _join_option(k, round, chamfer), False, "intersection")
 
 
-def difference(a, *others, kind="minmax", k=None, round=None, chamfer=None):
+def difference(a: Shape, *others: Shape, kind: str = "minmax", k: float | None = None,
+               round: float | None = None, chamfer: float | None = None) -> Shape:
     """``a`` minus every shape in ``others`` (``a - b``): ``a & ~b & ...``; bounds of ``a``.
 
     Parameters
@@ -764,7 +767,7 @@ for _f in (union, intersection, difference):
 del _f
 
 
-def complement(shape):
+def complement(shape: Shape) -> Shape:
     """Everything outside ``shape`` (``~a``); unbounded.
 
     Parameters
@@ -881,7 +884,7 @@ def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
     return _blend(a, b, a0, a1, a2, bounds, False)
 
 
-def offset(shape, distance, bounds=None):
+def offset(shape: Shape, distance: float, bounds=None) -> Shape:
     """``f + distance``: grows the solid by ``distance`` when ``f`` is a distance field.
 
     Growing (``distance > 0``) a shape whose field is not a distance outside it needs

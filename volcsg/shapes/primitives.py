@@ -8,6 +8,7 @@ proof; those that are exact distance fields outside also set ``distance_outside`
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .base import Shape, number, positive, unit, vec3
@@ -241,7 +242,7 @@ class Drill(_Axial):
 
 # -- public constructors (checked) ------------------------------------------------------
 
-def sphere(radius, center=(0.0, 0.0, 0.0)):
+def sphere(radius: float, center: ArrayLike = (0.0, 0.0, 0.0)) -> Shape:
     """Ball of ``radius`` about ``center``.
 
     Parameters
@@ -275,7 +276,7 @@ def sphere(radius, center=(0.0, 0.0, 0.0)):
     return Sphere(positive(radius, "radius"), vec3(center, "center"))
 
 
-def box(size, center=(0.0, 0.0, 0.0), rounding=0.0):
+def box(size: float | ArrayLike, center: ArrayLike = (0.0, 0.0, 0.0), rounding: float = 0.0) -> Shape:
     """Axis-aligned box with full edge lengths ``size``, edges rounded by ``rounding``.
 
     Parameters
@@ -313,7 +314,8 @@ def box(size, center=(0.0, 0.0, 0.0), rounding=0.0):
     return Box(s, vec3(center, "center"), r)
 
 
-def cylinder(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
+def cylinder(radius: float, height: float, center: ArrayLike = (0.0, 0.0, 0.0),
+             axis: ArrayLike = (0.0, 0.0, 1.0)) -> Shape:
     """Capped cylinder of full length ``height`` centred on ``center`` along ``axis``.
 
     Parameters
@@ -343,7 +345,8 @@ def cylinder(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
                     unit(axis, "axis"))
 
 
-def cone(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), top_radius=0.0):
+def cone(radius: float, height: float, center: ArrayLike = (0.0, 0.0, 0.0), axis: ArrayLike = (0.0, 0.0, 1.0),
+         top_radius: float = 0.0) -> Shape:
     """Cone (or frustum when ``top_radius > 0``) with its base on ``center``.
 
     The base of ``radius`` is centred on ``center``, the apex (top) at
@@ -385,7 +388,8 @@ def cone(radius, height, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), top_radiu
                 unit(axis, "axis"), positive(top_radius, "top_radius", allow_zero=True))
 
 
-def torus(major, minor, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
+def torus(major: float, minor: float, center: ArrayLike = (0.0, 0.0, 0.0),
+          axis: ArrayLike = (0.0, 0.0, 1.0)) -> Shape:
     """Torus with tube radius ``minor`` around a circle of radius ``major``.
 
     Parameters
@@ -417,7 +421,7 @@ def torus(major, minor, center=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0)):
     return Torus(R, r, vec3(center, "center"), unit(axis, "axis"))
 
 
-def ellipsoid(radii, center=(0.0, 0.0, 0.0)):
+def ellipsoid(radii: ArrayLike, center: ArrayLike = (0.0, 0.0, 0.0)) -> Shape:
     """Axis-aligned ellipsoid with semi-axes ``radii``.
 
     Parameters
@@ -449,7 +453,7 @@ def ellipsoid(radii, center=(0.0, 0.0, 0.0)):
     return Ellipsoid(r, vec3(center, "center"))
 
 
-def halfspace(point, normal):
+def halfspace(point: ArrayLike, normal: ArrayLike) -> Shape:
     """Everything behind the plane through ``point``; ``normal`` points outward.
 
     Parameters
@@ -473,7 +477,8 @@ def halfspace(point, normal):
     return HalfSpace(vec3(point, "point"), unit(normal, "normal"))
 
 
-def drill(entry, direction, diameter, depth, tip="ball", tip_angle=118.0):
+def drill(entry: ArrayLike, direction: ArrayLike, diameter: float, depth: float, tip: str = "ball",
+          tip_angle: float = 118.0) -> Shape:
     """The solid a drill removes.
 
     Its axis starts at ``entry`` (which may lie outside the object) and runs along

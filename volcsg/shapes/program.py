@@ -432,7 +432,7 @@ class _Parser:
         return v
 
 
-def formula(text, bounds=None, **params):
+def formula(text: str, bounds=None, **params: float) -> Program:
     """A Shape from a HyperFun-style formula of ``x, y, z``, positive inside.
 
     Grammar (usual precedence; ``^`` and ``**`` are powers, right-associative)::
@@ -556,7 +556,7 @@ def read_program(lines, name="<program>"):
     return b, result
 
 
-def load_program(path, bounds=None):
+def load_program(path: str | os.PathLike, bounds=None) -> Program:
     """A Shape from a field program in the SSA text format of libfive/Fidget's
     Prospero challenge (``_0 const 2.95``, ``_1 var-x``, ``_3 mul _1 _2``, ...; lines
     starting with ``#`` are comments; the last line is the result).
@@ -596,7 +596,7 @@ def load_program(path, bounds=None):
 LOWERINGS = {}
 
 
-def register(node_type, lowering):
+def register(node_type: type, lowering) -> None:
     """Give a Shape subclass its arithmetic form: one registration, and its trees are
     sampled with tape shortening, sliced and differentiated exactly like the built-ins.
 
@@ -638,7 +638,7 @@ def _lowerings():
     return LOWERINGS
 
 
-def lower(shape):
+def lower(shape: Shape) -> Program | None:
     """``shape`` as one :class:`Program`, or None where it holds a node with no
     arithmetic form (see :mod:`.lowering` and :func:`register`).
 
