@@ -9,11 +9,13 @@ SO=/usr/lib/python3/dist-packages/pyopenvdb.cpython-311-x86_64-linux-gnu.so
 need=()
 dpkg -s python3-openvdb >/dev/null 2>&1 || need+=(python3-openvdb)
 dpkg -s python3.11-venv >/dev/null 2>&1 || need+=(python3.11-venv)
+# OpenVDB's headers and g++: the tests build OpenVDB's own level-set check (scripts/vdb_check.cpp)
+for p in libopenvdb-dev libboost-dev g++; do dpkg -s "$p" >/dev/null 2>&1 || need+=("$p"); done
 if [ ${#need[@]} -gt 0 ]; then
   echo "setup: installing Debian packages: ${need[*]}"
   SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
   $SUDO apt-get update -q
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q "${need[@]}"
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${need[@]}"
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then
@@ -42,6 +44,13 @@ if command -v npm >/dev/null 2>&1 && [ ! -f .tools/node_modules/gltf-validator/p
   echo "setup: installing gltf-validator (npm) into .tools/"
   npm install --silent --no-audit --no-fund --prefix .tools gltf-validator@2.0.0-dev.3.10 >/dev/null 2>&1 \
     || echo "setup: could not install gltf-validator; the GLB validator tests will be skipped" >&2
+fi
+# OpenVDB's tools::checkLevelSet as a small program, which the tests run on our .vdb files
+if [ ! -x .tools/vdb_check ] || [ scripts/vdb_check.cpp -nt .tools/vdb_check ]; then
+  echo "setup: building .tools/vdb_check (OpenVDB's level-set check)"
+  mkdir -p .tools
+  g++ -O1 -std=c++17 scripts/vdb_check.cpp -o .tools/vdb_check -lopenvdb -ltbb -lpthread \
+    || echo "setup: could not build .tools/vdb_check; the .vdb check tests will be skipped" >&2
 fi
 # the package's bytecode, up to date (an editable install compiles nothing, and where
 # PYTHONDONTWRITEBYTECODE is set every command would compile its 68 modules again:

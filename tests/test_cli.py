@@ -93,7 +93,9 @@ def test_info_on_grid_and_mesh(tmp_path):
     r = volcsg_cmd("info", tmp_path / "t.vdb")
     assert r.returncode == 0
     info = json.loads(r.stdout)
-    assert info["voxel_size"] == pytest.approx(0.05) and info["active_voxels"] == g.active_voxels
+    # the file holds the band only (Grid.save writes a narrow-band level set)
+    assert info["voxel_size"] == pytest.approx(0.05) and info["active_voxels"] == volcsg.load_grid(
+        tmp_path / "t.vdb").active_voxels < g.active_voxels
     r = volcsg_cmd("info", tmp_path / "t.obj")
     assert r.returncode == 0 and json.loads(r.stdout)["genus"] == 1
     r = volcsg_cmd("info", tmp_path / "missing.vdb")

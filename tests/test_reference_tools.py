@@ -134,3 +134,38 @@ def test_bad_units_are_refused(tmp_path, part):
         load_scene(scene)
     with pytest.raises(ParameterError, match="units must be one of"):
         part.save(tmp_path / "x.3mf", units="furlong")
+
+
+def vdb_check(path):
+    tool = ROOT / ".tools" / "vdb_check"
+    if not tool.is_file():
+        pytest.skip("OpenVDB's level-set check is not built: make setup builds .tools/vdb_check")
+    r = subprocess.run([str(tool), str(path)], capture_output=True, text=True, timeout=120)
+    return r.returncode, dict(line.split("\t", 1) for line in r.stdout.strip().splitlines())
+
+
+def test_vdb_is_a_narrow_band_level_set_named_after_its_object(tmp_path):
+    # a blend is not a distance field: its values are divided by their gradient norm
+    s = volcsg.blend_union(volcsg.sphere(0.6), volcsg.box(0.8).translate([0.5, 0, 0]))
+    g = volcsg.sample(s, 0.05)
+    path = tmp_path / "blob.vdb"
+    g.save(path)
+    code, verdict = vdb_check(path)
+    assert code == 0 and verdict == {"blob": "ok"}
+    back = volcsg.load_grid(path)
+    assert back.vdb_grid.name == "blob"
+    a, b = volcsg.validate(volcsg.mesh(g)), volcsg.validate(volcsg.mesh(back))
+    assert b.ok and b.volume == pytest.approx(a.volume, rel=2e-3)     # the same zero set
+
+
+def test_vdb_of_a_sharp_csg_part_has_every_value_in_the_band(tmp_path):
+    s = (volcsg.box(2.0) & volcsg.sphere(1.3)) - volcsg.cylinder(0.5, 3.0)
+    g = volcsg.sample(s, 0.05)
+    path = tmp_path / "part.vdb"
+    g.save(path, name="csg part")
+    code, verdict = vdb_check(path)
+    # checks 1-8 hold (values within +-background, inactive ones at it, a level set);
+    # the gradient check (9) may fail at sharp concave edges, as it does for OpenVDB's own
+    # mesh-to-volume of the same part
+    assert list(verdict) == ["csg part"]
+    assert verdict["csg part"] == "ok" or "NormGrad" in verdict["csg part"], verdict

@@ -105,25 +105,32 @@ class Grid:
         """
         return vdb.read_block(self.vdb_grid, ijk_lo, shape)
 
-    def save(self, path):
-        """Write the grid to a ``.vdb`` file (atomically: temporary file, then rename).
+    def save(self, path, name=None):
+        """Write the grid to a ``.vdb`` file as a narrow-band level set (atomically:
+        temporary file, then rename).
 
-        The metadata ``volcsg_band`` (the band) and ``volcsg_sign`` are added to the grid
-        (in place) and written with it.
+        What is written is :func:`volcsg.sampling.vdb.level_set`'s copy: the values
+        divided by their (one-sided differences') gradient norm, active only within the band, so that OpenVDB's
+        ``checkLevelSet`` accepts it (its gradient check can still fail at sharp concave
+        edges, as it does for OpenVDB's own mesh-to-volume of the same part).  The grid
+        is named ``name`` (default: the file's stem, a scene's object name) and carries
+        the metadata ``volcsg_band`` (the band) and ``volcsg_sign``.
 
         Parameters
         ----------
         path : str or Path
             Target file; missing parent folders are created.
+        name : str, optional
+            The grid's name in the file.
 
         Notes
         -----
         Errors of the OpenVDB writer propagate as they are; nothing is left at ``path``
         then (an earlier file there is kept).
         """
+        out = vdb.level_set(self.vdb_grid, str(name) if name is not None else Path(path).stem)
         with atomic_path(path) as tmp:
-            vdb.save(self.vdb_grid, tmp, {"volcsg_band": self.band,
-                                          "volcsg_sign": "openvdb: negative inside"})
+            vdb.save(out, tmp, {"volcsg_band": self.band, "volcsg_sign": "openvdb: negative inside"})
 
     def info(self):
         """Plain figures about the grid (name, voxel size, active voxels, memory, ...).

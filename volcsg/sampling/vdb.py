@@ -109,6 +109,64 @@ def read_block(grid, ijk, shape):
     return a
 
 
+LEVEL_SET_BRICK = 64      # voxels per brick edge of the level-set copy
+MIN_NORM = 0.05           # gradient norms below this (a field's flat spot) are not divided by
+
+
+def level_set(grid, name):
+    """A narrow-band level-set copy of ``grid`` named ``name``, for a ``.vdb`` file:
+    what OpenVDB's ``tools::checkLevelSet`` asks of one.
+
+    The sampled field is exact in every active block, so it holds values beyond the band
+    (blocks the octree could not prove far) and, for a field that is not a distance (a
+    blend, an ellipsoid, an R-function), a gradient norm other than 1 at the surface.
+    The copy divides each value by the mean norm of its two one-sided difference
+    gradients (the first-order distance: the zero set is unchanged; about 1 for a
+    distance field, even at its sharp edges, where a central difference is shorter),
+    keeps active only the voxels within the band (``|v| < background``), and gives the
+    rest ``+-background`` by OpenVDB's sign flood fill.
+
+    Parameters
+    ----------
+    grid : pyopenvdb.FloatGrid
+        A grid of :func:`new_grid` (level set, volcsg's sign in :func:`read_block`).
+    name : str
+
+    Returns
+    -------
+    pyopenvdb.FloatGrid
+    """
+    h = voxel_size(grid)
+    bg = float(grid.background)
+    out = new_grid(h, bg, name)
+    box = active_bbox(grid)
+    if box is None:
+        return out
+    lo, hi = box
+    e = LEVEL_SET_BRICK
+    for i in range(lo[0], hi[0] + 1, e):
+        for j in range(lo[1], hi[1] + 1, e):
+            for k in range(lo[2], hi[2] + 1, e):
+                o = np.array([i, j, k])
+                n = np.minimum(e, hi - o + 1)
+                v = read_block(grid, o - 1, n + 2).astype(np.float64)
+                if np.all(np.abs(v) >= bg):
+                    continue
+                c = v[1:-1, 1:-1, 1:-1]
+                # the one-sided gradients' norms, averaged: 1 for a distance field even at
+                # its kinks (where the central difference is shorter), |grad f| elsewhere
+                fx, bx = v[2:, 1:-1, 1:-1] - c, c - v[:-2, 1:-1, 1:-1]
+                fy, by = v[1:-1, 2:, 1:-1] - c, c - v[1:-1, :-2, 1:-1]
+                fz, bz = v[1:-1, 1:-1, 2:] - c, c - v[1:-1, 1:-1, :-2]
+                g = 0.5 * (np.sqrt(fx * fx + fy * fy + fz * fz) + np.sqrt(bx * bx + by * by + bz * bz)) / h
+                d = np.where(g > MIN_NORM, c / np.maximum(g, MIN_NORM), c)
+                d = np.where(np.abs(d) < bg, d, np.nan)             # outside the band: inactive
+                if not np.all(np.isnan(d)):
+                    write_block(out, o, d)
+    finish(out)
+    return out
+
+
 def active_bbox(grid):
     """Inclusive index box ``(lo (3,), hi (3,))`` of the active voxels, or None if none.
 
