@@ -216,3 +216,28 @@ def test_progress_bars_only_on_a_terminal(tmp_path):
         assert bar.disable
     finally:
         sys.stderr = old
+
+
+def test_without_openvdb_the_mesh_paths_work_and_the_rest_says_how_to_get_it(tmp_path):
+    import subprocess
+    import sys
+    import volcsg
+    path = tmp_path / "tet.ply"
+    volcsg.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]).save(path)
+    scene = ROOT / "scenes" / "csg_classic.toml"
+    code = ("import sys; sys.modules['pyopenvdb'] = None\n"          # as if it were not installed
+            "from volcsg.cli import main\n"
+            "import volcsg\n"
+            "assert 'pyopenvdb' not in sys.modules or sys.modules['pyopenvdb'] is None\n"
+            f"codes = [main(['validate', {str(path)!r}]), main(['info', {str(path)!r}]),\n"
+            f"         main(['run', {str(scene)!r}, '-o', {str(tmp_path / 'out')!r}, '-q'])]\n"
+            "print(codes)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[0, 0, 2]"
+    err = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(err) == 1 and "pyopenvdb" in err[0] and "apt install python3-openvdb" in err[0]
+    assert not (tmp_path / "out").exists()
+    h = subprocess.run([sys.executable, "-c", "import sys; sys.modules['pyopenvdb'] = None\n"
+                        "from volcsg.cli import main; main(['--help'])"], capture_output=True, text=True)
+    assert h.returncode == 0 and "usage: volcsg" in h.stdout

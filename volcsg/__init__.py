@@ -11,6 +11,22 @@ Sign convention, everywhere: ``f(p) > 0`` inside, ``f(p) = 0`` on the surface,
     >>> volcsg.validate(m).ok
     True
 """
+def _preload_tbb():
+    """Load the system's TBB before anything else can: numba takes its threading layer
+    from the TBB loaded first, and pymeshlab bundles an older one (numba then disables
+    TBB with a warning on stderr).  pyopenvdb used to load the system's on import; it is
+    now imported only where a grid is made or read."""
+    import ctypes
+    for name in ("libtbb.so.12", "libtbb.so.2"):
+        try:
+            ctypes.CDLL(name, mode=ctypes.RTLD_GLOBAL)
+            return
+        except OSError:
+            continue
+
+
+_preload_tbb()
+
 from .errors import (BoundsError, EmptyResultError, MemoryBudgetError, MeshFileError,
                      ParameterError, ProgramError, SceneError, TemplateError, VolcsgError)
 from .io.project import save_project

@@ -14,11 +14,43 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pyopenvdb as _vdb
 
-from ..errors import MeshFileError
+from ..errors import MeshFileError, VolcsgError
 
-LIBRARY_VERSION = _vdb.LIBRARY_VERSION
+INSTALL_HINT = ("OpenVDB's Python bindings (pyopenvdb) are not installed: on Debian, "
+                "'apt install python3-openvdb' and a venv that sees them ('make setup' does both)")
+
+
+class OpenVDBMissing(VolcsgError):
+    """pyopenvdb cannot be imported: making or reading a grid needs it."""
+
+
+class _Lazy:
+    """``pyopenvdb``, imported on first use: ``--help``, ``validate``, ``info`` on a mesh
+    and every mesh-only path work without it; the rest fails with one line saying how
+    to get it (:data:`INSTALL_HINT`)."""
+
+    _mod = None
+
+    def __getattr__(self, name):
+        if _Lazy._mod is None:
+            try:
+                import pyopenvdb
+            except ImportError:
+                raise OpenVDBMissing(INSTALL_HINT) from None
+            _Lazy._mod = pyopenvdb
+        return getattr(_Lazy._mod, name)
+
+
+_vdb = _Lazy()
+
+
+def library_version():
+    """OpenVDB's version as a string (``"10.0.1"``), or ``"not installed"``."""
+    try:
+        return ".".join(map(str, _vdb.LIBRARY_VERSION))
+    except OpenVDBMissing:
+        return "not installed"
 
 
 def new_grid(voxel_size, background, name="volcsg"):

@@ -338,7 +338,7 @@ def _write_project(run, staging, files):
 
 def _report(run, objects, files):
     """The run's report (``report.json``'s content)."""
-    from ..sampling.vdb import LIBRARY_VERSION
+    from ..sampling.vdb import library_version
 
     scene = run.scene
     ok = all(run.computed[n][2].ok for n in scene.results + list(run.restorations))
@@ -354,7 +354,7 @@ def _report(run, objects, files):
         "files": files + ["report.json"],
         "methods": {meth: _jsonable(r.report.to_dict()) for meth, r in run.restorations.values()},
         "seconds_total": time.perf_counter() - run.t_start,
-        "versions": {"volcsg": __version__, "openvdb": ".".join(map(str, LIBRARY_VERSION)),
+        "versions": {"volcsg": __version__, "openvdb": library_version(),
                      "numpy": np.__version__},
         **({"sections": {n.split("_", 1)[1]: r for n, r in run.rebuilt.items()}} if run.rebuilt else {}),
     }
