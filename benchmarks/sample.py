@@ -342,7 +342,9 @@ def sparse_section(quick, figures):
           f"{'sparse pts':>11} {'dense pts':>11} {'sparse MiB':>10} {'dense MiB':>10}")
     for name in SCENES:
         for res in resolutions:
-            sp, de = run_child("sparse", name, res), run_child("dense", name, res)
+            # the dense peer is numpy per node (VOLCSG_TAPE=0): Shape.__call__ would run the
+            # compiled field program otherwise
+            sp, de = run_child("sparse", name, res), run_child("dense", name, res, tape=False)
             row = {"scene": name, "res": res, "sparse": sp, "dense": de}
             figures["sparse_vs_dense"].append(row)
             print(f"{name:14} {res:5d} {sp['seconds']:9.2f} {de['seconds']:9.2f} "
@@ -376,7 +378,7 @@ def tape_section(quick, figures):
     for res in ([64, 128] if quick else [256, 512]):
         runs = {"tape": run_child("pipeline", "csg_classic", res, tape=True),
                 "numpy": run_child("pipeline", "csg_classic", res, tape=False),
-                "peer": run_child("peer", "csg_classic", res),
+                "peer": run_child("peer", "csg_classic", res, tape=False),
                 "hand": run_child("handpeer", "csg_classic", res)}
         figures["tape"].append({"res": res, **runs})
         for k, r in runs.items():

@@ -5,7 +5,8 @@
 * no module imports another module's private (underscore) name;
 * no import cycle except ``shapes.base <-> shapes.csg`` (the operators on Shape build
   csg nodes, and csg nodes are Shapes; base imports csg inside the operator methods);
-* every Python snippet of the README runs.
+* every Python snippet of the README and of docs/api.md runs;
+* the README is a front page (at most 300 lines) whose links resolve.
 """
 import ast
 import pathlib
@@ -159,12 +160,23 @@ def test_only_vdb_imports_pyopenvdb_and_only_cluster_imports_dask():
 
 
 def _readme_snippets():
-    text = (ROOT / "README.md").read_text()
+    """The Python snippets of the README and of the API guide (docs/api.md)."""
+    text = (ROOT / "README.md").read_text() + (ROOT / "docs" / "api.md").read_text()
     return re.findall(r"```python\n(.*?)```", text, re.S)
 
 
 def test_readme_has_python_snippets():
     assert len(_readme_snippets()) >= 2
+
+
+def test_readme_is_a_front_page_whose_links_resolve():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 300
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for target in re.findall(r"\]\(([^)#]+)\)", doc.read_text()):
+            if "://" in target:
+                continue
+            assert (doc.parent / target).exists(), f"{doc.name} links to {target}, which is not there"
 
 
 @pytest.mark.parametrize("k", range(len(_readme_snippets())))

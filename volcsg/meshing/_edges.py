@@ -28,3 +28,32 @@ def repeats_directed(faces, n):
                 if succ[i] == succ[j]:
                     return True
     return False
+
+
+@numba.njit(cache=True)
+def _root(parent, x):
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@numba.njit(cache=True)
+def component_count(faces, n):
+    """The connected components of the triangles ``faces`` (vertex ids below ``n``),
+    faces joined where they share a vertex: one union-find pass."""
+    parent = np.arange(n)
+    used = np.zeros(n, np.bool_)
+    for t in range(faces.shape[0]):
+        a = _root(parent, faces[t, 0])
+        used[faces[t, 0]] = True
+        for c in (1, 2):
+            used[faces[t, c]] = True
+            b = _root(parent, faces[t, c])
+            if a != b:
+                parent[b] = a
+    count = 0
+    for v in range(n):
+        if used[v] and _root(parent, v) == v:
+            count += 1
+    return count

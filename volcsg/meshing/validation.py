@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .mesh import Mesh
-from .topology import components as _components, edge_counts
+from .topology import edge_counts
 
 
 @dataclass
@@ -151,9 +151,11 @@ def validate(mesh: Mesh) -> Report:
         volume, area, genus, components = mesh.signed_volume, mesh.area, None, 0
     else:
         volume, area = float(man.volume()), float(man.surface_area())   # signed: < 0 inside out
-        # components by our vertex-sharing labels: manifold3d's decompose() builds a Manifold
-        # per component (28 s for the 242 letters of the Prospero plate, against 0.3 s)
-        genus, components = int(man.genus()), int(_components(mesh).max()) + 1
+        # components by one union-find pass over the faces: manifold3d's decompose() builds
+        # a Manifold per component (28 s for the 242 letters of the Prospero plate)
+        from ._edges import component_count
+        genus = int(man.genus())
+        components = int(component_count(np.ascontiguousarray(mesh.faces), len(mesh.vertices)))
         if volume <= 0:
             problems.append(f"inside-out: signed volume {volume:g} <= 0")
     lo, hi = mesh.bounds
