@@ -140,6 +140,21 @@ def _hand_dense(i0, i1, h):
     return out
 
 
+def _hand_peer(shape, h, lo, hi):
+    """The hand-written dense peer on the sparse run's padded lattice, then scikit-image's
+    marching cubes: seconds, its parts, faces and points."""
+    from skimage.measure import marching_cubes
+    from volcsg.sampling.octree import active_blocks  # the same padded lattice as ours
+    t = time.perf_counter()
+    _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
+    out = _hand_dense(i0, i1, h)
+    t1 = time.perf_counter()
+    verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
+    t2 = time.perf_counter()
+    return {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces)),
+            "points": int(out.size)}
+
+
 def _dense(shape, h):
     """``shape`` on every voxel of the sparse run's padded domain, one x-slab at a time
     (the dense peer's fairest form), into one float32 array."""
@@ -220,16 +235,7 @@ def one(mode, scene_name, res):
         return {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces)),
                 "points": int(out.size), "peak_mib": _peak_mib(), "import_mib": base, "voxel_size": h}
     if mode == "handpeer":   # the issue's peer: the CSG solid in plain dense numpy, float32 slabs
-        from skimage.measure import marching_cubes
-        from volcsg.sampling.octree import active_blocks  # the same padded lattice as ours
-        t = time.perf_counter()
-        _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
-        out = _hand_dense(i0, i1, h)
-        t1 = time.perf_counter()
-        verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
-        t2 = time.perf_counter()
-        return {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces)),
-                "points": int(out.size), "peak_mib": _peak_mib(), "import_mib": base, "voxel_size": h}
+        return {**_hand_peer(shape, h, lo, hi), "peak_mib": _peak_mib(), "import_mib": base, "voxel_size": h}
     if mode == "pipeline":
         import volcsg
         from volcsg.scene import load_scene
@@ -256,8 +262,6 @@ def one(mode, scene_name, res):
         return r
     if mode == "warm":     # part 6: sample + mesh in a warm process, each engine, and the hand peer
         import volcsg
-        from skimage.measure import marching_cubes
-        from volcsg.sampling.octree import active_blocks
         warm = volcsg.sample(shape, float((hi - lo).max()) / 64)
         volcsg.mesh(warm)
         r = {"voxel_size": h}
@@ -279,17 +283,7 @@ def one(mode, scene_name, res):
         rep = volcsg.validate(m)
         r["validate_s"] = time.perf_counter() - t
         r["ok"] = rep.ok
-        best = None
-        for _ in range(2):
-            t = time.perf_counter()
-            _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
-            out = _hand_dense(i0, i1, h)
-            t1 = time.perf_counter()
-            verts, faces, _, _ = marching_cubes(out, level=0.0, spacing=(h, h, h))
-            t2 = time.perf_counter()
-            if best is None or t2 - t < best["seconds"]:
-                best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces))}
-        r["hand"] = best
+        r["hand"] = min((_hand_peer(shape, h, lo, hi) for _ in range(2)), key=lambda x: x["seconds"])
         return r
     if mode == "mesher":   # part 5: our marching cubes against scikit-image's on the same grid
         import volcsg

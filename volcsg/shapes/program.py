@@ -333,19 +333,19 @@ class _Parser:
         if self.depth > MAX_DEPTH:
             self.error(f"nested deeper than {MAX_DEPTH} levels")
 
-    def expr(self):
-        v = self.term()
-        while self.peek()[1] in ("+", "-") and self.peek()[0] == "op":
-            op = ADD if self.take()[1] == "+" else SUB
-            v = self.b.emit(op, v, self.term())
+    def _left(self, operand, ops):
+        # operand (op operand)*, folded from the left; ops: symbol -> opcode
+        v = operand()
+        while self.peek()[0] == "op" and self.peek()[1] in ops:
+            op = ops[self.take()[1]]
+            v = self.b.emit(op, v, operand())
         return v
 
+    def expr(self):
+        return self._left(self.term, {"+": ADD, "-": SUB})
+
     def term(self):
-        v = self.unary()
-        while self.peek()[1] in ("*", "/") and self.peek()[0] == "op":
-            op = MUL if self.take()[1] == "*" else DIV
-            v = self.b.emit(op, v, self.unary())
-        return v
+        return self._left(self.unary, {"*": MUL, "/": DIV})
 
     def unary(self):
         tok = self.peek()
