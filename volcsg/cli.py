@@ -339,11 +339,11 @@ def _extract(args):
 
 def _first_run_note(log):
     """Say, once per run, that the kernels must compile first where ``make setup``'s
-    warm-up (:mod:`volcsg.warmup`) has not run: 30-70 s, silent otherwise."""
+    warm-up (:mod:`volcsg.warmup`) has not run: 30-120 s, silent otherwise."""
     from .warmup import kernels_warm
 
     if log is not None and not kernels_warm():
-        log("first run: compiling volcsg's kernels once (30-70 s; later runs load them; "
+        log("first run: compiling volcsg's kernels once (30-120 s; later runs load them; "
             "`make setup` or `python -m volcsg.warmup` does it ahead)")
 
 

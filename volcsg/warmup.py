@@ -3,7 +3,7 @@
     .venv/bin/python -m volcsg.warmup
 
 ``make setup`` runs it: on a fresh install the kernels (numba, cached on disk beside
-the modules) compile in 30-70 s (all of them: 70 s here) the first time they are used; after that, loading
+the modules) compile in 30-120 s (all of them: 126 s here) the first time they are used; after that, loading
 them takes a few seconds.  It runs a small piece of every path that has kernels (CSG
 sampling, marching cubes and the weld, validation, field programs and sections, the elevation spline, the CSRBF fit
 and its sums, the global spline, the space map, the blend, a template, a mesh as a
