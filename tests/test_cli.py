@@ -241,3 +241,24 @@ def test_without_openvdb_the_mesh_paths_work_and_the_rest_says_how_to_get_it(tmp
     h = subprocess.run([sys.executable, "-c", "import sys; sys.modules['pyopenvdb'] = None\n"
                         "from volcsg.cli import main; main(['--help'])"], capture_output=True, text=True)
     assert h.returncode == 0 and "usage: volcsg" in h.stdout
+
+
+@pytest.mark.parametrize("delay", [0.3, 2.0, 4.0])
+def test_sigterm_is_handled_as_ctrl_c(tmp_path, delay):
+    import os
+    import time
+    out = tmp_path / "out"
+    p = subprocess.Popen([str(ROOT / ".venv" / "bin" / "volcsg"), "run", str(ROOT / "scenes" / "csg_classic.toml"),
+                          "-o", str(out), "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    if p.returncode == 0:               # it finished first: then everything is there
+        assert (out / "report.json").is_file()
+        return
+    assert p.returncode == 143, (p.returncode, err)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == ["volcsg: terminated"], err
+    leftovers = [f for f in os.listdir(out)] if out.exists() else []
+    assert not [f for f in leftovers if f.startswith(".staging")], leftovers
+    assert "report.json" not in leftovers

@@ -13,7 +13,8 @@
 
 Exit codes: 0 success; 1 the result fails validation (its files are still written
 and the report marks it invalid); 2 bad input (one line naming the file and key or
-option, no traceback, nothing written); 130 interrupted (Ctrl-C, one line).
+option, no traceback, nothing written); 130 interrupted (Ctrl-C, one line); 143
+terminated (SIGTERM, handled as Ctrl-C: nothing half-written left).
 
 Every JSON the command prints or writes is strict (no ``NaN``/``Infinity``: see
 :mod:`volcsg.io.jsonsafe`).  The ceilings of the options are below.
@@ -31,10 +32,10 @@ import time
 import warnings
 from pathlib import Path
 
-from .errors import VolcsgError
+from .errors import Terminated, VolcsgError
 from .io.atomic import interrupts_deferred
 
-EXIT_OK, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 # Ceilings of the command's options (issue 13: no input may eat the machine), checked
 # when the arguments are parsed or, for those that need the input's extent, right
@@ -175,7 +176,8 @@ class _Methods:
 
 
 EXIT_CODES = ("exit codes: 0 success; 1 a result fails validation (its files are still written); "
-              "2 bad input (one line naming the file, key or option; nothing written); 130 interrupted")
+              "2 bad input (one line naming the file, key or option; nothing written); 130 interrupted; "
+              "143 terminated")
 # command -> an example, shown at the end of its --help
 EXAMPLES = {
     "run": "volcsg run scenes/drilled_molar.toml -o out          # meshes, report.json, preview.png",
@@ -537,6 +539,8 @@ def main(argv=None):
             handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill,
                        "validate": _validate, "info": _info}[args.command]
             code = handler(args)
+    except Terminated:
+        return _fail("terminated", EXIT_TERMINATED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
     except BrokenPipeError:         # the reader went away (``volcsg info x | head -1``): not an error
@@ -547,6 +551,8 @@ def main(argv=None):
         # (numba's cache load: SystemError; an extension's import: ImportError, or
         # pymeshlab's plugin load: RuntimeError with no cause): a SIGINT the command
         # received, or a KeyboardInterrupt among the causes, makes it an interruption
+        if signal.SIGTERM in _SIGINTS[signalled:] or _interrupted(e, Terminated):
+            return _fail("terminated", EXIT_TERMINATED)
         if len(_SIGINTS) > signalled or _interrupted(e):
             return _fail("interrupted", EXIT_INTERRUPTED)
         if isinstance(e, (VolcsgError, OSError)):   # bad input; or the environment refused
@@ -556,6 +562,8 @@ def main(argv=None):
         if isinstance(e, MemoryError):     # an allocation the budgets did not foresee
             return _fail("error: out of memory (try a coarser voxel size or resolution)")
         raise
+    if signal.SIGTERM in _SIGINTS[signalled:]:
+        return _fail("terminated", EXIT_TERMINATED)
     if len(_SIGINTS) > signalled:   # swallowed by C code, and the command went on to the end
         return _fail("interrupted", EXIT_INTERRUPTED)
     return code
@@ -575,8 +583,11 @@ _SIGINTS = []       # one entry per SIGINT received while a command ran (see _si
 
 
 def _on_sigint(signum, frame):
-    """The command's SIGINT handler: Python's own (raise KeyboardInterrupt), counted."""
+    """The command's SIGINT handler: Python's own (raise KeyboardInterrupt), counted;
+    SIGTERM the same way (raise :class:`~volcsg.errors.Terminated`, exit 143)."""
     _SIGINTS.append(signum)
+    if signum == signal.SIGTERM:
+        raise Terminated
     raise KeyboardInterrupt
 
 
@@ -590,17 +601,19 @@ def _sigints_counted():
         yield
         return
     signal.signal(signal.SIGINT, _on_sigint)
+    previous_term = signal.signal(signal.SIGTERM, _on_sigint)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, previous_term)
 
 
-def _interrupted(error):
-    """Whether ``error``'s chain of causes holds a KeyboardInterrupt."""
+def _interrupted(error, kind=KeyboardInterrupt):
+    """Whether ``error``'s chain of causes holds a KeyboardInterrupt (or ``kind``)."""
     seen = set()
     while error is not None and id(error) not in seen:
-        if isinstance(error, KeyboardInterrupt):
+        if isinstance(error, kind):
             return True
         seen.add(id(error))
         error = error.__cause__ or error.__context__

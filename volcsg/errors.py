@@ -48,3 +48,8 @@ class SceneError(VolcsgError):
 class TemplateError(ParameterError):
     """A template (model) that cannot be used for a restoration: it cannot be aligned to
     the surviving surface, or the hole has several rims."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as a Ctrl-C (the same clean-up: nothing half-written is left, the
+    staging folder is removed); the command then exits 143."""

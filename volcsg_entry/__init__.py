@@ -17,6 +17,7 @@ import sys
 import threading
 
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143         # SIGTERM: handled as Ctrl-C
 EXIT_BAD_INPUT = 2            # volcsg.cli's code for bad input or a file it cannot write
 MESSAGE = "volcsg: interrupted"
 
@@ -32,7 +33,14 @@ def _exit_now(signum, frame):
     os._exit(EXIT_INTERRUPTED)
 
 
+def _exit_terminated(signum, frame):
+    """SIGTERM outside the command: one line, exit 143 at once (nothing written yet)."""
+    os.write(2, b"volcsg: terminated\n")
+    os._exit(EXIT_TERMINATED)
+
+
 signal.signal(signal.SIGINT, _exit_now)
+signal.signal(signal.SIGTERM, _exit_terminated)
 
 
 def main(argv=None):

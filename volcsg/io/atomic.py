@@ -124,18 +124,24 @@ def atomic_path(path):
 
 @contextlib.contextmanager
 def interrupts_deferred():
-    """Context manager: a Ctrl-C (SIGINT) inside the block is held back until the block
-    ends, then raised as KeyboardInterrupt; for moving a set of files that belong
-    together.  Outside the main thread (where signals cannot be handled) it does nothing.
+    """Context manager: a Ctrl-C (SIGINT) or a SIGTERM inside the block is held back until
+    the block ends, then raised as KeyboardInterrupt (:class:`~volcsg.errors.Terminated`
+    for SIGTERM); for moving a set of files that belong together.  Outside the main
+    thread (where signals cannot be handled) it does nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    from ..errors import Terminated
     got = []
     previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    previous_term = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
+    if signal.SIGTERM in got:
+        raise Terminated
     if got:
         raise KeyboardInterrupt
