@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+import volcsg
 from volcsg.cli import main, one_line
 from volcsg.errors import SceneError
 from volcsg.io.jsonsafe import dumps_strict, strict_json
@@ -318,3 +319,45 @@ def test_a_huge_value_is_quoted_short(tmp_path, capsys):
     text = '[objects.a]\ntype = "sphere"\nradius = 1.0\ncenter = [' + ",".join(["1"] * 100000) + "]\n"
     line = scene_refused(tmp_path, capsys, text, "objects.a.center")
     assert len(line) < 2100
+
+
+def test_a_voxel_too_small_for_openvdb_is_refused_in_one_line(tmp_path, capsys):
+    # a sphere of radius 1e-4 at resolution 32: voxels of 6.25e-6 (OpenVDB takes >= 1.44e-5)
+    text = '[objects.ball]\ntype = "sphere"\nradius = 1e-4\n[grid]\nresolution = 32\n'
+    scene_refused(tmp_path, capsys, text, "grid.resolution", "smaller unit")
+    with pytest.raises(volcsg.ParameterError, match="voxel_size 3.125e-06 is below"):
+        volcsg.sample(volcsg.sphere(1e-4), 1e-4 / 32)
+    g = volcsg.sample(volcsg.sphere(1e-3), 1e-3 / 32)       # small, but within OpenVDB's reach
+    assert volcsg.validate(volcsg.mesh(g)).ok
+
+
+def test_a_repeat_of_a_vanishing_spacing_is_refused(recwarn):
+    with pytest.raises(volcsg.ParameterError, match="overlapping copies"):
+        volcsg.repeat(volcsg.sphere(1.0), [1e-300, 1e-300, 1e-300])
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
+@pytest.mark.parametrize("target", ["device", "fifo", "folder_report", "folder_output"])
+def test_outputs_that_are_not_regular_files_are_refused_before_anything_is_written(tmp_path, capsys, target):
+    inp = tmp_path / "in.ply"
+    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.2)).save(inp)
+    out, extra = tmp_path / "out.ply", []
+    if target == "device":
+        out = tmp_path / "dev.ply"
+        out.symlink_to("/dev/null")                  # a character device behind the name
+    elif target == "fifo":
+        out = tmp_path / "pipe.ply"
+        os.mkfifo(out)
+    elif target == "folder_report":
+        (tmp_path / "rep").mkdir()
+        extra = ["--report", tmp_path / "rep"]
+    else:
+        out = tmp_path / "folder.ply"
+        out.mkdir()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc = main(["fill", str(inp), "-o", str(out), "-q", *map(str, extra)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "not a regular file" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == before    # nothing written, nothing replaced
+    if target == "device":
+        assert out.is_symlink() and os.path.realpath(out) == "/dev/null"

@@ -408,6 +408,9 @@ def _fill_report_path(args):
                           "written there)")
     if args.voxel_size is not None and not (args.voxel_size > 0 and args.voxel_size < float("inf")):
         raise VolcsgError(f"--voxel-size: must be a positive number, got {args.voxel_size}")
+    from .io.atomic import check_target
+    for target in (args.output, report_path, derived):          # before anything is written
+        check_target(target)
     return report_path
 
 

@@ -77,6 +77,24 @@ def staging_dir(folder):
     return path
 
 
+def check_target(path):
+    """Raise MeshFileError unless ``path`` is absent or a regular file (or a link to one):
+    a device, a FIFO, a socket or a folder there is never replaced by an output."""
+    import stat
+
+    from ..errors import MeshFileError
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as e:
+        raise MeshFileError(f"{path}: cannot write there ({e.strerror})") from None
+    if not stat.S_ISREG(mode):
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a file")
+        raise MeshFileError(f"{path}: is {kind}, not a regular file; an output is never written over it")
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Context manager: a temporary path beside ``path`` that replaces it on success.
@@ -104,6 +122,7 @@ def atomic_path(path):
     ...     open(tmp, "w").write("data")
     """
     path = Path(path)
+    check_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     folder = str(path.parent.resolve())
     if folder not in _cleaned:                   # once per folder and process

@@ -89,6 +89,8 @@ def check_args(caller, shape, voxel_size, bounds, band):
     if not isinstance(shape, Shape):
         raise ParameterError(f"{caller}() takes a Shape, got {type(shape).__name__}")
     h = positive(voxel_size, "voxel_size")
+    from .vdb import check_voxel_size
+    check_voxel_size(h)
     if isinstance(band, bool) or not isinstance(band, (int, np.integer)) or band < 1:
         raise ParameterError(f"band must be a whole number of voxels >= 1, got {band!r}")
     lo, hi = check_bounds(shape, bounds)

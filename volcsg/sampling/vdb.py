@@ -53,6 +53,22 @@ def library_version():
         return "not installed"
 
 
+#: OpenVDB's linear transforms refuse a scale whose cube is below 3e-15 ("Non-zero scale
+#: values required"): voxels of 1.44e-5 world units or less
+MIN_VOXEL_SIZE = 1.5e-5
+
+
+def check_voxel_size(h, name="voxel_size"):
+    """``h`` if OpenVDB can make a grid of that voxel size, else ParameterError naming
+    ``name`` and what to do (a smaller world unit)."""
+    from ..errors import ParameterError
+    if not h >= MIN_VOXEL_SIZE:
+        raise ParameterError(f"{name} {h:g} is below {MIN_VOXEL_SIZE:g}, the smallest voxel OpenVDB's transform "
+                             "takes: give the object in a smaller unit (in a scene, [scene] units = \"um\" "
+                             "and coordinates in micrometres)")
+    return h
+
+
 def new_grid(voxel_size, background, name="volcsg"):
     """An empty level-set FloatGrid whose inactive voxels read as F-rep ``-background``.
 
@@ -69,6 +85,7 @@ def new_grid(voxel_size, background, name="volcsg"):
     -------
     pyopenvdb.FloatGrid
     """
+    check_voxel_size(float(voxel_size))
     g = _vdb.FloatGrid(float(background))
     g.transform = _vdb.createLinearTransform(voxelSize=float(voxel_size))
     g.gridClass = _vdb.GridClass.LEVEL_SET

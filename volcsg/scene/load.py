@@ -377,9 +377,9 @@ def scene_voxel_size(scene, override=None):
         if not isnum(override) or not np.isfinite(override) or override <= 0:
             raise SceneError(scene.path, "--voxel-size", f"must be a positive number, got {override!r}")
         check_voxel_count(scene, float(override), "--voxel-size")
-        return float(override)
+        return _openvdb_voxel(scene, float(override), "--voxel-size")
     if scene.voxel_size is not None:
-        return scene.voxel_size
+        return _openvdb_voxel(scene, scene.voxel_size, "grid.voxel_size")
     ext = 0.0
     for name in scene.results + ([scene.before] if scene.before else []):
         lo, hi = scene.bounds.get(name, scene.objects[name].bounds)
@@ -388,7 +388,16 @@ def scene_voxel_size(scene, override=None):
         ext = max(ext, float((hi - lo).max()))
     if not np.isfinite(ext):
         raise SceneError(scene.path, "objects", f"the results' extent is not a finite number ({ext!r})")
-    return ext / scene.resolution
+    return _openvdb_voxel(scene, ext / scene.resolution, "grid.resolution")
+
+
+def _openvdb_voxel(scene, h, key):
+    """``h``, or a SceneError at ``key`` when OpenVDB cannot make grids that fine."""
+    from ..sampling.vdb import check_voxel_size
+    try:
+        return check_voxel_size(h)
+    except ParameterError as e:
+        raise SceneError(scene.path, key, str(e)) from None
 
 
 def _sized_objects(scene):

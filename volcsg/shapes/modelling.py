@@ -291,10 +291,12 @@ class Repeat(Shape):
             ohi = np.where(rep, np.maximum(np.floor(-clo / np.where(rep, spacing, 1) + 0.5), 0), 0)
         if not (np.all(np.isfinite(olo)) and np.all(np.isfinite(ohi))):
             raise ParameterError("repeat needs a bounded shape along every repeated axis")
-        n = int(np.prod(ohi - olo + 1))
-        if n > MAX_OVERLAP:
-            raise ParameterError(f"repeat: each point would evaluate {n} overlapping copies (more than "
+        with np.errstate(over="ignore"):
+            n = float(np.prod(ohi - olo + 1))       # in floats: a tiny spacing overflows an int
+        if not n <= MAX_OVERLAP:
+            raise ParameterError(f"repeat: each point would evaluate {n:.3g} overlapping copies (more than "
                                  f"{MAX_OVERLAP}); use a larger spacing, or union the copies")
+        n = int(n)
         self.offsets = np.array(list(itertools.product(*[range(int(a), int(b) + 1) for a, b in zip(olo, ohi)])),
                                 dtype=np.float64)
         self.olo, self.ohi = olo, ohi
