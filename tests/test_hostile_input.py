@@ -361,3 +361,30 @@ def test_outputs_that_are_not_regular_files_are_refused_before_anything_is_writt
     assert sorted(p.name for p in tmp_path.iterdir()) == before    # nothing written, nothing replaced
     if target == "device":
         assert out.is_symlink() and os.path.realpath(out) == "/dev/null"
+
+
+@pytest.mark.parametrize("line", ["translate = [1e308, 0, 0]", "scale = 1e300"])
+def test_extreme_numbers_give_one_stderr_line(tmp_path, capsys, line):
+    p = tmp_path / "s.toml"
+    p.write_text(f'[objects.b]\ntype = "sphere"\nradius = 1.0\n{line}\n')
+    rc = main(["run", str(p), "-o", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("volcsg: error:") and "objects.b" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_warnings_of_a_failed_command_are_not_said(capsys):
+    import warnings as w
+    from volcsg import cli
+
+    def noisy(args):
+        w.warn("overflow encountered in multiply", RuntimeWarning)
+        raise volcsg.ParameterError("bad value")
+    old = cli._run
+    cli._run = noisy
+    try:
+        rc = main(["run", "x.toml"])
+    finally:
+        cli._run = old
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == ["volcsg: error: bad value"]

@@ -535,6 +535,7 @@ def main(argv=None):
         From argument parsing: ``--help`` (code 0) or bad arguments (code 2, one line).
     """
     signalled = len(_SIGINTS)
+    del _WARNINGS[:]
     try:
         with warnings.catch_warnings(), _sigints_counted(), _interrupts_not_swallowed():
             warnings.showwarning = _show_warning
@@ -569,7 +570,22 @@ def main(argv=None):
         return _fail("terminated", EXIT_TERMINATED)
     if len(_SIGINTS) > signalled:   # swallowed by C code, and the command went on to the end
         return _fail("interrupted", EXIT_INTERRUPTED)
+    _print_warnings()
     return code
+
+
+_WARNINGS = []      # the command's warnings, one line each: said at its end, unless it failed
+
+
+def _print_warnings():
+    """The warnings of a command that did not fail, once each (a failed command says
+    only its one error line: a numpy overflow warning before it is noise)."""
+    for line in dict.fromkeys(_WARNINGS):
+        try:
+            print(line, file=sys.stderr)
+        except (OSError, ValueError):
+            break
+    del _WARNINGS[:]
 
 
 def _stdout_to_devnull():
@@ -649,8 +665,9 @@ def _interrupts_not_swallowed():
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    """:func:`warnings.showwarning` for the command: one line, no source line."""
-    print(f"volcsg: warning: {category.__name__}: {one_line(message)}", file=file or sys.stderr)
+    """:func:`warnings.showwarning` for the command: one line, no source line, held until
+    the command ends (:func:`_print_warnings`)."""
+    _WARNINGS.append(f"volcsg: warning: {category.__name__}: {one_line(message)}")
 
 
 def _fail(message, code=EXIT_BAD_INPUT):
