@@ -441,3 +441,35 @@ def test_scan_and_line_by_line_agree_on_mutations(tmp_path, seed, chunk, edits):
     path = tmp_path / ("m" + seed[-4:])
     path.write_bytes(bytes(data))
     assert _outcome(path, chunk=chunk) == _outcome(path, line_by_line=True), bytes(data)
+
+
+def test_damaged_vdb_files_never_crash_the_process(tmp_path):
+    """Issue 25: 1-4 random bytes changed in a valid level-set .vdb used to segfault or
+    abort the reader in ~7 % of files.  Now a child process reads the bytes first; the
+    loop runs in its own process so that a crash would fail this test, not pytest."""
+    import subprocess
+    import sys
+    code = f"""
+import random, volcsg
+g = volcsg.sample(volcsg.sphere(1.0) - volcsg.box(0.8), 0.1)
+g.save({str(tmp_path / 'good.vdb')!r})
+data = open({str(tmp_path / 'good.vdb')!r}, 'rb').read()
+rng = random.Random(25)
+outcomes = set()
+for i in range(24):
+    b = bytearray(data)
+    for _ in range(rng.randint(1, 4)):
+        b[rng.randrange(len(b))] = rng.randrange(256)
+    path = {str(tmp_path)!r} + f'/m{{i}}.vdb'
+    open(path, 'wb').write(b)
+    try:
+        volcsg.mesh(volcsg.load_grid(path))
+        outcomes.add('read')
+    except volcsg.MeshFileError as e:
+        assert path in str(e), e
+        outcomes.add('refused')
+print(sorted(outcomes))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert "refused" in r.stdout

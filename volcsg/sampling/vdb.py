@@ -11,6 +11,7 @@ not the background.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -308,8 +309,68 @@ def save(grid, path, metadata=None):
     _vdb.write(str(path), grids=[grid])
 
 
+MAX_VDB_BYTES = 16 << 30        # a .vdb file larger than this is refused before it is copied
+# The check run in a child process: read every grid with delayed loading off (every leaf
+# decompressed at read), then touch every node and value.
+_CHILD = """
+import sys
+import pyopenvdb as v
+grids, _ = v.readAll(sys.argv[1])
+for g in grids:
+    if isinstance(g, v.FloatGrid):
+        g.activeVoxelCount()
+        g.evalActiveVoxelBoundingBox()
+        g.evalMinMax()
+print("ok")
+"""
+
+
+def _check_in_child(copy, shown):
+    """Read ``copy`` in a child process that may die: OpenVDB's reader is C++ that trusts
+    its input (a few flipped bytes can corrupt memory), so a user's file reaches it in
+    this process only after a child has read the same bytes whole.  Raises MeshFileError
+    naming ``shown`` when the child fails or dies."""
+    import resource
+    import subprocess
+    import sys
+
+    size = os.path.getsize(copy)
+    limit = int(min(max(4 << 30, 40 * size), _physical_bytes() // 2))
+
+    def limits():                 # in the child: no more memory than the file can justify
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+    env = dict(os.environ, OPENVDB_DISABLE_DELAYED_LOAD="1")
+    try:
+        r = subprocess.run([sys.executable, "-c", _CHILD, str(copy)], capture_output=True, text=True,
+                           env=env, timeout=600, preexec_fn=limits)
+    except subprocess.TimeoutExpired:
+        raise MeshFileError(f"{shown}: not a readable .vdb file (OpenVDB's reader ran past 600 s on it)") from None
+    if r.returncode == 0 and r.stdout.strip().endswith("ok"):
+        return
+    if r.returncode < 0:
+        raise MeshFileError(f"{shown}: a damaged .vdb file (OpenVDB's reader crashed on it: signal "
+                            f"{-r.returncode}); nothing was read")
+    last = [line for line in r.stderr.strip().splitlines() if line.strip()]
+    what = last[-1] if last else f"exit {r.returncode}"
+    if "MemoryError" in what or "bad_alloc" in what:
+        what = f"it asks for more memory than a file of {size} bytes can justify"
+    raise MeshFileError(f"{shown}: not a readable .vdb file ({' '.join(what.split())[:300]})")
+
+
+def _physical_bytes():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError):
+        return 8 << 30
+
+
 def load(path):
     """Read the first FloatGrid from a ``.vdb`` file, or raise MeshFileError.
+
+    The file is copied once into a private folder; a child process reads that copy whole
+    first (:func:`_check_in_child`), then this process reads the same bytes, with
+    OpenVDB's delayed loading off, so that every leaf is read inside the ``try``.
 
     Parameters
     ----------
@@ -324,13 +385,28 @@ def load(path):
     MeshFileError
         If ``path`` is not a file, OpenVDB cannot read it, or it holds no float grid.
     """
+    import shutil
+    import tempfile
+
     p = Path(path)
     if not p.is_file():
         raise MeshFileError(f"{p}: no such file")
-    try:
-        grids, _ = _vdb.readAll(str(p))
-    except (RuntimeError, ValueError, KeyError, IOError) as e:
-        raise MeshFileError(f"{p}: not a readable .vdb file ({e})") from None
+    with tempfile.TemporaryDirectory(prefix="volcsg-vdb-") as folder:
+        copy = Path(folder) / "grid.vdb"
+        try:
+            with open(p, "rb") as src, open(copy, "wb") as dst:
+                size = os.fstat(src.fileno()).st_size
+                if size > MAX_VDB_BYTES:
+                    raise MeshFileError(f"{p}: {size} bytes, over the ceiling of {MAX_VDB_BYTES} for a .vdb file")
+                shutil.copyfileobj(src, dst, 1 << 20)
+        except OSError as e:
+            raise MeshFileError(f"{p}: cannot read ({e.strerror})") from None
+        _check_in_child(copy, p)
+        os.environ["OPENVDB_DISABLE_DELAYED_LOAD"] = "1"     # every leaf read now, inside the try
+        try:
+            grids, _ = _vdb.readAll(str(copy))
+        except (RuntimeError, ValueError, KeyError, IOError, LookupError, ArithmeticError) as e:
+            raise MeshFileError(f"{p}: not a readable .vdb file ({' '.join(str(e).split())[:300]})") from None
     floats = [g for g in grids if isinstance(g, _vdb.FloatGrid)]
     if not floats:
         raise MeshFileError(f"{p}: holds no float grid")
