@@ -388,3 +388,16 @@ def test_warnings_of_a_failed_command_are_not_said(capsys):
         cli._run = old
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and err == ["volcsg: error: bad value"]
+
+
+@pytest.mark.parametrize("load, suffix", [("load_mesh", ".ply"), ("load_grid", ".vdb"), ("load_volume", ".vdb")])
+def test_an_input_that_is_a_folder_or_fifo_says_what_it_is(tmp_path, load, suffix):
+    folder = tmp_path / f"folder{suffix}"
+    folder.mkdir()
+    fifo = tmp_path / f"pipe{suffix}"
+    os.mkfifo(fifo)
+    for path, kind in ((folder, "a folder"), (fifo, "a FIFO")):
+        with pytest.raises(volcsg.MeshFileError, match=f"is {kind}, not a regular file"):
+            getattr(volcsg, load)(path)
+    with pytest.raises(volcsg.MeshFileError, match="no such file"):
+        getattr(volcsg, load)(tmp_path / f"missing{suffix}")

@@ -383,7 +383,7 @@ def test_hostile_volume_and_mesh_inputs_are_refused_by_name(tmp_path):
     with pytest.raises(MeshFileError, match=r"z\.npy: not a \.npy array"):
         volcsg.load_volume(tmp_path / "z.npy")
     (tmp_path / "d.npy").mkdir()
-    with pytest.raises(MeshFileError, match="is a directory"):
+    with pytest.raises(MeshFileError, match="is a folder, not a regular file"):
         volcsg.load_volume(tmp_path / "d.npy")
     with pytest.raises(ParameterError, match="needs a file path"):
         volcsg.load_volume(None)

@@ -77,6 +77,28 @@ def staging_dir(folder):
     return path
 
 
+def check_source(path):
+    """Raise MeshFileError unless ``path`` is a regular file (or a link to one): "no such
+    file" only when nothing is there, else what is there (a folder, a FIFO, a device)."""
+    import stat
+
+    from ..errors import MeshFileError
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise MeshFileError(f"{path}: no such file") from None
+    except OSError as e:
+        raise MeshFileError(f"{path}: cannot read ({e.strerror})") from None
+    if not stat.S_ISREG(mode):
+        raise MeshFileError(f"{path}: is {_kind(mode)}, not a regular file")
+
+
+def _kind(mode):
+    import stat
+    return ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a file")
+
+
 def check_target(path):
     """Raise MeshFileError unless ``path`` is absent or a regular file (or a link to one):
     a device, a FIFO, a socket or a folder there is never replaced by an output."""
@@ -90,9 +112,7 @@ def check_target(path):
     except OSError as e:
         raise MeshFileError(f"{path}: cannot write there ({e.strerror})") from None
     if not stat.S_ISREG(mode):
-        kind = ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
-                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a file")
-        raise MeshFileError(f"{path}: is {kind}, not a regular file; an output is never written over it")
+        raise MeshFileError(f"{path}: is {_kind(mode)}, not a regular file; an output is never written over it")
 
 
 @contextlib.contextmanager

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MeshFileError
-from .atomic import atomic_path, interrupts_deferred
+from .atomic import atomic_path, check_source, interrupts_deferred
 from .readers import check_mesh_file
 from .units import DEFAULT as DEFAULT_UNITS, METRES, MM_PER_3MF, THREEMF, check_units
 
@@ -156,8 +156,7 @@ def read_mesh(path):
     """
     path = Path(path)
     ext = _format(path)
-    if not path.is_file():
-        raise MeshFileError(f"{path}: no such file")
+    check_source(path)
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
     if ext in TRIMESH:

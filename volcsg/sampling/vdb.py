@@ -389,8 +389,8 @@ def load(path):
     import tempfile
 
     p = Path(path)
-    if not p.is_file():
-        raise MeshFileError(f"{p}: no such file")
+    from ..io.atomic import check_source
+    check_source(p)
     with tempfile.TemporaryDirectory(prefix="volcsg-vdb-") as folder:
         copy = Path(folder) / "grid.vdb"
         try:

@@ -309,10 +309,8 @@ def load_volume(path, iso=None, spacing=1.0, origin=(0.0, 0.0, 0.0), inside="hig
     if not isinstance(path, (str, Path)):
         raise ParameterError(f"load_volume needs a file path, got {type(path).__name__}")
     path = Path(path)
-    if path.is_dir():
-        raise MeshFileError(f"{path}: is a directory, not a volume file")
-    if not path.is_file():
-        raise MeshFileError(f"{path}: no such file")
+    from ..io.atomic import check_source
+    check_source(path)
     ext = path.suffix.lower()
     if ext == ".vdb":
         from . import vdb
