@@ -473,3 +473,66 @@ print(sorted(outcomes))
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
     assert "refused" in r.stdout
+
+
+def test_a_file_swapped_between_the_check_and_the_read_never_crashes(tmp_path):
+    """Issue 25: `validate x.obj` while another process os.replace()s a good OBJ with one
+    whose face index is 4e8 crashed MeshLab in 21 of 60 runs.  The reader now parses a
+    private copy, the same bytes it checked."""
+    import subprocess
+    import sys
+    code = f"""
+import os, threading, time, volcsg
+d = {str(tmp_path)!r}
+good = "".join(f"v {{x}} {{y}} {{z}}\\n" for x, y, z in [(0,0,0),(1,0,0),(0,1,0),(0,0,1)]) + "f 1 3 2\\nf 1 2 4\\nf 1 4 3\\nf 2 3 4\\n"
+bad = good.replace("f 2 3 4", "f 2 3 400000000")
+open(d + "/good.obj", "w").write(good)
+open(d + "/bad.obj", "w").write(bad)
+target = d + "/x.obj"
+open(target, "w").write(good)
+stop = False
+def swap():
+    i = 0
+    while not stop:
+        src = d + ("/good.obj" if i % 2 else "/bad.obj")
+        tmp = d + f"/t{{i % 2}}.obj"
+        open(tmp, "w").write(open(src).read())
+        os.replace(tmp, target)
+        i += 1
+t = threading.Thread(target=swap)
+t.start()
+seen = set()
+for _ in range(200):
+    try:
+        volcsg.load_mesh(target)
+        seen.add("read")
+    except volcsg.MeshFileError:
+        seen.add("refused")
+stop = True
+t.join()
+print(sorted(seen))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+
+
+def test_a_glb_accessor_count_beyond_the_file_is_refused_before_allocating(tmp_path):
+    import json
+    import struct
+    import volcsg
+    good = tmp_path / "ok.glb"
+    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.25)).save(good)
+    data = good.read_bytes()
+    length = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + length])
+    doc["accessors"].append({"componentType": 5126, "type": "VEC3", "count": 300_000_000})
+    doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = len(doc["accessors"]) - 1
+    body = json.dumps(doc).encode()
+    body += b" " * (-len(body) % 4)
+    rest = data[20 + length:]
+    out = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(body) + len(rest)) + struct.pack("<I4s", len(body), b"JSON")
+    bad = tmp_path / "bad.glb"
+    bad.write_bytes(out + body + rest)
+    with pytest.raises(volcsg.MeshFileError, match="accessor .* asks for 3600000000 bytes"):
+        volcsg.load_mesh(bad)
+    assert volcsg.load_mesh(good).faces.shape[0] > 0

@@ -10,6 +10,7 @@ trimesh's ``exchange/`` does.  Writes are atomic (:mod:`volcsg.io.atomic`).
 """
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -159,6 +160,32 @@ def read_mesh(path):
     check_source(path)
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
+    # the bytes checked must be the bytes parsed: a file swapped between the check and
+    # MeshLab's read (its readers trust their input) crashed it; read a private copy
+    with _private_copy(path, ext) as copy:
+        try:
+            return _read_copy(copy, ext)
+        except MeshFileError as e:
+            raise MeshFileError(str(e).replace(str(copy), str(path))) from None
+
+
+@contextlib.contextmanager
+def _private_copy(path, ext):
+    """A copy of ``path`` in a private folder (0700), removed afterwards."""
+    import shutil
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="volcsg-mesh-") as folder:
+        copy = Path(folder) / f"mesh{ext}"
+        try:
+            with open(path, "rb") as src, open(copy, "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+        except OSError as e:
+            raise MeshFileError(f"{path}: cannot read ({e.strerror})") from None
+        yield copy
+
+
+def _read_copy(path, ext):
     if ext in TRIMESH:
         return _read_trimesh(path, ext)
     pymeshlab = meshlab()
@@ -320,11 +347,36 @@ def _check_glb_buffers(path):
             raise MeshFileError(f"{path}: the glTF JSON chunk is not JSON ({e})") from None
     if not isinstance(doc, dict):
         raise MeshFileError(f"{path}: the glTF JSON chunk is not an object")
+    _check_glb_accessors(path, doc)
     for key in ("buffers", "images"):
         for item in doc.get(key) or []:
             if isinstance(item, dict) and "uri" in item:
                 raise MeshFileError(f"{path}: {key} name an external or data URI "
                                     f"({str(item['uri'])[:40]!r}); only embedded GLB data is read")
+
+
+GLTF_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+GLTF_BYTES = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+
+
+def _check_glb_accessors(path, doc):
+    """Refuse an accessor whose data could not be in the file: its count times its
+    element size beyond the file (with a bufferView), or beyond 16x the file (without
+    one: zeros, which a reader allocates) -- counted before anything is allocated."""
+    size = path.stat().st_size
+    for i, acc in enumerate(doc.get("accessors") or []):
+        if not isinstance(acc, dict):
+            raise MeshFileError(f"{path}: accessor {i} is not an object")
+        count = acc.get("count")
+        kind = GLTF_COMPONENTS.get(acc.get("type"))
+        width = GLTF_BYTES.get(acc.get("componentType"))
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0 or kind is None or width is None:
+            raise MeshFileError(f"{path}: accessor {i} has no valid count, type and componentType")
+        need = count * kind * width
+        room = size if "bufferView" in acc else 16 * size
+        if need > room:
+            raise MeshFileError(f"{path}: accessor {i} asks for {need} bytes ({count} x {acc.get('type')}), more "
+                                f"than a {size}-byte file can hold")
 
 
 def _read_trimesh(path, ext):
