@@ -536,3 +536,37 @@ def test_a_glb_accessor_count_beyond_the_file_is_refused_before_allocating(tmp_p
     with pytest.raises(volcsg.MeshFileError, match="accessor .* asks for 3600000000 bytes"):
         volcsg.load_mesh(bad)
     assert volcsg.load_mesh(good).faces.shape[0] > 0
+
+
+def test_a_3mf_component_fan_out_is_counted_before_it_is_built(tmp_path):
+    import time
+    import zipfile
+    import volcsg
+    ns = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
+    objs = ['<object id="1" type="model"><mesh><vertices><vertex x="0" y="0" z="0"/><vertex x="1" y="0" z="0"/>'
+            '<vertex x="0" y="1" z="0"/><vertex x="0" y="0" z="1"/></vertices><triangles>'
+            '<triangle v1="0" v2="2" v3="1"/><triangle v1="0" v2="1" v3="3"/><triangle v1="0" v2="3" v3="2"/>'
+            '<triangle v1="1" v2="2" v3="3"/></triangles></mesh></object>']
+    for i in range(2, 61):        # each object uses the one before twice: 2^59 copies (the issue's had 200)
+        objs.append(f'<object id="{i}" type="model"><components><component objectid="{i - 1}"/>'
+                    f'<component objectid="{i - 1}" transform="1 0 0 0 1 0 0 0 1 1 0 0"/></components></object>')
+    model = (f'<?xml version="1.0" encoding="UTF-8"?><model unit="millimeter" xmlns="{ns}"><resources>'
+             + "".join(objs) + '</resources><build><item objectid="60"/></build></model>')
+    path = tmp_path / "fan.3mf"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("[Content_Types].xml", '<?xml version="1.0"?><Types xmlns="http://schemas.openxmlformats.org/'
+                   'package/2006/content-types"><Default Extension="model" ContentType="application/vnd.ms-package.'
+                   '3dmanufacturing-3dmodel+xml"/></Types>')
+        z.writestr("3D/3dmodel.model", model)
+    t = time.perf_counter()
+    with pytest.raises(volcsg.MeshFileError, match="expands to .* triangles"):
+        volcsg.load_mesh(path)
+    assert time.perf_counter() - t < 60          # refused by counting, not by building (it hung)
+    cyc = tmp_path / "cycle.3mf"
+    with zipfile.ZipFile(cyc, "w") as z:
+        z.writestr("3D/3dmodel.model", f'<?xml version="1.0"?><model xmlns="{ns}"><resources>'
+                   '<object id="1"><components><component objectid="2"/></components></object>'
+                   '<object id="2"><components><component objectid="1"/></components></object>'
+                   '</resources><build><item objectid="1"/></build></model>')
+    with pytest.raises(volcsg.MeshFileError, match="contains itself"):
+        volcsg.load_mesh(cyc)

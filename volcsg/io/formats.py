@@ -325,6 +325,71 @@ def _check_container(path, ext):
     if unpacked > MAX_UNZIPPED or unpacked > MAX_RATIO * max(size, 1):
         raise MeshFileError(f"{path}: its parts unpack to {unpacked} bytes from {size}, over the ceiling "
                             f"({MAX_UNZIPPED} bytes, {MAX_RATIO}x)")
+    with zipfile.ZipFile(path) as z:
+        for info in infos:
+            if info.filename.lower().endswith(".model"):
+                _check_3mf_graph(path, z, info)
+
+
+MAX_3MF_TRIANGLES = 10 ** 8     # a 3MF's build, components expanded, may hold at most this many
+MAX_3MF_DEPTH = 64              # components nested at most this deep
+
+
+def _check_3mf_graph(path, z, info):
+    """Count what a 3MF model expands to before a reader builds it: every object's
+    triangles and components, then the build's items with each component expanded
+    (by memo, so 200 objects each using the one before twice count at once, not in
+    2^200 steps); refuse a cycle, nesting beyond :data:`MAX_3MF_DEPTH`, or more than
+    :data:`MAX_3MF_TRIANGLES` triangles in all.  A DTD or entity is refused (3MF has
+    none)."""
+    import xml.etree.ElementTree as ET
+
+    with z.open(info) as fh:
+        head = fh.read(1 << 16)
+    if b"<!DOCTYPE" in head or b"<!ENTITY" in head:
+        raise MeshFileError(f"{path}: {info.filename} declares a DTD or entities (3MF has none)")
+    objects, items, current = {}, [], None
+    try:
+        with z.open(info) as fh:
+            for event, el in ET.iterparse(fh, events=("start", "end")):
+                tag = el.tag.rsplit("}", 1)[-1]
+                if event == "start":
+                    if tag == "object":
+                        current = el.get("id")
+                        objects[current] = [0, []]
+                    elif tag == "component" and current is not None:
+                        objects[current][1].append(el.get("objectid"))
+                    elif tag == "item":
+                        items.append(el.get("objectid"))
+                    continue
+                if tag == "triangle" and current is not None:
+                    objects[current][0] += 1
+                elif tag == "object":
+                    current = None
+                el.clear()
+    except ET.ParseError as e:
+        raise MeshFileError(f"{path}: {info.filename} is not well-formed XML ({e})") from None
+    memo, visiting = {}, set()
+
+    def expanded(oid, depth):
+        if oid in memo:
+            return memo[oid]
+        if oid not in objects:
+            raise MeshFileError(f"{path}: a component or item names object {str(oid)[:40]!r}, which is not defined")
+        if oid in visiting:
+            raise MeshFileError(f"{path}: object {oid!r} contains itself (a cycle of components)")
+        if depth > MAX_3MF_DEPTH:
+            raise MeshFileError(f"{path}: components nested deeper than {MAX_3MF_DEPTH} levels")
+        visiting.add(oid)
+        own, parts = objects[oid]
+        total = own + sum(expanded(c, depth + 1) for c in parts)
+        visiting.discard(oid)
+        memo[oid] = total
+        return total
+    total = sum(expanded(oid, 1) for oid in items)
+    if total > MAX_3MF_TRIANGLES:
+        raise MeshFileError(f"{path}: its build expands to {total:.3g} triangles (components used over and over), "
+                            f"over the ceiling of {MAX_3MF_TRIANGLES:.0e}")
 
 
 def _check_glb_buffers(path):
