@@ -401,3 +401,37 @@ def test_an_input_that_is_a_folder_or_fifo_says_what_it_is(tmp_path, load, suffi
             getattr(volcsg, load)(path)
     with pytest.raises(volcsg.MeshFileError, match="no such file"):
         getattr(volcsg, load)(tmp_path / f"missing{suffix}")
+
+
+def test_a_fog_volume_iso_below_its_data_and_a_nan_voxel_are_refused(tmp_path):
+    import numpy as np
+    import pyopenvdb as vdb
+    a = np.zeros((20, 20, 20), np.float32)
+    a[5:15, 5:15, 5:15] = 1.0
+    g = vdb.FloatGrid(0.0)
+    g.copyFromArray(a)
+    g.gridClass = vdb.GridClass.FOG_VOLUME
+    vdb.write(str(tmp_path / "fog.vdb"), grids=[g])
+    assert volcsg.load_volume(tmp_path / "fog.vdb", iso=0.5).bounded
+    with pytest.raises(volcsg.ParameterError, match="iso -0.5 lies below the data's range .* every voxel"):
+        volcsg.load_volume(tmp_path / "fog.vdb", iso=-0.5)
+    g.getAccessor().setValueOn((10, 10, 10), float("nan"))
+    vdb.write(str(tmp_path / "nan.vdb"), grids=[g])
+    with pytest.raises(volcsg.ParameterError, match="holds NaN or infinite values"):
+        volcsg.load_volume(tmp_path / "nan.vdb", iso=0.5)
+
+
+def test_the_optimiser_work_and_a_template_that_is_the_damaged_object_are_refused(tmp_path, capsys):
+    with pytest.raises(OptionError, match="population x generations x steps = 100000000"):
+        RestoreOptions(population=1000, generations=1000, steps=100)
+    assert RestoreOptions(population=1000, generations=1000, steps=1).generations == 1000
+    assert RestoreOptions(method="csrbf", population=1000, generations=1000, steps=100).steps == 100
+    tooth = volcsg.sphere(2.0)
+    drill = volcsg.cylinder(0.5, 3.0, center=(0, 0, 2))
+    damaged = tooth - drill
+    with pytest.raises(volcsg.ParameterError, match="template is the damaged object itself"):
+        volcsg.restore(damaged, drill, template=damaged, method="blend")
+    text = ('[objects.tooth]\ntype = "sphere"\nradius = 2.0\n[objects.drill]\ntype = "cylinder"\nradius = 0.5\n'
+            'height = 3.0\ncenter = [0, 0, 2]\n[objects]\ndamaged = "tooth - drill"\n'
+            '[reconstruct]\ndamaged = "damaged"\nregion = "drill"\ntemplate = "damaged"\nmethods = ["blend"]\n')
+    scene_refused(tmp_path, capsys, text, "reconstruct.template", "itself")

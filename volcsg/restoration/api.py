@@ -189,6 +189,8 @@ def restore(damaged, region, *, s2=None, template=None, method=_D.method, contro
                           steps=steps, population=population, generations=generations, lam=lam, m=m,
                           optimizer=optimizer, grow=grow, patch=patch, max_global=max_global)
     say = log or (lambda msg: None)
+    if template is not None and template is damaged:
+        raise ParameterError("template is the damaged object itself: give a model of the intact object")
     h = default_voxel_size(*damaged.bounds) if opts.voxel_size is None else opts.voxel_size
     g = 2 * h if opts.grow is None else opts.grow
     t0 = time.perf_counter()

@@ -31,6 +31,7 @@ GUARD_TOLERANCE = 0.01
 MAX_POPULATION = 1000          # creatures per generation of the optimiser
 MAX_GENERATIONS = 10000        # generations of the optimiser
 MAX_STEPS = 100                # stretching steps of the blend
+MAX_EVALUATIONS = 10 ** 6      # population x generations x steps: the optimiser's blend steps in all
 MAX_CONTROL_POINTS = 1000      # rim control points (a count or the points themselves)
 MAX_M = 10                     # order of the volume spline
 MAX_GLOBAL = 100000            # surface points of naive_rbf (its dense system is ~3x this squared)
@@ -188,6 +189,10 @@ class RestoreOptions:
     def __post_init__(self):
         for f in fields(self):
             object.__setattr__(self, f.name, _CHECKS[f.name](getattr(self, f.name)))
+        work = self.population * self.generations * self.steps
+        if self.method == "blend_ga" and work > MAX_EVALUATIONS:
+            raise OptionError("generations", f"population x generations x steps = {work}, over the ceiling of "
+                                             f"{MAX_EVALUATIONS} blend steps for the optimiser; lower one of them")
 
     @property
     def blends(self):

@@ -183,7 +183,18 @@ def volume_from_grid(grid, iso=None, source="grid", inside="high"):
         return volume_from_slabs(dims, slab, spacing, origin, -clamp, source)
     mn, mx = grid.evalMinMax()
     iso = 0.5 * (mn + mx) if iso is None else number(iso, "iso")
-    reader = _grid_reader(grid, lo, dims)
+    low = min(mn, bg) if inside == "high" else max(mx, bg)
+    if (inside == "high" and iso <= low) or (inside == "low" and iso >= low):
+        # every voxel inside: the whole lattice as a box (the other side is refused below)
+        raise ParameterError(f"{source}: iso {iso:g} lies {'below' if inside == 'high' else 'above'} the data's "
+                             f"range ({min(mn, bg):g} .. {max(mx, bg):g}): every voxel would be inside")
+    raw = _grid_reader(grid, lo, dims)
+
+    def reader(k0, k1):                # a NaN voxel is refused, as in .npy and NRRD data
+        a = raw(k0, k1)
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"{source}: holds NaN or infinite values (layers {k0}..{k1 - 1})")
+        return a
     return _density_volume(dims, reader, spacing, origin, iso, inside, source, beyond=bg)
 
 

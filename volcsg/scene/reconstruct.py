@@ -64,6 +64,9 @@ def reconstruct_section(data, path, conv, objname, built, before, seed):
            "region": objname("reconstruct.region", rc["region"])}
     rec["s2"] = objname("reconstruct.s2", rc["s2"]) if "s2" in rc else None
     rec["template"] = objname("reconstruct.template", rc["template"]) if "template" in rc else None
+    if rec["template"] is not None and rec["template"] == rec["damaged"]:
+        raise SceneError(path, "reconstruct.template", f"names the damaged object {rec['damaged']!r} itself: "
+                                                       "a model of the intact object is needed")
     ref = rc.get("reference", before)
     rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
     methods = rc.get("methods", list(METHODS))
