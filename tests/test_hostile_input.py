@@ -435,3 +435,14 @@ def test_the_optimiser_work_and_a_template_that_is_the_damaged_object_are_refuse
             'height = 3.0\ncenter = [0, 0, 2]\n[objects]\ndamaged = "tooth - drill"\n'
             '[reconstruct]\ndamaged = "damaged"\nregion = "drill"\ntemplate = "damaged"\nmethods = ["blend"]\n')
     scene_refused(tmp_path, capsys, text, "reconstruct.template", "itself")
+
+
+@pytest.mark.parametrize("kw", [{"origin": (1e308, 0.0, 0.0)}, {"origin": (1e20, 0.0, 0.0)}])
+def test_a_volume_beyond_floating_point_range_is_refused_by_its_origin(tmp_path, kw):
+    import numpy as np
+    a = np.zeros((10, 10, 10), np.float32)
+    a[3:7, 3:7, 3:7] = 1.0
+    np.save(tmp_path / "v.npy", a)
+    with pytest.raises(volcsg.ParameterError, match="beyond floating-point range, or make its voxels vanish"):
+        volcsg.load_volume(tmp_path / "v.npy", iso=0.5, **kw)
+    assert volcsg.load_volume(tmp_path / "v.npy", iso=0.5, origin=(1.0, 2.0, 3.0)).bounded

@@ -313,6 +313,13 @@ def volume_from_slabs(dims, slab, spacing, origin, outside, source):
     """
     dims = check_dims(dims, source)
     spacing = np.asarray(spacing, dtype=np.float64)
+    o = np.asarray(origin, dtype=np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo, hi = o - 2 * LEAF * spacing, o + (np.asarray(dims) + 2 * LEAF) * spacing
+        step = (hi - lo) / (np.asarray(dims) + 4 * LEAF)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(step > 0.5 * spacing)):
+        raise ParameterError(f"{source}: spacing {spacing.tolist()} and origin {o.tolist()} put the volume "
+                             "beyond floating-point range, or make its voxels vanish against the origin")
     blocks, index, const = _Builder(dims, outside).build(slab)
     origin = np.asarray(origin, dtype=np.float64) - LEAF * spacing
     return Volume(blocks, index, const, spacing, origin, outside, source)
