@@ -318,14 +318,15 @@ def _check_container(path, ext):
         _check_glb_buffers(path)
         return
     try:
-        infos = zipfile.ZipFile(path).infolist()
+        z = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError, ValueError) as e:
         raise MeshFileError(f"{path}: not a 3MF package (not a readable zip: {e})") from None
-    unpacked = sum(i.file_size for i in infos)
-    if unpacked > MAX_UNZIPPED or unpacked > MAX_RATIO * max(size, 1):
-        raise MeshFileError(f"{path}: its parts unpack to {unpacked} bytes from {size}, over the ceiling "
-                            f"({MAX_UNZIPPED} bytes, {MAX_RATIO}x)")
-    with zipfile.ZipFile(path) as z:
+    with z:
+        infos = z.infolist()
+        unpacked = sum(i.file_size for i in infos)
+        if unpacked > MAX_UNZIPPED or unpacked > MAX_RATIO * max(size, 1):
+            raise MeshFileError(f"{path}: its parts unpack to {unpacked} bytes from {size}, over the ceiling "
+                                f"({MAX_UNZIPPED} bytes, {MAX_RATIO}x)")
         for info in infos:
             if info.filename.lower().endswith(".model"):
                 _check_3mf_graph(path, z, info)

@@ -344,13 +344,19 @@ def _write_blocks(grid, shape, blocks, i0, h, progress, values=None):
     for s, e in progress_bar(list(zip(starts, ends)), "sampling", enabled=progress):
         group = np.ascontiguousarray(blocks[s:e])
         origin = i0 + brick_of[s] * BRICK
-        pts = np.empty((len(group) * BLOCK ** 3, 3))
-        block_points(group, BLOCK, float(h), pts)            # (block origin + voxel) * h
-        vals = shape(pts) if values is None else values[s:e].reshape(-1)
+        if values is None:
+            pts = np.empty((len(group) * BLOCK ** 3, 3))
+            block_points(group, BLOCK, float(h), pts)        # (block origin + voxel) * h
+            vals = shape(pts)
+        else:                                                # the program walk's own values
+            vals = values[s:e].reshape(-1)
         bad, lo, hi = place_blocks(vals, group, origin, BLOCK, block)   # as float32, NaN elsewhere
         if bad >= 0:
+            b, k = divmod(int(bad), BLOCK ** 3)              # the bad sample's point, for the message
+            i, j, l = k // BLOCK ** 2, (k // BLOCK) % BLOCK, k % BLOCK
+            at = ((group[b] + (i, j, l)) * h).reshape(1, 3)
             with np.errstate(over="ignore"):
-                check_finite(np.float32(vals[bad:bad + 1]), pts[bad:bad + 1])
+                check_finite(np.float32(vals[bad:bad + 1]), at)
         fmin, fmax = min(fmin, float(lo)), max(fmax, float(hi))
         vdb.write_block(grid, origin, block)
     if not (fmin < 0 < fmax):

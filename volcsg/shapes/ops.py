@@ -76,5 +76,3 @@ _TABLE = [
 OPS = {name: Op(code, name, arity, ref) for code, name, arity, ref in _TABLE}
 #: code -> Op
 BY_CODE = {op.code: op for op in OPS.values()}
-#: opcodes whose interval rule may decide a branch (tape simplification)
-CHOICE_OPS = (MIN, MAX, IFGE0)

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-from .ops import (ABS, ADD, ATAN2, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN, MUL, NEG,
+from .ops import (ABS, ADD, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN, MUL, NEG,
                   POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
 CHUNK = 128          # points per work item of the value kernels
@@ -600,8 +600,6 @@ def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
     shortened by its interval.  ``counts (T, 2 * len(levels))``: per root tile, the
     summed lengths of the tapes each level hands on, then its undecided tiles; ``nw``
     work items (each walks every nw-th root tile in one workspace)."""
-    top = levels[0]
-    nt = (npix + top - 1) // top
     for w in numba.prange(nw):
         _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts)
 

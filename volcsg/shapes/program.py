@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import ParameterError, ProgramError
 from . import base as _base
-from .base import BIG, Shape, Transformed
+from .base import Shape, Transformed
 from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
                   MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
