@@ -243,7 +243,13 @@ def test_without_openvdb_the_mesh_paths_work_and_the_rest_says_how_to_get_it(tmp
     assert h.returncode == 0 and "usage: volcsg" in h.stdout
 
 
-@pytest.mark.parametrize("delay", [0.3, 2.0, 4.0])
+def _random_delays(n, seed=25):
+    import random
+    rng = random.Random(seed)           # seeded: the same delays in every run, spread over the run
+    return [round(rng.uniform(0.0, 6.0), 2) for _ in range(n)]
+
+
+@pytest.mark.parametrize("delay", [0.3, 2.0, 4.0] + _random_delays(3))
 def test_sigterm_is_handled_as_ctrl_c(tmp_path, delay):
     import os
     import time
@@ -262,3 +268,29 @@ def test_sigterm_is_handled_as_ctrl_c(tmp_path, delay):
     leftovers = [f for f in os.listdir(out)] if out.exists() else []
     assert not [f for f in leftovers if f.startswith(".staging")], leftovers
     assert "report.json" not in leftovers
+
+
+def test_a_full_disk_is_one_line_naming_the_file_and_leaves_nothing(tmp_path):
+    """A file-size ceiling (what a full disk does to a write, without filling one): the
+    command says one line naming what it wrote, exits 2 and leaves no output or staging."""
+    import resource
+    out = tmp_path / "out"
+
+    def ceiling():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)       # EFBIG instead of a signal
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
+    r = subprocess.run([str(ROOT / ".venv" / "bin" / "volcsg"), "run", str(ROOT / "scenes" / "csg_classic.toml"),
+                        "-o", str(out), "-q"], capture_output=True, text=True, timeout=300, preexec_fn=ceiling)
+    assert r.returncode == 2, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("volcsg: error: ") and str(out) in lines[0], r.stderr
+    assert not out.exists() or not any(out.iterdir()), list(out.iterdir())
+
+
+def test_an_error_that_names_no_file_is_given_the_commands_input():
+    from volcsg.cli import _named
+    assert _named(Path("s.toml"), "[Errno 28] No space left on device") == "s.toml: [Errno 28] No space left on device"
+    assert _named(Path("s.toml"), "[Errno 13] Permission denied: 'o/x.ply'", "o/x.ply") == \
+        "[Errno 13] Permission denied: 'o/x.ply'"
+    assert _named(Path("s.toml"), "s.toml: objects.a: bad") == "s.toml: objects.a: bad"
+    assert _named(None, "input nested too deeply") == "input nested too deeply"

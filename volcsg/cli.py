@@ -536,10 +536,13 @@ def main(argv=None):
     """
     signalled = len(_SIGINTS)
     del _WARNINGS[:]
+    subject = None          # the command's input, named by an error that names no file
     try:
         with warnings.catch_warnings(), _sigints_counted(), _interrupts_not_swallowed():
             warnings.showwarning = _show_warning
             args = _parser().parse_args(argv)
+            subject = next((getattr(args, k) for k in ("scene", "input", "mesh", "file")
+                            if getattr(args, k, None) is not None), None)
             handler = {"run": _run, "restore": _run, "extract": _extract, "fill": _fill,
                        "validate": _validate, "info": _info}[args.command]
             code = handler(args)
@@ -559,12 +562,14 @@ def main(argv=None):
             return _fail("terminated", EXIT_TERMINATED)
         if len(_SIGINTS) > signalled or _interrupted(e):
             return _fail("interrupted", EXIT_INTERRUPTED)
-        if isinstance(e, (VolcsgError, OSError)):   # bad input; or the environment refused
-            return _fail(f"error: {one_line(e)}")        # a file operation (permissions, disk full)
+        if isinstance(e, VolcsgError):      # bad input: the message names its file and key
+            return _fail(f"error: {one_line(e)}")
+        if isinstance(e, OSError):          # the environment refused a file operation
+            return _fail(f"error: {_named(subject, one_line(e), e.filename)}")   # (disk full, ...)
         if isinstance(e, RecursionError):  # a nesting no explicit limit caught: still bad input
-            return _fail("error: input nested too deeply")
+            return _fail(f"error: {_named(subject, 'input nested too deeply')}")
         if isinstance(e, MemoryError):     # an allocation the budgets did not foresee
-            return _fail("error: out of memory (try a coarser voxel size or resolution)")
+            return _fail(f"error: {_named(subject, 'out of memory (try a coarser voxel size or resolution)')}")
         raise
     if signal.SIGTERM in _SIGINTS[signalled:]:
         return _fail("terminated", EXIT_TERMINATED)
@@ -572,6 +577,14 @@ def main(argv=None):
         return _fail("interrupted", EXIT_INTERRUPTED)
     _print_warnings()
     return code
+
+
+def _named(subject, message, filename=None):
+    """``message`` prefixed with the command's input where it names no file itself
+    (``[Errno 28] No space left on device`` says neither what was read nor written)."""
+    if subject is None or filename is not None or str(subject) in message:
+        return message
+    return f"{subject}: {message}"
 
 
 _WARNINGS = []      # the command's warnings, one line each: said at its end, unless it failed
