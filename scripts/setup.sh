@@ -1,26 +1,42 @@
 #!/usr/bin/env bash
-# Idempotent set-up: Debian packages, a venv from /usr/bin/python3.11 with the pinned
-# stack, and Debian's pyopenvdb exposed into it.  A second run installs nothing.
+# Idempotent set-up: Debian packages, a venv from the Python that Debian's python3-openvdb
+# is built for (3.11 on Debian 12, 3.13 on Debian 13) with the pinned stack, and Debian's
+# pyopenvdb exposed into it.  A second run installs nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=.venv
-SO=/usr/lib/python3/dist-packages/pyopenvdb.cpython-311-x86_64-linux-gnu.so
+SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
+updated=""
+apt_install() {
+  echo "setup: installing Debian packages: $*"
+  [ -n "$updated" ] || { $SUDO apt-get update -q; updated=1; }
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "$@"
+}
 
 need=()
 dpkg -s python3-openvdb >/dev/null 2>&1 || need+=(python3-openvdb)
-dpkg -s python3.11-venv >/dev/null 2>&1 || need+=(python3.11-venv)
 # OpenVDB's headers and g++: the tests build OpenVDB's own level-set check (scripts/vdb_check.cpp)
-for p in libopenvdb-dev libboost-dev g++; do dpkg -s "$p" >/dev/null 2>&1 || need+=("$p"); done
-if [ ${#need[@]} -gt 0 ]; then
-  echo "setup: installing Debian packages: ${need[*]}"
-  SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
-  $SUDO apt-get update -q
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${need[@]}"
+# the shared libraries pymeshlab's wheel loads but does not bundle (a minimal Debian lacks them)
+for p in libopenvdb-dev libboost-dev g++ libgl1 libopengl0 libx11-6 libxcb1 libfontconfig1 libfreetype6 libgpg-error0; do
+  dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
+done
+[ ${#need[@]} -eq 0 ] || apt_install "${need[@]}"
+
+# the Python the bindings are built for: pyopenvdb.cpython-3XY-<arch>.so
+SO=$(ls /usr/lib/python3/dist-packages/pyopenvdb.cpython-3*.so 2>/dev/null | head -n 1)
+[ -n "$SO" ] || { echo "setup: python3-openvdb installed no pyopenvdb module in /usr/lib/python3/dist-packages" >&2; exit 1; }
+tag=$(basename "$SO" | sed -E 's/^pyopenvdb\.cpython-3([0-9]+)-.*/\1/')
+PYTHON=/usr/bin/python3.$tag
+dpkg -s "python3.$tag-venv" >/dev/null 2>&1 || apt_install "python3.$tag-venv"
+[ -x "$PYTHON" ] || { echo "setup: $SO is built for Python 3.$tag, but there is no $PYTHON" >&2; exit 1; }
+if [ -x "$VENV/bin/python" ] && [ "$("$VENV/bin/python" -c 'import sys; print(sys.version_info[1])')" != "$tag" ]; then
+  echo "setup: $VENV is not Python 3.$tag (what python3-openvdb is built for); making it again"
+  rm -rf "$VENV"
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then
-  echo "setup: creating $VENV from /usr/bin/python3.11"
-  /usr/bin/python3.11 -m venv "$VENV"
+  echo "setup: creating $VENV from $PYTHON"
+  "$PYTHON" -m venv "$VENV"
 fi
 
 stamp="$VENV/.requirements.sha"
@@ -36,8 +52,8 @@ site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["pur
 if [ ! -e "$site/$(basename "$SO")" ]; then
   ln -sf "$SO" "$site/"
 fi
-"$VENV/bin/python" -c 'import pyopenvdb, numpy; assert numpy.__version__.startswith("1."), numpy.__version__' \
-  || { echo "setup: pyopenvdb does not import in $VENV" >&2; exit 1; }
+"$VENV/bin/python" -c 'import numpy, pyopenvdb; g = pyopenvdb.FloatGrid(); g.copyFromArray(numpy.ones((2, 2, 2), numpy.float32)); assert g.activeVoxelCount() == 8' \
+  || { echo "setup: pyopenvdb does not work with the NumPy in $VENV" >&2; exit 1; }
 # Khronos' glTF validator (npm), which the tests run on our GLB files; skipped (and
 # those tests with it) where there is no npm
 if command -v npm >/dev/null 2>&1 && [ ! -f .tools/node_modules/gltf-validator/package.json ]; then

@@ -42,7 +42,9 @@ def test_restore_methods_come_from_the_options_and_help_loads_no_numba():
     scene = ROOT / "scenes" / "csg_classic.toml"
     r = volcsg_cmd("restore", scene, "--method", "bogus")
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert f"argument --method: invalid choice: 'bogus' (choose from {', '.join(map(repr, METHODS))})" in r.stderr
+    # Python 3.11 quotes the choices, 3.12.8+ and 3.13 do not
+    assert any(f"argument --method: invalid choice: 'bogus' (choose from {', '.join(map(f, METHODS))})" in r.stderr
+               for f in (repr, str)), r.stderr
     r = volcsg_cmd("restore", scene, "--method", METHODS[-1], "-q")          # a valid method, no section
     assert r.returncode == 2 and "needs a [reconstruct] section" in r.stderr
     r = volcsg_cmd("restore", "--help")

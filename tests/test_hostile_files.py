@@ -475,6 +475,38 @@ print(sorted(outcomes))
     assert "refused" in r.stdout
 
 
+VDB_LOADER = ("import sys, volcsg\nfrom volcsg.errors import MeshFileError\n"
+              "try:\n    volcsg.mesh(volcsg.load_grid(sys.argv[1]))\nexcept MeshFileError as e:\n"
+              "    msg = str(e)\n    assert '\\n' not in msg and sys.argv[1] in msg, msg\n    sys.exit(3)\n")
+
+
+@pytest.fixture(scope="module")
+def vdb_seed(tmp_path_factory):
+    import volcsg
+    path = tmp_path_factory.mktemp("vdb") / "seed.vdb"
+    volcsg.sample(volcsg.sphere(1.0) - volcsg.box(0.8), 0.25).save(path)
+    return path.read_bytes()
+
+
+# half the edits in the first 2 % of the file: its header, metadata, grid descriptors and
+# tree topology (the rest is leaf values), where a changed length or count asks for memory
+vdb_mutation = st.tuples(st.sampled_from(["flip", "insert", "delete", "truncate"]),
+                         st.one_of(st.floats(0, 0.02), st.floats(0, 1)), st.integers(0, 255))
+
+
+@settings(max_examples=20, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mutations=st.lists(vdb_mutation, min_size=1, max_size=4))
+def test_mutated_vdb_structure_loads_or_is_refused_never_a_signal(tmp_path, vdb_seed, mutations):
+    """Issue 25: structure mutations (bytes inserted, deleted, flipped, the file cut) of a
+    level-set .vdb, each read in its own process under the tests' memory ceiling: it
+    reads, or it is refused in one line naming the file; never a signal or a traceback."""
+    path = tmp_path / "m.vdb"
+    path.write_bytes(mutate(vdb_seed, mutations))
+    r = run(["-c", VDB_LOADER, path])
+    assert r.returncode in (0, 3), f"rc {r.returncode} for {mutations}: {r.stderr[-2000:]}"
+
+
 def test_a_file_swapped_between_the_check_and_the_read_never_crashes(tmp_path):
     """Issue 25: `validate x.obj` while another process os.replace()s a good OBJ with one
     whose face index is 4e8 crashed MeshLab in 21 of 60 runs.  The reader now parses a
@@ -570,3 +602,60 @@ def test_a_3mf_component_fan_out_is_counted_before_it_is_built(tmp_path):
                    '</resources><build><item objectid="1"/></build></model>')
     with pytest.raises(volcsg.MeshFileError, match="contains itself"):
         volcsg.load_mesh(cyc)
+
+
+def _vdb_with(tmp_path, transform=None, name="g"):
+    import numpy
+    import pyopenvdb
+    g = pyopenvdb.FloatGrid()
+    if transform is not None:
+        g.transform = transform
+    g.name = name
+    g.copyFromArray(numpy.linspace(-1, 1, 1000, dtype=numpy.float32).reshape(10, 10, 10))
+    path = tmp_path / f"{name}.vdb"
+    pyopenvdb.write(str(path), grids=[g])
+    return path
+
+
+def test_the_vdb_structure_walk_passes_every_map_that_openvdb_writes(tmp_path):
+    import pyopenvdb
+    from volcsg.sampling.vdb import _check_structure
+    transforms = {"uniform": pyopenvdb.createLinearTransform(0.5),
+                  "affine": pyopenvdb.createLinearTransform([[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 1, 0], [1, 2, 3, 1]]),
+                  "scale": pyopenvdb.createLinearTransform([[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 3, 0], [0, 0, 0, 1]]),
+                  "scale_translate": pyopenvdb.createLinearTransform([[1, 0, 0, 0], [0, 2, 0, 0], [0, 0, 3, 0], [4, 5, 6, 1]]),
+                  "frustum": pyopenvdb.createFrustumTransform(xyzMin=(0, 0, 0), xyzMax=(10, 10, 10), taper=0.5,
+                                                             depth=5, voxelSize=1.0)}
+    for name, t in transforms.items():
+        _check_structure(_vdb_with(tmp_path, t, name), name)          # raises if it misreads
+
+
+def test_a_damaged_vdb_header_is_refused_before_openvdb_reads_it(tmp_path):
+    """Issue 25: a changed length or offset byte in the header made OpenVDB's reader ask
+    for gigabytes (3-20 s a file) before it failed; the walk refuses it in one line naming
+    the field and its byte, without a child process."""
+    import struct
+    from volcsg.errors import MeshFileError
+    from volcsg.sampling.vdb import _check_structure
+    good = _vdb_with(tmp_path).read_bytes()
+    count_at = 0x39 + 4                       # after the UUID and the empty file metadata: the grid count
+    assert struct.unpack_from("<i", good, count_at)[0] == 1
+    name_at = count_at + 4                    # the first grid's name length
+    offsets_at = name_at + 4 + 1 + 4 + len(b"Tree_float_5_4_3") + 4
+    cases = {"version": (8, struct.pack("<I", 0xE0FF00), "file format version"),
+             "file metadata": (0x39, struct.pack("<i", 0x7F000000), "the file metadata"),
+             "grid count": (count_at, struct.pack("<i", 0x7F000000), "grid count"),
+             "name length": (name_at, struct.pack("<I", 0x7F000000), "grid 0's name of"),
+             "grid offset": (offsets_at, struct.pack("<q", 1 << 40), "grid 0's offsets"),
+             "cut": (None, None, "the file ends inside")}
+    for what, (at, value, expect) in cases.items():
+        b = bytearray(good)
+        if at is None:
+            del b[offsets_at + 10:]
+        else:
+            b[at:at + len(value)] = value
+        path = tmp_path / f"bad_{what.replace(' ', '_')}.vdb"
+        path.write_bytes(bytes(b))
+        with pytest.raises(MeshFileError, match=expect) as e:
+            _check_structure(path, path)
+        assert str(path) in str(e.value) and "\n" not in str(e.value)

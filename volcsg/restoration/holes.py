@@ -245,7 +245,8 @@ def disc_triangulation(uv):
     tris = Delaunay(pts).simplices.astype(np.int64)
     tris = tris[_inside(pts[tris].mean(axis=1), uv)]
     p = pts[tris]
-    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    a, b = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]          # 2-D cross product (twice the signed area)
     tris[area < 0] = tris[area < 0][:, ::-1]
     used = np.unique(tris)
     if len(used) != len(pts):                     # a point no kept triangle uses

@@ -11,6 +11,7 @@ not the background.
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
@@ -325,6 +326,109 @@ print("ok")
 """
 
 
+# OpenVDB's maps and the bytes each writes after its name (tools/openvdb Map*::write);
+# a frustum map's size varies, and the check stops before its tree
+_MAP_BYTES = {"AffineMap": 128, "UnitaryMap": 128, "ScaleMap": 120, "UniformScaleMap": 120,
+              "ScaleTranslateMap": 144, "UniformScaleTranslateMap": 144, "TranslationMap": 24,
+              "NonlinearFrustumMap": None}
+_VDB_MAGIC = 0x56444220
+_VDB_VERSIONS = (222, 224)      # the layouts read below (OpenVDB 10 writes 224)
+
+
+def _check_structure(copy, shown):
+    """Walk a .vdb file's header, file metadata, grid descriptors and each float grid's
+    metadata, transform and root node before OpenVDB sees it: every length, count and
+    offset must fit in the bytes that are there (a changed length byte made OpenVDB's
+    reader ask for gigabytes before it failed).  Raises MeshFileError naming ``shown``,
+    the field and its byte offset.  Layouts outside file versions 222-224 are left to
+    the child's read."""
+    import mmap
+    import struct
+
+    with open(copy, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size < 8:
+            raise MeshFileError(f"{shown}: not a .vdb file ({size} bytes)")
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as d:
+            def bad(what, at):
+                raise MeshFileError(f"{shown}: not a readable .vdb file ({what} at byte {at})")
+
+            def unpack(fmt, at, what):
+                n = struct.calcsize(fmt)
+                if at + n > size:
+                    bad(f"the file ends inside {what}", at)
+                return struct.unpack_from(fmt, d, at), at + n
+
+            def string(at, what, limit=1 << 20):
+                (n,), at = unpack("<I", at, what)
+                if n > min(limit, size - at):
+                    bad(f"{what} of {n} bytes", at - 4)
+                return bytes(d[at:at + n]), at + n
+
+            def metamap(at, what):
+                (count,), at = unpack("<i", at, what)
+                if not 0 <= count <= (size - at) // 12:
+                    bad(f"{what}: {count} entries", at - 4)
+                for _ in range(count):
+                    _, at = string(at, f"a name in {what}", 1 << 16)
+                    _, at = string(at, f"a type name in {what}", 1 << 16)
+                    _, at = string(at, f"a value in {what}", size)
+                return at
+
+            (magic,), at = unpack("<q", 0, "the magic number")
+            if magic != _VDB_MAGIC:
+                raise MeshFileError(f"{shown}: not a .vdb file (no OpenVDB magic number)")
+            (version,), at = unpack("<I", at, "the file version")
+            if version > _VDB_VERSIONS[1]:
+                bad(f"file format version {version}; OpenVDB {library_version()} reads up to "
+                    f"{_VDB_VERSIONS[1]}", 8)
+            if version < _VDB_VERSIONS[0]:
+                return                                  # an older layout: the child reads it
+            _, at = unpack("<II", at, "the library version")
+            (offsets,), at = unpack("<B", at, "the grid-offsets flag")
+            if offsets > 1:
+                bad(f"a grid-offsets flag of {offsets}", at - 1)
+            at = metamap(at + 36, "the file metadata")          # after the 36-character UUID
+            if not offsets:
+                return                                  # a streamed file: no descriptors to check
+            (count,), at = unpack("<i", at, "the grid count")
+            if not 0 <= count <= (size - at) // 36:
+                bad(f"a grid count of {count}", at - 4)
+            grids = []
+            for i in range(count):
+                _, at = string(at, f"grid {i}'s name", 1 << 16)
+                kind, at = string(at, f"grid {i}'s type", 1 << 10)
+                _, at = string(at, f"grid {i}'s instance parent", 1 << 16)
+                (start, block, end), at = unpack("<qqq", at, f"grid {i}'s offsets")
+                grids.append((i, kind, start, block, end, at - 24))
+            for i, kind, start, block, end, where in grids:
+                if not at <= start <= block <= end <= size:
+                    bad(f"grid {i}'s offsets {start}, {block}, {end} outside the file's {size} bytes", where)
+                if kind.split(b"_HalfFloat")[0] != b"Tree_float_5_4_3":
+                    continue                            # not a float grid: volcsg does not read it
+                (flags,), g = unpack("<I", start, f"grid {i}'s compression")
+                if flags > 7:
+                    bad(f"grid {i}'s compression flags {flags}", start)
+                g = metamap(g, f"grid {i}'s metadata")
+                name, g = string(g, f"grid {i}'s map type", 1 << 10)
+                try:
+                    length = _MAP_BYTES[name.decode("ascii")]
+                except (UnicodeDecodeError, KeyError):
+                    bad(f"grid {i}'s map type {name[:40]!r}", g - len(name) - 4)
+                if length is None:
+                    continue                            # a frustum map: its tree is the child's
+                *maps, buffers, background, tiles, children = unpack(
+                    f"<{length // 8}diIII", g, f"grid {i}'s transform and root node")[0]
+                g += length + 16
+                if not all(math.isfinite(m) for m in maps):
+                    bad(f"grid {i}'s transform is not finite", g - 16 - length)
+                if buffers != 1:
+                    bad(f"grid {i}'s tree with {buffers} buffers", g - 16)
+                room = block - g                    # the topology lies between here and the values
+                if tiles * 17 + children * (12 + 4096) > room:
+                    bad(f"grid {i}'s root with {tiles} tiles and {children} children in {room} bytes", g - 8)
+
+
 def _check_in_child(copy, shown):
     """Read ``copy`` in a child process that may die: OpenVDB's reader is C++ that trusts
     its input (a few flipped bytes can corrupt memory), so a user's file reaches it in
@@ -335,7 +439,11 @@ def _check_in_child(copy, shown):
     import sys
 
     size = os.path.getsize(copy)
-    limit = int(min(max(4 << 30, 40 * size), _physical_bytes() // 2))
+    limit = int(min((1 << 30) + 40 * size, _physical_bytes() // 2))   # a 35 MB level set reads in 0.6 GiB
+
+    hard = resource.getrlimit(resource.RLIMIT_AS)[1]
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)      # a process may lower its ceiling, not raise it
 
     def limits():                 # in the child: no more memory than the file can justify
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -401,6 +509,7 @@ def load(path):
                 shutil.copyfileobj(src, dst, 1 << 20)
         except OSError as e:
             raise MeshFileError(f"{p}: cannot read ({e.strerror})") from None
+        _check_structure(copy, p)
         _check_in_child(copy, p)
         os.environ["OPENVDB_DISABLE_DELAYED_LOAD"] = "1"     # every leaf read now, inside the try
         try:
