@@ -3,10 +3,20 @@ from __future__ import annotations
 
 from .meshing.mesh import mesh
 from .sampling.grid import sample
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
+    from .meshing.mesh import Mesh
+    from .sampling.grid import Grid
+    from .shapes.base import Shape
 
 
-def sample_mesh(shape, voxel_size, bounds=None, band=3, cluster=None, method="marching_cubes",
-                adaptivity=0.0, memory_budget=None, progress=False):
+def sample_mesh(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None = None, band: int = 3,
+                cluster: object | None = None, method: str = "marching_cubes", adaptivity: float = 0.0,
+                memory_budget: int | None = None, progress: bool = False) -> tuple[Grid, Mesh]:
     """``(grid, mesh)`` of ``shape``: :func:`sample` then :func:`mesh` in this process when
     ``cluster`` is None (Dask is not imported), else the tiles on ``cluster``.
 

@@ -50,6 +50,10 @@ from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, coordinate_
                       global_matrix, global_matvec, global_projected, global_sum, kernel_matrix, phi,
                       poisson_subsample)
 from .points import estimate_normals, spacing
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from numpy.typing import ArrayLike
 
 DENSE_MAX = 1200            # levels up to this many constraints by dense Cholesky; CG (1e-8) beyond it
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed
@@ -712,10 +716,12 @@ class _Options:
         return self.coarse_separation if 0 < self.coarse_levels else self.separation
 
 
-def fit(points, *, normals=None, values=None, kernel="wendland_c2", support=None, method="csrbf",
-        levels=None, level_ratio=2.0, ridge=1e-6, tol=1e-7, offset_ratio=0.33, separation=0.3,
-        coarsest=4.0, coarse_separation=0.15, coarse_levels=2, guides=None, guide_support=None,
-        guide_separation=None):
+def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLike | None = None,
+        kernel: str = "wendland_c2", support: float | None = None, method: str = "csrbf",
+        levels: int | None = None, level_ratio: float = 2.0, ridge: float = 1e-6, tol: float = 1e-7,
+        offset_ratio: float = 0.33, separation: float = 0.3, coarsest: float = 4.0,
+        coarse_separation: float = 0.15, coarse_levels: int = 2, guides: ArrayLike | None = None,
+        guide_support: float | None = None, guide_separation: float | None = None) -> Shape:
     """Fit an implicit RBF field through surface ``points``.
 
     Every option after ``points`` is keyword-only.

@@ -6,9 +6,15 @@ from pathlib import Path
 
 from ..errors import MeshFileError
 from .atomic import atomic_path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Mapping
+
+    from ..meshing.mesh import Mesh
 
 
-def save_project(path, layers):
+def save_project(path: str | os.PathLike, layers: Mapping[str, Mesh | str | os.PathLike]) -> list[Path]:
     """Write a MeshLab project bundling ``layers``.
 
     Each Mesh is written beside the project as ``<stem>.<label>.ply``; a path is

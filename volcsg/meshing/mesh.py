@@ -102,7 +102,7 @@ class Mesh:
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
 
-    def to_trimesh(self):
+    def to_trimesh(self) -> trimesh.Trimesh:
         """This mesh as a ``trimesh.Trimesh`` (no processing: the same vertices, faces
         and order; vertex colours where it has them).
 
@@ -169,7 +169,7 @@ class Mesh:
         """
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
-    def with_colors(self, colors):
+    def with_colors(self, colors: ArrayLike) -> Mesh:
         """The same vertices and faces with per-vertex ``colors``.
 
         Parameters
@@ -188,7 +188,7 @@ class Mesh:
         """
         return Mesh(self.vertices, self.faces, colors, quality=self.quality)
 
-    def with_quality(self, quality):
+    def with_quality(self, quality: ArrayLike) -> Mesh:
         """The same mesh with a per-vertex scalar ``quality (V,)`` (or None).
 
         Returns
@@ -203,7 +203,7 @@ class Mesh:
         """
         return Mesh(self.vertices, self.faces, self.colors, quality=quality)
 
-    def save(self, path, units="mm"):
+    def save(self, path: str | os.PathLike, units: str = "mm") -> None:
         """Write to PLY (binary), STL, OBJ, OFF, 3MF or GLB, by the extension of ``path``.
 
         Written atomically; colours are kept by PLY, OBJ, OFF and GLB and dropped by STL
@@ -324,4 +324,7 @@ def mesh(grid: Grid, method: str = "marching_cubes", adaptivity: float = 0.0, pr
 
 
 if TYPE_CHECKING:        # for the annotations only
+    import trimesh
+    from numpy.typing import ArrayLike
+
     from ..sampling.grid import Grid

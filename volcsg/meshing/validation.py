@@ -62,7 +62,7 @@ class Report:
     bounds: list
     problems: list = field(default_factory=list)
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """The report as a plain dict (``dataclasses.asdict``).
 
         Returns
@@ -71,7 +71,7 @@ class Report:
         """
         return asdict(self)
 
-    def to_json(self, indent=2):
+    def to_json(self, indent: int | None = 2) -> str:
         """The report as JSON text.
 
         Parameters

@@ -55,6 +55,12 @@ from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
 from .template import Recorder, TemplateFit, align, normal_matrix, point_roughness, quality, surface_points
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Callable
+
+    from numpy.typing import ArrayLike
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg;
@@ -113,10 +119,14 @@ class Restoration:
 _D = RestoreOptions          # the defaults live there, once
 
 
-def restore(damaged, region, *, s2=None, template=None, method=_D.method, control_points=_D.control_points,
-            seed=_D.seed, voxel_size=_D.voxel_size, reference=None, steps=_D.steps, population=_D.population,
-            generations=_D.generations, lam=_D.lam, m=_D.m, optimizer=_D.optimizer, grow=_D.grow, patch=_D.patch,
-            max_global=_D.max_global, log=None, cluster=None):
+def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template: Shape | None = None,
+            method: str = _D.method, control_points: int | ArrayLike = _D.control_points, seed: int = _D.seed,
+            voxel_size: float | None = _D.voxel_size, reference: Shape | None = None,
+            steps: int = _D.steps, population: int = _D.population, generations: int = _D.generations,
+            lam: float = _D.lam, m: int = _D.m, optimizer: str | Callable = _D.optimizer,
+            grow: float | None = _D.grow,
+            patch: float | None = _D.patch, max_global: int = _D.max_global,
+            log: Callable[[str], None] | None = None, cluster: object | None = None) -> Restoration:
     """Fill the part of ``damaged`` that ``region`` removed.
 
     Every argument is checked (:class:`~volcsg.restoration.options.RestoreOptions`)

@@ -15,6 +15,12 @@ from ..shapes.base import positive
 from ..shapes.primitives import halfspace
 from ..util import default_voxel_size, unit
 from .report import SectionsReport
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+    from numpy.typing import ArrayLike
+    from ..shapes.base import Shape
 
 __all__ = ["Rebuilt", "from_sections", "section_points"]
 
@@ -94,7 +100,8 @@ def section_points(reference, level, h, axis=2):
     return q, unit(g)
 
 
-def from_sections(reference, levels, pole, method="naive_rbf", voxel_size=None, axis=2):
+def from_sections(reference: Shape, levels: Sequence[float], pole: ArrayLike, method: str = "naive_rbf",
+                  voxel_size: float | None = None, axis: int = 2) -> Rebuilt:
     """Rebuild a solid from cross-sections and a pole point: the paper's hemisphere test.
 
     The sections of ``reference`` at ``levels`` (along ``axis``), thinned to points

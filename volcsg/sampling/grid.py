@@ -24,6 +24,11 @@ from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
 from ..util import default_budget, gib, progress_bar
 from ..shapes.base import Shape
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+    from numpy.typing import ArrayLike
 
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
 
@@ -75,7 +80,7 @@ class Grid:
         """Number of active voxels in the tree."""
         return int(self.vdb_grid.activeVoxelCount())
 
-    def index_bbox(self):
+    def index_bbox(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Inclusive index box of the active voxels.
 
         Returns
@@ -86,7 +91,7 @@ class Grid:
         """
         return vdb.active_bbox(self.vdb_grid)
 
-    def values(self, ijk_lo, shape):
+    def values(self, ijk_lo: Sequence[int], shape: Sequence[int]) -> np.ndarray:
         """F-rep values of a box of voxels.
 
         Parameters
@@ -105,7 +110,7 @@ class Grid:
         """
         return vdb.read_block(self.vdb_grid, ijk_lo, shape)
 
-    def save(self, path, name=None):
+    def save(self, path: str | os.PathLike, name: str | None = None) -> None:
         """Write the grid to a ``.vdb`` file as a narrow-band level set (atomically:
         temporary file, then rename).
 
@@ -132,7 +137,7 @@ class Grid:
         with atomic_path(path) as tmp:
             vdb.save(out, tmp, {"volcsg_band": self.band, "volcsg_sign": "openvdb: negative inside"})
 
-    def info(self):
+    def info(self) -> dict:
         """Plain figures about the grid (name, voxel size, active voxels, memory, ...).
 
         Returns
@@ -143,7 +148,7 @@ class Grid:
         return vdb.stats(self.vdb_grid)
 
 
-def load_grid(path):
+def load_grid(path: str | os.PathLike) -> Grid:
     """Read a Grid from a ``.vdb`` file written by volcsg or any OpenVDB tool.
 
     Parameters
@@ -167,8 +172,8 @@ def load_grid(path):
     return Grid(g, vdb.voxel_size(g), band, {"source": str(Path(path))})
 
 
-def sample(shape: Shape, voxel_size: float, bounds=None, band: int = 3, memory_budget: int | None = None,
-           progress: bool = False) -> Grid:
+def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None = None, band: int = 3,
+           memory_budget: int | None = None, progress: bool = False) -> Grid:
     """Sample ``shape`` on a sparse narrow-band OpenVDB grid.
 
     Only the ``4^3`` blocks that the octree cannot prove to lie farther than ``band``

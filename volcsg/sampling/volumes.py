@@ -16,6 +16,13 @@ import numpy as np
 from ..errors import MeshFileError, ParameterError
 from ..shapes.base import number, positive, vec3
 from ..shapes.volume import MAX_BAND, MAX_SAMPLES, SLAB_BYTES, check_dims, volume_from_slabs
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    import os
+    from numpy.typing import ArrayLike
+    from ..meshing.mesh import Mesh
+    from ..shapes.volume import Volume
 
 
 # -- meshes -------------------------------------------------------------------------------
@@ -54,7 +61,7 @@ def check_closed(faces, name):
                              "close it first with `volcsg fill`")
 
 
-def from_mesh(mesh, voxel_size=None, band=3, close=False):
+def from_mesh(mesh: Mesh | str | os.PathLike, voxel_size: float | None = None, band: int = 3, close: bool = False) -> Volume:
     """A closed triangle mesh as a Shape (``f > 0`` inside), through OpenVDB's converter.
 
     The mesh becomes a narrow-band signed distance level set (OpenVDB's
@@ -278,7 +285,8 @@ def _range(reader, dims):
     return mn, mx
 
 
-def load_volume(path, iso=None, spacing=1.0, origin=(0.0, 0.0, 0.0), inside="high"):
+def load_volume(path: str | os.PathLike, iso: float | None = None, spacing: float | ArrayLike = 1.0,
+                origin: ArrayLike = (0.0, 0.0, 0.0), inside: str = "high") -> Volume:
     """A Shape from a volume file: a ``.vdb`` grid, a ``.npy`` array or an ``.nrrd`` file.
 
     * ``.vdb``: the first float grid.  A level set keeps its own transform and gives

@@ -22,6 +22,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from numpy.typing import ArrayLike
+    from ..fields.spacemap import SpaceMap
+    from .program import Program
 
 #: Points per evaluation block: a Shape is evaluated over fixed-size blocks, never
 #: point by point, so that temporaries stay small (2**16 points ~ 1.5 MiB per array).
@@ -297,7 +303,7 @@ class Shape:
     def _eval(self, p):
         raise NotImplementedError
 
-    def program(self):
+    def program(self) -> Program | None:
         """This shape's field program: the tree lowered to one
         :class:`~volcsg.shapes.program.Program` (once, then cached), or None where a
         node has no arithmetic form (see :mod:`volcsg.shapes.lowering`) or the
@@ -315,7 +321,7 @@ class Shape:
             self.__dict__["_program"] = prog
         return prog
 
-    def interval(self, lo, hi):
+    def interval(self, lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Proven bounds ``(fmin, fmax)`` of ``f`` over each of ``B`` boxes ``[lo, hi]``.
 
         A bound may be infinite where nothing can be proven; it is never tighter than the
@@ -354,7 +360,7 @@ class Shape:
         v = self._eval(c)
         return v - self.lipschitz * r, v + self.lipschitz * r
 
-    def gradient(self, points, eps=None):
+    def gradient(self, points: ArrayLike, eps: float | None = None) -> np.ndarray:
         """Gradient of ``f`` at ``points``: exact (forward mode on the field program,
         ``eps`` unused) where the shape has one (:meth:`program`), else central
         differences.
@@ -437,7 +443,7 @@ class Shape:
             parts.append(f"of {len(self.children)} operand{'s' if len(self.children) != 1 else ''}")
         return f"<{' '.join(parts)}, {box}>"
 
-    def mapped(self, spacemap, bounds):
+    def mapped(self, spacemap: SpaceMap, bounds: ArrayLike) -> Shape:
         """This shape warped by a space map: ``f'(x) = f(x + U(x))``.
 
         Parameters
@@ -462,7 +468,7 @@ class Shape:
         """
         return spacemap.warp(self, bounds)
 
-    def offset(self, distance):
+    def offset(self, distance: float) -> Shape:
         """The solid grown (``distance > 0``) or shrunk (``< 0``) by adding to ``f``.
 
         Same as ``offset(self, distance)`` (:func:`volcsg.shapes.csg.offset`), without
@@ -489,7 +495,7 @@ class Shape:
         return offset(self, distance)
 
     # -- transforms -------------------------------------------------------------------
-    def transform(self, matrix):
+    def transform(self, matrix: ArrayLike) -> Shape:
         """Apply a 4x4 affine ``matrix`` (world = matrix @ local); see :class:`Transformed`.
 
         Parameters
@@ -517,7 +523,7 @@ class Shape:
             raise ParameterError("transform matrix is singular")
         return Transformed(self, a, m[:3, 3])
 
-    def translate(self, offset):
+    def translate(self, offset: ArrayLike) -> Shape:
         """Move by ``offset``.
 
         Parameters
@@ -536,7 +542,7 @@ class Shape:
         """
         return Transformed(self, np.eye(3), vec3(offset, "offset"))
 
-    def rotate(self, axis, degrees, about=(0.0, 0.0, 0.0)):
+    def rotate(self, axis: ArrayLike, degrees: float, about: ArrayLike = (0.0, 0.0, 0.0)) -> Shape:
         """Rotate by ``degrees`` (right-handed) about ``axis`` through point ``about``.
 
         Parameters
@@ -571,7 +577,7 @@ class Shape:
         c = vec3(about, "about")
         return Transformed(self, r, c - r @ c)
 
-    def scale(self, factor, about=(0.0, 0.0, 0.0)):
+    def scale(self, factor: float | ArrayLike, about: ArrayLike = (0.0, 0.0, 0.0)) -> Shape:
         """Scale uniformly (a number) or per axis (three numbers) about ``about``.
 
         Parameters

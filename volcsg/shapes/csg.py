@@ -32,6 +32,12 @@ import numpy as np
 
 from ..errors import BoundsError, ParameterError
 from .base import BIG, Shape, Transformed, box_corners, number, positive
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 KINDS = ("minmax", "rfunc")
 JOINS = ("k", "round", "chamfer")
@@ -644,7 +650,7 @@ _JOIN_DOC = """k : float, optional
 
 
 def union(*shapes: Shape, kind: str = "minmax", k: float | None = None, round: float | None = None,
-          chamfer: float | None = None, bounds=None) -> Shape:
+          chamfer: float | None = None, bounds: Sequence[ArrayLike] | None = None) -> Shape:
     """Union of two or more shapes (``a | b``), optionally smooth, rounded or chamfered.
 
     Parameters
@@ -800,7 +806,7 @@ def _blend(a, b, a0, a1, a2, bounds, union_):
     return node
 
 
-def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
+def blend_union(a: Shape, b: Shape, a0: float = 1.0, a1: float = 1.0, a2: float = 1.0, bounds: Sequence[ArrayLike] | None = None) -> Shape:
     """Pasko's blending union of ``a`` and ``b`` (see the module docstring).
 
     Parameters
@@ -843,7 +849,8 @@ def blend_union(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
     return _blend(a, b, a0, a1, a2, bounds, True)
 
 
-def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
+def blend_intersection(a: Shape, b: Shape, a0: float = 1.0, a1: float = 1.0, a2: float = 1.0,
+                       bounds: Sequence[ArrayLike] | None = None) -> Shape:
     """Pasko's blending intersection of ``a`` and ``b``.
 
     Parameters
@@ -884,7 +891,7 @@ def blend_intersection(a, b, a0=1.0, a1=1.0, a2=1.0, bounds=None):
     return _blend(a, b, a0, a1, a2, bounds, False)
 
 
-def offset(shape: Shape, distance: float, bounds=None) -> Shape:
+def offset(shape: Shape, distance: float, bounds: Sequence[ArrayLike] | None = None) -> Shape:
     """``f + distance``: grows the solid by ``distance`` when ``f`` is a distance field.
 
     Growing (``distance > 0``) a shape whose field is not a distance outside it needs

@@ -17,6 +17,11 @@ import numpy as np
 
 from ..errors import MeshFileError, ParameterError
 from .base import Shape, positive, vec3
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    import os
+    from numpy.typing import ArrayLike
 
 _PAD = 3  # samples of edge padding around the map before computing spline coefficients
 
@@ -194,7 +199,7 @@ def check_heights(heights, source="heights"):
     return h
 
 
-def elevation(heights, spacing, origin=(0.0, 0.0, 0.0), base=0.0):
+def elevation(heights: ArrayLike, spacing: float | ArrayLike, origin: ArrayLike = (0.0, 0.0, 0.0), base: float = 0.0) -> Shape:
     """The solid under a height map.
 
     Parameters
@@ -407,7 +412,8 @@ def read_height_map(path, scale=1.0):
     return out
 
 
-def load_elevation(path, spacing, origin=(0.0, 0.0, 0.0), base=0.0, scale=1.0):
+def load_elevation(path: str | os.PathLike, spacing: float | ArrayLike, origin: ArrayLike = (0.0, 0.0, 0.0),
+                   base: float = 0.0, scale: float = 1.0) -> Shape:
     """Read a height map and build the solid under it.
 
     The file is read by :func:`read_height_map` (``.npy``, ``.csv``, 16-bit ``.png`` or

@@ -27,6 +27,12 @@ from .csg import Complement, Intersection, Join, Offset, Union, reach, reach_bou
 from .primitives import HalfSpace
 from .intervals import abs_range, cos_range, mul, sin_range
 from .profiles import Profile
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 MAX_COPIES = 64     # candidate copies per box in a repeat's interval before it gives up (-inf, inf)
 MAX_OVERLAP = 125   # copies one point of a repeat may have to evaluate (shape wider than the spacing)
@@ -353,7 +359,7 @@ class Repeat(Shape):
 
 # -- public constructors (checked) ---------------------------------------------------------
 
-def extrude(profile, height, twist=0.0, taper=1.0):
+def extrude(profile: Shape, height: float, twist: float = 0.0, taper: float = 1.0) -> Shape:
     """Extrude a 2-D profile along z, from ``z = -height / 2`` to ``height / 2``.
 
     Parameters
@@ -398,7 +404,7 @@ def extrude(profile, height, twist=0.0, taper=1.0):
     return Extrude(profile, h, t, s)
 
 
-def revolve(profile, offset=0.0):
+def revolve(profile: Shape, offset: float = 0.0) -> Shape:
     """Revolve a 2-D profile about the z axis (``sdf``'s ``revolve``).
 
     The profile's x axis becomes the distance from the z axis (plus ``offset``), its y
@@ -439,7 +445,7 @@ def revolve(profile, offset=0.0):
     return Revolve(profile, off)
 
 
-def shell(shape, thickness, side="inside", bounds=None):
+def shell(shape: Shape, thickness: float, side: str = "inside", bounds: Sequence[ArrayLike] | None = None) -> Shape:
     """The solid hollowed to a wall of ``thickness`` along its surface.
 
     Parameters
@@ -497,7 +503,7 @@ def _counts(count):
     return c
 
 
-def repeat(shape, spacing, count=None):
+def repeat(shape: Shape, spacing: float | Sequence[float], count: int | Sequence[int] | None = None) -> Shape:
     """Copies of ``shape`` at ``i * spacing``, ``i = -count .. count`` per axis (``sdf``'s ``repeat``).
 
     Parameters
@@ -537,7 +543,7 @@ def repeat(shape, spacing, count=None):
     return Repeat(shape, s, np.where(s > 0, _counts(count), 0.0))
 
 
-def mirror(shape, normal=(1.0, 0.0, 0.0), point=(0.0, 0.0, 0.0), keep=True):
+def mirror(shape: Shape, normal: ArrayLike = (1.0, 0.0, 0.0), point: ArrayLike = (0.0, 0.0, 0.0), keep: bool = True) -> Shape:
     """The shape and its mirror image in the plane through ``point`` normal to ``normal``.
 
     Parameters
@@ -570,7 +576,7 @@ def mirror(shape, normal=(1.0, 0.0, 0.0), point=(0.0, 0.0, 0.0), keep=True):
     return Union([shape, image], "minmax") if keep else image
 
 
-def polar_array(shape, count, offset=0.0):
+def polar_array(shape: Shape, count: int, offset: float = 0.0) -> Shape:
     """``count`` copies of ``shape`` evenly about the z axis (``sdf``'s ``circular_array``).
 
     Parameters
@@ -606,7 +612,7 @@ def polar_array(shape, count, offset=0.0):
 circular_array = polar_array
 
 
-def orient(shape, axis):
+def orient(shape: Shape, axis: ArrayLike) -> Shape:
     """Turn ``shape`` so that its +z axis points along ``axis`` (``sdf``'s ``orient``).
 
     Parameters

@@ -19,6 +19,10 @@ import numpy as np
 
 from ..errors import ParameterError
 from .base import Shape, positive
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from numpy.typing import ArrayLike
 
 
 def vec2(value, name):
@@ -134,7 +138,7 @@ class Polygon(Profile):
 
 # -- public constructors (checked) ---------------------------------------------------------
 
-def circle(radius, center=(0.0, 0.0)):
+def circle(radius: float, center: ArrayLike = (0.0, 0.0)) -> Shape:
     """Disc of ``radius`` about ``center`` in the x-y plane (a profile).
 
     Parameters
@@ -157,7 +161,7 @@ def circle(radius, center=(0.0, 0.0)):
     return Circle(positive(radius, "radius"), vec2(center, "center"))
 
 
-def rectangle(size, center=(0.0, 0.0), rounding=0.0):
+def rectangle(size: float | ArrayLike, center: ArrayLike = (0.0, 0.0), rounding: float = 0.0) -> Shape:
     """Axis-aligned rectangle of full edge lengths ``size``, corners rounded by ``rounding``.
 
     ``rectangle(size, rounding=r)`` is ``sdf``'s ``rounded_rectangle``.
@@ -191,7 +195,7 @@ def rectangle(size, center=(0.0, 0.0), rounding=0.0):
     return Rectangle(s, vec2(center, "center"), r)
 
 
-def polygon(points):
+def polygon(points: ArrayLike) -> Shape:
     """A polygon through ``points`` (in order, either winding) in the x-y plane.
 
     Parameters
@@ -223,7 +227,7 @@ def polygon(points):
     return Polygon(np.ascontiguousarray(v))
 
 
-def regular_polygon(n, radius, center=(0.0, 0.0)):
+def regular_polygon(n: int, radius: float, center: ArrayLike = (0.0, 0.0)) -> Shape:
     """A regular ``n``-gon with its vertices on a circle of ``radius`` (a vertex on +x).
 
     ``regular_polygon(6, r)`` is a hexagon (``sdf``'s ``hexagon`` rotated by 30 degrees).

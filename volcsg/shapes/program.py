@@ -25,6 +25,12 @@ from . import base as _base
 from .base import Shape, Transformed
 from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
                   MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 MAX_INSTRUCTIONS = 1_000_000       # a program longer than this is refused (about 200 B of memory each)
 MAX_FORMULA = 100_000              # characters of a formula
@@ -228,7 +234,7 @@ class Program(Shape):
         return (f"<Program {self.kind} {src!r}: {len(self.tape)} instructions, "
                 f"{self.tape.registers} registers, bounds {lo.tolist()}..{hi.tolist()}>")
 
-    def program(self):
+    def program(self) -> Program:
         return self
 
     def _eval(self, p):
@@ -252,7 +258,7 @@ class Program(Shape):
         flo[bad], fhi[bad] = -np.inf, np.inf
         return flo, fhi
 
-    def gradient(self, points, eps=None):
+    def gradient(self, points: ArrayLike, eps: float | None = None) -> np.ndarray:
         """Exact gradient of the field (forward mode on the tape; ``eps`` is ignored).
 
         At a ``min``/``max`` tie the first operand's derivative is taken; at a kink of
@@ -432,7 +438,7 @@ class _Parser:
         return v
 
 
-def formula(text: str, bounds=None, **params: float) -> Program:
+def formula(text: str, bounds: Sequence[ArrayLike] | None = None, **params: float) -> Program:
     """A Shape from a HyperFun-style formula of ``x, y, z``, positive inside.
 
     Grammar (usual precedence; ``^`` and ``**`` are powers, right-associative)::
@@ -556,7 +562,7 @@ def read_program(lines, name="<program>"):
     return b, result
 
 
-def load_program(path: str | os.PathLike, bounds=None) -> Program:
+def load_program(path: str | os.PathLike, bounds: Sequence[ArrayLike] | None = None) -> Program:
     """A Shape from a field program in the SSA text format of libfive/Fidget's
     Prospero challenge (``_0 const 2.95``, ``_1 var-x``, ``_3 mul _1 _2``, ...; lines
     starting with ``#`` are comments; the last line is the result).

@@ -33,6 +33,10 @@ import numpy as np
 
 from ..errors import ParameterError
 from .base import Shape
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:        # for the annotations only
+    from numpy.typing import ArrayLike
 
 LEAF = 8                 # cells per leaf edge, as OpenVDB's leaf nodes
 HALF = LEAF // 2         # cells per half-leaf edge: the intervals' finest granularity
@@ -108,7 +112,7 @@ class Volume(Shape):
                   self.blocks, self.outside, out)
         return out
 
-    def reference(self, p):
+    def reference(self, p: np.ndarray) -> np.ndarray:
         """The field at ``p (N, 3)`` in plain numpy (the kernel's reference, for tests)."""
         u = (p - self.origin) / self.spacing
         n = np.array(self.index.shape) * LEAF

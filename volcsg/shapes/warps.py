@@ -114,7 +114,7 @@ def _bounded_xy(shape, what):
     return shape
 
 
-def twist(shape, k):
+def twist(shape: Shape, k: float) -> Shape:
     """Twist ``shape`` about the z axis by ``k`` radians per unit of z (``sdf``'s ``twist``).
 
     Parameters
@@ -138,7 +138,7 @@ def twist(shape, k):
     return Rotational(_bounded_xy(shape, "twist"), number(k, "k"), 2)
 
 
-def bend(shape, k):
+def bend(shape: Shape, k: float) -> Shape:
     """Bend ``shape`` in the x-y plane by ``k`` radians per unit of x (``sdf``'s ``bend``).
 
     Parameters
@@ -161,7 +161,7 @@ def bend(shape, k):
     return Rotational(_bounded_xy(shape, "bend"), number(k, "k"), 0)
 
 
-def taper(shape, factor, z0=None, z1=None):
+def taper(shape: Shape, factor: float, z0: float | None = None, z1: float | None = None) -> Shape:
     """Scale the x-y sections of ``shape`` from 1 at ``z0`` to ``factor`` at ``z1``.
 
     Parameters
