@@ -212,3 +212,31 @@ def test_mesh_to_and_from_trimesh():
     assert (back.vertices == m.vertices).all() and (back.faces == m.faces).all()
     with pytest.raises(volcsg.ParameterError, match="trimesh"):
         volcsg.Mesh.from_trimesh(3)
+
+
+def test_every_public_function_and_method_has_type_hints():
+    """The namespace's callables (and the public methods of its classes) annotate every
+    parameter and their return: what an editor or mypy shows a user (py.typed is shipped)."""
+    import inspect
+    import volcsg
+    bare = []
+    for name in volcsg.__all__:
+        obj = getattr(volcsg, name)
+        if inspect.isclass(obj):
+            if issubclass(obj, Exception):
+                continue
+            members = [(f"{name}.{m}", f) for m, f in inspect.getmembers(obj, inspect.isfunction)
+                       if not m.startswith("_")]
+        elif callable(obj):
+            members = [(name, obj)]
+        else:
+            continue
+        for qual, f in members:
+            sig = inspect.signature(f)
+            params = [p for n, p in sig.parameters.items() if n != "self"
+                      and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+            if sig.return_annotation is inspect.Signature.empty or any(
+                    p.annotation is inspect.Parameter.empty for p in params):
+                bare.append(qual)
+    assert not bare, f"no type hints: {', '.join(sorted(set(bare)))}"
+    assert (ROOT / "volcsg" / "py.typed").is_file()

@@ -1,14 +1,15 @@
 """Shape -> (Grid, Mesh): the one way from a solid to its proven mesh."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
+
+from numpy.typing import ArrayLike
+
 from .meshing.mesh import mesh
 from .sampling.grid import sample
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-
-    from numpy.typing import ArrayLike
     from .meshing.mesh import Mesh
     from .sampling.grid import Grid
     from .shapes.base import Shape

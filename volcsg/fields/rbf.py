@@ -43,6 +43,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.linalg import cg
 from scipy.spatial import cKDTree
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError, VolcsgError
 from ..shapes.base import Shape, as_points, inside_box
@@ -50,10 +51,7 @@ from .kernels import (KERNELS, CellTable, add_block_sum, add_taylor, coordinate_
                       global_matrix, global_matvec, global_projected, global_sum, kernel_matrix, phi,
                       poisson_subsample)
 from .points import estimate_normals, spacing
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from numpy.typing import ArrayLike
 
 DENSE_MAX = 1200            # levels up to this many constraints by dense Cholesky; CG (1e-8) beyond it
 GLOBAL_MAX = 12000          # constraints; a dense 20k solve took 47 s / 3.1 GiB, 30k crashed

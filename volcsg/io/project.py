@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
+from collections.abc import Mapping
 
 from ..errors import MeshFileError
 from .atomic import atomic_path
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Mapping
-
     from ..meshing.mesh import Mesh
 
 

@@ -323,8 +323,8 @@ def mesh(grid: Grid, method: str = "marching_cubes", adaptivity: float = 0.0, pr
     return Mesh(v, f, copy=False)
 
 
+from numpy.typing import ArrayLike
+
 if TYPE_CHECKING:        # for the annotations only
     import trimesh
-    from numpy.typing import ArrayLike
-
     from ..sampling.grid import Grid

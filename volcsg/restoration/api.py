@@ -35,9 +35,11 @@ import time
 import warnings
 import weakref
 from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
+from numpy.typing import ArrayLike
 
 from ..errors import EmptyResultError, ParameterError, TemplateError
 from ..fields import rbf
@@ -55,12 +57,7 @@ from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .rims import find_rims, hole_axis
 from .template import Recorder, TemplateFit, align, normal_matrix, point_roughness, quality, surface_points
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Callable
-
-    from numpy.typing import ArrayLike
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
 # radii (finer levels fit only the real surface: 0.3 left the molar's fill lumpy, 4.3 deg;

@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import time
 from typing import NamedTuple
+from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from ..fields import rbf
@@ -15,12 +18,10 @@ from ..shapes.base import positive
 from ..shapes.primitives import halfspace
 from ..util import default_voxel_size, unit
 from .report import SectionsReport
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-    from numpy.typing import ArrayLike
     from ..shapes.base import Shape
+
 
 __all__ = ["Rebuilt", "from_sections", "section_points"]
 

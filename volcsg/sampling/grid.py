@@ -15,8 +15,10 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import vdb
 from ..io.atomic import atomic_path
@@ -24,11 +26,7 @@ from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
 from ..util import default_budget, gib, progress_bar
 from ..shapes.base import Shape
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-    from numpy.typing import ArrayLike
 
 BRICK = 64          # voxels per brick edge when copying into the VDB tree
 

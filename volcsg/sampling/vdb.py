@@ -335,6 +335,39 @@ _VDB_MAGIC = 0x56444220
 _VDB_VERSIONS = (222, 224)      # the layouts read below (OpenVDB 10 writes 224)
 
 
+class _Cursor:
+    """Bounds-checked reads from a mapped .vdb file; every failure is one MeshFileError."""
+
+    def __init__(self, data, size, shown):
+        self.d, self.size, self.shown = data, size, shown
+
+    def bad(self, what, at):
+        raise MeshFileError(f"{self.shown}: not a readable .vdb file ({what} at byte {at})")
+
+    def unpack(self, fmt, at, what):
+        import struct
+        n = struct.calcsize(fmt)
+        if at + n > self.size:
+            self.bad(f"the file ends inside {what}", at)
+        return struct.unpack_from(fmt, self.d, at), at + n
+
+    def string(self, at, what, limit=1 << 20):
+        (n,), at = self.unpack("<I", at, what)
+        if n > min(limit, self.size - at):
+            self.bad(f"{what} of {n} bytes", at - 4)
+        return bytes(self.d[at:at + n]), at + n
+
+    def metamap(self, at, what):
+        (count,), at = self.unpack("<i", at, what)
+        if not 0 <= count <= (self.size - at) // 12:
+            self.bad(f"{what}: {count} entries", at - 4)
+        for _ in range(count):
+            _, at = self.string(at, f"a name in {what}", 1 << 16)
+            _, at = self.string(at, f"a type name in {what}", 1 << 16)
+            _, at = self.string(at, f"a value in {what}", self.size)
+        return at
+
+
 def _check_structure(copy, shown):
     """Walk a .vdb file's header, file metadata, grid descriptors and each float grid's
     metadata, transform and root node before OpenVDB sees it: every length, count and
@@ -343,90 +376,69 @@ def _check_structure(copy, shown):
     the field and its byte offset.  Layouts outside file versions 222-224 are left to
     the child's read."""
     import mmap
-    import struct
 
     with open(copy, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         if size < 8:
             raise MeshFileError(f"{shown}: not a .vdb file ({size} bytes)")
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as d:
-            def bad(what, at):
-                raise MeshFileError(f"{shown}: not a readable .vdb file ({what} at byte {at})")
-
-            def unpack(fmt, at, what):
-                n = struct.calcsize(fmt)
-                if at + n > size:
-                    bad(f"the file ends inside {what}", at)
-                return struct.unpack_from(fmt, d, at), at + n
-
-            def string(at, what, limit=1 << 20):
-                (n,), at = unpack("<I", at, what)
-                if n > min(limit, size - at):
-                    bad(f"{what} of {n} bytes", at - 4)
-                return bytes(d[at:at + n]), at + n
-
-            def metamap(at, what):
-                (count,), at = unpack("<i", at, what)
-                if not 0 <= count <= (size - at) // 12:
-                    bad(f"{what}: {count} entries", at - 4)
-                for _ in range(count):
-                    _, at = string(at, f"a name in {what}", 1 << 16)
-                    _, at = string(at, f"a type name in {what}", 1 << 16)
-                    _, at = string(at, f"a value in {what}", size)
-                return at
-
-            (magic,), at = unpack("<q", 0, "the magic number")
+            c = _Cursor(d, size, shown)
+            (magic,), at = c.unpack("<q", 0, "the magic number")
             if magic != _VDB_MAGIC:
                 raise MeshFileError(f"{shown}: not a .vdb file (no OpenVDB magic number)")
-            (version,), at = unpack("<I", at, "the file version")
+            (version,), at = c.unpack("<I", at, "the file version")
             if version > _VDB_VERSIONS[1]:
-                bad(f"file format version {version}; OpenVDB {library_version()} reads up to "
-                    f"{_VDB_VERSIONS[1]}", 8)
+                c.bad(f"file format version {version}; OpenVDB {library_version()} reads up to "
+                      f"{_VDB_VERSIONS[1]}", 8)
             if version < _VDB_VERSIONS[0]:
                 return                                  # an older layout: the child reads it
-            _, at = unpack("<II", at, "the library version")
-            (offsets,), at = unpack("<B", at, "the grid-offsets flag")
+            _, at = c.unpack("<II", at, "the library version")
+            (offsets,), at = c.unpack("<B", at, "the grid-offsets flag")
             if offsets > 1:
-                bad(f"a grid-offsets flag of {offsets}", at - 1)
-            at = metamap(at + 36, "the file metadata")          # after the 36-character UUID
+                c.bad(f"a grid-offsets flag of {offsets}", at - 1)
+            at = c.metamap(at + 36, "the file metadata")        # after the 36-character UUID
             if not offsets:
                 return                                  # a streamed file: no descriptors to check
-            (count,), at = unpack("<i", at, "the grid count")
+            (count,), at = c.unpack("<i", at, "the grid count")
             if not 0 <= count <= (size - at) // 36:
-                bad(f"a grid count of {count}", at - 4)
+                c.bad(f"a grid count of {count}", at - 4)
             grids = []
             for i in range(count):
-                _, at = string(at, f"grid {i}'s name", 1 << 16)
-                kind, at = string(at, f"grid {i}'s type", 1 << 10)
-                _, at = string(at, f"grid {i}'s instance parent", 1 << 16)
-                (start, block, end), at = unpack("<qqq", at, f"grid {i}'s offsets")
+                _, at = c.string(at, f"grid {i}'s name", 1 << 16)
+                kind, at = c.string(at, f"grid {i}'s type", 1 << 10)
+                _, at = c.string(at, f"grid {i}'s instance parent", 1 << 16)
+                (start, block, end), at = c.unpack("<qqq", at, f"grid {i}'s offsets")
                 grids.append((i, kind, start, block, end, at - 24))
             for i, kind, start, block, end, where in grids:
                 if not at <= start <= block <= end <= size:
-                    bad(f"grid {i}'s offsets {start}, {block}, {end} outside the file's {size} bytes", where)
-                if kind.split(b"_HalfFloat")[0] != b"Tree_float_5_4_3":
-                    continue                            # not a float grid: volcsg does not read it
-                (flags,), g = unpack("<I", start, f"grid {i}'s compression")
-                if flags > 7:
-                    bad(f"grid {i}'s compression flags {flags}", start)
-                g = metamap(g, f"grid {i}'s metadata")
-                name, g = string(g, f"grid {i}'s map type", 1 << 10)
-                try:
-                    length = _MAP_BYTES[name.decode("ascii")]
-                except (UnicodeDecodeError, KeyError):
-                    bad(f"grid {i}'s map type {name[:40]!r}", g - len(name) - 4)
-                if length is None:
-                    continue                            # a frustum map: its tree is the child's
-                *maps, buffers, background, tiles, children = unpack(
-                    f"<{length // 8}diIII", g, f"grid {i}'s transform and root node")[0]
-                g += length + 16
-                if not all(math.isfinite(m) for m in maps):
-                    bad(f"grid {i}'s transform is not finite", g - 16 - length)
-                if buffers != 1:
-                    bad(f"grid {i}'s tree with {buffers} buffers", g - 16)
-                room = block - g                    # the topology lies between here and the values
-                if tiles * 17 + children * (12 + 4096) > room:
-                    bad(f"grid {i}'s root with {tiles} tiles and {children} children in {room} bytes", g - 8)
+                    c.bad(f"grid {i}'s offsets {start}, {block}, {end} outside the file's {size} bytes", where)
+                if kind.split(b"_HalfFloat")[0] == b"Tree_float_5_4_3":   # volcsg reads float grids only
+                    _check_float_grid(c, i, start, block)
+
+
+def _check_float_grid(c, i, start, block):
+    """A float grid's compression flags, metadata, transform and root node counts."""
+    (flags,), g = c.unpack("<I", start, f"grid {i}'s compression")
+    if flags > 7:
+        c.bad(f"grid {i}'s compression flags {flags}", start)
+    g = c.metamap(g, f"grid {i}'s metadata")
+    name, g = c.string(g, f"grid {i}'s map type", 1 << 10)
+    try:
+        length = _MAP_BYTES[name.decode("ascii")]
+    except (UnicodeDecodeError, KeyError):
+        c.bad(f"grid {i}'s map type {name[:40]!r}", g - len(name) - 4)
+    if length is None:
+        return                                          # a frustum map: its tree is the child's
+    (*maps, buffers, background, tiles, children), _ = c.unpack(
+        f"<{length // 8}diIII", g, f"grid {i}'s transform and root node")
+    g += length
+    if not all(math.isfinite(m) for m in maps):
+        c.bad(f"grid {i}'s transform is not finite", g - length)
+    if buffers != 1:
+        c.bad(f"grid {i}'s tree with {buffers} buffers", g)
+    room = block - g - 16                               # the topology lies between here and the values
+    if tiles * 17 + children * (12 + 4096) > room:
+        c.bad(f"grid {i}'s root with {tiles} tiles and {children} children in {room} bytes", g + 8)
 
 
 def _check_in_child(copy, shown):

@@ -10,17 +10,17 @@ touches OpenVDB; the Volume itself (block-sparse storage, intervals) is
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
+import os
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import MeshFileError, ParameterError
 from ..shapes.base import number, positive, vec3
 from ..shapes.volume import MAX_BAND, MAX_SAMPLES, SLAB_BYTES, check_dims, volume_from_slabs
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:        # for the annotations only
-    import os
-    from numpy.typing import ArrayLike
     from ..meshing.mesh import Mesh
     from ..shapes.volume import Volume
 

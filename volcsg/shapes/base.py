@@ -19,15 +19,17 @@ for Rvachev's R-functions and Pasko's blends).
 """
 from __future__ import annotations
 
-import numpy as np
-
-from ..errors import ParameterError
 from typing import TYPE_CHECKING
 
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import ParameterError
+
 if TYPE_CHECKING:        # for the annotations only
-    from numpy.typing import ArrayLike
     from ..fields.spacemap import SpaceMap
     from .program import Program
+
 
 #: Points per evaluation block: a Shape is evaluated over fixed-size blocks, never
 #: point by point, so that temporaries stay small (2**16 points ~ 1.5 MiB per array).

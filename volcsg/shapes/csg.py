@@ -28,16 +28,14 @@ non-positive.  So a blend of blends needs no ``bounds=``.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import BoundsError, ParameterError
 from .base import BIG, Shape, Transformed, box_corners, number, positive
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-
-    from numpy.typing import ArrayLike
 
 KINDS = ("minmax", "rfunc")
 JOINS = ("k", "round", "chamfer")

@@ -12,16 +12,14 @@ box's footprint (sliding-window min/max of the coefficient array).
 from __future__ import annotations
 
 from pathlib import Path
+import os
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import MeshFileError, ParameterError
 from .base import Shape, positive, vec3
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    import os
-    from numpy.typing import ArrayLike
 
 _PAD = 3  # samples of edge padding around the map before computing spline coefficients
 

@@ -18,8 +18,10 @@ functions is also a method of :class:`~volcsg.shapes.base.Shape` (``part.shell(0
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .base import BIG, Shape, Transformed, number, positive, unit, vec3
@@ -27,12 +29,7 @@ from .csg import Complement, Intersection, Join, Offset, Union, reach, reach_bou
 from .primitives import HalfSpace
 from .intervals import abs_range, cos_range, mul, sin_range
 from .profiles import Profile
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-
-    from numpy.typing import ArrayLike
 
 MAX_COPIES = 64     # candidate copies per box in a repeat's interval before it gives up (-inf, inf)
 MAX_OVERLAP = 125   # copies one point of a repeat may have to evaluate (shape wider than the spacing)

@@ -16,13 +16,10 @@ box's x-y diagonal (the z extent of a box does not matter).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .base import Shape, positive
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:        # for the annotations only
-    from numpy.typing import ArrayLike
 
 
 def vec2(value, name):

@@ -17,20 +17,17 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError, ProgramError
 from . import base as _base
 from .base import Shape, Transformed
 from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
                   MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from collections.abc import Sequence
-
-    from numpy.typing import ArrayLike
 
 MAX_INSTRUCTIONS = 1_000_000       # a program longer than this is refused (about 200 B of memory each)
 MAX_FORMULA = 100_000              # characters of a formula

@@ -30,13 +30,11 @@ above ``shapes/``.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
 from .base import Shape
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:        # for the annotations only
-    from numpy.typing import ArrayLike
 
 LEAF = 8                 # cells per leaf edge, as OpenVDB's leaf nodes
 HALF = LEAF // 2         # cells per half-leaf edge: the intervals' finest granularity
