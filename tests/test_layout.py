@@ -88,11 +88,21 @@ def test_no_private_imports_across_modules():
     assert not bad, "\n".join(bad)
 
 
+def _runtime_nodes(tree):
+    """Every node of ``tree`` but those under ``if TYPE_CHECKING:`` (imports for the
+    annotations only, which never run)."""
+    skip = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            skip.update(id(n) for child in node.body for n in ast.walk(child))
+    return [n for n in ast.walk(tree) if id(n) not in skip]
+
+
 def _graph():
     edges = {}
     for name, path, tree in _modules():
         out = edges.setdefault(name, set())
-        for node in ast.walk(tree):
+        for node in _runtime_nodes(tree):
             if isinstance(node, ast.ImportFrom):
                 src = _resolve(name, node, path)
                 if not src.startswith("volcsg"):

@@ -19,7 +19,7 @@ for Rvachev's R-functions and Pasko's blends).
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -27,7 +27,6 @@ from numpy.typing import ArrayLike
 from ..errors import ParameterError
 
 if TYPE_CHECKING:        # for the annotations only
-    from ..fields.spacemap import SpaceMap
     from .program import Program
 
 
@@ -445,7 +444,7 @@ class Shape:
             parts.append(f"of {len(self.children)} operand{'s' if len(self.children) != 1 else ''}")
         return f"<{' '.join(parts)}, {box}>"
 
-    def mapped(self, spacemap: SpaceMap, bounds: ArrayLike) -> Shape:
+    def mapped(self, spacemap: Any, bounds: ArrayLike) -> Shape:     # a fields.spacemap.SpaceMap
         """This shape warped by a space map: ``f'(x) = f(x + U(x))``.
 
         Parameters
