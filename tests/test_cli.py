@@ -296,3 +296,16 @@ def test_an_error_that_names_no_file_is_given_the_commands_input():
         "[Errno 13] Permission denied: 'o/x.ply'"
     assert _named(Path("s.toml"), "s.toml: objects.a: bad") == "s.toml: objects.a: bad"
     assert _named(None, "input nested too deeply") == "input nested too deeply"
+
+
+def test_a_folder_or_fifo_given_as_input_is_named_for_what_it_is(tmp_path):
+    import os
+    (tmp_path / "scene.toml").mkdir()
+    os.mkfifo(tmp_path / "pipe.toml")
+    (tmp_path / "meshes").mkdir()
+    for args, expect in ((["run", tmp_path / "scene.toml"], "is a folder, not a scene file"),
+                         (["run", tmp_path / "pipe.toml"], "is a FIFO, not a scene file"),
+                         (["validate", tmp_path / "meshes"], "is a folder, not a regular file"),
+                         (["run", tmp_path / "absent.toml"], "no such scene file")):
+        r = volcsg_cmd(*args)
+        assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)

@@ -156,8 +156,8 @@ def read_mesh(path):
         file (the message names the line or byte offset), or a non-finite coordinate.
     """
     path = Path(path)
+    check_source(path)            # "is a folder" before "unknown format ''"
     ext = _format(path)
-    check_source(path)
     if path.stat().st_size == 0:
         raise MeshFileError(f"{path}: file is empty")
     # the bytes checked must be the bytes parsed: a file swapped between the check and

@@ -89,7 +89,12 @@ def load_scene(path):
 def _read_toml(path):
     """The scene file's TOML as a dict, its sections checked against the known ones."""
     if not path.is_file():
-        raise SceneError(path, None, "no such scene file")
+        from ..io.atomic import _kind
+        try:
+            what = f"is {_kind(path.stat().st_mode)}, not a scene file"
+        except OSError:
+            what = "no such scene file"
+        raise SceneError(path, None, what)
     try:
         size = path.stat().st_size
     except OSError as e:
