@@ -659,3 +659,123 @@ def test_a_damaged_vdb_header_is_refused_before_openvdb_reads_it(tmp_path):
         with pytest.raises(MeshFileError, match=expect) as e:
             _check_structure(path, path)
         assert str(path) in str(e.value) and "\n" not in str(e.value)
+
+
+# ----------------------------------------------------------------------------- generated graphs and accessors
+COUNTING_LOADER = ("import sys, volcsg\nfrom volcsg.errors import MeshFileError\n"
+                   "try:\n    print(len(volcsg.load_mesh(sys.argv[1]).faces))\nexcept MeshFileError as e:\n"
+                   "    msg = str(e)\n    assert '\\n' not in msg and sys.argv[1] in msg, msg\n"
+                   "    print(msg)\n    sys.exit(3)\n")
+TET_OBJECT = ('<object id="1" type="model"><mesh><vertices><vertex x="0" y="0" z="0"/><vertex x="1" y="0" z="0"/>'
+              '<vertex x="0" y="1" z="0"/><vertex x="0" y="0" z="1"/></vertices><triangles>'
+              '<triangle v1="0" v2="2" v3="1"/><triangle v1="0" v2="1" v3="3"/><triangle v1="0" v2="3" v3="2"/>'
+              '<triangle v1="1" v2="2" v3="3"/></triangles></mesh></object>')
+
+
+@st.composite
+def component_graphs(draw):
+    """Objects 2..n, each made of 1-4 uses of objects (mostly earlier ones: a DAG whose
+    expansion may double at every level; sometimes a later one: a cycle), and a build."""
+    n = draw(st.integers(2, 40))
+    uses = {}
+    for i in range(2, n + 1):
+        refs = draw(st.lists(st.integers(1, i - 1), min_size=1, max_size=4))
+        if draw(st.integers(0, 9)) == 0:
+            refs.append(draw(st.integers(i, n)))            # a reference forward, maybe back to itself
+        uses[i] = refs
+    build = draw(st.lists(st.integers(1, n), min_size=1, max_size=3))
+    return uses, build
+
+
+def _expansion(uses, build):
+    """Triangles the graph expands to, or None where it contains a cycle."""
+    memo, active = {1: 4}, set()
+
+    def count(i):
+        if i in memo:
+            return memo[i]
+        if i in active:
+            raise RecursionError
+        active.add(i)
+        memo[i] = sum(count(j) for j in uses[i])
+        active.discard(i)
+        return memo[i]
+    try:
+        return sum(count(i) for i in build)
+    except RecursionError:
+        return None
+
+
+@settings(max_examples=20, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.filter_too_much])
+@given(graph=component_graphs())
+def test_generated_3mf_component_graphs_load_exactly_or_are_refused_quickly(tmp_path, graph):
+    """Issue 25: a 3MF's component graph, generated: a graph that expands to at most 10^8
+    triangles loads (here at most its expansion's faces, more than none), a larger one or
+    a cycle is refused in one line, all within the per-command time and memory ceilings."""
+    import zipfile
+    from hypothesis import assume
+    uses, build = graph
+    expect = _expansion(uses, build)
+    # legal and between 2e5 and 1e8 triangles: building it is slow by nature, not a check
+    assume(expect is None or expect <= 200_000 or expect > 10 ** 8)
+    objs = [TET_OBJECT] + [
+        f'<object id="{i}" type="model"><components>'
+        + "".join(f'<component objectid="{j}" transform="1 0 0 0 1 0 0 0 1 {k} {i} 0"/>' for k, j in enumerate(refs))
+        + "</components></object>" for i, refs in uses.items()]
+    model = ('<?xml version="1.0" encoding="UTF-8"?><model unit="millimeter" '
+             'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02"><resources>' + "".join(objs)
+             + "</resources><build>" + "".join(f'<item objectid="{i}"/>' for i in build) + "</build></model>")
+    path = tmp_path / "graph.3mf"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("3D/3dmodel.model", model)
+    r = run(["-c", COUNTING_LOADER, path], timeout=60)
+    if expect is None:
+        assert r.returncode == 3 and "contains itself" in r.stdout, (graph, r.stdout, r.stderr[-1000:])
+    elif expect > 10 ** 8:
+        assert r.returncode == 3 and "expands to" in r.stdout, (expect, r.stdout, r.stderr[-1000:])
+    else:
+        assert r.returncode == 0 and 0 < int(r.stdout) <= expect, (expect, r.stdout, r.stderr[-1000:])
+
+
+@st.composite
+def accessor_edits(draw):
+    keys = st.sampled_from(["count", "byteOffset", "componentType", "type", "bufferView"])
+    values = st.one_of(st.integers(-1, 2 ** 33), st.sampled_from([5120, 5121, 5123, 5125, 5126, 9999]),
+                       st.sampled_from(["SCALAR", "VEC2", "VEC3", "MAT4", "BOGUS"]), st.none())
+    view_keys = st.sampled_from(["byteLength", "byteOffset", "byteStride", "buffer"])
+    return (draw(st.lists(st.tuples(st.integers(0, 1), keys, values), min_size=1, max_size=4)),
+            draw(st.lists(st.tuples(st.integers(0, 1), view_keys, st.integers(-1, 2 ** 33)), max_size=2)))
+
+
+@settings(max_examples=20, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=accessor_edits())
+def test_generated_glb_accessor_edits_load_or_are_refused(tmp_path, edits):
+    """Issue 25: a GLB's accessors and buffer views with counts, offsets, strides, types
+    and indices changed: it loads or is refused in one line, under the memory ceiling."""
+    import json
+    import struct
+    import volcsg
+    good = tmp_path / "ok.glb"
+    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.5)).save(good)
+    data = good.read_bytes()
+    length = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + length])
+    accessor_edits_, view_edits = edits
+    for which, key, value in accessor_edits_:
+        acc = doc["accessors"][which % len(doc["accessors"])]
+        if value is None:
+            acc.pop(key, None)
+        else:
+            acc[key] = value
+    for which, key, value in view_edits:
+        doc["bufferViews"][which % len(doc["bufferViews"])][key] = value
+    body = json.dumps(doc).encode()
+    body += b" " * (-len(body) % 4)
+    rest = data[20 + length:]
+    bad = tmp_path / "edited.glb"
+    bad.write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(body) + len(rest))
+                    + struct.pack("<I4s", len(body), b"JSON") + body + rest)
+    r = run(["-c", COUNTING_LOADER, bad])
+    assert r.returncode in (0, 3), (edits, r.returncode, r.stderr[-2000:])
