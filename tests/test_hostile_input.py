@@ -446,3 +446,18 @@ def test_a_volume_beyond_floating_point_range_is_refused_by_its_origin(tmp_path,
     with pytest.raises(volcsg.ParameterError, match="beyond floating-point range, or make its voxels vanish"):
         volcsg.load_volume(tmp_path / "v.npy", iso=0.5, **kw)
     assert volcsg.load_volume(tmp_path / "v.npy", iso=0.5, origin=(1.0, 2.0, 3.0)).bounded
+
+
+@pytest.mark.parametrize("offset", [1e9, 1e308])
+def test_a_shape_beyond_openvdbs_voxel_coordinates_is_refused_in_one_line(offset):
+    """Issue 25, item 7: a sphere translated by 1e308 said "is empty" (its bounds lost
+    their extent to rounding) after RuntimeWarnings; one translated by 1e9 at voxel 0.125
+    needs voxel coordinates past OpenVDB's 32 bits.  Both are refused before sampling."""
+    import warnings
+    import volcsg
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")           # and no RuntimeWarning on the way
+        with pytest.raises(volcsg.ParameterError, match="OpenVDB's voxel coordinates are 32-bit"):
+            volcsg.sample(volcsg.sphere(1.0).translate([offset, 0, 0]), 0.125)
+    g = volcsg.sample(volcsg.sphere(1.0).translate([1e6, 0, 0]), 0.125)    # 8e6 voxels out: fine
+    assert g.info()["active_voxels"] > 0

@@ -8,6 +8,8 @@ and by the tiles of :mod:`volcsg.parallel.tiles`.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import BoundsError, MemoryBudgetError, ParameterError
@@ -57,6 +59,9 @@ def check_bounds(shape, bounds):
     return lo, hi
 
 
+MAX_VOXEL_INDEX = 2 ** 30       # voxel coordinates either way (OpenVDB's are int32; room for the padding)
+
+
 def check_args(caller, shape, voxel_size, bounds, band):
     """Checked ``(voxel_size, band, lo, hi)`` for sampling ``shape``, or ParameterError.
 
@@ -94,6 +99,14 @@ def check_args(caller, shape, voxel_size, bounds, band):
     if isinstance(band, bool) or not isinstance(band, (int, np.integer)) or band < 1:
         raise ParameterError(f"band must be a whole number of voxels >= 1, got {band!r}")
     lo, hi = check_bounds(shape, bounds)
+    reach = float(np.max(np.abs(np.concatenate([lo, hi]))))
+    if reach / h > MAX_VOXEL_INDEX:
+        n = reach / h
+        voxels = f"{n:.3g} voxels" if math.isfinite(n) else "more voxels than a float holds"
+        raise ParameterError(
+            f"the shape's bounds reach {reach:.3g}, {voxels} of {h:g} from the origin; OpenVDB's "
+            f"voxel coordinates are 32-bit (at most {MAX_VOXEL_INDEX:.3g} voxels either way): move the object "
+            f"nearer the origin or sample it coarser")
     return h, int(band), lo, hi
 
 
