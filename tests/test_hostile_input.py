@@ -461,3 +461,20 @@ def test_a_shape_beyond_openvdbs_voxel_coordinates_is_refused_in_one_line(offset
             volcsg.sample(volcsg.sphere(1.0).translate([offset, 0, 0]), 0.125)
     g = volcsg.sample(volcsg.sphere(1.0).translate([1e6, 0, 0]), 0.125)    # 8e6 voxels out: fine
     assert g.info()["active_voxels"] > 0
+
+
+def test_huge_repeat_spacing_and_a_lattice_coarser_than_the_object_are_said_plainly():
+    """Issue 25, item 7: repeat spacing 1e308 overflowed (RuntimeWarning, then an error);
+    an elevation map 1e-300 wide said only "every sample is outside"."""
+    import warnings
+    import numpy as np
+    import volcsg
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(volcsg.ParameterError, match="would overflow"):
+            volcsg.repeat(volcsg.sphere(0.3), [1e308, 1e308, 1e308], count=[2, 2, 2])
+        with pytest.raises(volcsg.ParameterError, match="would overflow"):
+            volcsg.repeat(volcsg.sphere(0.3), 1e308)
+        volcsg.repeat(volcsg.sphere(0.3), 1.0)                   # endless copies of a unit spacing: fine
+        with pytest.raises(volcsg.EmptyResultError, match="less than one voxel of 0.1: sample it finer"):
+            volcsg.sample(volcsg.elevation(np.ones((4, 4)), 1e-300), 0.1)

@@ -242,11 +242,15 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
                                 f"({len(blocks)} active blocks), over the budget of {gib(budget)}; "
                                 "use a larger voxel size")
     if len(blocks) == 0:
-        raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)")
+        raise EmptyResultError("the shape has no surface inside its bounds (it is empty, or fills them)"
+                               + _thin(lo, hi, h))
     t1 = time.perf_counter()
 
     grid = vdb.new_grid(h, background=band * h)
-    blocks = _write_blocks(grid, shape, blocks, i0, h, progress, values)
+    try:
+        blocks = _write_blocks(grid, shape, blocks, i0, h, progress, values)
+    except EmptyResultError as e:
+        raise EmptyResultError(f"{e}{_thin(lo, hi, h)}") from None
     vdb.finish(grid)
     t2 = time.perf_counter()
     stats = {
@@ -266,6 +270,17 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
     if tapes is not None:
         stats["tape_lengths"] = tapes
     return Grid(grid, h, band, stats)
+
+
+def _thin(lo, hi, h):
+    """A hint for an empty result: the bounds are narrower than a voxel along some axis
+    (an elevation map 1e-300 wide is not empty, only far finer than the lattice)."""
+    width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+    axis = int(np.argmin(width))
+    if width[axis] >= h:
+        return ""
+    return (f" (its bounds are {width[axis]:.3g} wide along {'xyz'[axis]}, less than one voxel of {h:g}: "
+            "sample it finer)")
 
 
 def _distinct(cells):

@@ -18,6 +18,7 @@ functions is also a method of :class:`~volcsg.shapes.base.Shape` (``part.shell(0
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -537,7 +538,12 @@ def repeat(shape: Shape, spacing: float | Sequence[float], count: int | Sequence
         else vec3(spacing, "spacing")
     if np.any(s < 0) or not np.any(s > 0):
         raise ParameterError(f"spacing must be >= 0 and not all 0, got {spacing!r}")
-    return Repeat(shape, s, np.where(s > 0, _counts(count), 0.0))
+    counts = np.where(s > 0, _counts(count), 0.0)
+    # the farthest copy's position (endless copies: the spacing itself) must stay far from overflow
+    if not all(float(si) * (float(ci) + 1.0 if math.isfinite(ci) else 1.0) < 1e150 for si, ci in zip(s, counts)):
+        raise ParameterError(f"spacing {spacing!r} x count {count!r} reaches beyond 1e150: the copies' "
+                             "positions would overflow")
+    return Repeat(shape, s, counts)
 
 
 def mirror(shape: Shape, normal: ArrayLike = (1.0, 0.0, 0.0), point: ArrayLike = (0.0, 0.0, 0.0), keep: bool = True) -> Shape:
