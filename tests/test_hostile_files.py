@@ -779,3 +779,25 @@ def test_generated_glb_accessor_edits_load_or_are_refused(tmp_path, edits):
                     + struct.pack("<I4s", len(body), b"JSON") + body + rest)
     r = run(["-c", COUNTING_LOADER, bad])
     assert r.returncode in (0, 3), (edits, r.returncode, r.stderr[-2000:])
+
+
+@pytest.mark.parametrize("voxel, background, match", [(1e300, 3.0, "voxel size 1e\\+300 is above 1e\\+30"),
+                                                      (0.1, float("inf"), "background value inf, not a finite")])
+def test_a_vdb_with_a_huge_voxel_or_an_infinite_background_is_refused(tmp_path, voxel, background, match):
+    """Issue 25, item 7: a .vdb voxel of 1e300 overflowed float32 (RuntimeWarning, then
+    infinite vertices); an infinite background ended in "vertices must be finite"."""
+    import warnings
+    import numpy
+    import pyopenvdb
+    import volcsg
+    g = pyopenvdb.FloatGrid(background=background)
+    g.transform = pyopenvdb.createLinearTransform(voxel)
+    g.copyFromArray(numpy.linspace(-1, 1, 1000, dtype=numpy.float32).reshape(10, 10, 10))
+    path = tmp_path / "odd.vdb"
+    pyopenvdb.write(str(path), grids=[g])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for load in (volcsg.load_grid, volcsg.load_volume):
+            with pytest.raises(volcsg.MeshFileError, match=match) as e:
+                load(path)
+            assert str(path) in str(e.value)

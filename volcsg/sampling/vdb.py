@@ -60,6 +60,9 @@ def library_version():
 MIN_VOXEL_SIZE = 1.5e-5
 
 
+MAX_VOXEL_SIZE = 1e30          # a band of voxels in float32 world units stays far below 3.4e38
+
+
 def check_voxel_size(h, name="voxel_size"):
     """``h`` if OpenVDB can make a grid of that voxel size, else ParameterError naming
     ``name`` and what to do (a smaller world unit)."""
@@ -68,6 +71,9 @@ def check_voxel_size(h, name="voxel_size"):
         raise ParameterError(f"{name} {h:g} is below {MIN_VOXEL_SIZE:g}, the smallest voxel OpenVDB's transform "
                              "takes: give the object in a smaller unit (in a scene, [scene] units = \"um\" "
                              "and coordinates in micrometres)")
+    if not h <= MAX_VOXEL_SIZE:
+        raise ParameterError(f"{name} {h:g} is above {MAX_VOXEL_SIZE:g}: the samples, float32 in world units, "
+                             "would overflow; give the object in a larger unit")
     return h
 
 
@@ -531,7 +537,16 @@ def load(path):
     floats = [g for g in grids if isinstance(g, _vdb.FloatGrid)]
     if not floats:
         raise MeshFileError(f"{p}: holds no float grid")
-    return floats[0]
+    g = floats[0]
+    label = f"grid {g.name!r}" if g.name else "its grid"
+    if not math.isfinite(float(g.background)):
+        raise MeshFileError(f"{p}: {label} has the background value {g.background}, not a finite number")
+    from ..errors import ParameterError
+    try:
+        check_voxel_size(voxel_size(g), f"{label}'s voxel size")
+    except ParameterError as e:
+        raise MeshFileError(f"{p}: {e}") from None
+    return g
 
 
 def level_set_from_mesh(vertices, faces, voxel_size, band):
