@@ -95,6 +95,10 @@ def _control_points(value):
         raise OptionError("control_points", bad) from None
     if q.ndim != 2 or q.shape[1] != 3 or len(q) < 3 or not np.all(np.isfinite(q)):
         raise OptionError("control_points", bad)
+    if np.max(np.abs(q)) > 1e150:         # their distances to the rim would overflow
+        i = int(np.argmax(np.max(np.abs(q), axis=1)))
+        raise OptionError("control_points", f"control point {q[i].tolist()} (index {i}) lies beyond 1e150: "
+                                            "control points lie on the rim of the hole")
     if len(q) > MAX_CONTROL_POINTS:
         raise OptionError("control_points", f"control_points must be at most {MAX_CONTROL_POINTS} points, "
                                             f"got {len(q)}")
