@@ -131,8 +131,11 @@ def validate(mesh: Mesh) -> Report:
         return Report(False, "Empty", 0.0, 0.0, None, 0, 0, 0, len(mesh.vertices), 0, [], ["no faces"])
     m = m3d.Mesh(vert_properties=np.ascontiguousarray(mesh.vertices, dtype=np.float32),
                  tri_verts=np.ascontiguousarray(mesh.faces, dtype=np.uint32))
-    man = m3d.Manifold(m)
-    status = man.status().name
+    try:
+        man = m3d.Manifold(m)
+        status = man.status().name
+    except getattr(m3d, "ManifoldError", ()) as e:     # manifold3d 4 raises where 3 set a status
+        man, status = None, "".join(w.capitalize() for w in str(e).split()) or "NotManifold"
     # manifold3d pairs every half-edge with an opposite one, so NoError proves the mesh
     # closed and consistently wound, but it pairs the four half-edges of an edge shared by
     # four faces too: such an edge repeats a directed edge, which one sort finds.  The
