@@ -90,10 +90,11 @@ def check_source(path):
     except OSError as e:
         raise MeshFileError(f"{path}: cannot read ({e.strerror})") from None
     if not stat.S_ISREG(mode):
-        raise MeshFileError(f"{path}: is {_kind(mode)}, not a regular file")
+        raise MeshFileError(f"{path}: is {kind_of(mode)}, not a regular file")
 
 
-def _kind(mode):
+def kind_of(mode):
+    """What a file mode names, for a message: a folder, a device, a FIFO, a socket."""
     import stat
     return ("a folder" if stat.S_ISDIR(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
             else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a file")
@@ -112,7 +113,7 @@ def check_target(path):
     except OSError as e:
         raise MeshFileError(f"{path}: cannot write there ({e.strerror})") from None
     if not stat.S_ISREG(mode):
-        raise MeshFileError(f"{path}: is {_kind(mode)}, not a regular file; an output is never written over it")
+        raise MeshFileError(f"{path}: is {kind_of(mode)}, not a regular file; an output is never written over it")
 
 
 @contextlib.contextmanager

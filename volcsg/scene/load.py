@@ -89,9 +89,9 @@ def load_scene(path):
 def _read_toml(path):
     """The scene file's TOML as a dict, its sections checked against the known ones."""
     if not path.is_file():
-        from ..io.atomic import _kind
+        from ..io.atomic import kind_of
         try:
-            what = f"is {_kind(path.stat().st_mode)}, not a scene file"
+            what = f"is {kind_of(path.stat().st_mode)}, not a scene file"
         except OSError:
             what = "no such scene file"
         raise SceneError(path, None, what)
@@ -385,24 +385,28 @@ def scene_voxel_size(scene, override=None):
         return _openvdb_voxel(scene, float(override), "--voxel-size")
     if scene.voxel_size is not None:
         return _openvdb_voxel(scene, scene.voxel_size, "grid.voxel_size")
-    ext = 0.0
+    ext, widest = 0.0, None
     for name in scene.results + ([scene.before] if scene.before else []):
         lo, hi = scene.bounds.get(name, scene.objects[name].bounds)
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise SceneError(scene.path, f"objects.{name}", "is unbounded: give it bounds = [[..], [..]]")
-        ext = max(ext, float((hi - lo).max()))
+        if float((hi - lo).max()) >= ext:
+            ext, widest = float((hi - lo).max()), name
     if not np.isfinite(ext):
         raise SceneError(scene.path, "objects", f"the results' extent is not a finite number ({ext!r})")
-    return _openvdb_voxel(scene, ext / scene.resolution, "grid.resolution")
+    # the widest result sets the voxel: an error names that object (a scale of 1e300 there)
+    return _openvdb_voxel(scene, ext / scene.resolution, f"objects.{widest}" if widest else "grid.resolution",
+                          f" (its extent {ext:.3g} over grid.resolution = {scene.resolution})")
 
 
-def _openvdb_voxel(scene, h, key):
-    """``h``, or a SceneError at ``key`` when OpenVDB cannot make grids that fine."""
+def _openvdb_voxel(scene, h, key, why=""):
+    """``h``, or a SceneError at ``key`` when OpenVDB cannot make grids of that voxel size."""
     from ..sampling.vdb import check_voxel_size
     try:
         return check_voxel_size(h)
     except ParameterError as e:
-        raise SceneError(scene.path, key, str(e)) from None
+        head, sep, rest = str(e).partition(" is ")
+        raise SceneError(scene.path, key, f"{head}{why}{sep}{rest}" if sep else f"{e}{why}") from None
 
 
 def _sized_objects(scene):
