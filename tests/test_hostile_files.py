@@ -548,23 +548,34 @@ print(sorted(seen))
     assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
 
 
-def test_a_glb_accessor_count_beyond_the_file_is_refused_before_allocating(tmp_path):
+def _edited_glb(tmp_path, voxel, edit, name):
+    """A sphere meshed at ``voxel`` and saved as GLB, its JSON chunk changed by
+    ``edit(doc)`` and written back (the binary chunk kept): ``(good, edited)`` paths."""
     import json
     import struct
     import volcsg
     good = tmp_path / "ok.glb"
-    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.25)).save(good)
+    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), voxel)).save(good)
     data = good.read_bytes()
     length = struct.unpack("<I", data[12:16])[0]
     doc = json.loads(data[20:20 + length])
-    doc["accessors"].append({"componentType": 5126, "type": "VEC3", "count": 300_000_000})
-    doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = len(doc["accessors"]) - 1
+    edit(doc)
     body = json.dumps(doc).encode()
     body += b" " * (-len(body) % 4)
     rest = data[20 + length:]
-    out = struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(body) + len(rest)) + struct.pack("<I4s", len(body), b"JSON")
-    bad = tmp_path / "bad.glb"
-    bad.write_bytes(out + body + rest)
+    bad = tmp_path / name
+    bad.write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(body) + len(rest))
+                    + struct.pack("<I4s", len(body), b"JSON") + body + rest)
+    return good, bad
+
+
+def test_a_glb_accessor_count_beyond_the_file_is_refused_before_allocating(tmp_path):
+    import volcsg
+
+    def edit(doc):
+        doc["accessors"].append({"componentType": 5126, "type": "VEC3", "count": 300_000_000})
+        doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = len(doc["accessors"]) - 1
+    good, bad = _edited_glb(tmp_path, 0.25, edit, "bad.glb")
     with pytest.raises(volcsg.MeshFileError, match="accessor .* asks for 3600000000 bytes"):
         volcsg.load_mesh(bad)
     assert volcsg.load_mesh(good).faces.shape[0] > 0
@@ -575,10 +586,7 @@ def test_a_3mf_component_fan_out_is_counted_before_it_is_built(tmp_path):
     import zipfile
     import volcsg
     ns = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
-    objs = ['<object id="1" type="model"><mesh><vertices><vertex x="0" y="0" z="0"/><vertex x="1" y="0" z="0"/>'
-            '<vertex x="0" y="1" z="0"/><vertex x="0" y="0" z="1"/></vertices><triangles>'
-            '<triangle v1="0" v2="2" v3="1"/><triangle v1="0" v2="1" v3="3"/><triangle v1="0" v2="3" v3="2"/>'
-            '<triangle v1="1" v2="2" v3="3"/></triangles></mesh></object>']
+    objs = [TET_OBJECT]
     for i in range(2, 61):        # each object uses the one before twice: 2^59 copies (the issue's had 200)
         objs.append(f'<object id="{i}" type="model"><components><component objectid="{i - 1}"/>'
                     f'<component objectid="{i - 1}" transform="1 0 0 0 1 0 0 0 1 1 0 0"/></components></object>')
@@ -754,29 +762,18 @@ def accessor_edits(draw):
 def test_generated_glb_accessor_edits_load_or_are_refused(tmp_path, edits):
     """Issue 25: a GLB's accessors and buffer views with counts, offsets, strides, types
     and indices changed: it loads or is refused in one line, under the memory ceiling."""
-    import json
-    import struct
-    import volcsg
-    good = tmp_path / "ok.glb"
-    volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.5)).save(good)
-    data = good.read_bytes()
-    length = struct.unpack("<I", data[12:16])[0]
-    doc = json.loads(data[20:20 + length])
     accessor_edits_, view_edits = edits
-    for which, key, value in accessor_edits_:
-        acc = doc["accessors"][which % len(doc["accessors"])]
-        if value is None:
-            acc.pop(key, None)
-        else:
-            acc[key] = value
-    for which, key, value in view_edits:
-        doc["bufferViews"][which % len(doc["bufferViews"])][key] = value
-    body = json.dumps(doc).encode()
-    body += b" " * (-len(body) % 4)
-    rest = data[20 + length:]
-    bad = tmp_path / "edited.glb"
-    bad.write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(body) + len(rest))
-                    + struct.pack("<I4s", len(body), b"JSON") + body + rest)
+
+    def edit(doc):
+        for which, key, value in accessor_edits_:
+            acc = doc["accessors"][which % len(doc["accessors"])]
+            if value is None:
+                acc.pop(key, None)
+            else:
+                acc[key] = value
+        for which, key, value in view_edits:
+            doc["bufferViews"][which % len(doc["bufferViews"])][key] = value
+    _, bad = _edited_glb(tmp_path, 0.5, edit, "edited.glb")
     r = run(["-c", COUNTING_LOADER, bad])
     assert r.returncode in (0, 3), (edits, r.returncode, r.stderr[-2000:])
 

@@ -100,8 +100,8 @@ def check_args(caller, shape, voxel_size, bounds, band):
         raise ParameterError(f"band must be a whole number of voxels >= 1, got {band!r}")
     lo, hi = check_bounds(shape, bounds)
     reach = float(np.max(np.abs(np.concatenate([lo, hi]))))
-    if reach / h > MAX_VOXEL_INDEX:
-        n = reach / h
+    n = reach / h
+    if n > MAX_VOXEL_INDEX:
         voxels = f"{n:.3g} voxels" if math.isfinite(n) else "more voxels than a float holds"
         raise ParameterError(
             f"the shape's bounds reach {reach:.3g}, {voxels} of {h:g} from the origin; OpenVDB's "

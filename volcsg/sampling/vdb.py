@@ -12,7 +12,9 @@ not the background.
 from __future__ import annotations
 
 import math
+import mmap
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -351,7 +353,6 @@ class _Cursor:
         raise MeshFileError(f"{self.shown}: not a readable .vdb file ({what} at byte {at})")
 
     def unpack(self, fmt, at, what):
-        import struct
         n = struct.calcsize(fmt)
         if at + n > self.size:
             self.bad(f"the file ends inside {what}", at)
@@ -381,8 +382,6 @@ def _check_structure(copy, shown):
     reader ask for gigabytes before it failed).  Raises MeshFileError naming ``shown``,
     the field and its byte offset.  Layouts outside file versions 222-224 are left to
     the child's read."""
-    import mmap
-
     with open(copy, "rb") as f:
         size = os.fstat(f.fileno()).st_size
         if size < 8:

@@ -405,8 +405,7 @@ def _openvdb_voxel(scene, h, key, why=""):
     try:
         return check_voxel_size(h)
     except ParameterError as e:
-        head, sep, rest = str(e).partition(" is ")
-        raise SceneError(scene.path, key, f"{head}{why}{sep}{rest}" if sep else f"{e}{why}") from None
+        raise SceneError(scene.path, key, f"{e}{why}") from None
 
 
 def _sized_objects(scene):
