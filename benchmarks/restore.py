@@ -36,6 +36,19 @@ shifted up to 0.3 mm (``library_family``).  Per defect and method: median and wo
 RMS (area-weighted distance to the intact mesh inside the region), its ratio to the CSRBF
 fill's, the cusp tip's error, roughness over the intact surface's, folds and seconds.
 
+    .venv/bin/python benchmarks/restore.py --real [--json OUT] [--plot PNG] [--defects ...]
+
+Real teeth (``../shared/data/teeth``, one patient's CBCT molars; skipped with a message
+when absent, see benchmarks/teeth.py): the crown of tooth 19 (7.5 mm below its occlusal
+end, cut flat) restored for every defect family (the paper's drill, the tilted wall
+drill, a lost cusp, an occlusal-proximal box) at 1/256 of the crown by naive RBF, CSRBF,
+blend, blend + GA, blend + GA from the mirrored contralateral molar 30, the second molar
+18 and the mirrored 31, and by ``method="auto"`` over all of them.  Per run: the true hole
+RMS (area-weighted distance to the intact crown inside the region), the predicted error
+(from hidden surviving surface, no reference), roughness over the intact crown's,
+components, seconds; per defect, auto's choice against the best single candidate and
+the CSRBF fill; over all, Spearman's rank correlation of predicted with true error.
+
     .venv/bin/python benchmarks/restore.py --noise [--json OUT]
 
 The figures' own noise, against which a change to them is judged: the hole RMS and
@@ -333,6 +346,99 @@ def noise(names=("molar", "torus", "sphere", "ellipsoid")):
     return rows
 
 
+def real(defects=None):
+    """Tooth 19 of ``../shared/data/teeth`` for every defect family, each candidate and auto."""
+    from scipy.stats import spearmanr
+
+    import teeth
+
+    missing = teeth.available()
+    if missing:
+        print(f"skipped: {missing}")
+        return None
+    patient, _ = teeth.crown(teeth.PATIENT)
+    marks = teeth.landmarks(teeth.PATIENT)
+    h = float(np.ptp(np.array(patient.bounds), axis=0).max()) / 256
+    models = {name: teeth.crown(t, mirror)[0] for name, (t, mirror) in teeth.MODELS.items()}
+    rows = []
+    for name in defects or teeth.DEFECTS:
+        region = teeth.defect(name, marks)
+        damaged = patient - region
+        runs = [(m, None) for m in METHODS] + [("blend_ga", n) for n in models] + [("auto", None)]
+        for method, model in runs:
+            kw = {"templates": models if method == "auto" else {model: models[model]} if model else None}
+            try:
+                r = volcsg.restore(damaged, region, method=method, voxel_size=h, reference=patient, **kw)
+            except volcsg.TemplateError as e:
+                rows.append({"defect": name, "candidate": f"{method} + {model}", "refused": str(e)})
+                print(f"{name:10} {method} + {model}: refused: {e}", flush=True)
+                continue
+            rep = r.report
+            row = {"defect": name, "candidate": r.method if method != "auto" else "auto", "chosen": rep.chosen,
+                   "hole_rms": rep.hole_surface_rms, "hole_max": rep.hole_surface_max,
+                   "predicted_rms": (rep.predicted_error or {}).get("rms"),
+                   "predicted_max": (rep.predicted_error or {}).get("max"),
+                   "roughness_ratio": rep.roughness_deg["mean"] / rep.roughness_reference_deg["mean"],
+                   "components": rep.components, "valid": rep.valid, "seconds": rep.seconds,
+                   "ranking": rep.ranking}
+            rows.append(row)
+            print(f"{name:10} {row['candidate']:24} hole RMS {row['hole_rms']:.4f}  predicted "
+                  f"{row['predicted_rms'] if row['predicted_rms'] is None else round(row['predicted_rms'], 4)}  "
+                  f"rough x{row['roughness_ratio']:.2f}  components {row['components']}  valid={row['valid']}  "
+                  f"{row['seconds']:.1f} s" + (f"  chose {rep.chosen}" if rep.chosen else ""), flush=True)
+    singles = [r for r in rows if "refused" not in r and r["candidate"] != "auto" and r["predicted_rms"] is not None]
+    rho = float(spearmanr([r["predicted_rms"] for r in singles], [r["hole_rms"] for r in singles])[0])
+    summary = []
+    for name in dict.fromkeys(r["defect"] for r in rows):
+        mine = [r for r in singles if r["defect"] == name]
+        auto = next((r for r in rows if r["defect"] == name and r["candidate"] == "auto"), None)
+        best = min(mine, key=lambda r: r["hole_rms"])
+        base = next(r["hole_rms"] for r in mine if r["candidate"] == "csrbf")
+        within = float(spearmanr([r["predicted_rms"] for r in mine], [r["hole_rms"] for r in mine])[0])
+        summary.append({"defect": name, "auto": auto and auto["chosen"], "auto_rms": auto and auto["hole_rms"],
+                        "auto_seconds": auto and auto["seconds"], "best": best["candidate"],
+                        "best_rms": best["hole_rms"], "csrbf_rms": base, "rank_correlation": within})
+        print(f"{name:10} auto chose {summary[-1]['auto']} {summary[-1]['auto_rms']:.4f} "
+              f"({summary[-1]['auto_rms'] / best['hole_rms']:.2f}x the best, {best['candidate']} {best['hole_rms']:.4f}; "
+              f"{summary[-1]['auto_rms'] / base:.2f}x CSRBF {base:.4f}) in {summary[-1]['auto_seconds']:.1f} s; "
+              f"predicted vs true rank correlation {within:.2f}")
+    print(f"predicted vs true error, Spearman over {len(singles)} candidates x defects: {rho:.3f}")
+    return {"voxel_size": h, "rows": rows, "summary": summary, "rank_correlation": rho}
+
+
+def real_plot(result, path):
+    """``path`` (PNG): predicted against true hole RMS of every candidate on every
+    defect (log-log), auto's choice ringed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in result["rows"] if "refused" not in r and r["predicted_rms"] is not None]
+    defects = list(dict.fromkeys(r["defect"] for r in rows))
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=110)
+    for i, name in enumerate(defects):
+        mine = [r for r in rows if r["defect"] == name and r["candidate"] != "auto"]
+        ax.scatter([r["predicted_rms"] for r in mine], [r["hole_rms"] for r in mine], color=f"C{i}", s=22,
+                   label=name.replace("_", " "))
+        auto = next((r for r in rows if r["defect"] == name and r["candidate"] == "auto"), None)
+        if auto:
+            ax.scatter([auto["predicted_rms"]], [auto["hole_rms"]], s=140, facecolors="none", edgecolors=f"C{i}")
+    lo = min(min(r["predicted_rms"], r["hole_rms"]) for r in rows) * 0.8
+    hi = max(max(r["predicted_rms"], r["hole_rms"]) for r in rows) * 1.25
+    ax.plot([lo, hi], [lo, hi], color="0.7", lw=1, zorder=0)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("predicted error: RMS on hidden surviving surface (mm)")
+    ax.set_ylabel("true hole RMS against the intact crown (mm)")
+    ax.set_title(f"Real molar 19, 7 candidates x {len(defects)} defects (ringed: auto's choice); "
+                 f"Spearman {result['rank_correlation']:.2f}", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
@@ -341,9 +447,19 @@ def main():
                     help="the figures' noise over seeds and sub-voxel translations instead of the table")
     ap.add_argument("--family", type=int, default=None, metavar="N",
                     help="the defect families x N library molars (and the mirrored twin) instead of the table")
-    ap.add_argument("--plot", type=Path, default=None, help="with --family: a PNG of the hole RMS per method")
+    ap.add_argument("--real", action="store_true",
+                    help="the real molar of ../shared/data/teeth, every defect, candidate and auto")
+    ap.add_argument("--defects", nargs="+", default=None, help="with --real: the defects to run")
+    ap.add_argument("--plot", type=Path, default=None, help="with --family or --real: a PNG of the figures")
     args = ap.parse_args()
-    rows = noise() if args.noise else family(args.family) if args.family else run(args.cases)
+    if args.real:
+        rows = real(args.defects)
+        if rows is None:
+            return
+        if args.plot:
+            real_plot(rows, args.plot)
+    else:
+        rows = noise() if args.noise else family(args.family) if args.family else run(args.cases)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
     if args.plot and args.family:

@@ -13,7 +13,7 @@ BLEND_KEYS = ["method", "voxel_size", "points", "rims", "seconds_data", "synthet
               "control_points", "gap_warnings", "valid", "genus", "problems", "rim_angle_max_deg",
               "rim_angle_mean_deg", "folds_mesh", "folds", "hole_max", "hole_rms",
               "rim_angle_max_reference_deg", "roughness_deg", "roughness_reference_deg", "hole_surface_rms",
-              "hole_surface_max", "top_error", "rank_correlation", "seconds_blend", "seconds_fit", "seconds_mesh",
+              "hole_surface_max", "top_error", "rank_correlation", "components", "predicted_error", "seconds_blend", "seconds_fit", "seconds_mesh",
               "seconds_measure", "seconds"]
 FIELD_KEYS = [k for k in BLEND_KEYS if k not in ("synthetic_points", "steps", "fitness_final",
                                                   "fitness_initial", "control_points", "rank_correlation")]

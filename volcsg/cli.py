@@ -159,14 +159,14 @@ def _cluster(args, log):
 
 class _Methods:
     """The restoration methods as ``restore --method``'s choices: the tuple
-    :data:`volcsg.restoration.options.METHODS`, read when first needed (on parsing
+    :data:`volcsg.restoration.options.CHOICES` (the methods and ``auto``), read when first needed (on parsing
     ``--method`` or formatting its help), since importing :mod:`volcsg.restoration`
     loads numba, which ``volcsg --help`` should not wait for."""
 
     @staticmethod
     def _names():
-        from .restoration.options import METHODS
-        return METHODS
+        from .restoration.options import CHOICES
+        return CHOICES
 
     def __contains__(self, name):
         return name in self._names()
@@ -217,7 +217,7 @@ def _add_scene_commands(sub):
     rs.add_argument("scene", type=Path)
     rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
     rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
-                    help="override the section's methods (%(choices)s)")
+                    help="override the section's methods (%(choices)s; auto: the one predicted best on hidden surviving surface)")
     rs.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
     rs.add_argument("--seed", type=_seed, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
@@ -294,6 +294,11 @@ def _run(args):
               f"{val['faces']} faces")
     for meth, rep in report.get("methods", {}).items():
         err = f"hole max {rep['hole_max']:.4g} rms {rep['hole_rms']:.4g}, " if "hole_max" in rep else ""
+        pred = rep.get("predicted_error") or {}
+        if pred.get("rms") is not None:
+            err += f"predicted error rms {pred['rms']:.4g} max {pred['max']:.4g}, "
+        if rep.get("chosen"):
+            err = f"chose {rep['chosen']}, " + err
         print(f"{meth}: {err}rim angle max {rep['rim_angle_max_deg']:.1f} deg, folds {rep['folds']}, "
               f"{'valid' if rep['valid'] else 'INVALID'}, {rep['seconds']:.2f} s")
     print(f"report: {args.outdir / 'report.json'}")

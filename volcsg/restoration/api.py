@@ -34,8 +34,8 @@ from __future__ import annotations
 import time
 import warnings
 import weakref
-from dataclasses import dataclass
-from collections.abc import Callable
+from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike
 from ..errors import EmptyResultError, ParameterError, TemplateError
 from ..fields import rbf
 from ..fields.points import poisson_subsample, vertex_normals
+from ..meshing.topology import components
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from ..shapes.base import Shape
@@ -55,7 +56,8 @@ from .measures import (folded_faces, hole_errors, rim_angles, roughness, roughne
 from .options import GUARD_TOLERANCE, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
-from .rims import find_rims, hole_axis
+from .problem import band_error, held_out, problem
+from .rims import hole_axis
 from .template import Recorder, TemplateFit, align, normal_matrix, point_roughness, quality, surface_points
 
 
@@ -96,6 +98,10 @@ class Restoration:
         that the fill from the initial destinations was kept.
     rims : list of Rim
         The hole's rims (ordered loops of surviving surface points around it).
+    method : str
+        What made it: a method's name, ``"<method> + <model>"`` for a restoration from a
+        model (``"blend_ga + template"`` for ``template=``); with ``method="auto"`` the
+        candidate chosen.
 
     Notes
     -----
@@ -111,6 +117,7 @@ class Restoration:
     mesh: object = None
     blend: object = None
     rims: list = None
+    method: str | None = None
 
 
 _D = RestoreOptions          # the defaults live there, once
@@ -123,6 +130,7 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
             lam: float = _D.lam, m: int = _D.m, optimizer: str | Callable = _D.optimizer,
             grow: float | None = _D.grow,
             patch: float | None = _D.patch, max_global: int = _D.max_global,
+            templates: Sequence[Shape] | Mapping[str, Shape] | None = None, predict: bool = True,
             log: Callable[[str], None] | None = None, cluster: object | None = None) -> Restoration:
     """Fill the part of ``damaged`` that ``region`` removed.
 
@@ -146,8 +154,11 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
         (``blend_ga`` tunes the map), and its material fills the hole
         (:mod:`volcsg.restoration.template`).  ``naive_rbf`` and ``csrbf`` ignore it
         (the report says so).
-    method : {"blend_ga", "blend", "csrbf", "naive_rbf"}
-        The restoration method (see the module docstring).
+    method : {"blend_ga", "blend", "csrbf", "naive_rbf", "auto"}
+        The restoration method (see the module docstring); ``"auto"`` predicts the
+        error of each of them and of each model given (``blend_ga`` from it) on a hidden
+        band of surviving surface, keeps the best and reports the ranking
+        (``report.ranking``); a model predicted worse than the CSRBF fill is not used.
     control_points : int or (M, 3) array_like of float
         Rim control points q: how many (evenly spaced, >= 3), or the points themselves
         (world units; snapped to the rim).
@@ -169,6 +180,14 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
         1.5 x the rim radius + 4 voxels (the rest of the object cannot influence the fill).
     max_global : int
         Surface points for ``naive_rbf`` (its constraints are about 3x this).
+    templates : sequence of Shape, or mapping of name to Shape, optional
+        Models of the intact object for ``method="auto"`` to rank (with ``template``,
+        if given, first); a single method takes at most one model.
+    predict : bool
+        Predict the error (``report.predicted_error``): the same method restores the hole
+        grown over a band of surviving surface, whose distance to that hidden surface
+        is the prediction (:mod:`volcsg.restoration.problem`).  It costs a second fill
+        of the hole; ``"auto"`` always predicts.
     log : callable, optional
         Called with a progress line per stage.
     cluster : volcsg.parallel.cluster.Cluster, optional
@@ -177,6 +196,7 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
     Returns
     -------
     Restoration
+        ``method`` the candidate that made it (``"csrbf"``, ``"blend_ga + <model>"``),
         ``shape`` the restored solid, ``report`` a :class:`RestorationReport`, ``grid``
         and ``mesh`` of the restored solid at ``voxel_size``, ``blend`` the blend's
         :class:`~volcsg.restoration.blend.BlendResult` (blend methods).
@@ -191,43 +211,170 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
         that cannot be aligned (too far, too small, no overlap with the surviving
         surface) or a template with a hole of several rims.
     """
-    _check_shapes(damaged, region, s2, reference, template)
+    models = _models(template, templates, damaged)
+    _check_shapes(damaged, region, s2, reference, None)
     opts = RestoreOptions(method=method, control_points=control_points, seed=seed, voxel_size=voxel_size,
                           steps=steps, population=population, generations=generations, lam=lam, m=m,
                           optimizer=optimizer, grow=grow, patch=patch, max_global=max_global)
     say = log or (lambda msg: None)
-    if template is not None and template is damaged:
-        raise ParameterError("template is the damaged object itself: give a model of the intact object")
     h = default_voxel_size(*damaged.bounds) if opts.voxel_size is None else opts.voxel_size
     g = 2 * h if opts.grow is None else opts.grow
     t0 = time.perf_counter()
-    P_all, N_all, rv, removed = _surviving_surface(damaged, region, h, g, cluster)
-    rims = find_rims(P_all, N_all, region, h, g, removed=removed)
-    P, N = _local_patch(P_all, N_all, rv, rims, h, opts.patch)
-    say(f"{opts.method}: {len(P)} surface points around {len(rims)} rim(s)")
+    pb = problem(damaged, region, h, g, opts.patch, cluster)
+    if opts.method == "auto":
+        return _auto(pb, models, s2, reference, opts, say, cluster, t0)
+    if len(models) > 1:
+        raise ParameterError(f"method {opts.method!r} restores from one template, got {len(models)}: "
+                             "give one, or method='auto' to choose among them")
+    tpl = models[0][1] if models else None
+    ho = _held_out(pb, opts, say) if predict else None
+    r = _restore_on(pb, opts, s2, tpl, reference, say, cluster, t0)
+    if ho is not None:
+        r.report.predicted_error = _predict(ho, opts, s2, tpl, say, cluster)
+        _say_prediction(say, opts.method, r.report.predicted_error)
+    r.method = opts.method if tpl is None else f"{opts.method} + {models[0][0]}"
+    return r
+
+
+def _restore_on(pb, opts, s2, template, reference, say, cluster, t0):
+    """One method's restoration of the hole of ``pb``, meshed and measured."""
+    h, g, damaged, region, rims = pb.h, pb.g, pb.damaged, pb.region, pb.rims
+    say(f"{opts.method}: {len(pb.patch)} surface points around {len(rims)} rim(s)")
     times = {"seconds_data": time.perf_counter() - t0}
     ref_mesh = None if reference is None else _reference_mesh(reference, h, cluster)
-    if template is not None and opts.blends:
-        fill = _template_fill(template, damaged, region, rims, (P_all, N_all), P, h, g, opts, say, cluster, times,
-                              ref_mesh)
-    else:
-        fill = _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mesh)
-        if template is not None:
-            fill["figures"]["template"] = {"ignored": True, "reason": f"{opts.method} fills from the "
-                                           "surviving surface alone; only blend and blend_ga fit a template"}
+    fill = _fill(pb, opts, s2, template, say, cluster, times, ref_mesh)
     t_mesh0 = time.perf_counter()
     grid, out = sample_mesh(fill["shape"], h, cluster=cluster)
     t_mesh = time.perf_counter()
     measured = _measure(out, fill["shape"], region, reference, ref_mesh, rims, h, fill["figures"],
-                        fill.get("spacemap"))
+                        fill.get("spacemap"), pb.mesh)
     if ref_mesh is not None:
         out = out.with_quality(_distance_map(out, region, ref_mesh, h, g))
     t_end = time.perf_counter()
     report = RestorationReport(
-        method=opts.method, voxel_size=h, points=int(len(P)), rims=len(rims), **fill["figures"], **measured,
+        method=opts.method, voxel_size=h, points=int(len(pb.patch)), rims=len(rims), **fill["figures"], **measured,
         **times, seconds_mesh=t_mesh - t_mesh0, seconds_measure=t_end - t_mesh, seconds=t_end - t0)
     say(f"{opts.method}: {'valid' if report.valid else 'INVALID'}, {report.seconds:.2f} s")
-    return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"], rims)
+    return Restoration(fill["shape"], fill["field"], report, grid, out, fill["blend"], rims, opts.method)
+
+
+def _fill(pb, opts, s2, template, say, cluster, times, ref_mesh):
+    """The fill of ``pb``'s hole by ``opts.method`` (from ``template`` for the blends)."""
+    if template is not None and opts.blends:
+        return _template_fill(template, pb.damaged, pb.region, pb.rims, (pb.points, pb.point_normals), pb.patch,
+                              pb.h, pb.g, opts, say, cluster, times, ref_mesh)
+    fill = _field_fill(pb.damaged, pb.region, s2, pb.rims, pb.patch, pb.patch_normals, pb.h, pb.g, opts, say,
+                       times, ref_mesh)
+    if template is not None:
+        fill["figures"]["template"] = {"ignored": True, "reason": f"{opts.method} fills from the "
+                                       "surviving surface alone; only blend and blend_ga fit a template"}
+    return fill
+
+
+def _held_out(pb, opts, say):
+    """The enlarged hole of the prediction, or None (said) where it cannot be made."""
+    try:
+        return held_out(pb, opts.patch)
+    except ParameterError as e:
+        say(f"no predicted error: {e}")
+        return None
+
+
+def _predict(ho, opts, s2, template, say, cluster):
+    """``predicted_error`` of ``opts.method`` (from ``template``): the error of its
+    restoration of the enlarged hole ``ho`` on the hidden band (see :mod:`.problem`)."""
+    t0 = time.perf_counter()
+    quiet = lambda msg: None                       # noqa: E731 -- the rerun's stages are not news
+    fill = _fill(ho.problem, opts, s2, template, quiet, cluster, {}, None)
+    return {**band_error(fill["shape"], ho), "seconds": time.perf_counter() - t0}
+
+
+def _say_prediction(say, name, err):
+    if err.get("rms") is None:
+        say(f"{name}: no predicted error (the fill never reached the hidden band)")
+    else:
+        say(f"{name}: predicted error RMS {err['rms']:.4g}, max {err['max']:.4g} "
+            f"(on a hidden band {err['band']:.3g} wide)")
+
+
+def _models(template, templates, damaged):
+    """``[(name, Shape)]``: ``template`` (named "template") and ``templates`` (a sequence,
+    named "template 1", ..., or a mapping of names), each checked."""
+    given = [] if template is None else [("template", template)]
+    if templates is not None:
+        if isinstance(templates, Mapping):
+            given += [(str(k), v) for k, v in templates.items()]
+        elif isinstance(templates, (list, tuple)):
+            given += [(f"template {i + 1}", v) for i, v in enumerate(templates)]
+        else:
+            raise ParameterError(f"templates must be a list of Shapes or a mapping of names to Shapes, "
+                                 f"got {type(templates).__name__}")
+    for name, x in given:
+        if not isinstance(x, Shape):
+            raise ParameterError(f"{name} must be a Shape, got {type(x).__name__}")
+        if x is damaged:
+            raise ParameterError(f"{name} is the damaged object itself: give a model of the intact object")
+    if len({n for n, _ in given}) < len(given):
+        raise ParameterError(f"the templates' names repeat: {[n for n, _ in given]}")
+    return given
+
+
+def _auto(pb, models, s2, reference, opts, say, cluster, t0):
+    """``method="auto"``: every method and every model (``blend_ga`` from it) restores
+    the enlarged hole of :func:`~volcsg.restoration.problem.held_out`; the one whose
+    surface lies nearest the hidden band is run on the real hole.  A model predicted
+    worse than the CSRBF fill is not used (said with both figures); a candidate whose
+    restoration is not one valid solid where the damaged one was gives way to the next."""
+    ho = held_out(pb, opts.patch)
+    ranking = []
+    for meth, (name, tpl) in [(m, (None, None)) for m in METHODS] + [("blend_ga", x) for x in models]:
+        label = meth if name is None else f"{meth} + {name}"
+        t = time.perf_counter()
+        entry = {"candidate": label, "method": meth, "template": name}
+        try:
+            entry["predicted_error"] = _predict(ho, replace(opts, method=meth), s2, tpl, say, cluster)
+        except TemplateError as e:
+            entry["refused"] = str(e)
+            say(f"auto: {label} refused: {e}")
+        entry["seconds"] = time.perf_counter() - t
+        if "refused" not in entry:
+            _say_prediction(say, f"auto: {label}", entry["predicted_error"])
+        ranking.append(entry)
+    order = _rank(ranking, say)
+    if not order:
+        raise ParameterError("auto: no candidate restored the hole grown over the surviving surface")
+    for entry in order:
+        tpl = dict(models).get(entry["template"])
+        r = _restore_on(pb, replace(opts, method=entry["method"]), s2, tpl, reference, say, cluster, t0)
+        if r.report.valid or entry is order[-1]:
+            break
+        entry["rejected"] = "; ".join(r.report.problems)
+        say(f"auto: {entry['candidate']} made no valid solid ({entry['rejected']}): the next is tried")
+    r.report.predicted_error = entry["predicted_error"]
+    r.report.ranking = ranking
+    r.report.chosen = r.method = entry["candidate"]
+    r.report.seconds = time.perf_counter() - t0
+    say(f"auto: {entry['candidate']} chosen (predicted error RMS {entry['predicted_error']['rms']:.4g})")
+    return r
+
+
+def _rank(ranking, say):
+    """The candidates that can be chosen, best predicted first: those with a prediction,
+    models only where they predict no worse than the CSRBF fill (each model left out is
+    said in one line with both figures, and marked ``"not_used"``)."""
+    err = {e["candidate"]: (e.get("predicted_error") or {}).get("rms") for e in ranking}
+    base = err.get("csrbf")
+    usable = []
+    for e in ranking:
+        if err[e["candidate"]] is None:
+            continue
+        if e["template"] is not None and base is not None and err[e["candidate"]] > base:
+            e["not_used"] = f"predicted error {err[e['candidate']]:.4g} above the CSRBF fill's {base:.4g}"
+            say(f"auto: model {e['template']!r} not used: its predicted error {err[e['candidate']]:.4g} "
+                f"is above the CSRBF fill's {base:.4g}")
+            continue
+        usable.append(e)
+    return sorted(usable, key=lambda e: err[e["candidate"]])
 
 
 def _distance_map(out, region, ref_mesh, h, g):
@@ -417,19 +564,6 @@ def _check_shapes(damaged, region, s2, reference, template=None):
         raise ParameterError("the damaged shape must be bounded")
 
 
-def _surviving_surface(damaged, region, h, g, cluster):
-    """The damaged solid's surface (marching-cubes vertices at ``h``, through
-    :func:`volcsg.pipeline.sample_mesh`) outside the region grown by ``g``: the points,
-    their normals, the region's values there, and the vertices that were cut."""
-    _, dm = sample_mesh(damaged, h, cluster=cluster)
-    vn, _ = vertex_normals(dm)
-    rv = region(dm.vertices)
-    surv = rv < -g
-    if np.count_nonzero(surv) < 10:
-        raise ParameterError("the region removes (nearly) all of the damaged surface: nothing to fill from")
-    return dm.vertices[surv], vn[surv], rv[surv], dm.vertices[~surv]
-
-
 _REFERENCE_MESHES = {}      # (id, voxel size) -> (weak reference, Mesh): the last reference meshed
 
 
@@ -459,16 +593,6 @@ def _seam(region, h):
     """The seam's width, world units: ``SEAM`` voxels, or 0 (the min/max graft) where the
     region's field is no distance outside it."""
     return SEAM * h if region.distance_outside else 0.0
-
-
-def _local_patch(P, N, rv, rims, h, patch):
-    """The surviving points within ``patch`` of the region (default 1.5 rim radii + 4
-    voxels), thinned to one per voxel (marching-cubes vertices lie ~0.6 voxels apart)."""
-    reach = 1.5 * max(r.radius for r in rims) + 4 * h if patch is None else patch
-    local = rv > -reach
-    P, N = P[local], N[local]
-    keep = poisson_subsample(P, h)
-    return P[keep], N[keep]
 
 
 def _s2_data(s2, damaged, region, rims, h):
@@ -567,7 +691,18 @@ def _mean_correlation(per_step):
     return out
 
 
-def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, spacemap=None):
+def _stray_parts(rep, damaged_mesh):
+    """A restoration is one solid where the damaged one was: more components than the
+    damaged solid's mesh has (a stray part of the fill) is a problem, never a valid result."""
+    if damaged_mesh is None or not rep.ok:
+        return []
+    before = int(components(damaged_mesh).max()) + 1 if len(damaged_mesh.faces) else 0
+    if rep.components <= before:
+        return []
+    return [f"{rep.components} components where the damaged solid has {before} (a stray part of the fill)"]
+
+
+def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, spacemap=None, damaged_mesh=None):
     """The report's measures of the restored mesh, independent of any fitness: validity,
     rim angles, folds (the mesh's, and the map's and the flipped normals in
     ``figures``, updated for a template's map), roughness inside the region and, with
@@ -579,7 +714,8 @@ def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, space
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
     rough = roughness(out, region, h)
     fm = folded_faces(rough)
-    fig = {"valid": rep.ok, "genus": rep.genus, "problems": rep.problems,
+    problems = list(rep.problems) + _stray_parts(rep, damaged_mesh)
+    fig = {"valid": not problems, "genus": rep.genus, "components": rep.components, "problems": problems,
            "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
            "folds_mesh": fm, "folds": int(fm + figures["folds_map"] + figures["folds_normal"]),
            "roughness_deg": roughness_summary(rough)}

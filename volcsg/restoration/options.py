@@ -16,6 +16,7 @@ from ..errors import ParameterError
 from .optimizers import OPTIMIZERS
 
 METHODS = ("naive_rbf", "csrbf", "blend", "blend_ga")   # every restoration method, in the paper's order
+CHOICES = METHODS + ("auto",)  # what ``method`` takes: a method, or the one predicted best
 LAMBDA = 1.0                   # weight of the (scaled) bending energy in the fitness
 # blend_ga with a template keeps the optimiser's warp only where the warped model's
 # patch is no rougher than with the initial creature by more than this share (that
@@ -74,8 +75,8 @@ def _positive_or_none(name):
 
 
 def _method(value):
-    if not isinstance(value, str) or value not in METHODS:
-        raise OptionError("method", f"method must be one of {METHODS}, got {value!r}")
+    if not isinstance(value, str) or value not in CHOICES:
+        raise OptionError("method", f"method must be one of {CHOICES}, got {value!r}")
     return value
 
 
@@ -135,8 +136,9 @@ class RestoreOptions:
 
     Parameters
     ----------
-    method : {"blend_ga", "blend", "csrbf", "naive_rbf"}
-        The restoration method (see :data:`METHODS`).
+    method : {"blend_ga", "blend", "csrbf", "naive_rbf", "auto"}
+        The restoration method (see :data:`METHODS`), or ``"auto"``: the one predicted
+        best.
     control_points : int or (M, 3) array_like of float
         The rim's control points q: how many, evenly spaced (3 to
         :data:`MAX_CONTROL_POINTS`), or the points
@@ -194,7 +196,7 @@ class RestoreOptions:
         for f in fields(self):
             object.__setattr__(self, f.name, _CHECKS[f.name](getattr(self, f.name)))
         work = self.population * self.generations * self.steps
-        if self.method == "blend_ga" and work > MAX_EVALUATIONS:
+        if self.method in ("blend_ga", "auto") and work > MAX_EVALUATIONS:
             raise OptionError("generations", f"population x generations x steps = {work}, over the ceiling of "
                                              f"{MAX_EVALUATIONS} blend steps for the optimiser; lower one of them")
 

@@ -104,6 +104,22 @@ class RestorationReport:
         it is no rougher.  The blend's figures (fitness, synthetic points, control points,
         bending energy) stay those of the optimiser's run either way.  None for the other
         methods.
+    components : int
+        Connected components of the restored mesh (one where the damaged solid is one:
+        more is a stray part, a problem).
+    predicted_error : dict or None
+        What the surviving surface predicts of the error, without the intact solid:
+        ``{"rms", "max", "band", "seconds"}``, the area-weighted RMS and largest
+        distance (world units) of the surface that the same method rebuilds over a band
+        ``band`` wide of hidden surviving surface around the rim, to that hidden surface
+        (:mod:`volcsg.restoration.problem`); None where it was not asked for.
+    chosen : str or None
+        ``method="auto"``: the candidate chosen (``"csrbf"``, ``"blend_ga + <model>"``).
+    ranking : list of dict or None
+        ``method="auto"``: every candidate, ``{"candidate", "method", "template",
+        "predicted_error", "seconds"}``, with ``"refused"`` (the reason) for a model that
+        could not be aligned, ``"not_used"`` for a model predicted worse than the CSRBF
+        fill, ``"rejected"`` for one whose restoration was not valid.
     seconds_data, seconds_blend, seconds_fit, seconds_mesh, seconds_measure, seconds : float
         Wall-clock time of the stages and in all.
     """
@@ -141,6 +157,10 @@ class RestorationReport:
     template: dict | None = None
     rank_correlation: dict | None = None
     optimiser_guard: dict | None = None
+    components: int = 0
+    predicted_error: dict | None = None
+    chosen: str | None = None
+    ranking: list | None = None
     seconds_blend: float = 0.0
     seconds_fit: float = 0.0
     seconds_mesh: float = 0.0
@@ -166,8 +186,9 @@ class RestorationReport:
             skip.update(_REFERENCE_ONLY)
         if self.template is None:
             skip.add("template")
-        if self.optimiser_guard is None:
-            skip.add("optimiser_guard")
+        for key in ("optimiser_guard", "predicted_error", "chosen", "ranking"):
+            if getattr(self, key) is None:
+                skip.add(key)
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
 
 

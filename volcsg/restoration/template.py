@@ -56,7 +56,12 @@ AFFINE_GAIN = 0.9          # the affine stage is kept where it lowers the simila
 ALIGN_TOLERANCE = 0.02     # a surviving point is matched when a model point lies this close (0.2 mm on a 10 mm crown)
 ALIGN_PAIR_FLOOR = 0.005   # ICP pairs closer than this always count
 ALIGN_MAX_RMS = 0.02       # of the extent: worse is "cannot be aligned"
-ALIGN_MIN_OVERLAP = 0.5    # share of surviving points that must find a model point nearby
+# share of surviving points that must find a model point nearby: a floor against another
+# shape only (a torus for a sphere, a box for a ball: under 20 %), not the judge of a model
+# (a patient's own contralateral tooth mirrored matched 29 % of a real molar within 2 %
+# of its extent: natural asymmetry is 0.1-0.3 mm); the predicted error judges
+# (``method="auto"``)
+ALIGN_MIN_OVERLAP = 0.2
 ALIGN_MAX_START = 0.1      # of the extent: the median distance to the model before ICP ("roughly in place")
 ALIGN_MAX_ANGLE = 30.0     # degrees, and a scale within 1/1.5 .. 1.5: a larger similarity is no alignment
 ALIGN_MAX_SCALE = 1.5
@@ -241,7 +246,7 @@ def align(model_points, model_normals, points, normals, h, *, iterations=ICP_ITE
         (a ParameterError) When the model cannot be aligned: it is not roughly in place
         (the surviving surface lies over 10 % of its extent from it on the median before
         ICP), the map found turns it over 30 degrees, scales it beyond 1/1.5..1.5 or
-        changes its proportions beyond 1/1.25..1.25, or fewer than half of the
+        changes its proportions beyond 1/1.25..1.25, or fewer than a fifth of the
         surviving points find a model point with an agreeing normal within 2 % of the
         extent, or the RMS distance stays above 2 % of the extent (the model is too
         far, too small or another shape).  The message gives the residual that decided.

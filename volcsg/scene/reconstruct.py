@@ -52,7 +52,7 @@ def reconstruct_section(data, path, conv, objname, built, before, seed):
     SceneError
         Naming the file and the key (``reconstruct.<key>``) at fault.
     """
-    from ..restoration import METHODS
+    from ..restoration.options import CHOICES
 
     if "reconstruct" not in data:
         return None
@@ -67,16 +67,35 @@ def reconstruct_section(data, path, conv, objname, built, before, seed):
     if rec["template"] is not None and rec["template"] == rec["damaged"]:
         raise SceneError(path, "reconstruct.template", f"names the damaged object {rec['damaged']!r} itself: "
                                                        "a model of the intact object is needed")
+    rec["templates"] = _templates(rc, path, objname, rec)
     ref = rc.get("reference", before)
     rec["reference"] = objname("reconstruct.reference", ref) if ref is not None else None
-    methods = rc.get("methods", list(METHODS))
-    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods) \
+    methods = rc.get("methods", ["auto"])
+    if not isinstance(methods, list) or not methods or any(not isinstance(m, str) or m not in CHOICES for m in methods) \
             or len(set(methods)) < len(methods):
-        raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(METHODS)}, got {methods!r}")
+        raise SceneError(path, "reconstruct.methods", f"must be a list of distinct names from {list(CHOICES)}, got {methods!r}")
+    if rec["templates"] and methods != ["auto"]:
+        raise SceneError(path, "reconstruct.templates", f"several models are ranked by methods = [\"auto\"] only, "
+                                                        f"not by {methods!r}: use template for one model")
     rec["methods"] = methods
     rec.update(_restore_options(rc, path, seed))
     rec["panel"] = conv("reconstruct.panel", "bool", rc.get("panel", True))
     return rec
+
+
+def _templates(rc, path, objname, rec):
+    """``reconstruct.templates``: a list of distinct object names (models for ``auto``)."""
+    names = rc.get("templates", [])
+    if not isinstance(names, list) or any(not isinstance(n, str) for n in names) or len(set(names)) < len(names):
+        raise SceneError(path, "reconstruct.templates", f"must be a list of distinct object names, got {names!r}")
+    for i, n in enumerate(names):
+        objname(f"reconstruct.templates[{i}]", n)
+        if n == rec["damaged"]:
+            raise SceneError(path, f"reconstruct.templates[{i}]", f"names the damaged object {n!r} itself: "
+                                                                   "a model of the intact object is needed")
+        if n == rec["template"]:
+            raise SceneError(path, f"reconstruct.templates[{i}]", f"{n!r} is the template already")
+    return names
 
 
 def _restore_options(rc, path, seed):
@@ -168,13 +187,14 @@ def restore_all(scene, h, say, computed, cluster=None):
     rec = scene.reconstruct
     obj = scene.objects
     args = {k: v for k, v in rec.items()
-            if k not in ("damaged", "region", "s2", "template", "reference", "methods", "panel")}
+            if k not in ("damaged", "region", "s2", "template", "templates", "reference", "methods", "panel")}
     out = {}
     for method in rec["methods"]:
         say(f"restoring {rec['damaged']} with {method}")
         try:
             r = restore(obj[rec["damaged"]], obj[rec["region"]], s2=obj[rec["s2"]] if rec["s2"] else None,
-                        template=obj[rec["template"]] if rec["template"] else None, method=method, voxel_size=h,
+                        template=obj[rec["template"]] if rec["template"] else None,
+                        templates={n: obj[n] for n in rec.get("templates", [])} or None, method=method, voxel_size=h,
                         reference=obj[rec["reference"]] if rec["reference"] else None, log=say,
                         cluster=cluster, **args)
         except EmptyResultError as e:
@@ -184,15 +204,17 @@ def restore_all(scene, h, say, computed, cluster=None):
         except VolcsgError as e:
             raise SceneError(scene.path, "reconstruct", f"{method}: {e}") from None
         name = f"restored_{method}"
-        if r.report.template is not None and not r.report.template["ignored"] and rec["panel"]:
+        if r.report.template is not None and not r.report.template.get("ignored") and rec["panel"]:
             from ..restoration.template import views
             r.template_views = views(r.blend, r.field.map, 2.5 * h)
         rep = validate(r.mesh)
         computed[name] = (r.grid, r.mesh, rep, {"restore": r.report.seconds})
         out[name] = (method, r)
         hole_max = float("nan") if r.report.hole_max is None else r.report.hole_max
-        say(f"{method}: hole max {hole_max:.4g}, "
-            f"{'valid' if rep.ok else 'INVALID'} ({r.report.seconds:.2f} s)")
+        pred = r.report.predicted_error or {}
+        said = f", predicted error {pred['rms']:.4g}" if pred.get("rms") is not None else ""
+        say(f"{r.method}: hole max {hole_max:.4g}{said}, "
+            f"{'valid' if r.report.valid else 'INVALID'} ({r.report.seconds:.2f} s)")
     return out
 
 

@@ -112,7 +112,7 @@ def _planned_files(scene, names):
     planned += ["restoration.png"] if extra else []
     planned += ["restoration_closeup.png"] if scene.reconstruct and scene.reconstruct.get("reference") else []
     rec = scene.reconstruct or {}
-    planned += ["template.png"] if rec.get("template") else []
+    planned += ["template.png"] if rec.get("template") or rec.get("templates") else []
     planned += ["optimiser_blend_ga.png"] if "blend_ga" in rec.get("methods", []) else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
     planned += ["preview.png"] if scene.write_preview else []
@@ -254,7 +254,8 @@ def _write_previews(run, staging):
     if run.restorations and scene.reconstruct["panel"]:
         dam = scene.reconstruct["damaged"]
         fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
-        fig += [(PANEL_TITLES[meth], computed[n][1]) for n, (meth, _) in run.restorations.items()]
+        fig += [(PANEL_TITLES[meth] if meth in PANEL_TITLES else f"{meth}: {r.method}", computed[n][1])
+                for n, (meth, r) in run.restorations.items()]
         rims = [[r.points for r in rest.rims or []] for _, rest in run.restorations.values()]
         outlines = [rims[0] if rims else []] * (len(fig) - len(rims)) + rims
         render(fig, staging / "restoration.png", outlines=outlines)
@@ -342,6 +343,7 @@ def _report(run, objects, files):
 
     scene = run.scene
     ok = all(run.computed[n][2].ok for n in scene.results + list(run.restorations))
+    ok = ok and all(r.report.valid for _, r in run.restorations.values())    # one solid: no stray part
     return {
         "scene": scene.name,
         "scene_file": str(scene.path),

@@ -58,7 +58,7 @@ SECTIONS = {
     "grid": {"voxel_size", "resolution", "band", "memory_budget_gib"},
     "mesh": {"method", "adaptivity"},
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
-    "reconstruct": {"damaged", "region", "s2", "template", "reference", "methods", "control_points", "population",
+    "reconstruct": {"damaged", "region", "s2", "template", "templates", "reference", "methods", "control_points", "population",
                     "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
     "sections": {"reference", "levels", "pole", "methods"},
 }
