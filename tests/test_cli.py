@@ -37,7 +37,7 @@ def test_run_writes_everything_and_exits_zero(tmp_path):
 
 
 def test_restore_methods_come_from_the_options_and_help_loads_no_numba():
-    from volcsg.restoration.options import METHODS
+    from volcsg.restoration.options import CHOICES as METHODS
 
     scene = ROOT / "scenes" / "csg_classic.toml"
     r = volcsg_cmd("restore", scene, "--method", "bogus")

@@ -217,7 +217,8 @@ def _add_scene_commands(sub):
     rs.add_argument("scene", type=Path)
     rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
     rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
-                    help="override the section's methods (%(choices)s; auto: the one predicted best on hidden surviving surface)")
+                    help="override the section's methods (%(choices)s); "
+                         "auto: the one predicted best on hidden surviving surface")
     rs.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
     rs.add_argument("--seed", type=_seed, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
