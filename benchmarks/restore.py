@@ -378,13 +378,14 @@ def real(defects=None):
                    "hole_rms": rep.hole_surface_rms, "hole_max": rep.hole_surface_max,
                    "predicted_rms": (rep.predicted_error or {}).get("rms"),
                    "predicted_max": (rep.predicted_error or {}).get("max"),
-                   "roughness_ratio": rep.roughness_deg["mean"] / rep.roughness_reference_deg["mean"],
+                   "roughness_ratio": (None if rep.roughness_deg["mean"] is None else      # no face inside
+                                       rep.roughness_deg["mean"] / rep.roughness_reference_deg["mean"]),
                    "components": rep.components, "valid": rep.valid, "seconds": rep.seconds,
                    "ranking": rep.ranking}
             rows.append(row)
             print(f"{name:10} {row['candidate']:24} hole RMS {row['hole_rms']:.4f}  predicted "
                   f"{row['predicted_rms'] if row['predicted_rms'] is None else round(row['predicted_rms'], 4)}  "
-                  f"rough x{row['roughness_ratio']:.2f}  components {row['components']}  valid={row['valid']}  "
+                  f"rough x{row['roughness_ratio'] or float('nan'):.2f}  components {row['components']}  valid={row['valid']}  "
                   f"{row['seconds']:.1f} s" + (f"  chose {rep.chosen}" if rep.chosen else ""), flush=True)
     singles = [r for r in rows if "refused" not in r and r["candidate"] != "auto" and r["predicted_rms"] is not None]
     rho = float(spearmanr([r["predicted_rms"] for r in singles], [r["hole_rms"] for r in singles])[0])
