@@ -230,8 +230,12 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
     ho = _held_out(pb, opts, say) if predict else None
     r = _restore_on(pb, opts, s2, tpl, reference, say, cluster, t0)
     if ho is not None:
-        r.report.predicted_error = _predict(ho, opts, s2, tpl, say, cluster)
-        _say_prediction(say, opts.method, r.report.predicted_error)
+        try:
+            r.report.predicted_error = _predict(ho, opts, s2, tpl, say, cluster)
+            _say_prediction(say, opts.method, r.report.predicted_error)
+        except ParameterError as e:         # the enlarged hole may not suit the options (two rims, its rim)
+            r.report.predicted_error = {"rms": None, "max": None, "band": ho.width, "refused": str(e)}
+            say(f"{opts.method}: no predicted error: {e}")
     r.method = opts.method if tpl is None else f"{opts.method} + {models[0][0]}"
     return r
 
