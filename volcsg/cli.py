@@ -308,8 +308,8 @@ def _run(args):
 
 def _extract(args):
     from .errors import SceneError
+    from .io.atomic import file_lock, one_writer
     from .scene import load_scene, scene_voxel_size
-    from .parallel.tiles import extract
 
     scene = load_scene(args.scene)
     name = args.object or scene.results[-1]
@@ -325,6 +325,16 @@ def _extract(args):
     h = scene_voxel_size(scene, args.voxel_size)
     log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
     _first_run_note(log)
+    with contextlib.ExitStack() as locks:       # one writer per output, before any work
+        for out in filter(None, (args.output, args.vdb)):
+            locks.enter_context(one_writer(file_lock(out), out))
+        return _extract_locked(args, scene, name, h, log)
+
+
+def _extract_locked(args, scene, name, h, log):
+    from .errors import SceneError
+    from .parallel.tiles import extract
+
     cluster = _cluster(args, log)
     try:
         if log is not None:
@@ -356,14 +366,26 @@ def _first_run_note(log):
 
 
 def _fill(args):
+    from .io.atomic import file_lock, one_writer
+
+    report_path = _fill_report_path(args)
+    _first_run_note(None if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
+    with contextlib.ExitStack() as locks:       # one writer per output and report, before any work
+        for target in dict.fromkeys((args.output, report_path)):
+            locks.enter_context(one_writer(file_lock(target), target))
+        report = _fill_locked(args, report_path)
+    _print_fill(args.output, report, report_path)
+    return EXIT_OK if report.ok else EXIT_INVALID
+
+
+def _fill_locked(args, report_path):
+    """``fill``'s work and writes, its outputs locked."""
     from .io.atomic import atomic_path
     from .io.jsonsafe import dumps_strict
     from .meshing.mesh import load_mesh
     from .restoration.fill import fill_height_map, fill_mesh
     from .shapes.data import HEIGHT_FORMATS
 
-    report_path = _fill_report_path(args)
-    _first_run_note(None if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
     heights = None
     if args.input.suffix.lower() in HEIGHT_FORMATS:
         _check_spacing(args)
@@ -396,8 +418,7 @@ def _fill(args):
                 np.save(tmp, heights)
         with atomic_path(report_path) as tmp:
             Path(tmp).write_text(text)
-    _print_fill(args.output, report, report_path)
-    return EXIT_OK if report.ok else EXIT_INVALID
+    return report
 
 
 def _fill_report_path(args):
@@ -544,7 +565,8 @@ def main(argv=None):
     del _WARNINGS[:]
     subject = None          # the command's input, named by an error that names no file
     try:
-        with warnings.catch_warnings(), _sigints_counted(), _interrupts_not_swallowed():
+        with warnings.catch_warnings(), _sigints_counted(), _interrupts_not_swallowed(), \
+                _readers_may_leave():
             warnings.showwarning = _show_warning
             args = _parser().parse_args(argv)
             subject = next((getattr(args, k) for k in ("scene", "input", "mesh", "file")
@@ -556,9 +578,6 @@ def main(argv=None):
         return _fail("terminated", EXIT_TERMINATED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
-    except BrokenPipeError:         # the reader went away (``volcsg info x | head -1``): not an error
-        _stdout_to_devnull()
-        return EXIT_OK
     except Exception as e:
         # a Ctrl-C inside a call from C comes out as whatever that code makes of it
         # (numba's cache load: SystemError; an extension's import: ImportError, or
@@ -607,14 +626,58 @@ def _print_warnings():
     del _WARNINGS[:]
 
 
-def _stdout_to_devnull():
-    """After a closed pipe: point stdout at /dev/null so that the interpreter's final
-    flush does not fail again (Python's documented remedy)."""
+class _Outliving:
+    """A text stream whose reader may go away (``volcsg run s | head -1``): the first
+    write that finds the pipe closed points the descriptor at /dev/null (Python's
+    documented remedy, so that the interpreter's last flush does not fail again) and every
+    later write is dropped.  The command itself goes on to the end, writes its files and
+    exits with its own code: a closed pipe loses only the lines nobody would read."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.gone = False
+
+    def _left(self):
+        self.gone = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):
+            pass                    # a stream with no descriptor (pytest's capture)
+
+    def write(self, text):
+        if not self.gone:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._left()
+        return len(text)
+
+    def flush(self):
+        if not self.gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._left()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _readers_may_leave():
+    """Within: stdout and stderr are :class:`_Outliving` (a closed pipe never stops the
+    work); restored after, with a last flush that cannot fail."""
+    saved = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (None if s is None else _Outliving(s) for s in saved)   # None: started closed
     try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
+        yield
+    finally:
+        for stream in filter(None, (sys.stdout, sys.stderr)):
+            with contextlib.suppress(OSError):   # a full disk: said by the entry point's last flush
+                stream.flush()
+        sys.stdout, sys.stderr = saved
 
 
 _SIGINTS = []       # one entry per SIGINT received while a command ran (see _sigints_counted)
@@ -696,7 +759,7 @@ def _fail(message, code=EXIT_BAD_INPUT):
         message = message[:MAX_MESSAGE - 200] + " ... " + message[-195:]
     try:
         print(f"volcsg: {message}", file=sys.stderr)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, OSError):     # a second Ctrl-C, or nobody reading stderr
         pass
     return code
 

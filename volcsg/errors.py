@@ -50,6 +50,21 @@ class TemplateError(ParameterError):
     the surviving surface, or the hole has several rims."""
 
 
+class OutputBusyError(VolcsgError):
+    """Another volcsg process is writing the same output (folder or file) right now."""
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled as a Ctrl-C (the same clean-up: nothing half-written is left, the
     staging folder is removed); the command then exits 143."""
+
+
+def not_finite(value, point):
+    """The words of the contract for a field that is NaN or infinite at ``point``: the
+    value, the point, and what makes such a value (for a one-line error)."""
+    import math
+    v = float(value)
+    why = ("undefined there: 0/0, the root or logarithm of a negative number, or a parameter that overflows"
+           if math.isnan(v) else "a division by zero, a logarithm of 0, or a parameter that overflows "
+           "(huge factors, distances or counts)")
+    return f"evaluates to {v} at {[round(float(c), 6) for c in point]}: {why}"

@@ -162,6 +162,90 @@ def atomic_path(path):
             os.unlink(tmp)
 
 
+LOCK_NAME = ".volcsg.lock"
+
+
+@contextlib.contextmanager
+def one_writer(lock, what):
+    """Context manager: this process is the only volcsg writing what ``lock`` guards (an
+    output folder's ``.volcsg.lock``, or ``.<name>.volcsg.lock`` beside an output file).
+
+    The lock is an advisory ``flock`` on that file, which holds the writer's process id:
+    the kernel drops it when the process ends in any way (SIGKILL included), so a lock
+    left by a dead process is stale by construction and simply taken.  A second writer
+    is refused at once with :class:`~volcsg.errors.OutputBusyError` naming the process
+    that holds it, before it has done any work.  The file is removed on every exit path
+    of the block, and the folders made for it are removed again where the block left
+    them empty (a failed first run leaves no empty folder).
+
+    Parameters
+    ----------
+    lock : str or Path
+        The lock file; its missing folders are made.
+    what : str or Path
+        The output it guards, for the message.
+    """
+    lock = Path(lock)
+    made = _made_folders(lock.parent)
+    try:
+        with _locked(lock, what):
+            yield
+    finally:
+        with interrupts_deferred():
+            for folder in reversed(made):
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+
+
+def _made_folders(folder):
+    """Make ``folder`` and its missing parents; the folders made, outermost first."""
+    folder = Path(folder)
+    missing = []
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        missing.append(probe)
+        probe = probe.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    return missing[::-1]
+
+
+@contextlib.contextmanager
+def _locked(lock, what):
+    import fcntl
+
+    from ..errors import OutputBusyError
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            os.close(fd)
+            raise OutputBusyError(f"{what}: another volcsg (process {holder}) is writing there; wait for it to end "
+                                  "or choose another output") from None
+        try:                            # the file we locked may have been removed by its last
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino     # holder meanwhile: lock anew
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
+
+
+def file_lock(path):
+    """The lock file that guards the output file ``path``: ``.<name>.volcsg.lock`` beside it."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.volcsg.lock")
+
+
 @contextlib.contextmanager
 def interrupts_deferred():
     """Context manager: a Ctrl-C (SIGINT) or a SIGTERM inside the block is held back until

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import EmptyResultError, SceneError, VolcsgError
-from ..io.atomic import interrupts_deferred, staging_dir
+from ..io.atomic import LOCK_NAME, interrupts_deferred, one_writer, staging_dir
 from ..io.jsonsafe import dumps_strict
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
@@ -88,13 +88,14 @@ def run_scene(scene, outdir, voxel_size=None, seed=None, progress=False, log=Non
                log or (lambda msg: None), _object_names(scene))
     outdir = Path(outdir)
     _check_overwrite(scene, outdir, _planned_files(scene, run.names))
-    for name in run.names:
-        run.computed[name] = _sample_object(run, name, progress, cluster)
-    if scene.reconstruct is not None:
-        run.restorations = restore_all(scene, run.voxel_size, run.say, run.computed, cluster)
-    if scene.sections is not None:
-        run.rebuilt = rebuild_sections(scene, run.voxel_size, run.say, run.computed)
-    report = _stage_and_move(run, outdir, log)
+    with one_writer(outdir / LOCK_NAME, outdir):    # one run per folder, before any work
+        for name in run.names:
+            run.computed[name] = _sample_object(run, name, progress, cluster)
+        if scene.reconstruct is not None:
+            run.restorations = restore_all(scene, run.voxel_size, run.say, run.computed, cluster)
+        if scene.sections is not None:
+            run.rebuilt = rebuild_sections(scene, run.voxel_size, run.say, run.computed)
+        report = _stage_and_move(run, outdir, log)
     run.say(f"wrote {len(report['files'])} files to {outdir}")
     return report
 
@@ -165,25 +166,44 @@ def _stage_and_move(run, outdir, log):
     as one set: ``report.json`` is the manifest (it lists the files): the old one is
     removed before the first file moves and the new one moves last, so a run killed
     half-way leaves a folder without ``report.json`` (incomplete, and said so by its
-    absence) rather than a report that describes files of two runs."""
-    created = not outdir.exists()
-    outdir.mkdir(parents=True, exist_ok=True)
+    absence) rather than a report that describes files of two runs.  The files an earlier
+    run listed in its report that this run does not write are removed with it: the
+    report always describes exactly the files beside it."""
     staging = staging_dir(outdir)
     try:
         report = _write_outputs(run, staging, log)
         with interrupts_deferred():          # a Ctrl-C now waits until the set has moved
+            earlier = _listed(outdir / "report.json")
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(outdir / "report.json")
             for f in sorted(os.listdir(staging)):
                 if f != "report.json":
                     os.replace(staging / f, outdir / f)
+            inputs = {Path(p).resolve() for p in [run.scene.path] + run.scene.inputs}
+            for f in sorted(earlier - set(report["files"])):
+                if (outdir / f).resolve() in inputs:     # an earlier output this scene reads
+                    continue
+                with contextlib.suppress(OSError):
+                    os.unlink(outdir / f)
             os.replace(staging / "report.json", outdir / "report.json")
     finally:
         with interrupts_deferred():
             shutil.rmtree(staging, ignore_errors=True)
-            if created and not any(outdir.iterdir()):
-                outdir.rmdir()               # a failed first run leaves no empty folder
     return report
+
+
+def _listed(report_path):
+    """The plain file names an earlier ``report.json`` lists (none where it is missing,
+    unreadable, or names anything but a file of its own folder)."""
+    import json
+    try:
+        files = json.loads(Path(report_path).read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        return set()
+    if not isinstance(files, list):
+        return set()
+    return {f for f in files if isinstance(f, str) and f and Path(f).name == f and not f.startswith(".")
+            and (Path(report_path).parent / f).is_file() and not (Path(report_path).parent / f).is_symlink()}
 
 
 def _jsonable(x):
