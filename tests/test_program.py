@@ -161,7 +161,7 @@ def test_load_program_errors_name_the_line(tmp_path, text, match):
 
 
 def test_load_program_unreadable(tmp_path):
-    with pytest.raises(ProgramError, match="cannot read"):
+    with pytest.raises(ProgramError, match="missing.vm: no such file"):       # as a mesh says it
         volcsg.load_program(tmp_path / "missing.vm")
     (tmp_path / "bin.vm").write_bytes(b"_0 var-x\n\xff\xfe\n")
     with pytest.raises(ProgramError, match="cannot read"):
@@ -291,7 +291,7 @@ def test_scene_formula_and_program(tmp_path):
     ('type = "formula"\nformula = "x"\nparameters = { x = 1 }', "objects.a.parameters", "shadows"),
     ('type = "formula"', "objects.a.formula", "missing"),
     ('type = "program"\nfile = "bad.vm"', "objects.a.file", "line 2: unknown opcode"),
-    ('type = "program"\nfile = "none.vm"', "objects.a.file", "cannot read"),
+    ('type = "program"\nfile = "none.vm"', "objects.a.file", "none.vm: no such file"),
 ])
 def test_scene_errors_name_the_key(tmp_path, obj, key, match):
     write(tmp_path, "_0 var-x\n_1 cube _0\n", "bad.vm")

@@ -83,8 +83,9 @@ def test_intervals_prune_the_sampler(part, monkeypatch):
     assert gp.stats["evaluated_points"] <= ga.stats["evaluated_points"]
 
 
-@pytest.mark.parametrize("bad, what", [("open", "open edges"), ("nonmanifold", "non-manifold"),
-                                      ("flipped", "misoriented")])
+@pytest.mark.parametrize("bad, what", [("open", "open edges.*close it first with `volcsg fill`"),
+                                      ("nonmanifold", "non-manifold.*no holes that filling closes: repair"),
+                                      ("flipped", "misoriented.*no holes that filling closes: repair")])
 def test_open_or_nonmanifold_meshes_are_refused_with_advice(bad, what):
     m = manifold_mesh(m3.Manifold.cube((1, 1, 1)))
     f = np.array(m.faces)
@@ -94,7 +95,7 @@ def test_open_or_nonmanifold_meshes_are_refused_with_advice(bad, what):
         f = np.vstack([f, f[:2]])
     else:
         f[0] = f[0, ::-1]
-    with pytest.raises(ParameterError, match=f"{what}.*volcsg fill"):
+    with pytest.raises(ParameterError, match=what):
         volcsg.from_mesh(volcsg.Mesh(m.vertices, f))
 
 

@@ -20,9 +20,17 @@ def differential_evolution(fitness, init, bounds, generations, seed):
         history.append(float(intermediate_result.fun))
 
     res = de(lambda x: fitness(x.T), bounds=list(zip(bounds[0], bounds[1])), init=init,
-             maxiter=int(generations), seed=int(seed), polish=False, tol=0.0, atol=0.0,
+             maxiter=int(generations), seed=_scipy_seed(seed), polish=False, tol=0.0, atol=0.0,
              vectorized=True, updating="deferred", callback=cb)
     return res.x, float(res.fun), history
+
+
+def _scipy_seed(seed):
+    """``seed`` as scipy takes it: an int below 2^32 as it is (the streams of the seeds
+    people use unchanged), a larger one (up to 2^63 - 1, the rule of every seed in volcsg)
+    through numpy's Generator, which takes any whole number >= 0."""
+    seed = int(seed)
+    return seed if seed < 2 ** 32 else np.random.default_rng(seed)
 
 
 def genetic(fitness, init, bounds, generations, seed, elite=2, tournament=3, alpha=0.3, sigma=0.1):

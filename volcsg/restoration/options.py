@@ -37,6 +37,7 @@ MAX_CONTROL_POINTS = 1000      # rim control points (a count or the points thems
 MAX_M = 10                     # order of the volume spline
 MAX_GLOBAL = 100000            # surface points of naive_rbf (its dense system is ~3x this squared)
 MAX_SEED = 2 ** 63 - 1         # seeds must fit numpy's generators
+MAX_LAMBDA = 1e6               # the bending energy's weight: scaled to the residuals, 1e6 is all bending
 
 
 class OptionError(ParameterError):
@@ -107,9 +108,9 @@ def _control_points(value):
 
 
 def _lam(value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
-        raise OptionError("lam", f"lam (the weight lambda of the bending energy) must be a number >= 0, "
-                                 f"got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= MAX_LAMBDA:
+        raise OptionError("lam", f"lam (the weight lambda of the bending energy, scaled to the residuals) "
+                                 f"must be a number from 0 to {MAX_LAMBDA:g}, got {value!r}")
     return float(value)
 
 

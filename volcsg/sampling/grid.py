@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from . import vdb
 from ..io.atomic import atomic_path
-from ..errors import EmptyResultError, MemoryBudgetError, ParameterError
+from ..errors import BoundsError, EmptyResultError, MemoryBudgetError, ParameterError, not_finite
 from ..util import default_budget, gib, progress_bar
 from ..shapes.base import Shape
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
@@ -185,7 +185,8 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
     voxel_size : float
         Voxel edge length in world units.
     bounds : pair of (3,) array_like, optional
-        World box to sample; default the shape's own (an unbounded shape needs it).
+        World box to sample; default the shape's own (an unbounded shape needs it).  A
+        box smaller than the shape's own is a window: the solid is cut open at its edge.
     band : int
         Half-width of the narrow band in voxels (>= 1).
     memory_budget : int, optional
@@ -213,6 +214,10 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
         3-vectors with ``lo < hi``.
     BoundsError
         If ``bounds`` is None and the shape is unbounded.
+    BoundsError
+        If the sampled box holds the shape's own bounds and the shape is inside on its
+        edge: the shape reaches past the bounds it claims (a formula positive outside
+        the bounds it was given, a gyroid); the point is named.
     MemoryBudgetError
         If the active blocks (predicted during refinement, or counted after it) would
         need more than ``memory_budget`` bytes; raised before voxel data is allocated.
@@ -221,6 +226,8 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
         shape is empty in, or fills, the bounds at this voxel size).
     """
     h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
+    own_lo, own_hi = shape.bounds
+    claimed = bool(np.all(own_lo >= lo) and np.all(own_hi <= hi))    # no window into the shape
     budget = default_budget() if memory_budget is None else int(memory_budget)
     t0 = time.perf_counter()
     from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
@@ -248,7 +255,7 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
 
     grid = vdb.new_grid(h, background=band * h)
     try:
-        blocks = _write_blocks(grid, shape, blocks, i0, h, progress, values)
+        blocks = _write_blocks(grid, shape, blocks, (i0, i1), h, progress, values, claimed)
     except EmptyResultError as e:
         raise EmptyResultError(f"{e}{_thin(lo, hi, h)}") from None
     vdb.finish(grid)
@@ -295,13 +302,36 @@ def _distinct(cells):
 
 
 def check_finite(vals, pts):
-    """Raise a ParameterError when the shape evaluated to NaN or infinity (an overflow in
-    its parameters: a twist of 1e308 radians per unit, ...), naming the first point."""
+    """Raise a ParameterError when the shape evaluated to NaN or infinity, naming the
+    first such point and the likely causes (:func:`volcsg.errors.not_finite`)."""
     bad = ~np.isfinite(vals.reshape(-1))
     if bad.any():
-        p = pts[int(np.argmax(bad))]
-        raise ParameterError(f"the shape evaluates to {vals.reshape(-1)[bad][0]} at {np.round(p, 6).tolist()}: "
-                             "a parameter overflows (check huge factors, distances or counts)")
+        raise ParameterError(f"the shape {not_finite(vals.reshape(-1)[bad][0], pts[int(np.argmax(bad))])}")
+
+
+def _check_edges(blocks, vals, box, h):
+    """Raise BoundsError where a sample on the outer face of the domain ``box = (i0, i1)``
+    is inside: the shape reaches past the bounds it was sampled in (a formula positive
+    outside the bounds it was given, an unbounded field such as a gyroid), and its mesh
+    would be cut open there."""
+    i0, i1 = box
+    v = np.asarray(vals).reshape(len(blocks), BLOCK, BLOCK, BLOCK)
+    for axis in range(3):
+        for face, at in ((0, i0[axis]), (BLOCK - 1, i1[axis] - 1)):
+            on = blocks[:, axis] + face == at
+            if not on.any():
+                continue
+            layer = np.take(v[on], face, axis=axis + 1)
+            if (layer > 0).any():
+                b, *rest = np.argwhere(layer > 0)[0]
+                ijk = list(rest)
+                ijk.insert(axis, face)
+                p = (blocks[on][b] + ijk) * h
+                raise BoundsError(f"the shape is inside at {np.round(p, 6).tolist()}, on the edge of the box it "
+                                  f"is sampled in ({np.round(i0 * h, 6).tolist()} .. "
+                                  f"{np.round((i1 - 1) * h, 6).tolist()}): it reaches past its bounds (a formula "
+                                  "positive outside the bounds it was given, or an unbounded field such as a "
+                                  "gyroid: intersect it with a box)")
 
 
 def program_blocks(program, h, lo, hi, band, budget):
@@ -314,27 +344,41 @@ def program_blocks(program, h, lo, hi, band, budget):
     evaluated with its own shortened tape.  Returns ``blocks (B, 3)``, ``values (B, 64)``,
     ``(i0, i1)`` and the tape lengths per level (see :func:`sample`).
 
+    The walk runs in pieces of roots of about :data:`PIECE_SECONDS` each, so that a
+    Ctrl-C or SIGTERM is answered between two pieces; a large domain is first counted
+    at four times the voxel size, and a count that would need more than ``budget`` is
+    refused from that estimate (then from the running count) before the long part.
+
     Raises MemoryBudgetError, counted before the values are allocated."""
     from ..shapes.ops_kernel import count_blocks, fill_blocks, workers
     i0, i1, size, roots = domain(lo, hi, h, band)
     tape = program.tape
+    per_block = BYTES_PER_BLOCK + BLOCK ** 3 * 8
+    if np.prod((i1 - i0).astype(float)) > COARSE_ESTIMATE_VOXELS:
+        _refuse_by_estimate(program, h, lo, hi, band, budget, per_block)
     found = np.zeros(len(roots), dtype=np.int64)
     nw = workers(len(roots))
-    with np.errstate(all="ignore"):
-        count_blocks(tape.ssa, tape.imm, roots, size, BLOCK, i1, h, band * h, found, nw)
+
+    def count(s, e):
+        with np.errstate(all="ignore"):
+            count_blocks(tape.ssa, tape.imm, roots[s:e], size, BLOCK, i1, h, band * h, found[s:e], nw)
+        so_far = int(found[:e].sum())
+        if so_far * per_block > budget:
+            _over_budget(h, so_far * per_block, so_far, budget, "at least ")
+    in_pieces(len(roots), nw, count)
     total = int(found.sum())
-    need = total * (BYTES_PER_BLOCK + BLOCK ** 3 * 8)
-    if need > budget:
-        raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {gib(need)} "
-                                f"({total} active blocks), over the budget of {gib(budget)}; "
-                                "use a larger voxel size")
     start = np.concatenate([[0], np.cumsum(found)[:-1]]).astype(np.int64)
     blocks = np.empty((total, 3), dtype=np.int64)
     values = np.empty((total, BLOCK ** 3))
     depth = int(np.log2(size // BLOCK)) + 1
     counts = np.zeros((len(roots), 2 * depth), dtype=np.int64)
-    with np.errstate(all="ignore"):
-        fill_blocks(tape.ssa, tape.imm, roots, size, BLOCK, i1, h, band * h, start, blocks, values, counts, nw)
+
+    def fill(s, e):
+        first = start[s]
+        with np.errstate(all="ignore"):
+            fill_blocks(tape.ssa, tape.imm, roots[s:e], size, BLOCK, i1, h, band * h, start[s:e] - first,
+                        blocks[first:], values[first:], counts[s:e], nw)
+    in_pieces(len(roots), nw, fill)
     c = counts.sum(axis=0)
     levels = [{"edge": int(size >> d), "nodes": int(c[depth + d]),
                "mean_tape": round(float(c[d] / c[depth + d]), 1) if c[depth + d] else 0.0}
@@ -342,13 +386,67 @@ def program_blocks(program, h, lo, hi, band, budget):
     return blocks, values, (i0, i1), {"full": len(tape), "levels": levels}
 
 
-def _write_blocks(grid, shape, blocks, i0, h, progress, values=None):
+PIECE_SECONDS = 0.2                 # a piece of the octree walk: the answer time to a signal
+COARSE_ESTIMATE_VOXELS = 1024 ** 3  # domains above this are estimated at 4h first
+
+
+def in_pieces(n, first, run):
+    """``run(s, e)`` over ``[0, n)`` in consecutive slices, the first ``first`` long, each
+    next one sized from the last one's time to take about :data:`PIECE_SECONDS`: a
+    kernel that cannot be interrupted returns often enough for Python to answer a
+    signal (raised between two pieces)."""
+    s, k = 0, max(1, int(first))
+    while s < n:
+        e = min(n, s + k)
+        t = time.perf_counter()
+        run(s, e)
+        dt = time.perf_counter() - t
+        s = e
+        k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))
+
+
+def _refuse_by_estimate(program, h, lo, hi, band, budget, per_block):
+    """Count the blocks at ``4 h`` (64x fewer voxels, the same band in voxels): a surface's
+    blocks grow as ``(4)^2``; refuse when that estimate needs over 1.5x ``budget``."""
+    coarse = program_blocks_count(program, 4 * h, lo, hi, band)
+    estimate = coarse * 16
+    if estimate * per_block > 1.5 * budget:
+        _over_budget(h, estimate * per_block, estimate, budget, "an estimated ")
+
+
+def program_blocks_count(program, h, lo, hi, band):
+    """The number of active blocks of ``program`` at voxel size ``h`` (the walk's count
+    only, in pieces)."""
+    from ..shapes.ops_kernel import count_blocks, workers
+    i0, i1, size, roots = domain(lo, hi, h, band)
+    tape = program.tape
+    found = np.zeros(len(roots), dtype=np.int64)
+    nw = workers(len(roots))
+
+    def count(s, e):
+        with np.errstate(all="ignore"):
+            count_blocks(tape.ssa, tape.imm, roots[s:e], size, BLOCK, i1, h, band * h, found[s:e], nw)
+    in_pieces(len(roots), nw, count)
+    return int(found.sum())
+
+
+def _over_budget(h, need, blocks, budget, how="about "):
+    raise MemoryBudgetError(f"sampling at voxel size {h:g} needs {how}{gib(need)} "
+                            f"({blocks} active blocks), over the budget of {gib(budget)}; "
+                            "use a larger voxel size")
+
+
+def _write_blocks(grid, shape, blocks, box, h, progress, values=None, claimed=False):
     """Evaluate ``shape`` on every voxel of ``blocks`` (origins ``(B, 3)``), brick by brick,
     and write the values into ``grid``; returns the blocks in the order written.
-    ``values (B, BLOCK^3)``, where given, are the blocks' values already.
+    ``values (B, BLOCK^3)``, where given, are the blocks' values already; ``box`` is the
+    domain's index range ``(i0, i1)``; ``claimed``: it holds the shape's own bounds
+    (not a window into the shape), which the shape must then keep.
 
-    Raises EmptyResultError when no sample changes sign."""
+    Raises EmptyResultError when no sample changes sign, BoundsError when ``claimed``
+    and the shape is inside on the domain's edge (it reaches past its own bounds)."""
     from ._leaves import block_points, place_blocks     # loads numba: only when sampling
+    i0, i1 = box
 
     brick_of = (blocks - i0) // BRICK
     order = np.lexsort(brick_of.T[::-1])
@@ -375,6 +473,8 @@ def _write_blocks(grid, shape, blocks, i0, h, progress, values=None):
             at = ((group[b] + (i, j, l)) * h).reshape(1, 3)
             with np.errstate(over="ignore"):
                 check_finite(np.float32(vals[bad:bad + 1]), at)
+        if claimed and hi > 0:
+            _check_edges(group, vals, box, h)
         fmin, fmax = min(fmin, float(lo)), max(fmax, float(hi))
         vdb.write_block(grid, origin, block)
     if not (fmin < 0 < fmax):

@@ -218,7 +218,7 @@ def refine(shape, voxel_size, band, nodes, size, i1, stop=BLOCK, region=None, me
         for s in range(0, len(nodes), INTERVAL_BATCH):   # bounded temporaries at any size
             part = nodes[s:s + INTERVAL_BATCH]
             flo, fhi = shape.interval(part * h - margin, (part + size - 1) * h + margin)
-            keep[s:s + INTERVAL_BATCH] = (flo <= 0) & (fhi >= 0)
+            keep[s:s + INTERVAL_BATCH] = ~((flo > 0) | (fhi < 0))     # a NaN bound proves nothing
             inside[s:s + INTERVAL_BATCH] = flo > 0
         if region is not None:
             pruned.append((nodes[~keep], size, inside[~keep]))

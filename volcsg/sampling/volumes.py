@@ -47,18 +47,28 @@ def _mesh_arrays(mesh):
     raise ParameterError(f"from_mesh needs a Mesh or a mesh file path, got {type(mesh).__name__}")
 
 
-def check_closed(faces, name):
+def check_closed(faces, name, closed=False):
     """Raise a ParameterError unless ``faces`` form a closed, edge-manifold, consistently
-    wound surface (what OpenVDB's converter needs to know inside from outside)."""
+    wound surface (what OpenVDB's converter needs to know inside from outside).  The
+    advice fits the fault: holes are closed by ``volcsg fill`` (``close = true``), which
+    ``closed`` says was done already; non-manifold or misoriented edges are no holes."""
     from ..meshing.topology import edge_counts
     if len(faces) < 4:
         raise ParameterError(f"{name}: {len(faces)} triangles cannot enclose a solid")
     boundary, nonmanifold, misoriented = edge_counts(faces)
     problems = [f"{n} {what} edges" for n, what in
                 ((boundary, "open"), (nonmanifold, "non-manifold"), (misoriented, "misoriented")) if n]
-    if problems:
-        raise ParameterError(f"{name}: not a closed manifold mesh ({', '.join(problems)}); "
-                             "close it first with `volcsg fill`")
+    if not problems:
+        return
+    if nonmanifold or misoriented:
+        advice = ("non-manifold or misoriented edges are no holes that filling closes: repair them first "
+                  "(MeshLab: Filters > Cleaning and Repairing > Repair non Manifold Edges, Re-Orient all faces "
+                  "coherently)")
+    elif closed:
+        advice = "closing its holes (close = true) left these open: check the mesh in MeshLab"
+    else:
+        advice = "close it first with `volcsg fill`, or `close = true` on the scene's mesh object"
+    raise ParameterError(f"{name}: not a closed manifold mesh ({', '.join(problems)}); {advice}")
 
 
 def from_mesh(mesh: Mesh | str | os.PathLike, voxel_size: float | None = None, band: int = 3, close: bool = False) -> Volume:
@@ -106,7 +116,7 @@ def from_mesh(mesh: Mesh | str | os.PathLike, voxel_size: float | None = None, b
     h = positive(voxel_size, "voxel_size")
     if close:
         v, f = _closed(v, f, h, name)
-    check_closed(f, name)
+    check_closed(f, name, closed=close)
     band = positive(band, "band")
     if not 2 <= band <= MAX_BAND:
         raise ParameterError(f"band must be between 2 and {MAX_BAND} voxels, got {band!r}")

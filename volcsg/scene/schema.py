@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .. import shapes
 from ..sampling import volumes
-from ..errors import SceneError
+from ..errors import ParameterError, SceneError
 from ..shapes import models, program
 
 # parameter kinds: num, int, str, bool, vec3, vec4, num|vec3, num|vec2, path, numtable
@@ -36,10 +36,21 @@ TYPES = {
     "mesh": (volumes.from_mesh, {"file": "path", "voxel_size": "num", "band": "num", "close": "bool"}),
     "volume": (volumes.load_volume, {"file": "path", "iso": "num", "spacing": "num|vec3", "origin": "vec3",
                                     "inside": "str"}),
-    "formula": (lambda formula, parameters=None, bounds=None: program.formula(formula, bounds, **(parameters or {})),
+    "formula": (lambda formula, parameters=None, bounds=None: _formula(formula, parameters or {}, bounds),
                 {"formula": "str", "parameters": "numtable"}),
     "program": (program.load_program, {"file": "path"}),
 }
+
+
+def _formula(text, parameters, bounds):
+    """A scene's formula: a parameter named like one of formula()'s own arguments is
+    refused by name (never a TypeError)."""
+    for name in ("text", "bounds"):
+        if name in parameters:
+            raise ParameterError(f"formula: parameter {name!r} shadows an argument of formula(); rename it")
+    return program.formula(text, bounds, **parameters)
+
+
 # types whose object-level ``bounds`` is also the Shape's own box (a field has no other)
 SHAPE_BOUNDS = ("formula", "program")
 # types that read a file: the function's argument that takes the scene's ``file``

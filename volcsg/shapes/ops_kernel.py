@@ -27,7 +27,7 @@ def workers(roots):
     return max(1, min(int(roots), 8 * numba.get_num_threads()))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def arity(op):
     if op <= CONST:
         return 0
@@ -38,7 +38,7 @@ def arity(op):
 
 # -- values -------------------------------------------------------------------------------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def exec_points(code, imm, n, xs, ys, zs, r, m):
     """Run the first ``n`` rows of a tape on ``m`` points; registers ``r (R, >= m)``."""
     for j in range(n):
@@ -116,7 +116,7 @@ def exec_points(code, imm, n, xs, ys, zs, r, m):
                 r[o, i] = math.atan2(r[a, i], r[b, i])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _powi(a, e):
     # a ** e for a whole e by repeated squaring (as numpy's float ** int for small |e|)
     neg = e < 0
@@ -131,7 +131,7 @@ def _powi(a, e):
     return 1.0 / out if neg else out
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_values(points, code, imm, nreg, out):
     """``out[i]`` = the tape's value at ``points[i]``."""
     n = code.shape[0]
@@ -151,7 +151,7 @@ def run_values(points, code, imm, nreg, out):
 
 # -- gradients (forward mode) ------------------------------------------------------------------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _exec_grad(code, imm, n, p, v, d):
     # one point: value v[r] and derivative d[r, 0:3] of every register
     for j in range(n):
@@ -225,7 +225,7 @@ def _exec_grad(code, imm, n, p, v, d):
         v[o] = f
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_gradients(points, code, imm, nreg, val, grad):
     """Values and exact gradients (forward mode) at ``points``."""
     n = code.shape[0]
@@ -241,7 +241,7 @@ def run_gradients(points, code, imm, nreg, val, grad):
 
 # -- intervals ----------------------------------------------------------------------------
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _sq(lo, hi):
     a, b = lo * lo, hi * hi
     if lo <= 0.0 <= hi:
@@ -249,7 +249,7 @@ def _sq(lo, hi):
     return min(a, b), max(a, b)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _abs_range(lo, hi):
     if lo >= 0:
         return lo, hi
@@ -258,7 +258,7 @@ def _abs_range(lo, hi):
     return 0.0, max(-lo, hi)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _trig(lo, hi, phase):
     # the range of sin(t + phase) over [lo, hi]
     if not (hi - lo < 2 * math.pi):
@@ -275,7 +275,7 @@ def _trig(lo, hi, phase):
     return flo, fhi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def interval_box(code, imm, n, box, lo, hi, choice):
     """Interval of the first ``n`` rows over ``box`` = (xlo, xhi, ylo, yhi, zlo, zhi);
     registers ``lo, hi (R,)``; ``choice[j]`` = 1 where row j (a min/max) takes its first
@@ -392,7 +392,7 @@ def interval_box(code, imm, n, box, lo, hi, choice):
     return lo[res], hi[res]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_intervals(blo, bhi, code, imm, nreg, flo, fhi):
     """Intervals over boxes ``[blo[i], bhi[i]]`` with the whole tape (register or SSA
     form: ``nreg`` registers, or the SSA tape's length)."""
@@ -413,7 +413,7 @@ def run_intervals(blo, bhi, code, imm, nreg, flo, fhi):
 # operands earlier rows' numbers.  Intervals run on it directly (one (lo, hi) per row);
 # values run on its register form (:func:`allocate`).
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def shorten(code, imm, n, choice, need, rep, dcode, dimm):
     """The SSA tape of ``code[:n]`` given each row's ``choice``: a decided min/max (and
     a copy) is replaced by its winner everywhere it is read, rows the result no longer
@@ -463,7 +463,7 @@ def shorten(code, imm, n, choice, need, rep, dcode, dimm):
     return m
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def allocate(code, n, reg, free, dcode):
     """Registers for the SSA tape ``code[:n]`` by one backward linear scan: a value's
     register is taken at its last use and given back at its definition, so a row may
@@ -514,7 +514,7 @@ def allocate(code, n, reg, free, dcode):
 
 # -- pruned walks ---------------------------------------------------------------------------
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts):
     # root tiles w, w + nw, ... of the quadtree: depth-first, a shortened SSA tape per
     # depth, in one workspace
@@ -546,7 +546,7 @@ def _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts):
                    lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, timm, tlen,
                lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack):
     depth = levels.shape[0]
@@ -592,7 +592,7 @@ def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, t
                 sp += 1
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
     """The inside of the z-section on ``npix x npix`` pixel centres (column c at
     ``x0 + c dx``, row r at ``y0 - r dy``) for the SSA tape ``code, imm``, by a quadtree
@@ -604,7 +604,7 @@ def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
         _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks, vals, counts, fill):
     # roots w, w + nw, ... in one workspace
     n = code.shape[0]
@@ -637,7 +637,7 @@ def _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start
                               xs, ys, zs, box, stack)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, counts, fill,
                depth, tcode, timm, tlen, lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack):
     # one octree root (stack[0]): depth-first, a shortened SSA tape per depth; counts its
@@ -655,7 +655,7 @@ def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, count
         box[4], box[5] = o2 * h - margin, (o2 + sz - 1) * h + margin
         tc, ti = (code, imm) if d == 0 else (tcode[d], timm[d])
         flo, fhi = interval_box(tc, ti, tlen[d], box, lo, hi, choice)
-        if not (flo <= 0 and fhi >= 0):
+        if flo > 0 or fhi < 0:          # proven one side; a NaN bound proves nothing
             continue
         if sz <= stop:
             if fill:
@@ -691,7 +691,7 @@ def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, count
     return found
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def count_blocks(code, imm, roots, size, stop, i1, h, margin, found, nw):
     """``found[k]``: the ``stop^3`` blocks under root ``k`` (edge ``size`` voxels) whose
     box grown by ``margin`` has an interval holding 0 -- the octree proof of
@@ -705,7 +705,7 @@ def count_blocks(code, imm, roots, size, stop, i1, h, margin, found, nw):
                     counts, False)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def fill_blocks(code, imm, roots, size, stop, i1, h, margin, start, blocks, vals, counts, nw):
     """The blocks of :func:`count_blocks` and their voxel values (x-major within a block,
     as :func:`volcsg.sampling._leaves.block_points`), root ``k``'s from row ``start[k]``;

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ParameterError, ProgramError
+from ..errors import ParameterError, ProgramError, not_finite
 from . import base as _base
 from .base import Shape, Transformed
 from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
@@ -241,7 +241,20 @@ class Program(Shape):
         if len(p):
             with np.errstate(all="ignore"):
                 run_values(p, self.tape.code, self.tape.imm, self.tape.registers, out)
+            self._finite(out, p)
         return out
+
+    def _finite(self, values, p):
+        """A formula's or program's NaN or infinity (its own arithmetic: ``1/x`` at
+        ``x = 0``) is a ParameterError naming it and the first such point."""
+        if self.kind in ("formula", "program"):
+            bad = ~np.isfinite(values.reshape(len(p), -1)).all(axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                v = values.reshape(len(p), -1)[i]
+                v = v[~np.isfinite(v)][0]
+                src = self.source if len(self.source) <= 60 else self.source[:57] + "..."
+                raise ParameterError(f"{self.kind} {src!r} {not_finite(v, p[i])}")
 
     def _interval(self, lo, hi):
         from .ops_kernel import run_intervals
@@ -268,6 +281,8 @@ class Program(Shape):
         if len(p):
             with np.errstate(all="ignore"):
                 run_gradients(p, self.tape.code, self.tape.imm, self.tape.registers, val, grad)
+            self._finite(val, p)
+            self._finite(grad, p)
         return grad
 
 
@@ -435,6 +450,12 @@ class _Parser:
         return v
 
 
+def _short(v):
+    """``repr(v)``, cut to 60 characters (a whole number of 400 digits)."""
+    r = repr(v)
+    return r if len(r) <= 60 else f"{r[:28]}...{r[-28:]} ({len(r)} characters)"
+
+
 def formula(text: str, bounds: Sequence[ArrayLike] | None = None, **params: float) -> Program:
     """A Shape from a HyperFun-style formula of ``x, y, z``, positive inside.
 
@@ -480,9 +501,14 @@ def formula(text: str, bounds: Sequence[ArrayLike] | None = None, **params: floa
     for k, v in params.items():
         if k in ("x", "y", "z") or k in CONSTANTS or k in FUNCTIONS:
             raise ParameterError(f"formula: parameter {k!r} shadows a built-in name")
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-            raise ParameterError(f"formula: parameter {k!r} must be a finite number, got {v!r}")
-        values[k] = float(v)
+        try:
+            f = float(v) if not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating)) \
+                else math.nan
+        except OverflowError:               # a whole number beyond a float's range (10**400)
+            f = math.inf
+        if not math.isfinite(f):
+            raise ParameterError(f"formula: parameter {k!r} must be a finite number, got {_short(v)}")
+        values[k] = f
     b = Builder()
     p = _Parser(text, values, b)
     if p.peek()[0] == "end":
@@ -501,6 +527,7 @@ _VM_OPS = {"var-x": VAR_X, "var-y": VAR_Y, "var-z": VAR_Z, "const": CONST, "copy
            "div": DIV, "min": MIN, "max": MAX, "atan2": ATAN2}
 _VM_ARITY = {**{k: OPS[k].arity for k in OPS if k in _VM_OPS}, "log": 1, "recip": 1}
 MAX_LINE = 1000          # characters in one line of a program
+MAX_PROGRAM_BYTES = 16 * 2 ** 20    # a program file (Prospero's is 0.17 MiB): larger is refused unread
 
 
 def read_program(lines, name="<program>"):
@@ -559,6 +586,23 @@ def read_program(lines, name="<program>"):
     return b, result
 
 
+def _check_program_file(path):
+    """Refuse, before opening it, a program that is not a regular file (a FIFO would
+    block ``open`` forever, a device never ends) or is over :data:`MAX_PROGRAM_BYTES`."""
+    import stat
+
+    from ..io.atomic import kind_of
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ProgramError(f"{path}: no such file") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ProgramError(f"{path}: is {kind_of(st.st_mode)}, not a regular file")
+    if st.st_size > MAX_PROGRAM_BYTES:
+        raise ProgramError(f"{path}: {st.st_size} bytes, over the {MAX_PROGRAM_BYTES // 2 ** 20} MiB of a "
+                           "program file")
+
+
 def load_program(path: str | os.PathLike, bounds: Sequence[ArrayLike] | None = None) -> Program:
     """A Shape from a field program in the SSA text format of libfive/Fidget's
     Prospero challenge (``_0 const 2.95``, ``_1 var-x``, ``_3 mul _1 _2``, ...; lines
@@ -584,8 +628,10 @@ def load_program(path: str | os.PathLike, bounds: Sequence[ArrayLike] | None = N
     path = os.fspath(path)
     name = os.path.basename(path)
     try:
-        with open(path, encoding="utf-8", errors="strict") as f:
-            b, result = read_program(f, name)
+        _check_program_file(path)
+        # utf-8-sig: a byte-order mark some editors put first is read as nothing
+        with open(path, encoding="utf-8-sig", errors="strict") as f:
+            b, result = read_program(iter(lambda: f.readline(MAX_LINE + 2), ""), name)
     except (OSError, UnicodeDecodeError) as e:
         raise ProgramError(f"{path}: cannot read the program: {getattr(e, 'strerror', None) or e}") from None
     neg = b.emit(NEG, result)

@@ -88,12 +88,12 @@ CHUNK = 128        # points per parallel work item: each instruction loops over 
 
 # -- kernel ---------------------------------------------------------------------------------
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _norm3(x, y, z):
     return np.sqrt((x * x + y * y) + z * z)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _rz(x, y, z, q, k):
     dx, dy, dz = x - q[k], y - q[k + 1], z - q[k + 2]
     ax, ay, az = q[k + 3], q[k + 4], q[k + 5]
@@ -101,19 +101,19 @@ def _rz(x, y, z, q, k):
     return _norm3(dx - w * ax, dy - w * ay, dz - w * az), w
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _capped(rho, z, radius, h2):
     d0, d1 = rho - radius, abs(z) - h2
     m0, m1 = max(d0, 0.0), max(d1, 0.0)
     return -(min(max(d0, d1), 0.0) + np.sqrt(m0 * m0 + m1 * m1))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _sphere(x, y, z, q, k):
     return q[k + 3] - _norm3(x - q[k], y - q[k + 1], z - q[k + 2])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _box(x, y, z, q, k):
     qx = abs(x - q[k]) - q[k + 3]
     qy = abs(y - q[k + 1]) - q[k + 4]
@@ -123,13 +123,13 @@ def _box(x, y, z, q, k):
     return q[k + 6] - outside - inside
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _cylinder(x, y, z, q, k):
     rho, w = _rz(x, y, z, q, k)
     return _capped(rho, w, q[k + 6], q[k + 7])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _segment(rho, w, r0, z0, r1, z1):
     er, ez = r1 - r0, z1 - z0
     t = min(max(((rho - r0) * er + (w - z0) * ez) / (er * er + ez * ez), 0.0), 1.0)
@@ -138,7 +138,7 @@ def _segment(rho, w, r0, z0, r1, z1):
     return np.sqrt(dr * dr + dz * dz)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _frustum(rho, w, z0, a, z1, b, length):
     # primitives.frustum, the same operations in the same order
     hz, dr = z1 - z0, b - a
@@ -152,30 +152,30 @@ def _frustum(rho, w, z0, a, z1, b, length):
     return -out
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _cone(x, y, z, q, k):
     rho, w = _rz(x, y, z, q, k)
     return _frustum(rho, w, 0.0, q[k + 6], q[k + 7], q[k + 8], q[k + 9])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _torus(x, y, z, q, k):
     rho, w = _rz(x, y, z, q, k)
     return q[k + 7] - math.hypot(rho - q[k + 6], w)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _ellipsoid(x, y, z, q, k):
     n = _norm3((x - q[k]) / q[k + 3], (y - q[k + 1]) / q[k + 4], (z - q[k + 2]) / q[k + 5])
     return q[k + 6] * (1.0 - n)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _halfspace(x, y, z, q, k):
     return ((q[k] - x) * q[k + 3] + (q[k + 1] - y) * q[k + 4]) + (q[k + 2] - z) * q[k + 5]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _drill(x, y, z, q, k):
     rho, w = _rz(x, y, z, q, k)
     radius, shank, tip = q[k + 6], q[k + 7], q[k + 8]
@@ -187,7 +187,7 @@ def _drill(x, y, z, q, k):
     return f
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _leaves(op, x, y, z, q, k, v, m):
     # v[i] = the leaf's value at (x[i], y[i], z[i]), i < m: one loop per opcode
     if op == SPHERE:
@@ -216,14 +216,14 @@ def _leaves(op, x, y, z, q, k, v, m):
             v[i] = _drill(x[i], y[i], z[i], q, k)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _blend(a, b, q, k):
     r = a + b + math.hypot(a, b) if q[k + 3] == 1.0 else a + b - math.hypot(a, b)
     t1, t2 = a / q[k + 1], b / q[k + 2]
     return r + q[k] / ((1.0 + t1 * t1) + t2 * t2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _binaries(op, a, b, q, k, m):
     # a[i] = op(a[i], b[i]), i < m: the left operand is overwritten
     if op == MAX:
@@ -243,7 +243,7 @@ def _binaries(op, a, b, q, k, m):
             a[i] = _blend(a[i], b[i], q, k)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _join(op, a, b, r):
     if op == SMAX:
         w = min(max(0.5 + 0.5 * (a - b) / r, 0.0), 1.0)
@@ -260,26 +260,26 @@ def _join(op, a, b, r):
     return min(min(a, b), (a + b - r) * SQRT_HALF)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _joins(op, a, b, r, m):
     # a[i] = join(a[i], b[i]), i < m
     for i in range(m):
         a[i] = _join(op, a[i], b[i], r)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _extrude_join(a, b):
     return max(min(a, b), 0.0) - math.hypot(max(-a, 0.0), max(-b, 0.0))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _rect2(x, y, q, k):
     qx = abs(x - q[k]) - q[k + 2]
     qy = abs(y - q[k + 1]) - q[k + 3]
     return q[k + 4] - math.hypot(max(qx, 0.0), max(qy, 0.0)) - min(max(qx, qy), 0.0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _polygon(x, y, q, k):
     n = int(q[k])
     d2, sign = np.inf, 1.0
@@ -297,7 +297,7 @@ def _polygon(x, y, q, k):
     return -sign * np.sqrt(d2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _profiles(op, x, y, q, k, v, m):
     if op == CIRCLE:
         for i in range(m):
@@ -310,7 +310,7 @@ def _profiles(op, x, y, q, k, v, m):
             v[i] = _polygon(x[i], y[i], q, k)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _push_map(op, c, d, q, k, m):
     # d = the coordinates a section, a revolve or a repeat copy sees
     if op == PUSHZ0:
@@ -327,7 +327,7 @@ def _push_map(op, c, d, q, k, m):
                 d[j, i] = c[j, i] - min(max(r + o, -n), n) * s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _push_x(c, d, q, k, m):
     # d = A^-1 (c - t) for the m points of the coordinate rows c (3, CHUNK)
     for i in range(m):
@@ -337,7 +337,7 @@ def _push_x(c, d, q, k, m):
             d[j, i] = (dx * q[r] + dy * q[r + 1]) + dz * q[r + 2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _chunk(i0, m, code, q, ext, vs, cs):
     sp, lv = 0, 0
     for j in range(code.shape[0]):
@@ -382,7 +382,7 @@ def _chunk(i0, m, code, q, ext, vs, cs):
             sp += 1
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _run(points, code, q, ext, nv, nc, out):
     n = points.shape[0]
     for c in numba.prange((n + CHUNK - 1) // CHUNK):
@@ -408,12 +408,12 @@ def _run(points, code, q, ext, nv, nc, out):
 # difference: an R-function fold's running bound beyond +-BIG is clipped again before
 # the next operand, where numpy's fold keeps it; both are unbounded there.)
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _clip_big(x):
     return min(max(x, -BIG), BIG)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ileaves(op, blo, bhi, q, k, lipschitz, vlo, vhi, cx, cy, cz, m):
     if op == SPHERE:
         for i in range(m):
@@ -441,7 +441,7 @@ def _ileaves(op, blo, bhi, q, k, lipschitz, vlo, vhi, cx, cy, cz, m):
             vlo[i], vhi[i] = v - lipschitz * r, v + lipschitz * r
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ibinaries(op, alo, ahi, blo, bhi, q, k, m):
     # (alo, ahi) = op of the two intervals, i < m: the left operand is overwritten
     for i in range(m):
@@ -469,13 +469,13 @@ def _ibinaries(op, alo, ahi, blo, bhi, q, k, m):
                 ahi[i] = h1 + h2 - math.hypot(h1, h2) + dhi
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _sq_range(lo, hi):
     lo2, hi2 = lo * lo, hi * hi
     return (0.0 if lo <= 0 and hi >= 0 else min(lo2, hi2)), max(lo2, hi2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ipush_x(alo, ahi, dlo, dhi, q, k, m):
     # the box of the 8 corners of each box, each mapped by A^-1 (c - t)
     for i in range(m):
@@ -493,7 +493,7 @@ def _ipush_x(alo, ahi, dlo, dhi, q, k, m):
                 dhi[j, i] = max(dhi[j, i], v)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _ichunk(i0, m, code, q, lip, elo, ehi, vlo, vhi, clo, chi, tmp):
     sp, lv = 0, 0
     for j in range(code.shape[0]):
@@ -525,7 +525,7 @@ def _ichunk(i0, m, code, q, lip, elo, ehi, vlo, vhi, clo, chi, tmp):
             sp += 1
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", parallel=True)
 def _run_interval(lo, hi, code, q, lip, elo, ehi, nv, nc, flo, fhi):
     n = lo.shape[0]
     for c in numba.prange((n + CHUNK - 1) // CHUNK):
