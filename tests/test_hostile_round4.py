@@ -155,3 +155,25 @@ def test_a_closed_mesh_with_a_non_manifold_edge_is_not_pointed_at_fill():
     assert "volcsg fill" not in str(e.value)
     with pytest.raises(ParameterError, match="close it first with `volcsg fill`, or `close = true`"):
         check_closed(np.vstack([tet, tet[:3] + 4]), "open.ply")
+
+
+def test_a_domain_too_large_to_mesh_and_prove_is_refused_from_a_coarse_count():
+    """The classic CSG solid at 2048 voxels a side: sampled it held 7 GiB and its mesh and
+    proof were killed for memory; a count at 4x the voxel size refuses it first."""
+    from volcsg.errors import MemoryBudgetError
+    from volcsg.pipeline import sample_mesh
+    from volcsg.sampling.grid import estimated_blocks, in_pieces
+    from volcsg.scene import load_scene
+    part = load_scene(Path(__file__).parent.parent / "scenes" / "csg_classic.toml").objects["part"]
+    h = 2.7 / 2048
+    est = estimated_blocks(part, h)
+    assert est is not None and 2e6 < est < 4e6          # 2.7M at 4h x 16 (2.6-2.7M at 8h, 16h)
+    with pytest.raises(MemoryBudgetError, match=r"meshing and proving the result would need about .* GiB, "
+                                                r"over the budget of 8\.00 GiB; use a larger voxel size"):
+        sample_mesh(part, h, memory_budget=8 * 2 ** 30)
+    assert estimated_blocks(part, 0.05) is None          # a small domain is not counted twice
+    with pytest.raises(MemoryBudgetError, match="needs an estimated .* GiB"):
+        volcsg.sample(part, 2.7 / 8192, memory_budget=2 ** 30)
+    seen = []
+    in_pieces(1000, 3, lambda s, e: seen.append((s, e)))
+    assert seen[0] == (0, 3) and seen[-1][1] == 1000 and all(a[1] == b[0] for a, b in zip(seen, seen[1:]))

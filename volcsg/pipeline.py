@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 from numpy.typing import ArrayLike
 
-from .meshing.mesh import mesh
+from .meshing.mesh import check_proof_budget, mesh
 from .sampling.grid import sample
 
 if TYPE_CHECKING:        # for the annotations only
@@ -43,7 +43,13 @@ def sample_mesh(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | N
     mesh : Mesh
     """
     if cluster is None:
+        from .sampling.grid import estimated_blocks
+        from .sampling.octree import BLOCK
+        blocks = estimated_blocks(shape, voxel_size, bounds, band)    # a large domain: before the long part
+        if blocks is not None:
+            check_proof_budget(blocks * BLOCK ** 3 / max(2 * band, 1), memory_budget)
         g = sample(shape, voxel_size, bounds=bounds, band=band, memory_budget=memory_budget, progress=progress)
+        check_proof_budget(g.active_voxels / max(2 * g.band, 1), memory_budget)     # every mesh is proved
         return g, mesh(g, method, adaptivity, progress=progress, memory_budget=memory_budget)
     from .parallel.tiles import extract
 

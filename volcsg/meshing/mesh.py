@@ -35,6 +35,26 @@ from ..util import default_budget, gib, progress_bar
 from .bricks import MC_BRICK, ZERO_NUDGE, brick_origins, brick_triangles, join, weld
 
 BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
+# the grid held, its mesh and manifold3d's proof of it at once, per surface voxel (measured
+# 664 on the classic CSG solid at 512: grid 127, mesh 104, the proof's peak 433)
+BYTES_PER_PROVED_SURFACE_VOXEL = 700
+
+
+def check_proof_budget(surface_voxels, budget=None):
+    """Refuse a mesh that could not be made and proved in ``budget`` bytes (default half
+    of RAM): the grid, the mesh and manifold3d's proof are held together, about
+    :data:`BYTES_PER_PROVED_SURFACE_VOXEL` per surface voxel.
+
+    Raises
+    ------
+    MemoryBudgetError
+        Saying what it would need, before the meshing starts.
+    """
+    budget = default_budget() if budget is None else int(budget)
+    need = int(surface_voxels * BYTES_PER_PROVED_SURFACE_VOXEL)
+    if need > budget:
+        raise MemoryBudgetError(f"meshing and proving the result would need about {gib(need)}, over the "
+                                f"budget of {gib(budget)}; use a larger voxel size")
 
 
 class Mesh:

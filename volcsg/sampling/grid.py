@@ -405,11 +405,23 @@ def in_pieces(n, first, run):
         k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))
 
 
+def estimated_blocks(shape, voxel_size, bounds=None, band=3):
+    """About how many active blocks :func:`sample` will find, from a count at 4x the
+    voxel size (64x fewer voxels, the same band in voxels: a surface's blocks grow as
+    4^2), for a field program whose domain is over :data:`COARSE_ESTIMATE_VOXELS`;
+    None for a smaller domain or a shape that does not lower (then nothing is counted)."""
+    from ..shapes.program import lower
+    h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
+    i0, i1, _, _ = domain(lo, hi, h, band)
+    if np.prod((i1 - i0).astype(float)) <= COARSE_ESTIMATE_VOXELS:
+        return None
+    program = lower(shape)
+    return None if program is None else program_blocks_count(program, 4 * h, lo, hi, band) * 16
+
+
 def _refuse_by_estimate(program, h, lo, hi, band, budget, per_block):
-    """Count the blocks at ``4 h`` (64x fewer voxels, the same band in voxels): a surface's
-    blocks grow as ``(4)^2``; refuse when that estimate needs over 1.5x ``budget``."""
-    coarse = program_blocks_count(program, 4 * h, lo, hi, band)
-    estimate = coarse * 16
+    """Refuse when :func:`estimated_blocks` needs over 1.5x ``budget``."""
+    estimate = program_blocks_count(program, 4 * h, lo, hi, band) * 16
     if estimate * per_block > 1.5 * budget:
         _over_budget(h, estimate * per_block, estimate, budget, "an estimated ")
 
