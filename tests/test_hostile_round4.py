@@ -162,7 +162,8 @@ def test_a_domain_too_large_to_mesh_and_prove_is_refused_from_a_coarse_count():
     proof were killed for memory; a count at 4x the voxel size refuses it first."""
     from volcsg.errors import MemoryBudgetError
     from volcsg.pipeline import sample_mesh
-    from volcsg.sampling.grid import estimated_blocks, in_pieces
+    from volcsg.sampling.grid import estimated_blocks
+    from volcsg.util import in_pieces
     from volcsg.scene import load_scene
     part = load_scene(Path(__file__).parent.parent / "scenes" / "csg_classic.toml").objects["part"]
     h = 2.7 / 2048

@@ -40,7 +40,7 @@ EXIT_OK, EXIT_INVALID, EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1,
 # Ceilings of the command's options (issue 13: no input may eat the machine), checked
 # when the arguments are parsed or, for those that need the input's extent, right
 # after the input is read and before anything is fitted, sampled or written.
-MAX_SAMPLES = 10 ** 7           # fill --samples: surface points of the fit
+MAX_SAMPLES = 10 ** 6           # fill --samples: surface points of the fit (10x the default's cap; ~90 s)
 MIN_VOXELS_PER_EXTENT = 4       # fill --voxel-size <= largest extent / 4
 MAX_VOXELS_PER_EXTENT = 8192    # fill --voxel-size >= largest extent / 8192
 MIN_SPACING = 1e-9              # fill --spacing: world units

@@ -4,6 +4,7 @@ Nothing here knows about Shapes, grids or meshes.
 """
 import os
 import sys
+import time
 
 import numpy as np
 from tqdm import tqdm
@@ -99,3 +100,21 @@ def default_voxel_size(lo, hi):
     """
     return float((np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)).max()) \
         / DEFAULT_RESOLUTION
+
+
+PIECE_SECONDS = 0.2     # one piece of a long kernel: the answer time to a signal
+
+
+def in_pieces(n, first, run):
+    """``run(s, e)`` over ``[0, n)`` in consecutive slices, the first ``first`` long, each
+    next one sized from the last one's time to take about :data:`PIECE_SECONDS`: a
+    kernel that cannot be interrupted returns often enough for Python to answer a
+    signal (raised between two pieces)."""
+    s, k = 0, max(1, int(first))
+    while s < n:
+        e = min(n, s + k)
+        t = time.perf_counter()
+        run(s, e)
+        dt = time.perf_counter() - t
+        s = e
+        k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))

@@ -371,13 +371,11 @@ def interval_reference(lo, hi, centers, weights, rho, kernel):
 # -- Poisson-disk subsampling: a minimum separation keeps the CSRBF systems well conditioned
 
 @numba.njit(cache=True)
-def _poisson(points, order, r, tkeys, tslot, mask, start, count, sorted_index):
+def _poisson(points, order, r, tkeys, tslot, mask, start, count, sorted_index, removed, keep, t0, t1):
+    # the greedy pass over order[t0:t1], carrying removed and keep from the pieces before
     inv = 1.0 / r
     r2 = r * r
-    n = points.shape[0]
-    removed = np.zeros(n, dtype=np.bool_)
-    keep = np.zeros(n, dtype=np.bool_)
-    for t in range(n):
+    for t in range(t0, t1):
         i = order[t]
         if removed[i]:
             continue
@@ -425,10 +423,15 @@ def poisson_subsample(points, r):
     ValueError
         If ``r`` is too small for the extent of the points (see :class:`CellTable`).
     """
+    from ..util import in_pieces
     points = np.ascontiguousarray(points, dtype=np.float64)
     t = CellTable(points, np.zeros(len(points)), r)
-    keep = _poisson(points, np.arange(len(points)), float(r), t.tkeys, t.tslot, t.mask, t.start,
-                    t.count, t.order.astype(np.int64))
+    order, sorted_index = np.arange(len(points)), t.order.astype(np.int64)
+    removed = np.zeros(len(points), dtype=np.bool_)
+    keep = np.zeros(len(points), dtype=np.bool_)
+    # in pieces of ~0.2 s: a dense cloud (10^6 points on a few triangles) took 86 s in one call
+    in_pieces(len(points), 4096, lambda a, b: _poisson(points, order, float(r), t.tkeys, t.tslot, t.mask,
+                                                       t.start, t.count, sorted_index, removed, keep, a, b))
     return np.flatnonzero(keep)
 
 

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from . import vdb
 from ..io.atomic import atomic_path
 from ..errors import BoundsError, EmptyResultError, MemoryBudgetError, ParameterError, not_finite
-from ..util import default_budget, gib, progress_bar
+from ..util import default_budget, gib, in_pieces, progress_bar
 from ..shapes.base import Shape
 from .octree import BLOCK, BYTES_PER_BLOCK, LEAF, active_blocks, check_args, domain
 
@@ -344,7 +344,7 @@ def program_blocks(program, h, lo, hi, band, budget):
     evaluated with its own shortened tape.  Returns ``blocks (B, 3)``, ``values (B, 64)``,
     ``(i0, i1)`` and the tape lengths per level (see :func:`sample`).
 
-    The walk runs in pieces of roots of about :data:`PIECE_SECONDS` each, so that a
+    The walk runs in pieces of roots of about :data:`volcsg.util.PIECE_SECONDS` each, so that a
     Ctrl-C or SIGTERM is answered between two pieces; a large domain is first counted
     at four times the voxel size, and a count that would need more than ``budget`` is
     refused from that estimate (then from the running count) before the long part.
@@ -386,23 +386,7 @@ def program_blocks(program, h, lo, hi, band, budget):
     return blocks, values, (i0, i1), {"full": len(tape), "levels": levels}
 
 
-PIECE_SECONDS = 0.2                 # a piece of the octree walk: the answer time to a signal
 COARSE_ESTIMATE_VOXELS = 1024 ** 3  # domains above this are estimated at 4h first
-
-
-def in_pieces(n, first, run):
-    """``run(s, e)`` over ``[0, n)`` in consecutive slices, the first ``first`` long, each
-    next one sized from the last one's time to take about :data:`PIECE_SECONDS`: a
-    kernel that cannot be interrupted returns often enough for Python to answer a
-    signal (raised between two pieces)."""
-    s, k = 0, max(1, int(first))
-    while s < n:
-        e = min(n, s + k)
-        t = time.perf_counter()
-        run(s, e)
-        dt = time.perf_counter() - t
-        s = e
-        k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))
 
 
 def estimated_blocks(shape, voxel_size, bounds=None, band=3):
