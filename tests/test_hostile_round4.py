@@ -178,3 +178,43 @@ def test_a_domain_too_large_to_mesh_and_prove_is_refused_from_a_coarse_count():
     seen = []
     in_pieces(1000, 3, lambda s, e: seen.append((s, e)))
     assert seen[0] == (0, 3) and seen[-1][1] == 1000 and all(a[1] == b[0] for a, b in zip(seen, seen[1:]))
+
+
+def _expressions():
+    from hypothesis import strategies as st
+    leaf = st.sampled_from(["x", "y", "z", "0", "1", "0.5", "2", "1e300"])
+
+    def grow(sub):
+        binary = st.tuples(sub, st.sampled_from(["+", "-", "*", "/", "^"]), sub).map(
+            lambda t: f"({t[0]} {t[1]} {t[2]})" if t[1] != "^" else f"({t[0]})^{len(t[2]) % 4 - 2}")
+        unary = st.tuples(st.sampled_from(["sqrt", "log", "exp", "abs", "sin"]), sub).map(lambda t: f"{t[0]}({t[1]})")
+        pair = st.tuples(st.sampled_from(["min", "max", "atan2"]), sub, sub).map(lambda t: f"{t[0]}({t[1]}, {t[2]})")
+        return binary | unary | pair
+    return st.recursive(leaf, grow, max_leaves=8)
+
+
+def test_generated_formulas_mesh_or_are_refused_in_one_clean_error():
+    """Formulas with divisions, logarithms, roots and powers of every sign (a zero, an
+    overflow, a NaN somewhere): sampling gives a valid mesh or a VolcsgError, never a
+    SystemError from numba, a ZeroDivisionError or a mesh cut open."""
+    from hypothesis import HealthCheck, given, settings
+
+    from volcsg.errors import VolcsgError
+
+    @settings(max_examples=60, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+    @given(expr=_expressions(), boxed=st_booleans())
+    def check(expr, boxed):
+        text = f"min({expr}, 1 - abs(x), 1 - abs(y), 1 - abs(z))" if boxed else expr
+        f = volcsg.formula(text, bounds=([-1.2] * 3, [1.2] * 3))
+        try:
+            m = volcsg.mesh(volcsg.sample(f, 0.25))
+        except VolcsgError:
+            return
+        assert volcsg.validate(m).ok, text
+        assert np.all(np.abs(m.vertices) <= 1.2 + 1e-9), text
+    check()
+
+
+def st_booleans():
+    from hypothesis import strategies as st
+    return st.booleans()
