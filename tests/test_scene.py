@@ -90,7 +90,7 @@ BALL = '[objects.ball]\ntype = "sphere"\nradius = 1.0\n'
     ('[objects.ball]\ntype = "sphere"\nradius = 1.0\ncolour = "red"\n', r"objects\.ball\.colour: unknown parameter"),
     ('[objects.ball]\ntype = "blob"\n', r"objects\.ball\.type: unknown type 'blob'"),
     ('[objects.ball]\ntype = "sphere"\nradius = 1.0\ncenter = [0, 0]\n', r"objects\.ball\.center: must be a list of 3"),
-    (BALL + '[objects]\nout = "ball | "\n', r"objects\.out: unexpected the end"),
+    (BALL + '[objects]\nout = "ball | "\n', r"objects\.out: unexpected end of the expression"),
     (BALL + '[objects]\nout = "ball $ ball"\n', r"unexpected character '\$'"),
     (BALL + '[objects]\nout = "__import__(ball)"\n', r"unknown function '__import__'"),
     (BALL + '[objects]\nout = "offset(ball)"\n', r"offset\(\): missing a required argument: 'distance'"),
@@ -188,7 +188,7 @@ def test_precedence_follows_python():
 
 
 @pytest.mark.parametrize("text, match", [
-    ("a |", "unexpected the end"),
+    ("a |", "unexpected end of the expression"),
     ("(a | a", r"expected '\)'"),
     ("a a", "unexpected 'a'"),
     ("", "empty expression"),

@@ -185,7 +185,7 @@ EXAMPLES = {
     "extract": "volcsg extract scenes/csg_classic.toml -o part.ply --workers 2",
     "fill": "volcsg fill scan.ply -o scan_filled.ply --max-hole 200",
     "validate": "volcsg validate part.stl --json",
-    "info": "volcsg info out/csg_classic.vdb",
+    "info": "volcsg info out/part.vdb          # after: volcsg run scenes/csg_classic.toml -o out",
 }
 
 
@@ -208,14 +208,16 @@ def _add_scene_commands(sub):
     """``run``, ``restore`` and ``extract``: the commands that read a scene file."""
     r = sub.add_parser("run", help="run a scene file into an output folder")
     r.add_argument("scene", type=Path)
-    r.add_argument("-o", "--outdir", type=Path, default=Path("out"))
+    r.add_argument("-o", "--outdir", type=Path, default=Path("out"),
+                   help="output folder (default ./out; made if missing, locked while the run writes)")
     r.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size")
     r.add_argument("--seed", type=_seed, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(r)
     rs = sub.add_parser("restore", help="run a scene's [reconstruct] section (and its objects)")
     rs.add_argument("scene", type=Path)
-    rs.add_argument("-o", "--outdir", type=Path, default=Path("out"))
+    rs.add_argument("-o", "--outdir", type=Path, default=Path("out"),
+                    help="output folder (default ./out; made if missing, locked while the run writes)")
     rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
                     help="override the section's methods (%(choices)s); "
                          "auto: the one predicted best on hidden surviving surface")

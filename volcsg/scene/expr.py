@@ -264,7 +264,7 @@ class _Parser:
             if self.peek()[1] == "(":
                 return self.call(value, pos)
             return self.resolve(value, self.text, pos)
-        found = "the end" if kind == "end" else repr(value)
+        found = "end of the expression" if kind == "end" else repr(value)
         raise ExprError(f"unexpected {found}", self.text, pos)
 
     def call(self, name, pos):
