@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import DRILLED_BALL_RESTORE
 
 import volcsg
 from volcsg.cli import main, one_line
@@ -24,21 +25,7 @@ from volcsg.shapes.models import molar_heights
 ROOT = Path(__file__).parent.parent
 PY = sys.executable
 BALL = '[objects.ball]\ntype = "sphere"\nradius = 1.0\n'
-RECONSTRUCT = """
-[objects.drill]
-type = "drill"
-entry = [0.3, 0.2, 2.0]
-direction = [0.0, 0.0, -1.0]
-diameter = 0.8
-depth = 1.5
-[objects]
-damaged = "ball - drill"
-[reconstruct]
-damaged = "damaged"
-region = "drill"
-reference = "ball"
-methods = ["csrbf"]
-"""
+RECONSTRUCT = "\n" + DRILLED_BALL_RESTORE + 'methods = ["csrbf"]\n'
 
 
 def refused(capsys, argv, *named, out=None):

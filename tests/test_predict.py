@@ -4,6 +4,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import DRILLED_BALL_RESTORE
 
 import volcsg
 from volcsg.cli import main
@@ -84,19 +85,7 @@ radius = 1.0
 [objects.model]
 type = "sphere"
 radius = 1.02
-[objects.drill]
-type = "drill"
-entry = [0.3, 0.2, 2.0]
-direction = [0.0, 0.0, -1.0]
-diameter = 0.8
-depth = 1.5
-[objects]
-damaged = "ball - drill"
-[reconstruct]
-damaged = "damaged"
-region = "drill"
-reference = "ball"
-{methods}
+""" + DRILLED_BALL_RESTORE + """{methods}
 templates = {templates}
 control_points = 10
 population = 8
