@@ -62,11 +62,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 import volcsg
+from volcsg.io.jsonsafe import dumps_strict
 from volcsg.restoration.fill import surface_samples
 from volcsg.meshing.mesh import Mesh
 from volcsg.restoration.measures import mesh_folds, roughness
@@ -387,7 +389,20 @@ def real(defects=None):
                   f"{row['predicted_rms'] if row['predicted_rms'] is None else round(row['predicted_rms'], 4)}  "
                   f"rough x{row['roughness_ratio'] or float('nan'):.2f}  components {row['components']}  valid={row['valid']}  "
                   f"{row['seconds']:.1f} s" + (f"  chose {rep.chosen}" if rep.chosen else ""), flush=True)
-    singles = [r for r in rows if "refused" not in r and r["candidate"] != "auto" and r["predicted_rms"] is not None]
+    return real_summary(h, rows)
+
+
+def real_summary(h, rows):
+    """The per-defect summary of :func:`real`'s rows and the rank correlation, printed.
+    A candidate whose fill has no face in the hole (hole RMS NaN) is left out of the
+    correlations and said."""
+    from scipy.stats import spearmanr
+
+    for r in rows:
+        if r.get("hole_rms") is not None and not math.isfinite(r["hole_rms"]):
+            print(f"{r['defect']:10} {r['candidate']}: no face of its fill in the hole; left out of the figures")
+    singles = [r for r in rows if "refused" not in r and r["candidate"] != "auto" and r["predicted_rms"] is not None
+               and math.isfinite(r["hole_rms"])]
     rho = float(spearmanr([r["predicted_rms"] for r in singles], [r["hole_rms"] for r in singles])[0])
     summary = []
     for name in dict.fromkeys(r["defect"] for r in rows):
@@ -462,7 +477,7 @@ def main():
     else:
         rows = noise() if args.noise else family(args.family) if args.family else run(args.cases)
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=2))
+        args.json.write_text(dumps_strict(rows, indent=2))          # NaN -> null, said beside
     if args.plot and args.family:
         family_plot(rows, args.plot)
 
