@@ -218,3 +218,9 @@ def test_generated_formulas_mesh_or_are_refused_in_one_clean_error():
 def st_booleans():
     from hypothesis import strategies as st
     return st.booleans()
+
+
+def test_an_unused_formula_parameter_is_refused_by_name():
+    with pytest.raises(ParameterError, match=r"formula: parameter 'radius' is not used by the formula"):
+        volcsg.formula("r - sqrt(x*x + y*y + z*z)", r=1.0, radius=2.0)
+    assert volcsg.formula("r - x", r=1.0)(np.zeros((1, 3)))[0] == 1.0

@@ -34,7 +34,8 @@ class Report:
         Surface area (manifold3d's, or the mesh's own when the status is not
         ``NoError``), square world units.
     genus : int or None
-        None unless the status is ``NoError``.
+        The handles summed over the components (``components - chi / 2``: 0 for any
+        number of balls, never negative); None unless the status is ``NoError``.
     components : int
         Connected components (0 unless the status is ``NoError``).
     boundary_edges : int
@@ -157,8 +158,10 @@ def validate(mesh: Mesh) -> Report:
         # components by one union-find pass over the faces: manifold3d's decompose() builds
         # a Manifold per component (28 s for the 242 letters of the Prospero plate)
         from ._edges import component_count
-        genus = int(man.genus())
         components = int(component_count(np.ascontiguousarray(mesh.faces), len(mesh.vertices)))
+        # manifold3d's genus is 1 - chi/2 over all components (-20 for 21 balls); the handles
+        # summed over the components are that plus components - 1 (never negative)
+        genus = int(man.genus()) + max(components - 1, 0)
         if volume <= 0:
             problems.append(f"inside-out: signed volume {volume:g} <= 0")
     lo, hi = mesh.bounds

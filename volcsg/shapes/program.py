@@ -314,6 +314,7 @@ class _Parser:
 
     def __init__(self, text, params, builder):
         self.text, self.params, self.b = text, params, builder
+        self.used = set()                 # the parameters the text names
         self.toks = []
         pos = 0
         while True:
@@ -412,6 +413,7 @@ class _Parser:
             if val in ("x", "y", "z"):
                 return self.b.var("xyz".index(val))
             if val in self.params:
+                self.used.add(val)
                 return self.b.const(self.params[val])
             if val in CONSTANTS:
                 return self.b.const(CONSTANTS[val])
@@ -516,6 +518,9 @@ def formula(text: str, bounds: Sequence[ArrayLike] | None = None, **params: floa
     result = p.expr()
     if p.peek()[0] != "end":
         p.error("expected an operator or the end")
+    unused = sorted(set(values) - p.used)
+    if unused:
+        raise ParameterError(f"formula: parameter {unused[0]!r} is not used by the formula (a misspelt name?)")
     return Program(b.tape(result), _box_bounds(bounds, "formula"), "formula", text.strip())
 
 
