@@ -99,8 +99,9 @@ CASES = {
     "bend": (lambda: bend(volcsg.box((1.6, 0.3, 0.3)), 0.5), None),      # area by quadrature
     "taper": (lambda: taper(volcsg.box(1.2), 0.5), 1.44 * 1.2 * 1.75 / 3),
 }
-GENUS = {"revolve_torus": 1, "revolve_rectangle": 1, "repeat": -26, "repeat_off_centre": -4, "mirror": -1, "polar_array": -5,
-         "shell_inside": -1, "shell_center": -1, "shell_outside": -1}      # manifold3d: 1 - chi/2 over all components
+GENUS = {"revolve_torus": 1, "revolve_rectangle": 1}     # the handles summed over the components
+COMPONENTS = {"repeat": 27, "repeat_off_centre": 5, "mirror": 2, "polar_array": 6,
+              "shell_inside": 2, "shell_center": 2, "shell_outside": 2}   # the parts (balls: genus 0 each)
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -113,7 +114,7 @@ def test_volume_within_one_percent_at_1_128(name):
     rep = volcsg.validate(volcsg.mesh(grid))
     assert rep.ok, rep.problems
     assert rep.volume == pytest.approx(exact, rel=0.01)
-    assert rep.genus == GENUS.get(name, 0)
+    assert rep.genus == GENUS.get(name, 0) and rep.components == COMPONENTS.get(name, 1)
 
 
 def _manifold_repeat():
@@ -140,7 +141,7 @@ def test_overlapping_copies_match_manifold3d_booleans(make):
     shape, ref = make()
     lo, hi = shape.bounds
     rep = volcsg.validate(volcsg.mesh(volcsg.sample(shape, float((hi - lo).max()) / 128)))
-    assert rep.ok and rep.genus == ref.genus()
+    assert rep.ok and rep.genus == ref.genus() + rep.components - 1     # manifold3d's: 1 - chi/2 in all
     assert rep.volume == pytest.approx(ref.volume(), rel=0.01)
 
 
