@@ -175,6 +175,10 @@ CORPUS = {
     "truncated_binary.ply": ply_binary()[:-7],
     "no_properties_binary.ply": ply_binary().replace(b"element face", b"element junk 1000000000000\nelement face"),
     "inf_binary.ply": ply_binary(v=[(0, 0, 0), (1, 0, 0), (0, float("inf"), 0), (0, 0, 1)]),
+    # a no-break space (0xa0) for the space before a count: one word to MeshLab (a segfault
+    # found by the mutation test), so refused by our header check
+    "nbsp_count_binary.ply": ply_binary().replace(b"element face 4", b"element face\xa04"),
+    "nbsp_property_binary.ply": ply_binary().replace(b"property float y", b"property\xa0float y"),
     # STL
     "truncated.stl": stl_binary()[:-13],
     "claims_billion.stl": stl_binary(n=10 ** 9),

@@ -106,9 +106,13 @@ def _ply_header(path, head):
     lines = head[:end.start()].decode("latin-1").splitlines()
     fmt, elements = None, []
     for no, line in enumerate(lines[1:], 2):
-        t = line.split()
+        # spaces and tabs only: str.split() also splits at a no-break space (0xa0 in
+        # latin-1), where MeshLab's reader sees one word and crashed (a mutated header)
+        t = [w for w in re.split(r"[ \t]+", line) if w]
         if not t or t[0] in ("comment", "obj_info"):
             continue
+        if any(not w.isascii() or not w.isprintable() for w in t):
+            _fail(path, f"line {no}", f"bad PLY header line {_show(line)} (a byte that is not printable ASCII)")
         if t[0] == "format" and len(t) == 3 and t[1] in _PLY_FORMATS and t[2] == "1.0" and fmt is None:
             fmt = t[1]
         elif t[0] == "element" and len(t) == 3:
