@@ -2,6 +2,7 @@
 import json
 
 import pytest
+from conftest import DRILLED_BALL_RESTORE
 
 from volcsg.cli import main
 
@@ -13,19 +14,7 @@ voxel_size = 0.08
 [objects.ball]
 type = "sphere"
 radius = 1.0
-[objects.drill]
-type = "drill"
-entry = [0.3, 0.2, 2.0]
-direction = [0.0, 0.0, -1.0]
-diameter = 0.8
-depth = 1.5
-[objects]
-damaged = "ball - drill"
-[reconstruct]
-damaged = "damaged"
-region = "drill"
-reference = "ball"
-methods = ["csrbf", "blend_ga"]
+""" + DRILLED_BALL_RESTORE + """methods = ["csrbf", "blend_ga"]
 control_points = 10
 population = 8
 generations = 5
