@@ -350,22 +350,18 @@ def program_blocks(program, h, lo, hi, band, budget):
     refused from that estimate (then from the running count) before the long part.
 
     Raises MemoryBudgetError, counted before the values are allocated."""
-    from ..shapes.ops_kernel import count_blocks, fill_blocks, workers
+    from ..shapes.ops_kernel import fill_blocks, workers
     i0, i1, size, roots = domain(lo, hi, h, band)
     tape = program.tape
     per_block = BYTES_PER_BLOCK + BLOCK ** 3 * 8
     if np.prod((i1 - i0).astype(float)) > COARSE_ESTIMATE_VOXELS:
         _refuse_by_estimate(program, h, lo, hi, band, budget, per_block)
-    found = np.zeros(len(roots), dtype=np.int64)
     nw = workers(len(roots))
 
-    def count(s, e):
-        with np.errstate(all="ignore"):
-            count_blocks(tape.ssa, tape.imm, roots[s:e], size, BLOCK, i1, h, band * h, found[s:e], nw)
-        so_far = int(found[:e].sum())
+    def within_budget(so_far):
         if so_far * per_block > budget:
             _over_budget(h, so_far * per_block, so_far, budget, "at least ")
-    in_pieces(len(roots), nw, count)
+    found = _count_roots(tape, roots, size, i1, h, band, within_budget)
     total = int(found.sum())
     start = np.concatenate([[0], np.cumsum(found)[:-1]]).astype(np.int64)
     blocks = np.empty((total, 3), dtype=np.int64)
@@ -413,17 +409,24 @@ def _refuse_by_estimate(program, h, lo, hi, band, budget, per_block):
 def program_blocks_count(program, h, lo, hi, band):
     """The number of active blocks of ``program`` at voxel size ``h`` (the walk's count
     only, in pieces)."""
+    _, i1, size, roots = domain(lo, hi, h, band)
+    return int(_count_roots(program.tape, roots, size, i1, h, band).sum())
+
+
+def _count_roots(tape, roots, size, i1, h, band, each=None):
+    """The active blocks under each root (``count_blocks``), in pieces; ``each(so_far)``
+    is called after every piece with the count so far (a budget check may raise)."""
     from ..shapes.ops_kernel import count_blocks, workers
-    i0, i1, size, roots = domain(lo, hi, h, band)
-    tape = program.tape
     found = np.zeros(len(roots), dtype=np.int64)
     nw = workers(len(roots))
 
     def count(s, e):
         with np.errstate(all="ignore"):
             count_blocks(tape.ssa, tape.imm, roots[s:e], size, BLOCK, i1, h, band * h, found[s:e], nw)
+        if each is not None:
+            each(int(found[:e].sum()))
     in_pieces(len(roots), nw, count)
-    return int(found.sum())
+    return found
 
 
 def _over_budget(h, need, blocks, budget, how="about "):
