@@ -41,3 +41,17 @@ def test_the_warm_up_leaves_its_marker(tmp_path, monkeypatch):
     seconds = warmup.warm(lines.append)
     assert marker.is_file() and seconds > 0 and len(lines) == 4
     assert warmup.kernels_warm()
+
+
+def test_a_failing_second_process_is_said_and_leaves_no_marker(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    marker = tmp_path / "kernels.warm"
+    monkeypatch.setattr(warmup, "MARKER", marker)
+    monkeypatch.setattr(warmup, "_start_restorations", lambda: subprocess.Popen(
+        [sys.executable, "-c", "print('compiling'); raise SystemExit('the kernels broke')"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT))
+    with pytest.raises(RuntimeError, match="(?s)restorations' process failed \\(exit 1\\).*the kernels broke"):
+        warmup.warm(parallel=True)
+    assert not marker.exists()
