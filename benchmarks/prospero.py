@@ -138,11 +138,11 @@ def main():
 
     # 2. the section
     res = args.resolution
-    volcsg.slice(prog, res)                                    # warm
+    volcsg.slice(prog, res, bounds=bounds)                                  # warm
     best, stats = np.inf, None
     for _ in range(5):
         st = {}
-        img = volcsg.slice(prog, res, stats=st)
+        img = volcsg.slice(prog, res, bounds=bounds, stats=st)
         if st["seconds"] < best:
             best, stats = st["seconds"], st
     t = time.perf_counter()

@@ -220,6 +220,42 @@ def test_slice_of_a_tree_without_arithmetic_form():
     np.testing.assert_array_equal(img, brute_force(part, 130, 0.1))
 
 
+def test_slice_pixels_are_square_on_a_long_plate():
+    # a 61 x 41 plate with a round hole: the longer side gets the resolution, the hole stays round
+    plate = volcsg.box(size=(61.0, 41.0, 10.0)) - volcsg.cylinder(8.0, 20.0)
+    for engine in ("program", "numpy"):
+        shape = plate if engine == "program" else plate - volcsg.extrude(volcsg.regular_polygon(5, 0.5), 3.0).translate((25, 15, 0))
+        stats = {}
+        img = volcsg.slice(shape, 512, stats=stats)
+        assert img.shape == (344, 512)                     # 41 / 61 * 511 + 1 rows
+        assert stats["pruned"] is (engine == "program")
+        d, (x0, y0) = stats["pixel"], stats["origin"]
+        assert d == pytest.approx(61.0 / 511)
+        row, col = img[img.shape[0] // 2], img[:, img.shape[1] // 2]
+        across = (~row[100:-100]).sum(), (~col[50:-50]).sum()        # the hole, not the plate's edges
+        assert abs(across[0] - across[1]) <= 1 and across[0] * d == pytest.approx(16.0, abs=2 * d)
+        # every pixel is the shape's value at its centre
+        c, r = np.meshgrid(np.arange(img.shape[1]), np.arange(img.shape[0]))
+        p = np.stack([x0 + c.ravel() * d, y0 - r.ravel() * d, np.zeros(c.size)], axis=1)
+        np.testing.assert_array_equal(img.ravel(), shape(p) > 0)
+
+
+def test_slice_in_a_window():
+    s = two_discs()
+    whole = volcsg.slice(s, 300)
+    lo, hi = s.bounds
+    assert np.array_equal(volcsg.slice(s, 300, bounds=s.bounds), whole)        # 3-D bounds: their x-y
+    stats = {}
+    img = volcsg.slice(s, 200, bounds=((lo[0], lo[1]), (0.5 * (lo[0] + hi[0]), hi[1])), stats=stats)
+    assert img.shape[0] == 200 and stats["origin"][0] == pytest.approx(lo[0], abs=stats["pixel"])
+    # a formula without bounds is sliced in a window
+    half = volcsg.slice(volcsg.formula("y - 0.5"), 101, bounds=((-1, -1), (1, 1)))
+    assert half[:25].all() and not half[26:].any()
+    for bad in (((0, 0), (0, 1)), ((0, 0), (1, float("nan"))), "window", ((0, 0),)):
+        with pytest.raises(ParameterError, match="bounds must be"):
+            volcsg.slice(s, 64, bounds=bad)
+
+
 def test_slice_arguments():
     with pytest.raises(BoundsError, match="x-y bounds"):
         volcsg.slice(volcsg.formula("1 - x*x"), 64)
