@@ -41,6 +41,7 @@ from .shapes import Volume
 from .sampling.volumes import from_mesh, load_volume
 from .shapes import Program, formula, load_program
 from .sampling.section import slice
+from .show import render
 from .shapes import (bend, circle, circular_array, extrude, mirror, orient, polar_array, polygon,
                      rectangle, regular_polygon, repeat, revolve, shell, taper, twist)
 
@@ -64,7 +65,7 @@ __all__ = [
     "Shape", "sphere", "box", "cylinder", "cone", "torus", "ellipsoid", "halfspace", "drill",
     "union", "intersection", "difference", "complement", "blend_union", "blend_intersection",
     "offset", "circle", "rectangle", "polygon", "regular_polygon", "extrude", "revolve", "shell",
-    "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper", "elevation", "load_elevation", "Volume", "formula", "load_program", "Program", "slice", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
+    "repeat", "mirror", "polar_array", "circular_array", "orient", "twist", "bend", "taper", "elevation", "load_elevation", "Volume", "formula", "load_program", "Program", "slice", "render", "from_mesh", "load_volume", "models", "sample", "Grid", "load_grid", "mesh",
     "Mesh", "validate", "Report", "load_mesh", "save_project", "sample_mesh", "restore",
     "from_sections", "fit", "VolcsgError", "ParameterError",
     "BoundsError", "MemoryBudgetError", "EmptyResultError", "MeshFileError", "SceneError", "TemplateError", "ProgramError",

@@ -41,7 +41,8 @@ def _decimate(mesh, max_faces):
 
 
 def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, scale=None, unit=""):
-    """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side.
+    """Write a PNG of ``panels``, a list of ``(title, Mesh)``, side by side (``path`` a
+    file, written atomically, or a binary stream such as ``io.BytesIO``).
 
     Every panel is seen from the same camera (elevation 50 degrees, azimuth -60
     degrees) at the same scale: a cube around all the meshes' vertices (or around
@@ -55,8 +56,8 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
     ----------
     panels : list of (str, Mesh)
         Titles and meshes; at least one, each with vertices.
-    path : str or Path
-        The PNG file.
+    path : str or Path or binary stream
+        The PNG file, or a stream to write it to.
     max_faces : int
         Meshes with more faces are decimated for the picture only (vertex clustering
         with pymeshlab) to about this many.
@@ -127,9 +128,21 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
         fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=bar)
         bar.set_ylabel(f"distance to the intact surface{f' ({unit})' if unit else ''}", fontsize=8)
         bar.tick_params(labelsize=7)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    _write(fig, path)
+
+
+def _write(fig, path):
+    """Write ``fig`` as PNG to a file (atomically) or a binary stream, and close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        if hasattr(path, "write"):
+            fig.savefig(path, format="png")
+        else:
+            with atomic_path(path) as tmp:
+                fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
 
 
 def plot_optimiser(generations, path, title=""):
@@ -162,6 +175,4 @@ def plot_optimiser(generations, path, title=""):
     axes[-1, 0].set_xlabel("generation")
     axes[0, 0].set_title(title, fontsize=10)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    _write(fig, path)

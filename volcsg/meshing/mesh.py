@@ -34,6 +34,10 @@ from ..sampling.grid import Grid
 from ..util import default_budget, gib, progress_bar
 from .bricks import MC_BRICK, ZERO_NUDGE, brick_origins, brick_triangles, join, weld
 
+#: ``{"png": ..., "save_png": (mesh, path) -> None}``: set by :mod:`volcsg.show` when
+#: the package is imported (the renderer sits above this module).
+SHOW = None
+
 BYTES_PER_SURFACE_VOXEL = 200 # vertices, faces and welding temporaries, per surface voxel
 # the grid held, its mesh and manifold3d's proof of it at once, per surface voxel (measured
 # 664 on the classic CSG solid at 512: grid 127, mesh 104, the proof's peak 433)
@@ -121,6 +125,11 @@ class Mesh:
 
     def __repr__(self):
         return f"Mesh({len(self.vertices)} vertices, {len(self.faces)} faces)"
+
+    def _repr_png_(self):
+        """A notebook's picture of the mesh, shaded (coloured by its vertex quality where
+        it has one; :func:`volcsg.render`); None for a mesh without faces."""
+        return SHOW["png"](self) if SHOW and len(self.faces) else None
 
     def to_trimesh(self) -> trimesh.Trimesh:
         """This mesh as a ``trimesh.Trimesh`` (no processing: the same vertices, faces
@@ -224,7 +233,8 @@ class Mesh:
         return Mesh(self.vertices, self.faces, self.colors, quality=quality)
 
     def save(self, path: str | os.PathLike, units: str = "mm") -> None:
-        """Write to PLY (binary), STL, OBJ, OFF, 3MF or GLB, by the extension of ``path``.
+        """Write to PLY (binary), STL, OBJ, OFF, 3MF or GLB, by the extension of ``path``,
+        or a ``.png`` picture of it (:func:`volcsg.render`).
 
         Written atomically; colours are kept by PLY, OBJ, OFF and GLB and dropped by STL
         and 3MF.
@@ -242,6 +252,9 @@ class Mesh:
             If the extension is unknown or the writer fails (see
             :func:`volcsg.io.formats.write_mesh`).
         """
+        if SHOW and os.fspath(path).lower().endswith(".png"):
+            SHOW["save_png"](self, path)
+            return
         write_mesh(path, self.vertices, self.faces, self.colors, self.quality, units)
 
 

@@ -119,6 +119,12 @@ class Restoration:
     rims: list = None
     method: str | None = None
 
+    def _repr_html_(self):
+        """A notebook's view: the restored mesh shaded (coloured by its distance to the
+        reference where one was given, the rims drawn) and the figures as a table."""
+        from ..show import restoration_html
+        return restoration_html(self)
+
 
 _D = RestoreOptions          # the defaults live there, once
 

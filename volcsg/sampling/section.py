@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import BoundsError, ParameterError
 from ..shapes.base import Shape, number
@@ -65,7 +66,8 @@ def window(lo, hi, resolution):
     return float(mid[0] - 0.5 * (cols - 1) * d), float(mid[1] + 0.5 * (rows - 1) * d), d, cols, rows
 
 
-def slice(shape: Shape, resolution: int, z: float = 0.0, bounds=None, stats: dict | None = None) -> np.ndarray:
+def slice(shape: Shape, resolution: int, z: float = 0.0, bounds: ArrayLike | None = None,
+          stats: dict | None = None) -> np.ndarray:
     """The inside of ``shape``'s section at height ``z`` as a boolean image of square pixels.
 
     Parameters

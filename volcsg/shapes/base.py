@@ -19,6 +19,7 @@ for Rvachev's R-functions and Pasko's blends).
 """
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -37,6 +38,11 @@ BLOCK_POINTS = 1 << 16
 #: ``lower(shape) -> Program or None``: set by :mod:`volcsg.shapes.program` when it is
 #: imported (with the package), so that this module needs no import of it.
 LOWER = None
+
+#: ``{"png": item -> bytes or None, "save": (shape, path, voxel_size, units) -> written}``:
+#: set by :mod:`volcsg.show` when the package is imported (pictures and files need the
+#: sampler and the mesher, which sit above this module).
+SHOW = None
 
 #: Interval values are clipped to this magnitude before R-function arithmetic, so that
 #: infinite bounds (a half-space, a complement) never produce ``inf - inf``.
@@ -313,7 +319,6 @@ class Shape:
 
         ``__call__``, :meth:`interval` and :meth:`gradient` go through it where it exists.
         """
-        import os
         if os.environ.get("VOLCSG_TAPE", "1") in ("0", "tape"):
             return None
         prog = self.__dict__.get("_program", False)
@@ -434,6 +439,26 @@ class Shape:
 
     def __bool__(self):
         raise TypeError("a Shape has no truth value; evaluate it at points instead")
+
+    def _repr_png_(self):
+        """A notebook's picture: the shape meshed at its largest extent over 96 voxels and
+        shaded (:func:`volcsg.render`); None (the text repr) where it is unbounded or empty."""
+        return SHOW["png"](self) if SHOW else None
+
+    def save(self, path: str | os.PathLike, voxel_size: float | None = None, units: str = "mm") -> Any:
+        """Write the shape by the extension of ``path``: a mesh (``.ply``, ``.stl``,
+        ``.obj``, ``.off``, ``.3mf``, ``.glb``) sampled and meshed at ``voxel_size`` (by
+        default its largest extent over 128), a ``.vdb`` grid, or a ``.png`` picture
+        (:func:`volcsg.render`).  Returns the Mesh, Grid or path written.
+
+        Raises
+        ------
+        ParameterError
+            For another extension (before sampling).
+        BoundsError
+            For an unbounded shape.
+        """
+        return SHOW["save"](self, path, voxel_size, units)
 
     def __repr__(self):
         lo, hi = self._bounds
