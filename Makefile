@@ -10,7 +10,8 @@ setup:
 demo: setup
 	$(VENV)/bin/volcsg run scenes/drilled_molar.toml -o out
 
-test: setup
+test:
+	@bash scripts/setup.sh --tests
 	$(PY) -m pytest -q
 
 bench: setup

@@ -2,7 +2,12 @@
 # Idempotent set-up: Debian packages, a venv from the Python that Debian's python3-openvdb
 # is built for (3.11 on Debian 12, 3.13 on Debian 13) with the pinned stack, and Debian's
 # pyopenvdb exposed into it.  A second run installs nothing.
+#   scripts/setup.sh          what running needs (make demo)
+#   scripts/setup.sh --tests  and the reference tools the tests run (make test): OpenVDB's
+#                             level-set check (built with g++), Khronos' glTF validator
+#                             (npm) and headless Chromium (report.html)
 set -euo pipefail
+TESTS=""; [ "${1:-}" = "--tests" ] && TESTS=1
 cd "$(dirname "$0")/.."
 VENV=.venv
 SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO=sudo
@@ -15,9 +20,12 @@ apt_install() {
 
 need=()
 dpkg -s python3-openvdb >/dev/null 2>&1 || need+=(python3-openvdb)
-# OpenVDB's headers and g++: the tests build OpenVDB's own level-set check (scripts/vdb_check.cpp)
 # the shared libraries pymeshlab's wheel loads but does not bundle (a minimal Debian lacks them)
-for p in libopenvdb-dev libboost-dev g++ libgl1 libopengl0 libx11-6 libxcb1 libfontconfig1 libfreetype6 libgpg-error0; do
+pkgs=(libgl1 libopengl0 libx11-6 libxcb1 libfontconfig1 libfreetype6 libgpg-error0)
+# tests only: OpenVDB's headers and g++ (the tests build OpenVDB's own level-set check,
+# scripts/vdb_check.cpp) and Chromium (the tests open report.html in it, headless)
+[ -z "$TESTS" ] || pkgs+=(libopenvdb-dev libboost-dev g++ chromium)
+for p in "${pkgs[@]}"; do
   dpkg -s "$p" >/dev/null 2>&1 || need+=("$p")
 done
 [ ${#need[@]} -eq 0 ] || apt_install "${need[@]}"
@@ -56,13 +64,13 @@ fi
   || { echo "setup: pyopenvdb does not work with the NumPy in $VENV" >&2; exit 1; }
 # Khronos' glTF validator (npm), which the tests run on our GLB files; skipped (and
 # those tests with it) where there is no npm
-if command -v npm >/dev/null 2>&1 && [ ! -f .tools/node_modules/gltf-validator/package.json ]; then
+if [ -n "$TESTS" ] && command -v npm >/dev/null 2>&1 && [ ! -f .tools/node_modules/gltf-validator/package.json ]; then
   echo "setup: installing gltf-validator (npm) into .tools/"
   npm install --silent --no-audit --no-fund --prefix .tools gltf-validator@2.0.0-dev.3.10 >/dev/null 2>&1 \
     || echo "setup: could not install gltf-validator; the GLB validator tests will be skipped" >&2
 fi
 # OpenVDB's tools::checkLevelSet as a small program, which the tests run on our .vdb files
-if [ ! -x .tools/vdb_check ] || [ scripts/vdb_check.cpp -nt .tools/vdb_check ]; then
+if [ -n "$TESTS" ] && { [ ! -x .tools/vdb_check ] || [ scripts/vdb_check.cpp -nt .tools/vdb_check ]; }; then
   echo "setup: building .tools/vdb_check (OpenVDB's level-set check)"
   mkdir -p .tools
   g++ -O1 -std=c++17 scripts/vdb_check.cpp -o .tools/vdb_check -lopenvdb -ltbb -lpthread \

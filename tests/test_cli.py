@@ -25,7 +25,7 @@ def test_run_writes_everything_and_exits_zero(tmp_path):
     assert "part: valid" in r.stdout and "genus 5" in r.stdout
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["seed"] == 7 and report["ok"] and report["voxel_size"] == 0.06
-    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.json"]
+    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.html", "report.json"]
     assert sorted(report["files"]) == sorted(p.name for p in tmp_path.iterdir())
     for f in report["files"]:
         assert (tmp_path / f).stat().st_size > 0

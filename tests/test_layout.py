@@ -170,9 +170,30 @@ def test_only_vdb_imports_pyopenvdb_and_only_cluster_imports_dask():
 
 
 def _readme_snippets():
-    """The Python snippets of the README and of the API guide (docs/api.md)."""
-    text = (ROOT / "README.md").read_text() + (ROOT / "docs" / "api.md").read_text()
+    """The Python snippets of the README and of every page of docs/."""
+    text = "".join(p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
     return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+def _toml_snippets():
+    """The scene samples of docs/ (``toml`` blocks), as (page, text)."""
+    return [(p.name, s) for p in sorted((ROOT / "docs").glob("*.md"))
+            for s in re.findall(r"```toml\n(.*?)```", p.read_text(), re.S)]
+
+
+@pytest.mark.parametrize("k", range(len(_toml_snippets())))
+def test_docs_scene_samples_load(k, tmp_path):
+    """Each scene sample of the docs loads as a scene (beside the shipped scenes'
+    files it names), a whole scene or a fragment with an [output] naming its first object."""
+    from volcsg.scene.load import load_scene
+
+    page, text = _toml_snippets()[k]
+    shutil.copytree(ROOT / "scenes", tmp_path / "scenes")
+    if "[output]" not in text:
+        text += '\n[output]\nresults = ["' + re.findall(r"^\[objects\.(\w+)\]", text, re.M)[0] + '"]\n'
+    f = tmp_path / "scenes" / "sample.toml"
+    f.write_text(text)
+    assert load_scene(f).objects, page
 
 
 def test_readme_has_python_snippets():

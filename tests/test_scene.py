@@ -51,7 +51,7 @@ def test_csg_classic_is_genus_five(tmp_path):
     report = run_scene(load_scene(Path(__file__).parent.parent / "scenes" / "csg_classic.toml"),
                        tmp_path, voxel_size=0.04)
     assert report["objects"]["part"]["validation"]["genus"] == 5
-    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.json"]
+    assert report["files"] == ["part.ply", "part.obj", "part.vdb", "preview.png", "csg_classic.mlp", "report.html", "report.json"]
     part = report["objects"]["part"]
     assert part["role"] == "result" and part["valid"] and part["files"] == ["part.ply", "part.obj", "part.vdb"]
     assert part["mesh"] == {"method": "marching_cubes", "vertices": part["validation"]["vertices"],

@@ -373,7 +373,7 @@ def _fill(args):
     report_path = _fill_report_path(args)
     _first_run_note(None if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
     with contextlib.ExitStack() as locks:       # one writer per output and report, before any work
-        for target in dict.fromkeys((args.output, report_path)):
+        for target in dict.fromkeys((args.output, report_path, report_path.with_suffix(".html"))):
             locks.enter_context(one_writer(file_lock(target), target))
         report = _fill_locked(args, report_path)
     _print_fill(args.output, report, report_path)
@@ -420,7 +420,21 @@ def _fill_locked(args, report_path):
                 np.save(tmp, heights)
         with atomic_path(report_path) as tmp:
             Path(tmp).write_text(text)
+        _fill_html(report_path.with_suffix(".html"), args, None if heights is not None else mesh, out, report)
     return report
+
+
+def _fill_html(path, args, before, after, report):
+    """``report.html`` beside ``fill``'s report: its tables and the input and output in 3D."""
+    from .io.html import VIEW_FACES, fill_sections, view, write_report_html
+    from .io.preview import decimate
+
+    views = [view(f"{name}: {p.name}", *decimate(m, VIEW_FACES)[:2])
+             for name, p, m in (("input", args.input, before), ("output", args.output, after))
+             if m is not None and len(m.faces)]
+    state = "valid" if report.ok else "INVALID"
+    write_report_html(path, f"volcsg fill: {args.input.name}", fill_sections(report.to_dict()), views,
+                      lines=[f"{args.input} -> {args.output}: {state}"])
 
 
 def _fill_report_path(args):
@@ -432,7 +446,8 @@ def _fill_report_path(args):
     report_path = args.report or args.output.parent / "report.json"
     ins = args.input.resolve()
     derived = args.output.with_suffix(".heights.npy")           # a height map's filled heights
-    if ins in (args.output.resolve(), report_path.resolve(), derived.resolve()):
+    if ins in (args.output.resolve(), report_path.resolve(), derived.resolve(),
+               report_path.with_suffix(".html").resolve()):
         raise VolcsgError(f"{args.input}: refusing to overwrite the input (an output of this fill would be "
                           "written there)")
     if args.voxel_size is not None and not (args.voxel_size > 0 and args.voxel_size < float("inf")):

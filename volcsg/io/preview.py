@@ -14,9 +14,10 @@ from .atomic import atomic_path
 
 ELEV, AZIM = 50.0, -60.0
 LIGHT = np.array([-0.35, -0.5, 0.8])
+BAR_INCHES = 1.2     # the colour bar's strip: its ticks and two-line label fit inside the picture
 
 
-def _decimate(mesh, max_faces):
+def decimate(mesh, max_faces):
     """``(vertices, faces, quality)`` of ``mesh``, clustered down to about ``max_faces``
     faces (the vertex quality, where the mesh has one, averaged by the clustering)."""
     q = getattr(mesh, "quality", None)
@@ -78,7 +79,7 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
     from matplotlib import cm, colors
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
-    meshes = [(t, _decimate(m, max_faces if focus is None else 4 * max_faces)) for t, m in panels]
+    meshes = [(t, decimate(m, max_faces if focus is None else 4 * max_faces)) for t, m in panels]
     if focus is None:
         lo = np.min([v.min(axis=0) for _, (v, f, q) in meshes], axis=0)
         hi = np.max([v.max(axis=0) for _, (v, f, q) in meshes], axis=0)
@@ -92,7 +93,7 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
         top = scale if scale is not None else max(float(np.max(a)) for a in qs)
         norm = colors.Normalize(vmin=-max(top, 1e-12), vmax=max(top, 1e-12))
         cmap = matplotlib.colormaps["RdBu_r"]
-    fig = plt.figure(figsize=(size * len(meshes) + (0.9 if coloured else 0.0), size), dpi=110)
+    fig = plt.figure(figsize=(size * len(meshes) + (BAR_INCHES if coloured else 0.0), size), dpi=110)
     for i, (title, (v, f, q)) in enumerate(meshes):
         ax = fig.add_subplot(1, len(meshes), i + 1, projection="3d")
         ax.computed_zorder = False           # the outlines are drawn over the surface
@@ -121,12 +122,12 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
         ax.view_init(elev=ELEV, azim=AZIM)
         ax.set_axis_off()
         ax.set_title(title, fontsize=11)
-    right = 1 - (0.9 / (size * len(meshes) + 0.9) if coloured else 0.0)
+    right = 1 - (BAR_INCHES / (size * len(meshes) + BAR_INCHES) if coloured else 0.0)
     fig.subplots_adjust(left=0, right=right, bottom=0, top=0.92, wspace=0)
     if coloured:
         bar = fig.add_axes([right + 0.15 * (1 - right), 0.12, 0.18 * (1 - right), 0.72])
         fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), cax=bar)
-        bar.set_ylabel(f"distance to the intact surface{f' ({unit})' if unit else ''}", fontsize=8)
+        bar.set_ylabel(f"distance to the intact surface\n({unit or 'scene units'})", fontsize=8)
         bar.tick_params(labelsize=7)
     _write(fig, path)
 
@@ -145,34 +146,52 @@ def _write(fig, path):
         plt.close(fig)
 
 
-def plot_optimiser(generations, path, title=""):
+def plot_optimiser(steps, path, title="", unit="", note="", roughness_label="roughness (deg)"):
     """A PNG of the optimiser's progress: best fitness, and the patch's roughness and
-    hole error where known, against the generation.
+    hole error where known, against the generation within each blend step.
 
     Parameters
     ----------
-    generations : list of dict
-        ``{"generation", "fitness"}`` and optionally ``"roughness_deg"`` (degrees) and
-        ``"hole_rms"`` (world units) per checkpoint; a missing or None value is not drawn.
+    steps : list of list of dict
+        Per blend step (the point blend stretches its sheet in steps, each tuned by its
+        own run of the optimiser; a template fit is one step), ``{"generation",
+        "fitness"}`` and optionally ``"roughness_deg"`` (degrees) and ``"hole_rms"``
+        (world units) per checkpoint; a missing or None value is not drawn.  The steps
+        are drawn side by side, each from its own generation 0, divided and labelled.
     path : str or Path
         The PNG to write (atomically).
     title : str
         Drawn above the first panel.
+    unit : str
+        The world unit, for the hole error's axis ("scene units" when empty).
+    note : str
+        A line under the title (what the guard kept).
+    roughness_label : str
+        The roughness axis' label (what roughness was measured).
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [("fitness", "best fitness"), ("roughness_deg", "roughness (deg)"), ("hole_rms", "hole RMS")]
-    rows = [r for r in rows if any(g.get(r[0]) is not None for g in generations)]
-    fig, axes = plt.subplots(len(rows), 1, figsize=(5.0, 1.8 * len(rows) + 0.4), dpi=110, sharex=True,
+    rows = [("fitness", "best fitness\n(residual + bending)"), ("roughness_deg", roughness_label),
+            ("hole_rms", f"hole RMS ({unit or 'scene units'})")]
+    rows = [r for r in rows if any(g.get(r[0]) is not None for s in steps for g in s)]
+    fig, axes = plt.subplots(len(rows), 1, figsize=(6.0, 1.8 * len(rows) + 0.7), dpi=110, sharex=True,
                              squeeze=False)
+    span = [max((g["generation"] for g in s), default=0) or 1 for s in steps]
     for ax, (key, label) in zip(axes[:, 0], rows):
-        pts = [(g["generation"], g[key]) for g in generations if g.get(key) is not None]
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=3, lw=1.2)
-        ax.set_ylabel(label, fontsize=9)
+        for k, s in enumerate(steps):
+            pts = [(k + 0.9 * g["generation"] / span[k], g[key]) for g in s if g.get(key) is not None]
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=2.5, lw=1.2, color="C0")
+            if k:
+                ax.axvline(k - 0.05, color="0.6", lw=0.8)
+        ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("generation")
-    axes[0, 0].set_title(title, fontsize=10)
+        ax.margins(y=0.15)
+    last = axes[-1, 0]
+    last.set_xticks([k + 0.45 for k in range(len(steps))],
+                    [f"step {k + 1}\n(gen. 0-{span[k]})" for k in range(len(steps))], fontsize=8)
+    last.set_xlabel("blend step (each tuned by its own run of the optimiser)", fontsize=9)
+    axes[0, 0].set_title(title + (f"\n{note}" if note else ""), fontsize=9)
     fig.tight_layout()
     _write(fig, path)

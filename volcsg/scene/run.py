@@ -116,7 +116,7 @@ def _planned_files(scene, names):
     planned += ["template.png"] if rec.get("template") or rec.get("templates") else []
     planned += ["optimiser_blend_ga.png"] if "blend_ga" in rec.get("methods", []) else []
     planned += [f"{n}.vdb" for n in names if scene.write_vdb] + ["report.json"]
-    planned += ["preview.png"] if scene.write_preview else []
+    planned += ["preview.png", "report.html"] if scene.write_preview else []
     if scene.write_project:
         planned.append(f"{scene.name}.mlp")
         if "ply" not in scene.formats:          # the project's own layer meshes
@@ -229,9 +229,33 @@ def _write_outputs(run, staging, log=None):
         files += _write_previews(run, staging)
     if scene.write_project:
         files += _write_project(run, staging, files)
+    pictures = [f for f in files if f.endswith(".png")]
+    if scene.write_preview:
+        files.append("report.html")
     report = _report(run, objects, files)
+    if scene.write_preview:
+        say("writing report.html")
+        _write_html(run, staging, report, pictures)
     (staging / "report.json").write_text(dumps_strict(report, indent=2))
     return report
+
+
+def _write_html(run, staging, report, pictures):
+    """``report.html``: the report's figures, the pictures and a 3D view of every object
+    written (each restoration coloured by its distance to the reference, its rims drawn)."""
+    from ..io.html import VIEW_FACES, fmt, scene_sections, view, write_report_html
+    from ..io.preview import decimate
+
+    views = []
+    for name in run.written:
+        v, f, q = decimate(run.computed[name][1], VIEW_FACES)
+        rest = run.restorations.get(name)
+        views.append(view(name, v, f, q, [r.points for r in (rest[1].rims or [])] if rest else ()))
+    unit = run.scene.units or ""
+    lines = [run.scene.description, f"{'all results valid' if report['ok'] else 'NOT all results valid'}; voxel size "
+             f"{fmt(report['voxel_size'])} {unit or '(no unit)'}"]
+    write_report_html(staging / "report.html", f"volcsg: {run.scene.name}", scene_sections(report, unit), views,
+                      pictures, unit, lines)
 
 
 def _write_meshes(run, staging):
@@ -274,16 +298,24 @@ def _write_previews(run, staging):
     if run.restorations and scene.reconstruct["panel"]:
         dam = scene.reconstruct["damaged"]
         fig = [(PANEL_TITLES["damaged"], computed[dam][1])] if dam in computed else []
-        fig += [(PANEL_TITLES[meth] if meth in PANEL_TITLES else f"{meth}: {r.method}", computed[n][1])
-                for n, (meth, r) in run.restorations.items()]
+        fig += [(_panel_title(meth, r), computed[n][1]) for n, (meth, r) in run.restorations.items()]
         rims = [[r.points for r in rest.rims or []] for _, rest in run.restorations.values()]
         outlines = [rims[0] if rims else []] * (len(fig) - len(rims)) + rims
-        render(fig, staging / "restoration.png", outlines=outlines)
+        render(fig, staging / "restoration.png", outlines=outlines, unit=run.scene.units or "")
         files.append("restoration.png")
         files += _closeup(run, staging, fig, outlines)
         files += _template_panel(run, staging)
     files += _optimiser_plots(run, staging)
     return files
+
+
+def _panel_title(meth, r):
+    """A restoration's panel title; for ``blend_ga`` whose guard kept the initial
+    destinations' fill, said (its panel is then the blend's picture again)."""
+    title = PANEL_TITLES[meth] if meth in PANEL_TITLES else f"{meth}: {r.method}"
+    if (r.report.optimiser_guard or {}).get("kept") == "initial":
+        title += "\n= the blend's fill: the guard kept it"
+    return title
 
 
 def _closeup(run, staging, fig, outlines):
@@ -298,7 +330,8 @@ def _closeup(run, staging, fig, outlines):
     pts = np.vstack([rim.points for rim in rest[0].rims])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.5 * float((hi - lo).max()) + 4 * run.voxel_size
-    render(fig, staging / "restoration_closeup.png", outlines=outlines, focus=(lo - pad, hi + pad))
+    render(fig, staging / "restoration_closeup.png", outlines=outlines, focus=(lo - pad, hi + pad),
+           unit=run.scene.units or "")
     return ["restoration_closeup.png"]
 
 
@@ -324,7 +357,8 @@ def _template_panel(run, staging):
 def _optimiser_plots(run, staging):
     """``optimiser_<method>.png`` for every restoration the optimiser tuned: the best
     fitness per generation, and with a reference the patch's roughness and hole error
-    at the same generations (the point blend: of each step's new points, step after step)."""
+    at the same generations, per blend step (the point blend: of each step's new points;
+    a template fit is one step); the title says which fill the guard kept."""
     from ..io.preview import plot_optimiser
 
     files = []
@@ -333,16 +367,18 @@ def _optimiser_plots(run, staging):
             continue
         tracked = (r.report.template or {}).get("generations")
         if tracked:
-            gens = tracked
-        else:                       # the point blend: per step, end to end (quality with a reference)
-            gens, start = [], 0
-            for step in r.report.fitness:
-                if "generations" in step:
-                    gens += [{**g, "generation": start + g["generation"]} for g in step["generations"]]
-                else:
-                    gens += [{"generation": start + i, "fitness": f} for i, f in enumerate(step["best"])]
-                start += len(step["best"])
-        plot_optimiser(gens, staging / f"optimiser_{meth}.png", title=f"{run.scene.name}: {meth}")
+            steps, rough = [tracked], "roughness of the warped patch (deg)"
+        else:
+            steps = [s.get("generations") or [{"generation": i, "fitness": f} for i, f in enumerate(s["best"])]
+                     for s in r.report.fitness]
+            rough = "roughness of the\nstep's new points (deg)"
+        guard = r.report.optimiser_guard or {}
+        note = ""
+        if guard.get("kept") == "initial":
+            note = (f"the guard kept the initial destinations' fill (mesh roughness {guard['initial']:.3g} deg "
+                    f"against the optimiser's {guard['optimised']:.3g})")
+        plot_optimiser(steps, staging / f"optimiser_{meth}.png", title=f"{run.scene.name}: {meth}",
+                       unit=run.scene.units or "", note=note, roughness_label=rough)
         files.append(f"optimiser_{meth}.png")
     return files
 
