@@ -336,3 +336,24 @@ def test_holes_whose_patch_needs_no_new_vertex_close():
     ico = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
     out, _, rep = fill_mesh(Mesh(np.asarray(ico.vertices), np.asarray(ico.faces)[6:]))
     assert rep.ok and len(boundary_loops(out)) == 0 and rep.genus["after"] == 0
+
+
+def test_a_flat_hole_is_patched_without_fitting_a_field():
+    # a box with a square hole in its top face: the patch is the flat faired one, so no
+    # field is fitted (it was 3.7 s of a 3.7 s fill, for a field the patch did not use)
+    import trimesh
+
+    t = trimesh.creation.box(extents=(2, 2, 1)).subdivide().subdivide().subdivide()
+    c = t.vertices[t.faces].mean(axis=1)
+    hole = (c[:, 2] > 0.49) & (np.abs(c[:, 0]) < 0.4) & (np.abs(c[:, 1]) < 0.4)
+    out, field, rep = fill_mesh(volcsg.Mesh(t.vertices, t.faces[~hole]))
+    assert rep.ok and field is None and rep.fit is None and rep.samples is None
+    assert [h["patch"] for h in rep.holes] == ["faired"] and "flat" in rep.holes[0]["refused"]
+    assert volcsg.validate(out).volume == pytest.approx(4.0, rel=1e-9)
+    # a box with the same hole and a ball-shaped one in another part: only that part is fitted
+    ball = volcsg.mesh(volcsg.sample(volcsg.sphere(0.5).translate((3, 0, 0)), 0.1))
+    bc = ball.vertices[ball.faces].mean(axis=1)
+    both = volcsg.Mesh(np.vstack([t.vertices, ball.vertices]),
+                       np.vstack([t.faces[~hole], ball.faces[bc[:, 2] < 0.35] + len(t.vertices)]))
+    out, field, rep = fill_mesh(both)
+    assert rep.ok and field is not None and sorted(h["patch"] for h in rep.holes) == ["faired", "rbf"]

@@ -27,12 +27,12 @@ from ..errors import ParameterError, VolcsgError
 from ..fields import rbf
 from ..fields.points import sample_triangles
 from ..meshing.mesh import Mesh
-from ..meshing.topology import boundary_loops, components, edge_census, surface_genus
+from ..meshing.topology import adjacency, boundary_loops, components, edge_census, surface_genus
 from ..meshing.validation import validate
 from ..pipeline import sample_mesh
 from ..shapes.csg import union
 from ..util import default_voxel_size
-from .holes import close_loops, compact, drop_specks, trim_ears
+from .holes import close_loops, compact, drop_specks, loop_is_flat, trim_ears
 
 
 class FillError(VolcsgError, ValueError):
@@ -392,9 +392,16 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
     loops = boundary_loops(fixed)
     holes, todo = _hole_table(fixed, loops, max_hole if mode == "patch" else None)
     parts, owner = ([fixed], [0] * len(todo)) if mode == "remesh" else _with_holes(fixed, [loops[i] for i in todo])
+    # a part whose holes are all flat is patched flat: no field is fitted to it
+    adj = None if mode == "remesh" or not todo else adjacency(fixed)
+    need = range(len(parts)) if mode == "remesh" else sorted(
+        {owner[j] for j, i in enumerate(todo) if not loop_is_flat(fixed, loops[i], h, adj)})
     t.append(time.perf_counter())
-    fields, gap_warnings, samples = _fit_parts(parts, h, samples, seed, method, fit_options)
-    field = None if not fields else fields[0] if len(fields) == 1 else union(*fields)
+    fitted, gap_warnings, samples = _fit_parts([parts[j] for j in need], h, samples, seed, method, fit_options)
+    fields = [None] * len(parts)
+    for j, f in zip(need, fitted):
+        fields[j] = f
+    field = None if not fitted else fitted[0] if len(fitted) == 1 else union(*fitted)
     t.append(time.perf_counter())
     if mode == "patch":
         out, patched = close_loops(fixed, [loops[i] for i in todo], [fields[j] for j in owner], h)
@@ -412,7 +419,7 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
         components=comps, holes_before={"count": len(loops), "boundary_edges": int(sum(map(len, loops)))},
         holes_after={"count": len(boundary_loops(out)), "boundary_edges": rep.boundary_edges},
         holes=_listed(holes), genus={"before": surface_genus(fixed), "after": surface_genus(out)},
-        distance_away_from_holes=away, validation=rep.to_dict(), fit=_fit_report(fields, method),
+        distance_away_from_holes=away, validation=rep.to_dict(), fit=_fit_report(fitted, method),
         gap_warnings=gap_warnings, samples=samples,
         seconds={"repair": t[1] - t[0], "fit": t[2] - t[1], "patch" if mode == "patch" else "sample_and_mesh": t[3] - t[2],
                  "validate_and_measure": t[4] - t[3], "total": t[4] - t[0]})

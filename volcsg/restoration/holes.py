@@ -36,6 +36,7 @@ FOOTPRINT_SLACK = 1.25       # a projected patch may reach this times the loop's
 FOLD_LIMIT = 100.0           # degrees: a kink over this (patch-patch or patch-input) is a fold
 FOLDED_AREA = 0.02           # a projection folding more of the patch's area than this is refused
 FLAT_TOLERANCE = 0.1         # voxels: a rim and ring this close to a plane are filled flat
+FLAT_PATCH = "the rim and the surface around it are flat: the patch is kept flat"
 
 
 @dataclass
@@ -510,7 +511,7 @@ def patch_hole(mesh, loop, field, h, adj, rim_faces):
         m = int(tris.max()) + 1 - k
         start = np.repeat(pts.mean(axis=0)[None], m, axis=0) if kind == "fan" else _harmonic(pts, tris, m)
         faired = fair(pts, (ring_pts, np.where(ring_edges >= k, ring_edges + m, ring_edges)), tris, start)
-        new, refused = faired, "no field"
+        new, refused = faired, (FLAT_PATCH if _flat(pts, ring_pts, h) else "no field")
         if field is not None:
             new, refused = _on_field(field, faired, pts, ring_pts, tris, h, rim_n)
         fold = patch_folds(np.vstack([pts, new]), tris, k, rim_n)
@@ -535,7 +536,7 @@ def _on_field(field, faired, pts, ring_pts, tris, h, rim_n):
     if len(faired) == 0:            # a hole closed by its rim's own vertices (a triangle)
         return faired, None
     if _flat(pts, ring_pts, h):
-        return faired, "the rim and the surface around it are flat: the patch is kept flat"
+        return faired, FLAT_PATCH
     moved, res = project(field, faired, h, iters=20, max_step=2 * h, gradient="forward", tol=1e-4 * h)
     why = _refusal(moved, pts, h, res)
     if why is not None:
@@ -546,6 +547,13 @@ def _on_field(field, faired, pts, ring_pts, tris, h, rim_n):
         moved = relaxed
     why = _folded(moved, pts, tris, rim_n)
     return (faired, why) if why is not None else (moved, None)
+
+
+def loop_is_flat(mesh, loop, h, adj):
+    """Whether the boundary loop ``loop`` of ``mesh`` and the input's ring of vertices
+    around it lie in one plane within :data:`FLAT_TOLERANCE` voxels: such a hole is
+    patched flat, and needs no field (``adj``: :func:`adjacency` of ``mesh``)."""
+    return _flat(mesh.vertices[loop], ring_of(loop[::-1], adj, mesh)[0], h)
 
 
 def _flat(pts, ring_pts, h):
