@@ -314,7 +314,7 @@ def _panel_title(meth, r):
     destinations' fill, said (its panel is then the blend's picture again)."""
     title = PANEL_TITLES[meth] if meth in PANEL_TITLES else f"{meth}: {r.method}"
     if (r.report.optimiser_guard or {}).get("kept") == "initial":
-        title += "\n= the blend's fill: the guard kept it"
+        title += ": the guard kept the blend's fill"
     return title
 
 
