@@ -159,8 +159,13 @@ def band_error(shape, ho):
         ``{"rms", "max", "band"}`` (world units); ``rms`` and ``max`` are None where the
         restored surface never enters the band.
     """
-    try:            # the whole solid: meshed within bounds, it showed faces beyond them
-        _, m = sample_mesh(shape, ho.problem.h)
+    h = ho.problem.h
+    # the solid meshed only around the band (its bounds, within the damaged solid's, and 4
+    # voxels more): the faces inside the band are the whole solid's, on the same lattice
+    lo = np.maximum(ho.band.bounds[0], ho.problem.damaged.bounds[0]) - 4 * h
+    hi = np.minimum(ho.band.bounds[1], ho.problem.damaged.bounds[1]) + 4 * h
+    try:
+        _, m = sample_mesh(shape, h, bounds=(lo, hi))
     except EmptyResultError:
         return {"rms": None, "max": None, "band": ho.width}
     rms, top = surface_error(m, ho.band, ho.truth)
