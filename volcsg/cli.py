@@ -281,15 +281,21 @@ def _run(args):
             scene.reconstruct["methods"] = list(dict.fromkeys(args.method))
         if args.seed is not None:
             scene.reconstruct["seed"] = args.seed
-    log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    from .util import StatusLine
+
+    log = None if args.quiet else StatusLine()     # on a terminal, each step's time as it runs
     _first_run_note(log)
-    cluster = _cluster(args, log)
     try:
-        report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
-                           progress=not args.quiet, log=log, cluster=cluster)
+        cluster = _cluster(args, log)
+        try:
+            report = run_scene(scene, args.outdir, voxel_size=args.voxel_size, seed=args.seed,
+                               progress=not args.quiet, log=log, cluster=cluster)
+        finally:
+            if cluster is not None:
+                cluster.close()
     finally:
-        if cluster is not None:
-            cluster.close()
+        if log is not None:
+            log.close()
     for name, obj in report["objects"].items():
         val = obj["validation"]
         state = "valid" if obj["valid"] else "INVALID (" + "; ".join(map(one_line, val["problems"])) + ")"
@@ -325,9 +331,13 @@ def _extract(args):
         if out.resolve() in {Path(p).resolve() for p in [scene.path] + scene.inputs}:
             raise SceneError(scene.path, "output", f"would overwrite the input file {out}")
     h = scene_voxel_size(scene, args.voxel_size)
-    log = None if args.quiet else (lambda msg: print(msg, file=sys.stderr))
+    from .util import StatusLine
+
+    log = None if args.quiet else StatusLine()
     _first_run_note(log)
     with contextlib.ExitStack() as locks:       # one writer per output, before any work
+        if log is not None:
+            locks.callback(log.close)
         for out in filter(None, (args.output, args.vdb)):
             locks.enter_context(one_writer(file_lock(out), out))
         return _extract_locked(args, scene, name, h, log)
@@ -370,17 +380,22 @@ def _first_run_note(log):
 def _fill(args):
     from .io.atomic import file_lock, one_writer
 
+    from .util import StatusLine
+
     report_path = _fill_report_path(args)
-    _first_run_note(None if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
+    log = None if args.quiet else StatusLine()
+    _first_run_note(log)
     with contextlib.ExitStack() as locks:       # one writer per output and report, before any work
+        if log is not None:
+            locks.callback(log.close)
         for target in dict.fromkeys((args.output, report_path, report_path.with_suffix(".html"))):
             locks.enter_context(one_writer(file_lock(target), target))
-        report = _fill_locked(args, report_path)
+        report = _fill_locked(args, report_path, log)
     _print_fill(args.output, report, report_path)
     return EXIT_OK if report.ok else EXIT_INVALID
 
 
-def _fill_locked(args, report_path):
+def _fill_locked(args, report_path, log=None):
     """``fill``'s work and writes, its outputs locked."""
     from .io.atomic import atomic_path
     from .io.jsonsafe import dumps_strict
@@ -393,7 +408,7 @@ def _fill_locked(args, report_path):
         _check_spacing(args)
         _check_fill_voxel_size(args, _height_map_extent(args))
         if not args.quiet:
-            print(f"filling {args.input} (fit, sample, mesh, validate)", file=sys.stderr)
+            log(f"filling {args.input} (fit, sample, mesh, validate)")
         out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
                                                voxel_size=args.voxel_size, progress=not args.quiet)
     else:
@@ -404,7 +419,7 @@ def _fill_locked(args, report_path):
         _check_fill_voxel_size(args, float((hi - lo).max()) if len(mesh.vertices) else None)
         if not args.quiet:
             steps = "fit, patch, validate" if args.mode == "patch" else "fit, sample, mesh, validate"
-            print(f"filling {args.input} ({steps})", file=sys.stderr)
+            log(f"filling {args.input} ({steps})")
         out, _, report = fill_mesh(mesh, voxel_size=args.voxel_size, method=args.method,
                                    samples=args.samples, seed=args.seed, progress=not args.quiet,
                                    mode=args.mode, max_hole=args.max_hole, min_faces=args.min_faces)

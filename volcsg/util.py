@@ -118,3 +118,87 @@ def in_pieces(n, first, run):
         dt = time.perf_counter() - t
         s = e
         k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))
+
+
+class StatusLine:
+    """The command's step lines, and on a terminal the current step's elapsed time.
+
+    :meth:`say` prints a line (the step that starts); where the stream is a terminal, a
+    thread redraws a status line under the printed ones twice a second once a step has
+    taken ``delay`` seconds — ``<step> ... 12 s`` — so that no step is silent however long
+    it takes; it yields to tqdm's bars (sampling, meshing) while one is drawn.  Use it as a
+    context manager (the status line is cleared on leaving).
+
+    Parameters
+    ----------
+    stream : file, optional
+        Where the lines go (default ``sys.stderr``, looked up when each line is written).
+    delay : float
+        Seconds a step runs before its time is shown.
+    """
+
+    def __init__(self, stream=None, delay=1.0):
+        import threading
+
+        self._stream, self.delay = stream, float(delay)
+        self._lock = threading.Lock()
+        self._step, self._t0, self._drawn = "", time.monotonic(), False
+        self._stop = threading.Event()
+        self._thread = None
+        if self._tty():
+            self._thread = threading.Thread(target=self._run, name="volcsg-status", daemon=True)
+            self._thread.start()
+
+    def _out(self):
+        return self._stream if self._stream is not None else sys.stderr
+
+    def _tty(self):
+        try:
+            return bool(self._out().isatty())
+        except (AttributeError, ValueError):      # replaced or closed
+            return False
+
+    def say(self, msg):
+        """Print ``msg`` as a line and start timing it as the current step."""
+        with self._lock:
+            self._clear()
+            print(msg, file=self._out(), flush=True)
+            self._step, self._t0 = str(msg).splitlines()[-1] if str(msg) else "", time.monotonic()
+
+    __call__ = say
+
+    def _clear(self):
+        if self._drawn:
+            self._out().write("\r\x1b[K")
+            self._drawn = False
+
+    def _run(self):
+        while not self._stop.wait(0.5):
+            with self._lock:
+                busy = bool(getattr(tqdm, "_instances", None))      # a tqdm bar owns the line
+                elapsed = time.monotonic() - self._t0
+                if busy or elapsed < self.delay or not self._step:
+                    continue
+                try:
+                    width = os.get_terminal_size(self._out().fileno()).columns
+                except (AttributeError, ValueError, OSError):
+                    width = 80
+                tail = f" ... {elapsed:.0f} s"
+                self._out().write("\r\x1b[K" + self._step[:max(10, width - len(tail) - 1)] + tail)
+                self._out().flush()
+                self._drawn = True
+
+    def close(self):
+        """Stop the redrawing and clear the status line."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        with self._lock:
+            self._clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
