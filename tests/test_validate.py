@@ -59,3 +59,22 @@ def test_repeated_directed_edges_match_a_sort_of_the_keys():
         key = np.sort(np.concatenate([g[:, 0] * n + g[:, 1], g[:, 1] * n + g[:, 2], g[:, 2] * n + g[:, 0]]))
         assert repeats_directed_edge(g) == bool(np.any(key[1:] == key[:-1])) == (a != b)
     assert not repeats_directed_edge(np.zeros((0, 3), np.int64))
+
+
+def test_reports_give_each_component_its_genus_in_words(tmp_path, capsys):
+    from volcsg.cli import main
+
+    # a torus (the larger part, genus 1) beside a ball (genus 0): never a negative genus
+    part = volcsg.torus(1.0, 0.3) | volcsg.sphere(0.5).translate((3.0, 0.0, 0.0))
+    m = volcsg.mesh(volcsg.sample(part, 0.05))
+    rep = volcsg.validate(m)
+    assert rep.ok and rep.components == 2 and rep.genera == [1, 0] and rep.genus == 1
+    assert rep.genus_words() == "2 components, of genus 1 and 0"
+    balls = volcsg.validate(volcsg.mesh(volcsg.sample(
+        volcsg.sphere(0.3) | volcsg.sphere(0.3).translate((1, 0, 0)) | volcsg.sphere(0.3).translate((2, 0, 0)), 0.05)))
+    assert balls.genera == [0, 0, 0] and balls.genus_words() == "3 components, each of genus 0"
+    m.save(tmp_path / "two.ply")
+    assert main(["validate", str(tmp_path / "two.ply")]) == 0
+    assert "2 components, of genus 1 and 0 (genus 1 summed)" in capsys.readouterr().out
+    open_mesh = volcsg.Mesh(m.vertices, m.faces[:-10])
+    assert volcsg.validate(open_mesh).genera == [] and volcsg.validate(open_mesh).genus_words() == "genus unknown"

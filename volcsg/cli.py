@@ -271,6 +271,7 @@ def _add_file_commands(sub):
 
 def _run(args):
     from .errors import SceneError
+    from .util import genus_words
     from .scene import load_scene, run_scene
 
     scene = load_scene(args.scene)
@@ -299,7 +300,7 @@ def _run(args):
     for name, obj in report["objects"].items():
         val = obj["validation"]
         state = "valid" if obj["valid"] else "INVALID (" + "; ".join(map(one_line, val["problems"])) + ")"
-        print(f"{name}: {state}, volume {val['volume']:.6g}, genus {val['genus']}, "
+        print(f"{name}: {state}, volume {val['volume']:.6g}, {genus_words(val.get('genera') or [])}, "
               f"{val['faces']} faces")
     for meth, rep in report.get("methods", {}).items():
         err = f"hole max {rep['hole_max']:.4g} rms {rep['hole_rms']:.4g}, " if "hole_max" in rep else ""
@@ -549,8 +550,8 @@ def _validate(args):
     else:
         state = "valid (watertight, manifold, outward)" if rep.ok else "INVALID: " + "; ".join(map(one_line, rep.problems))
         print(f"{args.mesh}: {state}")
-        print(f"  volume {rep.volume:.6g}, area {rep.area:.6g}, genus {rep.genus}, "
-              f"components {rep.components}, {rep.vertices} vertices, {rep.faces} faces")
+        print(f"  volume {rep.volume:.6g}, area {rep.area:.6g}, {rep.genus_words()} (genus {rep.genus} "
+              f"summed), {rep.vertices} vertices, {rep.faces} faces")
     return EXIT_OK if rep.ok else EXIT_INVALID
 
 
@@ -569,7 +570,8 @@ def _info(args):
     print(dumps_strict({"file": str(args.file), "vertices": len(m.vertices), "faces": len(m.faces),
                       "colors": m.colors is not None, "bounds": [lo.tolist(), hi.tolist()],
                       "valid": rep.ok, "volume": rep.volume, "area": rep.area, "genus": rep.genus,
-                      "components": rep.components, "boundary_edges": rep.boundary_edges}, indent=2))
+                      "components": rep.components, "genera": rep.genera,
+                      "boundary_edges": rep.boundary_edges}, indent=2))
     return EXIT_OK
 
 

@@ -120,6 +120,21 @@ def in_pieces(n, first, run):
         k = max(1, int(k * min(4.0, max(0.25, PIECE_SECONDS / max(dt, 1e-6)))))
 
 
+def genus_words(genera):
+    """Components and their genera in words (see :meth:`Report.genus_words`)."""
+    g = [int(x) for x in genera]
+    if not g:
+        return "genus unknown"
+    if len(g) == 1:
+        return f"genus {g[0]}"
+    if len(set(g)) == 1:
+        return f"{len(g)} components, each of genus {g[0]}"
+    if len(g) == 2:
+        return f"2 components, of genus {g[0]} and {g[1]}"
+    counts = sorted(((g.count(v), v) for v in set(g)), key=lambda cv: (-cv[0], cv[1]))
+    return f"{len(g)} components: " + ", ".join(f"{c} of genus {v}" for c, v in counts)
+
+
 class StatusLine:
     """The command's step lines, and on a terminal the current step's elapsed time.
 

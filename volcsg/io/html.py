@@ -19,6 +19,7 @@ import json
 
 import numpy as np
 
+from ..util import genus_words
 from .atomic import atomic_path
 
 VIEW_FACES = 60000      # faces per mesh in the 3D view (about 1.5 MB of the file each)
@@ -57,9 +58,15 @@ def _objects_table(report):
     for name, o in report.get("objects", {}).items():
         v = o.get("validation", {})
         rows.append([name, o.get("role"), v.get("ok"), v.get("volume"), v.get("area"), v.get("components"),
-                     v.get("genus"), v.get("faces"), o.get("seconds")])
-    return _table(["object", "role", "watertight", "volume", "area", "components", "genus (handles)", "faces",
-                   "seconds"], rows)
+                     genus_words(v["genera"]) if v.get("genera") else v.get("genus"), v.get("faces"),
+                     _seconds(o.get("seconds"))])
+    return _table(["object", "role", "watertight", "volume", "area", "components", "genus",
+                   "faces", "seconds"], rows)
+
+
+def _seconds(s):
+    """A time or a dict of times (the stages'), summed."""
+    return sum(s.values()) if isinstance(s, dict) else s
 
 
 def _methods_table(report, unit):

@@ -39,9 +39,11 @@ def _root(parent, x):
 
 
 @numba.njit(cache=True)
-def component_count(faces, n):
-    """The connected components of the triangles ``faces`` (vertex ids below ``n``),
-    faces joined where they share a vertex: one union-find pass."""
+def component_genera(faces, n):
+    """The genus of each connected component of the closed, 2-manifold triangles
+    ``faces`` (vertex ids below ``n``), faces joined where they share a vertex: one
+    union-find pass, then ``1 - chi / 2`` per component from its vertex and face counts
+    (``chi = V - E + F``, ``E = 3F / 2``); returns ``(genera, faces per component)``."""
     parent = np.arange(n)
     used = np.zeros(n, np.bool_)
     for t in range(faces.shape[0]):
@@ -52,8 +54,20 @@ def component_count(faces, n):
             b = _root(parent, faces[t, c])
             if a != b:
                 parent[b] = a
+    slot = np.full(n, -1, np.int64)
     count = 0
     for v in range(n):
         if used[v] and _root(parent, v) == v:
+            slot[v] = count
             count += 1
-    return count
+    nv = np.zeros(count, np.int64)
+    nf = np.zeros(count, np.int64)
+    for v in range(n):
+        if used[v]:
+            nv[slot[_root(parent, v)]] += 1
+    for t in range(faces.shape[0]):
+        nf[slot[_root(parent, faces[t, 0])]] += 1
+    genera = np.empty(count, np.int64)
+    for c in range(count):
+        genera[c] = (4 - 2 * nv[c] + nf[c]) // 4          # 1 - (V - F / 2) / 2
+    return genera, nf

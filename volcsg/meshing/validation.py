@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
+from ..util import genus_words
 from .mesh import Mesh
 from .topology import edge_counts
 
@@ -38,6 +39,9 @@ class Report:
         number of balls, never negative); None unless the status is ``NoError``.
     components : int
         Connected components (0 unless the status is ``NoError``).
+    genera : list of int
+        Each component's genus, the component with most faces first (empty unless the
+        status is ``NoError``); ``genus`` is their sum.
     boundary_edges : int
         Undirected edges used by one face.
     nonmanifold_edges : int
@@ -62,6 +66,13 @@ class Report:
     faces: int
     bounds: list
     problems: list = field(default_factory=list)
+    genera: list = field(default_factory=list)
+
+    def genus_words(self) -> str:
+        """The topology in words: ``"genus 0"`` for one component, ``"2 components, of
+        genus 0 and 1"``, ``"21 components, each of genus 0"``, ``"242 components: 230 of
+        genus 0, 12 of genus 1"``; ``"genus unknown"`` when the status is not ``NoError``."""
+        return genus_words(self.genera)
 
     def to_dict(self) -> dict:
         """The report as a plain dict (``dataclasses.asdict``).
@@ -157,14 +168,20 @@ def validate(mesh: Mesh) -> Report:
         volume, area = float(man.volume()), float(man.surface_area())   # signed: < 0 inside out
         # components by one union-find pass over the faces: manifold3d's decompose() builds
         # a Manifold per component (28 s for the 242 letters of the Prospero plate)
-        from ._edges import component_count
-        components = int(component_count(np.ascontiguousarray(mesh.faces), len(mesh.vertices)))
+        from ._edges import component_genera
+        per, nf = component_genera(np.ascontiguousarray(mesh.faces), len(mesh.vertices))
+        genera = [int(x) for x in per[np.argsort(-nf, kind="stable")]]
+        components = len(genera)
         # manifold3d's genus is 1 - chi/2 over all components (-20 for 21 balls); the handles
-        # summed over the components are that plus components - 1 (never negative)
+        # summed over the components are that plus components - 1 (never negative), which
+        # the components' own genera sum to
         genus = int(man.genus()) + max(components - 1, 0)
+        if genus != sum(genera):
+            problems.append(f"the components' genera {genera} do not sum to manifold3d's {genus}")
         if volume <= 0:
             problems.append(f"inside-out: signed volume {volume:g} <= 0")
     lo, hi = mesh.bounds
     ok = not problems
     return Report(ok, status, float(volume), float(area), genus, int(components), boundary,
-                  nonmanifold, len(mesh.vertices), len(mesh.faces), [lo.tolist(), hi.tolist()], problems)
+                  nonmanifold, len(mesh.vertices), len(mesh.faces), [lo.tolist(), hi.tolist()], problems,
+                  genera if status == "NoError" else [])
