@@ -309,3 +309,26 @@ def test_a_folder_or_fifo_given_as_input_is_named_for_what_it_is(tmp_path):
                          (["run", tmp_path / "absent.toml"], "no such scene file")):
         r = volcsg_cmd(*args)
         assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+
+
+def test_every_help_example_parses_and_the_quick_ones_run(tmp_path, monkeypatch, capsys):
+    """Each command's --help example is a valid command line; run, info and validate run
+    as written (the scene at a coarse voxel size), in a folder holding the scenes."""
+    import shlex
+    import shutil
+
+    from volcsg.cli import EXAMPLES, _parser, main
+
+    root = Path(__file__).resolve().parent.parent
+    shutil.copytree(root / "scenes", tmp_path / "scenes")
+    monkeypatch.chdir(tmp_path)
+    for name, example in EXAMPLES.items():
+        argv = shlex.split(example.split("#")[0])
+        assert argv[0] == "volcsg" and argv[1] == name
+        _parser().parse_args(argv[1:])              # exits (SystemExit) on a wrong option
+    assert main(["run", "scenes/csg_classic.toml", "-o", "out", "--voxel-size", "0.08", "-q"]) == 0
+    for name in ("info", "validate"):
+        argv = shlex.split(EXAMPLES[name].split("#")[0])[1:]
+        capsys.readouterr()
+        assert main(argv) == 0, name
+        assert "Traceback" not in capsys.readouterr().err

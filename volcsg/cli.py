@@ -184,7 +184,7 @@ EXAMPLES = {
     "restore": "volcsg restore scenes/drilled_molar.toml --method csrbf blend -o out",
     "extract": "volcsg extract scenes/csg_classic.toml -o part.ply --workers 2",
     "fill": "volcsg fill scan.ply -o scan_filled.ply --max-hole 200",
-    "validate": "volcsg validate part.stl --json",
+    "validate": "volcsg validate out/part.ply --json   # after: volcsg run scenes/csg_classic.toml -o out",
     "info": "volcsg info out/part.vdb          # after: volcsg run scenes/csg_classic.toml -o out",
 }
 
