@@ -3,8 +3,8 @@
 * no function longer than 60 lines outside numba kernels (from ``def`` to its last
   line, the docstring not counted);
 * no module imports another module's private (underscore) name;
-* no import cycle except ``shapes.base <-> shapes.csg`` (the operators on Shape build
-  csg nodes, and csg nodes are Shapes; base imports csg inside the operator methods);
+* no import cycle (the operators on Shape build csg nodes, which are Shapes: csg lends
+  them to base, as the compiler lends Shapes their programs);
 * every Python snippet of the README and of docs/api.md runs;
 * the README is a front page (at most 300 lines) whose links resolve.
 """
@@ -20,7 +20,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 PKG = ROOT / "volcsg"
 MAX_LINES = 60
-ALLOWED_CYCLES = [{"volcsg.shapes.base", "volcsg.shapes.csg"}]
+ALLOWED_CYCLES = []
 
 
 def _modules():

@@ -39,6 +39,15 @@ BLOCK_POINTS = 1 << 16
 #: imported (with the package), so that this module needs no import of it.
 LOWER = None
 
+#: The operators' nodes, ``{"union", "intersection", "difference", "complement", "offset"}``
+#: -> function: set by :mod:`volcsg.shapes.csg` when it is imported (``volcsg.shapes``
+#: imports it), so that this module needs no import of the nodes that are Shapes themselves.
+OPERATORS = {}
+
+
+def _operator(name):
+    return OPERATORS[name]
+
 #: ``{"png": item -> bytes or None, "save": (shape, path, voxel_size, units) -> written}``:
 #: set by :mod:`volcsg.show` when the package is imported (pictures and files need the
 #: sampler and the mesher, which sit above this module).
@@ -422,20 +431,16 @@ class Shape:
 
     # -- operators --------------------------------------------------------------------
     def __or__(self, other):
-        from .csg import union
-        return union(self, other)
+        return _operator("union")(self, other)
 
     def __and__(self, other):
-        from .csg import intersection
-        return intersection(self, other)
+        return _operator("intersection")(self, other)
 
     def __sub__(self, other):
-        from .csg import difference
-        return difference(self, other)
+        return _operator("difference")(self, other)
 
     def __invert__(self):
-        from .csg import complement
-        return complement(self)
+        return _operator("complement")(self)
 
     def __bool__(self):
         raise TypeError("a Shape has no truth value; evaluate it at points instead")
@@ -517,8 +522,7 @@ class Shape:
             If ``distance > 0`` and the field is not a distance outside the solid
             (``distance_outside`` False): the grown extent cannot be proven.
         """
-        from .csg import offset
-        return offset(self, distance)
+        return _operator("offset")(self, distance)
 
     # -- transforms -------------------------------------------------------------------
     def transform(self, matrix: ArrayLike) -> Shape:

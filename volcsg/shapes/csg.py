@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import BoundsError, ParameterError
+from . import base as _base
 from .base import BIG, Shape, Transformed, box_corners, number, positive
 
 
@@ -934,3 +935,8 @@ def offset(shape: Shape, distance: float, bounds: Sequence[ArrayLike] | None = N
     elif bounds is not None:
         node._bounds = _with_bounds(None, bounds)
     return node
+
+
+# the operators on Shape build these nodes (see base.OPERATORS)
+_base.OPERATORS.update(union=union, intersection=intersection, difference=difference, complement=complement,
+                       offset=offset)
