@@ -332,3 +332,35 @@ def test_every_help_example_parses_and_the_quick_ones_run(tmp_path, monkeypatch,
         capsys.readouterr()
         assert main(argv) == 0, name
         assert "Traceback" not in capsys.readouterr().err
+
+
+def test_the_cli_synopsis_in_the_docs_names_only_real_options():
+    """docs/cli.md's synopsis: every command it shows exists and every option it names is
+    that command's."""
+    import re
+
+    from volcsg.cli import _parser
+
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "docs" / "cli.md").read_text()
+    block = re.search(r"```sh\n(.*?)```", text, re.S).group(1)
+    commands = {a.dest: a for a in _parser()._actions if a.dest == "command"}["command"].choices
+    seen = set()
+    name = None
+    for line in block.splitlines():
+        words = line.split("#")[0].split()
+        if words[:1] == ["volcsg"] and len(words) > 1 and words[1].startswith("-"):     # the program's own
+            top = {o for a in _parser()._actions for o in a.option_strings}
+            assert all(w in top for w in words[1:]), line
+            name = None
+            continue
+        if words[:1] == ["volcsg"] and len(words) > 1:
+            name = words[1]
+        if not words or name is None:
+            continue
+        assert name in commands, line
+        known = {o for a in commands[name]._actions for o in a.option_strings}
+        for opt in re.findall(r"--[a-z][a-z-]*", line.split("#")[0]):
+            assert opt in known, f"{name}: {opt} (docs/cli.md) is not an option"
+        seen.add(name)
+    assert {"run", "restore", "extract", "fill", "validate", "info"} <= seen
