@@ -179,9 +179,11 @@ def plot_optimiser(steps, path, title="", unit="", note="", roughness_label="rou
     fig, axes = plt.subplots(len(rows), 1, figsize=(6.0, 1.8 * len(rows) + 0.7), dpi=110, sharex=True,
                              squeeze=False)
     span = [max((g["generation"] for g in s), default=0) or 1 for s in steps]
+    one = len(steps) == 1                      # one run (a template fit): plain generations
     for ax, (key, label) in zip(axes[:, 0], rows):
         for k, s in enumerate(steps):
-            pts = [(k + 0.9 * g["generation"] / span[k], g[key]) for g in s if g.get(key) is not None]
+            pts = [(g["generation"] if one else k + 0.9 * g["generation"] / span[k], g[key])
+                   for g in s if g.get(key) is not None]
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=2.5, lw=1.2, color="C0")
             if k:
                 ax.axvline(k - 0.05, color="0.6", lw=0.8)
@@ -189,9 +191,12 @@ def plot_optimiser(steps, path, title="", unit="", note="", roughness_label="rou
         ax.grid(alpha=0.3)
         ax.margins(y=0.15)
     last = axes[-1, 0]
-    last.set_xticks([k + 0.45 for k in range(len(steps))],
-                    [f"step {k + 1}\n(gen. 0-{span[k]})" for k in range(len(steps))], fontsize=8)
-    last.set_xlabel("blend step (each tuned by its own run of the optimiser)", fontsize=9)
+    if one:
+        last.set_xlabel("generation", fontsize=9)
+    else:
+        last.set_xticks([k + 0.45 for k in range(len(steps))],
+                        [f"step {k + 1}\n(gen. 0-{span[k]})" for k in range(len(steps))], fontsize=8)
+        last.set_xlabel("blend step (each tuned by its own run of the optimiser)", fontsize=9)
     import textwrap
     axes[0, 0].set_title("\n".join([title] + textwrap.wrap(note, 80)), fontsize=9)
     fig.tight_layout()

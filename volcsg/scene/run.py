@@ -367,7 +367,7 @@ def _optimiser_plots(run, staging):
             continue
         tracked = (r.report.template or {}).get("generations")
         if tracked:
-            steps, rough = [tracked], "roughness of the warped patch (deg)"
+            steps, rough = [tracked], "roughness of the\nwarped patch (deg)"
         else:
             steps = [s.get("generations") or [{"generation": i, "fitness": f} for i, f in enumerate(s["best"])]
                      for s in r.report.fitness]
