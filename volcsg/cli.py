@@ -271,8 +271,8 @@ def _add_file_commands(sub):
 
 def _run(args):
     from .errors import SceneError
-    from .util import genus_words
     from .scene import load_scene, run_scene
+    from .util import StatusLine, genus_words
 
     scene = load_scene(args.scene)
     if args.command == "restore":
@@ -282,8 +282,6 @@ def _run(args):
             scene.reconstruct["methods"] = list(dict.fromkeys(args.method))
         if args.seed is not None:
             scene.reconstruct["seed"] = args.seed
-    from .util import StatusLine
-
     log = None if args.quiet else StatusLine()     # on a terminal, each step's time as it runs
     _first_run_note(log)
     try:
@@ -380,7 +378,6 @@ def _first_run_note(log):
 
 def _fill(args):
     from .io.atomic import file_lock, one_writer
-
     from .util import StatusLine
 
     report_path = _fill_report_path(args)
@@ -408,7 +405,7 @@ def _fill_locked(args, report_path, log=None):
     if args.input.suffix.lower() in HEIGHT_FORMATS:
         _check_spacing(args)
         _check_fill_voxel_size(args, _height_map_extent(args))
-        if not args.quiet:
+        if log is not None:
             log(f"filling {args.input} (fit, sample, mesh, validate)")
         out, report, heights = fill_height_map(args.input, args.spacing, args.origin, args.base, args.scale,
                                                voxel_size=args.voxel_size, progress=not args.quiet)
@@ -418,7 +415,7 @@ def _fill_locked(args, report_path, log=None):
         mesh = load_mesh(args.input)
         lo, hi = mesh.bounds
         _check_fill_voxel_size(args, float((hi - lo).max()) if len(mesh.vertices) else None)
-        if not args.quiet:
+        if log is not None:
             steps = "fit, patch, validate" if args.mode == "patch" else "fit, sample, mesh, validate"
             log(f"filling {args.input} ({steps})")
         out, _, report = fill_mesh(mesh, voxel_size=args.voxel_size, method=args.method,

@@ -8,6 +8,8 @@ is fast (quadric collapse took 5 s per 450k-face molar here).
 """
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from .atomic import atomic_path
@@ -197,7 +199,6 @@ def plot_optimiser(steps, path, title="", unit="", note="", roughness_label="rou
         last.set_xticks([k + 0.45 for k in range(len(steps))],
                         [f"step {k + 1}\n(gen. 0-{span[k]})" for k in range(len(steps))], fontsize=8)
         last.set_xlabel("blend step (each tuned by its own run of the optimiser)", fontsize=9)
-    import textwrap
     axes[0, 0].set_title("\n".join([title] + textwrap.wrap(note, 80)), fontsize=9)
     fig.tight_layout()
     _write(fig, path)

@@ -506,12 +506,13 @@ def patch_hole(mesh, loop, field, h, adj, rim_faces):
     rim_n /= np.maximum(np.linalg.norm(rim_n, axis=1, keepdims=True), 1e-300)
     ring_pts, ring_edges = ring_of(order, adj, mesh)
     best = None
+    unfielded = FLAT_PATCH if field is None and _flat(pts, ring_pts, h) else "no field"
     options = list(triangulations(pts))
     for tris, kind in options[:-1] or options:        # the fan only when no disc triangulation exists
         m = int(tris.max()) + 1 - k
         start = np.repeat(pts.mean(axis=0)[None], m, axis=0) if kind == "fan" else _harmonic(pts, tris, m)
         faired = fair(pts, (ring_pts, np.where(ring_edges >= k, ring_edges + m, ring_edges)), tris, start)
-        new, refused = faired, (FLAT_PATCH if _flat(pts, ring_pts, h) else "no field")
+        new, refused = faired, unfielded
         if field is not None:
             new, refused = _on_field(field, faired, pts, ring_pts, tris, h, rim_n)
         fold = patch_folds(np.vstack([pts, new]), tris, k, rim_n)
