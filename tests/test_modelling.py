@@ -173,7 +173,10 @@ def test_interval_bounds_contain_every_value(name, c, w, seed):
     assert flo[0] <= v.min() + 1e-9 and v.max() <= fhi[0] + 1e-9
 
 
-NUMPY_ONLY = {"extrude_twist", "extrude_taper", "extrude_twist_taper", "twist", "bend", "taper"}
+NUMPY_ONLY = {"extrude_twist", "extrude_taper", "extrude_twist_taper", "twist", "bend", "taper",
+              # round and chamfer joins project onto their operands at other points: the join
+              # is numpy over its operands' own compiled fields
+              *(f"{op}_{j}" for op in ("union", "intersection", "difference") for j in ("round", "chamfer"))}
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -278,7 +281,11 @@ def test_bracket_scene_is_a_valid_genus_8_part():
     part = scene.objects["bracket"]
     rep = volcsg.validate(volcsg.mesh(volcsg.sample(part, 0.1)))
     assert rep.ok and rep.genus == 8          # 3 bolt holes, the bore, 4 screw holes
-    assert isinstance(compile_shape(part), Compiled) and compile_shape(part).fallback == ()
+    # the chamfered difference and the filleted frame are joins evaluated with numpy; every
+    # cutter and the frame's ribs and housing are compiled whole
+    frame, *cutters = part.children
+    for s in (*cutters, *frame.children[1:]):
+        assert isinstance(compile_shape(s), Compiled) and compile_shape(s).fallback == ()
 
 
 def test_scene_functions_and_methods():

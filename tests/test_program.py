@@ -274,6 +274,10 @@ def test_lowered_csg_matches_the_tree():
     p = RNG.uniform(-1, 1, (2000, 3))
     np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)     # numpy per node: the reference
     assert lower(volcsg.regular_polygon(5, 1.0) | a) is None             # a polygon has no arithmetic form
+    # round and chamfer joins project onto their operands at other points: numpy over the
+    # operands' own programs
+    assert lower(volcsg.intersection(a, b, round=0.1)) is None and lower(volcsg.intersection(a, b, chamfer=0.1)) is None
+    assert lower(volcsg.intersection(a, b, k=0.1)) is not None
 
 
 def test_sampled_formula_ball_is_the_sphere():
@@ -361,8 +365,6 @@ def node_shapes():
         "rfunc_inter": v.intersection(v.sphere(0.7), v.box(1.0), kind="rfunc"),
         "smooth": v.union(v.sphere(0.5), v.box(0.6).translate([0.4, 0, 0]), k=0.1),
         "smooth_inter": v.intersection(v.sphere(0.7), v.box(1.0), k=0.1),
-        "round": v.union(v.sphere(0.5), v.box(0.6).translate([0.4, 0, 0]), round=0.1),
-        "chamfer_inter": v.intersection(v.sphere(0.7), v.box(1.0), chamfer=0.1),
         "shell": v.sphere(0.8).shell(0.1), "offset": v.offset(v.box(0.8), 0.1),
         "complement": v.sphere(0.5) - v.sphere(0.3),
         "extrude": v.extrude(v.rectangle([0.8, 0.5], rounding=0.1), 0.6),

@@ -56,6 +56,7 @@ def _models(say):
     say("warm-up: CSG sampling, validation")
     csg = (volcsg.box(1.6) & volcsg.sphere(1.0)) - volcsg.cylinder(0.3, 3.0)
     volcsg.validate(volcsg.mesh(volcsg.sample(csg, 0.1)))
+    volcsg.sample(volcsg.union(volcsg.box(1.0), volcsg.sphere(0.5, (0.5, 0.0, 0.0)), round=0.1), 0.1)
     say("warm-up: field programs (values, intervals, gradients, sections)")
     csg.gradient([[0.1, 0.2, 0.3]])
     csg.interval([[0.0, 0.0, 0.0]], [[0.1, 0.1, 0.1]])

@@ -13,6 +13,7 @@ from .profiles import circle, rectangle, polygon, regular_polygon
 from .modelling import extrude, revolve, shell, repeat, mirror, polar_array, circular_array, orient
 from .warps import twist, bend, taper
 from .program import Program, ProgramError, formula, load_program
+from . import joins as _joins       # lends csg's round and chamfer joins their evaluation
 from .base import Shape as _Shape
 
 # one table: each modelling function is also a method (``part.shell(0.1)``), as in sdf

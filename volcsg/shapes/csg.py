@@ -12,11 +12,14 @@ adds material along the seam, ``a0 < 0`` removes it.
 
 The joins with one radius (``union(a, b, k=...)``, ``round=``, ``chamfer=``; also for
 ``intersection`` and ``difference``) are :class:`Join` nodes: the polynomial smooth
-maximum of fogleman's ``sdf`` and Quilez (``k``: blend width), and the circular round
-and the 45-degree chamfer of mercury's ``hg_sdf`` (``r``: fillet radius, chamfer size).
+maximum of fogleman's ``sdf`` and Quilez (``k``: blend width), and a rolling-ball
+round and its chord, the chamfer (``r``: fillet radius, chamfer size; see
+:func:`volcsg.shapes.joins.close_pair`), which keep faces that the operands share flat and are mercury's
+``hg_sdf`` operators where faces meet at right angles.
 
-Intervals: max/min, both R-functions and every join are monotone non-decreasing in
-each argument, so their interval is the function of the bounds; Pasko's displacement
+Intervals: max/min, both R-functions and the smooth joins are monotone non-decreasing
+in each argument, so their interval is the function of the bounds; a round or chamfer
+join lies between the plain one and ``hg_sdf``'s, both monotone; Pasko's displacement
 is bounded by the ranges of ``f1^2`` and ``f2^2``.
 
 Bounds compose through :func:`reach`: every Shape has a proven *reach* ``(lo, hi,
@@ -385,18 +388,32 @@ JOIN_OPS = {("k", True): smooth_max, ("k", False): smooth_min, ("round", True): 
             ("round", False): round_min, ("chamfer", True): chamfer_max, ("chamfer", False): chamfer_min}
 
 
+#: ``close(join, p, grad=False)``: a round or chamfer :class:`Join`'s distance outside
+#: (and gradient) at ``p``; set by :mod:`volcsg.shapes.joins` when it is imported (with
+#: the package), so that this module needs no import of the evaluators it uses.
+CLOSE = None
+
+
 class Join(Shape):
     """A union or intersection with one radius: smooth (``k``), rounded or chamfered.
 
-    ``f`` is the left fold of the operator (:func:`smooth_max`, :func:`round_max`,
-    :func:`chamfer_max` for a union; the ``_min`` twins for an intersection) over the
-    operands' fields.  Every operator is monotone non-decreasing in each argument, so
-    the interval is the fold of the operands' interval bounds.  Lipschitz: the largest
-    operand constant for ``k`` (the weights sum to 1), ``sqrt 2`` times it for round and
-    chamfer.  Bounds: a union's come from :func:`reach` (a smooth union reaches at
-    most ``k / 4`` past the plain one), an intersection's are the common part of the
-    operands'.  Built by :func:`union`, :func:`intersection` and :func:`difference`
-    with ``k=``, ``round=`` or ``chamfer=``.
+    ``k``: the left fold of :func:`smooth_max` (union) or :func:`smooth_min` over the
+    operands' fields, every engine's arithmetic.  ``round`` and ``chamfer``: the left
+    fold of :func:`~volcsg.shapes.joins.close_pair`, a rolling-ball fillet (the morphological closing of the
+    union, an intersection's of its complements) found from the operands' values and
+    gradients, so that faces meeting at any angle get a circular fillet of radius ``r``
+    and faces that share a plane (two boxes flush on one side) stay flat; evaluated
+    with numpy over the operands' own compiled fields (the engines lower it as an
+    external node).  ``hg_sdf``'s operators (:func:`round_max`, :func:`chamfer_max`
+    and their ``_min`` twins), which treat every crease as a right angle, bound it:
+    a union lies between the plain union and theirs, an intersection between theirs
+    and the plain one.  Every one of these is monotone non-decreasing in each
+    argument, so the interval is the fold of the operands' interval bounds.
+    Lipschitz: the largest operand constant for ``k`` (the weights sum to 1), none
+    declared for round and chamfer.  Bounds: a union's come from :func:`reach` (a
+    smooth union reaches at most ``k / 4`` past the plain one), an intersection's are
+    the common part of the operands'.  Built by :func:`union`, :func:`intersection`
+    and :func:`difference` with ``k=``, ``round=`` or ``chamfer=``.
 
     Parameters
     ----------
@@ -415,23 +432,31 @@ class Join(Shape):
         self.join, self.radius, self.union = join, radius, union_
         self._op = JOIN_OPS[join, union_]
         lips = [s.lipschitz for s in shapes]
-        if all(l is not None for l in lips):
-            self.lipschitz = max(lips) * (1.0 if join == "k" else float(np.sqrt(2.0)))
+        if join == "k" and all(l is not None for l in lips):
+            self.lipschitz = max(lips)
         super().__init__(bounds)
 
-    def _fold(self, values):
+    def _fold(self, values, op=None):
+        op = op or self._op
         acc = values[0]
         for v in values[1:]:
-            acc = self._op(acc, v, self.radius)
+            acc = op(acc, v, self.radius)
         return acc
 
     def _eval(self, p):
-        return self._fold([c._eval(p) for c in self.children])
+        if self.join == "k":
+            return self._fold([c._eval(p) for c in self.children])
+        return CLOSE(self, p) * (-1.0 if self.union else 1.0)
 
     def _interval(self, lo, hi):
         ivs = [c._interval(lo, hi) for c in self.children]
-        return (self._fold([np.clip(i[0], -BIG, BIG) for i in ivs]),
-                self._fold([np.clip(i[1], -BIG, BIG) for i in ivs]))
+        flo = [np.clip(i[0], -BIG, BIG) for i in ivs]
+        fhi = [np.clip(i[1], -BIG, BIG) for i in ivs]
+        if self.join == "k":
+            return self._fold(flo), self._fold(fhi)
+        if self.union:          # between the plain union and hg_sdf's
+            return self._fold(flo, lambda a, b, r: np.maximum(a, b)), self._fold(fhi)
+        return self._fold(flo), self._fold(fhi, lambda a, b, r: np.minimum(a, b))
 
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` of this node (see :func:`reach`)."""
@@ -642,10 +667,13 @@ _JOIN_DOC = """k : float, optional
         Smooth join of width ``k`` (fogleman's ``sdf``: the polynomial smooth
         max/min, at most ``k / 4`` from the plain field).
     round : float, optional
-        Round the edges along which the operands meet with a circular fillet of this
-        radius (mercury's ``hg_sdf``; exact for faces meeting at right angles).
+        Round the edges along which the operands meet with the fillet a ball of this
+        radius rolled along them makes (circular and tangent to both faces; faces the
+        operands share stay flat; mercury's ``hg_sdf`` where faces meet at right
+        angles).
     chamfer : float, optional
-        Chamfer those edges at 45 degrees by this size."""
+        Chamfer those edges by this size: the chord of that fillet (45 degrees, legs of
+        this size, where faces meet at right angles)."""
 
 
 def union(*shapes: Shape, kind: str = "minmax", k: float | None = None, round: float | None = None,

@@ -18,13 +18,14 @@ coordinate of the solids of revolution is written in the axis' frame,
 frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
 
 Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
-repeats (a rounding map), twisted or tapered extrusions, the warps, data and RBF
-fields, grafts and space maps.
+repeats (a rounding map), twisted or tapered extrusions, round and chamfer joins
+(they project onto their operands at other points), the warps, data and RBF fields,
+grafts and space maps.
 """
 from __future__ import annotations
 
 from .base import Transformed
-from .csg import SQRT_HALF, Blend, Complement, Intersection, Join, Offset, Union
+from .csg import Blend, Complement, Intersection, Join, Offset, Union
 from .modelling import Extrude, Revolve, Shell
 from .primitives import (Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus,
                          axis_frame)
@@ -173,32 +174,27 @@ def lower_blend(s, b, xyz):
     return b.add(r, disp)
 
 
-def _join(b, kind, union, x, y, r):
+def _smooth(b, union, x, y, r):
+    """fogleman's polynomial smooth max (union) or min: ``b + (a - b) w +- k w (1 - w)``,
+    ``w = clip(1/2 +- (a - b) / 2k)``."""
     zero, k = b.c(0.0), b.c(r)
-    if kind == "k":
-        if union:       # b + (a - b) w + k w (1 - w), w = clip(1/2 + (a - b) / 2k)
-            w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(x, y)), k))
-        else:
-            w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(y, x)), k))
-        w = b.min(b.max(w, zero), b.c(1.0))
-        bend = b.mul(b.mul(k, w), b.sub(b.c(1.0), w))
-        base = b.add(y, b.mul(b.sub(x, y), w))
-        return b.add(base, bend) if union else b.sub(base, bend)
-    if kind == "round":
-        if union:
-            return b.add(b.min(b.c(-r), b.max(x, y)),
-                         b.hypot(b.max(b.add(k, x), zero), b.max(b.add(k, y), zero)))
-        return b.sub(b.max(k, b.min(x, y)), b.hypot(b.max(b.sub(k, x), zero), b.max(b.sub(k, y), zero)))
     if union:
-        return b.max(b.max(x, y), b.mul(b.add(b.add(x, y), k), b.c(SQRT_HALF)))
-    return b.min(b.min(x, y), b.mul(b.sub(b.add(x, y), k), b.c(SQRT_HALF)))
+        w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(x, y)), k))
+    else:
+        w = b.add(b.c(0.5), b.div(b.mul(b.c(0.5), b.sub(y, x)), k))
+    w = b.min(b.max(w, zero), b.c(1.0))
+    bend = b.mul(b.mul(k, w), b.sub(b.c(1.0), w))
+    base = b.add(y, b.mul(b.sub(x, y), w))
+    return b.add(base, bend) if union else b.sub(base, bend)
 
 
 def lower_join(s, b, xyz):
+    if s.join != "k":
+        raise b.NotLowered("a round or chamfer join (it evaluates its operands at other points)")
     values = [b.lower(c, xyz) for c in s.children]
     acc = values[0]
     for v in values[1:]:
-        acc = _join(b, s.join, s.union, acc, v, s.radius)
+        acc = _smooth(b, s.union, acc, v, s.radius)
     return acc
 
 

@@ -268,6 +268,18 @@ class Program(Shape):
         flo[bad], fhi[bad] = -np.inf, np.inf
         return flo, fhi
 
+    def value_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values and exact gradients at ``p`` (``(N, 3)`` float64) in one forward-mode
+        pass: ``(values (N,), grad (N, 3))``."""
+        from .ops_kernel import run_gradients
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        val, grad = np.empty(len(p)), np.empty((len(p), 3))
+        if len(p):
+            with np.errstate(all="ignore"):
+                run_gradients(p, self.tape.code, self.tape.imm, self.tape.registers, val, grad)
+            self._finite(val, p)
+        return val, grad
+
     def gradient(self, points: ArrayLike, eps: float | None = None) -> np.ndarray:
         """Exact gradient of the field (forward mode on the tape; ``eps`` is ignored).
 

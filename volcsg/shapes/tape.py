@@ -7,8 +7,8 @@ operator pops its operands and pushes its result, and a
 stack of coordinate registers before its subtree and pops them after it (multiplying
 the subtree's value by the transform's ``s``).  N-ary unions and intersections are
 folded from the left, as :class:`~volcsg.shapes.csg.Union` does.  The modelling nodes
-(issue 15) work the same way: a :class:`~volcsg.shapes.csg.Join` is a binary
-instruction per operand, a shell a unary one, the 2-D profiles are leaves, and a plain
+(issue 15) work the same way: a smooth :class:`~volcsg.shapes.csg.Join` is a binary
+instruction per operand (a round or chamfer one is external), a shell a unary one, the 2-D profiles are leaves, and a plain
 extrusion, a revolve and each candidate copy of a repeat push their own coordinate map
 (the section at ``z = 0``; ``(hypot(x, y) - offset, z, 0)``; ``p - i * spacing``) before
 their subtree, which a repeat emits once per copy and folds with ``max``.  A mapped
@@ -24,7 +24,8 @@ per chunk; there is no numpy temporary per node.  The kernel is compiled on firs
 (a few seconds) and cached on disk by numba.
 
 Nodes the tape has no instruction for (data fields, RBF fields, grafts, space maps,
-the warps of :mod:`.warps`, twisted or tapered extrusions, user subclasses: anything
+the warps of :mod:`.warps`, twisted or tapered extrusions, round and chamfer joins (which
+evaluate their operands' own compiled fields at other points), user subclasses: anything
 whose exact type is not in the table) become *external*
 leaves: before the kernel runs, each is evaluated with numpy at its local points
 (through the Transformed nodes above it, exactly as their ``_eval`` would) and its
@@ -74,13 +75,11 @@ SPHERE, BOX, CYLINDER, CONE, TORUS, ELLIPSOID, HALFSPACE, DRILL = range(8)
 MAX, MIN, RUNION, RINTER, NEG, ADDC, BLEND = range(10, 17)
 PUSHX, POPX = 20, 21
 EXT = 30
-SMAX, SMIN, RMAX, RMIN, CMAX, CMIN = range(40, 46)      # the joins of csg.Join
+SMAX, SMIN = 40, 41         # csg.Join's smooth joins (round and chamfer are external)
 SHELL = 50
 PUSHZ0, PUSHREV, PUSHREP, EXTRUDE = range(60, 64)       # section at z = 0, revolve, repeat
 CIRCLE, RECT2, POLYGON = range(70, 73)                  # profiles
-JOIN_CODES = {("k", True): SMAX, ("k", False): SMIN, ("round", True): RMAX, ("round", False): RMIN,
-              ("chamfer", True): CMAX, ("chamfer", False): CMIN}
-SQRT_HALF = math.sqrt(0.5)
+JOIN_CODES = {("k", True): SMAX, ("k", False): SMIN}
 TIPS = {"flat": 0, "ball": 1, "cone": 2}
 
 CHUNK = 128        # points per parallel work item: each instruction loops over them
@@ -248,16 +247,8 @@ def _join(op, a, b, r):
     if op == SMAX:
         w = min(max(0.5 + 0.5 * (a - b) / r, 0.0), 1.0)
         return b + (a - b) * w + r * w * (1.0 - w)
-    if op == SMIN:
-        w = min(max(0.5 + 0.5 * (b - a) / r, 0.0), 1.0)
-        return b + (a - b) * w - r * w * (1.0 - w)
-    if op == RMAX:
-        return min(-r, max(a, b)) + math.hypot(max(r + a, 0.0), max(r + b, 0.0))
-    if op == RMIN:
-        return max(r, min(a, b)) - math.hypot(max(r - a, 0.0), max(r - b, 0.0))
-    if op == CMAX:
-        return max(max(a, b), (a + b + r) * SQRT_HALF)
-    return min(min(a, b), (a + b - r) * SQRT_HALF)
+    w = min(max(0.5 + 0.5 * (b - a) / r, 0.0), 1.0)
+    return b + (a - b) * w - r * w * (1.0 - w)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -373,7 +364,7 @@ def _chunk(i0, m, code, q, ext, vs, cs):
         elif op == SHELL:
             for i in range(m):
                 vs[sp - 1, i] = min(vs[sp - 1, i] - q[k], q[k + 1] - vs[sp - 1, i])
-        elif op >= SMAX and op <= CMIN:
+        elif op == SMAX or op == SMIN:
             sp -= 1
             _joins(op, vs[sp - 1], vs[sp], q[k], m)
         else:
@@ -636,6 +627,8 @@ class _Builder:
     def modelling(self, s, t, chain):
         """Emit the nodes of :mod:`.modelling` and csg joins; False for any other type.
         Their intervals stay on numpy (the interval kernel has no rule for them)."""
+        if t is Join and s.join != "k":
+            return False        # round and chamfer evaluate their operands elsewhere: numpy
         if t in (Join, Shell, Extrude, Revolve, Repeat):
             self.intervals = False
         if t is Join:
