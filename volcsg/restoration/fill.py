@@ -404,7 +404,7 @@ def fill_mesh(mesh, voxel_size=None, method="csrbf", samples=None, seed=0, progr
     field = None if not fitted else fitted[0] if len(fitted) == 1 else union(*fitted)
     t.append(time.perf_counter())
     if mode == "patch":
-        out, patched = close_loops(fixed, [loops[i] for i in todo], [fields[j] for j in owner], h)
+        out, patched = close_loops(fixed, [loops[i] for i in todo], [fields[j] for j in owner], h, adj)
         for i, info in zip(todo, patched):
             holes[i].update(info, after="filled")
     else:

@@ -695,7 +695,7 @@ def patch_rim_angles(vertices, inner, outer):
     return np.degrees(np.arccos(np.clip(cos, -1, 1)))
 
 
-def close_loops(mesh, loops, fields, h):
+def close_loops(mesh, loops, fields, h, adj=None):
     """``mesh`` with a patch on each of ``loops``; the input's vertices and faces come
     first, unchanged.
 
@@ -709,6 +709,8 @@ def close_loops(mesh, loops, fields, h):
         Per loop, the field its patch follows (see :func:`patch_hole`).
     h : float
         Voxel size, world units.
+    adj : scipy.sparse.csr_matrix, optional
+        :func:`adjacency` of ``mesh``, where the caller has it.
 
     Returns
     -------
@@ -720,7 +722,7 @@ def close_loops(mesh, loops, fields, h):
         world units) and ``rim_angle_max_deg`` / ``rim_angle_mean_deg`` (the kink
         between input and patch across the rim, :func:`patch_rim_angles`).
     """
-    adj = adjacency(mesh)
+    adj = adjacency(mesh) if adj is None else adj
     nv = len(mesh.vertices)
     verts, faces, spans = [mesh.vertices], [mesh.faces], []
     if not loops:

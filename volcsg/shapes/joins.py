@@ -73,7 +73,7 @@ def ball_centre(p, q, u, gu, v, gv, r):
     return x, dist
 
 
-def close_pair(p, ua, ub, at_a, at_b, r, chamfer, grad=False):
+def close_pair(p, ua, ub, at_a, at_b, r, chamfer, ga=None, gb=None):
     """A rounded (or chamfered) union of two operands, in distances outside.
 
     The rolling-ball fillet of radius ``r``: ``r - |p - x|`` with ``x`` the nearest
@@ -99,27 +99,31 @@ def close_pair(p, ua, ub, at_a, at_b, r, chamfer, grad=False):
     r : float
         Fillet radius or chamfer size (> 0).
     chamfer : bool
-    grad : bool
-        Also return the gradient (the operands' gradients are then asked for at every
-        point).
+    ga, gb : (N, 3) ndarray of float64, optional
+        The operands' gradients at ``p``, where the caller has them: then the join's
+        gradient is returned too.
 
     Returns
     -------
     value : (N,) ndarray of float64
         Distance outside the joined solid (approximate away from the surface).
-    grad : (N, 3) ndarray of float64, only with ``grad``
+    grad : (N, 3) ndarray of float64, only with ``ga`` and ``gb``
         Its gradient (outward; where the join is active, the ball's direction).
     """
     plain = np.minimum(ua, ub)
     hg = chamfer_min(ua, ub, r) if chamfer else round_min(ua, ub, r)
     val = plain.copy()
     zone = np.flatnonzero(hg < plain)
+    grad = ga is not None
     if grad:
-        g = np.where((ua <= ub)[:, None], at_a(p)[1], at_b(p)[1])
+        g = np.where((ua <= ub)[:, None], ga, gb)
     if not zone.size:
         return (val, g) if grad else val
     pz = p[zone]
-    (u, gu), (v, gv) = at_a(pz), at_b(pz)
+    if grad:
+        u, gu, v, gv = ua[zone], ga[zone], ub[zone], gb[zone]
+    else:
+        (u, gu), (v, gv) = at_a(pz), at_b(pz)
     last = [pz.copy(), u, gu, v, gv]        # where the faces were last linearised
     x, dist = ball_centre(pz, *last, r)
     live = np.arange(len(zone))
@@ -163,7 +167,7 @@ def value_gradient(shape, q):
     In one pass of its field program where it has one; through the rule of its node
     type where :data:`RULES` has one (the round and chamfer joins, complements,
     transforms, plain extrusions: from their operands'); else its tape's values and
-    central differences of them.
+    central differences of them (:meth:`Shape.gradient`).
 
     Parameters
     ----------
@@ -184,13 +188,7 @@ def value_gradient(shape, q):
     if out is not None:
         return out
     fast = _fast(shape)
-    ext = shape._bounds[1] - shape._bounds[0]
-    ext = ext[np.isfinite(ext)]
-    eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
-    qs = np.concatenate([q] + [q + s * eps * np.eye(3)[k] for k in range(3) for s in (1.0, -1.0)])
-    vals = fast._eval(qs).reshape(7, len(q)) if len(q) else np.zeros((7, 0))
-    grad = np.stack([(vals[1 + 2 * k] - vals[2 + 2 * k]) / (2 * eps) for k in range(3)], axis=1)
-    return vals[0], grad
+    return fast(q), fast.gradient(q)          # central differences of the tape's values
 
 
 def _fast(shape):
@@ -221,10 +219,14 @@ def _close(join, n, p, grad=False):
         return s * v, s * g
     if n == 1:
         return at_last(p) if grad else s * _fast(last)._eval(p)
-    ua = _close(join, n - 1, p)
-    ub = s * _fast(last)._eval(p)
-    return close_pair(p, ua, ub, lambda q: _close(join, n - 1, q, grad=True), at_last,
-                      join.radius, join.join == "chamfer", grad)
+
+    def at_first(q):
+        return _close(join, n - 1, q, grad=True)
+    if grad:
+        (ua, ga), (ub, gb) = at_first(p), at_last(p)
+        return close_pair(p, ua, ub, at_first, at_last, join.radius, join.join == "chamfer", ga, gb)
+    ua, ub = _close(join, n - 1, p), s * _fast(last)._eval(p)
+    return close_pair(p, ua, ub, at_first, at_last, join.radius, join.join == "chamfer")
 
 
 def _join_rule(join, q):
