@@ -160,11 +160,12 @@ def band_error(shape, ho):
         restored surface never enters the band.
     """
     h = ho.problem.h
-    # the solid meshed only around the band (its bounds and 4 voxels more): the faces
-    # inside the band are the whole solid's, on the same lattice (not clipped to the
-    # damaged solid's bounds: a restoration may reach beyond them, and a cut there would
-    # put faces in the band)
-    lo, hi = ho.band.bounds[0] - 4 * h, ho.band.bounds[1] + 4 * h
+    # the solid meshed only around the band (its bounds within the restored solid's own,
+    # and 4 voxels more): the faces inside the band are the whole solid's, on the same
+    # lattice (not the damaged solid's bounds: a restoration may reach beyond them, and a
+    # cut there would put faces in the band; a plane cut's band is unbounded)
+    lo = np.maximum(ho.band.bounds[0], shape.bounds[0]) - 4 * h
+    hi = np.minimum(ho.band.bounds[1], shape.bounds[1]) + 4 * h
     try:
         _, m = sample_mesh(shape, h, bounds=(lo, hi))
     except EmptyResultError:
