@@ -159,15 +159,9 @@ def band_error(shape, ho):
         ``{"rms", "max", "band"}`` (world units); ``rms`` and ``max`` are None where the
         restored surface never enters the band.
     """
-    h = ho.problem.h
-    # the solid meshed only around the band (its bounds within the restored solid's own,
-    # and 4 voxels more): the faces inside the band are the whole solid's, on the same
-    # lattice (not the damaged solid's bounds: a restoration may reach beyond them, and a
-    # cut there would put faces in the band; a plane cut's band is unbounded)
-    lo = np.maximum(ho.band.bounds[0], shape.bounds[0]) - 4 * h
-    hi = np.minimum(ho.band.bounds[1], shape.bounds[1]) + 4 * h
-    try:
-        _, m = sample_mesh(shape, h, bounds=(lo, hi))
+    try:            # the whole solid: meshed within bounds, it showed faces beyond them (and meshed
+                    # only around the band, the real box cavity's predictions moved)
+        _, m = sample_mesh(shape, ho.problem.h)
     except EmptyResultError:
         return {"rms": None, "max": None, "band": ho.width}
     rms, top = surface_error(m, ho.band, ho.truth)
