@@ -12,7 +12,7 @@ demo: setup
 
 test:
 	@bash scripts/setup.sh --tests
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --maxprocesses=4
 
 bench: setup
 	$(PY) benchmarks/sample.py
