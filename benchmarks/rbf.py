@@ -13,6 +13,14 @@ levels) is about N.  Each N runs in its own subprocess (peak memory is its own):
 * scipy ``RBFInterpolator`` on the same constraints (``kernel="linear"``, degree 1:
   the biharmonic spline): global up to 10k constraints, ``neighbors=50`` beyond;
   fit seconds and seconds to evaluate the same dense 64^3 grid.
+
+    .venv/bin/python benchmarks/rbf.py --busy
+
+The fit beside other work: 5 000 oriented points on the unit sphere fitted and the
+field evaluated on a dense 48^3 grid, alone and with the other core kept busy (a
+spinning process), against scipy's ``RBFInterpolator(neighbors=50)`` (thin-plate, on
+the points and their +-0.05 offsets along the normals, the usual way to give it
+normals) on the same grid in the same conditions; median of 3.
 """
 from __future__ import annotations
 
@@ -88,12 +96,62 @@ def one(n_constraints, peer):
     return out
 
 
+def busy(n=5000, res=48, repeats=3):
+    """The 5 000-point fit + 48^3 evaluation, alone and beside a spinning process,
+    against scipy's RBFInterpolator(neighbors=50); printed, and returned as a dict."""
+    import os
+
+    from scipy.interpolate import RBFInterpolator
+
+    from volcsg.fields import rbf
+
+    pts = sphere_points(n)
+    rbf.fit(pts[:500], normals=pts[:500])                 # the numba cache loaded outside the timing
+    x = np.linspace(-1.2, 1.2, res)
+    grid = np.stack(np.meshgrid(x, x, x, indexing="ij"), -1).reshape(-1, 3)
+
+    def ours():
+        t = time.perf_counter()
+        rbf.fit(pts, normals=pts)(grid)
+        return time.perf_counter() - t
+
+    def peer():
+        t = time.perf_counter()
+        c = np.vstack([pts, 1.05 * pts, 0.95 * pts])
+        v = np.r_[np.zeros(n), np.full(n, 0.05), np.full(n, -0.05)]
+        RBFInterpolator(c, v, neighbors=50)(grid)
+        return time.perf_counter() - t
+
+    out = {}
+    for cond in ("alone", "busy"):
+        spin = None
+        if cond == "busy":
+            spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        try:
+            a = sorted(ours() for _ in range(repeats))[repeats // 2]
+            b = sorted(peer() for _ in range(repeats))[repeats // 2]
+        finally:
+            if spin is not None:
+                spin.kill()
+                spin.wait()
+        out[cond] = {"volcsg_s": a, "scipy_s": b, "ratio": b / a}
+        print(f"{cond:6} {n} oriented points, fit + {res}^3: volcsg {a:.3f} s, scipy RBFInterpolator"
+              f"(neighbors=50) {b:.2f} s: x{b / a:.1f}  ({os.cpu_count()} cores)", flush=True)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=2)
+    ap.add_argument("--busy", action="store_true", help="the 5 000-point fit alone and beside a busy core")
     ap.add_argument("--sizes", type=int, nargs="*", default=[2000, 10000, 100000, 300000, 1000000])
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
+    if a.busy:
+        res = busy()
+        if a.json:
+            a.json.write_text(json.dumps(res, indent=2))
+        return
     if a.one:
         print(json.dumps(one(int(a.one[0]), a.one[1] == "1")))
         return

@@ -933,6 +933,22 @@ def _residual(target, beta, built, c):
     return resid
 
 
+_BLAS = None                # threadpoolctl's controller of the loaded BLAS, made on first use
+
+
+def one_blas_thread():
+    """A context in which the BLAS runs one thread.  A factorisation of a coarse level
+    (at most ``DENSE_MAX`` rows) is too small to share: with OpenBLAS's two threads the
+    5 000-point fit took 0.31-0.40 s alone and 0.38-1.31 s beside a busy core, with one
+    0.23-0.32 s and 0.28-0.35 s."""
+    global _BLAS
+    from threadpoolctl import ThreadpoolController
+
+    if _BLAS is None:
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 def _solve_level(c, resid, rho, opt):
     """The Level through centres ``c`` interpolating ``resid``, and its figures."""
     level = Level(c, np.zeros(len(c)), rho, opt.kernel)
@@ -941,7 +957,8 @@ def _solve_level(c, resid, rho, opt):
     if len(c) <= DENSE_MAX:                 # small (coarse) levels: dense Cholesky
         from scipy.linalg import cho_factor, cho_solve
         b = resid[level.table.order]
-        w = cho_solve(cho_factor(a.toarray()), b)
+        with one_blas_thread():
+            w = cho_solve(cho_factor(a.toarray()), b)
         iters, res = 0, float(np.linalg.norm(a @ w - b) / max(np.linalg.norm(b), 1e-300))
     else:
         w, iters, res = solve_spd(a, resid[level.table.order], tol=opt.tol)
