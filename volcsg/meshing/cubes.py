@@ -398,7 +398,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
                         | int(a[i, j + 1, k + 1] > 0) << 6 | int(a[i + 1, j + 1, k + 1] > 0) << 7)
                 if case == 0 or case == 255:
                     continue
-                dc, dx = _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners,
+                dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, corner, edge_corners, face_corners,
                                face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
                                out, row + c, erow + x)
                 c += dc

@@ -144,7 +144,7 @@ def run_values(points, code, imm, nreg, out):
         xs, ys, zs = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
         for i in range(m):
             xs[i], ys[i], zs[i] = points[i0 + i, 0], points[i0 + i, 1], points[i0 + i, 2]
-        exec_points(code, imm, n, xs, ys, zs, r, m)
+        exec_points(code, imm, n, xs, ys, zs, r, np.int64(m))
         for i in range(m):
             out[i0 + i] = r[res, i]
 
@@ -578,7 +578,7 @@ def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, t
                 for cc in range(c0, c1):
                     xs[k], ys[k], zs[k] = x0 + cc * dx, y0 - rr * dy, z
                     k += 1
-            exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, k)
+            exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, np.int64(k))
             k = 0
             for rr in range(r0, r1):
                 for cc in range(c0, c1):
@@ -601,7 +601,7 @@ def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
     summed lengths of the tapes each level hands on, then its undecided tiles; ``nw``
     work items (each walks every nw-th root tile in one workspace)."""
     for w in numba.prange(nw):
-        _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts)
+        _walk_tiles(code, imm, np.int64(w), nw, levels, npix, x0, dx, y0, dy, z, img, counts)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -669,7 +669,7 @@ def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, count
                         for l in range(stop):
                             xs[k], ys[k], zs[k] = (o0 + i) * h, (o1 + j) * h, (o2 + l) * h
                             k += 1
-                exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, e3)
+                exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, np.int64(e3))
                 out_blocks[found, 0], out_blocks[found, 1], out_blocks[found, 2] = o0, o1, o2
                 for k in range(e3):
                     out_vals[found, k] = r[0, k]
@@ -701,8 +701,8 @@ def count_blocks(code, imm, roots, size, stop, i1, h, margin, found, nw):
     vals = np.empty((1, 1))
     counts = np.empty((roots.shape[0], 1), np.int64)
     for w in numba.prange(nw):
-        _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
-                    counts, False)
+        _walk_nodes(code, imm, np.int64(w), nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
+                    counts, np.bool_(False))
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -712,5 +712,5 @@ def fill_blocks(code, imm, roots, size, stop, i1, h, margin, start, blocks, vals
     ``counts (R, 2 depth)`` as in :func:`run_slice`."""
     found = np.empty(roots.shape[0], np.int64)
     for w in numba.prange(nw):
-        _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
-                    counts, True)
+        _walk_nodes(code, imm, np.int64(w), nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
+                    counts, np.bool_(True))

@@ -236,7 +236,8 @@ class Program(Shape):
 
     def _eval(self, p):
         from .ops_kernel import run_values
-        p = np.ascontiguousarray(p, dtype=np.float64)
+        p = np.ascontiguousarray(p, dtype=np.float64).view()
+        p.flags.writeable = False          # always the read-only kernel: one compilation, not two
         out = np.empty(len(p))
         if len(p):
             with np.errstate(all="ignore"):
