@@ -80,10 +80,10 @@ fi
 # PYTHONDONTWRITEBYTECODE is set every command would compile its 68 modules again:
 # 0.06-0.13 s a process here); quick when nothing changed
 "$VENV/bin/python" -m compileall -q volcsg volcsg_entry
-# the numba kernels compiled (about 70 s on a fresh install with two cores, 115 s on one) or loaded, once: again only
+# the numba kernels compiled (about 66 s on a fresh install with two cores, 96 s on one) or loaded, once: again only
 # when a module changed since (the marker is volcsg.warmup's)
 marker=volcsg/__pycache__/kernels.warm
 if [ ! -f "$marker" ] || [ -n "$(find volcsg -name '*.py' -newer "$marker" -print -quit)" ]; then
-  echo "setup: compiling volcsg's kernels (about 70 s on two cores, 2 minutes on one)"
+  echo "setup: compiling volcsg's kernels (about 66 s on two cores, 96 s on one)"
   "$VENV/bin/python" -m volcsg.warmup
 fi

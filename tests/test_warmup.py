@@ -39,7 +39,9 @@ def test_the_warm_up_leaves_its_marker(tmp_path, monkeypatch):
     monkeypatch.setattr(warmup, "MARKER", marker)
     lines = []
     seconds = warmup.warm(lines.append)
-    assert marker.is_file() and seconds > 0 and len(lines) == 4
+    assert marker.is_file() and seconds > 0 and len(lines) == 5
+    # what the restorations' process needs last is compiled by the models' family
+    assert lines.index("warm-up: the global spline, the space map, a mesh as a level set") == 4
     assert warmup.kernels_warm()
 
 

@@ -3,15 +3,16 @@
     .venv/bin/python -m volcsg.warmup
 
 ``make setup`` runs it: on a fresh install the kernels (numba, cached on disk beside
-the modules) compile the first time they are used, about 110 s of compilation in all
+the modules) compile the first time they are used, about 95 s of compilation in all
 here; after that, loading them takes a few seconds.  It runs a small piece of every
 path that has kernels at coarse voxel sizes, in two families that share few kernels:
 the models (marching cubes first, then CSG sampling, validation, field programs and
-sections) and the restorations (the elevation spline, the CSRBF fit and its sums, the
-global spline, the space map, the blend, a template, a mesh as a level set, hole
-filling).  Where the process may use two cores or more the second family compiles in a
-second process beside the first (numba compiles one kernel at a time per process):
-about 70 s instead of 115 s on a fresh install of this 2-core machine.  It then leaves
+sections, then what the other family needs last: the global spline, the space map, a
+mesh as a level set) and the restorations (the elevation spline and the tape, the CSRBF
+fit and its sums, the blend, a template, hole filling).  Where the process may use two
+cores or more the second family compiles in a second process beside the first (numba
+compiles one kernel at a time per process, and loads what the other has written): 66 s
+instead of 96 s on one core of this 2-core machine, from an empty cache.  It then leaves
 a marker, so that the ``volcsg`` command can say when a run will have to compile them
 first (:func:`kernels_warm`).
 """
@@ -61,11 +62,36 @@ def _models(say):
     csg.gradient([[0.1, 0.2, 0.3]])
     csg.interval([[0.0, 0.0, 0.0]], [[0.1, 0.1, 0.1]])
     volcsg.slice(csg, 80)
+    _ahead(say)
+
+
+def _ahead(say):
+    """What the restorations' process needs last, compiled here first (this family ends
+    about 25 s before the other; numba loads what the other process has already written
+    to its cache): the global spline, the space map, a mesh as a level set."""
+    import numpy as np
+
+    import volcsg
+    from volcsg.fields import rbf
+    from volcsg.fields.spacemap import SpaceMap
+
+    say("warm-up: the global spline, the space map, a mesh as a level set")
+    v = np.random.default_rng(0).normal(size=(120, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    volcsg.sample(rbf.fit(v, normals=v, method="global"), 0.25)
+    q = v[:10]
+    sm = SpaceMap(q, q + 0.05 * v[10:20], m=2)
+    sm.displacement(v)
+    sm.jacobian_det(v)
+    ball = volcsg.sphere(1.0)
+    ball_mesh = volcsg.mesh(volcsg.sample(ball, 0.1))
+    shape = volcsg.from_mesh(ball_mesh, voxel_size=0.1)
+    volcsg.mesh(volcsg.sample(shape, 0.1))
 
 
 def _restorations(say):
-    """The restorations' kernels: the molar (an elevation), each method, a template, a
-    mesh as a level set and hole filling."""
+    """The restorations' kernels: the molar (an elevation), each method, a template and
+    hole filling."""
     import volcsg
     from volcsg.restoration.fill import fill_mesh
 
@@ -78,10 +104,7 @@ def _restorations(say):
                        reference=tooth, **extra)
     volcsg.restore(tooth - drill, drill, method="blend", voxel_size=0.3, control_points=8,
                    template=tooth.translate((0.05, 0.0, 0.0)), reference=tooth)
-    ball = volcsg.sphere(1.0)
-    ball_mesh = volcsg.mesh(volcsg.sample(ball, 0.1))
-    shape = volcsg.from_mesh(ball_mesh, voxel_size=0.1)
-    volcsg.mesh(volcsg.sample(shape, 0.1))
+    ball_mesh = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.1))
     c = ball_mesh.vertices[ball_mesh.faces].mean(axis=1)
     fill_mesh(volcsg.Mesh(ball_mesh.vertices, ball_mesh.faces[c[:, 2] < 0.7]), voxel_size=0.1)
 

@@ -27,6 +27,49 @@ def workers(roots):
     return max(1, min(int(roots), 8 * numba.get_num_threads()))
 
 
+def _on_threads(item, nw):
+    """``item(w)`` for every work item ``w < nw`` on numba's thread count of threads,
+    this one among them (the walks are ``nogil`` kernels).  A ``prange`` over the items
+    did the same, but numba compiles a parallel wrapper as a whole gufunc: 6-7 s a
+    wrapper at the first run, for a loop of one call.  The helpers are daemon threads
+    made per call (the ``volcsg`` command joins every other thread before it exits); an
+    interrupt here stops them taking more items."""
+    import threading
+
+    threads = min(numba.get_num_threads(), nw)
+    if threads <= 1:
+        for w in range(nw):
+            item(w)
+        return
+    items = iter(range(nw))
+    lock = threading.Lock()
+    stop = []
+    errors = []
+
+    def run():
+        while not stop:
+            with lock:
+                w = next(items, None)
+            if w is None:
+                return
+            try:
+                item(w)
+            except BaseException as e:       # noqa: BLE001 -- handed to the caller's thread
+                errors.append(e)
+                stop.append(True)
+    helpers = [threading.Thread(target=run, daemon=True, name="volcsg-walk") for _ in range(threads - 1)]
+    try:
+        for t in helpers:
+            t.start()
+        run()
+        for t in helpers:
+            t.join()
+    finally:
+        stop.append(True)
+    if errors:
+        raise errors[0]
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def arity(op):
     if op <= CONST:
@@ -514,7 +557,7 @@ def allocate(code, n, reg, free, dcode):
 
 # -- pruned walks ---------------------------------------------------------------------------
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts):
     # root tiles w, w + nw, ... of the quadtree: depth-first, a shortened SSA tape per
     # depth, in one workspace
@@ -592,7 +635,6 @@ def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, t
                 sp += 1
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
     """The inside of the z-section on ``npix x npix`` pixel centres (column c at
     ``x0 + c dx``, row r at ``y0 - r dy``) for the SSA tape ``code, imm``, by a quadtree
@@ -600,11 +642,11 @@ def run_slice(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, nw):
     shortened by its interval.  ``counts (T, 2 * len(levels))``: per root tile, the
     summed lengths of the tapes each level hands on, then its undecided tiles; ``nw``
     work items (each walks every nw-th root tile in one workspace)."""
-    for w in numba.prange(nw):
-        _walk_tiles(code, imm, np.int64(w), nw, levels, npix, x0, dx, y0, dy, z, img, counts)
+    x0, dx, y0, dy, z = float(x0), float(dx), float(y0), float(dy), float(z)
+    _on_threads(lambda w: _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts), nw)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks, vals, counts, fill):
     # roots w, w + nw, ... in one workspace
     n = code.shape[0]
@@ -691,7 +733,6 @@ def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, count
     return found
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def count_blocks(code, imm, roots, size, stop, i1, h, margin, found, nw):
     """``found[k]``: the ``stop^3`` blocks under root ``k`` (edge ``size`` voxels) whose
     box grown by ``margin`` has an interval holding 0 -- the octree proof of
@@ -700,17 +741,16 @@ def count_blocks(code, imm, roots, size, stop, i1, h, margin, found, nw):
     blocks = np.empty((1, 3), np.int64)
     vals = np.empty((1, 1))
     counts = np.empty((roots.shape[0], 1), np.int64)
-    for w in numba.prange(nw):
-        _walk_nodes(code, imm, np.int64(w), nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
-                    counts, np.bool_(False))
+    h, margin = float(h), float(margin)
+    _on_threads(lambda w: _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks,
+                                      vals, counts, False), nw)
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
 def fill_blocks(code, imm, roots, size, stop, i1, h, margin, start, blocks, vals, counts, nw):
     """The blocks of :func:`count_blocks` and their voxel values (x-major within a block,
     as :func:`volcsg.sampling._leaves.block_points`), root ``k``'s from row ``start[k]``;
     ``counts (R, 2 depth)`` as in :func:`run_slice`."""
     found = np.empty(roots.shape[0], np.int64)
-    for w in numba.prange(nw):
-        _walk_nodes(code, imm, np.int64(w), nw, roots, size, stop, i1, h, margin, found, start, blocks, vals,
-                    counts, np.bool_(True))
+    h, margin = float(h), float(margin)
+    _on_threads(lambda w: _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start, blocks,
+                                      vals, counts, True), nw)
