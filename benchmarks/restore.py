@@ -383,12 +383,18 @@ def real(defects=None):
                    "roughness_ratio": (None if rep.roughness_deg["mean"] is None else      # no face inside
                                        rep.roughness_deg["mean"] / rep.roughness_reference_deg["mean"]),
                    "components": rep.components, "valid": rep.valid, "seconds": rep.seconds,
-                   "ranking": rep.ranking}
+                   "ranking": rep.ranking,
+                   # the optimiser's fitness against the truth over its last population
+                   # (Spearman; the point blend's averaged over its steps): does a fitter
+                   # creature make a patch nearer the intact crown?
+                   "fitness_vs_truth": ((rep.rank_correlation or {}).get("last") or {}).get("hole_rms")}
             rows.append(row)
             print(f"{name:10} {row['candidate']:24} hole RMS {row['hole_rms']:.4f}  predicted "
                   f"{row['predicted_rms'] if row['predicted_rms'] is None else round(row['predicted_rms'], 4)}  "
                   f"rough x{row['roughness_ratio'] or float('nan'):.2f}  components {row['components']}  valid={row['valid']}  "
-                  f"{row['seconds']:.1f} s" + (f"  chose {rep.chosen}" if rep.chosen else ""), flush=True)
+                  f"{row['seconds']:.1f} s" + (f"  chose {rep.chosen}" if rep.chosen else "")
+                  + ("" if row["fitness_vs_truth"] is None else
+                     f"  fitness vs true error, Spearman {row['fitness_vs_truth']:+.2f}"), flush=True)
     return real_summary(h, rows)
 
 
@@ -419,7 +425,12 @@ def real_summary(h, rows):
               f"{summary[-1]['auto_rms'] / base:.2f}x CSRBF {base:.4f}) in {summary[-1]['auto_seconds']:.1f} s; "
               f"predicted vs true rank correlation {within:.2f}")
     print(f"predicted vs true error, Spearman over {len(singles)} candidates x defects: {rho:.3f}")
-    return {"voxel_size": h, "rows": rows, "summary": summary, "rank_correlation": rho}
+    ga = [r["fitness_vs_truth"] for r in rows if r.get("fitness_vs_truth") is not None]
+    if ga:
+        print(f"the optimiser's fitness vs the true hole error over its last population, Spearman: "
+              f"median {np.median(ga):+.2f}, range {min(ga):+.2f} .. {max(ga):+.2f} over {len(ga)} runs")
+    return {"voxel_size": h, "rows": rows, "summary": summary, "rank_correlation": rho,
+            "fitness_vs_truth": ga}
 
 
 def real_plot(result, path):
