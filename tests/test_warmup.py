@@ -40,8 +40,10 @@ def test_the_warm_up_leaves_its_marker(tmp_path, monkeypatch):
     lines = []
     seconds = warmup.warm(lines.append)
     assert marker.is_file() and seconds > 0 and len(lines) == 5
-    # what the restorations' process needs last is compiled by the models' family
-    assert lines.index("warm-up: the global spline, the space map, a mesh as a level set") == 4
+    # what the restorations' process needs last is compiled by the models' family, after
+    # its own kernels (one process or two)
+    ahead = lines.index("warm-up: the global spline, the space map, a mesh as a level set")
+    assert ahead == lines.index("warm-up: field programs (values, intervals, gradients, sections)") + 1
     assert warmup.kernels_warm()
 
 

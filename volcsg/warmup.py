@@ -66,9 +66,10 @@ def _models(say):
 
 
 def _ahead(say):
-    """What the restorations' process needs last, compiled here first (this family ends
-    about 25 s before the other; numba loads what the other process has already written
-    to its cache): the global spline, the space map, a mesh as a level set."""
+    """What the restorations' process needs last, compiled here first (the models' own
+    kernels were done in 39 s against the other family's 66 s from an empty cache; numba
+    loads what the other process has already written to its cache): the global spline,
+    the space map, a mesh as a level set."""
     import numpy as np
 
     import volcsg
