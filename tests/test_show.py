@@ -83,3 +83,21 @@ def test_a_restoration_shows_its_picture_and_figures():
     img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
     # coloured by the distance to the reference: the colour bar makes it wider than one panel
     assert img.shape[1] > 440 and (np.ptp(img, axis=2) > 40).any()
+
+
+def test_a_picture_decimates_a_mesh_by_clustering_its_vertices():
+    from volcsg.io.preview import decimate
+
+    ball = volcsg.mesh(volcsg.sample(volcsg.sphere(1.0), 0.02))         # about 60k faces
+    ball = ball.with_quality(ball.vertices[:, 2])
+    v, f, q = decimate(ball, 4000)
+    assert 2000 < len(f) < 8000 < len(ball.faces)
+    assert np.all((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2]))
+    assert len(np.unique(np.sort(f, axis=1), axis=0)) == len(f)            # no face twice
+    assert f.max() == len(v) - 1 and len(np.unique(f)) == len(v)           # every vertex used
+    cell = np.sqrt(2.0 * ball.area / 4000)
+    r = np.linalg.norm(v, axis=1)
+    assert np.all(np.abs(r - 1.0) < cell)                                  # means of nearby surface points
+    assert np.all(np.abs(q - v[:, 2]) < cell)                              # the quality averaged with them
+    same = decimate(ball, 10 ** 6)                                         # under the limit: as it is
+    assert same[0] is ball.vertices and same[1] is ball.faces

@@ -3,8 +3,8 @@
 Each panel is a Lambert-shaded Poly3DCollection (matplotlib, Agg backend) seen from
 elevation 50 degrees, azimuth -60 degrees, all panels at the same scale so that a
 before/after pair lines up.  Meshes over ``max_faces`` are decimated for the picture
-only, by vertex clustering (pymeshlab) with a cell sized from the mesh's area, which
-is fast (quadric collapse took 5 s per 450k-face molar here).
+only, by vertex clustering with a cell sized from the mesh's area, which is fast
+(quadric collapse took 5 s per 450k-face molar here).
 """
 from __future__ import annotations
 
@@ -21,26 +21,37 @@ BAR_INCHES = 1.2     # the colour bar's strip: its ticks and two-line label fit 
 
 def decimate(mesh, max_faces):
     """``(vertices, faces, quality)`` of ``mesh``, clustered down to about ``max_faces``
-    faces (the vertex quality, where the mesh has one, averaged by the clustering)."""
+    faces for a picture: the vertices in each cube of a grid whose cell is sized from the
+    mesh's area (a closed surface has about 2 area / cell^2 faces) merge into their mean
+    (and mean quality, where the mesh has one); faces that collapse or repeat go.  In
+    numpy, 0.04-0.08 s for the molar's 450k faces (pymeshlab's clustering, with the copies
+    in and out, took 0.35-0.8 s a call: 11 s of ``make demo``)."""
     q = getattr(mesh, "quality", None)
     if len(mesh.faces) <= max_faces:
         return mesh.vertices, mesh.faces, q
-    from .formats import meshlab
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    cell = np.sqrt(2.0 * mesh.area / max_faces)
+    ijk = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
+    n = ijk.max(axis=0) + 1
+    _, cluster, count = np.unique((ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2], return_inverse=True,
+                                  return_counts=True)
+    cluster = cluster.reshape(-1)
+    f = cluster[mesh.faces]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    t = np.sort(f, axis=1)
+    nc = len(count)
+    if nc < 1 << 21:                                       # one int64 key per face
+        _, first = np.unique((t[:, 0] * nc + t[:, 1]) * nc + t[:, 2], return_index=True)
+    else:
+        _, first = np.unique(t, axis=0, return_index=True)
+    f = f[np.sort(first)]
+    used, f = np.unique(f, return_inverse=True)            # the clusters a face still uses
+    f = f.reshape(-1, 3)
 
-    pymeshlab = meshlab()
-
-    ms = pymeshlab.MeshSet()
-    kw = {} if q is None else {"v_scalar_array": np.asarray(q, dtype=np.float64)}
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=mesh.faces.astype(np.int32), **kw))
-    cell = np.sqrt(2.0 * mesh.area / max_faces)          # a closed surface has ~2 area/cell^2 faces
-    diag = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
-    ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / diag))
-    cm = ms.current_mesh()
-    v = cm.vertex_matrix()
-    if q is None:
-        return v, cm.face_matrix(), None
-    from scipy.spatial import cKDTree
-    return v, cm.face_matrix(), np.asarray(q)[cKDTree(mesh.vertices).query(v)[1]]   # the nearest vertex's
+    def mean(x):
+        return np.bincount(cluster, weights=x, minlength=len(count))[used] / count[used]
+    out = np.stack([mean(v[:, k]) for k in range(3)], axis=1)
+    return out, f, None if q is None else mean(np.asarray(q, dtype=np.float64))
 
 
 def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, scale=None, unit=""):
@@ -62,8 +73,8 @@ def render(panels, path, max_faces=20000, size=4.0, outlines=None, focus=None, s
     path : str or Path or binary stream
         The PNG file, or a stream to write it to.
     max_faces : int
-        Meshes with more faces are decimated for the picture only (vertex clustering
-        with pymeshlab) to about this many.
+        Meshes with more faces are decimated for the picture only (vertex clustering)
+        to about this many.
     size : float
         Height of the picture and width of each panel, in inches (110 dpi).
     outlines : list of list of (K, 3) ndarray, optional
