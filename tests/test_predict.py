@@ -122,3 +122,22 @@ def test_bad_templates_and_methods_name_their_key(tmp_path, capsys, methods, tem
     assert len(err.strip().splitlines()) == 1
     assert re.search(key, err), err
     assert not (tmp_path / "out").exists()
+
+
+
+def test_a_projection_without_a_gradient_leaves_the_point_and_warns_nothing():
+    import warnings
+
+    from volcsg.restoration.measures import angle_figures
+    from volcsg.restoration.projection import project
+
+    ball = volcsg.sphere(1.0)
+    p = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])      # the centre: no gradient there
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                     # no overflow, no invalid value
+        x, _ = project(ball, p, 0.05)
+    assert np.array_equal(x[0], p[0])                      # stays, where it was sent to infinity
+    assert abs(np.linalg.norm(x[1]) - 1.0) < 1e-9          # the other lands on the sphere
+    # a rim point with no normal on either side is left out of the rim's figures
+    assert angle_figures(np.array([10.0, np.nan, 30.0])) == (30.0, 20.0)
+    assert all(np.isnan(angle_figures(np.array([np.nan]))))

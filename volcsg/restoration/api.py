@@ -51,8 +51,8 @@ from ..shapes.base import Shape
 from ..util import default_voxel_size, unit
 from .blend import blend
 from .graft import Grafted, cavity_core, fill_zone
-from .measures import (folded_faces, hole_errors, rim_angles, roughness, roughness_summary, signed_distance,
-                       surface_error, top_error)
+from .measures import (angle_figures, folded_faces, hole_errors, rim_angles, roughness, roughness_summary,
+                       signed_distance, surface_error, top_error)
 from .options import GUARD_TOLERANCE, METHODS, RestoreOptions
 from .report import RestorationReport
 from .optimizers import OPTIMIZERS
@@ -722,17 +722,18 @@ def _measure(out, restored, region, reference, ref_mesh, rims, h, figures, space
         v = out.vertices[region(out.vertices) > 0]
         figures["folds_map"] = int(np.count_nonzero(spacemap.jacobian_det(v) <= 0)) if len(v) else 0
     angles = np.concatenate([rim_angles(restored, r, h) for r in rims])
+    rim_max, rim_mean = angle_figures(angles)          # over the rim points that have normals
     rough = roughness(out, region, h)
     fm = folded_faces(rough)
     problems = list(rep.problems) + _stray_parts(rep, damaged_mesh)
     fig = {"valid": not problems, "genus": rep.genus, "components": rep.components, "problems": problems,
-           "rim_angle_max_deg": float(angles.max()), "rim_angle_mean_deg": float(angles.mean()),
+           "rim_angle_max_deg": rim_max, "rim_angle_mean_deg": rim_mean,
            "folds_mesh": fm, "folds": int(fm + figures["folds_map"] + figures["folds_normal"]),
            "roughness_deg": roughness_summary(rough)}
     if reference is not None:
         fig["hole_max"], fig["hole_rms"] = hole_errors(out, region, reference)
         ref_angles = np.concatenate([rim_angles(reference, r, h) for r in rims])
-        fig["rim_angle_max_reference_deg"] = float(ref_angles.max())
+        fig["rim_angle_max_reference_deg"] = angle_figures(ref_angles)[0]
         fig["roughness_reference_deg"] = roughness_summary(roughness(ref_mesh, region, h))
         fig["hole_surface_rms"], fig["hole_surface_max"] = surface_error(out, region, ref_mesh)
         fig["top_error"] = top_error(out, ref_mesh, region, hole_axis(rims)[0])

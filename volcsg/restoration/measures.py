@@ -47,11 +47,21 @@ def rim_angles(shape, rim, h, offset=3.0):
     Returns
     -------
     angles : (P,) ndarray of float
-        Degrees, one per rim point.
+        Degrees, one per rim point; NaN where either side has no normal (the field's
+        gradient vanishes there, as in a model's fill that is flat in value).
     """
     po, no = _project(shape, rim.points - offset * h * rim.inward, h)
     pi, ni = _project(shape, rim.points + offset * h * rim.inward, h)
-    return np.degrees(np.arccos(np.clip(np.sum(no * ni, axis=1), -1.0, 1.0)))
+    ang = np.degrees(np.arccos(np.clip(np.sum(no * ni, axis=1), -1.0, 1.0)))
+    ang[~(np.any(no != 0, axis=1) & np.any(ni != 0, axis=1))] = np.nan
+    return ang
+
+
+def angle_figures(angles):
+    """``(max, mean)`` of :func:`rim_angles`' angles over the rim points that have them
+    (NaN when none has)."""
+    a = angles[np.isfinite(angles)]
+    return (float(a.max()), float(a.mean())) if len(a) else (float("nan"), float("nan"))
 
 
 def mesh_folds(m, region, h, radius=3.0):

@@ -57,10 +57,14 @@ def project(shape, points, h, *, along=None, iters=4, max_step=None, gradient="c
                 step = np.clip(step, -max_step, max_step)
             x = x - step[:, None] * along
             continue
-        gg = np.maximum(np.sum(g * g, axis=1), 1e-300)
-        step = (f / gg)[:, None] * g
+        gg = np.sum(g * g, axis=1)
+        # no direction where the gradient vanishes (a field flat there) or the value is
+        # not finite: such a point stays (f / 1e-300 sent it to infinity, with warnings)
+        flat = ~((gg > 1e-200) & np.isfinite(f) & np.all(np.isfinite(g), axis=1))
+        gg = np.where(flat, 1.0, gg)
+        step = (np.where(flat, 0.0, f) / gg)[:, None] * g
         if tol is not None:
-            res = float(np.max(np.abs(f) / np.sqrt(gg)))
+            res = float(np.max(np.where(flat, np.inf, np.abs(f) / np.sqrt(gg))))
             if res < tol:
                 break
         if max_step is not None:
