@@ -124,7 +124,6 @@ def test_bad_templates_and_methods_name_their_key(tmp_path, capsys, methods, tem
     assert not (tmp_path / "out").exists()
 
 
-
 def test_a_projection_without_a_gradient_leaves_the_point_and_warns_nothing():
     import warnings
 

@@ -62,7 +62,7 @@ def project(shape, points, h, *, along=None, iters=4, max_step=None, gradient="c
         # not finite: such a point stays (f / 1e-300 sent it to infinity, with warnings)
         flat = ~((gg > 1e-200) & np.isfinite(f) & np.all(np.isfinite(g), axis=1))
         gg = np.where(flat, 1.0, gg)
-        step = (np.where(flat, 0.0, f) / gg)[:, None] * g
+        step = (np.where(flat, 0.0, f) / gg)[:, None] * np.where(flat[:, None], 0.0, g)
         if tol is not None:
             res = float(np.max(np.where(flat, np.inf, np.abs(f) / np.sqrt(gg))))
             if res < tol:
