@@ -14,7 +14,7 @@ from scipy import ndimage
 import volcsg
 from volcsg.errors import MeshFileError, ParameterError, SceneError
 from volcsg.io.nrrd import read_nrrd, write_nrrd
-from volcsg.scene import load_scene
+from volcsg.scene import load_scene, scene_voxel_size
 
 
 def manifold_mesh(man):
@@ -334,6 +334,31 @@ results = ["part"]
                                        '[output]\nresults = ["t"]\n')
     with pytest.raises(SceneError, match="objects.t.file"):
         load_scene(tmp_path / "bad.toml")
+
+
+def test_a_mesh_objects_level_set_is_at_the_runs_voxel_size(tmp_path):
+    # a mesh object without its own voxel_size is a level set at the voxel size the run
+    # samples and restores it at: grid.resolution's, --voxel-size's, or its own when given
+    cube = manifold_mesh(m3.Manifold.cube((2, 2, 2), center=True))
+    cube.save(tmp_path / "cube.stl")
+    body = ('[objects.cube]\ntype = "mesh"\nfile = "cube.stl"\n[objects.ball]\ntype = "sphere"\nradius = 0.8\n'
+            '[objects]\npart = "cube - ball"\n[output]\nresults = ["part"]\n')
+    (tmp_path / "r.toml").write_text("[grid]\nresolution = 40\n" + body)
+    scene = load_scene(tmp_path / "r.toml")
+    h = scene_voxel_size(scene)
+    assert scene.voxel_size == h and abs(h - 2.0 / 40) < 0.05 * h        # the resolution's, from the extent
+    assert scene.objects["cube"].spacing.tolist() == [h] * 3
+    scene = load_scene(tmp_path / "r.toml", voxel_size=0.07)             # --voxel-size wins
+    assert scene.objects["cube"].spacing.tolist() == [0.07] * 3 and scene_voxel_size(scene, 0.07) == 0.07
+    assert scene.voxel_size is None
+    (tmp_path / "own.toml").write_text("[grid]\nresolution = 40\n" + body.replace('"cube.stl"\n', '"cube.stl"\nvoxel_size = 0.1\n', 1))
+    assert load_scene(tmp_path / "own.toml", voxel_size=0.07).objects["cube"].spacing.tolist() == [0.1] * 3
+    with pytest.raises(SceneError, match="--voxel-size"):
+        load_scene(tmp_path / "r.toml", voxel_size=-1.0)
+    with pytest.raises(SceneError, match="--voxel-size: 1e-08 gives"):
+        load_scene(tmp_path / "r.toml", voxel_size=1e-8)                 # too many voxels: before any level set
+    with pytest.raises(SceneError, match=r"r\.toml: --voxel-size: objects\.cube: .*samples exceed the ceiling"):
+        load_scene(tmp_path / "r.toml", voxel_size=3e-4)                 # the level set's lattice over the ceiling
 
 
 def test_the_shipped_scan_and_ct_load_as_solids():

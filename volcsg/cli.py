@@ -274,7 +274,7 @@ def _run(args):
     from .scene import load_scene, run_scene
     from .util import StatusLine, genus_words
 
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, args.voxel_size)
     if args.command == "restore":
         if scene.reconstruct is None:
             raise SceneError(scene.path, "reconstruct", "missing: `volcsg restore` needs a [reconstruct] section")
@@ -318,7 +318,7 @@ def _extract(args):
     from .io.atomic import file_lock, one_writer
     from .scene import load_scene, scene_voxel_size
 
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene, args.voxel_size)
     name = args.object or scene.results[-1]
     if name not in scene.objects:
         raise SceneError(scene.path, "--object", f"no object {name!r} (the scene has {', '.join(scene.objects)})")

@@ -35,7 +35,7 @@ from .schema import (COMMON, FILE_ARGUMENT, FORMATS, MAX_BAND, MAX_MEMORY_BUDGET
                      SCENE_NAME, SECTIONS, SHAPE_BOUNDS, TYPES, Scene, convert, isfinite, isnum, table)
 
 
-def load_scene(path):
+def load_scene(path, voxel_size=None):
     """Read and check a scene file and build every object in it.
 
     Parameters
@@ -43,6 +43,12 @@ def load_scene(path):
     path : str or Path
         The scene file (TOML).  Relative file names inside it (an elevation's
         ``file``) are taken from the scene file's folder.
+    voxel_size : float, optional
+        The voxel size the run will use when it is not the scene's (the command line's
+        ``--voxel-size``).  A mesh object without its own ``voxel_size`` gets its level
+        set at the run's voxel size: this one, else ``grid.voxel_size``, else the one
+        ``grid.resolution`` gives (the scene is then built twice, the first time to size
+        it, and ``scene.voxel_size`` is that voxel size).
 
     Returns
     -------
@@ -66,23 +72,38 @@ def load_scene(path):
     sc, gr, me, out = (table(data, k, path) for k in ("scene", "grid", "mesh", "output"))
     name, description, seed, units = _scene_options(sc, path, conv)
     voxel, resolution, band, budget = _grid_options(gr, path, conv)
-    objects = _ObjectBuilder(path, _object_specs(data, path), conv, voxel)
-    try:
-        for obj in objects.raw:
-            objects.build(obj, [])
-    except RecursionError:      # a combination the explicit depth limits let through
-        raise SceneError(path, "objects", "nesting too deep (objects and expressions nested beyond "
-                                          "what the loader handles)") from None
-    results, before, formats = _output_options(out, path, objects)
     method, adaptivity = _mesh_options(me, path, conv)
     flags = {k: conv(f"output.{k}", "bool", out.get(k, True)) for k in ("vdb", "project", "preview")}
-    rec = reconstruct_section(data, path, conv, objects.objname, objects.built, before, seed)
-    secs = sections_section(data, path, conv, objects.objname)
-    scene = Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
-                  resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
-                  flags["preview"], objects.inputs, rec, secs, units)
+    specs = _object_specs(data, path)
+
+    def build(mesh_voxel, key):
+        objects = _ObjectBuilder(path, specs, conv, mesh_voxel, key)
+        try:
+            for obj in objects.raw:
+                objects.build(obj, [])
+        except RecursionError:      # a combination the explicit depth limits let through
+            raise SceneError(path, "objects", "nesting too deep (objects and expressions nested beyond "
+                                              "what the loader handles)") from None
+        results, before, formats = _output_options(out, path, objects)
+        rec = reconstruct_section(data, path, conv, objects.objname, objects.built, before, seed)
+        secs = sections_section(data, path, conv, objects.objname)
+        scene = Scene(path, name, description, seed, objects.built, objects.bounds, results, before, voxel,
+                      resolution, band, budget, method, adaptivity, formats, flags["vdb"], flags["project"],
+                      flags["preview"], objects.inputs, rec, secs, units)
+        return scene, objects.unsized
+
+    scene, unsized = build(voxel, "grid.voxel_size")
     if voxel is not None:
         check_voxel_count(scene, voxel, "grid.voxel_size")
+    if unsized and (voxel_size is not None or voxel is None):
+        # a mesh's level set at the voxel size the run samples and restores it at (the
+        # figures then hold still under the voxel size): --voxel-size, or the one the
+        # resolution gives from the results' extent on this first build (checked there);
+        # the second build is the scene
+        h = scene_voxel_size(scene, voxel_size)
+        scene, _ = build(h, "--voxel-size" if voxel_size is not None else "grid.resolution")
+        if voxel_size is None:
+            scene.voxel_size = h
     return scene
 
 
@@ -167,9 +188,10 @@ class _ObjectBuilder:
     objects it names first.  Collects ``built`` (name -> Shape), ``bounds`` (name ->
     ``(lo, hi)``) and ``inputs`` (the files the objects read)."""
 
-    def __init__(self, path, raw, conv, voxel=None):
-        self.path, self.raw, self.conv, self.voxel = path, raw, conv, voxel
+    def __init__(self, path, raw, conv, voxel=None, voxel_key="grid.voxel_size"):
+        self.path, self.raw, self.conv, self.voxel, self.voxel_key = path, raw, conv, voxel, voxel_key
         self.built, self.bounds, self.inputs = {}, {}, []
+        self.unsized = []           # mesh objects without a voxel_size of their own
 
     def build(self, obj, stack):
         """The Shape of object ``obj``; ``stack``: the objects whose expressions led here."""
@@ -243,8 +265,10 @@ class _ObjectBuilder:
         if kind in FILE_ARGUMENT:
             self.inputs.append(kwargs["file"])
             kwargs[FILE_ARGUMENT[kind]] = kwargs.pop("file")
-        if kind == "mesh" and "voxel_size" not in kwargs and self.voxel is not None:
-            kwargs["voxel_size"] = self.voxel    # the mesh's lattice as fine as the scene's grid
+        if kind == "mesh" and "voxel_size" not in kwargs:
+            self.unsized.append(where)
+            if self.voxel is not None:
+                kwargs["voxel_size"] = self.voxel    # the mesh's lattice is the run's grid
         try:
             return fn(**kwargs)
         except VolcsgError as e:
@@ -256,6 +280,9 @@ class _ObjectBuilder:
                 key = "parameters" if msg.startswith("formula: parameter") else "formula"
             elif key is None and isinstance(e, ProgramError):
                 key = "file"
+            if where in self.unsized and self.voxel is not None and ("voxel_size" in msg or "samples exceed" in msg):
+                # the run's voxel size made the mesh's level set, not a key of the object
+                raise SceneError(self.path, self.voxel_key, f"{where}: {msg}") from None
             raise SceneError(self.path, f"{where}.{key}" if key else where, msg) from None
 
     def _parameters(self, kind, params, spec, where):
