@@ -49,6 +49,13 @@ RMS (area-weighted distance to the intact crown inside the region), the predicte
 components, seconds; per defect, auto's choice against the best single candidate and
 the CSRBF fill; over all, Spearman's rank correlation of predicted with true error.
 
+    .venv/bin/python benchmarks/restore.py --voxels [--json OUT] [--defects ...]
+
+The same real crown's drill and wall restored by CSRBF and the point blend at 0.9, 0.95,
+1, 1.05 and 1.1 times its voxel size (1/256 of the crown), the crown's level set built at
+each voxel size (what a scene's mesh object now gets) and at a fixed 0.04 mm: the true
+hole RMS and the predicted error at each, and their spread over the five.
+
     .venv/bin/python benchmarks/restore.py --noise [--json OUT]
 
 The figures' own noise, against which a change to them is judged: the hole RMS and
@@ -398,6 +405,53 @@ def real(defects=None):
     return real_summary(h, rows)
 
 
+def voxels(defects=None, factors=(0.9, 0.95, 1.0, 1.05, 1.1), methods=("csrbf", "blend")):
+    """The real molar's restorations at 0.9-1.1x its voxel size: the crown's level set
+    built at each voxel size (what a scene's mesh object gets) and at one fixed voxel
+    size (its own lattice, resampled); hole RMS and predicted error of each, and their
+    spread (max - min over the median)."""
+    import teeth
+
+    missing = teeth.available()
+    if missing:
+        print(f"skipped: {missing}")
+        return None
+    truth, _ = teeth.crown(teeth.PATIENT)                 # 1/256's voxel (0.04 mm): one truth for all
+    marks = teeth.landmarks(teeth.PATIENT)
+    h0 = float(np.ptp(np.array(truth.bounds), axis=0).max()) / 256
+    rows = []
+    for lattice in ("at the voxel size", "fixed 0.04"):
+        for f in factors:
+            h = h0 * f
+            patient, _ = teeth.crown(teeth.PATIENT, voxel_size=h if lattice != "fixed 0.04" else 0.04)
+            for name in defects or ("drill", "wall"):
+                region = teeth.defect(name, marks)
+                for method in methods:
+                    r = volcsg.restore(patient - region, region, method=method, voxel_size=h, reference=truth,
+                                       predict=True)
+                    rep = r.report
+                    rows.append({"lattice": lattice, "factor": f, "voxel_size": h, "defect": name, "method": method,
+                                 "hole_rms": rep.hole_surface_rms, "predicted_rms": rep.predicted_error["rms"],
+                                 "seconds": rep.seconds})
+                    print(f"level set {lattice:17} x{f:.2f} ({h:.4f}) {name:6} {method:6} hole RMS "
+                          f"{rep.hole_surface_rms:.4f}  predicted {rep.predicted_error['rms']:.4f}  "
+                          f"{rep.seconds:.1f} s", flush=True)
+    summary = []
+    for lattice in dict.fromkeys(r["lattice"] for r in rows):
+        for name in dict.fromkeys(r["defect"] for r in rows):
+            for method in methods:
+                mine = [r for r in rows if (r["lattice"], r["defect"], r["method"]) == (lattice, name, method)]
+                true, pred = (np.array([r[k] for r in mine]) for k in ("hole_rms", "predicted_rms"))
+                summary.append({"lattice": lattice, "defect": name, "method": method,
+                                "true_spread": float(np.ptp(true) / np.median(true)),
+                                "predicted_spread": float(np.ptp(pred) / np.median(pred)),
+                                "true_range": [float(true.min()), float(true.max())]})
+                print(f"level set {lattice:17} {name:6} {method:6} hole RMS {true.min():.4f}-{true.max():.4f} "
+                      f"(spread {summary[-1]['true_spread']:.0%} of the median), predicted spread "
+                      f"{summary[-1]['predicted_spread']:.0%}  (target 15 %)")
+    return {"voxel_size": h0, "factors": list(factors), "rows": rows, "summary": summary}
+
+
 def real_summary(h, rows):
     """The per-defect summary of :func:`real`'s rows and the rank correlation, printed.
     A candidate whose fill has no face in the hole (hole RMS NaN) is left out of the
@@ -476,10 +530,16 @@ def main():
                     help="the defect families x N library molars (and the mirrored twin) instead of the table")
     ap.add_argument("--real", action="store_true",
                     help="the real molar of ../shared/data/teeth, every defect, candidate and auto")
-    ap.add_argument("--defects", nargs="+", default=None, help="with --real: the defects to run")
+    ap.add_argument("--voxels", action="store_true",
+                    help="the real molar's drill and wall restored at 0.9-1.1x its voxel size (the figures' stability)")
+    ap.add_argument("--defects", nargs="+", default=None, help="with --real or --voxels: the defects to run")
     ap.add_argument("--plot", type=Path, default=None, help="with --family or --real: a PNG of the figures")
     args = ap.parse_args()
-    if args.real:
+    if args.voxels:
+        rows = voxels(args.defects)
+        if rows is None:
+            return
+    elif args.real:
         rows = real(args.defects)
         if rows is None:
             return
