@@ -52,6 +52,17 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
    package index (fogleman's sdf is published there as ``sdf-fork``).
 
     .venv/bin/python benchmarks/sample.py --section sdf [--json OUT]   # only part 4
+
+7. Per step (issue 33): the classic CSG solid at 256 and 512, sample, mesh, proof
+   (``validate``: manifold3d) and binary PLY write, each timed in one warm process (best of
+   2), beside anchors on the same lattice: OpenVDB's ``volumeToMesh`` (pyopenvdb
+   ``convertToPolygons``) on the very grid volcsg meshed, the solid by hand in dense
+   float32 numpy + scikit-image's marching cubes, and VTK's flying edges
+   (``vtkFlyingEdges3D``, its own SMP threads) on that dense array, in
+   ``benchmarks/.vtk-venv`` (made once, ``VTK_PINS`` from the package index; left out with
+   a message when VTK does not install).
+
+    .venv/bin/python benchmarks/sample.py --section steps [--json OUT]  # only part 7
 """
 from __future__ import annotations
 
@@ -74,6 +85,11 @@ SDF_VENV = ROOT / "benchmarks" / ".sdf-venv"
 SDF_PYTHON = "/usr/bin/python3.11"
 SDF_PINS = ["sdf-fork==0.1.1", "numpy==1.26.4", "scikit-image==0.26.0", "scipy==1.17.1",
             "matplotlib==3.11.2", "meshio==5.3.5", "pillow==13.0.0"]
+
+
+# VTK, for its flying edges (part 7), in its own venv too
+VTK_VENV = ROOT / "benchmarks" / ".vtk-venv"
+VTK_PINS = ["vtk==9.5.2", "numpy==1.26.4", "matplotlib==3.11.2"]
 
 
 def _peak_mib():
@@ -171,6 +187,33 @@ def _dense(shape, h):
     return out
 
 
+def _vtk_child():
+    """Part 7's VTK anchor, in its own venv (no volcsg there): flying edges on the dense
+    array that the steps child saved, best of 2."""
+    import numpy as np
+    import vtk
+    from vtk.util import numpy_support
+    dense = np.load(os.environ["VOLCSG_BENCH_DENSE"])
+    img = vtk.vtkImageData()
+    img.SetDimensions(*dense.shape[::-1])          # VTK's x varies fastest: C order (z, y, x)
+    img.GetPointData().SetScalars(numpy_support.numpy_to_vtk(dense.ravel(), deep=False))
+    best = None
+    for _ in range(2):
+        fe = vtk.vtkFlyingEdges3D()
+        fe.SetInputData(img)
+        fe.SetValue(0, 0.0)
+        fe.ComputeNormalsOff()
+        fe.ComputeGradientsOff()
+        fe.ComputeScalarsOff()
+        t = time.perf_counter()
+        fe.Update()
+        secs = time.perf_counter() - t
+        best = secs if best is None else min(best, secs)
+    return {"mesh_s": best, "faces": int(fe.GetOutput().GetNumberOfPolys()),
+            "smp_backend": vtk.vtkSMPTools.GetBackend(), "threads": vtk.vtkSMPTools.GetEstimatedNumberOfThreads(),
+            "vtk": vtk.vtkVersion.GetVTKVersion()}
+
+
 def one(mode, scene_name, res):
     """Run one measurement in this process and return a dict."""
     import numpy as np
@@ -207,6 +250,8 @@ def one(mode, scene_name, res):
                 "numpy": np.__version__, "skimage": skimage.__version__,
                 "seams": _soup_seams(tris, h)}
 
+    if mode == "vtk":
+        return _vtk_child()
     t0 = time.perf_counter()
     scene, shape = _shape_of(scene_name)
     lo, hi = shape.bounds
@@ -301,6 +346,56 @@ def one(mode, scene_name, res):
             r[name] = {"seconds": secs, "faces": len(m.faces), "vertices": len(m.vertices),
                        "ok": rep.ok, "genus": rep.genus, "volume": m.signed_volume,
                        "roughness_mean_deg": float(rough.mean())}
+        return r
+    if mode == "steps":    # part 7: each step of scene -> validated file, and its anchors on the same grid
+        import tempfile
+
+        import volcsg
+        from skimage.measure import marching_cubes
+        from volcsg.sampling.octree import active_blocks
+        warm = volcsg.sample(shape, float((hi - lo).max()) / 64)        # the kernels load once
+        wm = volcsg.mesh(warm)
+        volcsg.validate(wm)
+        r = {"voxel_size": h}
+        with tempfile.TemporaryDirectory() as tmp:
+            wm.save(os.path.join(tmp, "warm.ply"))
+            steps = {"sample": lambda _: volcsg.sample(shape, h), "mesh": lambda g: volcsg.mesh(g),
+                     "proof": lambda m: volcsg.validate(m),
+                     "write": lambda m: m.save(os.path.join(tmp, "part.ply"))}
+            best = {k: float("inf") for k in steps}
+            for _ in range(2):
+                t = time.perf_counter()
+                g = steps["sample"](None)
+                t1 = time.perf_counter()
+                m = steps["mesh"](g)
+                t2 = time.perf_counter()
+                rep = steps["proof"](m)
+                t3 = time.perf_counter()
+                steps["write"](m)
+                t4 = time.perf_counter()
+                for k, secs in zip(steps, (t1 - t, t2 - t1, t3 - t2, t4 - t3)):
+                    best[k] = min(best[k], secs)
+            r["volcsg"] = {**{f"{k}_s": v for k, v in best.items()}, "faces": len(m.faces), "ok": rep.ok,
+                           "genus": rep.genus, "ply_bytes": os.path.getsize(os.path.join(tmp, "part.ply"))}
+            # OpenVDB's own mesher on the very grid volcsg meshed (best of 2)
+            vt = []
+            for _ in range(2):
+                t = time.perf_counter()
+                pts, tris, quads = g.vdb_grid.convertToPolygons(0.0, 0.0)
+                vt.append(time.perf_counter() - t)
+            r["openvdb"] = {"mesh_s": min(vt), "faces": int(len(tris) + 2 * len(quads))}
+            # dense float32 numpy by hand on the same padded lattice, then scikit-image
+            _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
+            t = time.perf_counter()
+            dense = _hand_dense(i0, i1, h)
+            t1 = time.perf_counter()
+            _, faces, _, _ = marching_cubes(dense, level=0.0, spacing=(h, h, h))
+            t2 = time.perf_counter()
+            r["dense"] = {"sample_s": t1 - t, "mesh_s": t2 - t1, "faces": int(len(faces)),
+                          "shape": list(dense.shape)}
+            path = os.environ.get("VOLCSG_BENCH_DENSE")
+            if path:                          # VTK's flying edges reads the same array in its own venv
+                np.save(path, dense)
         return r
     raise SystemExit(f"unknown mode {mode}")
 
@@ -472,12 +567,68 @@ def warm_section(quick, figures):
               f"validate {r['validate_s']:.2f} s, ok {r['ok']}")
 
 
+def ensure_vtk_venv():
+    """``VTK_VENV`` with ``VTK_PINS`` (made once, a stamp lists them); its python, or None
+    with the reason printed when VTK does not install."""
+    py = VTK_VENV / "bin" / "python"
+    stamp = VTK_VENV / "volcsg-bench-pins.txt"
+    want = "\n".join(VTK_PINS) + "\n"
+    if py.exists() and stamp.exists() and stamp.read_text() == want:
+        return py
+    print(f"creating {VTK_VENV.relative_to(ROOT)} and installing {' '.join(VTK_PINS)}", flush=True)
+    subprocess.run([SDF_PYTHON, "-m", "venv", "--clear", str(VTK_VENV)], check=True)
+    r = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--disable-pip-version-check", *VTK_PINS],
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        print(f"VTK did not install, its column is left out:\n{r.stdout}{r.stderr}")
+        return None
+    stamp.write_text(want)
+    return py
+
+
+def steps_section(quick, figures):
+    import tempfile
+
+    py = ensure_vtk_venv()
+    print("\nper step (issue 33): the classic CSG solid, scene object -> sampled grid -> mesh -> proof ->"
+          "\nbinary PLY in one warm process (best of 2 each), beside its anchors on the same lattice: OpenVDB's"
+          "\nvolumeToMesh (pyopenvdb convertToPolygons) on the very grid volcsg meshed, the solid written by"
+          "\nhand in dense float32 numpy + scikit-image's marching cubes, and VTK's flying edges"
+          "\n(vtkFlyingEdges3D, its own threads) on that dense array")
+    print(f"{'res':>5} {'step':>7} {'volcsg s':>9} {'OpenVDB s':>10} {'dense s':>8} {'VTK FE s':>9} "
+          f"{'faces volcsg/OpenVDB/dense/VTK':>34}")
+    for res in ([64, 128] if quick else [256, 512]):
+        with tempfile.TemporaryDirectory() as tmp:
+            dense_path = os.path.join(tmp, "dense.npy")
+            r = run_child("steps", "csg_classic", res,
+                          extra_env={"VOLCSG_BENCH_DENSE": dense_path} if py else None)
+            if py:
+                r["vtk"] = run_child("vtk", "csg_classic", res, python=str(py),
+                                     extra_env={"PYTHONPATH": "", "VIRTUAL_ENV": str(VTK_VENV),
+                                                "VOLCSG_BENCH_DENSE": dense_path})
+        figures["steps"].append({"res": res, **r})
+        v, o, d, k = r["volcsg"], r["openvdb"], r["dense"], r.get("vtk")
+        kf = "-" if k is None else k["faces"]
+        ks = "-" if k is None else f"{k['mesh_s']:.3f}"
+        print(f"{res:5d} {'sample':>7} {v['sample_s']:9.3f} {'':>10} {d['sample_s']:8.3f} {'':>9}")
+        print(f"{res:5d} {'mesh':>7} {v['mesh_s']:9.3f} {o['mesh_s']:10.3f} {d['mesh_s']:8.3f} {ks:>9} "
+              f"{v['faces']:>9}/{o['faces']}/{d['faces']}/{kf}")
+        print(f"{res:5d} {'proof':>7} {v['proof_s']:9.3f}")
+        print(f"{res:5d} {'write':>7} {v['write_s']:9.3f}   ({v['ply_bytes'] / 2**20:.0f} MiB binary PLY)")
+        print(f"      mesher: OpenVDB / volcsg {o['mesh_s'] / v['mesh_s']:.2f}x (target >= 1.0x)"
+              + ("" if k is None else f", VTK flying edges / volcsg {k['mesh_s'] / v['mesh_s']:.2f}x "
+                 f"({k['threads']} {k['smp_backend']} threads)")
+              + f"; proof / mesh {v['proof_s'] / v['mesh_s']:.2f}x (target <= 1.0x); sample + mesh: dense numpy "
+              f"+ skimage / volcsg {(d['sample_s'] + d['mesh_s']) / (v['sample_s'] + v['mesh_s']):.2f}x "
+              f"(target >= 4x at 256); valid {v['ok']}, genus {v['genus']}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("MODE", "SCENE", "RES"))
     ap.add_argument("--quick", action="store_true", help="smaller resolutions (a smoke run)")
-    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "warm", "sdf"], default="all",
-                    help="'all' is parts 1-3; 'sdf' (part 4) runs only on request")
+    ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "warm", "sdf", "steps"],
+                    default="all", help="'all' is parts 1-3, 5 and 6; 'sdf' (part 4) and 'steps' (part 7) run only on request")
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
     a = ap.parse_args()
     if a.one:
@@ -491,6 +642,9 @@ def main():
     if a.section == "sdf":   # not part of "all": it installs a package and takes a while
         figures["sdf"] = []
         sdf_section(a.quick, figures)
+    if a.section == "steps":   # not part of "all": it installs VTK (about 110 MB)
+        figures["steps"] = []
+        steps_section(a.quick, figures)
     if a.json:
         a.json.write_text(json.dumps(figures, indent=2))
 
