@@ -119,8 +119,8 @@ def _write_binary(path, ext, vertices, faces, colors, quality):
     """A binary little-endian PLY or binary STL written from the arrays in numpy, the
     layout MeshLab writes (PLY: double x, y, z, uchar RGBA where there are colours, double
     quality where there is one, a uchar-counted int32 face list; STL: each triangle's
-    float32 unit normal and corners, a zero attribute), without its mesh copy: 0.05 s
-    instead of 0.6 s for 1 M triangles."""
+    float32 unit normal and corners, a zero attribute), without its mesh copy: the PLY of
+    1.07 M triangles in 0.03 s instead of 0.62 s (``benchmarks/sample.py --section steps``)."""
     v = np.ascontiguousarray(vertices, dtype="<f8")
     f = np.asarray(faces)
     if ext == ".stl":
