@@ -400,6 +400,43 @@ def test_guides_reach_only_the_coarse_levels():
             rbf.fit(data, normals=data, guides=(guides, guides), guide_support=0.2, guide_separation=bad)
 
 
+def _pole(f):
+    """Where the field's zero surface crosses the +z axis between 0.7 and 1.3."""
+    t = np.linspace(0.7, 1.3, 6001)
+    return t[np.argmin(np.abs(f(np.column_stack([0 * t, 0 * t, t]))))]
+
+
+def test_global_base_fills_the_cap_and_barely_moves_with_the_points_order():
+    p = _capped_sphere()
+    poles = {}
+    for base in (None, 400):
+        poles[base] = []
+        for s in range(3):
+            q = p if s == 0 else p[np.random.default_rng(s).permutation(len(p))]
+            f = rbf.fit(q, normals=q, base=base, base_support=0.3 if base else None)
+            poles[base].append(_pole(f))
+    assert all(lv["support"] <= 0.3 for lv in f.report["levels"]) and f.report["base"]["constraints"] > 400
+    assert np.abs(np.array(poles[400]) - 1).max() < 0.05          # the cap's top, 1.6 wide a hole
+    # the points' order picks the Poisson-disk subsets: the coarse levels swing, the base not
+    assert np.ptp(poles[400]) < 0.5 * np.ptp(poles[None])
+    lo = np.array([[-0.3, -0.3, 0.7], [0.5, 0.5, -0.2]])
+    flo, fhi = f.interval(lo, lo + 0.2)
+    x = np.random.default_rng(1).uniform(lo[:, None], lo[:, None] + 0.2, (2, 500, 3))
+    for k in range(2):
+        v = f(x[k])
+        assert flo[k] <= v.min() and v.max() <= fhi[k]
+    m = volcsg.mesh(volcsg.sample(f, 0.05))
+    assert volcsg.validate(m).ok
+    assert np.array_equal(pickle.loads(pickle.dumps(f))(x[0]), f(x[0]))
+    for bad in (5, 2.5, True):
+        with pytest.raises(volcsg.ParameterError, match="base must be a whole number"):
+            rbf.fit(p, normals=p, base=bad)
+    with pytest.raises(volcsg.ParameterError, match="base_support must be a positive number"):
+        rbf.fit(p, normals=p, base=400, base_support=0)
+    with pytest.raises(rbf.FitError, match="global base"):
+        rbf.fit(p, values=p[:, 2], base=400)
+
+
 @pytest.mark.parametrize("kernel", sorted(KERNELS))
 def test_taylor_hessian_matches_finite_differences_and_bounds_hold(cloud, kernel):
     c, w = cloud

@@ -354,14 +354,16 @@ class RBFField(Shape):
         As given; the bounds are the centres' box grown by each level's support.
     """
 
-    def __init__(self, levels, beta, report):
-        self.levels, self.beta, self.report = levels, float(beta), report
+    def __init__(self, levels, beta, report, base=None):
+        self.levels, self.beta, self.report, self.base = levels, float(beta), report, base
         lo = np.min([lv.centers.min(axis=0) - lv.rho for lv in levels], axis=0)
         hi = np.max([lv.centers.max(axis=0) + lv.rho for lv in levels], axis=0)
+        if base is not None:
+            lo, hi = np.minimum(lo, base.bounds[0]), np.maximum(hi, base.bounds[1])
         super().__init__((lo, hi))
 
     def _eval(self, p):
-        out = np.full(len(p), -self.beta)
+        out = np.full(len(p), -self.beta) if self.base is None else self.base._eval(p)
         groups = {}                  # the points' groupings by cell edge, shared by the levels
         for lv in self.levels:
             lv.add(p, out, groups)
@@ -378,8 +380,11 @@ class RBFField(Shape):
         c = 0.5 * (lo + hi)
         half = np.maximum(hi - c, c - lo)      # from the rounded centre: the box stays covered
         r = np.linalg.norm(half, axis=1)
-        flo = np.full(len(lo), -self.beta)
-        fhi = np.full(len(lo), -self.beta)
+        if self.base is None:
+            flo = np.full(len(lo), -self.beta)
+            fhi = np.full(len(lo), -self.beta)
+        else:
+            flo, fhi = self.base._interval(lo, hi)
         val = np.zeros(len(lo))
         grad = np.zeros((len(lo), 3))
         hess = np.zeros((len(lo), 6))
@@ -643,16 +648,18 @@ def _fresh(shape, dtype):
     return np.frombuffer(buf, dtype=dtype, count=count).reshape(shape, order="F")
 
 
-def _fit_global(p, n, v, kernel, seconds0):
-    """``fit(method="global")`` on checked points: the naive global spline."""
+def _fit_global(p, n, v, kernel, seconds0, eps=None, tree=None):
+    """``fit(method="global")`` on checked points: the naive global spline (off-surface
+    points at ``eps``, default half the points' spacing, clear of the points of ``tree``,
+    default theirs)."""
     kernel = "polyharmonic1" if kernel == "wendland_c2" else kernel
     if kernel not in POLYHARMONIC:
         raise ParameterError(f"kernel for method='global' must be one of {sorted(POLYHARMONIC)}, got {kernel!r}")
     if n is None and v is None:
         n = estimate_normals(p)
     if v is None:
-        eps = 0.5 * spacing(p)
-        q, qv = _offsets(p, n, eps, cKDTree(p))
+        eps = 0.5 * spacing(p) if eps is None else eps
+        q, qv = _offsets(p, n, eps, cKDTree(p) if tree is None else tree)
         pts, vals = np.vstack([p, q]), np.concatenate([np.zeros(len(p)), qv])
     else:
         pts, vals = p, v
@@ -719,7 +726,8 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
         levels: int | None = None, level_ratio: float = 2.0, ridge: float = 1e-6, tol: float = 1e-7,
         offset_ratio: float = 0.33, separation: float = 0.3, coarsest: float = 4.0,
         coarse_separation: float = 0.15, coarse_levels: int = 2, guides: ArrayLike | None = None,
-        guide_support: float | None = None, guide_separation: float | None = None) -> Shape:
+        guide_support: float | None = None, guide_separation: float | None = None,
+        base: int | None = None, base_support: float | None = None) -> Shape:
     """Fit an implicit RBF field through surface ``points``.
 
     Every option after ``points`` is keyword-only.
@@ -774,6 +782,18 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
         support (default: the coarsest level's separation).  A level interpolates its
         constraints exactly, so noise ``e`` in guides ``s`` apart tilts it by about
         ``e / s``: sparser guides, a smoother field.
+    base : int, optional
+        The field's widest part is a global polyharmonic spline (``phi = -r``, the
+        naive method's) through this many of the points (a seeded random choice, 10 or
+        more), their off-surface points and the guides (thinned to ``guide_separation``
+        x ``guide_support``); the compactly supported levels fit what it leaves.  A
+        spline that minimises its bending energy depends smoothly on the data where
+        there is none, while coarse CSRBF levels of a few dozen centres swing with which
+        points a Poisson-disk pass keeps (``docs/restoration.md``, "How much of a
+        figure is chance").
+    base_support : float, optional
+        With ``base``: only the levels of support ``<=`` this are fitted (the base stands
+        for the wider ones; the finest is kept if none is); default all.
 
     Returns
     -------
@@ -788,7 +808,7 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
     FitError
         Points that cannot be fitted (fewer than 10, collinear, non-finite, normals or
         values that do not match), guides without ``guide_support`` or with
-        ``values``, a global system above ``GLOBAL_MAX`` constraints, or conjugate
+        ``values``, a ``base`` with ``values``, a global system above ``GLOBAL_MAX`` constraints, or conjugate
         gradients that do not converge.
 
     Warns
@@ -814,24 +834,63 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
     holes = _gaps_of(p, n, v, h)
     widest = holes[0] if holes else 0.0
     rhos = _supports(p, n, v, rho_f, widest, opt)
-    _gap_check(widest, rhos)
-    if gp is not None and rhos[0] < opt.guide_support:
+    if base is None:
+        _gap_check(widest, rhos)
+    elif isinstance(base, bool) or not isinstance(base, (int, np.integer)) or base < 10:
+        raise ParameterError(f"base must be a whole number >= 10 (points of the global base), got {base!r}")
+    elif v is not None:
+        raise FitError("a global base goes with an implicit surface (normals), not values")
+    if base_support is not None and (isinstance(base_support, bool) or not isinstance(base_support, (int, float))
+                                     or not 0 < base_support < float("inf")):
+        raise ParameterError(f"base_support must be a positive number, got {base_support!r}")
+    if gp is not None and rhos[0] < opt.guide_support and base is None:
         gp = gn = None                # no level is wide enough for the guides
     # off-surface points must not cross any data, the guides' included
     tree_off = cKDTree(p) if gp is None else cKDTree(np.vstack([p, gp]))
     beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
+    g = None
+    if base is not None:              # a global spline stands for the levels wider than base_support
+        g = _fit_base(p, n, gp, gn, base, opt, tree_off)
+        beta = 0.0
+        if base_support is not None:
+            rhos = [r for r in rhos if r <= base_support] or rhos[-1:]
     subsets = _subsets(p, rhos, opt)
     built, per_level = [], []
     for rho, idx in zip(rhos, subsets):
         tl = time.perf_counter()
         c, target = _constraints(p, n, v, idx, rho, (gp, gn), tree_off, opt)
+        if g is not None:
+            target = target - g._eval(c)
         level, stats = _solve_level(c, _residual(target, beta, built, c), rho, opt)
         built.append(level)
         per_level.append({**stats, "seconds": time.perf_counter() - tl})
     report = {"method": "csrbf", "kernel": opt.kernel, "points": int(len(p)), "spacing": h,
               "support": rho_f, "levels": per_level, "constraints": int(sum(x["centers"] for x in per_level)),
               "gaps": holes[:10], "beta": beta, "seconds": time.perf_counter() - t0}
-    return RBFField(built, beta, report)
+    if g is not None:
+        report["base"] = {k: g.report[k] for k in ("constraints", "seconds_solve")}
+    return RBFField(built, beta, report, base=g)
+
+
+BASE_OFFSET = 0.3     # the base's off-surface distance, in median inner radii of the object
+
+
+def _fit_base(p, n, gp, gn, count, opt, tree):
+    """The global base of :func:`fit`: the polyharmonic spline (``phi = -r``) through
+    ``count`` of the points (a seeded random choice) and the guides thinned to the
+    spacing of the finest level that fits them, with off-surface points ``BASE_OFFSET``
+    inner radii away (clear of every point of ``tree``).  Off-surface points half a
+    spacing away, the naive method's, tell the spline the gradient at the surface only:
+    over the missing cap of a unit sphere (1.6 wide) its zero surface sagged to 0.83
+    (0.92 at 0.15 inner radii, 1.03 at 0.3, 1.01 at 0.6)."""
+    eps = BASE_OFFSET * inner_radius(p, n)
+    if len(p) > count:
+        pick = np.random.default_rng(0).choice(len(p), size=count, replace=False)
+        p, n = p[pick], n[pick]
+    if gp is not None:
+        gi = poisson_subsample(gp, opt.guide_separation * opt.guide_support)
+        p, n = np.vstack([p, gp[gi]]), np.vstack([n, gn[gi]])
+    return _fit_global(p, n, None, "polyharmonic1", time.perf_counter(), eps=eps, tree=tree)
 
 
 def _check_guides(guides, v, opt):

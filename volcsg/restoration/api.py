@@ -70,6 +70,14 @@ GUIDE_SUPPORT = 1.0
 # them exactly, so their residual noise tilts it by noise / spacing (0.15: blend 1.76 deg on
 # the molar; 0.4: 0.9, against 0.78 for the intact crown)
 GUIDE_SEPARATION = 0.4
+# the field's widest part: a global polyharmonic spline through this many surface points
+# (and the guides), the CSRBF levels only up to BASE_SUPPORT rim radii on what it leaves.  On
+# the real crown over 0.9-1.1x its voxel size, CSRBF hole RMS spread 7 % (drill) / 11 % (wall)
+# against 54 % / 68 % with the coarse CSRBF levels, the blend's wall 16 % against 89 %
+# (docs/restoration.md); 3000 points gave the same figures at twice the time, levels up to
+# two rim radii spreads of about 20 %
+BASE_POINTS = 1000
+BASE_SUPPORT = 1.0
 SEAM = 6.0                 # voxels: the width of the seam between the surviving surface and the fill
 
 __all__ = ["METHODS", "Restoration", "restore", "surface_points"]
@@ -669,9 +677,10 @@ def _fit_field(pts, nrm, guides, rims, method):
         if method == "naive_rbf":
             fld = rbf.fit(pts, normals=nrm, method="global")
         else:
-            fld = rbf.fit(pts, normals=nrm, guides=guides,
-                          guide_support=GUIDE_SUPPORT * max(r.radius for r in rims),
-                          guide_separation=GUIDE_SEPARATION)
+            radius = max(r.radius for r in rims)
+            fld = rbf.fit(pts, normals=nrm, guides=guides, guide_support=GUIDE_SUPPORT * radius,
+                          guide_separation=GUIDE_SEPARATION, base=BASE_POINTS,
+                          base_support=BASE_SUPPORT * radius)
     return fld, [str(w.message) for w in caught]
 
 
