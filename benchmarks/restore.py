@@ -147,7 +147,8 @@ def run(names):
         extra = {k: c[k] for k in ("template", "generations") if k in c}
         for method in (("csrbf", "blend", "blend_ga") if "template" in c else METHODS):
             r = volcsg.restore(c["damaged"], c["region"], s2=c["s2"], method=method, voxel_size=c["h"],
-                               reference=c["reference"], control_points=c["control_points"], **extra)
+                               reference=c["reference"], control_points=c["control_points"],
+                               field_base=FIELD_BASE, **extra)
             rep = r.report                      # a RestorationReport
             hm, hr = hole_errors(r.mesh, c["region"], c["reference"])
             tm = rep.template or {}
@@ -234,7 +235,7 @@ def family(count=6, defects=tuple(DEFECT_SCENES), h=10.0 / 256):
         for method, template, which in runs:
             try:
                 r = volcsg.restore(damaged, region, method=method, voxel_size=h, reference=patient,
-                                   template=template, control_points=20, generations=40)
+                                   template=template, control_points=20, generations=40, field_base=FIELD_BASE)
             except volcsg.TemplateError as e:
                 rows.append({"defect": name, "method": method, "model": which, "refused": str(e)})
                 print(f"{name:10} {method:9} {which or '':11} refused: {e}", flush=True)
@@ -377,7 +378,8 @@ def real(defects=None):
         for method, model in runs:
             kw = {"templates": models if method == "auto" else {model: models[model]} if model else None}
             try:
-                r = volcsg.restore(damaged, region, method=method, voxel_size=h, reference=patient, **kw)
+                r = volcsg.restore(damaged, region, method=method, voxel_size=h, reference=patient,
+                                   field_base=FIELD_BASE, **kw)
             except volcsg.TemplateError as e:
                 rows.append({"defect": name, "candidate": f"{method} + {model}", "refused": str(e)})
                 print(f"{name:10} {method} + {model}: refused: {e}", flush=True)
@@ -405,6 +407,9 @@ def real(defects=None):
     return real_summary(h, rows)
 
 
+FIELD_BASE = 0            # every restoration's field_base= (--field-base)
+
+
 def voxels(defects=None, factors=(0.9, 0.95, 1.0, 1.05, 1.1), methods=("csrbf", "blend")):
     """The real molar's restorations at 0.9-1.1x its voxel size: the crown's level set
     built at each voxel size (what a scene's mesh object gets) and at one fixed voxel
@@ -428,6 +433,7 @@ def voxels(defects=None, factors=(0.9, 0.95, 1.0, 1.05, 1.1), methods=("csrbf", 
                 region = teeth.defect(name, marks)
                 for method in methods:
                     r = volcsg.restore(patient - region, region, method=method, voxel_size=h, reference=truth,
+                                       field_base=FIELD_BASE,
                                        predict=True)
                     rep = r.report
                     rows.append({"lattice": lattice, "factor": f, "voxel_size": h, "defect": name, "method": method,
@@ -449,7 +455,7 @@ def voxels(defects=None, factors=(0.9, 0.95, 1.0, 1.05, 1.1), methods=("csrbf", 
                 print(f"level set {lattice:17} {name:6} {method:6} hole RMS {true.min():.4f}-{true.max():.4f} "
                       f"(spread {summary[-1]['true_spread']:.0%} of the median), predicted spread "
                       f"{summary[-1]['predicted_spread']:.0%}  (target 15 %)")
-    return {"voxel_size": h0, "factors": list(factors), "rows": rows, "summary": summary}
+    return {"voxel_size": h0, "factors": list(factors), "field_base": FIELD_BASE, "rows": rows, "summary": summary}
 
 
 def real_summary(h, rows):
@@ -534,7 +540,11 @@ def main():
                     help="the real molar's drill and wall restored at 0.9-1.1x its voxel size (the figures' stability)")
     ap.add_argument("--defects", nargs="+", default=None, help="with --real or --voxels: the defects to run")
     ap.add_argument("--plot", type=Path, default=None, help="with --family or --real: a PNG of the figures")
+    ap.add_argument("--field-base", type=int, default=0, metavar="N",
+                    help="restore(field_base=N) in every restoration: a global base under the field")
     args = ap.parse_args()
+    global FIELD_BASE
+    FIELD_BASE = args.field_base
     if args.voxels:
         rows = voxels(args.defects)
         if rows is None:

@@ -52,6 +52,19 @@ def test_restores_a_drilled_ball(drilled, method):
     assert r.shape([(0.3, 0.2, 0.8)])[0] > 0 > (ball - drill)([(0.3, 0.2, 0.8)])[0]
 
 
+def test_a_global_base_under_the_field_restores_the_drilled_ball(drilled):
+    ball, drill = drilled
+    plain = volcsg.restore(ball - drill, drill, method="csrbf", voxel_size=0.05, reference=ball, predict=False)
+    r = volcsg.restore(ball - drill, drill, method="csrbf", voxel_size=0.05, reference=ball, predict=False,
+                       field_base=600)
+    rep = r.report
+    assert rep.valid and rep.genus == 0 and rep.problems == []
+    assert r.field.base is not None and plain.field.base is None
+    radius = max(x.radius for x in r.rims)                  # the CSRBF levels reach one rim radius
+    assert all(lv.rho <= radius for lv in r.field.levels) and len(r.field.levels) < len(plain.field.levels)
+    assert 0 < rep.hole_rms < 0.03 and rep.hole_rms != plain.report.hole_rms
+
+
 @pytest.mark.parametrize("method", ["blend", "blend_ga"])
 def test_blend_restores_a_drilled_ball(drilled, blends, method):
     ball, drill = drilled
@@ -183,6 +196,8 @@ class Untouchable(volcsg.Shape):
     ("m", 1, "m must be a whole number >= 2, got 1"),
     ("grow", 0, "grow must be a positive number"),
     ("max_global", True, "max_global must be a whole number >= 1, got True"),
+    ("field_base", 5, r"field_base .* must be 0 \(none\) or a whole number from 10 to 4000, got 5"),
+    ("field_base", 1.5, r"field_base .* got 1.5"),
 ])
 def test_restore_checks_its_options_before_sampling(option, value, match):
     shape, region = Untouchable(), Untouchable()

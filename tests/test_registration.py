@@ -146,7 +146,7 @@ def test_restored_mesh_carries_its_distance_to_the_intact_surface(tmp_path):
     exact = np.linalg.norm(v, axis=1) - 1.0              # the sphere's own signed distance
     hole = drill(v) > 0
     assert np.abs(q[hole] - exact[hole]).max() < 0.01
-    assert np.abs(q[hole]).max() > 5e-4                  # the CSRBF fill is not exact (1.7e-3 off)
+    assert np.abs(q[hole]).max() > 0.005                 # the CSRBF fill is not exact
     assert np.all(q[drill(v) < -0.5] == 0.0)
     r.mesh.save(tmp_path / "r.ply")
     ms = pymeshlab.MeshSet()

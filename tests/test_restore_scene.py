@@ -57,6 +57,7 @@ def test_restore_scene_end_to_end(tmp_path, capsys):
     (("generations = 5", "generations = 5\noptimizer = \"annealing\""), "reconstruct.optimizer"),
     (("generations = 5", "generations = 5\nsteps = 0"), "reconstruct.steps"),
     (("generations = 5", "generations = 5\nm = 1"), "reconstruct.m"),
+    (("generations = 5", "generations = 5\nfield_base = 5"), "reconstruct.field_base"),
     (("control_points = 10", "control_points = [[0.0, 0.0], [1.0, 0.0]]"), "reconstruct.control_points"),
     (("population = 8", "popsize = 8"), "reconstruct.popsize"),
     (("control_points = 10", "control_points = 900"), "more than the rim allows"),

@@ -337,21 +337,25 @@ class Level:
 
 
 class RBFField(Shape):
-    """A fitted multi-level CSRBF field, ``f = -beta + sum_l sum_j w_lj phi(|x - c_lj| / rho_l)``.
+    """A fitted multi-level CSRBF field, ``f = -beta + sum_l sum_j w_lj phi(|x - c_lj| / rho_l)``,
+    or with a ``base`` (a :class:`GlobalRBFField`) ``f = base(x) + sum_l ...``.
 
     Parameters
     ----------
     levels : list of Level
         Coarsest first.
     beta : float
-        The field's value far outside is ``-beta``.
+        The field's value far outside is ``-beta`` (without a base).
     report : dict
         The fit's figures (see :func:`fit`).
+    base : GlobalRBFField, optional
+        The global spline under the levels (``fit(base=)``); its intervals join theirs.
 
     Attributes
     ----------
-    levels, beta, report
-        As given; the bounds are the centres' box grown by each level's support.
+    levels, beta, report, base
+        As given; the bounds are the centres' box grown by each level's support (and
+        the base's box).
     """
 
     def __init__(self, levels, beta, report, base=None):

@@ -70,13 +70,9 @@ GUIDE_SUPPORT = 1.0
 # them exactly, so their residual noise tilts it by noise / spacing (0.15: blend 1.76 deg on
 # the molar; 0.4: 0.9, against 0.78 for the intact crown)
 GUIDE_SEPARATION = 0.4
-# the field's widest part: a global polyharmonic spline through this many surface points
-# (and the guides), the CSRBF levels only up to BASE_SUPPORT rim radii on what it leaves.  On
-# the real crown over 0.9-1.1x its voxel size, CSRBF hole RMS spread 7 % (drill) / 11 % (wall)
-# against 54 % / 68 % with the coarse CSRBF levels, the blend's wall 16 % against 89 %
-# (docs/restoration.md); 3000 points gave the same figures at twice the time, levels up to
-# two rim radii spreads of about 20 %
-BASE_POINTS = 1000
+# with field_base=N: the field's widest part is a global polyharmonic spline through N surface
+# points (and the guides), the CSRBF levels only up to BASE_SUPPORT rim radii on what it
+# leaves (docs/restoration.md, "How much of a figure is chance")
 BASE_SUPPORT = 1.0
 SEAM = 6.0                 # voxels: the width of the seam between the surviving surface and the fill
 
@@ -143,7 +139,7 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
             steps: int = _D.steps, population: int = _D.population, generations: int = _D.generations,
             lam: float = _D.lam, m: int = _D.m, optimizer: str | Callable = _D.optimizer,
             grow: float | None = _D.grow,
-            patch: float | None = _D.patch, max_global: int = _D.max_global,
+            patch: float | None = _D.patch, max_global: int = _D.max_global, field_base: int = _D.field_base,
             templates: Sequence[Shape] | Mapping[str, Shape] | None = None, predict: bool = True,
             log: Callable[[str], None] | None = None, cluster: object | None = None) -> Restoration:
     """Fill the part of ``damaged`` that ``region`` removed.
@@ -194,6 +190,13 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
         1.5 x the rim radius + 4 voxels (the rest of the object cannot influence the fill).
     max_global : int
         Surface points for ``naive_rbf`` (its constraints are about 3x this).
+    field_base : int
+        0 (default), or surface points of a global polyharmonic base under the field of
+        ``csrbf``, ``blend`` and ``blend_ga`` (1000 is what was measured), whose CSRBF
+        levels then reach one rim radius at most: steadier under the voxel size (on the
+        real crown's drill and wall, spreads 13-14 % against 54-68 %) and better there,
+        worse on the lost cusp, the proximal box's blend and the synthetic molar
+        (:func:`volcsg.fields.rbf.fit`'s ``base``; docs/restoration.md).
     templates : sequence of Shape, or mapping of name to Shape, optional
         Models of the intact object for ``method="auto"`` to rank (with ``template``,
         if given, first); a single method takes at most one model.
@@ -229,7 +232,8 @@ def restore(damaged: Shape, region: Shape, *, s2: Shape | None = None, template:
     _check_shapes(damaged, region, s2, reference, None)
     opts = RestoreOptions(method=method, control_points=control_points, seed=seed, voxel_size=voxel_size,
                           steps=steps, population=population, generations=generations, lam=lam, m=m,
-                          optimizer=optimizer, grow=grow, patch=patch, max_global=max_global)
+                          optimizer=optimizer, grow=grow, patch=patch, max_global=max_global,
+                          field_base=field_base)
     say = log or (lambda msg: None)
     h = default_voxel_size(*damaged.bounds) if opts.voxel_size is None else opts.voxel_size
     g = 2 * h if opts.grow is None else opts.grow
@@ -424,7 +428,8 @@ def _field_fill(damaged, region, s2, rims, P, N, h, g, opts, say, times, ref_mes
                      quality=None if ref_mesh is None or not optimize else _point_quality(ref_mesh, h))
 
     def fill(bl):
-        fld, gaps = _fit_field(pts, nrm, None if bl is None else _guides(bl, s2, h), rims, opts.method)
+        fld, gaps = _fit_field(pts, nrm, None if bl is None else _guides(bl, s2, h), rims, opts.method,
+                                opts.field_base)
         return fld, gaps, _graft(damaged, fld if core is None else (fld | core), region, rims, pts, h, g)
 
     if opts.blends:                       # blend() finds its own rims on P (see there why)
@@ -669,7 +674,7 @@ def _fit_data(P, N, s2_pts, opts):
     return pts, nrm
 
 
-def _fit_field(pts, nrm, guides, rims, method):
+def _fit_field(pts, nrm, guides, rims, method, base=0):
     """The fill's field (global spline for ``naive_rbf``, else the CSRBF field with the
     blend's guides) and the gap warnings of its fit."""
     with warnings.catch_warnings(record=True) as caught:
@@ -679,8 +684,8 @@ def _fit_field(pts, nrm, guides, rims, method):
         else:
             radius = max(r.radius for r in rims)
             fld = rbf.fit(pts, normals=nrm, guides=guides, guide_support=GUIDE_SUPPORT * radius,
-                          guide_separation=GUIDE_SEPARATION, base=BASE_POINTS,
-                          base_support=BASE_SUPPORT * radius)
+                          guide_separation=GUIDE_SEPARATION, base=base or None,
+                          base_support=BASE_SUPPORT * radius if base else None)
     return fld, [str(w.message) for w in caught]
 
 

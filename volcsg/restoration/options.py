@@ -35,6 +35,7 @@ MAX_STEPS = 100                # stretching steps of the blend
 MAX_EVALUATIONS = 10 ** 6      # population x generations x steps: the optimiser's blend steps in all
 MAX_CONTROL_POINTS = 1000      # rim control points (a count or the points themselves)
 MAX_M = 10                     # order of the volume spline
+MAX_BASE = 4000               # points of the field's global base (its dense system is ~3x this squared)
 MAX_GLOBAL = 100000            # surface points of naive_rbf (its dense system is ~3x this squared)
 MAX_SEED = 2 ** 63 - 1         # seeds must fit numpy's generators
 MAX_LAMBDA = 1e6               # the bending energy's weight: scaled to the residuals, 1e6 is all bending
@@ -121,6 +122,14 @@ def _optimizer(value):
     return value
 
 
+def _field_base(value):
+    if (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+            or not (value == 0 or 10 <= value <= MAX_BASE)):
+        raise OptionError("field_base", f"field_base (surface points of the field's global base) must be 0 "
+                                        f"(none) or a whole number from 10 to {MAX_BASE}, got {value!r}")
+    return int(value)
+
+
 _CHECKS = {
     "method": _method, "control_points": _control_points, "seed": _whole("seed", 0, MAX_SEED),
     "voxel_size": _positive_or_none("voxel_size"), "steps": _whole("steps", 1, MAX_STEPS),
@@ -128,6 +137,7 @@ _CHECKS = {
     "generations": _whole("generations", 1, MAX_GENERATIONS), "lam": _lam,
     "m": _whole("m", 2, MAX_M), "optimizer": _optimizer, "grow": _positive_or_none("grow"),
     "patch": _positive_or_none("patch"), "max_global": _whole("max_global", 1, MAX_GLOBAL),
+    "field_base": _field_base,
 }
 
 
@@ -171,6 +181,9 @@ class RestoreOptions:
     max_global : int
         Surface points for ``naive_rbf`` (1 to :data:`MAX_GLOBAL`; its constraints are
         about 3x this).
+    field_base : int
+        0, or 10 to :data:`MAX_BASE` surface points of a global polyharmonic base under
+        the field of ``csrbf`` and the blends (see :func:`volcsg.restore`).
 
     Raises
     ------
@@ -192,6 +205,7 @@ class RestoreOptions:
     grow: float | None = None
     patch: float | None = None
     max_global: int = 3000
+    field_base: int = 0
 
     def __post_init__(self):
         for f in fields(self):

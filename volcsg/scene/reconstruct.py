@@ -11,7 +11,7 @@ from .schema import MAX_SECTION_LEVELS, isfinite, table
 # the [reconstruct] keys that are options of restore(), and their names there
 _OPTION_KEYS = {"control_points": "control_points", "population": "population",
                 "generations": "generations", "steps": "steps", "m": "m", "lambda": "lam",
-                "optimizer": "optimizer", "seed": "seed"}
+                "optimizer": "optimizer", "seed": "seed", "field_base": "field_base"}
 _SCENE_KEYS = {name: key for key, name in _OPTION_KEYS.items()}
 
 

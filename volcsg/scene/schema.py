@@ -70,7 +70,7 @@ SECTIONS = {
     "mesh": {"method", "adaptivity"},
     "output": {"results", "before", "formats", "vdb", "project", "preview"},
     "reconstruct": {"damaged", "region", "s2", "template", "templates", "reference", "methods", "control_points", "population",
-                    "generations", "lambda", "m", "steps", "seed", "optimizer", "panel"},
+                    "generations", "lambda", "m", "steps", "seed", "optimizer", "panel", "field_base"},
     "sections": {"reference", "levels", "pole", "methods"},
 }
 PANEL_TITLES = {"template": "model (aligned)", "warped": "model (warped)", "intact": "intact",
