@@ -162,7 +162,7 @@ def test_huge_molar_resolution_is_refused_before_allocating(tmp_path):
 @pytest.mark.parametrize("option, value, ceiling", [
     ("population", 1001, "1000"), ("generations", 10001, "10000"), ("steps", 101, "100"),
     ("control_points", 1001, "1000"), ("max_global", 10 ** 9, "at most"), ("m", 10 ** 6, "at most"),
-    ("field_base", 10 ** 9, "from 10 to 4000"),
+    ("field_base", 10 ** 9, "from 10 to 3000"),
     ("control_points", [[1e308, 0, 0], [0, 1, 0], [0, 0, 1]], "beyond 1e150"),
 ])
 def test_restore_option_ceilings(option, value, ceiling):

@@ -196,7 +196,7 @@ class Untouchable(volcsg.Shape):
     ("m", 1, "m must be a whole number >= 2, got 1"),
     ("grow", 0, "grow must be a positive number"),
     ("max_global", True, "max_global must be a whole number >= 1, got True"),
-    ("field_base", 5, r"field_base .* must be 0 \(none\) or a whole number from 10 to 4000, got 5"),
+    ("field_base", 5, r"field_base .* must be 0 \(none\) or a whole number from 10 to 3000, got 5"),
     ("field_base", 1.5, r"field_base .* got 1.5"),
 ])
 def test_restore_checks_its_options_before_sampling(option, value, match):
