@@ -204,13 +204,16 @@ def _parser():
     return p
 
 
+_VOXEL_HELP = "override the scene's voxel size (a mesh object without its own voxel_size is a level set at it)"
+
+
 def _add_scene_commands(sub):
     """``run``, ``restore`` and ``extract``: the commands that read a scene file."""
     r = sub.add_parser("run", help="run a scene file into an output folder")
     r.add_argument("scene", type=Path)
     r.add_argument("-o", "--outdir", type=Path, default=Path("out"),
                    help="output folder (default ./out; made if missing, locked while the run writes)")
-    r.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size (a mesh object without its own voxel_size is a level set at it)")
+    r.add_argument("--voxel-size", type=_positive, default=None, help=_VOXEL_HELP)
     r.add_argument("--seed", type=_seed, default=None, help="override the scene's seed")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(r)
@@ -221,7 +224,7 @@ def _add_scene_commands(sub):
     rs.add_argument("--method", nargs="+", default=None, choices=_Methods(), metavar="METHOD",
                     help="override the section's methods (%(choices)s); "
                          "auto: the one predicted best on hidden surviving surface")
-    rs.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size (a mesh object without its own voxel_size is a level set at it)")
+    rs.add_argument("--voxel-size", type=_positive, default=None, help=_VOXEL_HELP)
     rs.add_argument("--seed", type=_seed, default=None, help="override the section's seed")
     rs.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(rs)
@@ -231,7 +234,7 @@ def _add_scene_commands(sub):
     x.add_argument("-o", "--output", type=Path, required=True, help="the PLY file to stream the mesh to")
     x.add_argument("--object", default=None, help="which object (default: the scene's last result)")
     x.add_argument("--vdb", type=Path, default=None, help="also write the grid assembled from the tiles")
-    x.add_argument("--voxel-size", type=_positive, default=None, help="override the scene's voxel size (a mesh object without its own voxel_size is a level set at it)")
+    x.add_argument("--voxel-size", type=_positive, default=None, help=_VOXEL_HELP)
     x.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     _cluster_args(x)
 

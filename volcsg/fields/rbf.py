@@ -830,6 +830,7 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
     opt = _Options(kernel, support, levels, level_ratio, ridge, tol, offset_ratio, separation, coarsest,
                    coarse_separation, coarse_levels, guide_support, guide_separation)
     opt.check()
+    _check_base(base, base_support, v)
     if n is None and v is None:
         n = estimate_normals(p)
     gp, gn = _check_guides(guides, v, opt)
@@ -837,16 +838,10 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
     rho_f = _finest_support(opt.support, h)
     holes = _gaps_of(p, n, v, h)
     widest = holes[0] if holes else 0.0
-    rhos = _supports(p, n, v, rho_f, widest, opt)
+    r_in = inner_radius(p, n) if v is None and (opt.levels is None or base is not None) else None
+    rhos = _supports(p, v, rho_f, widest, opt, r_in)
     if base is None:
         _gap_check(widest, rhos)
-    elif isinstance(base, bool) or not isinstance(base, (int, np.integer)) or base < 10:
-        raise ParameterError(f"base must be a whole number >= 10 (points of the global base), got {base!r}")
-    elif v is not None:
-        raise FitError("a global base goes with an implicit surface (normals), not values")
-    if base_support is not None and (isinstance(base_support, bool) or not isinstance(base_support, (int, float))
-                                     or not 0 < base_support < float("inf")):
-        raise ParameterError(f"base_support must be a positive number, got {base_support!r}")
     if gp is not None and rhos[0] < opt.guide_support and base is None:
         gp = gn = None                # no level is wide enough for the guides
     # off-surface points must not cross any data, the guides' included
@@ -854,7 +849,7 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
     beta = rhos[0] / 5.0 if v is None else 0.0   # the field far outside
     g = None
     if base is not None:              # a global spline stands for the levels wider than base_support
-        g = _fit_base(p, n, gp, gn, base, opt, tree_off)
+        g = _fit_base(p, n, gp, gn, base, opt, tree_off, r_in)
         beta = 0.0
         if base_support is not None:
             rhos = [r for r in rhos if r <= base_support] or rhos[-1:]
@@ -879,15 +874,27 @@ def fit(points: ArrayLike, *, normals: ArrayLike | None = None, values: ArrayLik
 BASE_OFFSET = 0.3     # the base's off-surface distance, in median inner radii of the object
 
 
-def _fit_base(p, n, gp, gn, count, opt, tree):
+def _check_base(base, base_support, v):
+    """Raise for a ``base`` or ``base_support`` of :func:`fit` out of its range."""
+    if base is not None:
+        if isinstance(base, bool) or not isinstance(base, (int, np.integer)) or base < 10:
+            raise ParameterError(f"base must be a whole number >= 10 (points of the global base), got {base!r}")
+        if v is not None:
+            raise FitError("a global base goes with an implicit surface (normals), not values")
+    if base_support is not None and (isinstance(base_support, bool) or not isinstance(base_support, (int, float))
+                                     or not 0 < base_support < float("inf")):
+        raise ParameterError(f"base_support must be a positive number, got {base_support!r}")
+
+
+def _fit_base(p, n, gp, gn, count, opt, tree, r_in):
     """The global base of :func:`fit`: the polyharmonic spline (``phi = -r``) through
     ``count`` of the points (a seeded random choice) and the guides thinned to the
     spacing of the finest level that fits them, with off-surface points ``BASE_OFFSET``
-    inner radii away (clear of every point of ``tree``).  Off-surface points half a
+    inner radii (``r_in``, the object's median) away, clear of every point of ``tree``.  Off-surface points half a
     spacing away, the naive method's, tell the spline the gradient at the surface only:
     over the missing cap of a unit sphere (1.6 wide) its zero surface sagged to 0.83
     (0.92 at 0.15 inner radii, 1.03 at 0.3, 1.01 at 0.6)."""
-    eps = BASE_OFFSET * inner_radius(p, n)
+    eps = BASE_OFFSET * r_in
     if len(p) > count:
         pick = np.random.default_rng(0).choice(len(p), size=count, replace=False)
         p, n = p[pick], n[pick]
@@ -926,8 +933,9 @@ def _gaps_of(p, n, v, h):
     return gaps(p[thin], n[thin], spacing(p[thin]))
 
 
-def _supports(p, n, v, rho_f, widest, opt):
-    """The levels' support radii, coarsest first, down to ``rho_f``."""
+def _supports(p, v, rho_f, widest, opt, r_in):
+    """The levels' support radii, coarsest first, down to ``rho_f`` (``r_in``: the
+    object's median inner radius, needed for an implicit surface with automatic levels)."""
     levels = opt.levels
     if levels is None:
         # the coarsest support: a few times the object's typical inner radius (a support
@@ -935,7 +943,7 @@ def _supports(p, n, v, rho_f, widest, opt):
         # enough to bridge the widest gap; levels spaced geometrically down to rho_f
         # values (a height field, no thickness to respect): the widest support fits best
         extent = float(np.ptp(p, axis=0).max())
-        r_in = inner_radius(p, n) if v is None else 0.4 * extent
+        r_in = 0.4 * extent if v is not None else r_in
         top = max(opt.coarsest * r_in, 0.5 * widest, rho_f)
         levels = 1 + max(0, int(np.ceil(np.log(top / rho_f) / np.log(opt.level_ratio) - 1e-9)))
         ratio = (top / rho_f) ** (1.0 / (levels - 1)) if levels > 1 else opt.level_ratio
