@@ -112,10 +112,10 @@ def test_nudge_and_trivial_bricks():
         brick_triangles(np.ones((5, 5, 5)), 1e-3)
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed):
-    """The mesher's one pass (nudge and the rows' sign spans) equals the two passes it
-    replaced (their numpy references below)."""
+@pytest.mark.parametrize("seed,negate", [(0, False), (1, False), (2, True), (3, True)])
+def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed, negate):
+    """The mesher's one pass (nudge and the rows' sign spans, negating OpenVDB's values
+    where asked) equals the passes it replaced (their numpy references below)."""
     rng = np.random.default_rng(seed)
     a = rng.normal(size=(17, 13, 40)).astype(np.float32)
     a[rng.random(a.shape) < 0.2] = 0.0                     # zeros and near-zeros to nudge
@@ -125,7 +125,9 @@ def test_one_pass_nudge_and_row_spans_equal_the_two_passes(seed):
     eps = np.float32(1e-3)
     b = a.copy()
     rows = np.empty(a.shape[:2] + (3,), np.int32)
-    both = cubes._nudge_rows(a, eps, rows)
+    if negate:
+        np.negative(a, out=a)                              # as OpenVDB holds it
+    both = cubes._nudge_rows(a, eps, rows, negate)
     assert both == _nudge(b, eps)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(rows, _row_signs(b))

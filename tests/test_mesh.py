@@ -33,6 +33,29 @@ def test_brick_seams_leave_no_crack():
     rep = volcsg.validate(m)
     assert rep.ok and rep.genus == 0
     assert rep.volume == pytest.approx(4 / 3 * np.pi, rel=0.002)
+    # the mesher reads OpenVDB's values raw and negates them in its first pass: the same
+    # arrays as meshing the F-rep values that Grid.values reads
+    from volcsg.meshing.bricks import brick_triangles
+    from volcsg.meshing.mesh import _marching_cubes
+    v, f = _marching_cubes(g, False, brick_triangles)
+    np.testing.assert_array_equal(v, m.vertices)
+    np.testing.assert_array_equal(f, m.faces)
+
+
+def test_weld_orders_and_merges_as_one_lexicographic_sort():
+    """The weld's bucketed, per-core sort gives the rows of one global lexicographic
+    sort (np.unique's): negative coordinates, rows equal in x or in x and y, exact
+    duplicates across buckets' edges."""
+    from volcsg.meshing._weld import weld_sorted
+    rng = np.random.default_rng(5)
+    v = np.round(rng.uniform(-40, 40, size=(20000, 3)) * 4) / 4       # many ties in each coordinate
+    v[::7, 0] = np.floor(v[::7, 0])                                    # on a bucket's lower edge
+    v = np.vstack([v, v[rng.integers(0, len(v), 5000)]])               # exact duplicates
+    rank = np.empty(len(v), np.int64)
+    out = weld_sorted(v, 0.5, rank)
+    uniq, inverse = np.unique(v, axis=0, return_inverse=True)
+    np.testing.assert_array_equal(out, uniq * 0.5)
+    np.testing.assert_array_equal(rank, inverse.reshape(-1))
 
 
 def test_winding_is_outward_and_vertices_lie_on_the_surface():

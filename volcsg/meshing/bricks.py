@@ -38,7 +38,7 @@ def weld(vertices, faces):
     return uniq, f[good]
 
 
-def brick_triangles(a, eps):
+def brick_triangles(a, eps, negate=False):
     """Marching cubes (:mod:`volcsg.meshing.cubes`) of one brick of F-rep samples.
 
     ``a`` is nudged in place (``|a| < eps`` moves to ``+-eps``, keeping the sign; 0
@@ -52,6 +52,9 @@ def brick_triangles(a, eps):
     eps : float
         Nudge, in the units of ``a`` (world units: ``ZERO_NUDGE * voxel_size``),
         rounded to float32.
+    negate : bool
+        ``a`` holds OpenVDB's values (``< 0`` inside, :func:`volcsg.sampling.vdb.read_block`
+        with ``frep=False``): negated in the nudge's pass over it.
 
     Returns
     -------
@@ -67,7 +70,7 @@ def brick_triangles(a, eps):
         return None
     if a.dtype != np.float32 or not a.flags.c_contiguous:
         raise TypeError("brick_triangles takes a C-contiguous float32 array")
-    return cubes.triangles(a, np.float32(eps))
+    return cubes.triangles(a, np.float32(eps), negate)
 
 
 def place(vertices, origin):
@@ -139,11 +142,12 @@ def join(pieces, voxel_size):
     so welding every exactly equal position merges just the shared ones.  Vertices come
     out sorted (x, then y, then z), faces in brick order: the same arrays however the
     bricks were computed (downstream steps such as Poisson-disk thinning depend on the
-    order).  One sort of all the vertices finds both the order and the duplicates; one
-    pass over that order writes the distinct vertices and every vertex's rank (no
-    sorted copy), and the faces are written piece by piece into one array by a second
-    kernel (big temporaries cost more than arithmetic here: this VM backs fresh pages
-    at 4-10 ms per MiB).
+    order).  One sort finds both the order and the duplicates: the vertices bucketed by
+    ``floor(x)`` and each bucket merge-sorted, on both cores (a global ``np.lexsort`` of
+    the rows took 0.43 s of the 1.6 s mesh at 512^3); one pass over that order writes
+    the distinct vertices and every vertex's rank (no sorted copy), and the faces are
+    written piece by piece into one array by a second kernel (big temporaries cost more
+    than arithmetic here: this VM backs fresh pages at 2-10 ms per MiB).
 
     Parameters
     ----------
@@ -176,10 +180,8 @@ def join(pieces, voxel_size):
     for o, pv, _ in pieces:
         place_rows(pv, np.asarray(o, dtype=np.int64), v, n)
         n += len(pv)
-    order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))      # canonical: by x, then y, then z
     rank = np.empty(len(v), dtype=np.int64)
-    v = weld_sorted(v, order, float(voxel_size), rank)
-    del order
+    v = weld_sorted(v, float(voxel_size), rank)         # canonical: by x, then y, then z
     faces = np.empty((sum(len(p[2]) for p in pieces), 3), dtype=np.int64)
     n = start = 0
     for _, pv, pf in pieces:

@@ -132,8 +132,9 @@ def _edge_vertex(a, i, j, k, axis, out, row):
 
 
 @numba.njit(parallel=True, cache=True)
-def _nudge_rows(a, eps, rows):
-    """Move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place,
+def _nudge_rows(a, eps, rows, negate):
+    """Negate the samples first where ``negate`` (OpenVDB's sign to ours, in the same
+    pass); move samples with ``|a| < eps`` to ``+-eps`` (sign kept, 0 to ``+eps``), in place,
     and, in the same pass, for each row ``a[i, j, :]``: ``rows[i, j] = (first, last,
     ends)``, the first ``k`` whose sign differs from the row's first sample (``nz`` if
     none), the last ``k`` whose sign differs from its last sample (-1 if none), and the
@@ -151,7 +152,7 @@ def _nudge_rows(a, eps, rows):
             # the nudge and the count of positive samples: branch-free, vectorised
             npos = 0
             for k in range(nz):
-                x = a[i, j, k]
+                x = -a[i, j, k] if negate else a[i, j, k]
                 x = x if abs(x) >= eps or x != x else (-eps if x < 0 else eps)
                 a[i, j, k] = x
                 npos += x > 0
@@ -233,18 +234,18 @@ def _vertices(a, rows, start, ids, verts, write):
 
 
 @numba.njit(cache=True, inline="always")
-def _ear_flatness(verts, loop, n, m):
-    """Cosine between the normal of the ear at ``loop[m]`` and the (Newell) normal of
-    the polygon that clipping it leaves: 1 when the two are coplanar."""
-    a = loop[(m + n - 1) % n]
-    b = loop[m]
-    c = loop[(m + 1) % n]
-    ux = np.float64(verts[b, 0]) - verts[a, 0]
-    uy = np.float64(verts[b, 1]) - verts[a, 1]
-    uz = np.float64(verts[b, 2]) - verts[a, 2]
-    vx = np.float64(verts[c, 0]) - verts[a, 0]
-    vy = np.float64(verts[c, 1]) - verts[a, 1]
-    vz = np.float64(verts[c, 2]) - verts[a, 2]
+def _ear_flatness(pc, n, m):
+    """Cosine between the normal of the ear at loop vertex ``m`` and the (Newell) normal
+    of the polygon that clipping it leaves: 1 when the two are coplanar.  ``pc[:n]``
+    holds the loop's vertices, as float64."""
+    a = m - 1 if m > 0 else n - 1
+    c = m + 1 if m + 1 < n else 0
+    ux = pc[m, 0] - pc[a, 0]
+    uy = pc[m, 1] - pc[a, 1]
+    uz = pc[m, 2] - pc[a, 2]
+    vx = pc[c, 0] - pc[a, 0]
+    vy = pc[c, 1] - pc[a, 1]
+    vz = pc[c, 2] - pc[a, 2]
     e0 = uy * vz - uz * vy
     e1 = uz * vx - ux * vz
     e2 = ux * vy - uy * vx
@@ -254,13 +255,11 @@ def _ear_flatness(verts, loop, n, m):
     for s in range(n):
         if s == m:
             continue
-        t = (s + 1) % n
+        t = s + 1 if s + 1 < n else 0
         if t == m:
-            t = (t + 1) % n
-        p = loop[s]
-        q = loop[t]
-        px, py, pz = np.float64(verts[p, 0]), np.float64(verts[p, 1]), np.float64(verts[p, 2])
-        qx, qy, qz = np.float64(verts[q, 0]), np.float64(verts[q, 1]), np.float64(verts[q, 2])
+            t = t + 1 if t + 1 < n else 0
+        px, py, pz = pc[s, 0], pc[s, 1], pc[s, 2]
+        qx, qy, qz = pc[t, 0], pc[t, 1], pc[t, 2]
         r0 += (py - qy) * (pz + qz)
         r1 += (pz - qz) * (px + qx)
         r2 += (px - qx) * (py + qy)
@@ -271,9 +270,9 @@ def _ear_flatness(verts, loop, n, m):
     return (e0 * r0 + e1 * r1 + e2 * r2) / (ne * nr)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face_edges, share,
-          segments, ambiguous, val, nxt, loop, loop_edge, out, row, extra_row):
+          segments, ambiguous, val, nxt, loop, loop_edge, pc, out, row, extra_row):
     """Triangulate cell (i, j, k), whose corner signs are ``case`` (bit ``c``: corner
     ``c`` positive; neither 0 nor 255).
 
@@ -313,8 +312,12 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
         e = e0
         while e >= 0:
             c0 = edge_corners[e, 0]
-            loop[n] = ids[e // 4, i + corner[c0, 0], j + corner[c0, 1], k + corner[c0, 2]]
+            v = ids[e // 4, i + corner[c0, 0], j + corner[c0, 1], k + corner[c0, 2]]
+            loop[n] = v
             loop_edge[n] = e
+            pc[n, 0] = np.float64(verts[v, 0])
+            pc[n, 1] = np.float64(verts[v, 1])
+            pc[n, 2] = np.float64(verts[v, 2])
             n += 1
             e2 = nxt[e]
             nxt[e] = -1
@@ -331,7 +334,7 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
                 mq = (m + 1) % n
                 if share[loop_edge[mp], loop_edge[mq]]:
                     continue
-                d = -_ear_flatness(verts, loop, n, m)
+                d = -_ear_flatness(pc, n, m)
                 if d < best_d:
                     best_d = d
                     best = m
@@ -344,6 +347,9 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
             for m in range(best, n - 1):
                 loop[m] = loop[m + 1]
                 loop_edge[m] = loop_edge[m + 1]
+                pc[m, 0] = pc[m + 1, 0]
+                pc[m, 1] = pc[m + 1, 1]
+                pc[m, 2] = pc[m + 1, 2]
             n -= 1
         if n == 3:
             out[row + count, 0] = loop[0]
@@ -381,6 +387,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
         nxt = np.empty(12, np.int64)
         loop = np.empty(12, np.int64)
         loop_edge = np.empty(12, np.int64)
+        pc = np.empty((12, 3), np.float64)
         row = start[i]
         erow = extra_start[i]
         c = 0
@@ -400,7 +407,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
                     continue
                 dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, corner, edge_corners, face_corners,
                                face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
-                               out, row + c, erow + x)
+                               pc, out, row + c, erow + x)
                 c += dc
                 x += dx
         count[i] = c
@@ -408,7 +415,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
     return count, extra
 
 
-def triangles(a, eps):
+def triangles(a, eps, negate=False):
     """Marching cubes of one brick of samples, ``> 0`` inside, nudged off zero first.
 
     Parameters
@@ -418,6 +425,8 @@ def triangles(a, eps):
         to ``+-eps``, :func:`_nudge_rows`).
     eps : float32
         The nudge.
+    negate : bool
+        ``a`` holds OpenVDB's values (``< 0`` inside): negated in the nudge's pass.
 
     Returns
     -------
@@ -428,7 +437,7 @@ def triangles(a, eps):
         inside), as scikit-image winds them.  None when ``a`` holds one sign only.
     """
     ids, rows = _workspace(a.shape)
-    if not _nudge_rows(a, eps, rows):
+    if not _nudge_rows(a, eps, rows, bool(negate)):
         return None
     none = np.empty((0, 3), np.float32)
     nv = _vertices(a, rows, np.zeros(len(a), np.int64), ids, none, False)

@@ -8,8 +8,9 @@ arrays are read-only so derived figures can be cached.
 
 * ``marching_cubes`` (our numba kernel, :mod:`volcsg.meshing.cubes`, on both cores;
   scikit-image's vertices, faces closed by construction) runs brick by brick over the
-  grid's active box, each brick read from the VDB tree with a one-voxel overlap; a brick
-  whose values never change sign is skipped.  Vertices on brick faces come out
+  grid's active box, each brick read from the VDB tree with a one-voxel overlap into one
+  reused buffer (negated to our sign in the kernel's first pass); a brick whose values
+  never change sign is skipped.  Vertices on brick faces come out
   bit-identical from both sides (same samples, same local coordinates along the
   face), so welding by exact position closes every seam.  Bricks lie on the lattice
   of multiples of 128 voxels, the same cut as the tiled mesher's (:mod:`volcsg.parallel.tiles`).
@@ -278,20 +279,25 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     return Mesh(*read_mesh(path))
 
 
-def _marching_cubes(grid, progress, brick=brick_triangles):
-    """The bricks' triangles (``brick``: :func:`brick_triangles`, or a peer of it with
-    its signature in ``benchmarks/sample.py``), joined."""
+def _marching_cubes(grid, progress, brick=None):
+    """The bricks' triangles, joined: :func:`brick_triangles` of each brick read as
+    OpenVDB holds it into one reused buffer (negated in the kernel's first pass), or
+    ``brick``, a peer with its signature (``benchmarks/sample.py``), of the F-rep values."""
     box = grid.index_bbox()
     if box is None:
         raise EmptyResultError("the grid has no active voxels")
     lo, hi = box[0] - 1, box[1] + 1            # one background voxel of margin
     eps = ZERO_NUDGE * grid.voxel_size
     pieces = []
+    buf = np.empty((MC_BRICK + 1) ** 3, np.float32) if brick is None else None
     for o in progress_bar(brick_origins(lo, hi), "meshing", enabled=progress):
         shape = np.minimum(MC_BRICK + 1, hi - o + 1)
         if np.any(shape < 2):
             continue
-        piece = brick(grid.values(o, shape), eps)
+        if brick is None:
+            piece = brick_triangles(vdb.read_block(grid.vdb_grid, o, shape, buf, frep=False), eps, negate=True)
+        else:
+            piece = brick(grid.values(o, shape), eps)
         if piece is not None:
             pieces.append((o, *piece))
     return join(pieces, grid.voxel_size)

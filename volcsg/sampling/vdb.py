@@ -145,7 +145,7 @@ def finish(grid):
     grid.prune()
 
 
-def read_block(grid, ijk, shape):
+def read_block(grid, ijk, shape, out=None, frep=True):
     """F-rep values of voxels ``ijk .. ijk + shape - 1``.
 
     Parameters
@@ -155,6 +155,12 @@ def read_block(grid, ijk, shape):
         Index of the first voxel.
     shape : (3,) array_like of int
         Voxels along each axis.
+    out : ndarray of float32, optional
+        A flat buffer of at least ``prod(shape)`` values to read into (its first ones,
+        viewed as ``shape``), so that a caller reading brick after brick touches no fresh
+        memory.
+    frep : bool
+        False: the grid's own values, negative inside (the caller negates them).
 
     Returns
     -------
@@ -162,9 +168,14 @@ def read_block(grid, ijk, shape):
         ``> 0`` inside; inactive voxels read as ``+-background`` with the sign of their
         region.
     """
-    a = np.empty(tuple(int(s) for s in shape), dtype=np.float32)
+    shape = tuple(int(s) for s in shape)
+    if out is None:
+        a = np.empty(shape, dtype=np.float32)
+    else:
+        a = out[:int(np.prod(shape))].reshape(shape)
     grid.copyToArray(a, ijk=tuple(int(i) for i in ijk))
-    np.negative(a, out=a)
+    if frep:
+        np.negative(a, out=a)
     return a
 
 
