@@ -436,6 +436,16 @@ def triangles(a, eps, negate=False):
         wound with their normals towards the positive side (inward for ``> 0``
         inside), as scikit-image winds them.  None when ``a`` holds one sign only.
     """
+    with numba.parallel_chunksize(SLAB_CHUNK):
+        return _triangles_of(a, eps, negate)
+
+
+#: slabs handed to a thread at a time: a brick's surface can lie in a few of its 128
+#: slabs, which a static split of the slabs into one half per core would give one core
+SLAB_CHUNK = 4
+
+
+def _triangles_of(a, eps, negate):
     ids, rows = _workspace(a.shape)
     if not _nudge_rows(a, eps, rows, bool(negate)):
         return None
