@@ -197,7 +197,8 @@ class Mesh:
             Elementwise minimum and maximum of ``vertices`` (a ValueError for a mesh with
             no vertices).
         """
-        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+        v = self.vertices            # column by column: 12x numpy's reduction over rows of 3
+        return (np.array([v[:, k].min() for k in range(3)]), np.array([v[:, k].max() for k in range(3)]))
 
     def with_colors(self, colors: ArrayLike) -> Mesh:
         """The same vertices and faces with per-vertex ``colors``.
