@@ -338,9 +338,11 @@ def one(mode, scene_name, res):
         volcsg.mesh(g)                                   # warm: the numba kernels load once
         r = {"voxel_size": h}
         for name in ("volcsg", "skimage"):
-            t = time.perf_counter()
-            m = volcsg.mesh(g) if name == "volcsg" else Mesh(*_marching_cubes(g, False, _skimage_brick))
-            secs = time.perf_counter() - t
+            secs = float("inf")
+            for _ in range(3):                           # best of 3: fresh pages cost up to 2x here
+                t = time.perf_counter()
+                m = volcsg.mesh(g) if name == "volcsg" else Mesh(*_marching_cubes(g, False, _skimage_brick))
+                secs = min(secs, time.perf_counter() - t)
             rep = volcsg.validate(m)
             rough = roughness(m, volcsg.sphere(1e3), h)
             r[name] = {"seconds": secs, "faces": len(m.faces), "vertices": len(m.vertices),
@@ -535,7 +537,7 @@ def sdf_section(quick, figures):
 
 def mesher_section(quick, figures):
     print("\nmarching cubes (issue 12): volcsg's kernel (numba, both cores) against scikit-image's"
-          "\nLewiner marching cubes on the same bricks of the same grid, in one process, then each"
+          "\nLewiner marching cubes on the same bricks of the same grid, in one process (best of 3), then each"
           "\nmesh validated (manifold3d) and its roughness measured (restoration.measures.roughness)")
     print(f"{'scene':14} {'res':>5} {'volcsg s':>9} {'skimage s':>10} {'ratio':>6} {'faces':>17} "
           f"{'valid':>11} {'genus':>7} {'roughness deg':>14} {'volume diff':>12}")
