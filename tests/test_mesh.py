@@ -51,7 +51,7 @@ def test_weld_orders_and_merges_as_one_lexicographic_sort():
     v = np.round(rng.uniform(-40, 40, size=(20000, 3)) * 4) / 4       # many ties in each coordinate
     v[::7, 0] = np.floor(v[::7, 0])                                    # on a bucket's lower edge
     v = np.vstack([v, v[rng.integers(0, len(v), 5000)]])               # exact duplicates
-    rank = np.empty(len(v), np.int64)
+    rank = np.empty(len(v), np.int32)
     out = weld_sorted(v, 0.5, rank)
     uniq, inverse = np.unique(v, axis=0, return_inverse=True)
     np.testing.assert_array_equal(out, uniq * 0.5)

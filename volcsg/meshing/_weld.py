@@ -85,19 +85,19 @@ def weld_sorted(v, voxel_size, rank):
     x0 = np.floor(v[:, 0].min())
     nb = int(np.floor(v[:, 0].max()) - x0) + 1
     start = np.zeros(nb + 1, np.int64)
-    key = np.empty(n, np.int64)
+    key = np.empty(n, np.int32)
     for i in range(n):
         b = int(np.floor(v[i, 0]) - x0)
         key[i] = b
         start[b + 1] += 1
     for b in range(nb):
         start[b + 1] += start[b]
-    order = np.empty(n, np.int64)
+    order = np.empty(n, np.int32)
     pos = start[:-1].copy()
     for i in range(n):
         order[pos[key[i]]] = i
         pos[key[i]] += 1
-    tmp = np.empty(n, np.int64)
+    tmp = np.empty(n, np.int32)
     for b in numba.prange(nb):
         s, e = start[b], start[b + 1]
         if e - s > 1:

@@ -180,7 +180,7 @@ def join(pieces, voxel_size):
     for o, pv, _ in pieces:
         place_rows(pv, np.asarray(o, dtype=np.int64), v, n)
         n += len(pv)
-    rank = np.empty(len(v), dtype=np.int64)
+    rank = np.empty(len(v), dtype=np.int32)
     v = weld_sorted(v, float(voxel_size), rank)         # canonical: by x, then y, then z
     faces = np.empty((sum(len(p[2]) for p in pieces), 3), dtype=np.int64)
     n = start = 0
