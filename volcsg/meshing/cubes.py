@@ -271,13 +271,16 @@ def _ear_flatness(pc, n, m):
 
 
 @numba.njit(cache=True, inline="always")
-def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face_edges, share,
-          segments, ambiguous, val, nxt, loop, loop_edge, pc, out, row, extra_row):
+def _cell(a, i, j, k, case, ids, verts, val, nxt, loop, loop_edge, pc, out, row, extra_row):
     """Triangulate cell (i, j, k), whose corner signs are ``case`` (bit ``c``: corner
     ``c`` positive; neither 0 nor 255).
 
     Its triangles go to ``out[row:]`` and its extra (centre) vertices to
     ``verts[extra_row:]``.  Returns ``(triangles, extra vertices)``."""
+    # the cell's tables are module constants, frozen into the compiled code: as arguments
+    # they were seven more arrays per call, and the kernel compiled 3 s slower
+    corner, edge_corners, face_corners, face_edges = CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES
+    share, segments, ambiguous = SHARE, SEGMENTS, AMBIGUOUS
     for c in range(8):
         val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
     for e in range(12):
@@ -374,8 +377,7 @@ def _cell(a, i, j, k, case, ids, verts, corner, edge_corners, face_corners, face
 
 
 @numba.njit(parallel=True, cache=True)
-def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_corners,
-               face_edges, share, segments, ambiguous, rows, out):
+def _triangles(a, ids, verts, start, extra_start, rows, out):
     """Write the triangles of every cell, slab by slab from ``start[i]`` (centre vertices
     from ``extra_start[i]``), and return each slab's counts; a row of cells is visited
     only where its four rows of samples can differ (:func:`_k_range`)."""
@@ -405,8 +407,7 @@ def _triangles(a, ids, verts, start, extra_start, corner, edge_corners, face_cor
                         | int(a[i, j + 1, k + 1] > 0) << 6 | int(a[i + 1, j + 1, k + 1] > 0) << 7)
                 if case == 0 or case == 255:
                     continue
-                dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, corner, edge_corners, face_corners,
-                               face_edges, share, segments, ambiguous, val, nxt, loop, loop_edge,
+                dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, val, nxt, loop, loop_edge,
                                pc, out, row + c, erow + x)
                 c += dc
                 x += dx
@@ -463,9 +464,8 @@ def _triangles_of(a, eps, negate):
     estart = int(nv.sum()) + _starts(xbound)
     verts = np.empty((int(nv.sum() + xbound.sum()), 3), np.float32)   # pages touched where written
     _vertices(a, rows, vstart, ids, verts, True)
-    tables = (CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES, SHARE, SEGMENTS, AMBIGUOUS)
     buf = _faces_workspace(int(bound.sum()))
-    nt, ne = _triangles(a, ids, verts, tstart, estart, *tables, rows, buf)
+    nt, ne = _triangles(a, ids, verts, tstart, estart, rows, buf)
     if np.any(nt > bound) or np.any(ne > xbound):     # cannot happen (see above)
         raise RuntimeError("marching cubes: a slab's triangles overran their bound")
     faces = np.empty((int(nt.sum()), 3), np.int32)
