@@ -15,7 +15,7 @@ def place_rows(pv, origin, v, n):
             v[n + i, c] = np.float64(pv[i, c]) + np.float64(origin[c])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _less(v, a, b):
     """Row ``a`` of ``v`` before row ``b``: by x, then y, then z."""
     if v[a, 0] != v[b, 0]:
@@ -40,7 +40,6 @@ def _merge_sort(v, idx, tmp):
                 idx[j + 1] = idx[j]
                 j -= 1
             idx[j + 1] = x
-    src, dst = idx, tmp
     width = run
     while width < n:
         for s in range(0, n, 2 * width):
@@ -48,42 +47,47 @@ def _merge_sort(v, idx, tmp):
             e = min(s + 2 * width, n)
             i, j, k = s, m, s
             while i < m and j < e:
-                if _less(v, src[j], src[i]):
-                    dst[k] = src[j]
+                if _less(v, idx[j], idx[i]):
+                    tmp[k] = idx[j]
                     j += 1
                 else:
-                    dst[k] = src[i]
+                    tmp[k] = idx[i]
                     i += 1
                 k += 1
             while i < m:
-                dst[k] = src[i]
+                tmp[k] = idx[i]
                 i += 1
                 k += 1
             while j < e:
-                dst[k] = src[j]
+                tmp[k] = idx[j]
                 j += 1
                 k += 1
-        src, dst = dst, src
+        for s in range(n):
+            idx[s] = tmp[s]
         width *= 2
-    if src is not idx:
-        idx[:] = src
 
 
-@numba.njit(parallel=True, cache=True)
-def weld_sorted(v, voxel_size, rank):
-    """The distinct rows of ``v`` (index units) sorted by x, then y, then z, times
-    ``voxel_size``; each row's index among them into ``rank``.
+@numba.njit(cache=True, nogil=True)
+def _sort_buckets(v, start, order, tmp, b0, b1):
+    """Merge-sort each bucket ``order[start[b]:start[b + 1]]``, ``b0 <= b < b1``, by
+    :func:`_less` (without the GIL: threads sort disjoint ranges of buckets)."""
+    for b in range(b0, b1):
+        s, e = start[b], start[b + 1]
+        if e - s > 1:
+            _merge_sort(v, order[s:e], tmp[s:e])
 
-    The rows are bucketed by ``floor(x)`` (a counting sort: the buckets are in x order)
-    and each bucket merge-sorted on its own, the buckets shared among the cores: the
-    order of the distinct rows is that of one global lexicographic sort, whatever the
-    number of threads."""
+
+@numba.njit(cache=True)
+def _buckets(v):
+    """The rows of ``v`` by ``floor(x)``: a counting sort; ``(start, order, key)``, the
+    buckets' first rows in ``order`` (in x order) and each row's bucket."""
     n = v.shape[0]
-    out_empty = np.empty((0, 3))
-    if n == 0:
-        return out_empty
-    x0 = np.floor(v[:, 0].min())
-    nb = int(np.floor(v[:, 0].max()) - x0) + 1
+    lo = hi = v[0, 0]
+    for i in range(n):
+        lo = min(lo, v[i, 0])
+        hi = max(hi, v[i, 0])
+    x0 = np.floor(lo)
+    nb = int(np.floor(hi) - x0) + 1
     start = np.zeros(nb + 1, np.int64)
     key = np.empty(n, np.int32)
     for i in range(n):
@@ -97,25 +101,25 @@ def weld_sorted(v, voxel_size, rank):
     for i in range(n):
         order[pos[key[i]]] = i
         pos[key[i]] += 1
-    tmp = np.empty(n, np.int32)
-    for b in numba.prange(nb):
-        s, e = start[b], start[b + 1]
-        if e - s > 1:
-            _merge_sort(v, order[s:e], tmp[s:e])
-    new = key                                   # reused: 1 where a distinct row starts
-    for i in numba.prange(n):
+    return start, order, key
+
+
+@numba.njit(cache=True)
+def _distinct(v, order, new, voxel_size, rank):
+    """The distinct rows of ``v`` in the sorted ``order``, times ``voxel_size``, and each
+    row's index among them into ``rank`` (``new``: scratch, as long as ``order``)."""
+    n = order.shape[0]
+    r = 0
+    for i in range(n):
         a = order[i]
         if i == 0:
-            new[i] = 1
+            r += 1
         else:
             b = order[i - 1]
-            new[i] = 1 if (v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]) else 0
-    r = 0
-    for i in range(n):                          # the distinct rows' ranks, in place
-        r += new[i]
+            r += 1 if (v[a, 0] != v[b, 0] or v[a, 1] != v[b, 1] or v[a, 2] != v[b, 2]) else 0
         new[i] = r - 1
     out = np.empty((r, 3))
-    for i in numba.prange(n):
+    for i in range(n):
         a = order[i]
         rank[a] = new[i]
         if i == 0 or new[i] != new[i - 1]:
@@ -125,26 +129,41 @@ def weld_sorted(v, voxel_size, rank):
     return out
 
 
-@numba.njit(parallel=True, cache=True)
+def weld_sorted(v, voxel_size, rank):
+    """The distinct rows of ``v`` (index units) sorted by x, then y, then z, times
+    ``voxel_size``; each row's index among them into ``rank``.
+
+    The rows are bucketed by ``floor(x)`` (a counting sort: the buckets are in x order)
+    and each bucket merge-sorted on its own, the buckets split among the cores in ranges
+    of equal rows, each range sorted by a kernel that runs without the GIL in a thread of
+    its own (a ``prange`` kernel did the same at 5 s more of compilation): the order of
+    the distinct rows is that of one global lexicographic sort, whatever the number of
+    threads."""
+    if len(v) == 0:
+        return np.empty((0, 3))
+    start, order, key = _buckets(v)
+    tmp = np.empty_like(order)
+    nb = len(start) - 1
+    k = max(1, min(numba.get_num_threads(), nb))
+    cuts = [0] + [int(np.searchsorted(start, len(v) * q / k)) for q in range(1, k)] + [nb]
+    ranges = [(b0, b1) for b0, b1 in zip(cuts[:-1], cuts[1:]) if b1 > b0]
+    if len(ranges) == 1:
+        _sort_buckets(v, start, order, tmp, 0, nb)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(len(ranges)) as pool:
+            for f in [pool.submit(_sort_buckets, v, start, order, tmp, b0, b1) for b0, b1 in ranges]:
+                f.result()
+    return _distinct(v, order, key, float(voxel_size), rank)
+
+
+@numba.njit(cache=True)
 def place_faces(pf, rank, start, faces, n):
     """Write a brick's faces, reversed (bricks wind inward for f > 0 inside) and through
-    ``rank``, into ``faces`` from row ``n``, but those that collapse; the next row.
-
-    A brick's own vertices never coincide, so no face collapses in practice: the rows
-    are written in parallel and packed (in order) only when one does."""
-    m = pf.shape[0]
-    bad = 0
-    for i in numba.prange(m):
+    ``rank``, into ``faces`` from row ``n``, but those that collapse; the next row."""
+    for i in range(pf.shape[0]):
         a, b, c = rank[start + pf[i, 2]], rank[start + pf[i, 1]], rank[start + pf[i, 0]]
-        faces[n + i, 0], faces[n + i, 1], faces[n + i, 2] = a, b, c
-        if a == b or b == c or a == c:
-            bad += 1
-    if bad == 0:
-        return n + m
-    r = n
-    for i in range(m):
-        a, b, c = faces[n + i, 0], faces[n + i, 1], faces[n + i, 2]
         if a != b and b != c and a != c:
-            faces[r, 0], faces[r, 1], faces[r, 2] = a, b, c
-            r += 1
-    return r
+            faces[n, 0], faces[n, 1], faces[n, 2] = a, b, c
+            n += 1
+    return n
