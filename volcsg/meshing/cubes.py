@@ -115,6 +115,58 @@ def _case_tables():
 SEGMENTS, AMBIGUOUS = _case_tables()
 
 
+def _loop_tables():
+    """The loops each cell draws, for every sign case and every outcome of the decider on
+    its alternating faces: ``LOOP_ROW[case] + sub`` is the row of the case whose r-th
+    alternating face (in face order) has its positive corners joined where bit r of
+    ``sub`` is set; the row holds ``LOOP_N`` loops of ``LOOP_LEN`` edges each, one after
+    the other in ``LOOP_EDGES``.  Each loop starts at its lowest edge and follows the
+    segments: the loops the kernel chained at run time before, in the same order."""
+    rows = []
+    first = np.zeros(256, np.int16)
+    for case in range(256):
+        faces = [f for f in range(6) if AMBIGUOUS[case] >> f & 1]
+        first[case] = len(rows)
+        for sub in range(1 << len(faces)):
+            nxt = SEGMENTS[case].copy()
+            for r, f in enumerate(faces):
+                joined = bool(sub >> r & 1)
+                for m in range(4):
+                    before, after = FACE_EDGES[f, (m + 3) % 4], FACE_EDGES[f, m]
+                    positive = bool(case >> int(FACE_CORNERS[f, m]) & 1)
+                    if positive and not joined:
+                        nxt[after] = before
+                    elif not positive and joined:
+                        nxt[before] = after
+            loops = []
+            for e0 in range(12):
+                if nxt[e0] < 0:
+                    continue
+                loop, e = [], e0
+                while e >= 0:
+                    loop.append(e)
+                    e2 = nxt[e]
+                    nxt[e] = -1
+                    e = e2
+                    if e == e0:
+                        break
+                loops.append(loop)
+            rows.append(loops)
+    most = max(len(r) for r in rows)
+    n = np.zeros(len(rows), np.int8)               # small: they are frozen into the kernel
+    lens = np.zeros((len(rows), most), np.int8)
+    edges = np.zeros((len(rows), 12), np.int8)
+    for i, loops in enumerate(rows):
+        n[i] = len(loops)
+        flat = [e for loop in loops for e in loop]
+        lens[i, :len(loops)] = [len(loop) for loop in loops]
+        edges[i, :len(flat)] = flat
+    return first, n, lens, edges
+
+
+LOOP_ROW, LOOP_N, LOOP_LEN, LOOP_EDGES = _loop_tables()
+
+
 @numba.njit(cache=True, inline="always")
 def _edge_vertex(a, i, j, k, axis, out, row):
     """Write the crossing of the lattice edge from (i, j, k) along ``axis`` to ``out[row]``."""
@@ -271,7 +323,7 @@ def _ear_flatness(pc, n, m):
 
 
 @numba.njit(cache=True, inline="always")
-def _cell(a, i, j, k, case, ids, verts, val, nxt, loop, loop_edge, pc, out, row, extra_row):
+def _cell(a, i, j, k, case, ids, verts, val, loop, loop_edge, pc, out, row, extra_row):
     """Triangulate cell (i, j, k), whose corner signs are ``case`` (bit ``c``: corner
     ``c`` positive; neither 0 nor 255).
 
@@ -280,53 +332,44 @@ def _cell(a, i, j, k, case, ids, verts, val, nxt, loop, loop_edge, pc, out, row,
     # the cell's tables are module constants, frozen into the compiled code: as arguments
     # they were seven more arrays per call, and the kernel compiled 3 s slower
     corner, edge_corners, face_corners, face_edges = CORNER, EDGE_CORNERS, FACE_CORNERS, FACE_EDGES
-    share, segments, ambiguous = SHARE, SEGMENTS, AMBIGUOUS
-    for c in range(8):
-        val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
-    for e in range(12):
-        nxt[e] = segments[case, e]
+    share, ambiguous = SHARE, AMBIGUOUS
+    sub = 0
     amb = ambiguous[case]
-    for f in range(6):
-        if not (amb >> f) & 1:
-            continue
-        # alternating: the asymptotic decider, symmetric in the face's two cells
-        f0 = np.float64(val[face_corners[f, 0]])
-        f1 = np.float64(val[face_corners[f, 1]])
-        f2 = np.float64(val[face_corners[f, 2]])
-        f3 = np.float64(val[face_corners[f, 3]])
-        if f0 > 0:
-            joined = f0 * f2 > f1 * f3          # positive corners connected
-        else:
-            joined = f1 * f3 > f0 * f2
-        for m in range(4):
-            before = face_edges[f, (m + 3) % 4]  # edge from corner m-1 to m
-            after = face_edges[f, m]             # edge from corner m to m+1
-            positive = val[face_corners[f, m]] > 0
-            if positive and not joined:          # cut a positive corner off
-                nxt[after] = before
-            elif not positive and joined:        # cut a negative corner off
-                nxt[before] = after
+    if amb:
+        for c in range(8):
+            val[c] = a[i + corner[c, 0], j + corner[c, 1], k + corner[c, 2]]
+        r = 0
+        for f in range(6):
+            if not (amb >> f) & 1:
+                continue
+            # alternating: the asymptotic decider, symmetric in the face's two cells
+            f0 = np.float64(val[face_corners[f, 0]])
+            f1 = np.float64(val[face_corners[f, 1]])
+            f2 = np.float64(val[face_corners[f, 2]])
+            f3 = np.float64(val[face_corners[f, 3]])
+            if f0 > 0:
+                joined = f0 * f2 > f1 * f3          # positive corners connected
+            else:
+                joined = f1 * f3 > f0 * f2
+            if joined:
+                sub |= 1 << r
+            r += 1
+    lr = LOOP_ROW[case] + sub
     count = 0
     extras = 0
-    for e0 in range(12):
-        if nxt[e0] < 0:
-            continue
-        n = 0
-        e = e0
-        while e >= 0:
+    at = 0
+    for lp in range(LOOP_N[lr]):
+        n = LOOP_LEN[lr, lp]
+        for q in range(n):
+            e = LOOP_EDGES[lr, at + q]
             c0 = edge_corners[e, 0]
             v = ids[e // 4, i + corner[c0, 0], j + corner[c0, 1], k + corner[c0, 2]]
-            loop[n] = v
-            loop_edge[n] = e
-            pc[n, 0] = np.float64(verts[v, 0])
-            pc[n, 1] = np.float64(verts[v, 1])
-            pc[n, 2] = np.float64(verts[v, 2])
-            n += 1
-            e2 = nxt[e]
-            nxt[e] = -1
-            e = e2
-            if e == e0:
-                break
+            loop[q] = v
+            loop_edge[q] = e
+            pc[q, 0] = np.float64(verts[v, 0])
+            pc[q, 1] = np.float64(verts[v, 1])
+            pc[q, 2] = np.float64(verts[v, 2])
+        at += n
         # ear clipping, flattest ear first (ties: the first); never a new edge
         # between two vertices of one cell face (the neighbour could draw it too)
         while n > 3:
@@ -386,7 +429,6 @@ def _triangles(a, ids, verts, start, extra_start, rows, out):
     extra = np.zeros(nx - 1, np.int64)
     for i in numba.prange(nx - 1):
         val = np.empty(8, np.float32)
-        nxt = np.empty(12, np.int64)
         loop = np.empty(12, np.int64)
         loop_edge = np.empty(12, np.int64)
         pc = np.empty((12, 3), np.float64)
@@ -407,7 +449,7 @@ def _triangles(a, ids, verts, start, extra_start, rows, out):
                         | int(a[i, j + 1, k + 1] > 0) << 6 | int(a[i + 1, j + 1, k + 1] > 0) << 7)
                 if case == 0 or case == 255:
                     continue
-                dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, val, nxt, loop, loop_edge,
+                dc, dx = _cell(a, np.int64(i), j, k, case, ids, verts, val, loop, loop_edge,
                                pc, out, row + c, erow + x)
                 c += dc
                 x += dx
