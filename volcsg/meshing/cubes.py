@@ -11,7 +11,9 @@ share a face draw the same segments on it: the surface is closed and 2-manifold 
 construction, with no welding inside a brick (each lattice edge owns one vertex).
 Segments are directed with the positive side on their left seen from outside the cell,
 so the loops they chain into are consistently oriented, and neighbouring cells
-traverse a shared segment in opposite directions.  A loop of ``n`` vertices becomes
+traverse a shared segment in opposite directions (the loops of every sign case, for
+each outcome of the decider on its alternating faces, are tabulated: ``LOOP_ROW``).  A
+loop of ``n`` vertices becomes
 ``n - 2`` triangles, each step clipping the flattest ear (the one whose normal is
 closest to the normal of the polygon it leaves), never drawing an edge between two
 vertices of one cell face (the neighbouring cell could draw the same one, and the edge
