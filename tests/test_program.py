@@ -370,6 +370,8 @@ def node_shapes():
         "extrude": v.extrude(v.rectangle([0.8, 0.5], rounding=0.1), 0.6),
         "revolve": v.revolve(v.circle(0.2, [0.5, 0])),
         "transformed": v.box(1.0).rotate([1, 2, 3], 33).scale(1.3).translate([0.1, 0, 0]),
+        "twist": v.twist(v.box([1.5, 0.5, 1.5]), 1.0), "bend": v.bend(v.box([1.6, 0.3, 0.3]), 0.5),
+        "taper": v.taper(v.box(1.2), 0.5), "taper_up": v.taper(v.sphere(0.6), 1.7, z0=0.5, z1=-0.4),
     }
 
 

@@ -17,10 +17,15 @@ coordinate of the solids of revolution is written in the axis' frame,
 ``d``, which interval arithmetic cannot see; the values agree to rounding); and a
 frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
 
+The warps (twist, bend, taper) are written as their numpy maps: a rotation by
+``cos``/``sin`` of ``k u``, a scale linear in z clipped by ``max``/``min``; their
+intervals then follow from the opcodes' (the numpy ``_interval`` of the warp is the same
+interval arithmetic).
+
 Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
 repeats (a rounding map), twisted or tapered extrusions, round and chamfer joins
-(they project onto their operands at other points), the warps, data and RBF fields,
-grafts and space maps.
+(they project onto their operands at other points), data and RBF fields, grafts and
+space maps.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ from .modelling import Extrude, Revolve, Shell
 from .primitives import (Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus,
                          axis_frame)
 from .profiles import Circle, Rectangle
+from .warps import Rotational, Taper
 
 
 def _dot(b, d, vec):
@@ -236,6 +242,23 @@ def lower_transformed(s, b, xyz):
     return v if s.s == 1.0 else b.mul(b.c(s.s), v)
 
 
+def lower_rotational(s, b, xyz):
+    """Twist or bend: the child at ``(c x - s y, s x + c y, z)``, ``c, s = cos, sin(k u)``."""
+    t = b.mul(b.c(s.k), xyz[s.along])
+    c, sn = b.cos(t), b.sin(t)
+    x, y = xyz[0], xyz[1]
+    return b.lower(s.child, (b.sub(b.mul(c, x), b.mul(sn, y)), b.add(b.mul(sn, x), b.mul(c, y)), xyz[2]))
+
+
+def lower_taper(s, b, xyz):
+    """``scale * child(x / scale, y / scale, z)``, ``scale = 1 + (f - 1) clip((z - z0) / (z1 - z0), 0, 1)``."""
+    u = b.div(b.sub(xyz[2], b.c(s.z0)), b.c(s.z1 - s.z0))
+    u = b.min(b.max(u, b.c(0.0)), b.c(1.0))
+    scale = b.add(b.c(1.0), b.mul(b.c(s.factor - 1.0), u))
+    v = b.lower(s.child, (b.div(xyz[0], scale), b.div(xyz[1], scale), xyz[2]))
+    return b.mul(scale, v)
+
+
 #: exact type -> lowering, for the built-in node types
 BUILTIN = {
     Sphere: lower_sphere, Box: lower_box, Cylinder: lower_cylinder, Cone: lower_cone,
@@ -243,5 +266,5 @@ BUILTIN = {
     Union: lower_nary, Intersection: lower_nary, Complement: lower_complement, Offset: lower_offset,
     Blend: lower_blend, Join: lower_join, Shell: lower_shell, Extrude: lower_extrude,
     Revolve: lower_revolve, Circle: lower_circle, Rectangle: lower_rectangle,
-    Transformed: lower_transformed,
+    Transformed: lower_transformed, Rotational: lower_rotational, Taper: lower_taper,
 }
