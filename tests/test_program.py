@@ -372,6 +372,8 @@ def node_shapes():
         "transformed": v.box(1.0).rotate([1, 2, 3], 33).scale(1.3).translate([0.1, 0, 0]),
         "twist": v.twist(v.box([1.5, 0.5, 1.5]), 1.0), "bend": v.bend(v.box([1.6, 0.3, 0.3]), 0.5),
         "taper": v.taper(v.box(1.2), 0.5), "taper_up": v.taper(v.sphere(0.6), 1.7, z0=0.5, z1=-0.4),
+        "extrude_twist": v.extrude(v.rectangle([1.2, 0.6]), 1.0, twist=90),
+        "extrude_twist_taper": v.extrude(v.circle(0.5, [0.1, 0.0]), 1.2, twist=-40, taper=0.6),
     }
 
 

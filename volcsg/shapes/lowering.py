@@ -17,13 +17,13 @@ coordinate of the solids of revolution is written in the axis' frame,
 ``d``, which interval arithmetic cannot see; the values agree to rounding); and a
 frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
 
-The warps (twist, bend, taper) are written as their numpy maps: a rotation by
+The warps (twist, bend, taper) and the twisted or tapered extrusions are written as their numpy maps: a rotation by
 ``cos``/``sin`` of ``k u``, a scale linear in z clipped by ``max``/``min``; their
 intervals then follow from the opcodes' (the numpy ``_interval`` of the warp is the same
 interval arithmetic).
 
 Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
-repeats (a rounding map), twisted or tapered extrusions, round and chamfer joins
+repeats (a rounding map), round and chamfer joins
 (they project onto their operands at other points), data and RBF fields, grafts and
 space maps.
 """
@@ -210,9 +210,16 @@ def lower_shell(s, b, xyz):
 
 
 def lower_extrude(s, b, xyz):
-    if not s.plain:
-        raise b.NotLowered("a twisted or tapered extrusion")
-    g = b.lower(s.child, (xyz[0], xyz[1], b.c(0.0)))
+    x, y = xyz[0], xyz[1]
+    if s.plain:
+        g = b.lower(s.child, (x, y, b.c(0.0)))
+    else:            # the section at z: turned by t(z) and scaled by sc(z), both linear in z
+        u = b.div(b.add(b.min(b.max(xyz[2], b.c(-s.h2)), b.c(s.h2)), b.c(s.h2)), b.c(s.height))
+        sc = b.add(b.c(1.0), b.mul(b.c(s.taper - 1.0), u))
+        t = b.mul(b.c(s.twist), u)
+        c, n = b.cos(t), b.sin(t)
+        q = (b.div(b.add(b.mul(c, x), b.mul(n, y)), sc), b.div(b.sub(b.mul(c, y), b.mul(n, x)), sc))
+        g = b.mul(sc, b.lower(s.child, (q[0], q[1], b.c(0.0))))
     h = b.sub(b.c(s.h2), b.abs(xyz[2]))
     zero = b.c(0.0)
     return b.sub(b.max(b.min(g, h), zero), b.hypot(b.max(b.neg(g), zero), b.max(b.neg(h), zero)))
