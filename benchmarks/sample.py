@@ -625,6 +625,39 @@ def steps_section(quick, figures):
               f"(target >= 4x at 256); valid {v['ok']}, genus {v['genus']}")
 
 
+def plot_steps(steps, path):
+    """The per-step figures (``figures["steps"]``) as stacked bars, one panel per size:
+    volcsg's sample, mesh, proof and write beside its anchors on the same lattice."""
+    import matplotlib
+    import numpy as np
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    colours = {"sample": "#4c72b0", "mesh": "#dd8452", "proof": "#c44e52", "write": "#8c8c8c"}
+    fig, axes = plt.subplots(1, len(steps), figsize=(5.2 * len(steps), 3.2))
+    for ax, r in zip(np.atleast_1d(axes), steps):
+        v, d = r["volcsg"], r["dense"]
+        rows = [("volcsg", [("sample", v["sample_s"]), ("mesh", v["mesh_s"]), ("proof", v["proof_s"]),
+                            ("write", v["write_s"])]),
+                ("dense numpy\n+ scikit-image", [("sample", d["sample_s"]), ("mesh", d["mesh_s"])]),
+                ("OpenVDB\nvolumeToMesh", [("mesh", r["openvdb"]["mesh_s"])])]
+        if r.get("vtk"):
+            rows.append(("VTK flying\nedges (1 thread)", [("mesh", r["vtk"]["mesh_s"])]))
+        for y, (_, parts) in enumerate(rows):
+            left = 0.0
+            for step, secs in parts:
+                ax.barh(y, secs, left=left, color=colours[step], edgecolor="white")
+                left += secs
+        ax.set_yticks(range(len(rows)), [name for name, _ in rows])
+        ax.invert_yaxis()
+        ax.set_xlabel("seconds")
+        ax.set_title(f"classic CSG solid, {r['res']}³ ({r['volcsg']['faces'] / 1e6:.2f} M triangles)")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()]
+    fig.legend(handles, list(colours), loc="lower center", ncol=4, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", nargs=3, metavar=("MODE", "SCENE", "RES"))
@@ -632,7 +665,15 @@ def main():
     ap.add_argument("--section", choices=["all", "sparse", "molar", "tape", "mesher", "warm", "sdf", "steps"],
                     default="all", help="'all' is parts 1-3, 5 and 6; 'sdf' (part 4) and 'steps' (part 7) run only on request")
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
+    ap.add_argument("--plot", type=Path, help="with --section steps: draw its figures into this PNG")
+    ap.add_argument("--plot-from", type=Path, metavar="JSON",
+                    help="draw the steps figures of an earlier --json file into --plot, running nothing")
     a = ap.parse_args()
+    if a.plot_from:
+        if not a.plot:
+            ap.error("--plot-from needs --plot")
+        plot_steps(json.loads(a.plot_from.read_text())["steps"], a.plot)
+        return
     if a.one:
         print(json.dumps(one(a.one[0], a.one[1], int(a.one[2]))))
         return
@@ -647,6 +688,8 @@ def main():
     if a.section == "steps":   # not part of "all": it installs VTK (about 110 MB)
         figures["steps"] = []
         steps_section(a.quick, figures)
+        if a.plot:
+            plot_steps(figures["steps"], a.plot)
     if a.json:
         a.json.write_text(json.dumps(figures, indent=2))
 
