@@ -890,10 +890,10 @@ def _fit_base(p, n, gp, gn, count, opt, tree, r_in):
     """The global base of :func:`fit`: the polyharmonic spline (``phi = -r``) through
     ``count`` of the points (a seeded random choice) and the guides thinned to the
     spacing of the finest level that fits them, with off-surface points ``BASE_OFFSET``
-    inner radii (``r_in``, the object's median) away, clear of every point of ``tree``.  Off-surface points half a
-    spacing away, the naive method's, tell the spline the gradient at the surface only:
-    over the missing cap of a unit sphere (1.6 wide) its zero surface sagged to 0.83
-    (0.92 at 0.15 inner radii, 1.03 at 0.3, 1.01 at 0.6)."""
+    inner radii (``r_in``, the object's median) away, clear of every point of ``tree``.
+    Off-surface points half a spacing away, the naive method's, tell the spline the
+    gradient at the surface only: over the missing cap of a unit sphere (1.6 wide) its
+    zero surface sagged to 0.83 (0.92 at 0.15 inner radii, 1.03 at 0.3, 1.01 at 0.6)."""
     eps = BASE_OFFSET * r_in
     if len(p) > count:
         pick = np.random.default_rng(0).choice(len(p), size=count, replace=False)

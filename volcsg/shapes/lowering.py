@@ -17,10 +17,10 @@ coordinate of the solids of revolution is written in the axis' frame,
 ``d``, which interval arithmetic cannot see; the values agree to rounding); and a
 frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
 
-The warps (twist, bend, taper) and the twisted or tapered extrusions are written as their numpy maps: a rotation by
-``cos``/``sin`` of ``k u``, a scale linear in z clipped by ``max``/``min``; their
-intervals then follow from the opcodes' (the numpy ``_interval`` of the warp is the same
-interval arithmetic).
+The warps (twist, bend, taper) and the twisted or tapered extrusions are written as
+their numpy maps: a rotation by ``cos``/``sin`` of ``k u``, a scale linear in z clipped
+by ``max``/``min``; their intervals then follow from the opcodes' (the numpy
+``_interval`` of the warp is the same interval arithmetic).
 
 Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
 repeats (a rounding map), round and chamfer joins
