@@ -8,15 +8,15 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
 1. For the drilled molar and the classic CSG part at voxel sizes h and h/2: time,
    evaluated points and peak memory of ``volcsg.sample`` (sparse, proven block
    skipping) against evaluating the same Shape on every voxel of the same domain
-   with numpy (dense, slab by slab into one float32 array), with the ratios.
+   with numpy (dense, slab by slab into one float32 array: its field program run one
+   opcode at a time over the slab, ``reference_values``), with the ratios.
 2. The drilled molar, scene to validated mesh (parse, sample, mesh, validate) at
    1/256 and 1/512 of its largest extent: seconds and peak memory against the
    targets (under 10 s at 1/256; under 2 GiB at 1/512).
-3. The tape (issue 12): the classic CSG solid (box 2 & sphere 1.35 minus three
-   cylinders of radius 0.5 and length 3 along x, y, z) at 256 and 512 voxels across,
-   scene to validated mesh with the tape (``volcsg.shapes.tape``) and without it
-   (``VOLCSG_TAPE=0``: numpy per node), against two dense peers in the same run
-   (volcsg's Shapes on every voxel, and the solid written by hand in plain float32
+3. The field program (issues 12, 32): the classic CSG solid (box 2 & sphere 1.35 minus
+   three cylinders of radius 0.5 and length 3 along x, y, z) at 256 and 512 voxels
+   across, scene to validated mesh, against two dense peers in the same run (its program
+   by numpy per opcode on every voxel, and the solid written by hand in plain float32
    numpy, each then scikit-image's marching cubes), with the ratios.
 
     .venv/bin/python benchmarks/sample.py --section tape     # only part 3
@@ -27,11 +27,10 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
 
     .venv/bin/python benchmarks/sample.py --section mesher   # only part 5
 
-6. Warm (issue 23): the classic CSG solid, sample + mesh in one warm process (best of 3),
-   by engine: the field-program walk whose octree nodes hand their children shortened
-   tapes (the default), the issue-12 tape (``VOLCSG_TAPE=tape``) and numpy per node
-   (``VOLCSG_TAPE=0``), against the solid written by hand in dense float32 numpy plus
-   scikit-image's marching cubes, at 256 and 512.
+6. Warm (issue 23): the classic CSG solid, sample + mesh in one warm process (best of 3):
+   the field-program walk whose octree nodes hand their children shortened tapes, against
+   the solid written by hand in dense float32 numpy plus scikit-image's marching cubes, at
+   256 and 512.
 
     .venv/bin/python benchmarks/sample.py --section warm     # only part 6
 
@@ -42,7 +41,7 @@ Each measurement runs in a fresh subprocess so that its peak resident memory
    same solid as the length-3 cylinders of the scene), at 256 and 512 voxels across on
    the same lattice (step 2/res, samples at multiples of the step, two voxels of margin):
    sdf's ``generate(step=, bounds=)`` plus its binary STL writer (what ``save('x.stl')``
-   does) against volcsg scene to validated mesh (part 3's tape run), each in its own
+   does) against volcsg scene to validated mesh (part 3's run), each in its own
    process: seconds, peak memory (VmHWM), faces, the two meshes' volumes (they must agree
    within 1 %) and the ratio sdf / volcsg.  sdf's triangle soup (sdf welds nothing, and
    validates nothing) is then welded outside the timing, to count open edges (seams
@@ -173,9 +172,12 @@ def _hand_peer(shape, h, lo, hi):
 
 def _dense(shape, h):
     """``shape`` on every voxel of the sparse run's padded domain, one x-slab at a time
-    (the dense peer's fairest form), into one float32 array."""
+    (the dense peer's fairest form), into one float32 array: its field program by numpy,
+    one opcode at a time over the slab (the numba kernels' reference)."""
     import numpy as np
     from volcsg.sampling.octree import active_blocks  # same padded domain as the sparse run
+    from volcsg.shapes.program import reference_values
+    tape = shape.program().tape
     lo, hi = shape.bounds
     _, (i0, i1) = active_blocks(shape, h, lo, hi, 3, 1 << 62)
     nx, ny, nz = (i1 - i0).tolist()
@@ -183,7 +185,7 @@ def _dense(shape, h):
     ys, zs = np.meshgrid(np.arange(i0[1], i1[1]) * h, np.arange(i0[2], i1[2]) * h, indexing="ij")
     for i in range(nx):
         pts = np.column_stack([np.full(ys.size, (i0[0] + i) * h), ys.ravel(), zs.ravel()])
-        out[i] = shape(pts).reshape(ny, nz)
+        out[i] = reference_values(tape, pts).reshape(ny, nz)
     return out
 
 
@@ -310,10 +312,9 @@ def one(mode, scene_name, res):
         warm = volcsg.sample(shape, float((hi - lo).max()) / 64)
         volcsg.mesh(warm)
         r = {"voxel_size": h}
-        for engine in ("program", "tape", "numpy"):
-            os.environ["VOLCSG_TAPE"] = {"program": "1", "tape": "tape", "numpy": "0"}[engine]
+        for engine in ("program",):
             best = None
-            for _ in range(3 if engine != "numpy" else 1):
+            for _ in range(3):
                 t = time.perf_counter()
                 g = volcsg.sample(shape, h)
                 t1 = time.perf_counter()
@@ -323,7 +324,6 @@ def one(mode, scene_name, res):
                     best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": len(m.faces),
                             "active_blocks": g.stats["active_blocks"], "volume": m.signed_volume}
             r[engine] = best
-        os.environ["VOLCSG_TAPE"] = "1"
         t = time.perf_counter()
         rep = volcsg.validate(m)
         r["validate_s"] = time.perf_counter() - t
@@ -416,8 +416,8 @@ def _skimage_brick(a, eps):
     return v.astype(np.float32), f.astype(np.int32)
 
 
-def run_child(mode, scene_name, res, tape=True, python=None, extra_env=None):
-    env = dict(os.environ, VOLCSG_TAPE="1" if tape else "0", **(extra_env or {}))
+def run_child(mode, scene_name, res, python=None, extra_env=None):
+    env = dict(os.environ, **(extra_env or {}))
     r = subprocess.run([python or sys.executable, __file__, "--one", mode, scene_name, str(res)],
                        capture_output=True, text=True, cwd=ROOT, env=env)
     if r.returncode != 0:
@@ -433,9 +433,8 @@ def sparse_section(quick, figures):
           f"{'sparse pts':>11} {'dense pts':>11} {'sparse MiB':>10} {'dense MiB':>10}")
     for name in SCENES:
         for res in resolutions:
-            # the dense peer is numpy per node (VOLCSG_TAPE=0): Shape.__call__ would run the
-            # compiled field program otherwise
-            sp, de = run_child("sparse", name, res), run_child("dense", name, res, tape=False)
+            # the dense peer is numpy per opcode of the same program (reference_values)
+            sp, de = run_child("sparse", name, res), run_child("dense", name, res)
             row = {"scene": name, "res": res, "sparse": sp, "dense": de}
             figures["sparse_vs_dense"].append(row)
             print(f"{name:14} {res:5d} {sp['seconds']:9.2f} {de['seconds']:9.2f} "
@@ -462,24 +461,22 @@ def molar_section(quick, figures):
 
 
 def tape_section(quick, figures):
-    print("\nthe tape (issue 12): csg_classic, scene to validated mesh with and without the tape,"
-          "\nand the dense peer (numpy on every voxel + scikit-image marching cubes)")
+    print("\nthe field program (issues 12, 32): csg_classic, scene to validated mesh, and the dense peers"
+          "\n(numpy per opcode on every voxel, the solid by hand in float32 numpy; + scikit-image marching cubes)")
     print(f"{'res':>5} {'run':>9} {'total s':>8} {'sample s':>9} {'mesh s':>7} {'valid s':>8} "
           f"{'faces':>8} {'MiB':>6}")
     for res in ([64, 128] if quick else [256, 512]):
-        runs = {"tape": run_child("pipeline", "csg_classic", res, tape=True),
-                "numpy": run_child("pipeline", "csg_classic", res, tape=False),
-                "peer": run_child("peer", "csg_classic", res, tape=False),
+        runs = {"program": run_child("pipeline", "csg_classic", res),
+                "peer": run_child("peer", "csg_classic", res),
                 "hand": run_child("handpeer", "csg_classic", res)}
         figures["tape"].append({"res": res, **runs})
         for k, r in runs.items():
             print(f"{res:5d} {k:>9} {r['seconds']:8.2f} {r['sample_s']:9.2f} {r['mesh_s']:7.2f} "
                   f"{r.get('validate_s', 0.0):8.2f} {r['faces']:8d} {r['peak_mib']:6.0f}")
-        t, n, pe, hd = runs["tape"], runs["numpy"], runs["peer"], runs["hand"]
-        print(f"      ratios: sample numpy/tape {n['sample_s'] / t['sample_s']:.1f}x, total numpy/tape "
-              f"{n['seconds'] / t['seconds']:.1f}x, peer/tape {pe['seconds'] / t['seconds']:.1f}x, "
-              f"peer/numpy {pe['seconds'] / n['seconds']:.1f}x; hand-written dense numpy + skimage / "
-              f"tape {hd['seconds'] / t['seconds']:.2f}x (target >= 4x at 256; the peer does not validate)")
+        t, pe, hd = runs["program"], runs["peer"], runs["hand"]
+        print(f"      ratios: dense numpy per opcode + skimage / program {pe['seconds'] / t['seconds']:.1f}x; "
+              f"hand-written dense numpy + skimage / program {hd['seconds'] / t['seconds']:.2f}x (target >= 4x "
+              "at 256; the peers do not validate)")
 
 
 def ensure_sdf_venv():
@@ -504,12 +501,12 @@ def ensure_sdf_venv():
 def sdf_section(quick, figures):
     py = ensure_sdf_venv()
     print("\nfogleman's sdf (issue 12: >= 6x at 512): the tape section's CSG solid, same voxel size,"
-          "\nsdf generate + STL save vs volcsg scene to validated mesh (tape), each in its own process")
+          "\nsdf generate + STL save vs volcsg scene to validated mesh (program), each in its own process")
     print(f"{'res':>5} {'run':>7} {'total s':>8} {'parts s':>26} {'cpu s':>6} {'faces':>9} "
           f"{'VmHWM MiB':>10} {'volume':>8}")
     clean = {"PYTHONPATH": "", "VIRTUAL_ENV": str(SDF_VENV)}
     for res in ([64, 128] if quick else [256, 512]):
-        v = run_child("pipeline", "csg_classic", res, tape=True, extra_env={"VOLCSG_BENCH_VOLUME": "1"})
+        v = run_child("pipeline", "csg_classic", res, extra_env={"VOLCSG_BENCH_VOLUME": "1"})
         d = run_child("sdf", "csg_classic", res, python=str(py), extra_env=clean)
         dv = d["volume"] / v["volume"] - 1.0
         row = {"res": res, "volcsg": v, "sdf": d, "volume_rel_diff": dv,
@@ -553,20 +550,19 @@ def mesher_section(quick, figures):
 
 
 def warm_section(quick, figures):
-    print("\nwarm (issue 23): csg_classic sample + mesh in a warm process (best of 3), by engine -- the"
-          "\nfield program walk with shortened tapes, the issue-12 tape, numpy per node -- and the solid"
-          "\nwritten by hand in dense float32 numpy + scikit-image's marching cubes (best of 2)")
+    print("\nwarm (issue 23): csg_classic sample + mesh in a warm process (best of 3) -- the field"
+          "\nprogram walk with shortened tapes -- and the solid written by hand in dense float32 numpy"
+          "\n+ scikit-image's marching cubes (best of 2)")
     print(f"{'res':>5} {'engine':>8} {'total s':>8} {'sample s':>9} {'mesh s':>7} {'blocks':>8} {'faces':>8}")
     for res in ([64, 128] if quick else [256, 512]):
         r = run_child("warm", "csg_classic", res)
         figures["warm"].append({"res": res, **r})
-        for k in ("program", "tape", "numpy", "hand"):
+        for k in ("program", "hand"):
             e = r[k]
             print(f"{res:5d} {k:>8} {e['seconds']:8.3f} {e['sample_s']:9.3f} {e['mesh_s']:7.3f} "
                   f"{e.get('active_blocks', 0):8d} {e['faces']:8d}")
         print(f"      hand dense numpy + skimage / program {r['hand']['seconds'] / r['program']['seconds']:.2f}x "
-              f"(target >= 4x at 256); tape / program {r['tape']['seconds'] / r['program']['seconds']:.2f}x; "
-              f"validate {r['validate_s']:.2f} s, ok {r['ok']}")
+              f"(target >= 4x at 256); validate {r['validate_s']:.2f} s, ok {r['ok']}")
 
 
 def ensure_vtk_venv():

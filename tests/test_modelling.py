@@ -18,7 +18,7 @@ from volcsg.errors import BoundsError, ParameterError
 from volcsg.scene.expr import parse
 from volcsg.scene.load import load_scene
 from volcsg.shapes.csg import reach
-from volcsg.shapes.tape import Compiled, compile_shape
+from volcsg.shapes.program import lower
 
 PI = np.pi
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,22 +173,18 @@ def test_interval_bounds_contain_every_value(name, c, w, seed):
     assert flo[0] <= v.min() + 1e-9 and v.max() <= fhi[0] + 1e-9
 
 
-NUMPY_ONLY = {"extrude_twist", "extrude_taper", "extrude_twist_taper", "twist", "bend", "taper",
-              # round and chamfer joins project onto their operands at other points: the join
-              # is numpy over its operands' own compiled fields
-              *(f"{op}_{j}" for op in ("union", "intersection", "difference") for j in ("round", "chamfer"))}
+# round and chamfer joins project onto their operands at other points: the join is an
+# extern of the program, numpy over its operands' own programs
+EXTERN = {f"{op}_{j}" for op in ("union", "intersection", "difference") for j in ("round", "chamfer")}
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_the_tape_computes_the_new_nodes(name):
+def test_the_new_nodes_lower(name):
     shape = _SHAPES[name]
-    c = compile_shape(shape)
+    c = lower(shape)
     p = np.random.default_rng(11).uniform(-1.5, 1.5, (5000, 3))
-    assert np.allclose(c(p), shape(p), rtol=1e-12, atol=1e-12)
-    if name in NUMPY_ONLY:      # warps stay numpy: the tape has nothing else to compute
-        assert not isinstance(c, Compiled) or c.fallback
-    else:
-        assert isinstance(c, Compiled) and c.fallback == ()
+    assert np.allclose(c(p), shape._eval(p), rtol=1e-12, atol=1e-12)
+    assert c.arithmetic == (name not in EXTERN)
 
 
 def test_profiles_are_exact_2d_distances():
@@ -281,11 +277,12 @@ def test_bracket_scene_is_a_valid_genus_8_part():
     part = scene.objects["bracket"]
     rep = volcsg.validate(volcsg.mesh(volcsg.sample(part, 0.1)))
     assert rep.ok and rep.genus == 8          # 3 bolt holes, the bore, 4 screw holes
-    # the chamfered difference and the filleted frame are joins evaluated with numpy; every
-    # cutter and the frame's ribs and housing are compiled whole
+    # the chamfered difference and the filleted frame are joins evaluated with numpy (externs);
+    # every cutter and the frame's ribs and housing are opcodes whole
     frame, *cutters = part.children
     for s in (*cutters, *frame.children[1:]):
-        assert isinstance(compile_shape(s), Compiled) and compile_shape(s).fallback == ()
+        assert lower(s).arithmetic
+    assert not lower(part).arithmetic
 
 
 def test_scene_functions_and_methods():

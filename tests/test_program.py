@@ -10,7 +10,8 @@ import volcsg
 from volcsg.errors import BoundsError, ParameterError, ProgramError, SceneError
 from volcsg.scene.load import load_scene
 from volcsg.shapes.ops import OPS, VAR_X, VAR_Y, VAR_Z
-from volcsg.shapes.program import Builder, Program, lower, read_program
+from volcsg.shapes.base import Shape
+from volcsg.shapes.program import Builder, Program, lower, read_program, reference_values
 
 RNG = np.random.default_rng(23)
 UNIT = ([-1, -1, -1], [1, 1, 1])
@@ -211,9 +212,22 @@ def test_slice_shortens_tapes_and_matches_every_pixel():
     assert top[:25].all() and not top[26:].any()
 
 
-def test_slice_of_a_tree_without_arithmetic_form():
-    part = volcsg.box(1.5) - volcsg.extrude(volcsg.regular_polygon(5, 0.5), 3.0)   # a polygon: no form
-    assert part.program() is None
+class Knob(Shape):
+    """A node with no arithmetic form: a ball by numpy, with no interval of its own (the
+    Lipschitz bound of ``Shape._interval``)."""
+
+    def __init__(self, r=0.5):
+        self.r = r
+        super().__init__(([-r] * 3, [r] * 3))
+        self.lipschitz = 1.0
+
+    def _eval(self, p):
+        return self.r - np.sqrt(np.sum(p * p, axis=1))
+
+
+def test_slice_of_a_tree_with_an_extern():
+    part = volcsg.box(1.5) - Knob(0.5).scale([1, 1, 4])    # a numpy node: an extern in the program
+    assert not part.program().arithmetic and len(part.program().tape.externs) == 1
     stats = {}
     img = volcsg.slice(part, 130, z=0.1, stats=stats)
     assert not stats["pruned"]
@@ -224,7 +238,7 @@ def test_slice_pixels_are_square_on_a_long_plate():
     # a 61 x 41 plate with a round hole: the longer side gets the resolution, the hole stays round
     plate = volcsg.box(size=(61.0, 41.0, 10.0)) - volcsg.cylinder(8.0, 20.0)
     for engine in ("program", "numpy"):
-        shape = plate if engine == "program" else plate - volcsg.extrude(volcsg.regular_polygon(5, 0.5), 3.0).translate((25, 15, 0))
+        shape = plate if engine == "program" else plate - Knob(0.5).translate((25, 15, 0))
         stats = {}
         img = volcsg.slice(shape, 512, stats=stats)
         assert img.shape == (344, 512)                     # 41 / 61 * 511 + 1 rows
@@ -273,11 +287,52 @@ def test_lowered_csg_matches_the_tree():
     assert prog is not None and prog.kind == "lowered"
     p = RNG.uniform(-1, 1, (2000, 3))
     np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)     # numpy per node: the reference
-    assert lower(volcsg.regular_polygon(5, 1.0) | a) is None             # a polygon has no arithmetic form
-    # round and chamfer joins project onto their operands at other points: numpy over the
-    # operands' own programs
-    assert lower(volcsg.intersection(a, b, round=0.1)) is None and lower(volcsg.intersection(a, b, chamfer=0.1)) is None
-    assert lower(volcsg.intersection(a, b, k=0.1)) is not None
+    mixed = lower(Knob(0.4).translate([0.2, 0, 0]) | a)               # a numpy node: one extern
+    assert len(mixed.tape.externs) == 1
+    np.testing.assert_allclose(mixed(p), np.maximum(0.4 - np.linalg.norm(p - [0.2, 0, 0], axis=1),
+                                                    0.6 - np.linalg.norm(p, axis=1)), atol=1e-12)
+    # round and chamfer joins project onto their operands at other points: the join is
+    # called (numpy over the operands' own programs)
+    for j in (volcsg.intersection(a, b, round=0.1), volcsg.intersection(a, b, chamfer=0.1)):
+        assert len(lower(j).tape.externs) == 1 and lower(j).tape.externs[0][0] is j
+    assert lower(volcsg.intersection(a, b, k=0.1)).arithmetic
+
+
+def test_extern_values_intervals_and_gradients_through_a_map():
+    # a numpy node under a rotation and a scale, inside arithmetic CSG: its coordinates are
+    # tapes of their own, its gradient chains through their Jacobian
+    knob = Knob(0.5).scale([1.0, 0.5, 2.0]).rotate([1, 2, 3], 40).translate([0.1, -0.2, 0])
+    tree = (knob | volcsg.sphere(0.3, [0.5, 0.5, 0])) - volcsg.cylinder(0.1, 3.0)
+    prog = tree.program()
+    assert len(prog.tape.externs) == 1 and prog.kind == "lowered"
+    p = RNG.uniform(-1, 1, (3000, 3))
+    np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)
+    blo = RNG.uniform(-1, 0.8, (200, 3))
+    bhi = blo + RNG.uniform(0, 0.2, (200, 3))
+    flo, fhi = tree.interval(blo, bhi)
+    assert np.isfinite(flo).all() and np.isfinite(fhi).all()
+    for k in range(200):
+        v = tree._eval(blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k]))
+        assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), k
+    val, grad = prog.value_gradient(p[:500])
+    e = 1e-6
+    fd = np.stack([(tree._eval(p[:500] + e * np.eye(3)[k]) - tree._eval(p[:500] - e * np.eye(3)[k])) / (2 * e)
+                   for k in range(3)], axis=1)
+    close = np.all(np.abs(grad - fd) < 1e-4, axis=1)
+    assert close.mean() > 0.97
+    # inlined into a larger program, the extern comes along with its coordinates
+    outer = lower(prog.translate([0.3, 0, 0]) & volcsg.box(1.5))
+    np.testing.assert_allclose(outer(p), np.minimum(tree._eval(p - [0.3, 0, 0]), volcsg.box(1.5)._eval(p)),
+                               atol=1e-12)
+    # sampled level by level (the numba walk takes no extern): the same voxels as numpy
+    g = volcsg.sample(tree, 0.05)
+    assert not g.stats["compiled"] and "tape_lengths" not in g.stats
+    lo, hi = g.index_bbox()
+    v = g.values(lo, hi - lo + 1)
+    near = np.abs(v) < 0.99 * 3 * 0.05                     # the band's samples (else the background)
+    ref = tree._eval((np.argwhere(near) + lo) * 0.05)
+    assert near.sum() > 1000
+    np.testing.assert_allclose(v[near], ref.astype(np.float32), rtol=1e-6, atol=1e-7)
 
 
 def test_sampled_formula_ball_is_the_sphere():
@@ -374,6 +429,10 @@ def node_shapes():
         "taper": v.taper(v.box(1.2), 0.5), "taper_up": v.taper(v.sphere(0.6), 1.7, z0=0.5, z1=-0.4),
         "extrude_twist": v.extrude(v.rectangle([1.2, 0.6]), 1.0, twist=90),
         "extrude_twist_taper": v.extrude(v.circle(0.5, [0.1, 0.0]), 1.2, twist=-40, taper=0.6),
+        "polygon": v.extrude(v.regular_polygon(5, 0.6), 0.8),
+        "concave_polygon": v.extrude(v.polygon([[-0.6, -0.5], [0.7, -0.4], [0.0, 0.0], [0.6, 0.6], [-0.5, 0.4]]), 1.0),
+        "repeat": v.repeat(v.sphere(0.2), 0.5, count=2),
+        "repeat_xy": v.repeat(v.box(0.3).rotate([0, 0, 1], 20), [0.45, 0.6, 0], count=[1, 2, 0]),
     }
 
 
@@ -381,7 +440,7 @@ def node_shapes():
 def test_every_node_type_lowers_to_its_numpy_field(name):
     s = node_shapes()[name]
     prog = lower(s)
-    assert prog is not None, name
+    assert prog.arithmetic, name
     lo, hi = s.bounds
     lo, hi = np.where(np.isfinite(lo), lo, -1.5) - 0.2, np.where(np.isfinite(hi), hi, 1.5) + 0.2
     p = RNG.uniform(lo, hi, (3000, 3))
@@ -389,6 +448,7 @@ def test_every_node_type_lowers_to_its_numpy_field(name):
     np.testing.assert_allclose(prog(p), ref, rtol=1e-12, atol=1e-12)
     assert s.program() is not None
     np.testing.assert_array_equal(s(p), prog(p))           # __call__ goes through the program
+    np.testing.assert_array_equal(reference_values(prog.tape, p), prog(p))   # numpy per opcode: the same bits
     # intervals hold every sample of their box
     blo = RNG.uniform(lo, hi - 0.1, (100, 3))
     bhi = blo + RNG.uniform(0.0, 0.3, (100, 3))
@@ -427,21 +487,13 @@ def test_a_user_node_is_one_registration():
             return self.t - np.abs(p[:, 2])
 
     part = Slab(0.2) & volcsg.sphere(0.8)
-    assert part.program() is None                          # not registered: numpy per node
+    assert not part.program().arithmetic                   # not registered: an extern
     register(Slab, lambda s, b, xyz: b.sub(b.c(s.t), b.abs(xyz[2])))
     part = Slab(0.2) & volcsg.sphere(0.8)
-    assert part.program() is not None
+    assert part.program().arithmetic
     g = volcsg.sample(part, 0.05)
     assert "tape_lengths" in g.stats
     rep = volcsg.validate(volcsg.mesh(g))
     assert rep.ok and rep.genus == 0
     with pytest.raises(ParameterError, match="Shape subclass"):
         register(int, lambda s, b, xyz: 0)
-
-
-def test_numpy_reference_switch(monkeypatch):
-    s = volcsg.sphere(0.5) | volcsg.box(0.6)
-    monkeypatch.setenv("VOLCSG_TAPE", "0")
-    assert volcsg.sphere(0.5).program() is None
-    g = volcsg.sample(s, 0.05)
-    assert "tape_lengths" not in g.stats

@@ -71,12 +71,20 @@ def test_intervals_prune_the_sampler(part, monkeypatch):
     _, shape = part
     analytic = volcsg.box((2, 2, 1.2)) | volcsg.sphere(0.8, center=(0, 0, 0.6))
     g = volcsg.sample(shape, voxel_size=2.0 / 128)
-    # the reference: the exact field bounded as a distance (Lipschitz 1, the tape of issue
-    # 12), the same kind of bound as the volume's; its field program's interval arithmetic
-    # prunes tighter still (checked below)
-    monkeypatch.setenv("VOLCSG_TAPE", "tape")
-    ga = volcsg.sample(analytic, voxel_size=2.0 / 128)
-    monkeypatch.setenv("VOLCSG_TAPE", "1")
+    # the reference: the exact field bounded as a distance (Lipschitz 1), the same kind of
+    # bound as the volume's; its field program's interval arithmetic prunes tighter still
+    # (checked below)
+
+    class Distance(volcsg.Shape):
+        lipschitz = 1.0
+
+        def __init__(self, s):
+            self.s = s
+            super().__init__(s.bounds)
+
+        def _eval(self, p):
+            return self.s(p)
+    ga = volcsg.sample(Distance(analytic), voxel_size=2.0 / 128)
     gp = volcsg.sample(analytic, voxel_size=2.0 / 128)
     # 1.65x the exact field's points: half-leaf (4^3) bounds of a band clamped at 3 voxels
     assert g.stats["evaluated_points"] < 2 * ga.stats["evaluated_points"]

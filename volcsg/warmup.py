@@ -8,7 +8,7 @@ here; after that, loading them takes a few seconds.  It runs a small piece of ev
 path that has kernels at coarse voxel sizes, in two families that share few kernels:
 the models (marching cubes first, then CSG sampling, validation, field programs and
 sections, then what the other family needs last: the global spline, the space map, a
-mesh as a level set) and the restorations (the elevation spline and the tape, the CSRBF
+mesh as a level set) and the restorations (the elevation spline and its program, the CSRBF
 fit and its sums, the blend, a template, hole filling).  Where the process may use two
 cores or more the second family compiles in a second process beside the first (numba
 compiles one kernel at a time per process, and loads what the other has written): 66 s

@@ -118,10 +118,8 @@ def plan(shape, voxel_size, bounds=None, band=3, grid=True, mesh=True):
         Bad arguments (as for :func:`volcsg.sample`).
     """
     h, band, lo, hi = check_args("extract", shape, voxel_size, bounds, band)
-    from ..shapes.tape import compile_shape     # the tape's intervals, as sample() uses
-
     i0, i1, root, roots = domain(lo, hi, h, band)
-    leaves, _ = refine(compile_shape(shape), h, band, roots, root, i1, stop=LEAF)   # never straddle tiles
+    leaves, _ = refine(shape.program(), h, band, roots, root, i1, stop=LEAF)   # never straddle tiles
     tiles = np.unique(leaves // TILE, axis=0) * TILE if len(leaves) else np.zeros((0, 3), np.int64)
     p = Plan(h, band, tuple(int(x) for x in i0), tuple(int(x) for x in i1), int(root), bool(grid), bool(mesh))
     return p, tiles
@@ -170,9 +168,7 @@ def _tile(shape, plan, o):
         return _empty(plan, o, t0)
     axes = [i0[k] + root * np.arange(k0[k], k1[k] + 1) for k in range(3)]
     roots = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    from ..shapes.tape import compile_shape     # loads numba: only in a tile's task
-
-    shape = compile_shape(shape)                # the tape, for intervals and values, as sample() uses
+    shape = shape.program()                     # the field program, for intervals and values, as sample() uses
     blocks, pruned = refine(shape, h, band, roots, root, i1, region=(rlo, rhi))
     a = _proven_signs(pruned, o, np.float32(band * h))
     # active voxels: the tile's own blocks whole, the overlap's blocks only their first layer

@@ -25,7 +25,7 @@ class Grafted(Shape):
     ``field`` is evaluated only at the points where ``zone > damaged`` (elsewhere the
     result is ``damaged`` whatever the field), so the surviving surface is kept exactly
     and the field costs nothing away from the hole.  Values and intervals equal those
-    of the CSG expression (its parts run on the tape, :mod:`volcsg.shapes.tape`).
+    of the CSG expression (its parts run as field programs, :mod:`volcsg.shapes.program`).
 
     With a ``seam`` width ``T`` (and the ``region``), the two surfaces are joined
     smoothly instead: ``damaged + w (min(field, zone) - damaged)``, ``w`` the quintic
@@ -60,12 +60,11 @@ class Grafted(Shape):
         super().__init__(hull([damaged.bounds, meet([field.bounds, zone.bounds])]))
 
     def _parts(self):
-        """``(damaged, field, zone, region)`` compiled by the tape (values and intervals;
+        """``(damaged, field, zone, region)`` as field programs (values and intervals;
         the same to rounding), made on first use."""
         got = self.__dict__.get("_compiled")
         if got is None:
-            from ..shapes.tape import compile_shape      # loads numba: only when evaluated
-            got = self._compiled = tuple(None if s is None else compile_shape(s)
+            got = self._compiled = tuple(None if s is None else s.program()
                                          for s in (self.damaged, self.field, self.zone, self.region))
         return got
 

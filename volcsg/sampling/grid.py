@@ -230,19 +230,12 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
     claimed = bool(np.all(own_lo >= lo) and np.all(own_hi <= hi))    # no window into the shape
     budget = default_budget() if memory_budget is None else int(memory_budget)
     t0 = time.perf_counter()
-    from ..shapes.tape import Compiled, compile_shape   # loads numba: only when sampling
-
-    from ..shapes.program import lower
-    # an arithmetic form: the octree walk with shortened tapes (VOLCSG_TAPE=tape: the
-    # issue-12 tape only, =0: numpy per node; for benchmarks and debugging)
-    program = lower(shape) if os.environ.get("VOLCSG_TAPE", "1") not in ("0", "tape") else None
+    program = shape = shape.program()
     values, tapes = None, None
-    if program is not None:
-        shape = program
+    if program.arithmetic:              # the octree walk with shortened tapes, in numba
         blocks, values, (i0, i1), tapes = program_blocks(program, h, lo, hi, band, budget)
-    else:
-        shape = compile_shape(shape)    # the tape, for the intervals and the values
-        blocks, (i0, i1) = active_blocks(shape, h, lo, hi, band, budget)
+    else:                               # level by level: the externs' nodes are numpy
+        blocks, (i0, i1) = active_blocks(program, h, lo, hi, band, budget)
     need = len(blocks) * BYTES_PER_BLOCK
     if need > budget:
         raise MemoryBudgetError(f"sampling at voxel size {h:g} needs about {gib(need)} "
@@ -272,7 +265,7 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
         "dense_points": int(np.prod(i1 - i0)),
         "seconds_blocks": t1 - t0,
         "seconds_sampling": t2 - t1,
-        "compiled": isinstance(shape, Compiled) or program is not None,
+        "compiled": program.arithmetic,
     }
     if tapes is not None:
         stats["tape_lengths"] = tapes
@@ -389,14 +382,13 @@ def estimated_blocks(shape, voxel_size, bounds=None, band=3):
     """About how many active blocks :func:`sample` will find, from a count at 4x the
     voxel size (64x fewer voxels, the same band in voxels: a surface's blocks grow as
     4^2), for a field program whose domain is over :data:`COARSE_ESTIMATE_VOXELS`;
-    None for a smaller domain or a shape that does not lower (then nothing is counted)."""
-    from ..shapes.program import lower
+    None for a smaller domain or a program with an extern (then nothing is counted)."""
     h, band, lo, hi = check_args("sample", shape, voxel_size, bounds, band)
     i0, i1, _, _ = domain(lo, hi, h, band)
     if np.prod((i1 - i0).astype(float)) <= COARSE_ESTIMATE_VOXELS:
         return None
-    program = lower(shape)
-    return None if program is None else program_blocks_count(program, 4 * h, lo, hi, band) * 16
+    program = shape.program()
+    return program_blocks_count(program, 4 * h, lo, hi, band) * 16 if program.arithmetic else None
 
 
 def _refuse_by_estimate(program, h, lo, hi, band, budget, per_block):

@@ -112,7 +112,7 @@ def slice(shape: Shape, resolution: int, z: float = 0.0, bounds: ArrayLike | Non
     img = np.zeros((n, n), dtype=bool)
     prog = lower(shape)
     info = {"levels": list(LEVELS)}
-    if prog is not None:
+    if prog.arithmetic:
         from ..shapes.ops_kernel import run_slice, workers
         tape = prog.tape
         nt = -(-n // LEVELS[0])

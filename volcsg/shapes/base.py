@@ -309,27 +309,44 @@ class Shape:
         """
         p = as_points(points)
         prog = self.program()
-        if prog is not None:                # the compiled tape, chunked in its kernel
+        if prog is not None:                # the field program, chunked in its kernel
             return prog._eval(p)
+        return self._eval_numpy(p)
+
+    def _eval_numpy(self, p):
+        """This node's own numpy ``_eval`` at ``p (N, 3)``, in blocks of
+        :data:`BLOCK_POINTS` (what a field program's ``extern`` row calls)."""
         out = np.empty(len(p), dtype=np.float64)
         for s in range(0, len(p), BLOCK_POINTS):
             out[s:s + BLOCK_POINTS] = self._eval(p[s:s + BLOCK_POINTS])
         return out
+
+    def _gradient_numpy(self, p, eps=None):
+        """This node's gradient at ``p (N, 3)`` by central differences of its own
+        ``_eval`` (what a field program's ``extern`` row calls); ``eps`` as in
+        :meth:`gradient`."""
+        if eps is None:
+            ext = self._bounds[1] - self._bounds[0]
+            ext = ext[np.isfinite(ext)]
+            eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
+        g = np.empty_like(p)
+        for k in range(3):
+            d = np.zeros(3)
+            d[k] = eps
+            g[:, k] = (self._eval_numpy(p + d) - self._eval_numpy(p - d)) / (2 * eps)
+        return g
 
     def _eval(self, p):
         raise NotImplementedError
 
     def program(self) -> Program | None:
         """This shape's field program: the tree lowered to one
-        :class:`~volcsg.shapes.program.Program` (once, then cached), or None where a
-        node has no arithmetic form (see :mod:`volcsg.shapes.lowering`) or the
-        environment variable ``VOLCSG_TAPE`` is ``0`` (numpy per node, the reference)
-        or ``tape`` (the tape of :mod:`volcsg.shapes.tape` only, for comparisons).
+        :class:`~volcsg.shapes.program.Program` (once, then cached), its nodes with no
+        arithmetic form (see :mod:`volcsg.shapes.lowering`) as external calls to their
+        own numpy ``_eval``/``_interval``.
 
-        ``__call__``, :meth:`interval` and :meth:`gradient` go through it where it exists.
+        ``__call__``, :meth:`interval` and :meth:`gradient` go through it.
         """
-        if os.environ.get("VOLCSG_TAPE", "1") in ("0", "tape"):
-            return None
         prog = self.__dict__.get("_program", False)
         if prog is False:
             prog = LOWER(self) if LOWER is not None else None
@@ -401,7 +418,7 @@ class Shape:
         """
         p = as_points(points)
         prog = self.program()
-        if prog is not None and prog is not self:
+        if prog is not None and prog is not self and prog.arithmetic:
             return prog.gradient(p)
         if eps is None:
             ext = self._bounds[1] - self._bounds[0]

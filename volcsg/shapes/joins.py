@@ -17,7 +17,6 @@ external node.  Importing this module (the package does) lends
 """
 from __future__ import annotations
 
-import weakref
 
 import numpy as np
 
@@ -166,7 +165,7 @@ def value_gradient(shape, q):
 
     In one pass of its field program where it has one; through the rule of its node
     type where :data:`RULES` has one (the round and chamfer joins, complements,
-    transforms, plain extrusions: from their operands'); else its tape's values and
+    transforms, plain extrusions: from their operands'); else its program's values and
     central differences of them (:meth:`Shape.gradient`).
 
     Parameters
@@ -181,26 +180,18 @@ def value_gradient(shape, q):
     """
     q = np.ascontiguousarray(q, dtype=np.float64)
     prog = shape.program()
-    if prog is not None:
+    if prog.arithmetic:
         return prog.value_gradient(q)
     rule = RULES.get(type(shape))
     out = rule(shape, q) if rule is not None else None
     if out is not None:
         return out
-    fast = _fast(shape)
-    return fast(q), fast.gradient(q)          # central differences of the tape's values
+    return prog(q), shape.gradient(q)          # central differences of the program's values
 
 
 def _fast(shape):
-    """``shape``'s fastest evaluator: its program, else its tape (made once, kept)."""
-    prog = shape.program()
-    if prog is not None:
-        return prog
-    fast = _FAST.get(shape)
-    if fast is None:
-        from .tape import compile_shape         # numba: loaded on first use
-        fast = _FAST[shape] = compile_shape(shape)
-    return fast
+    """``shape``'s fastest evaluator: its field program."""
+    return shape.program()
 
 
 def close(join, p, grad=False):
@@ -268,7 +259,5 @@ def _extrude_rule(e, p):
 #: node type -> ``rule(node, q) -> (values, grad)`` or None (then central differences)
 RULES = {Join: _join_rule, Complement: _complement_rule, Transformed: _transformed_rule,
          Extrude: _extrude_rule}
-#: each operand's tape, made once (not pickled with the shape)
-_FAST = weakref.WeakKeyDictionary()
 
 _csg.CLOSE = close

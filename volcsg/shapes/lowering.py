@@ -22,19 +22,23 @@ their numpy maps: a rotation by ``cos``/``sin`` of ``k u``, a scale linear in z 
 by ``max``/``min``; their intervals then follow from the opcodes' (the numpy
 ``_interval`` of the warp is the same interval arithmetic).
 
-Not lowered (their trees keep the :mod:`.tape` path): polygons (a winding test),
-repeats (a rounding map), round and chamfer joins
-(they project onto their operands at other points), data and RBF fields, grafts and
-space maps.
+A polygon's sign is its crossings (``lt`` as 0/1, the flips a product of +-1) and a
+repeat's copies are about ``floor(p / spacing + 0.5)``: their values are the numpy ones
+bit for bit; their intervals are looser than the numpy ones (the crossing tests of a box
+near a vertex's height, a box spanning copies) and tighten as the boxes shrink.
+
+Not lowered (each enters a program as an ``extern`` row, its own numpy value and
+interval): round and chamfer joins (they project onto their operands at other points),
+data and RBF fields, elevations, Volumes, grafts and space maps.
 """
 from __future__ import annotations
 
 from .base import Transformed
 from .csg import Blend, Complement, Intersection, Join, Offset, Union
-from .modelling import Extrude, Revolve, Shell
+from .modelling import Extrude, Repeat, Revolve, Shell
 from .primitives import (Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus,
                          axis_frame)
-from .profiles import Circle, Rectangle
+from .profiles import Circle, Polygon, Rectangle
 from .warps import Rotational, Taper
 
 
@@ -242,6 +246,53 @@ def lower_rectangle(s, b, xyz):
     return b.sub(b.sub(b.c(s.rounding), outside), b.min(b.max(q[0], q[1]), zero))
 
 
+def lower_polygon(s, b, xyz):
+    """Quilez's ``sdPolygon`` as :class:`~.profiles.Polygon` evaluates it: the least squared
+    distance to an edge, the sign flipped per edge a ray along +x crosses (``lt``: a
+    crossing's three tests as 0/1, the flip a product of ``1 - 2 flip``)."""
+    x, y = xyz[0], xyz[1]
+    v = s.vertices
+    one = b.c(1.0)
+    d2, sign = None, None
+    for i in range(len(v)):
+        vi, vj = v[i], v[i - 1]
+        ex, ey = vj - vi
+        wx, wy = b.sub(x, b.c(vi[0])), b.sub(y, b.c(vi[1]))
+        t = b.div(b.add(b.mul(wx, b.c(ex)), b.mul(wy, b.c(ey))), b.c(ex * ex + ey * ey))
+        t = b.min(b.max(t, b.c(0.0)), one)
+        bx, by = b.sub(wx, b.mul(b.c(ex), t)), b.sub(wy, b.mul(b.c(ey), t))
+        e2 = b.add(b.square(bx), b.square(by))
+        d2 = e2 if d2 is None else b.min(d2, e2)
+        c1 = b.sub(one, b.lt(y, b.c(vi[1])))               # y >= vi.y
+        c2 = b.lt(y, b.c(vj[1]))                           # y < vj.y
+        c3 = b.lt(b.mul(b.c(ey), wx), b.mul(b.c(ex), wy))  # ex wy > ey wx
+        flip = b.add(b.mul(b.mul(c1, c2), c3),
+                     b.mul(b.mul(b.sub(one, c1), b.sub(one, c2)), b.sub(one, c3)))
+        f = b.sub(one, b.mul(b.c(2.0), flip))              # -1 where it flips, else 1
+        sign = f if sign is None else b.mul(sign, f)
+    return b.mul(b.neg(sign), b.sqrt(d2))
+
+
+def lower_repeat(s, b, xyz):
+    """The copies :class:`~.modelling.Repeat` evaluates: about the nearest lattice index
+    ``floor(p / spacing + 0.5)``, each offset clamped to ``-count .. count``, folded by max."""
+    r = [b.floor(b.add(b.div(xyz[k], b.c(s.spacing[k])), b.c(0.5))) if s.spacing[k] > 0 else None
+         for k in range(3)]
+    out = None
+    for o in s.offsets:
+        local = []
+        for k in range(3):
+            if r[k] is None:
+                local.append(xyz[k])
+                continue
+            c = float(s.count[k])
+            idx = b.min(b.max(b.add(r[k], b.c(o[k])), b.c(-c)), b.c(c))
+            local.append(b.sub(xyz[k], b.mul(idx, b.c(s.spacing[k]))))
+        v = b.lower(s.child, tuple(local))
+        out = v if out is None else b.max(out, v)
+    return out
+
+
 def lower_transformed(s, b, xyz):
     d = [b.sub(xyz[k], b.c(s.t[k])) for k in range(3)]
     local = tuple(_dot(b, d, s.a_inv[j]) for j in range(3))
@@ -272,6 +323,7 @@ BUILTIN = {
     Torus: lower_torus, Ellipsoid: lower_ellipsoid, HalfSpace: lower_halfspace, Drill: lower_drill,
     Union: lower_nary, Intersection: lower_nary, Complement: lower_complement, Offset: lower_offset,
     Blend: lower_blend, Join: lower_join, Shell: lower_shell, Extrude: lower_extrude,
-    Revolve: lower_revolve, Circle: lower_circle, Rectangle: lower_rectangle,
+    Revolve: lower_revolve, Circle: lower_circle, Rectangle: lower_rectangle, Polygon: lower_polygon,
+    Repeat: lower_repeat,
     Transformed: lower_transformed, Rotational: lower_rotational, Taper: lower_taper,
 }

@@ -4,7 +4,10 @@ sparse sampler.  The rules of each opcode of :mod:`.ops` are written here once p
 
 A tape is ``code (n, 4)`` int64 rows ``(opcode, out, a, b)`` over registers and
 ``imm (n,)`` float64 (a constant's value, an integer power's exponent); the result is the
-last instruction's ``out``.  Registers are reused (:meth:`Tape.allocate`), so a shortened
+last instruction's ``out``.  An ``extern k`` row reads its values from the input the
+caller computed (its node's, at the coordinates the program hands it): column ``3 + k`` of
+``ext_values`` for the values, ``(lo, hi)`` columns ``3 + k`` of the boxes, value and gradient columns
+``3 + 4k .. 6 + 4k`` for the gradients; the pruned walks take no such row.  Registers are reused (:meth:`Tape.allocate`), so a shortened
 tape -- a subset of the rows, a decided ``min``/``max`` turned into a ``copy`` -- is
 still correct with the same register numbers.
 """
@@ -15,8 +18,8 @@ import math
 import numba
 import numpy as np
 
-from .ops import (ABS, ADD, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN, MUL, NEG,
-                  POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+from .ops import (ABS, ADD, CONST, COPY, COS, DIV, EXP, EXTERN, FLOOR, HYPOT, IFGE0, LOG, LT, MAX,
+                  MIN, MUL, NEG, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
 CHUNK = 128          # points per work item of the value kernels
 
@@ -72,7 +75,7 @@ def _on_threads(item, nw):
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def arity(op):
-    if op <= CONST:
+    if op <= EXTERN:
         return 0
     if op < ADD:
         return 1
@@ -82,8 +85,9 @@ def arity(op):
 # -- values -------------------------------------------------------------------------------
 
 @numba.njit(cache=True, error_model="numpy")
-def exec_points(code, imm, n, xs, ys, zs, r, m):
-    """Run the first ``n`` rows of a tape on ``m`` points; registers ``r (R, >= m)``."""
+def exec_points(code, imm, n, xs, ys, zs, ext, r, m):
+    """Run the first ``n`` rows of a tape on ``m`` points; registers ``r (R, >= m)``;
+    ``ext (E, >= m)`` the values of the ``extern`` rows."""
     for j in range(n):
         op, o, a, b = code[j, 0], code[j, 1], code[j, 2], code[j, 3]
         if op == VAR_X:
@@ -99,6 +103,10 @@ def exec_points(code, imm, n, xs, ys, zs, r, m):
             c = imm[j]
             for i in range(m):
                 r[o, i] = c
+        elif op == EXTERN:
+            k = int(imm[j])
+            for i in range(m):
+                r[o, i] = ext[k, i]
         elif op == COPY:
             for i in range(m):
                 r[o, i] = r[a, i]
@@ -130,6 +138,9 @@ def exec_points(code, imm, n, xs, ys, zs, r, m):
             e = int(imm[j])
             for i in range(m):
                 r[o, i] = _powi(r[a, i], e)
+        elif op == FLOOR:
+            for i in range(m):
+                r[o, i] = math.floor(r[a, i])
         elif op == ADD:
             for i in range(m):
                 r[o, i] = r[a, i] + r[b, i]
@@ -154,6 +165,9 @@ def exec_points(code, imm, n, xs, ys, zs, r, m):
         elif op == IFGE0:
             for i in range(m):
                 r[o, i] = r[a, i] if r[a, i] >= 0 else r[b, i]
+        elif op == LT:
+            for i in range(m):
+                r[o, i] = 1.0 if r[a, i] < r[b, i] else 0.0
         else:                                   # ATAN2
             for i in range(m):
                 r[o, i] = math.atan2(r[a, i], r[b, i])
@@ -175,19 +189,24 @@ def _powi(a, e):
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def run_values(points, code, imm, nreg, out):
-    """``out[i]`` = the tape's value at ``points[i]``."""
+def run_values(points, ext_values, code, imm, nreg, out):
+    """``out[i]`` = the tape's value at ``points[i]``; ``ext_values (E, N)`` the values of
+    the E ``extern`` rows there."""
     n = code.shape[0]
     res = code[n - 1, 1]
     npts = points.shape[0]
+    ne = ext_values.shape[0]
     for c in numba.prange((npts + CHUNK - 1) // CHUNK):
         i0 = c * CHUNK
         m = min(npts, i0 + CHUNK) - i0
         r = np.empty((nreg, CHUNK))
         xs, ys, zs = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
+        ext = np.empty((ne, CHUNK))
         for i in range(m):
             xs[i], ys[i], zs[i] = points[i0 + i, 0], points[i0 + i, 1], points[i0 + i, 2]
-        exec_points(code, imm, n, xs, ys, zs, r, np.int64(m))
+            for k in range(ne):
+                ext[k, i] = ext_values[k, i0 + i]
+        exec_points(code, imm, n, xs, ys, zs, ext, r, np.int64(m))
         for i in range(m):
             out[i0 + i] = r[res, i]
 
@@ -196,13 +215,20 @@ def run_values(points, code, imm, nreg, out):
 
 @numba.njit(cache=True, error_model="numpy")
 def _exec_grad(code, imm, n, p, v, d):
-    # one point: value v[r] and derivative d[r, 0:3] of every register
+    # one point: value v[r] and derivative d[r, 0:3] of every register; an extern k's
+    # value and gradient are p[3 + 4k], p[4 + 4k : 7 + 4k]
     for j in range(n):
         op, o, a, b = code[j, 0], code[j, 1], code[j, 2], code[j, 3]
         if op <= VAR_Z:
             v[o] = p[op]
             for k in range(3):
                 d[o, k] = 1.0 if k == op else 0.0
+            continue
+        if op == EXTERN:
+            e = 3 + 4 * int(imm[j])
+            v[o] = p[e]
+            for k in range(3):
+                d[o, k] = p[e + 1 + k]
             continue
         if op == CONST:
             v[o] = imm[j]
@@ -231,6 +257,8 @@ def _exec_grad(code, imm, n, p, v, d):
                 f, g = np.sin(x), np.cos(x)
             elif op == COS:
                 f, g = np.cos(x), -np.sin(x)
+            elif op == FLOOR:
+                f, g = math.floor(x), 0.0
             else:                               # POWI
                 e = int(imm[j])
                 f, g = _powi(x, e), e * _powi(x, e - 1)
@@ -259,6 +287,8 @@ def _exec_grad(code, imm, n, p, v, d):
         elif op == IFGE0:
             f = x if x >= 0 else y
             ga, gb = (1.0, 0.0) if x >= 0 else (0.0, 1.0)
+        elif op == LT:
+            f, ga, gb = (1.0 if x < y else 0.0), 0.0, 0.0
         else:                                   # ATAN2(x, y) = atan(x / y) by quadrant
             q = x * x + y * y
             f = math.atan2(x, y)
@@ -270,7 +300,8 @@ def _exec_grad(code, imm, n, p, v, d):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_gradients(points, code, imm, nreg, val, grad):
-    """Values and exact gradients (forward mode) at ``points``."""
+    """Values and exact gradients (forward mode) at ``points`` (``(N, 3 + 4E)``: x, y, z
+    and each ``extern`` row's value and gradient)."""
     n = code.shape[0]
     res = code[n - 1, 1]
     for i in numba.prange(points.shape[0]):
@@ -320,7 +351,8 @@ def _trig(lo, hi, phase):
 
 @numba.njit(cache=True, error_model="numpy")
 def interval_box(code, imm, n, box, lo, hi, choice):
-    """Interval of the first ``n`` rows over ``box`` = (xlo, xhi, ylo, yhi, zlo, zhi);
+    """Interval of the first ``n`` rows over ``box`` = (xlo, xhi, ylo, yhi, zlo, zhi,
+    then each ``extern`` row's lo, hi);
     registers ``lo, hi (R,)``; ``choice[j]`` = 1 where row j (a min/max) takes its first
     operand throughout the box, 2 its second, 0 where it is undecided (or not a min/max).
     Returns the result's (lo, hi)."""
@@ -332,6 +364,10 @@ def interval_box(code, imm, n, box, lo, hi, choice):
             continue
         if op == CONST:
             lo[o] = hi[o] = imm[j]
+            continue
+        if op == EXTERN:
+            e = 6 + 2 * int(imm[j])
+            lo[o], hi[o] = box[e], box[e + 1]
             continue
         al, ah = lo[a], hi[a]
         if op < ADD:
@@ -365,6 +401,8 @@ def interval_box(code, imm, n, box, lo, hi, choice):
                 fl, fh = _trig(al, ah, 0.0)
             elif op == COS:
                 fl, fh = _trig(al, ah, 0.5 * math.pi)
+            elif op == FLOOR:
+                fl, fh = math.floor(al), math.floor(ah)
             else:                               # POWI
                 e = int(imm[j])
                 if e == 0:
@@ -423,6 +461,13 @@ def interval_box(code, imm, n, box, lo, hi, choice):
                 choice[j] = 2
             else:
                 fl, fh = min(0.0, bl), max(ah, bh)
+        elif op == LT:
+            if ah < bl:
+                fl, fh = 1.0, 1.0
+            elif al >= bh:
+                fl, fh = 0.0, 0.0
+            else:
+                fl, fh = 0.0, 1.0
         else:                                   # ATAN2(y, x): decided where x > 0
             if bl > 0:
                 c1, c2 = math.atan2(al, bl), math.atan2(al, bh)
@@ -437,16 +482,18 @@ def interval_box(code, imm, n, box, lo, hi, choice):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_intervals(blo, bhi, code, imm, nreg, flo, fhi):
-    """Intervals over boxes ``[blo[i], bhi[i]]`` with the whole tape (register or SSA
-    form: ``nreg`` registers, or the SSA tape's length)."""
+    """Intervals over boxes ``[blo[i], bhi[i]]`` (``(B, 3 + E)``: the box, then each
+    ``extern`` row's bounds) with the whole tape (register or SSA form: ``nreg``
+    registers, or the SSA tape's length)."""
     n = code.shape[0]
     nb = blo.shape[0]
+    nc = blo.shape[1]
     for c in numba.prange((nb + CHUNK - 1) // CHUNK):
         lo, hi = np.empty(nreg), np.empty(nreg)
         choice = np.empty(n, np.int8)
-        box = np.empty(6)
+        box = np.empty(2 * nc)
         for i in range(c * CHUNK, min(nb, c * CHUNK + CHUNK)):
-            for k in range(3):
+            for k in range(nc):
                 box[2 * k], box[2 * k + 1] = blo[i, k], bhi[i, k]
             flo[i], fhi[i] = interval_box(code, imm, n, box, lo, hi, choice)
 
@@ -578,6 +625,7 @@ def _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts):
     leaf = levels[depth - 1]
     r = np.empty((n + 1, leaf * leaf))
     xs, ys, zs = np.empty(leaf * leaf), np.empty(leaf * leaf), np.empty(leaf * leaf)
+    ext = np.empty((0, leaf * leaf))                   # the walks take no extern row
     box = np.empty(6)
     cap = 1
     for d in range(1, depth):
@@ -586,12 +634,12 @@ def _walk_tiles(code, imm, w, nw, levels, npix, x0, dx, y0, dy, z, img, counts):
     for t in range(w, nt * nt, nw):
         stack[0, 0], stack[0, 1], stack[0, 2] = 0, (t % nt) * top, (t // nt) * top
         _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts[t], tcode, timm, tlen,
-                   lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack)
+                   lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, ext, box, stack)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, timm, tlen,
-               lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack):
+               lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, ext, box, stack):
     depth = levels.shape[0]
     sp = 1
     while sp:
@@ -621,7 +669,7 @@ def _walk_tile(code, imm, levels, npix, x0, dx, y0, dy, z, img, counts, tcode, t
                 for cc in range(c0, c1):
                     xs[k], ys[k], zs[k] = x0 + cc * dx, y0 - rr * dy, z
                     k += 1
-            exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, np.int64(k))
+            exec_points(rcode, timm[d + 1], m, xs, ys, zs, ext, r, np.int64(k))
             k = 0
             for rr in range(r0, r1):
                 for cc in range(c0, c1):
@@ -668,6 +716,7 @@ def _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start
     e3 = stop * stop * stop
     r = np.empty((n + 1, e3))
     xs, ys, zs = np.empty(e3), np.empty(e3), np.empty(e3)
+    ext = np.empty((0, e3))                            # the walks take no extern row
     box = np.empty(6)
     stack = np.empty((8 * depth + 1, 4), np.int64)
     for k in range(w, roots.shape[0], nw):
@@ -676,12 +725,12 @@ def _walk_nodes(code, imm, w, nw, roots, size, stop, i1, h, margin, found, start
         s0 = start[k] if fill else 0
         found[k] = _walk_node(code, imm, size, stop, i1, h, margin, blocks[s0:], vals[s0:], counts[k], fill,
                               depth, tcode, timm, tlen, lo, hi, choice, need, rep, rcode, free, r,
-                              xs, ys, zs, box, stack)
+                              xs, ys, zs, ext, box, stack)
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, counts, fill,
-               depth, tcode, timm, tlen, lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, box, stack):
+               depth, tcode, timm, tlen, lo, hi, choice, need, rep, rcode, free, r, xs, ys, zs, ext, box, stack):
     # one octree root (stack[0]): depth-first, a shortened SSA tape per depth; counts its
     # stop^3 leaves (fill False) or writes their origins and values from out_blocks' first row
     e3 = stop * stop * stop
@@ -711,7 +760,7 @@ def _walk_node(code, imm, size, stop, i1, h, margin, out_blocks, out_vals, count
                         for l in range(stop):
                             xs[k], ys[k], zs[k] = (o0 + i) * h, (o1 + j) * h, (o2 + l) * h
                             k += 1
-                exec_points(rcode, timm[d + 1], m, xs, ys, zs, r, np.int64(e3))
+                exec_points(rcode, timm[d + 1], m, xs, ys, zs, ext, r, np.int64(e3))
                 out_blocks[found, 0], out_blocks[found, 1], out_blocks[found, 2] = o0, o1, o2
                 for k in range(e3):
                     out_vals[found, k] = r[0, k]

@@ -5,9 +5,14 @@
 runnable form (only the instructions the result needs, registers reused: the 7 866
 instructions of the Prospero challenge need 42 registers); :class:`Program` is a Shape
 evaluated by that tape: values, interval bounds, exact gradients (forward mode) and
-pruned samplers whose boxes hand their children a shortened tape (:func:`lower` turns
-CSG trees of programs, min/max unions and intersections, complements, offsets and
-affine transforms into one such program).
+pruned samplers whose boxes hand their children a shortened tape.  :func:`lower` turns
+every Shape tree into one such program (``Shape.program()``): each node with an
+arithmetic form (:mod:`.lowering`, :func:`register`) as opcodes, each other node (an
+RBF field, a Volume's lattice, an elevation spline, a round join) as one ``extern`` row,
+libfive's oracle: its own numpy value, interval and gradient at the coordinates the
+program hands it.  A program without an extern runs the numba walks (tape shortening
+box by box); one with an extern is sampled level by level, the externs' nodes called
+once per level over all its boxes.
 
 :func:`formula` parses HyperFun-style infix text (never ``eval``); :func:`load_program`
 reads the SSA text format, which is negative inside, so the Shape is its negation.
@@ -25,8 +30,8 @@ from numpy.typing import ArrayLike
 from ..errors import ParameterError, ProgramError, not_finite
 from . import base as _base
 from .base import Shape, Transformed
-from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, HYPOT, IFGE0, LOG, MAX, MIN,
-                  MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
+from .ops import (ABS, ADD, ATAN2, BY_CODE, CONST, COPY, COS, DIV, EXP, EXTERN, FLOOR, HYPOT, IFGE0,
+                  LOG, LT, MAX, MIN, MUL, NEG, OPS, POWI, SIN, SQRT, SQUARE, SUB, VAR_X, VAR_Y, VAR_Z)
 
 
 MAX_INSTRUCTIONS = 1_000_000       # a program longer than this is refused (about 200 B of memory each)
@@ -45,6 +50,8 @@ class Builder:
     def __init__(self):
         self.rows = []
         self._index = {}
+        self.externs = []            # (node, (x, y, z) ids) of each extern row, by its imm
+        self._extern_index = {}
 
     class NotLowered(Exception):
         """Raised by a lowering for a node (or a case of one) with no arithmetic form."""
@@ -117,6 +124,19 @@ class Builder:
     def log(self, a): return self.emit(LOG, a)
     def sin(self, a): return self.emit(SIN, a)
     def cos(self, a): return self.emit(COS, a)
+    def floor(self, a): return self.emit(FLOOR, a)
+    def lt(self, a, b): return self.emit(LT, a, b)
+
+    def extern(self, node, xyz):
+        """The id of an external call: ``node``'s own field (its numpy ``_eval``,
+        ``_interval`` and gradient) at the coordinates ``xyz`` (three ids).  One row per
+        node and coordinates, however often it is asked for."""
+        key = (id(node), tuple(xyz))
+        k = self._extern_index.get(key)
+        if k is None:
+            k = self._extern_index[key] = len(self.externs)
+            self.externs.append((node, tuple(xyz)))
+        return self.emit(EXTERN, imm=float(k))
 
     def lower(self, shape, xyz):
         """The id of ``shape``'s field at the coordinates ``xyz`` (three ids), by its
@@ -133,6 +153,9 @@ class Builder:
         for (op, _, a, b), imm in zip(tape.ssa.tolist(), tape.imm.tolist()):
             if op <= VAR_Z:
                 ids.append(xyz[op])
+            elif op == EXTERN:
+                node, coords = tape.externs[int(imm)]
+                ids.append(self.extern(node, tuple(self.inline(c, xyz) for c in coords)))
             else:
                 k = BY_CODE[op].arity
                 ids.append(self.emit(op, ids[a] if k >= 1 else -1, ids[b] if k == 2 else -1, imm))
@@ -140,7 +163,14 @@ class Builder:
 
     def tape(self, result):
         """The runnable :class:`Tape` computing SSA id ``result``."""
-        return Tape.from_ssa(np.array(self.rows, dtype=np.float64).reshape(-1, 4), result)
+        rows = np.array(self.rows, dtype=np.float64).reshape(-1, 4)
+        tapes = {}
+
+        def coordinate(i):                     # the tape of one coordinate an extern reads
+            if i not in tapes:
+                tapes[i] = Tape.from_ssa(rows, i, self.externs, coordinate)
+            return tapes[i]
+        return Tape.from_ssa(rows, result, self.externs, coordinate)
 
 
 class Tape:
@@ -158,18 +188,24 @@ class Tape:
         The same rows over reused registers ``(opcode, out, a, b)``, the result in
         register 0: what the value and gradient kernels run.
     registers : int
+    externs : list of (Shape, (Tape, Tape, Tape))
+        The node of each ``extern k`` row (``imm`` k) and the tapes of the x, y, z it
+        reads: before the kernels run, the node's value (interval, gradient) is computed
+        with numpy at those coordinates and handed in as an extra input column.
     """
 
-    def __init__(self, ssa, imm, code, registers):
+    def __init__(self, ssa, imm, code, registers, externs=()):
         self.ssa, self.imm, self.code, self.registers = ssa, imm, code, int(registers)
+        self.externs = list(externs)
 
     def __len__(self):
         return len(self.ssa)
 
     @classmethod
-    def from_ssa(cls, rows, result):
+    def from_ssa(cls, rows, result, externs=(), coordinate=None):
         """From Builder rows ``(opcode, a, b, imm)`` (-1: no operand), keeping what row
-        ``result`` needs."""
+        ``result`` needs; ``externs`` the Builder's, ``coordinate(id)`` the tape of an
+        id an extern reads."""
         from .ops_kernel import allocate
         rows = np.asarray(rows, dtype=np.float64)
         ops = rows[:, 0].astype(np.int64)
@@ -193,9 +229,136 @@ class Tape:
         ssa[:, 2] = np.where(a[keep] >= 0, renum[np.maximum(a[keep], 0)], 0)
         ssa[:, 3] = np.where(b[keep] >= 0, renum[np.maximum(b[keep], 0)], 0)
         imm = np.ascontiguousarray(rows[keep, 3])
+        used = []                                # the externs kept, renumbered in order
+        for j in np.flatnonzero(ssa[:, 0] == EXTERN):
+            node, xyz = externs[int(imm[j])]
+            imm[j] = len(used)
+            used.append((node, tuple(coordinate(i) for i in xyz)))
         code = np.empty((n, 4), dtype=np.int64)
         registers = allocate(ssa, n, np.empty(n, np.int64), np.empty(n, np.int64), code)
-        return cls(ssa, imm, code, registers)
+        return cls(ssa, imm, code, registers, used)
+
+    def axis(self):
+        """0, 1 or 2 where this tape is just that coordinate (an extern's usual input)."""
+        return int(self.ssa[0, 0]) if len(self.ssa) == 1 and self.ssa[0, 0] <= VAR_Z else None
+
+
+# -- running a tape with its externs -----------------------------------------------------------
+# An extern's coordinates are tapes of their own (often a bare x, y or z); its node is
+# evaluated by numpy there, and the values join the points as extra columns.
+
+def _coords(tape, p):
+    a = tape.axis()
+    return p[:, a] if a is not None else tape_values(tape, p)
+
+
+def _points(coords, p):
+    """The points an extern reads: ``p`` itself where its coordinates are x, y, z."""
+    if tuple(c.axis() for c in coords) == (0, 1, 2):
+        return p
+    return np.stack([_coords(c, p) for c in coords], axis=1)
+
+
+def tape_values(tape, p):
+    """The tape's values at ``p (N, 3)``, its externs' nodes evaluated first."""
+    from .ops_kernel import run_values
+    out = np.empty(len(p))
+    if len(p) == 0:
+        return out
+    p = np.ascontiguousarray(p, dtype=np.float64)
+    ext = np.empty((len(tape.externs), len(p)))
+    for k, (node, coords) in enumerate(tape.externs):
+        ext[k] = node._eval_numpy(_points(coords, p))
+    p = p.view()
+    p.flags.writeable = False          # always the read-only kernel: one compilation, not two
+    with np.errstate(all="ignore"):
+        run_values(p, ext, tape.code, tape.imm, tape.registers, out)
+    return out
+
+
+def reference_values(tape, p):
+    """The tape's values at ``p (N, 3)`` by numpy, one opcode at a time over all points
+    with the opcode's own reference rule (:data:`.ops.OPS`), its externs' nodes by their
+    numpy ``_eval``: the reference the kernels are tested against, and a dense numpy peer
+    for the benchmarks."""
+    p = np.asarray(p, dtype=np.float64)
+    vals = []
+    with np.errstate(all="ignore"):
+        for (op, _, a, b), imm in zip(tape.ssa.tolist(), tape.imm.tolist()):
+            if op <= VAR_Z:
+                v = p[:, op]
+            elif op == CONST:
+                v = np.full(len(p), imm)
+            elif op == EXTERN:
+                node, coords = tape.externs[int(imm)]
+                v = node._eval_numpy(np.stack([reference_values(c, p) for c in coords], axis=1))
+            elif op == POWI:
+                v = vals[a] ** int(imm)
+            else:
+                ref = BY_CODE[op].ref
+                v = ref(vals[a]) if BY_CODE[op].arity == 1 else ref(vals[a], vals[b])
+            vals.append(v)
+    return np.array(vals[-1], dtype=np.float64)
+
+
+def tape_intervals(tape, lo, hi):
+    """The tape's bounds over boxes ``[lo, hi] (B, 3)``; NaN bounds prove nothing."""
+    from .ops_kernel import run_intervals
+    flo, fhi = np.empty(len(lo)), np.empty(len(lo))
+    if len(lo) == 0:
+        return flo, fhi
+    if tape.externs:
+        clo, chi = [lo], [hi]
+        for node, coords in tape.externs:
+            qlo, qhi = np.empty((len(lo), 3)), np.empty((len(lo), 3))
+            for k, c in enumerate(coords):
+                a = c.axis()
+                qlo[:, k], qhi[:, k] = (lo[:, a], hi[:, a]) if a is not None else tape_intervals(c, lo, hi)
+            elo, ehi = node._interval(qlo, qhi)
+            clo.append(np.asarray(elo, dtype=np.float64)[:, None])
+            chi.append(np.asarray(ehi, dtype=np.float64)[:, None])
+        lo, hi = np.hstack(clo), np.hstack(chi)
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    run_intervals(lo, hi, tape.code, tape.imm, tape.registers, flo, fhi)
+    bad = np.isnan(flo) | np.isnan(fhi)
+    flo[bad], fhi[bad] = -np.inf, np.inf
+    return flo, fhi
+
+
+def tape_gradients(tape, p):
+    """The tape's values and exact gradients at ``p (N, 3)`` (an extern's gradient is
+    its node's, through the Jacobian of the coordinates it reads)."""
+    from .ops_kernel import run_gradients
+    val, grad = np.empty(len(p)), np.empty((len(p), 3))
+    if len(p) == 0:
+        return val, grad
+    if tape.externs:
+        cols = [p]
+        for node, coords in tape.externs:
+            q = np.empty((len(p), 3))
+            jac = []
+            for k, c in enumerate(coords):
+                a = c.axis()
+                if a is not None:
+                    q[:, k] = p[:, a]
+                    jac.append(a)
+                else:
+                    q[:, k], g = tape_gradients(c, p)
+                    jac.append(g)
+            g_local = node._gradient_numpy(q)
+            g = np.zeros((len(p), 3))
+            for k, jk in enumerate(jac):
+                if isinstance(jk, int):
+                    g[:, jk] += g_local[:, k]
+                else:
+                    g += g_local[:, k:k + 1] * jk
+            cols += [node._eval_numpy(q)[:, None], g]
+        p = np.hstack(cols)
+    p = np.ascontiguousarray(p, dtype=np.float64)
+    with np.errstate(all="ignore"):
+        run_gradients(p, tape.code, tape.imm, tape.registers, val, grad)
+    return val, grad
 
 
 # -- the Shape ------------------------------------------------------------------------------
@@ -228,20 +391,23 @@ class Program(Shape):
     def __repr__(self):
         lo, hi = self._bounds
         src = self.source if len(self.source) <= 60 else self.source[:57] + "..."
-        return (f"<Program {self.kind} {src!r}: {len(self.tape)} instructions, "
+        ext = f", {len(self.tape.externs)} external" if self.tape.externs else ""
+        return (f"<Program {self.kind} {src!r}: {len(self.tape)} instructions{ext}, "
                 f"{self.tape.registers} registers, bounds {lo.tolist()}..{hi.tolist()}>")
 
     def program(self) -> Program:
         return self
 
+    @property
+    def arithmetic(self) -> bool:
+        """True where every node is opcodes (no ``extern`` row): the pruned walks of the
+        sampler and of :func:`volcsg.slice` run it, its gradients are exact."""
+        return not self.tape.externs
+
     def _eval(self, p):
-        from .ops_kernel import run_values
-        p = np.ascontiguousarray(p, dtype=np.float64).view()
-        p.flags.writeable = False          # always the read-only kernel: one compilation, not two
-        out = np.empty(len(p))
+        p = np.asarray(p, dtype=np.float64)
+        out = tape_values(self.tape, p)
         if len(p):
-            with np.errstate(all="ignore"):
-                run_values(p, self.tape.code, self.tape.imm, self.tape.registers, out)
             self._finite(out, p)
         return out
 
@@ -258,26 +424,15 @@ class Program(Shape):
                 raise ParameterError(f"{self.kind} {src!r} {not_finite(v, p[i])}")
 
     def _interval(self, lo, hi):
-        from .ops_kernel import run_intervals
-        lo = np.ascontiguousarray(lo, dtype=np.float64)
-        hi = np.ascontiguousarray(hi, dtype=np.float64)
-        flo, fhi = np.empty(len(lo)), np.empty(len(lo))
-        if len(lo):
-            run_intervals(lo, hi, self.tape.code, self.tape.imm, self.tape.registers, flo, fhi)
         # NaN bounds (a square root of a negative interval) prove nothing
-        bad = np.isnan(flo) | np.isnan(fhi)
-        flo[bad], fhi[bad] = -np.inf, np.inf
-        return flo, fhi
+        return tape_intervals(self.tape, np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
 
     def value_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values and exact gradients at ``p`` (``(N, 3)`` float64) in one forward-mode
         pass: ``(values (N,), grad (N, 3))``."""
-        from .ops_kernel import run_gradients
         p = np.ascontiguousarray(p, dtype=np.float64)
-        val, grad = np.empty(len(p)), np.empty((len(p), 3))
+        val, grad = tape_gradients(self.tape, p)
         if len(p):
-            with np.errstate(all="ignore"):
-                run_gradients(p, self.tape.code, self.tape.imm, self.tape.registers, val, grad)
             self._finite(val, p)
         return val, grad
 
@@ -288,12 +443,9 @@ class Program(Shape):
         ``abs`` or the apex of ``sqrt`` the derivative is 0 there.
         """
         from .base import as_points
-        from .ops_kernel import run_gradients
         p = np.ascontiguousarray(as_points(points), dtype=np.float64)
-        val, grad = np.empty(len(p)), np.empty((len(p), 3))
+        val, grad = tape_gradients(self.tape, p)
         if len(p):
-            with np.errstate(all="ignore"):
-                run_gradients(p, self.tape.code, self.tape.imm, self.tape.registers, val, grad)
             self._finite(val, p)
             self._finite(grad, p)
         return grad
@@ -705,9 +857,11 @@ def _lowerings():
     return LOWERINGS
 
 
-def lower(shape: Shape) -> Program | None:
-    """``shape`` as one :class:`Program`, or None where it holds a node with no
-    arithmetic form (see :mod:`.lowering` and :func:`register`).
+def lower(shape: Shape) -> Program:
+    """``shape`` as one :class:`Program`: every node with an arithmetic form (see
+    :mod:`.lowering` and :func:`register`) as opcodes, each other node as an external
+    call (``extern``: its own numpy value, interval and gradient at the coordinates the
+    program hands it), the rest of the tree around it still pruned and shortened.
 
     The program's bounds, Lipschitz constant and ``distance_outside`` flag are the
     tree's.
@@ -715,26 +869,23 @@ def lower(shape: Shape) -> Program | None:
     if type(shape) is Program:
         return shape
     b = Builder()
-    try:
-        r = _lower(shape, b, (b.var(0), b.var(1), b.var(2)))
-    except Builder.NotLowered:
-        return None
+    r = _lower(shape, b, (b.var(0), b.var(1), b.var(2)))
     p = Program(b.tape(r), shape._bounds, "lowered", type(shape).__name__)
     p.lipschitz, p.distance_outside = shape.lipschitz, shape.distance_outside
     return p
 
 
 def _lower(s, b, xyz):
-    from .tape import Compiled
     t = type(s)
     if t is Program:
         return b.inline(s.tape, xyz)
-    if t is Compiled:
-        return _lower(s.original, b, xyz)
     fn = _lowerings().get(t)
-    if fn is None:
-        raise Builder.NotLowered(t.__name__)
-    return fn(s, b, xyz)
+    if fn is not None:
+        try:
+            return fn(s, b, xyz)
+        except Builder.NotLowered:      # no arithmetic form for this case: the node is called (the
+            pass                        # rows the rule wrote stay unread: a tape keeps what it needs)
+    return b.extern(s, xyz)
 
 
 _base.LOWER = lower          # Shape.program() lowers through this module (see base.LOWER)

@@ -3,8 +3,8 @@
 Each evaluates its child at mapped points, ``f(p) = child(w(p))`` (times the taper's
 scale), so the field is no longer a distance.  Bounds are proven from the child's box;
 intervals from interval arithmetic on the map (:mod:`.intervals`): the box of ``w``
-over a query box, then the child's interval over it.  The compiled tape evaluates
-warps with numpy (external leaves).
+over a query box, then the child's interval over it.  Their field programs write
+the same maps in opcodes (:func:`~.lowering.lower_rotational`, ``lower_taper``).
 
 * :func:`twist`: rotate each z-slice by ``k z`` radians about the z axis (``sdf``);
 * :func:`bend`: rotate each x-slice by ``k x`` radians about the z axis (``sdf``'s

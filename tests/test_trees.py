@@ -1,5 +1,6 @@
-"""The tape (volcsg.shapes.tape) is held equal to the numpy evaluators it replaces."""
-import logging
+"""Every tree lowers to one field program (issue 32), held equal to the numpy evaluators
+of its nodes: opcodes where a node has an arithmetic form, an ``extern`` row (the node's
+own numpy value and interval at the coordinates the program hands it) elsewhere."""
 import pickle
 
 import cloudpickle
@@ -10,7 +11,7 @@ import volcsg
 from volcsg.shapes import (blend_intersection, blend_union, box, complement, cone, cylinder, difference,
                            drill, ellipsoid, halfspace, intersection, offset, sphere, torus, union)
 from volcsg.shapes.base import Shape
-from volcsg.shapes.tape import Compiled, compile_shape
+from volcsg.shapes.program import Program, lower
 
 RTOL = ATOL = 1e-12
 
@@ -20,10 +21,10 @@ def points(n=6000, lo=-2.5, hi=2.5, seed=7):
 
 
 def assert_same(shape, p=None):
-    c = compile_shape(shape)
-    assert isinstance(c, Compiled)
+    c = lower(shape)
+    assert isinstance(c, Program)
     p = points() if p is None else p
-    want, got = shape(p), c(p)
+    want, got = shape._eval(p), c(p)                      # numpy at the root, its operands' programs
     assert (want > 0).any() and (want < 0).any()          # the points span inside and outside
     assert np.allclose(got, want, rtol=RTOL, atol=ATOL), np.abs(got - want).max()
     assert_same_intervals(shape, c)
@@ -31,19 +32,18 @@ def assert_same(shape, p=None):
 
 
 def assert_same_intervals(shape, c, n=3000, seed=8):
-    """The compiled intervals equal the numpy ones (where the tape has interval rules
-    for every node; else they are the numpy ones) and contain the values."""
+    """The program's intervals contain the values (the numpy ones at the root too) and
+    are finite wherever the numpy ones are."""
     rng = np.random.default_rng(seed)
     lo = rng.uniform(-2.5, 2.5, (n, 3))
     hi = lo + rng.uniform(0.0, 1.0, (n, 3)) ** 2
-    (wlo, whi), (glo, ghi) = shape.interval(lo, hi), c.interval(lo, hi)
-    for w, g in ((wlo, glo), (whi, ghi)):
-        assert np.array_equal(np.isinf(w), np.isinf(g))
-        fin = np.isfinite(w)
-        assert np.allclose(g[fin], w[fin], rtol=RTOL, atol=ATOL), np.abs(g[fin] - w[fin]).max()
-    p = lo[:200, None, :] + rng.uniform(0, 1, (200, 16, 3)) * (hi - lo)[:200, None, :]
-    v = shape(p.reshape(-1, 3)).reshape(200, 16)
-    assert np.all(glo[:200, None] <= v + 1e-9) and np.all(v <= ghi[:200, None] + 1e-9)
+    (wlo, whi), (glo, ghi) = shape._interval(lo, hi), c.interval(lo, hi)
+    if c.arithmetic:
+        assert np.all(np.isfinite(glo) | ~np.isfinite(wlo)) and np.all(np.isfinite(ghi) | ~np.isfinite(whi))
+    p = lo[:, None, :] + rng.uniform(0, 1, (n, 16, 3)) * (hi - lo)[:, None, :]
+    v = shape._eval(p.reshape(-1, 3)).reshape(n, 16)
+    for a, b in ((glo, ghi), (wlo, whi)):
+        assert np.all(a[:, None] <= v + 1e-9) and np.all(v <= b[:, None] + 1e-9)
 
 
 PRIMITIVES = {
@@ -117,8 +117,7 @@ def test_offsets_complements_and_a_deep_tree():
                        a0=0.2, bounds=((-3, -3, -3), (3, 3, 3)))
     deep = intersection(deep, halfspace((0, 0, 0.8), (0, 0, 1)), kind="rfunc").scale(1.1)
     c = assert_same(deep)
-    assert c.depths[1] == 3                       # world, scaled, rotated coordinates
-    assert c.lip is not None                      # every node of it has an interval rule
+    assert c.arithmetic                           # every node of it is opcodes
 
 
 def _elevation():
@@ -129,7 +128,7 @@ def _elevation():
 
 
 class Plain(Shape):
-    """A user subclass: not in the tape's table, evaluated with numpy."""
+    """A user subclass with no lowering: an extern, evaluated with numpy."""
     lipschitz = float(np.sqrt(3.0))          # |grad| of the 1-norm
 
     def __init__(self):
@@ -139,55 +138,47 @@ class Plain(Shape):
         return 0.9 - np.abs(p).sum(axis=1)
 
 
-def test_external_leaves_are_evaluated_with_numpy_at_their_local_points(caplog):
+def test_external_nodes_are_evaluated_with_numpy_at_their_local_points():
     e = _elevation()
     tree = (e.rotate((0, 0, 1), 30).translate((0.1, 0, 0)) | sphere(0.4, center=(0, 0, 1.0))) \
         - cylinder(0.2, 3.0).scale(1.3)
     tree = union(tree.rotate((1, 0, 0), 10), Plain().scale(0.5))
-    with caplog.at_level(logging.INFO, logger="volcsg"):
-        c = assert_same(tree, points(lo=-1.5, hi=1.5))
-    assert c.fallback == ("Elevation", "Plain")
-    assert "Elevation" in caplog.text and "Plain" in caplog.text
-    assert compile_shape(e) is e and compile_shape(e.scale(2.0)).__class__ is not Compiled   # nothing to compile
+    c = assert_same(tree, points(lo=-1.5, hi=1.5))
+    assert sorted(type(n).__name__ for n, _ in c.tape.externs) == ["Elevation", "Plain"]
+    assert [n for n, _ in lower(e).tape.externs] == [e] and len(lower(e).tape) == 1   # the node, called
 
 
-def test_an_rbf_field_is_an_external_leaf():
+def test_an_rbf_field_is_an_extern():
     from volcsg.fields import rbf
     rng = np.random.default_rng(0)
     v = rng.normal(size=(800, 3))
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     f = rbf.fit(v, normals=v)
     c = assert_same(f - cylinder(0.3, 3.0), points(lo=-1.3, hi=1.3))
-    assert c.fallback == (type(f).__name__,)
+    assert [type(n) for n, _ in c.tape.externs] == [type(f)]
 
 
-def test_compiled_keeps_bounds_intervals_and_pickles():
+def test_programs_keep_bounds_and_pickle():
     s = PRIMITIVES["drill_cone"] | box(1.0).rotate((0, 1, 0), 10)
-    c = compile_shape(s)
-    assert compile_shape(c) is c
-    for a, b in zip(c.bounds, s.bounds):
-        assert np.array_equal(a, b)
-    assert c.lip is not None                      # its intervals come from the interval kernel
-    assert_same_intervals(s, c)
-    assert c.lipschitz == s.lipschitz and c.distance_outside == s.distance_outside
-    p = points(100)
-    for back in (pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c))):
-        assert np.array_equal(back(p), c(p))
-    assert len(c(np.zeros((0, 3)))) == 0
-    outer = compile_shape(c.translate((0.1, 0, 0)) - sphere(0.3))      # a compiled subtree is inlined
-    assert not outer.externals
+    for tree in (s, s - Plain().translate((0.2, 0, 0))):
+        c = lower(tree)
+        assert lower(c) is c
+        for a, b in zip(c.bounds, tree.bounds):
+            assert np.array_equal(a, b)
+        assert_same_intervals(tree, c)
+        assert c.lipschitz == tree.lipschitz and c.distance_outside == tree.distance_outside
+        p = points(100)
+        for back in (pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c))):
+            assert np.array_equal(back(p), c(p))
+        assert len(c(np.zeros((0, 3)))) == 0
+    outer = lower(lower(s).translate((0.1, 0, 0)) - sphere(0.3))      # a program is inlined
+    assert outer.arithmetic
     assert_same(s.translate((0.1, 0, 0)) - sphere(0.3))
-    assert np.array_equal(outer(p), compile_shape(s.translate((0.1, 0, 0)) - sphere(0.3))(p))
-
-
-def test_the_tape_can_be_turned_off(monkeypatch):
-    monkeypatch.setenv("VOLCSG_TAPE", "0")
-    s = box(1.0) | sphere(0.7)
-    assert compile_shape(s) is s
+    assert np.array_equal(outer(p), lower(s.translate((0.1, 0, 0)) - sphere(0.3))(p))
 
 
 class Opaque(Shape):
-    """Wraps a shape so that the tape cannot see into it (the numpy reference)."""
+    """Wraps a shape so that the program cannot see into it (one extern: the numpy reference)."""
 
     def __init__(self, inner):
         self.inner, self.lipschitz = inner, inner.lipschitz
@@ -201,8 +192,7 @@ class Opaque(Shape):
 
 
 @pytest.mark.parametrize("name", ["classic", "molar"])
-def test_sample_with_and_without_the_tape(name, monkeypatch):
-    monkeypatch.setenv("VOLCSG_TAPE", "tape")      # this tape, not the field program's walk
+def test_sample_program_against_numpy_per_node(name):
     if name == "classic":
         s = (box(2.0) & sphere(1.35)) - (cylinder(0.5, 3.0, axis=(1, 0, 0)) | cylinder(0.5, 3.0, axis=(0, 1, 0))
                                          | cylinder(0.5, 3.0))
@@ -210,20 +200,11 @@ def test_sample_with_and_without_the_tape(name, monkeypatch):
     else:
         s = (_elevation() - drill((0.2, 0.1, 1.0), (0, 0, -1), 0.3, 0.8, tip="cone")).rotate((0, 0, 1), 15)
         h = 0.03
-    g1, g2 = volcsg.sample(s, h), volcsg.sample(Opaque(s), h)
-    assert g1.stats["compiled"] and not g2.stats["compiled"]
-    assert g1.stats["active_blocks"] == g2.stats["active_blocks"] and g1.active_voxels == g2.active_voxels
+    g2, g3 = volcsg.sample(Opaque(s), h), volcsg.sample(s, h)    # numpy's intervals and values; the program
+    assert g3.stats["compiled"] == (name == "classic") and not g2.stats["compiled"]
+    assert ("tape_lengths" in g3.stats) == (name == "classic")      # the numba walk, or level by level
     lo, hi = g2.index_bbox()
-    assert np.array_equal(np.asarray(g1.index_bbox()), np.asarray((lo, hi)))
-    a, b = g1.values(lo - 1, hi - lo + 3), g2.values(lo - 1, hi - lo + 3)
-    assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a, b, rtol=0, atol=1e-6)
-    # the field program's walk (where the tree lowers): a tighter proof, a subset of the
-    # blocks, the same values where both sampled, and the same mesh
-    monkeypatch.setenv("VOLCSG_TAPE", "1")
-    g3 = volcsg.sample(s, h)
-    assert ("tape_lengths" in g3.stats) == (name == "classic")
-    assert g3.stats["active_blocks"] <= g2.stats["active_blocks"]
-    c = g3.values(lo - 1, hi - lo + 3)
+    b, c = g2.values(lo - 1, hi - lo + 3), g3.values(lo - 1, hi - lo + 3)
     near = (np.abs(b) < 2 * h) & (np.abs(c) < 2 * h)       # inside the band: exact in both
     assert near.sum() > 1000 and np.allclose(c[near], b[near], rtol=0, atol=1e-6)
     m2, m3 = volcsg.mesh(g2), volcsg.mesh(g3)
@@ -243,7 +224,7 @@ def test_intervals_cover_small_boxes_far_from_the_origin(offset):
     w = rng.uniform(1, 40, (3000, 1)) * np.spacing(offset)
     lo, hi = c - w * rng.uniform(0.1, 1, (3000, 3)), c + w * rng.uniform(0.1, 1, (3000, 3))
     corners = np.stack([np.where(np.array(b, bool), hi, lo) for b in np.ndindex(2, 2, 2)], axis=1)
-    for shape in (s, compile_shape(s)):
+    for shape in (s, Opaque(s)):
         flo, fhi = shape.interval(lo, hi)
         v = shape(corners.reshape(-1, 3)).reshape(3000, 8)
         assert np.all(flo[:, None] <= v) and np.all(v <= fhi[:, None])      # 51-52 boxes failed before
