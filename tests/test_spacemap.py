@@ -127,3 +127,35 @@ def test_influence_gradient_gives_the_jacobian_of_any_displacements():
     for h in (sm.h, 0.1 * rng.normal(size=(25, 3))):
         jac = np.stack([g[k] @ h for k in range(3)], axis=-1) + np.eye(3)
         assert np.allclose(jac, sm.moved(d + h).jacobian(x), atol=1e-12)
+
+
+@pytest.mark.parametrize("child", ["sphere", "elevation"])
+def test_warped_shape_lowers_with_proven_intervals(child):
+    # the map's kernel sum and polynomial as opcodes: the values of the numba kernel to
+    # rounding, intervals that hold every sample, and a sampler that skips blocks
+    rng = np.random.default_rng(5)
+    d = rng.uniform(-1, 1, (30, 3))
+    sm = SpaceMap(d + 0.08 * rng.normal(size=d.shape), d)
+    if child == "sphere":
+        s = volcsg.sphere(0.8)
+    else:
+        x = np.linspace(-1, 1, 33)
+        X, Y = np.meshgrid(x, x)
+        s = volcsg.elevation(0.5 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2), x[1] - x[0],
+                             origin=(-1, -1, -0.6), base=0.1)
+    warped = s.mapped(sm, bounds=((-1.3,) * 3, (1.3,) * 3))
+    prog = warped.program()
+    assert prog.arithmetic == (child == "sphere")
+    p = rng.uniform(-1.3, 1.3, (4000, 3))
+    np.testing.assert_allclose(prog(p), warped._eval(p), rtol=0, atol=1e-12)
+    lo = rng.uniform(-1.3, 1.1, (300, 3))
+    hi = lo + rng.uniform(0, 0.2, (300, 3))
+    flo, fhi = warped.interval(lo, hi)
+    assert np.isfinite(flo).all() and np.isfinite(fhi).all()
+    for k in range(300):
+        v = warped._eval(lo[k] + rng.uniform(0, 1, (30, 3)) * (hi[k] - lo[k]))
+        assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), k
+    g = volcsg.sample(warped, 0.05)
+    assert g.stats["evaluated_points"] < 0.9 * g.stats["dense_points"]     # Σ|w| widens the boxes
+    rep = volcsg.validate(volcsg.mesh(g))
+    assert rep.ok and rep.genus == 0

@@ -32,7 +32,9 @@ import numba
 import numpy as np
 
 from ..errors import BoundsError, ParameterError
+from ..shapes import program
 from ..shapes.base import Shape, inside_box
+from ..shapes.ops import POWI
 
 
 def _check(name, a, n=None):
@@ -476,8 +478,9 @@ class SpaceMap:
         -------
         Mapped
             ``min(f(x + U(x)), box(x))`` with ``box`` the L-infinity field of ``bounds``
-            (:func:`volcsg.shapes.base.inside_box`), so the solid never leaves them.  It
-            has no interval bound, so every block inside ``bounds`` is sampled.
+            (:func:`volcsg.shapes.base.inside_box`), so the solid never leaves them.  Its
+            field program (:func:`lower_mapped`) bounds it by interval arithmetic on the
+            map, so the sampler skips the blocks that cannot reach its surface.
 
         Raises
         ------
@@ -491,7 +494,8 @@ class SpaceMap:
 
 
 class Mapped(Shape):
-    """A Shape warped by a :class:`SpaceMap` (no interval bound: sampled densely).
+    """A Shape warped by a :class:`SpaceMap`; its field program (:func:`lower_mapped`)
+    bounds it by interval arithmetic on the map.
 
     ``f'(x) = min(f(x + U(x)), inside_box(x, lo, hi))``: the warped field, clipped to
     its bounds.  Built by :meth:`SpaceMap.warp`.
@@ -513,3 +517,45 @@ class Mapped(Shape):
 
     def _eval(self, p):
         return np.minimum(self.child._eval(self.map.inverse(p)), inside_box(p, *self._bounds))
+
+
+def lower_mapped(s, b, xyz):
+    """``min(child(x + U(x)), inside_box(x))`` in opcodes: ``U``'s kernel sum in the order
+    of :func:`_kernel_sum` (``sign r^k`` per destination, each distance from the
+    difference), its polynomial part as the monomials of ``powers`` times ``a``; so the
+    warped model has the intervals of its map and its child (the same values to rounding:
+    numpy hands the polynomial's matrix product to BLAS)."""
+    sm = s.map
+    k = 2 * sm.m - sm.n
+    terms = []
+    for dj in sm.d:
+        r = b.sqrt(b.add(b.add(b.square(b.sub(xyz[0], b.c(dj[0]))), b.square(b.sub(xyz[1], b.c(dj[1])))),
+                         b.square(b.sub(xyz[2], b.c(dj[2])))))
+        terms.append(b.mul(b.c(sm._sign), r if k == 1 else b.emit(POWI, r, imm=float(k))))
+    monos = []
+    for e in sm.powers:
+        v = None
+        for axis in range(3):
+            for _ in range(int(e[axis])):
+                v = xyz[axis] if v is None else b.mul(v, xyz[axis])
+        monos.append(b.c(1.0) if v is None else v)
+    mapped = []
+    for c in range(3):
+        u = None
+        for j, t in enumerate(terms):
+            wt = b.mul(t, b.c(sm.w[j, c]))
+            u = wt if u is None else b.add(u, wt)
+        poly = None
+        for t, m in enumerate(monos):
+            pt = b.mul(m, b.c(sm.a[t, c]))
+            poly = pt if poly is None else b.add(poly, pt)
+        mapped.append(b.add(xyz[c], b.add(u, poly)))
+    lo, hi = s._bounds
+    box = None
+    for axis in range(3):
+        side = b.min(b.sub(xyz[axis], b.c(lo[axis])), b.sub(b.c(hi[axis]), xyz[axis]))
+        box = side if box is None else b.min(box, side)
+    return b.min(b.lower(s.child, tuple(mapped)), box)
+
+
+program.register(Mapped, lower_mapped)

@@ -190,10 +190,10 @@ def _powi(a, e):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_values(points, ext_values, code, imm, nreg, out):
-    """``out[i]`` = the tape's value at ``points[i]``; ``ext_values (E, N)`` the values of
-    the E ``extern`` rows there."""
+    """``out[k, i]`` = the tape's result ``k`` (register k) at ``points[i]``;
+    ``ext_values (E, N)`` the values of the E ``extern`` rows there."""
     n = code.shape[0]
-    res = code[n - 1, 1]
+    nout = out.shape[0]
     npts = points.shape[0]
     ne = ext_values.shape[0]
     for c in numba.prange((npts + CHUNK - 1) // CHUNK):
@@ -207,8 +207,9 @@ def run_values(points, ext_values, code, imm, nreg, out):
             for k in range(ne):
                 ext[k, i] = ext_values[k, i0 + i]
         exec_points(code, imm, n, xs, ys, zs, ext, r, np.int64(m))
-        for i in range(m):
-            out[i0 + i] = r[res, i]
+        for k in range(nout):
+            for i in range(m):
+                out[k, i0 + i] = r[k, i]
 
 
 # -- gradients (forward mode) ------------------------------------------------------------------
@@ -300,17 +301,18 @@ def _exec_grad(code, imm, n, p, v, d):
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_gradients(points, code, imm, nreg, val, grad):
-    """Values and exact gradients (forward mode) at ``points`` (``(N, 3 + 4E)``: x, y, z
-    and each ``extern`` row's value and gradient)."""
+    """Values ``val (K, N)`` and exact gradients ``grad (K, N, 3)`` (forward mode) of the
+    tape's K results at ``points`` (``(N, 3 + 4E)``: x, y, z and each ``extern`` row's
+    value and gradient)."""
     n = code.shape[0]
-    res = code[n - 1, 1]
     for i in numba.prange(points.shape[0]):
         v = np.empty(nreg)
         d = np.empty((nreg, 3))
         _exec_grad(code, imm, n, points[i], v, d)
-        val[i] = v[res]
-        for k in range(3):
-            grad[i, k] = d[res, k]
+        for r in range(val.shape[0]):
+            val[r, i] = v[r]
+            for k in range(3):
+                grad[r, i, k] = d[r, k]
 
 
 # -- intervals ----------------------------------------------------------------------------
@@ -483,11 +485,12 @@ def interval_box(code, imm, n, box, lo, hi, choice):
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def run_intervals(blo, bhi, code, imm, nreg, flo, fhi):
     """Intervals over boxes ``[blo[i], bhi[i]]`` (``(B, 3 + E)``: the box, then each
-    ``extern`` row's bounds) with the whole tape (register or SSA form: ``nreg``
-    registers, or the SSA tape's length)."""
+    ``extern`` row's bounds) with the whole register-form tape: ``flo, fhi (K, B)`` for
+    its K results (registers 0 .. K-1)."""
     n = code.shape[0]
     nb = blo.shape[0]
     nc = blo.shape[1]
+    nout = flo.shape[0]
     for c in numba.prange((nb + CHUNK - 1) // CHUNK):
         lo, hi = np.empty(nreg), np.empty(nreg)
         choice = np.empty(n, np.int8)
@@ -495,7 +498,9 @@ def run_intervals(blo, bhi, code, imm, nreg, flo, fhi):
         for i in range(c * CHUNK, min(nb, c * CHUNK + CHUNK)):
             for k in range(nc):
                 box[2 * k], box[2 * k + 1] = blo[i, k], bhi[i, k]
-            flo[i], fhi[i] = interval_box(code, imm, n, box, lo, hi, choice)
+            interval_box(code, imm, n, box, lo, hi, choice)
+            for k in range(nout):
+                flo[k, i], fhi[k, i] = lo[k], hi[k]
 
 
 # -- simplification and register allocation ----------------------------------------------
@@ -563,7 +568,24 @@ def allocate(code, n, reg, free, dcode):
     for j in range(n):
         reg[j] = -1
     reg[n - 1] = 0
-    count, nfree = 1, 0
+    return _scan(code, n, reg, free, dcode, 1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def allocate_outputs(code, n, outs, reg, free, dcode):
+    """:func:`allocate` for a tape with several results, the rows ``outs`` (distinct):
+    result ``k`` in register ``k``, each live to the end."""
+    for j in range(n):
+        reg[j] = -1
+    for k in range(outs.shape[0]):
+        reg[outs[k]] = k
+    return _scan(code, n, reg, free, dcode, outs.shape[0])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _scan(code, n, reg, free, dcode, count):
+    # the backward scan of allocate: reg holds the results' registers, count how many
+    nfree = 0
     for j in range(n - 1, -1, -1):
         r = reg[j]
         if r < 0:                               # never read (not in a shortened tape)

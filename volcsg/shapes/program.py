@@ -148,29 +148,25 @@ class Builder:
 
     def inline(self, tape, xyz):
         """Copy a :class:`Tape` with its variables replaced by the ids ``xyz``; returns
-        the id of its result."""
+        the id of its result (a tuple of ids for a tape of several)."""
         ids = []
         for (op, _, a, b), imm in zip(tape.ssa.tolist(), tape.imm.tolist()):
             if op <= VAR_Z:
                 ids.append(xyz[op])
             elif op == EXTERN:
                 node, coords = tape.externs[int(imm)]
-                ids.append(self.extern(node, tuple(self.inline(c, xyz) for c in coords)))
+                ids.append(self.extern(node, self.inline(coords, xyz)))
             else:
                 k = BY_CODE[op].arity
                 ids.append(self.emit(op, ids[a] if k >= 1 else -1, ids[b] if k == 2 else -1, imm))
-        return ids[-1]
+        out = tuple(ids[j] for j in tape.results)
+        return out[0] if len(out) == 1 else out
 
     def tape(self, result):
-        """The runnable :class:`Tape` computing SSA id ``result``."""
+        """The runnable :class:`Tape` computing SSA id ``result`` (or ids: one tape with
+        several results)."""
         rows = np.array(self.rows, dtype=np.float64).reshape(-1, 4)
-        tapes = {}
-
-        def coordinate(i):                     # the tape of one coordinate an extern reads
-            if i not in tapes:
-                tapes[i] = Tape.from_ssa(rows, i, self.externs, coordinate)
-            return tapes[i]
-        return Tape.from_ssa(rows, result, self.externs, coordinate)
+        return Tape.from_ssa(rows, result, self.externs)
 
 
 class Tape:
@@ -181,39 +177,45 @@ class Tape:
     ssa : (n, 4) ndarray of int64
         SSA rows ``(opcode, j, a, b)``: row ``j``'s value, from the values of the earlier
         rows ``a`` and ``b`` (0 where the opcode has fewer operands); the last row is the
-        result.  What intervals, tape shortening and inlining read.
+        (last) result.  What intervals, tape shortening and inlining read.
     imm : (n,) ndarray of float64
         A constant's value, an integer power's exponent (0 elsewhere).
     code : (n, 4) ndarray of int64
-        The same rows over reused registers ``(opcode, out, a, b)``, the result in
-        register 0: what the value and gradient kernels run.
+        The same rows over reused registers ``(opcode, out, a, b)``, result ``k`` in
+        register ``k``: what the value and gradient kernels run.
     registers : int
-    externs : list of (Shape, (Tape, Tape, Tape))
-        The node of each ``extern k`` row (``imm`` k) and the tapes of the x, y, z it
-        reads: before the kernels run, the node's value (interval, gradient) is computed
-        with numpy at those coordinates and handed in as an extra input column.
+    results : tuple of int
+        The SSA rows of the results (one for a Shape's field; three for the x, y, z an
+        extern reads).
+    externs : list of (Shape, Tape)
+        The node of each ``extern k`` row (``imm`` k) and the tape of the x, y, z it
+        reads (three results, their rows shared): before the kernels run, the node's
+        value (interval, gradient) is computed with numpy at those coordinates and handed
+        in as an extra input.
     """
 
-    def __init__(self, ssa, imm, code, registers, externs=()):
+    def __init__(self, ssa, imm, code, registers, externs=(), results=None):
         self.ssa, self.imm, self.code, self.registers = ssa, imm, code, int(registers)
         self.externs = list(externs)
+        self.results = (len(ssa) - 1,) if results is None else tuple(results)
+        self.slots = np.arange(len(self.results))    # result k's register (0 .. K-1)
 
     def __len__(self):
         return len(self.ssa)
 
     @classmethod
-    def from_ssa(cls, rows, result, externs=(), coordinate=None):
+    def from_ssa(cls, rows, result, externs=()):
         """From Builder rows ``(opcode, a, b, imm)`` (-1: no operand), keeping what row
-        ``result`` needs; ``externs`` the Builder's, ``coordinate(id)`` the tape of an
-        id an extern reads."""
-        from .ops_kernel import allocate
+        ``result`` (or the rows ``result``, a sequence) needs; ``externs`` the Builder's."""
+        from .ops_kernel import allocate_outputs
         rows = np.asarray(rows, dtype=np.float64)
         ops = rows[:, 0].astype(np.int64)
         a = rows[:, 1].astype(np.int64)
         b = rows[:, 2].astype(np.int64)
+        wanted = [int(result)] if np.ndim(result) == 0 else [int(r) for r in result]
         need = np.zeros(len(rows), dtype=bool)
-        need[result] = True
-        for j in range(result, -1, -1):           # what the result depends on
+        need[wanted] = True
+        for j in range(max(wanted), -1, -1):      # what the results depend on
             if need[j]:
                 if a[j] >= 0:
                     need[a[j]] = True
@@ -233,54 +235,111 @@ class Tape:
         for j in np.flatnonzero(ssa[:, 0] == EXTERN):
             node, xyz = externs[int(imm[j])]
             imm[j] = len(used)
-            used.append((node, tuple(coordinate(i) for i in xyz)))
+            used.append((node, cls.from_ssa(rows, xyz, externs)))
+        results = renum[wanted]
+        distinct = np.array(list(dict.fromkeys(results.tolist())), dtype=np.int64)
         code = np.empty((n, 4), dtype=np.int64)
-        registers = allocate(ssa, n, np.empty(n, np.int64), np.empty(n, np.int64), code)
-        return cls(ssa, imm, code, registers, used)
+        registers = allocate_outputs(ssa, n, distinct, np.empty(n, np.int64), np.empty(n, np.int64), code)
+        tape = cls(ssa, imm, code, registers, used, results.tolist())
+        tape.slots = np.array([distinct.tolist().index(r) for r in results.tolist()], dtype=np.int64)
+        return tape
 
-    def axis(self):
-        """0, 1 or 2 where this tape is just that coordinate (an extern's usual input)."""
-        return int(self.ssa[0, 0]) if len(self.ssa) == 1 and self.ssa[0, 0] <= VAR_Z else None
+    def identity(self):
+        """Whether this tape's results are just x, y, z (an extern's usual input)."""
+        return [int(self.ssa[j, 0]) for j in self.results] == [VAR_X, VAR_Y, VAR_Z]
 
 
 # -- running a tape with its externs -----------------------------------------------------------
 # An extern's coordinates are tapes of their own (often a bare x, y or z); its node is
 # evaluated by numpy there, and the values join the points as extra columns.
 
-def _coords(tape, p):
-    a = tape.axis()
-    return p[:, a] if a is not None else tape_values(tape, p)
-
-
-def _points(coords, p):
-    """The points an extern reads: ``p`` itself where its coordinates are x, y, z."""
-    if tuple(c.axis() for c in coords) == (0, 1, 2):
-        return p
-    return np.stack([_coords(c, p) for c in coords], axis=1)
+def _run_values(tape, p):
+    """The tape's results at ``p (N, 3)``: ``(K, N)``, its externs' nodes evaluated first."""
+    from .ops_kernel import run_values
+    out = np.empty((tape.slots.max() + 1, len(p)))
+    if len(p):
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        ext = np.empty((len(tape.externs), len(p)))
+        for k, (node, coords) in enumerate(tape.externs):
+            ext[k] = node._eval_numpy(p if coords.identity() else np.ascontiguousarray(_run_values(coords, p).T))
+        p = p.view()
+        p.flags.writeable = False          # always the read-only kernel: one compilation, not two
+        with np.errstate(all="ignore"):
+            run_values(p, ext, tape.code, tape.imm, tape.registers, out)
+    return out[tape.slots]
 
 
 def tape_values(tape, p):
     """The tape's values at ``p (N, 3)``, its externs' nodes evaluated first."""
-    from .ops_kernel import run_values
-    out = np.empty(len(p))
+    return _run_values(tape, p)[0]
+
+
+def _run_intervals(tape, lo, hi):
+    from .ops_kernel import run_intervals
+    flo, fhi = np.empty((tape.slots.max() + 1, len(lo))), np.empty((tape.slots.max() + 1, len(lo)))
+    if len(lo) == 0:
+        return flo[tape.slots], fhi[tape.slots]
+    if tape.externs:
+        clo, chi = [lo], [hi]
+        for node, coords in tape.externs:
+            if coords.identity():
+                qlo, qhi = lo, hi
+            else:
+                qlo, qhi = (np.ascontiguousarray(v.T) for v in _run_intervals(coords, lo, hi))
+            elo, ehi = node._interval(qlo, qhi)
+            clo.append(np.asarray(elo, dtype=np.float64)[:, None])
+            chi.append(np.asarray(ehi, dtype=np.float64)[:, None])
+        lo, hi = np.hstack(clo), np.hstack(chi)
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    run_intervals(lo, hi, tape.code, tape.imm, tape.registers, flo, fhi)
+    bad = np.isnan(flo) | np.isnan(fhi)
+    flo[bad], fhi[bad] = -np.inf, np.inf
+    return flo[tape.slots], fhi[tape.slots]
+
+
+def tape_intervals(tape, lo, hi):
+    """The tape's bounds over boxes ``[lo, hi] (B, 3)``; NaN bounds prove nothing."""
+    flo, fhi = _run_intervals(tape, lo, hi)
+    return flo[0], fhi[0]
+
+
+def _run_gradients(tape, p):
+    from .ops_kernel import run_gradients
+    k = tape.slots.max() + 1
+    val, grad = np.empty((k, len(p))), np.empty((k, len(p), 3))
     if len(p) == 0:
-        return out
+        return val[tape.slots], grad[tape.slots]
+    if tape.externs:
+        cols = [p]
+        for node, coords in tape.externs:
+            if coords.identity():
+                q, jac = p, None
+            else:
+                q, jac = _run_gradients(coords, p)           # (3, N), (3, N, 3)
+                q = np.ascontiguousarray(q.T)
+            g_local = node._gradient_numpy(q)
+            g = g_local if jac is None else np.einsum("nk,kni->ni", g_local, jac)
+            cols += [node._eval_numpy(q)[:, None], g]
+        p = np.hstack(cols)
     p = np.ascontiguousarray(p, dtype=np.float64)
-    ext = np.empty((len(tape.externs), len(p)))
-    for k, (node, coords) in enumerate(tape.externs):
-        ext[k] = node._eval_numpy(_points(coords, p))
-    p = p.view()
-    p.flags.writeable = False          # always the read-only kernel: one compilation, not two
     with np.errstate(all="ignore"):
-        run_values(p, ext, tape.code, tape.imm, tape.registers, out)
-    return out
+        run_gradients(p, tape.code, tape.imm, tape.registers, val, grad)
+    return val[tape.slots], grad[tape.slots]
 
 
-def reference_values(tape, p):
+def tape_gradients(tape, p):
+    """The tape's values and exact gradients at ``p (N, 3)`` (an extern's gradient is
+    its node's, through the Jacobian of the coordinates it reads)."""
+    val, grad = _run_gradients(tape, p)
+    return val[0], grad[0]
+
+
+def reference_values(tape, p, every=False):
     """The tape's values at ``p (N, 3)`` by numpy, one opcode at a time over all points
     with the opcode's own reference rule (:data:`.ops.OPS`), its externs' nodes by their
     numpy ``_eval``: the reference the kernels are tested against, and a dense numpy peer
-    for the benchmarks."""
+    for the benchmarks.  ``every``: a list of each result's values (else the first's)."""
     p = np.asarray(p, dtype=np.float64)
     vals = []
     with np.errstate(all="ignore"):
@@ -291,74 +350,15 @@ def reference_values(tape, p):
                 v = np.full(len(p), imm)
             elif op == EXTERN:
                 node, coords = tape.externs[int(imm)]
-                v = node._eval_numpy(np.stack([reference_values(c, p) for c in coords], axis=1))
+                v = node._eval_numpy(np.stack(reference_values(coords, p, every=True), axis=1))
             elif op == POWI:
                 v = vals[a] ** int(imm)
             else:
                 ref = BY_CODE[op].ref
                 v = ref(vals[a]) if BY_CODE[op].arity == 1 else ref(vals[a], vals[b])
             vals.append(v)
-    return np.array(vals[-1], dtype=np.float64)
-
-
-def tape_intervals(tape, lo, hi):
-    """The tape's bounds over boxes ``[lo, hi] (B, 3)``; NaN bounds prove nothing."""
-    from .ops_kernel import run_intervals
-    flo, fhi = np.empty(len(lo)), np.empty(len(lo))
-    if len(lo) == 0:
-        return flo, fhi
-    if tape.externs:
-        clo, chi = [lo], [hi]
-        for node, coords in tape.externs:
-            qlo, qhi = np.empty((len(lo), 3)), np.empty((len(lo), 3))
-            for k, c in enumerate(coords):
-                a = c.axis()
-                qlo[:, k], qhi[:, k] = (lo[:, a], hi[:, a]) if a is not None else tape_intervals(c, lo, hi)
-            elo, ehi = node._interval(qlo, qhi)
-            clo.append(np.asarray(elo, dtype=np.float64)[:, None])
-            chi.append(np.asarray(ehi, dtype=np.float64)[:, None])
-        lo, hi = np.hstack(clo), np.hstack(chi)
-    lo = np.ascontiguousarray(lo, dtype=np.float64)
-    hi = np.ascontiguousarray(hi, dtype=np.float64)
-    run_intervals(lo, hi, tape.code, tape.imm, tape.registers, flo, fhi)
-    bad = np.isnan(flo) | np.isnan(fhi)
-    flo[bad], fhi[bad] = -np.inf, np.inf
-    return flo, fhi
-
-
-def tape_gradients(tape, p):
-    """The tape's values and exact gradients at ``p (N, 3)`` (an extern's gradient is
-    its node's, through the Jacobian of the coordinates it reads)."""
-    from .ops_kernel import run_gradients
-    val, grad = np.empty(len(p)), np.empty((len(p), 3))
-    if len(p) == 0:
-        return val, grad
-    if tape.externs:
-        cols = [p]
-        for node, coords in tape.externs:
-            q = np.empty((len(p), 3))
-            jac = []
-            for k, c in enumerate(coords):
-                a = c.axis()
-                if a is not None:
-                    q[:, k] = p[:, a]
-                    jac.append(a)
-                else:
-                    q[:, k], g = tape_gradients(c, p)
-                    jac.append(g)
-            g_local = node._gradient_numpy(q)
-            g = np.zeros((len(p), 3))
-            for k, jk in enumerate(jac):
-                if isinstance(jk, int):
-                    g[:, jk] += g_local[:, k]
-                else:
-                    g += g_local[:, k:k + 1] * jk
-            cols += [node._eval_numpy(q)[:, None], g]
-        p = np.hstack(cols)
-    p = np.ascontiguousarray(p, dtype=np.float64)
-    with np.errstate(all="ignore"):
-        run_gradients(p, tape.code, tape.imm, tape.registers, val, grad)
-    return val, grad
+    out = [np.array(vals[j], dtype=np.float64) for j in tape.results]
+    return out if every else out[0]
 
 
 # -- the Shape ------------------------------------------------------------------------------
