@@ -228,3 +228,28 @@ def test_intervals_cover_small_boxes_far_from_the_origin(offset):
         flo, fhi = shape.interval(lo, hi)
         v = shape(corners.reshape(-1, 3)).reshape(3000, 8)
         assert np.all(flo[:, None] <= v) and np.all(v <= fhi[:, None])      # 51-52 boxes failed before
+
+
+def test_every_shipped_scene_object_is_one_program():
+    # issue 32: no tree is left without a field program; where its nodes are all opcodes it
+    # runs the numba walks (the CSG scenes), else its externs are its numpy nodes
+    import pathlib
+
+    from volcsg.scene.load import load_scene
+    root = pathlib.Path(__file__).resolve().parent.parent / "scenes"
+    arithmetic = set()
+    for path in sorted(root.glob("*.toml")):
+        scene = load_scene(path)
+        for name, obj in scene.objects.items():
+            if not isinstance(obj, Shape):
+                continue
+            prog = obj.program()
+            assert isinstance(prog, Program), (path.name, name)
+            lo, hi = obj.bounds
+            lo, hi = np.where(np.isfinite(lo), lo, -1.0), np.where(np.isfinite(hi), hi, 1.0)
+            p = np.random.default_rng(0).uniform(lo, hi, (500, 3))
+            np.testing.assert_allclose(prog(p), obj._eval(p), rtol=1e-12, atol=1e-12, err_msg=f"{path.name} {name}")
+            if name == scene.results[-1] and prog.arithmetic:
+                arithmetic.add(path.stem)
+    # the molars hold an elevation map (an extern), the bracket its round joins
+    assert arithmetic == {"blend_gallery", "csg_classic", "hemisphere", "sheet_stretch", "tracking_square"}

@@ -449,7 +449,7 @@ class Join(Shape):
         return CLOSE(self, p) * (-1.0 if self.union else 1.0)
 
     def _interval(self, lo, hi):
-        ivs = [c._interval(lo, hi) for c in self.children]
+        ivs = [c.interval(lo, hi) for c in self.children]      # each operand's program
         flo = [np.clip(i[0], -BIG, BIG) for i in ivs]
         fhi = [np.clip(i[1], -BIG, BIG) for i in ivs]
         if self.join == "k":

@@ -250,8 +250,14 @@ class Tape:
 
 
 # -- running a tape with its externs -----------------------------------------------------------
-# An extern's coordinates are tapes of their own (often a bare x, y or z); its node is
-# evaluated by numpy there, and the values join the points as extra columns.
+# An extern's coordinates are a tape of their own (often bare x, y, z); its node is
+# evaluated by numpy there, and the values are handed to the kernels as an extra input.
+
+def _results(tape, a):
+    """The kernels' per-register outputs ``a (K, ...)`` in the order of ``tape.results``
+    (no copy where each result has its own register in order, as a Shape's one)."""
+    return a if len(tape.slots) == len(a) and np.array_equal(tape.slots, np.arange(len(a))) else a[tape.slots]
+
 
 def _run_values(tape, p):
     """The tape's results at ``p (N, 3)``: ``(K, N)``, its externs' nodes evaluated first."""
@@ -266,7 +272,7 @@ def _run_values(tape, p):
         p.flags.writeable = False          # always the read-only kernel: one compilation, not two
         with np.errstate(all="ignore"):
             run_values(p, ext, tape.code, tape.imm, tape.registers, out)
-    return out[tape.slots]
+    return _results(tape, out)
 
 
 def tape_values(tape, p):
@@ -278,7 +284,7 @@ def _run_intervals(tape, lo, hi):
     from .ops_kernel import run_intervals
     flo, fhi = np.empty((tape.slots.max() + 1, len(lo))), np.empty((tape.slots.max() + 1, len(lo)))
     if len(lo) == 0:
-        return flo[tape.slots], fhi[tape.slots]
+        return _results(tape, flo), _results(tape, fhi)
     if tape.externs:
         clo, chi = [lo], [hi]
         for node, coords in tape.externs:
@@ -295,7 +301,7 @@ def _run_intervals(tape, lo, hi):
     run_intervals(lo, hi, tape.code, tape.imm, tape.registers, flo, fhi)
     bad = np.isnan(flo) | np.isnan(fhi)
     flo[bad], fhi[bad] = -np.inf, np.inf
-    return flo[tape.slots], fhi[tape.slots]
+    return _results(tape, flo), _results(tape, fhi)
 
 
 def tape_intervals(tape, lo, hi):
@@ -309,7 +315,7 @@ def _run_gradients(tape, p):
     k = tape.slots.max() + 1
     val, grad = np.empty((k, len(p))), np.empty((k, len(p), 3))
     if len(p) == 0:
-        return val[tape.slots], grad[tape.slots]
+        return _results(tape, val), _results(tape, grad)
     if tape.externs:
         cols = [p]
         for node, coords in tape.externs:
@@ -325,7 +331,7 @@ def _run_gradients(tape, p):
     p = np.ascontiguousarray(p, dtype=np.float64)
     with np.errstate(all="ignore"):
         run_gradients(p, tape.code, tape.imm, tape.registers, val, grad)
-    return val[tape.slots], grad[tape.slots]
+    return _results(tape, val), _results(tape, grad)
 
 
 def tape_gradients(tape, p):
