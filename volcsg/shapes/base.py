@@ -207,6 +207,21 @@ def unit(value, name):
     return v / n
 
 
+def _central_differences(f, p, bounds, eps=None):
+    """``(f(p + eps e_k) - f(p - eps e_k)) / (2 eps)``; ``eps`` by default 1e-6 of the
+    largest finite extent of ``bounds`` (1e-6 where none is finite)."""
+    if eps is None:
+        ext = bounds[1] - bounds[0]
+        ext = ext[np.isfinite(ext)]
+        eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
+    g = np.empty_like(p)
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = eps
+        g[:, k] = (f(p + d) - f(p - d)) / (2 * eps)
+    return g
+
+
 def inside_box(p, lo, hi):
     """A box field: positive inside the box ``[lo, hi]``, negative outside.
 
@@ -325,16 +340,7 @@ class Shape:
         """This node's gradient at ``p (N, 3)`` by central differences of its own
         ``_eval`` (what a field program's ``extern`` row calls); ``eps`` as in
         :meth:`gradient`."""
-        if eps is None:
-            ext = self._bounds[1] - self._bounds[0]
-            ext = ext[np.isfinite(ext)]
-            eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
-        g = np.empty_like(p)
-        for k in range(3):
-            d = np.zeros(3)
-            d[k] = eps
-            g[:, k] = (self._eval_numpy(p + d) - self._eval_numpy(p - d)) / (2 * eps)
-        return g
+        return _central_differences(self._eval_numpy, p, self._bounds, eps)
 
     def _eval(self, p):
         raise NotImplementedError
@@ -420,16 +426,7 @@ class Shape:
         prog = self.program()
         if prog is not None and prog is not self and prog.arithmetic:
             return prog.gradient(p)
-        if eps is None:
-            ext = self._bounds[1] - self._bounds[0]
-            ext = ext[np.isfinite(ext)]
-            eps = 1e-6 * (float(ext.max()) if ext.size and ext.max() > 0 else 1.0)
-        g = np.empty_like(p)
-        for k in range(3):
-            d = np.zeros(3)
-            d[k] = eps
-            g[:, k] = (self(p + d) - self(p - d)) / (2 * eps)
-        return g
+        return _central_differences(self, p, self._bounds, eps)
 
     # -- bounds -----------------------------------------------------------------------
     @property
