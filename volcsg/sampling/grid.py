@@ -200,11 +200,11 @@ def sample(shape: Shape, voxel_size: float, bounds: Sequence[ArrayLike] | None =
         With ``stats`` holding ``voxel_size``, ``band``, ``block_size``,
         ``domain_index_box``, ``active_blocks``, ``domain_blocks``, ``active_leaves``,
         ``evaluated_points``, ``dense_points``, ``seconds_blocks``,
-        ``seconds_sampling`` and ``compiled`` (whether the values came from a tape:
-        :func:`volcsg.shapes.program.lower`'s, else
-        :func:`volcsg.shapes.tape.compile_shape`'s); for a lowered shape also
-        ``tape_lengths``: per octree level, the node edge in voxels, the nodes whose
-        interval held 0 and the mean length of the tape they hand their children.
+        ``seconds_sampling`` and ``compiled`` (whether the shape's field program is
+        opcodes throughout, sampled by the numba walk; False where it holds an extern,
+        sampled level by level); for such a walk also ``tape_lengths``: per octree
+        level, the node edge in voxels, the nodes whose interval held 0 and the mean
+        length of the tape they hand their children.
 
     Raises
     ------
