@@ -294,6 +294,52 @@ def test_ctrl_c_exits_130_one_line_nothing_written(tmp_path):
     assert not out.exists() or not os.listdir(out)
 
 
+def _joined(t):
+    t.join(2.0)                          # its item is done: only its last lines remain
+    return not t.is_alive()
+
+
+def test_ctrl_c_in_a_walk_waits_for_its_helper_threads():
+    # the main thread's item is interrupted while a helper still works on its own: the
+    # interrupt is raised only once the helper is done (a helper left in a numba kernel as
+    # the interpreter shut down crashed a CI run with -11)
+    import threading
+
+    from volcsg.shapes.ops_kernel import _on_threads
+    done = []
+
+    def item(w):
+        if threading.current_thread() is threading.main_thread():
+            time.sleep(0.05)
+            raise KeyboardInterrupt
+        time.sleep(0.4)                  # a helper in the middle of its kernel
+        done.append(w)
+
+    with pytest.raises(KeyboardInterrupt):
+        _on_threads(item, 2)
+    assert len(done) == 1
+    assert all(_joined(t) for t in threading.enumerate() if t.name == "volcsg-walk")
+    # the Ctrl-C lands while this thread waits for the helper: raised, once it is done
+    done.clear()
+    started = threading.Event()
+
+    def item2(w):
+        if threading.current_thread() is threading.main_thread():
+            started.wait(2.0)            # the helper holds the other item: this one waits in join
+            done.append("main")
+        else:
+            started.set()
+            time.sleep(0.4)
+            done.append("helper")
+    timer = threading.Timer(0.15, signal.pthread_kill, (threading.main_thread().ident, signal.SIGINT))
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        _on_threads(item2, 2)
+    timer.join()
+    assert sorted(done) == ["helper", "main"]
+    assert all(_joined(t) for t in threading.enumerate() if t.name == "volcsg-walk")
+
+
 def test_keyboard_interrupt_during_lazy_imports(monkeypatch, capsys):
     import volcsg.cli as cli
 

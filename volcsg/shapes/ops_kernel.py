@@ -35,8 +35,9 @@ def _on_threads(item, nw):
     this one among them (the walks are ``nogil`` kernels).  A ``prange`` over the items
     did the same, but numba compiles a parallel wrapper as a whole gufunc: 6-7 s a
     wrapper at the first run, for a loop of one call.  The helpers are daemon threads
-    made per call (the ``volcsg`` command joins every other thread before it exits); an
-    interrupt here stops them taking more items."""
+    made per call; an interrupt here stops them taking more items, and is raised only once
+    each has finished the item it holds: a helper still in a kernel while the interpreter
+    shuts down (``python -c`` with a Ctrl-C) crashed it (exit -11, once in a CI run)."""
     import threading
 
     threads = min(numba.get_num_threads(), nw)
@@ -60,15 +61,31 @@ def _on_threads(item, nw):
             except BaseException as e:       # noqa: BLE001 -- handed to the caller's thread
                 errors.append(e)
                 stop.append(True)
-    helpers = [threading.Thread(target=run, daemon=True, name="volcsg-walk") for _ in range(threads - 1)]
+
+    def helper(finished):
+        try:
+            run()
+        finally:
+            finished.set()
+    # each helper's own event, not Thread.join: a join interrupted by Ctrl-C leaves the
+    # thread reported dead while it still runs (CPython 3.11)
+    finished = [threading.Event() for _ in range(threads - 1)]
+    helpers = [threading.Thread(target=helper, args=(f,), daemon=True, name="volcsg-walk") for f in finished]
+    interrupted = None
     try:
         for t in helpers:
             t.start()
         run()
-        for t in helpers:
-            t.join()
     finally:
         stop.append(True)
+        for t, f in zip(helpers, finished):
+            while t.ident is not None and not f.is_set():
+                try:
+                    f.wait()
+                except KeyboardInterrupt as e:   # raised once every helper is done
+                    interrupted = interrupted or e
+        if interrupted is not None:
+            raise interrupted
     if errors:
         raise errors[0]
 
