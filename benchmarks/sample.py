@@ -312,18 +312,17 @@ def one(mode, scene_name, res):
         warm = volcsg.sample(shape, float((hi - lo).max()) / 64)
         volcsg.mesh(warm)
         r = {"voxel_size": h}
-        for engine in ("program",):
-            best = None
-            for _ in range(3):
-                t = time.perf_counter()
-                g = volcsg.sample(shape, h)
-                t1 = time.perf_counter()
-                m = volcsg.mesh(g)
-                t2 = time.perf_counter()
-                if best is None or t2 - t < best["seconds"]:
-                    best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": len(m.faces),
-                            "active_blocks": g.stats["active_blocks"], "volume": m.signed_volume}
-            r[engine] = best
+        best = None
+        for _ in range(3):
+            t = time.perf_counter()
+            g = volcsg.sample(shape, h)
+            t1 = time.perf_counter()
+            m = volcsg.mesh(g)
+            t2 = time.perf_counter()
+            if best is None or t2 - t < best["seconds"]:
+                best = {"seconds": t2 - t, "sample_s": t1 - t, "mesh_s": t2 - t1, "faces": len(m.faces),
+                        "active_blocks": g.stats["active_blocks"], "volume": m.signed_volume}
+        r["program"] = best
         t = time.perf_counter()
         rep = volcsg.validate(m)
         r["validate_s"] = time.perf_counter() - t

@@ -75,8 +75,8 @@ def project(shape, points, h, *, along=None, iters=4, max_step=None, gradient="c
 
 
 def _gradient(shape, x, f, h, kind):
-    """``grad f`` at ``x``: exact where the shape has a field program (forward mode),
-    else central differences of ``h / 4`` or forward ones of ``1e-3 h``."""
+    """``grad f`` at ``x``: exact where the shape's field program is all opcodes (forward
+    mode), else central differences of ``h / 4`` or forward ones of ``1e-3 h``."""
     if kind == "central" or shape.program().arithmetic:
         return shape.gradient(x, eps=0.25 * h)
     eps = 1e-3 * h

@@ -17,7 +17,6 @@ external node.  Importing this module (the package does) lends
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from . import csg as _csg
@@ -189,11 +188,6 @@ def value_gradient(shape, q):
     return prog(q), shape.gradient(q)          # central differences of the program's values
 
 
-def _fast(shape):
-    """``shape``'s fastest evaluator: its field program."""
-    return shape.program()
-
-
 def close(join, p, grad=False):
     """A round or chamfer ``join``'s distance outside at ``p`` (and its gradient, with
     ``grad``): of the union for a union, of the union of the complements for an
@@ -209,14 +203,14 @@ def _close(join, n, p, grad=False):
         v, g = value_gradient(last, q)
         return s * v, s * g
     if n == 1:
-        return at_last(p) if grad else s * _fast(last)._eval(p)
+        return at_last(p) if grad else s * last.program()._eval(p)
 
     def at_first(q):
         return _close(join, n - 1, q, grad=True)
     if grad:
         (ua, ga), (ub, gb) = at_first(p), at_last(p)
         return close_pair(p, ua, ub, at_first, at_last, join.radius, join.join == "chamfer", ga, gb)
-    ua, ub = _close(join, n - 1, p), s * _fast(last)._eval(p)
+    ua, ub = _close(join, n - 1, p), s * last.program()._eval(p)
     return close_pair(p, ua, ub, at_first, at_last, join.radius, join.join == "chamfer")
 
 

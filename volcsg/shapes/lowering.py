@@ -29,7 +29,8 @@ near a vertex's height, a box spanning copies) and tighten as the boxes shrink.
 
 Not lowered (each enters a program as an ``extern`` row, its own numpy value and
 interval): round and chamfer joins (they project onto their operands at other points),
-data and RBF fields, elevations, Volumes, grafts and space maps.
+data and RBF fields, elevations, Volumes and grafts.  (The space map's warp is registered
+beside its class: :func:`volcsg.fields.spacemap.lower_mapped`.)
 """
 from __future__ import annotations
 
