@@ -19,6 +19,7 @@ from volcsg.scene.expr import parse
 from volcsg.scene.load import load_scene
 from volcsg.shapes.csg import reach
 from volcsg.shapes.program import lower
+from numpy_fields import field
 
 PI = np.pi
 ROOT = Path(__file__).resolve().parent.parent
@@ -183,7 +184,7 @@ def test_the_new_nodes_lower(name):
     shape = _SHAPES[name]
     c = lower(shape)
     p = np.random.default_rng(11).uniform(-1.5, 1.5, (5000, 3))
-    assert np.allclose(c(p), shape._eval(p), rtol=1e-12, atol=1e-12)
+    assert np.allclose(c(p), field(shape, p), rtol=1e-12, atol=1e-12)
     assert c.arithmetic == (name not in EXTERN)
 
 

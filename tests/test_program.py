@@ -12,6 +12,7 @@ from volcsg.scene.load import load_scene
 from volcsg.shapes.ops import OPS, VAR_X, VAR_Y, VAR_Z
 from volcsg.shapes.base import Shape
 from volcsg.shapes.program import Builder, Program, lower, read_program, reference_values
+from numpy_fields import field
 
 RNG = np.random.default_rng(23)
 UNIT = ([-1, -1, -1], [1, 1, 1])
@@ -286,7 +287,7 @@ def test_lowered_csg_matches_the_tree():
     prog = lower(tree)
     assert prog is not None and prog.kind == "lowered"
     p = RNG.uniform(-1, 1, (2000, 3))
-    np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)     # numpy per node: the reference
+    np.testing.assert_allclose(prog(p), field(tree, p), atol=1e-12)     # numpy per node (tests/numpy_fields.py): the reference
     mixed = lower(Knob(0.4).translate([0.2, 0, 0]) | a)               # a numpy node: one extern
     assert len(mixed.tape.externs) == 1
     np.testing.assert_allclose(mixed(p), np.maximum(0.4 - np.linalg.norm(p - [0.2, 0, 0], axis=1),
@@ -306,23 +307,23 @@ def test_extern_values_intervals_and_gradients_through_a_map():
     prog = tree.program()
     assert len(prog.tape.externs) == 1 and prog.kind == "lowered"
     p = RNG.uniform(-1, 1, (3000, 3))
-    np.testing.assert_allclose(prog(p), tree._eval(p), atol=1e-12)
+    np.testing.assert_allclose(prog(p), field(tree, p), atol=1e-12)
     blo = RNG.uniform(-1, 0.8, (200, 3))
     bhi = blo + RNG.uniform(0, 0.2, (200, 3))
     flo, fhi = tree.interval(blo, bhi)
     assert np.isfinite(flo).all() and np.isfinite(fhi).all()
     for k in range(200):
-        v = tree._eval(blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k]))
+        v = field(tree, blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k]))
         assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), k
     val, grad = prog.value_gradient(p[:500])
     e = 1e-6
-    fd = np.stack([(tree._eval(p[:500] + e * np.eye(3)[k]) - tree._eval(p[:500] - e * np.eye(3)[k])) / (2 * e)
+    fd = np.stack([(field(tree, p[:500] + e * np.eye(3)[k]) - field(tree, p[:500] - e * np.eye(3)[k])) / (2 * e)
                    for k in range(3)], axis=1)
     close = np.all(np.abs(grad - fd) < 1e-4, axis=1)
     assert close.mean() > 0.97
     # inlined into a larger program, the extern comes along with its coordinates
     outer = lower(prog.translate([0.3, 0, 0]) & volcsg.box(1.5))
-    np.testing.assert_allclose(outer(p), np.minimum(tree._eval(p - [0.3, 0, 0]), volcsg.box(1.5)._eval(p)),
+    np.testing.assert_allclose(outer(p), np.minimum(field(tree, p - [0.3, 0, 0]), field(volcsg.box(1.5), p)),
                                atol=1e-12)
     # sampled level by level (the numba walk takes no extern): the same voxels as numpy
     g = volcsg.sample(tree, 0.05)
@@ -330,7 +331,7 @@ def test_extern_values_intervals_and_gradients_through_a_map():
     lo, hi = g.index_bbox()
     v = g.values(lo, hi - lo + 1)
     near = np.abs(v) < 0.99 * 3 * 0.05                     # the band's samples (else the background)
-    ref = tree._eval((np.argwhere(near) + lo) * 0.05)
+    ref = field(tree, (np.argwhere(near) + lo) * 0.05)
     assert near.sum() > 1000
     np.testing.assert_allclose(v[near], ref.astype(np.float32), rtol=1e-6, atol=1e-7)
 
@@ -444,7 +445,7 @@ def test_every_node_type_lowers_to_its_numpy_field(name):
     lo, hi = s.bounds
     lo, hi = np.where(np.isfinite(lo), lo, -1.5) - 0.2, np.where(np.isfinite(hi), hi, 1.5) + 0.2
     p = RNG.uniform(lo, hi, (3000, 3))
-    ref = s._eval(p)                                       # the numpy formulas: the reference
+    ref = field(s, p)                                       # the numpy formulas (tests/numpy_fields.py): the reference
     np.testing.assert_allclose(prog(p), ref, rtol=1e-12, atol=1e-12)
     assert s.program() is not None
     np.testing.assert_array_equal(s(p), prog(p))           # __call__ goes through the program
@@ -455,12 +456,12 @@ def test_every_node_type_lowers_to_its_numpy_field(name):
     flo, fhi = s.interval(blo, bhi)
     for k in range(100):
         q = blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k])
-        vals = s._eval(q)
+        vals = field(s, q)
         assert np.all(vals >= flo[k] - 1e-12) and np.all(vals <= fhi[k] + 1e-12), (name, k)
     # exact gradients against central differences of the numpy field, away from kinks
     g = s.gradient(p[:300])
     e = 1e-6
-    fd = np.stack([(s._eval(p[:300] + e * np.eye(3)[k]) - s._eval(p[:300] - e * np.eye(3)[k])) / (2 * e)
+    fd = np.stack([(field(s, p[:300] + e * np.eye(3)[k]) - field(s, p[:300] - e * np.eye(3)[k])) / (2 * e)
                    for k in range(3)], axis=1)
     close = np.all(np.abs(g - fd) < 1e-4, axis=1)
     assert close.mean() > 0.97, (name, close.mean())
@@ -471,7 +472,7 @@ def test_axis_aligned_primitives_are_bit_identical():
     for s in (volcsg.sphere(0.7, [0.1, 0.2, 0.3]), volcsg.box([1, 0.8, 0.6], rounding=0.1),
               volcsg.cylinder(0.3, 1.2, axis=[1, 0, 0]), volcsg.ellipsoid([0.5, 0.7, 0.9]),
               (volcsg.box(1.5) & volcsg.sphere(1.0)) - volcsg.cylinder(0.4, 3)):
-        np.testing.assert_array_equal(lower(s)(p), s._eval(p))
+        np.testing.assert_array_equal(lower(s)(p), field(s, p))
 
 
 def test_a_user_node_is_one_registration():

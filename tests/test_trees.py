@@ -1,6 +1,7 @@
-"""Every tree lowers to one field program (issue 32), held equal to the numpy evaluators
-of its nodes: opcodes where a node has an arithmetic form, an ``extern`` row (the node's
-own numpy value and interval at the coordinates the program hands it) elsewhere."""
+"""Every tree lowers to one field program (issue 32), held equal to an independent numpy
+evaluator of its nodes (tests/numpy_fields.py): opcodes where a node has an arithmetic
+form, an ``extern`` row (the node's own numpy value and interval at the coordinates the
+program hands it) elsewhere."""
 import pickle
 
 import cloudpickle
@@ -12,6 +13,7 @@ from volcsg.shapes import (blend_intersection, blend_union, box, complement, con
                            drill, ellipsoid, halfspace, intersection, offset, sphere, torus, union)
 from volcsg.shapes.base import Shape
 from volcsg.shapes.program import Program, lower
+from numpy_fields import field
 
 RTOL = ATOL = 1e-12
 
@@ -24,7 +26,7 @@ def assert_same(shape, p=None):
     c = lower(shape)
     assert isinstance(c, Program)
     p = points() if p is None else p
-    want, got = shape._eval(p), c(p)                      # numpy at the root, its operands' programs
+    want, got = field(shape, p), c(p)                     # numpy node by node (tests/numpy_fields.py)
     assert (want > 0).any() and (want < 0).any()          # the points span inside and outside
     assert np.allclose(got, want, rtol=RTOL, atol=ATOL), np.abs(got - want).max()
     assert_same_intervals(shape, c)
@@ -32,18 +34,17 @@ def assert_same(shape, p=None):
 
 
 def assert_same_intervals(shape, c, n=3000, seed=8):
-    """The program's intervals contain the values (the numpy ones at the root too) and
-    are finite wherever the numpy ones are."""
+    """The program's intervals contain the numpy values of random points of each box, and
+    an arithmetic program's are finite."""
     rng = np.random.default_rng(seed)
     lo = rng.uniform(-2.5, 2.5, (n, 3))
     hi = lo + rng.uniform(0.0, 1.0, (n, 3)) ** 2
-    (wlo, whi), (glo, ghi) = shape._interval(lo, hi), c.interval(lo, hi)
+    glo, ghi = c.interval(lo, hi)
     if c.arithmetic:
-        assert np.all(np.isfinite(glo) | ~np.isfinite(wlo)) and np.all(np.isfinite(ghi) | ~np.isfinite(whi))
+        assert np.all(np.isfinite(glo)) and np.all(np.isfinite(ghi))
     p = lo[:, None, :] + rng.uniform(0, 1, (n, 16, 3)) * (hi - lo)[:, None, :]
-    v = shape._eval(p.reshape(-1, 3)).reshape(n, 16)
-    for a, b in ((glo, ghi), (wlo, whi)):
-        assert np.all(a[:, None] <= v + 1e-9) and np.all(v <= b[:, None] + 1e-9)
+    v = field(shape, p.reshape(-1, 3)).reshape(n, 16)
+    assert np.all(glo[:, None] <= v + 1e-9) and np.all(v <= ghi[:, None] + 1e-9)
 
 
 PRIMITIVES = {
@@ -185,10 +186,10 @@ class Opaque(Shape):
         super().__init__(inner._bounds)
 
     def _eval(self, p):
-        return self.inner._eval(p)
+        return field(self.inner, p)                 # numpy node by node (tests/numpy_fields.py)
 
     def _interval(self, lo, hi):
-        return self.inner._interval(lo, hi)
+        return self.inner.interval(lo, hi)
 
 
 @pytest.mark.parametrize("name", ["classic", "molar"])
@@ -248,7 +249,7 @@ def test_every_shipped_scene_object_is_one_program():
             lo, hi = obj.bounds
             lo, hi = np.where(np.isfinite(lo), lo, -1.0), np.where(np.isfinite(hi), hi, 1.0)
             p = np.random.default_rng(0).uniform(lo, hi, (500, 3))
-            np.testing.assert_allclose(prog(p), obj._eval(p), rtol=1e-12, atol=1e-12, err_msg=f"{path.name} {name}")
+            np.testing.assert_allclose(prog(p), field(obj, p), rtol=1e-12, atol=1e-12, err_msg=f"{path.name} {name}")
             if name == scene.results[-1] and prog.arithmetic:
                 arithmetic.add(path.stem)
     # the molars hold an elevation map (an extern), the bracket its round joins

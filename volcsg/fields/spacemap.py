@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import BoundsError, ParameterError
 from ..shapes import program
-from ..shapes.base import Shape, inside_box
+from ..shapes.base import Shape
 from ..shapes.ops import POWI
 
 
@@ -514,9 +514,6 @@ class Mapped(Shape):
         self.child, self.map = shape, spacemap
         self.children = (shape,)
         super().__init__((lo, hi))
-
-    def _eval(self, p):
-        return np.minimum(self.child._eval(self.map.inverse(p)), inside_box(p, *self._bounds))
 
 
 def lower_mapped(s, b, xyz):

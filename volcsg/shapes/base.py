@@ -261,6 +261,12 @@ def box_corners(lo, hi):
     return np.where(sel[None, :, :], hi[:, None, :], lo[:, None, :])
 
 
+def _is_called(prog, node):
+    """Whether ``prog`` calls ``node`` itself (an ``extern`` row: the node has no
+    arithmetic form, so its own numpy ``_eval`` is its definition)."""
+    return any(n is node for n, _ in prog.tape.externs)
+
+
 class Shape:
     """Base class of every F-rep object.
 
@@ -269,9 +275,13 @@ class Shape:
     the constructors of :mod:`volcsg.shapes.primitives` and :mod:`volcsg.shapes.csg`
     (or the operators ``|``, ``&``, ``-``, ``~``) rather than with this class.
 
-    Subclasses implement ``_eval(p)`` on one block of points and set ``_bounds``;
-    they either declare ``lipschitz`` (a proven bound on ``|grad f|``) or override
-    ``_interval``.  ``distance_outside`` is True where ``f(p) <= -dist(p, solid)``
+    A built-in node's field is written once, as its lowering to opcodes
+    (:mod:`volcsg.shapes.lowering`); :meth:`program` compiles the tree and ``__call__``,
+    :meth:`interval` and :meth:`gradient` run it.  A subclass either registers a lowering
+    (:func:`volcsg.shapes.program.register`) or implements ``_eval(p)`` on one block of
+    points (an ``extern`` of the programs it is part of) and then declares
+    ``lipschitz`` (a proven bound on ``|grad f|``) or overrides ``_interval``; it sets
+    ``_bounds`` either way.  ``distance_outside`` is True where ``f(p) <= -dist(p, solid)``
     outside the solid (exact signed distance fields and their max-unions), which lets
     ``offset`` grow the bounds by the offset distance.
 
@@ -343,7 +353,13 @@ class Shape:
         return _central_differences(self._eval_numpy, p, self._bounds, eps)
 
     def _eval(self, p):
-        raise NotImplementedError
+        """``f`` at one block of points: a node with an arithmetic form (a lowering, see
+        :mod:`volcsg.shapes.lowering`) has no numpy twin and is evaluated by its own field
+        program; a node without one (a data field, a user's subclass) overrides this."""
+        prog = self.program()
+        if prog is None or _is_called(prog, self):
+            raise NotImplementedError(f"{type(self).__name__} has neither a lowering nor an _eval")
+        return prog._eval(p)
 
     def program(self) -> Program | None:
         """This shape's field program: the tree lowered to one
@@ -388,6 +404,9 @@ class Shape:
         return self._interval(lo, hi) if prog is None else prog._interval(lo, hi)
 
     def _interval(self, lo, hi):
+        prog = self.program()
+        if prog is not None and not _is_called(prog, self):     # a lowered node: its program's
+            return prog._interval(lo, hi)
         if self.lipschitz is None:
             n = len(lo)
             return np.full(n, -np.inf), np.full(n, np.inf)
@@ -677,8 +696,9 @@ class Transformed(Shape):
     -----
     Bounds: a diagonal ``A`` maps the child's box exactly (infinite entries stay
     infinite); otherwise a bounded child's 8 corners are mapped and boxed, and an
-    unbounded child gives an unbounded result.  Intervals evaluate the child over the
-    box around the 8 mapped corners of each query box.
+    unbounded child gives an unbounded result.  Intervals (of the lowering's opcodes)
+    bound the child over the box of each mapped query box: each local coordinate is a
+    sum of one term per world coordinate, so its interval is exact.
     """
 
     def __init__(self, child, a, t):
@@ -712,15 +732,3 @@ class Transformed(Shape):
     def _local(self, p):
         return (p - self.t) @ self.a_inv.T
 
-    def _eval(self, p):
-        return self.s * self.child._eval(self._local(p))
-
-    def local_box(self, lo, hi):
-        """The box ``(lo, hi)`` in the child's coordinates holding each world box
-        ``[lo, hi]`` (``(B, 3)`` arrays): the box of its eight mapped corners."""
-        c = self._local(box_corners(lo, hi).reshape(-1, 3)).reshape(-1, 8, 3)
-        return c.min(axis=1), c.max(axis=1)
-
-    def _interval(self, lo, hi):
-        flo, fhi = self.child._interval(*self.local_box(lo, hi))
-        return self.s * flo, self.s * fhi

@@ -134,25 +134,6 @@ class _NAry(Shape):
             self.lipschitz = max(lips)
         super().__init__(bounds)
 
-    def _fold(self, values, op):
-        acc = values[0]
-        for v in values[1:]:
-            acc = op(acc, v)
-        return acc
-
-    def _eval(self, p):
-        vals = [c._eval(p) for c in self.children]
-        if self.kind == "minmax":
-            return self._fold(vals, self._minmax)
-        return self._fold(vals, self._rfunc)
-
-    def _interval(self, lo, hi):
-        ivs = [c._interval(lo, hi) for c in self.children]
-        op = self._minmax if self.kind == "minmax" else self._rfunc
-        los = [np.clip(i[0], -BIG, BIG) for i in ivs]
-        his = [np.clip(i[1], -BIG, BIG) for i in ivs]
-        return self._fold(los, op), self._fold(his, op)
-
 
 class Union(_NAry):
     """Union node: the maximum of the operands' fields, or their R-union.
@@ -164,9 +145,6 @@ class Union(_NAry):
     with the largest operand constant (when all have one), and a distance outside when
     every operand is.  Built by :func:`union` or ``a | b``.
     """
-
-    _minmax = staticmethod(np.maximum)
-    _rfunc = staticmethod(r_union)
 
     def __init__(self, shapes, kind):
         super().__init__(shapes, kind, hull([s._bounds for s in shapes]))
@@ -182,9 +160,6 @@ class Intersection(_NAry):
     Bounds are the common part of the operands' bounds.  Built by
     :func:`intersection`, :func:`difference`, ``a & b`` or ``a - b``.
     """
-
-    _minmax = staticmethod(np.minimum)
-    _rfunc = staticmethod(r_intersection)
 
     def __init__(self, shapes, kind):
         super().__init__(shapes, kind, meet([s._bounds for s in shapes]))
@@ -202,21 +177,6 @@ class Complement(Shape):
         self.lipschitz = shape.lipschitz
         super().__init__((np.full(3, -np.inf), np.full(3, np.inf)))
 
-    def _eval(self, p):
-        return -self.child._eval(p)
-
-    def _interval(self, lo, hi):
-        a, b = self.child._interval(lo, hi)
-        return -b, -a
-
-
-def _sq_range(lo, hi):
-    """Range of ``x^2`` for ``x`` in ``[lo, hi]``."""
-    lo2, hi2 = lo * lo, hi * hi
-    top = np.maximum(lo2, hi2)
-    bottom = np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(lo2, hi2))
-    return bottom, top
-
 
 class Blend(Shape):
     """Pasko's blending union or intersection of two shapes.
@@ -228,25 +188,7 @@ class Blend(Shape):
     def __init__(self, a, b, a0, a1, a2, union_, bounds):
         self.children = (a, b)
         self.a0, self.a1, self.a2, self.union = a0, a1, a2, union_
-        self._r = r_union if union_ else r_intersection
         super().__init__(bounds)
-
-    def _disp(self, f1, f2):
-        return self.a0 / (1.0 + (f1 / self.a1) ** 2 + (f2 / self.a2) ** 2)
-
-    def _eval(self, p):
-        f1, f2 = (c._eval(p) for c in self.children)
-        return self._r(f1, f2) + self._disp(f1, f2)
-
-    def _interval(self, lo, hi):
-        (l1, h1), (l2, h2) = ((np.clip(x, -BIG, BIG) for x in c._interval(lo, hi))
-                              for c in self.children)
-        s1, t1 = _sq_range(l1, h1)
-        s2, t2 = _sq_range(l2, h2)
-        d_small = self.a0 / (1.0 + t1 / self.a1 ** 2 + t2 / self.a2 ** 2)
-        d_big = self.a0 / (1.0 + s1 / self.a1 ** 2 + s2 / self.a2 ** 2)
-        dlo, dhi = np.minimum(d_small, d_big), np.maximum(d_small, d_big)
-        return self._r(l1, l2) + dlo, self._r(h1, h2) + dhi
 
 
 class Offset(Shape):
@@ -263,13 +205,6 @@ class Offset(Shape):
         self.lipschitz = shape.lipschitz
         self.distance_outside = shape.distance_outside
         super().__init__(bounds)
-
-    def _eval(self, p):
-        return self.child._eval(p) + self.distance
-
-    def _interval(self, lo, hi):
-        a, b = self.child._interval(lo, hi)
-        return a + self.distance, b + self.distance
 
 
 def smooth_max(a, b, k):
@@ -444,16 +379,16 @@ class Join(Shape):
         return acc
 
     def _eval(self, p):
-        if self.join == "k":
-            return self._fold([c._eval(p) for c in self.children])
+        if self.join == "k":            # lowered (see lowering.lower_join): its program's
+            return super()._eval(p)
         return CLOSE(self, p) * (-1.0 if self.union else 1.0)
 
     def _interval(self, lo, hi):
+        if self.join == "k":
+            return super()._interval(lo, hi)
         ivs = [c.interval(lo, hi) for c in self.children]      # each operand's program
         flo = [np.clip(i[0], -BIG, BIG) for i in ivs]
         fhi = [np.clip(i[1], -BIG, BIG) for i in ivs]
-        if self.join == "k":
-            return self._fold(flo), self._fold(fhi)
         if self.union:          # between the plain union and hg_sdf's
             return self._fold(flo, lambda a, b, r: np.maximum(a, b)), self._fold(fhi)
         return self._fold(flo), self._fold(fhi, lambda a, b, r: np.minimum(a, b))

@@ -8,24 +8,22 @@ from the opcodes' rules, so a node type needs nothing else to be sampled with ta
 shortening, sliced, and differentiated exactly.  :func:`~volcsg.shapes.program.register`
 adds a user's own node type the same way.
 
-The operations are those of the nodes' numpy ``_eval`` in the same order (a dot product
-as ``(x a0 + y a1) + z a2``, a fold from the left), so values agree with them to
-rounding, and bit for bit for axis-aligned ones (but a half-space's dot product,
-which numpy hands to BLAS).  Two differ on purpose: the radial
-coordinate of the solids of revolution is written in the axis' frame,
-``|(d . u, d . v)|``, whose interval is the box's own (``|d - (d . a) a|`` repeats
-``d``, which interval arithmetic cannot see; the values agree to rounding); and a
-frustum's two sides are joined by ``ifge0`` (numpy's ``where(inside >= 0, ...)``).
+These are the only definitions of the built-in nodes' fields: no numpy twin stands
+beside them (the tests hold them to an independent numpy evaluator,
+``tests/numpy_fields.py``, written from the nodes' docstrings).  A dot product is
+``(x a0 + y a1) + z a2``, a fold goes from the left.  The radial coordinate of the solids
+of revolution is written in the axis' frame, ``|(d . u, d . v)|``, whose interval is the
+box's own (``|d - (d . a) a|`` repeats ``d``, which interval arithmetic cannot see); a
+frustum's two sides are joined by ``ifge0``.
 
 The warps (twist, bend, taper) and the twisted or tapered extrusions are written as
-their numpy maps: a rotation by ``cos``/``sin`` of ``k u``, a scale linear in z clipped
-by ``max``/``min``; their intervals then follow from the opcodes' (the numpy
-``_interval`` of the warp is the same interval arithmetic).
+their maps: a rotation by ``cos``/``sin`` of ``k u``, a scale linear in z clipped by
+``max``/``min``; their intervals then follow from the opcodes'.
 
 A polygon's sign is its crossings (``lt`` as 0/1, the flips a product of +-1) and a
 repeat's copies are about ``floor(p / spacing + 0.5)``: their values are the numpy ones
-bit for bit; their intervals are looser than the numpy ones (the crossing tests of a box
-near a vertex's height, a box spanning copies) and tighten as the boxes shrink.
+bit for bit; their intervals are loose near a vertex's height (the crossing tests of a
+box) and over a box spanning copies, and tighten as the boxes shrink.
 
 Not lowered (each enters a program as an ``extern`` row, its own numpy value and
 interval): round and chamfer joins (they project onto their operands at other points),

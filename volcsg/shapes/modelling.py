@@ -25,10 +25,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import ParameterError
-from .base import BIG, Shape, Transformed, number, positive, unit, vec3
+from .base import Shape, Transformed, number, positive, unit, vec3
 from .csg import Complement, Intersection, Join, Offset, Union, reach, reach_bounds
 from .primitives import HalfSpace
-from .intervals import abs_range, cos_range, mul, sin_range
 from .profiles import Profile
 
 
@@ -152,34 +151,6 @@ class Extrude(Shape):
         self.plain = plain
         super().__init__(((plo[0], plo[1], -self.h2), (phi[0], phi[1], self.h2)))
 
-    def _frame(self, z):
-        """Scale ``s`` and angle ``theta`` of the section at heights ``z``."""
-        u = (np.clip(z, -self.h2, self.h2) + self.h2) / self.height
-        return 1.0 + (self.taper - 1.0) * u, self.twist * u
-
-    def _eval(self, p):
-        x, y, z = p[:, 0], p[:, 1], p[:, 2]
-        if self.plain:
-            g = self.child._eval(np.stack([x, y, np.zeros_like(x)], axis=1))
-        else:
-            s, t = self._frame(z)
-            c, n = np.cos(t), np.sin(t)
-            q = np.stack([(c * x + n * y) / s, (c * y - n * x) / s, np.zeros_like(x)], axis=1)
-            g = s * self.child._eval(q)
-        return extrude_join(g, self.h2 - np.abs(z))
-
-    def _interval(self, lo, hi):
-        zlo, zhi = abs_range(lo[:, 2], hi[:, 2])
-        blo, bhi = self.h2 - zhi, self.h2 - zlo
-        if self.plain:
-            z0 = np.zeros(len(lo))
-            glo, ghi = self.child._interval(np.stack([lo[:, 0], lo[:, 1], z0], axis=1),
-                                            np.stack([hi[:, 0], hi[:, 1], z0], axis=1))
-        else:
-            glo, ghi = self._section_interval(lo, hi)
-        glo, ghi = np.clip(glo, -BIG, BIG), np.clip(ghi, -BIG, BIG)
-        return extrude_join(glo, blo), extrude_join(ghi, bhi)
-
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` (see :func:`~volcsg.shapes.csg.reach`).
 
@@ -191,20 +162,6 @@ class Extrude(Shape):
             return lo, hi, (lambda d: 0.0 * d)
         ratio = min(1.0, self.taper) / max(1.0, self.taper)
         return lo, hi, (lambda d: -ratio * d)
-
-    def _section_interval(self, lo, hi):
-        (s0, t0), (s1, t1) = self._frame(lo[:, 2]), self._frame(hi[:, 2])
-        slo, shi = np.minimum(s0, s1), np.maximum(s0, s1)
-        c, n = cos_range(np.minimum(t0, t1), np.maximum(t0, t1)), sin_range(np.minimum(t0, t1), np.maximum(t0, t1))
-        x, y = (lo[:, 0], hi[:, 0]), (lo[:, 1], hi[:, 1])
-        inv = (1.0 / shi, 1.0 / slo)
-        xa, xb = mul(x, c), mul(y, n)
-        ya, yb = mul(y, c), mul(x, n)
-        qx = mul((xa[0] + xb[0], xa[1] + xb[1]), inv)
-        qy = mul((ya[0] - yb[1], ya[1] - yb[0]), inv)
-        z0 = np.zeros(len(lo))
-        glo, ghi = self.child._interval(np.stack([qx[0], qy[0], z0], axis=1), np.stack([qx[1], qy[1], z0], axis=1))
-        return mul((np.clip(glo, -BIG, BIG), np.clip(ghi, -BIG, BIG)), (slo, shi))
 
 
 class Revolve(Shape):
@@ -223,17 +180,6 @@ class Revolve(Shape):
         self.lipschitz = child.lipschitz
         self.distance_outside = child.distance_outside and plo[0] + offset >= 0 and z_invariant(child)
         super().__init__(((-r, -r, plo[1]), (r, r, phi[1])))
-
-    def _eval(self, p):
-        rho = np.hypot(p[:, 0], p[:, 1]) - self.offset
-        return self.child._eval(np.stack([rho, p[:, 2], np.zeros(len(p))], axis=1))
-
-    def _interval(self, lo, hi):
-        near = np.hypot(np.clip(0.0, lo[:, 0], hi[:, 0]), np.clip(0.0, lo[:, 1], hi[:, 1]))
-        far = np.hypot(np.maximum(abs(lo[:, 0]), abs(hi[:, 0])), np.maximum(abs(lo[:, 1]), abs(hi[:, 1])))
-        z0 = np.zeros(len(lo))
-        return self.child._interval(np.stack([near - self.offset, lo[:, 2], z0], axis=1),
-                                    np.stack([far - self.offset, hi[:, 2], z0], axis=1))
 
 
 SHELL_SIDES = ("inside", "center", "outside")
@@ -258,17 +204,6 @@ class Shell(Shape):
         if bounds is None:
             bounds = child._bounds if side == "inside" else reach_bounds(self.reach_bound(), "shell")
         super().__init__(bounds)
-
-    def _wall(self, g):
-        return np.minimum(g - self.a, self.b - g)
-
-    def _eval(self, p):
-        return self._wall(self.child._eval(p))
-
-    def _interval(self, lo, hi):
-        glo, ghi = (np.clip(v, -BIG, BIG) for v in self.child._interval(lo, hi))
-        top = self._wall(np.clip(0.5 * (self.a + self.b), glo, ghi))
-        return np.minimum(self._wall(glo), self._wall(ghi)), top
 
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` (see :func:`~volcsg.shapes.csg.reach`)."""
@@ -310,41 +245,6 @@ class Repeat(Shape):
             lo = np.where(rep, clo + reach_lo, clo)
             hi = np.where(rep, chi - reach_lo, chi)
         super().__init__((lo, hi))
-
-    def _index(self, p):
-        safe = np.where(self.spacing > 0, self.spacing, 1.0)
-        return np.where(self.spacing > 0, np.floor(p / safe + 0.5), 0.0)
-
-    def _eval(self, p):
-        r = self._index(p)
-        out = None
-        for o in self.offsets:
-            v = self.child._eval(p - np.clip(r + o, -self.count, self.count) * self.spacing)
-            out = v if out is None else np.maximum(out, v)
-        return out
-
-    def _interval(self, lo, hi):
-        c = self.count
-        rlo, rhi = np.clip(self._index(lo), -c, c), np.clip(self._index(hi), -c, c)
-        ilo, ihi = np.clip(rlo + self.olo, -c, c), np.clip(rhi + self.ohi, -c, c)
-        jlo, jhi = np.clip(rhi + self.olo, -c, c), np.clip(rlo + self.ohi, -c, c)   # evaluated everywhere
-        span = ihi - ilo + 1
-        big = np.prod(span, axis=1) > MAX_COPIES
-        fhi, least = np.full(len(lo), -np.inf), np.full(len(lo), np.inf)
-        common, has_common = np.full(len(lo), -np.inf), np.zeros(len(lo), bool)
-        m = span[~big].max(axis=0).astype(int) if np.any(~big) else np.zeros(3, int)
-        for step in itertools.product(*[range(k) for k in m]):
-            idx = ilo + np.array(step)
-            ok = np.all(idx <= ihi, axis=1) & ~big
-            shift = idx * self.spacing
-            a, b = self.child._interval(lo - shift, hi - shift)
-            fhi = np.where(ok, np.maximum(fhi, b), fhi)
-            least = np.where(ok, np.minimum(least, a), least)
-            both = ok & np.all((idx >= jlo) & (idx <= jhi), axis=1)     # a copy every point evaluates
-            common = np.where(both, np.maximum(common, a), common)
-            has_common |= both
-        flo = np.where(has_common, common, least)
-        return np.where(big, -np.inf, flo), np.where(big, np.inf, fhi)
 
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` (see :func:`~volcsg.shapes.csg.reach`)."""

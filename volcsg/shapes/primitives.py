@@ -1,6 +1,7 @@
 """Primitive solids as exact (or 1-Lipschitz) signed distance fields, f > 0 inside.
 
-Each constructor checks its arguments and raises :class:`~volcsg.errors.ParameterError`
+Each node's field is written once, as its lowering to opcodes (:mod:`.lowering`); the
+classes hold the parameters and the bounds.  Each constructor checks its arguments and raises :class:`~volcsg.errors.ParameterError`
 naming the parameter.  ``center`` defaults to the origin and ``axis`` to +z.  All
 primitives are 1-Lipschitz, so the sparse sampler's block test ``|f(c)| > r`` is a
 proof; those that are exact distance fields outside also set ``distance_outside``.
@@ -46,15 +47,6 @@ class Sphere(_Primitive):
         self.radius, self.center = radius, center
         super().__init__((center - radius, center + radius))
 
-    def _eval(self, p):
-        return self.radius - np.linalg.norm(p - self.center, axis=1)
-
-    def _interval(self, lo, hi):
-        # exact: nearest and farthest points of each box from the centre
-        near = np.linalg.norm(np.clip(self.center, lo, hi) - self.center, axis=1)
-        far = np.linalg.norm(np.maximum(np.abs(lo - self.center), np.abs(hi - self.center)), axis=1)
-        return self.radius - far, self.radius - near
-
 
 class Box(_Primitive):
     """Rounded axis-aligned box field: the exact signed distance.
@@ -67,21 +59,10 @@ class Box(_Primitive):
         self.half, self.center, self.rounding = size / 2, center, rounding
         super().__init__((center - size / 2, center + size / 2))
 
-    def _eval(self, p):
-        q = np.abs(p - self.center) - (self.half - self.rounding)
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-        inside = np.minimum(q.max(axis=1), 0.0)
-        return self.rounding - outside - inside
-
 
 class _Axial(_Primitive):
-    """Helper for solids of revolution: local (rho, z) about ``center`` and ``axis``."""
-
-    def _rz(self, p):
-        d = p - self.center
-        z = d @ self.axis
-        rho = np.linalg.norm(d - z[:, None] * self.axis, axis=1)
-        return rho, z
+    """Solids of revolution about ``center`` and ``axis`` (their lowerings write the
+    radial and axial coordinates, ``lowering._rz``)."""
 
 
 class Cylinder(_Axial):
@@ -96,44 +77,11 @@ class Cylinder(_Axial):
         self.radius, self.h2, self.center, self.axis = radius, height / 2, center, axis
         super().__init__(_axis_bounds(center, axis, -height / 2, height / 2, radius))
 
-    def _eval(self, p):
-        rho, z = self._rz(p)
-        d = np.stack([rho - self.radius, np.abs(z) - self.h2], axis=1)
-        return -(np.minimum(d.max(axis=1), 0.0) + np.linalg.norm(np.maximum(d, 0.0), axis=1))
-
-
-def _segment(rho, z, r0, z0, r1, z1):
-    """Distance from ``(rho, z)`` to the segment ``(r0, z0)-(r1, z1)`` of the half-plane
-    (non-degenerate)."""
-    er, ez = r1 - r0, z1 - z0
-    t = np.clip(((rho - r0) * er + (z - z0) * ez) / (er * er + ez * ez), 0.0, 1.0)
-    dr = rho - (r0 + t * er)
-    dz = z - (z0 + t * ez)
-    return np.sqrt(dr * dr + dz * dz)
-
-
-def frustum(rho, z, z0, a, z1, b, length):
-    """Exact signed distance (F-rep) of the frustum from radius ``a`` at ``z = z0`` to
-    ``b >= 0`` at ``z1 > z0``, in the axial coordinates ``(rho, z)`` of a point.
-
-    Inside (a convex trapezoid of the half-plane), the distance to the nearest of the
-    side and the two caps; outside, minus the distance to the nearest of the three
-    boundary segments (the top one only when ``b > 0``).  ``length`` is
-    ``hypot(z1 - z0, b - a)``.
-    """
-    hz, dr = z1 - z0, b - a
-    side = (hz * (a - rho) + dr * (z - z0)) / length
-    inside = np.minimum(np.minimum(side, z - z0), z1 - z)
-    out = np.minimum(_segment(rho, z, 0.0, z0, a, z0), _segment(rho, z, a, z0, b, z1))
-    if b > 0:
-        out = np.minimum(out, _segment(rho, z, 0.0, z1, b, z1))
-    return np.where(inside >= 0, inside, -out)
-
 
 class Cone(_Axial):
     """Frustum from radius ``r0`` at the base (``center``) to ``r1`` at ``center + height*axis``.
 
-    The exact signed distance (:func:`frustum`): inside, the distance to the nearest of
+    The exact signed distance (``lowering._frustum``): inside, the distance to the nearest of
     the side cone and the two cap planes; outside, to the nearest of the side and cap
     segments in the axial half-plane, so it is exact beyond the rims and the apex too.
     Built by :func:`cone`.
@@ -143,10 +91,6 @@ class Cone(_Axial):
         self.r0, self.r1, self.height, self.center, self.axis = radius, top_radius, height, center, axis
         self.length = float(np.hypot(height, top_radius - radius))
         super().__init__(_axis_bounds(center, axis, 0.0, height, max(radius, top_radius)))
-
-    def _eval(self, p):
-        rho, z = self._rz(p)
-        return frustum(rho, z, 0.0, self.r0, self.height, self.r1, self.length)
 
 
 class Torus(_Axial):
@@ -160,10 +104,6 @@ class Torus(_Axial):
         self.major, self.minor, self.center, self.axis = major, minor, center, axis
         super().__init__(_axis_bounds(center, axis, -minor, minor, major + minor))
 
-    def _eval(self, p):
-        rho, z = self._rz(p)
-        return self.minor - np.hypot(rho - self.major, z)
-
 
 class Ellipsoid(Shape):
     """``f = min(r) * (1 - |(p - c) / r|)``: 1-Lipschitz, exact on the surface.
@@ -176,9 +116,6 @@ class Ellipsoid(Shape):
     def __init__(self, radii, center):
         self.radii, self.center = radii, center
         super().__init__((center - radii, center + radii))
-
-    def _eval(self, p):
-        return self.radii.min() * (1.0 - np.linalg.norm((p - self.center) / self.radii, axis=1))
 
 
 class HalfSpace(_Primitive):
@@ -199,9 +136,6 @@ class HalfSpace(_Primitive):
                     lo[k] = point[k]
         super().__init__((lo, hi))
 
-    def _eval(self, p):
-        return (self.point - p) @ self.normal
-
 
 class Drill(_Axial):
     """A drill-hole solid: shank from ``entry`` along ``direction``, then the tip.
@@ -209,7 +143,7 @@ class Drill(_Axial):
     ``depth`` is the distance from ``entry`` to the deepest point of the tip.  The
     field is the max-union of a capped cylinder (the shank, from ``z = 0`` to the
     tip's start) and the tip: a ball of the drill's radius (``"ball"``), a cone of the
-    included tip angle (``"cone"``, the exact :func:`frustum` distance of a cone with its
+    included tip angle (``"cone"``, the exact frustum distance of a cone with its
     apex at ``depth``), or nothing (``"flat"``).  It is 1-Lipschitz and, a max-union of
     exact distances, exact outside for every tip.
     Built by :func:`drill`.
@@ -227,17 +161,6 @@ class Drill(_Axial):
         else:
             self.shank = depth
         super().__init__(_axis_bounds(entry, direction, 0.0, depth, r))
-
-    def _eval(self, p):
-        rho, z = self._rz(p)
-        zc = z - self.shank / 2
-        d = np.stack([rho - self.radius, np.abs(zc) - self.shank / 2], axis=1)
-        f = -(np.minimum(d.max(axis=1), 0.0) + np.linalg.norm(np.maximum(d, 0.0), axis=1))
-        if self.tip == "ball":
-            f = np.maximum(f, self.radius - np.hypot(rho, z - self.shank))
-        elif self.tip == "cone":
-            f = np.maximum(f, frustum(rho, z, self.shank, self.radius, self.depth, 0.0, self.length))
-        return f
 
 
 # -- public constructors (checked) ------------------------------------------------------

@@ -52,7 +52,8 @@ def vec2(value, name):
 class Profile(Shape):
     """Base of the 2-D profiles: ``f(x, y, z) = g(x, y)``, bounds infinite along z.
 
-    Subclasses implement ``_eval2(x, y)`` on ``(N,)`` arrays and pass their x-y box.
+    Subclasses pass their x-y box; each built-in profile's field is its lowering
+    (:mod:`.lowering`), written once.
 
     Parameters
     ----------
@@ -66,15 +67,6 @@ class Profile(Shape):
     def __init__(self, lo, hi):
         super().__init__(((lo[0], lo[1], -np.inf), (hi[0], hi[1], np.inf)))
 
-    def _eval(self, p):
-        return self._eval2(p[:, 0], p[:, 1])
-
-    def _interval(self, lo, hi):
-        c = 0.5 * (lo + hi)
-        r = 0.5 * np.hypot(hi[:, 0] - lo[:, 0], hi[:, 1] - lo[:, 1])
-        v = self._eval2(c[:, 0], c[:, 1])
-        return v - r, v + r
-
 
 class Circle(Profile):
     """Disc ``g = radius - |(x, y) - center|``; built by :func:`circle`."""
@@ -82,9 +74,6 @@ class Circle(Profile):
     def __init__(self, radius, center):
         self.radius, self.center = radius, center
         super().__init__(center - radius, center + radius)
-
-    def _eval2(self, x, y):
-        return self.radius - np.hypot(x - self.center[0], y - self.center[1])
 
 
 class Rectangle(Profile):
@@ -98,12 +87,6 @@ class Rectangle(Profile):
         self.half, self.center, self.rounding = size / 2, center, rounding
         super().__init__(center - size / 2, center + size / 2)
 
-    def _eval2(self, x, y):
-        qx = np.abs(x - self.center[0]) - (self.half[0] - self.rounding)
-        qy = np.abs(y - self.center[1]) - (self.half[1] - self.rounding)
-        outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-        return self.rounding - outside - np.minimum(np.maximum(qx, qy), 0.0)
-
 
 class Polygon(Profile):
     """A simple polygon, the exact 2-D signed distance (even-odd inside); built by :func:`polygon`.
@@ -115,22 +98,6 @@ class Polygon(Profile):
     def __init__(self, vertices):
         self.vertices = vertices
         super().__init__(vertices.min(axis=0), vertices.max(axis=0))
-
-    def _eval2(self, x, y):
-        v = self.vertices
-        d2 = np.full(len(x), np.inf)
-        sign = np.ones(len(x))
-        for i in range(len(v)):
-            vi, vj = v[i], v[i - 1]
-            ex, ey = vj - vi
-            wx, wy = x - vi[0], y - vi[1]
-            t = np.clip((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0, 1.0)
-            bx, by = wx - ex * t, wy - ey * t
-            d2 = np.minimum(d2, bx * bx + by * by)
-            c1, c2, c3 = y >= vi[1], y < vj[1], ex * wy > ey * wx
-            flip = (c1 & c2 & c3) | (~c1 & ~c2 & ~c3)
-            sign = np.where(flip, -sign, sign)
-        return -sign * np.sqrt(d2)
 
 
 # -- public constructors (checked) ---------------------------------------------------------

@@ -1,10 +1,10 @@
 """Space warps (HyperFun's space-map primitives, ``sdf``'s deformations): twist, bend, taper.
 
 Each evaluates its child at mapped points, ``f(p) = child(w(p))`` (times the taper's
-scale), so the field is no longer a distance.  Bounds are proven from the child's box;
-intervals from interval arithmetic on the map (:mod:`.intervals`): the box of ``w``
-over a query box, then the child's interval over it.  Their field programs write
-the same maps in opcodes (:func:`~.lowering.lower_rotational`, ``lower_taper``).
+scale), so the field is no longer a distance.  Bounds are proven from the child's box.
+Their fields are written once, as opcodes (:func:`~.lowering.lower_rotational`,
+``lower_taper``), whose interval rules bound the map over a query box and then the
+child over the mapped box.
 
 * :func:`twist`: rotate each z-slice by ``k z`` radians about the z axis (``sdf``);
 * :func:`bend`: rotate each x-slice by ``k x`` radians about the z axis (``sdf``'s
@@ -16,15 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from .base import BIG, Shape, number, positive
-from .intervals import cos_range, mul, sin_range
-
-
-def _rotate_box(x, y, t):
-    """Box of ``R(t) (x, y)`` for x, y, t intervals: ``(x c - y s, x s + y c)``."""
-    c, s = cos_range(*t), sin_range(*t)
-    xc, ys, xs, yc = mul(x, c), mul(y, s), mul(x, s), mul(y, c)
-    return (xc[0] - ys[1], xc[1] - ys[0]), (xs[0] + yc[0], xs[1] + yc[1])
+from .base import Shape, number, positive
 
 
 class Rotational(Shape):
@@ -39,20 +31,6 @@ class Rotational(Shape):
         lo, hi = child._bounds
         r = float(np.hypot(max(abs(lo[0]), abs(hi[0])), max(abs(lo[1]), abs(hi[1]))))
         super().__init__(((-r, -r, lo[2]), (r, r, hi[2])))
-
-    def _eval(self, p):
-        t = self.k * p[:, self.along]
-        c, s = np.cos(t), np.sin(t)
-        x, y = p[:, 0], p[:, 1]
-        return self.child._eval(np.stack([c * x - s * y, s * x + c * y, p[:, 2]], axis=1))
-
-    def _interval(self, lo, hi):
-        k = self.k
-        t = (np.minimum(k * lo[:, self.along], k * hi[:, self.along]),
-             np.maximum(k * lo[:, self.along], k * hi[:, self.along]))
-        qx, qy = _rotate_box((lo[:, 0], hi[:, 0]), (lo[:, 1], hi[:, 1]), t)
-        return self.child._interval(np.stack([qx[0], qy[0], lo[:, 2]], axis=1),
-                                    np.stack([qx[1], qy[1], hi[:, 2]], axis=1))
 
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` (see :func:`~volcsg.shapes.csg.reach`): the
@@ -77,23 +55,6 @@ class Taper(Shape):
             blo = np.minimum(lo[:2] * s[0], lo[:2] * s[1])
             bhi = np.maximum(hi[:2] * s[0], hi[:2] * s[1])
         super().__init__(((blo[0], blo[1], lo[2]), (bhi[0], bhi[1], hi[2])))
-
-    def _scale(self, z):
-        u = np.clip((z - self.z0) / (self.z1 - self.z0), 0.0, 1.0)
-        return 1.0 + (self.factor - 1.0) * u
-
-    def _eval(self, p):
-        s = self._scale(p[:, 2])
-        return s * self.child._eval(np.stack([p[:, 0] / s, p[:, 1] / s, p[:, 2]], axis=1))
-
-    def _interval(self, lo, hi):
-        s0, s1 = self._scale(lo[:, 2]), self._scale(hi[:, 2])
-        s = (np.minimum(s0, s1), np.maximum(s0, s1))
-        inv = (1.0 / s[1], 1.0 / s[0])
-        qx, qy = mul((lo[:, 0], hi[:, 0]), inv), mul((lo[:, 1], hi[:, 1]), inv)
-        glo, ghi = self.child._interval(np.stack([qx[0], qy[0], lo[:, 2]], axis=1),
-                                        np.stack([qx[1], qy[1], hi[:, 2]], axis=1))
-        return mul((np.clip(glo, -BIG, BIG), np.clip(ghi, -BIG, BIG)), s)
 
     def reach_bound(self):
         """The proven reach ``(lo, hi, phi)`` (see :func:`~volcsg.shapes.csg.reach`):
