@@ -32,15 +32,17 @@ The hole is then filled with the warped model's material inside the grown region
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import TemplateError
+from ..errors import ParameterError, TemplateError
 from ..fields.points import poisson_subsample, vertex_normals
 from ..fields.spacemap import SpaceMap
 from ..pipeline import sample_mesh
+from ..sampling.volumes import from_mesh
 from ..util import unit
 from .measures import neighbour_sums
 from .projection import project
@@ -78,6 +80,16 @@ NONRIGID_SPACING = 0.06
 # a far node whose projection onto the model moved further than this share of the extent,
 # or did not reach the model's surface, is left out (a part the model does not have)
 NONRIGID_MAX_MOVE = 0.04
+# a node is projected onto the model by at most PROJECT_STEPS Newton steps of PROJECT_STEP
+# voxels (:func:`_onto`), so the model's field must be a distance (a non-vanishing
+# gradient) that far from its surface, MODEL_REACH voxels with a margin: a mesh's
+# narrow-band level set is clamped 3 voxels out (0.12 mm on a real crown, whose mirrored
+# contralateral tooth lies 0.3-0.4 mm from it), where the projections stalled at the
+# step cap (the rim's nodes 1.44 mm off the model) and the real molar's hole came out at
+# 0.6-1.1 mm; such a model is fitted on its own mesh's level set with that band
+PROJECT_STEPS = 6
+PROJECT_STEP = 4.0
+MODEL_REACH = PROJECT_STEPS * PROJECT_STEP + 2.0
 
 
 @dataclass(frozen=True)
@@ -352,7 +364,7 @@ def _refuse(rms, overlap, s, angle, stretch, extent, tol, last):
 def _onto(shape, p, normals, h):
     """Points of ``shape``'s surface reached from ``p`` along ``normals``: six Newton
     steps of at most 4 voxels (:func:`~volcsg.restoration.projection.project`)."""
-    return project(shape, p, h, along=normals, iters=6, max_step=4 * h)[0]
+    return project(shape, p, h, along=normals, iters=PROJECT_STEPS, max_step=PROJECT_STEP * h)[0]
 
 
 def _off_surface(shape, x, h):
@@ -538,6 +550,56 @@ def surface_points(shape, voxel_size, cluster=None):
     """
     _, m = sample_mesh(shape, voxel_size, cluster=cluster)
     return m.vertices, vertex_normals(m)[0]
+
+
+# (id, voxel size) -> (weak reference, result): the last few templates' (a fill and its
+# prediction share one)
+_FITTING_MODELS = {}
+
+
+def fitting_model(template, voxel_size, cluster=None):
+    """The template as the fit needs it, and its surface samples: the template itself
+    where its field is a distance out to ``MODEL_REACH`` voxels from its surface (its
+    gradient does not vanish there), else the level set of its own mesh at
+    ``voxel_size`` with a band of ``MODEL_REACH`` voxels (a mesh's narrow-band level
+    set, clamped a few voxels out, cannot take a node projected from further away).
+
+    The result of the last few templates is kept while they live (``method="auto"``
+    fits each model twice, for its fill and its prediction); never change it.
+
+    Returns
+    -------
+    model : Shape
+    points, normals : (P, 3) ndarray of float64
+        As :func:`surface_points` gives them.
+    """
+    key = (id(template), float(voxel_size))
+    hit = _FITTING_MODELS.get(key)
+    if hit is not None and hit[0]() is template:
+        return hit[1]
+    _, m = sample_mesh(template, voxel_size, cluster=cluster)
+    points, normals = m.vertices, vertex_normals(m)[0]
+    model = template
+    if not _distance_reaches(template, points, normals, MODEL_REACH * voxel_size, voxel_size):
+        try:
+            model = from_mesh(m, voxel_size=voxel_size, band=MODEL_REACH)
+        except ParameterError:          # a band beyond the memory budget: the model as given
+            model = template
+    while len(_FITTING_MODELS) >= 4:
+        _FITTING_MODELS.pop(next(iter(_FITTING_MODELS)))
+    _FITTING_MODELS[key] = (weakref.ref(template), (model, points, normals))
+    return model, points, normals
+
+
+def _distance_reaches(shape, points, normals, reach, h, count=512):
+    """Whether ``shape``'s field keeps its gradient ``reach`` off its surface: at
+    ``count`` of its surface samples moved ``reach`` out and in along their normals,
+    the median gradient length is at least a tenth of that on the surface (a clamped
+    band's is zero)."""
+    pick = np.linspace(0, len(points) - 1, min(count, len(points))).round().astype(int)
+    p, n = points[pick], normals[pick]
+    glen = [np.linalg.norm(shape.gradient(x, eps=0.25 * h), axis=1) for x in (p, p + reach * n, p - reach * n)]
+    return bool(np.median(np.concatenate(glen[1:])) >= 0.1 * np.median(glen[0]))
 
 
 def warped_surface(spacemap, points, normals, iters=4):
