@@ -170,3 +170,28 @@ def test_template_scene_that_cannot_align_exits_2_and_writes_nothing(tmp_path, c
     err = capsys.readouterr().err
     assert "reconstruct.template" in err and "cannot be aligned" in err and "Traceback" not in err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_narrow_band_model_is_fitted_on_a_band_its_nodes_reach():
+    # a mesh's level set holds distances 3 voxels out and is clamped beyond: a node of the
+    # warp projected from further away (a real model lies 8-10 voxels off the patient) found
+    # no gradient there and walked off; the fit takes the model's mesh's level set with a
+    # band as wide as the projection's steps reach, and keeps a distance field as it is
+    from volcsg.restoration.template import MODEL_REACH, _onto, fitting_model
+    from volcsg.sampling.volumes import from_mesh
+
+    ball = volcsg.sphere(1.0)
+    narrow = from_mesh(volcsg.mesh(volcsg.sample(ball, H)), voxel_size=H)
+    model, pts, nrm = fitting_model(narrow, H)
+    assert model is not narrow and fitting_model(ball, H)[0] is ball
+    assert fitting_model(narrow, H)[0] is model                     # a fill and its prediction share it
+    assert MODEL_REACH > 20
+    pick = slice(None, None, 40)
+    for off in (8.0, -8.0):                                         # outside the model, and inside
+        start = pts[pick] + off * H * nrm[pick]
+        err = {}
+        for name, shape in (("narrow", narrow), ("fitted", model)):
+            q = _onto(shape, start, nrm[pick], H)                   # along the (outward) normals
+            err[name] = np.median(np.abs(np.linalg.norm(q, axis=1) - 1.0))
+        assert err["fitted"] < 0.1 * H, err
+        assert err["narrow"] > 3 * H, err                           # what the old fit did
