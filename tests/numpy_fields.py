@@ -13,7 +13,7 @@ import numpy as np
 from volcsg.fields.spacemap import Mapped
 from volcsg.shapes.base import Transformed, inside_box
 from volcsg.shapes.csg import Blend, Complement, Intersection, Join, Offset, Union, smooth_max, smooth_min
-from volcsg.shapes.modelling import Extrude, Repeat, Revolve, Shell, extrude_join
+from volcsg.shapes.modelling import Extrude, Repeat, Revolve, Shell
 from volcsg.shapes.primitives import (Box, Cone, Cylinder, Drill, Ellipsoid, HalfSpace, Sphere, Torus)
 from volcsg.shapes.profiles import Circle, Polygon, Rectangle
 from volcsg.shapes.program import Program, reference_values
@@ -62,6 +62,11 @@ def _polygon(v, x, y):
         c1, c2, c3 = y >= vi[1], y < vj[1], ex * wy > ey * wx
         sign = np.where((c1 & c2 & c3) | (~c1 & ~c2 & ~c3), -sign, sign)
     return -sign * np.sqrt(d2)
+
+
+def extrude_join(a, b):
+    """A prism's exact distance from its section's ``a`` and its slab's ``b``."""
+    return np.maximum(np.minimum(a, b), 0.0) - np.hypot(np.maximum(-a, 0.0), np.maximum(-b, 0.0))
 
 
 def _r(a, b, union):

@@ -114,3 +114,24 @@ def test_join_gradients_and_pickling():
     assert np.mean(np.all(np.abs(g - fd) < 1e-3, axis=1)) > 0.95
     again = pickle.loads(pickle.dumps(part))                # for cluster tiles
     np.testing.assert_array_equal(again(p), part(p))
+
+
+def test_a_join_called_by_a_program_hands_in_its_own_gradient():
+    # a round join over a data field is an extern of the programs around it: a tree above
+    # it (a complement, a transform) chains the join's own gradient (from its operands'),
+    # not central differences of the join
+    x = np.linspace(-1, 1, 41)
+    X, Y = np.meshgrid(x, x)
+    hill = volcsg.elevation(0.5 + 0.3 * np.cos(np.pi * X / 2) * np.cos(np.pi * Y / 2), x[1] - x[0],
+                            origin=(-1, -1, 0), base=0.1)
+    join = volcsg.union(hill, volcsg.sphere(0.3, center=(0.0, 0.0, 0.8)), round=0.15)
+    tree = (~join).translate((0.1, -0.2, 0.05))
+    assert [n for n, _ in tree.program().tape.externs] == [join]
+    p = np.random.default_rng(4).uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 1.2], (400, 3))
+    v, g = value_gradient(tree, p)
+    jv, jg = join._value_gradient_numpy(p - [0.1, -0.2, 0.05])
+    np.testing.assert_array_equal(v, -jv)
+    np.testing.assert_array_equal(g, -jg)
+    e = 1e-6
+    fd = np.stack([(tree(p + e * np.eye(3)[k]) - tree(p - e * np.eye(3)[k])) / (2 * e) for k in range(3)], axis=1)
+    assert np.mean(np.all(np.abs(g - fd) < 1e-3, axis=1)) > 0.9

@@ -352,6 +352,12 @@ class Shape:
         :meth:`gradient`."""
         return _central_differences(self._eval_numpy, p, self._bounds, eps)
 
+    def _value_gradient_numpy(self, p):
+        """This node's values and gradients at ``p (N, 3)`` as a field program's
+        ``extern`` row takes them: :meth:`_eval_numpy` and central differences of it (a
+        node whose gradient has a better form overrides this)."""
+        return self._eval_numpy(p), self._gradient_numpy(p)
+
     def _eval(self, p):
         """``f`` at one block of points: a node with an arithmetic form (a lowering, see
         :mod:`volcsg.shapes.lowering`) has no numpy twin and is evaluated by its own field

@@ -383,6 +383,13 @@ class Join(Shape):
             return super()._eval(p)
         return CLOSE(self, p) * (-1.0 if self.union else 1.0)
 
+    def _value_gradient_numpy(self, p):
+        if self.join == "k":
+            return super()._value_gradient_numpy(p)
+        s = -1.0 if self.union else 1.0          # round and chamfer: from the operands'
+        v, g = CLOSE(self, p, grad=True)
+        return s * v, s * g
+
     def _interval(self, lo, hi):
         if self.join == "k":
             return super()._interval(lo, hi)

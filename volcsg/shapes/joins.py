@@ -20,9 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import csg as _csg
-from .base import Transformed
-from .csg import Complement, Join, chamfer_min, round_min
-from .modelling import Extrude, extrude_join
+from .csg import chamfer_min, round_min
 
 #: Projection steps of a round or chamfer join, at most (see :func:`close_pair`): each
 #: evaluates both operands' values and gradients at the points still moving.
@@ -160,12 +158,11 @@ def close_pair(p, ua, ub, at_a, at_b, r, chamfer, ga=None, gb=None):
 
 
 def value_gradient(shape, q):
-    """``shape``'s values and gradients at ``q``.
-
-    In one pass of its field program where it has one; through the rule of its node
-    type where :data:`RULES` has one (the round and chamfer joins, complements,
-    transforms, plain extrusions: from their operands'); else its program's values and
-    central differences of them (:meth:`Shape.gradient`).
+    """``shape``'s values and gradients at ``q``: one forward-mode pass of its field
+    program, exact through every opcode; an ``extern`` node's own value and gradient
+    enter it through the Jacobian of its coordinates (a round or chamfer join's from
+    its operands, :meth:`~volcsg.shapes.csg.Join._value_gradient_numpy`; any other's by
+    central differences of its numpy field).
 
     Parameters
     ----------
@@ -177,15 +174,7 @@ def value_gradient(shape, q):
     values : (N,) ndarray of float64
     grad : (N, 3) ndarray of float64
     """
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    prog = shape.program()
-    if prog.arithmetic:
-        return prog.value_gradient(q)
-    rule = RULES.get(type(shape))
-    out = rule(shape, q) if rule is not None else None
-    if out is not None:
-        return out
-    return prog(q), shape.gradient(q)          # central differences of the program's values
+    return shape.program().value_gradient(np.ascontiguousarray(q, dtype=np.float64))
 
 
 def close(join, p, grad=False):
@@ -213,45 +202,5 @@ def _close(join, n, p, grad=False):
     ua, ub = _close(join, n - 1, p), s * last.program()._eval(p)
     return close_pair(p, ua, ub, at_first, at_last, join.radius, join.join == "chamfer")
 
-
-def _join_rule(join, q):
-    if join.join == "k":
-        return None
-    s = -1.0 if join.union else 1.0
-    v, g = close(join, q, grad=True)
-    return s * v, s * g
-
-
-def _complement_rule(c, q):
-    v, g = value_gradient(c.child, q)
-    return -v, -g
-
-
-def _transformed_rule(t, q):
-    v, g = value_gradient(t.child, t._local(q))
-    return t.s * v, t.s * (g @ t.a_inv)
-
-
-def _extrude_rule(e, p):
-    if not e.plain:
-        return None
-    g, dg = value_gradient(e.child, np.stack([p[:, 0], p[:, 1], np.zeros(len(p))], axis=1))
-    h = e.h2 - np.abs(p[:, 2])
-    dh = np.zeros_like(dg)
-    dh[:, 2] = -np.sign(p[:, 2])
-    dg = dg * [1.0, 1.0, 0.0]
-    # max(min(g, h), 0) - hypot(max(-g, 0), max(-h, 0)), differentiated
-    out = extrude_join(g, h)
-    gn, hn = np.maximum(-g, 0.0), np.maximum(-h, 0.0)
-    rad = np.hypot(gn, hn)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        outside = np.where((rad > 0)[:, None], (gn[:, None] * dg + hn[:, None] * dh) / rad[:, None], 0.0)
-    inside = np.where(((g < h) & (g > 0))[:, None], dg, np.where((h > 0)[:, None] & (h <= g)[:, None], dh, 0.0))
-    return out, np.where((rad > 0)[:, None], outside, inside)
-
-
-#: node type -> ``rule(node, q) -> (values, grad)`` or None (then central differences)
-RULES = {Join: _join_rule, Complement: _complement_rule, Transformed: _transformed_rule,
-         Extrude: _extrude_rule}
 
 _csg.CLOSE = close

@@ -104,28 +104,11 @@ def z_invariant(shape):
     return False
 
 
-def extrude_join(a, b):
-    """The exact distance of a prism from its section's ``a`` and its slab's ``b``.
-
-    ``max(min(a, b), 0) - hypot(max(-a, 0), max(-b, 0))``: ``min(a, b)`` inside, the
-    Euclidean combination outside; monotone non-decreasing in each argument.
-
-    Parameters
-    ----------
-    a, b : ndarray of float
-        Field of the section (in the plane) and of the slab ``h / 2 - |z|``.
-
-    Returns
-    -------
-    ndarray of float64
-    """
-    return np.maximum(np.minimum(a, b), 0.0) - np.hypot(np.maximum(-a, 0.0), np.maximum(-b, 0.0))
-
-
 class Extrude(Shape):
     """A profile extruded along z from ``-height / 2`` to ``height / 2``; see :func:`extrude`.
 
-    Without twist and taper, ``f = extrude_join(g(x, y, 0), height / 2 - |z|)``: the
+    Without twist and taper, with ``a = g(x, y, 0)`` and ``b = height / 2 - |z|``,
+    ``f = max(min(a, b), 0) - hypot(max(-a, 0), max(-b, 0))``: the
     exact distance when ``g`` is (Lipschitz and ``distance_outside`` follow ``g``).
     With them, the section at height ``z`` is the profile scaled by ``s(z)`` and
     rotated by ``theta(z)`` (both linear from the bottom, 1 and 0, to the top,

@@ -324,9 +324,9 @@ def _run_gradients(tape, p):
             else:
                 q, jac = _run_gradients(coords, p)           # (3, N), (3, N, 3)
                 q = np.ascontiguousarray(q.T)
-            g_local = node._gradient_numpy(q)
+            v, g_local = node._value_gradient_numpy(q)
             g = g_local if jac is None else np.einsum("nk,kni->ni", g_local, jac)
-            cols += [node._eval_numpy(q)[:, None], g]
+            cols += [v[:, None], g]
         p = np.hstack(cols)
     p = np.ascontiguousarray(p, dtype=np.float64)
     with np.errstate(all="ignore"):
