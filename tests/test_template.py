@@ -195,3 +195,9 @@ def test_a_narrow_band_model_is_fitted_on_a_band_its_nodes_reach():
             err[name] = np.median(np.abs(np.linalg.norm(q, axis=1) - 1.0))
         assert err["fitted"] < 0.1 * H, err
         assert err["narrow"] > 3 * H, err                           # what the old fit did
+    # a restoration from such a model says so, once
+    drill = volcsg.drill((0.2, 0.1, 2.0), (0, 0, -1), 0.6, 1.3)
+    said = []
+    r = volcsg.restore(ball - drill, drill, template=narrow, method="blend", voxel_size=H, log=said.append)
+    assert r.report.valid
+    assert sum("26-voxel band" in s for s in said) == 1, said

@@ -58,8 +58,8 @@ from .report import RestorationReport
 from .optimizers import OPTIMIZERS
 from .problem import band_error, held_out, problem
 from .rims import hole_axis
-from .template import (Recorder, TemplateFit, align, fitting_model, normal_matrix, point_roughness, quality,
-                       surface_points)
+from .template import (MODEL_REACH, Recorder, TemplateFit, align, fitting_model, normal_matrix, point_roughness,
+                       quality, surface_points)
 
 
 # the synthetic points guide the levels of the fit whose support is at least this many rim
@@ -484,7 +484,11 @@ def _template_fill(template, damaged, region, rims, surviving, P, h, g, opts, sa
     if len(rims) != 1:
         raise TemplateError(f"a template fills a hole with one rim; this one has {len(rims)} "
                              "(a through hole): use csrbf or blend without a template")
-    template, tp, tn = fitting_model(template, h, cluster=cluster)      # a distance as far as nodes are projected
+    model, tp, tn = fitting_model(template, h, cluster=cluster)         # a distance as far as nodes are projected
+    if model is not template:
+        say(f"template: its field is a distance only near its surface (a mesh's level set): fitted on "
+            f"its own mesh's level set with a {MODEL_REACH:g}-voxel band, as far as the warp's nodes reach")
+    template = model
     al = align(tp, tn, surviving[0], surviving[1], h)
     say(f"template aligned: scale {al.scale:.4f}, proportions {'/'.join(f'{x:.3f}' for x in al.stretch)}, "
         f"turned {al.angle_deg:.2f} deg, RMS {al.stages['similarity']['rms']:.4g} (similarity) -> {al.rms:.4g} (affine)")
