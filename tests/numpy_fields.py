@@ -190,3 +190,15 @@ def field(shape, p):
             return v
     return shape._eval_numpy(p)          # a node the package itself evaluates with numpy
 
+
+
+def assert_intervals_hold(shape, lo, hi, rng, per_box, finite=False, label=None):
+    """``shape.interval`` over each box ``[lo[k], hi[k]]`` holds :func:`field` at
+    ``per_box`` random points of the box (to 1e-12), and is finite with ``finite``."""
+    flo, fhi = shape.interval(lo, hi)
+    if finite:
+        assert np.isfinite(flo).all() and np.isfinite(fhi).all()
+    for k in range(len(lo)):
+        v = field(shape, lo[k] + rng.uniform(0, 1, (per_box, 3)) * (hi[k] - lo[k]))
+        assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), (label, k)
+    return flo, fhi

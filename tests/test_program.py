@@ -12,7 +12,7 @@ from volcsg.scene.load import load_scene
 from volcsg.shapes.ops import OPS, VAR_X, VAR_Y, VAR_Z
 from volcsg.shapes.base import Shape
 from volcsg.shapes.program import Builder, Program, lower, read_program, reference_values
-from numpy_fields import field
+from numpy_fields import assert_intervals_hold, field
 
 RNG = np.random.default_rng(23)
 UNIT = ([-1, -1, -1], [1, 1, 1])
@@ -310,11 +310,7 @@ def test_extern_values_intervals_and_gradients_through_a_map():
     np.testing.assert_allclose(prog(p), field(tree, p), atol=1e-12)
     blo = RNG.uniform(-1, 0.8, (200, 3))
     bhi = blo + RNG.uniform(0, 0.2, (200, 3))
-    flo, fhi = tree.interval(blo, bhi)
-    assert np.isfinite(flo).all() and np.isfinite(fhi).all()
-    for k in range(200):
-        v = field(tree, blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k]))
-        assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), k
+    assert_intervals_hold(tree, blo, bhi, RNG, 40, finite=True)
     val, grad = prog.value_gradient(p[:500])
     e = 1e-6
     fd = np.stack([(field(tree, p[:500] + e * np.eye(3)[k]) - field(tree, p[:500] - e * np.eye(3)[k])) / (2 * e)
@@ -453,11 +449,7 @@ def test_every_node_type_lowers_to_its_numpy_field(name):
     # intervals hold every sample of their box
     blo = RNG.uniform(lo, hi - 0.1, (100, 3))
     bhi = blo + RNG.uniform(0.0, 0.3, (100, 3))
-    flo, fhi = s.interval(blo, bhi)
-    for k in range(100):
-        q = blo[k] + RNG.uniform(0, 1, (40, 3)) * (bhi[k] - blo[k])
-        vals = field(s, q)
-        assert np.all(vals >= flo[k] - 1e-12) and np.all(vals <= fhi[k] + 1e-12), (name, k)
+    assert_intervals_hold(s, blo, bhi, RNG, 40, label=name)
     # exact gradients against central differences of the numpy field, away from kinks
     g = s.gradient(p[:300])
     e = 1e-6

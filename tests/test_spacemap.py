@@ -6,7 +6,7 @@ from scipy.interpolate import RBFInterpolator
 import volcsg
 from volcsg.errors import BoundsError, ParameterError
 from volcsg.fields.spacemap import SpaceMap
-from numpy_fields import field
+from numpy_fields import assert_intervals_hold, field
 
 
 @pytest.fixture
@@ -151,11 +151,7 @@ def test_warped_shape_lowers_with_proven_intervals(child):
     np.testing.assert_allclose(prog(p), field(warped, p), rtol=0, atol=1e-12)
     lo = rng.uniform(-1.3, 1.1, (300, 3))
     hi = lo + rng.uniform(0, 0.2, (300, 3))
-    flo, fhi = warped.interval(lo, hi)
-    assert np.isfinite(flo).all() and np.isfinite(fhi).all()
-    for k in range(300):
-        v = field(warped, lo[k] + rng.uniform(0, 1, (30, 3)) * (hi[k] - lo[k]))
-        assert np.all(v >= flo[k] - 1e-12) and np.all(v <= fhi[k] + 1e-12), k
+    assert_intervals_hold(warped, lo, hi, rng, 30, finite=True)
     g = volcsg.sample(warped, 0.05)
     assert g.stats["evaluated_points"] < 0.9 * g.stats["dense_points"]     # Σ|w| widens the boxes
     rep = volcsg.validate(volcsg.mesh(g))

@@ -35,7 +35,7 @@ if TYPE_CHECKING:        # for the annotations only
 #: point by point, so that temporaries stay small (2**16 points ~ 1.5 MiB per array).
 BLOCK_POINTS = 1 << 16
 
-#: ``lower(shape) -> Program or None``: set by :mod:`volcsg.shapes.program` when it is
+#: ``lower(shape) -> Program``: set by :mod:`volcsg.shapes.program` when it is
 #: imported (with the package), so that this module needs no import of it.
 LOWER = None
 
@@ -332,11 +332,7 @@ class Shape:
         ParameterError
             If ``points`` does not have shape ``(N, 3)`` or ``(3,)``.
         """
-        p = as_points(points)
-        prog = self.program()
-        if prog is not None:                # the field program, chunked in its kernel
-            return prog._eval(p)
-        return self._eval_numpy(p)
+        return self.program()._eval(as_points(points))     # the field program, chunked in its kernel
 
     def _eval_numpy(self, p):
         """This node's own numpy ``_eval`` at ``p (N, 3)``, in blocks of
@@ -363,11 +359,11 @@ class Shape:
         :mod:`volcsg.shapes.lowering`) has no numpy twin and is evaluated by its own field
         program; a node without one (a data field, a user's subclass) overrides this."""
         prog = self.program()
-        if prog is None or _is_called(prog, self):
+        if _is_called(prog, self):
             raise NotImplementedError(f"{type(self).__name__} has neither a lowering nor an _eval")
         return prog._eval(p)
 
-    def program(self) -> Program | None:
+    def program(self) -> Program:
         """This shape's field program: the tree lowered to one
         :class:`~volcsg.shapes.program.Program` (once, then cached), its nodes with no
         arithmetic form (see :mod:`volcsg.shapes.lowering`) as external calls to their
@@ -377,8 +373,7 @@ class Shape:
         """
         prog = self.__dict__.get("_program", False)
         if prog is False:
-            prog = LOWER(self) if LOWER is not None else None
-            self.__dict__["_program"] = prog
+            prog = self.__dict__["_program"] = LOWER(self)
         return prog
 
     def interval(self, lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -406,12 +401,11 @@ class Shape:
         """
         lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
         hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
-        prog = self.program()
-        return self._interval(lo, hi) if prog is None else prog._interval(lo, hi)
+        return self.program()._interval(lo, hi)
 
     def _interval(self, lo, hi):
         prog = self.program()
-        if prog is not None and not _is_called(prog, self):     # a lowered node: its program's
+        if not _is_called(prog, self):                          # a lowered node: its program's
             return prog._interval(lo, hi)
         if self.lipschitz is None:
             n = len(lo)
@@ -449,7 +443,7 @@ class Shape:
         """
         p = as_points(points)
         prog = self.program()
-        if prog is not None and prog is not self and prog.arithmetic:
+        if prog is not self and prog.arithmetic:
             return prog.gradient(p)
         return _central_differences(self, p, self._bounds, eps)
 

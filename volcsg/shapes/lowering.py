@@ -21,8 +21,8 @@ their maps: a rotation by ``cos``/``sin`` of ``k u``, a scale linear in z clippe
 ``max``/``min``; their intervals then follow from the opcodes'.
 
 A polygon's sign is its crossings (``lt`` as 0/1, the flips a product of +-1) and a
-repeat's copies are about ``floor(p / spacing + 0.5)``: their values are the numpy ones
-bit for bit; their intervals are loose near a vertex's height (the crossing tests of a
+repeat's copies are about ``floor(p / spacing + 0.5)``: their values equal the tests'
+numpy evaluator's bit for bit; their intervals are loose near a vertex's height (the crossing tests of a
 box) and over a box spanning copies, and tighten as the boxes shrink.
 
 Not lowered (each enters a program as an ``extern`` row, its own numpy value and
@@ -246,7 +246,7 @@ def lower_rectangle(s, b, xyz):
 
 
 def lower_polygon(s, b, xyz):
-    """Quilez's ``sdPolygon`` as :class:`~.profiles.Polygon` evaluates it: the least squared
+    """Quilez's ``sdPolygon``, :class:`~.profiles.Polygon`'s field: the least squared
     distance to an edge, the sign flipped per edge a ray along +x crosses (``lt``: a
     crossing's three tests as 0/1, the flip a product of ``1 - 2 flip``)."""
     x, y = xyz[0], xyz[1]
@@ -273,7 +273,7 @@ def lower_polygon(s, b, xyz):
 
 
 def lower_repeat(s, b, xyz):
-    """The copies :class:`~.modelling.Repeat` evaluates: about the nearest lattice index
+    """:class:`~.modelling.Repeat`'s copies: about the nearest lattice index
     ``floor(p / spacing + 0.5)``, each offset clamped to ``-count .. count``, folded by max."""
     r = [b.floor(b.add(b.div(xyz[k], b.c(s.spacing[k])), b.c(0.5))) if s.spacing[k] > 0 else None
          for k in range(3)]

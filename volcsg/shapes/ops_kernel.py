@@ -7,7 +7,7 @@ A tape is ``code (n, 4)`` int64 rows ``(opcode, out, a, b)`` over registers and
 last instruction's ``out``.  An ``extern k`` row reads its values from the input the
 caller computed (its node's, at the coordinates the program hands it): column ``3 + k`` of
 ``ext_values`` for the values, ``(lo, hi)`` columns ``3 + k`` of the boxes, value and gradient columns
-``3 + 4k .. 6 + 4k`` for the gradients; the pruned walks take no such row.  Registers are reused (:meth:`Tape.allocate`), so a shortened
+``3 + 4k .. 6 + 4k`` for the gradients; the pruned walks take no such row.  Registers are reused (:func:`allocate`), so a shortened
 tape -- a subset of the rows, a decided ``min``/``max`` turned into a ``copy`` -- is
 still correct with the same register numbers.
 """

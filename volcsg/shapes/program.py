@@ -450,9 +450,8 @@ class Program(Shape):
         """
         from .base import as_points
         p = np.ascontiguousarray(as_points(points), dtype=np.float64)
-        val, grad = tape_gradients(self.tape, p)
+        _, grad = self.value_gradient(p)
         if len(p):
-            self._finite(val, p)
             self._finite(grad, p)
         return grad
 
